@@ -1,0 +1,493 @@
+"""Analysis of one set-up of any study: readings, sensitivities, error measures, regions.
+
+The pipeline is the same for every study:
+
+1. the set-up ``s`` (API units) is checked against the model's domain;
+2. the exact readings ``m0 = h(s)`` are synthesized (the inverse trigonometric analysis);
+3. the sensitivity ``J = dq/dm`` of the estimates to every primitive observation comes by
+   AD through the closed form, or by the implicit-function theorem on the forward model
+   (least squares); carried-in inputs add their own primitives (:mod:`optim.chain`);
+4. the worst-case bound, covariance, standard and expanded uncertainties, the budget, the
+   confidence ellipsoid and its polyhedron counterpart, and optionally a Monte Carlo check
+   that runs the real estimator, are computed and returned in API units.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optim.chain import InputSource
+from optim.errors import InvalidInput
+from optim.fastcall import evaluate_rows
+from optim.instruments import Instrument
+from optim.least_squares import solve_batch
+from optim.propagation import measures, regions
+from optim.propagation import montecarlo as mc
+from optim.propagation.observations import (
+    FloatArray,
+    ObservationBlock,
+    independent_readings,
+    stack,
+)
+from optim.propagation.sensitivity import estimator_jacobian, implicit_jacobian
+from optim.studies.base import BuiltStudy, Study, build
+from optim.units import to_internal
+
+ESTIMATORS = ("closed_form", "least_squares")
+
+
+@dataclass(frozen=True)
+class Contribution:
+    """One observation's share in one estimate's error (estimate units)."""
+
+    observation: str
+    sensitivity: float
+    sensitivity_unit: str
+    worst_case: float
+    standard_uncertainty: float
+    variance_share: float
+
+
+@dataclass(frozen=True)
+class EstimateResult:
+    name: str
+    unit: str
+    value: float
+    worst_case: float
+    standard_uncertainty: float
+    expanded_uncertainty: float
+    coverage: float
+    coverage_factor: float
+    contributions: tuple[Contribution, ...]
+
+
+@dataclass(frozen=True)
+class ObservationResult:
+    name: str
+    unit: str
+    kind: str
+    value: float
+    resolution: float
+    resolution_unit: str
+    standard_uncertainty: float
+    distribution: str
+
+
+@dataclass(frozen=True)
+class Region:
+    """A confidence ellipse/ellipsoid of some estimates (API units)."""
+
+    names: tuple[str, ...]
+    unit: str
+    radii: tuple[float, ...]
+    axes: tuple[tuple[float, ...], ...]
+    coverage: float
+    quantile: float | None
+    kappa: float | None
+    method: str
+
+
+@dataclass(frozen=True)
+class MonteCarloSummary:
+    """The Monte Carlo check in API units, per estimate name."""
+
+    samples: int
+    seed: int
+    valid_samples: int
+    estimator: str
+    coverage: float
+    mean: dict[str, float]
+    standard_deviation: dict[str, float]
+    std_ratio: dict[str, float]
+    interval_low: dict[str, float]
+    interval_high: dict[str, float]
+    first_order_coverage: dict[str, float]
+    tolerance: dict[str, float]
+    interval_validated: dict[str, bool]
+    adequate: dict[str, bool]
+    region_coverage: float | None
+    linearization_adequate: bool
+    message: str
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything predicted about one set-up (API units: mm, degrees, arc-seconds)."""
+
+    study: str
+    estimator: str
+    setup: dict[str, float]
+    lab: dict[str, float]
+    estimates: tuple[EstimateResult, ...]
+    covariance_names: tuple[str, ...]
+    covariance: tuple[tuple[float, ...], ...]
+    correlation: tuple[tuple[float, ...], ...]
+    observations: tuple[ObservationResult, ...]
+    ellipsoid: Region | None
+    zonotope_ellipsoid: Region | None
+    monte_carlo: MonteCarloSummary | None
+    warnings: tuple[str, ...]
+    inputs_origin: str | None
+    source: InputSource = field(repr=False, compare=False)
+
+    def estimate(self, name: str) -> EstimateResult:
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise KeyError(name)
+
+
+def resolve_setup(study: Study, setup: Mapping[str, float] | None) -> dict[str, float]:
+    """The full set-up in API units: the request's values, study defaults for the rest."""
+    given = dict(setup or {})
+    unknown = set(given) - set(study.setup_names)
+    if unknown:
+        raise InvalidInput(f"setup.{sorted(unknown)[0]}",
+                           f"unknown setup variable; {study.name} takes {list(study.setup_names)}")
+    out = {}
+    for v in study.setup:
+        value = float(given.get(v.name, v.default))
+        if not math.isfinite(value):
+            raise InvalidInput(f"setup.{v.name}", "must be a finite number")
+        out[v.name] = value
+    return out
+
+
+def resolve_lab(study: Study, lab: Mapping[str, float] | None) -> dict[str, float]:
+    """Lab parameters in API units: the request's, thesis defaults for the rest."""
+    given = dict(lab or {})
+    known = {p.name for p in study.lab_parameters}
+    unknown = set(given) - known
+    if unknown:
+        raise InvalidInput(f"lab.{sorted(unknown)[0]}",
+                           f"unknown lab parameter; {study.name} takes {sorted(known)}")
+    out = {}
+    for p in study.lab_parameters:
+        value = float(given.get(p.name, p.default))
+        if not math.isfinite(value):
+            raise InvalidInput(f"lab.{p.name}", "must be a finite number")
+        out[p.name] = value
+    return out
+
+
+def setup_vector(study: Study, setup: Mapping[str, float]) -> FloatArray:
+    """Internal set-up vector (mm, rad) from API values."""
+    return np.array([setup[v.name] * to_internal(v.unit) for v in study.setup])
+
+
+def lab_vector(study: Study, lab: Mapping[str, float]) -> FloatArray:
+    return np.array([lab[p.name] * (to_internal(p.unit) if p.unit == "deg" else 1.0)
+                     for p in study.lab_parameters])
+
+
+def structure(study: Study, instrument: Instrument) -> BuiltStudy:
+    """The built study for the options this instrument implies."""
+    return build(study, study.options_from({"named_lengths": instrument.named_lengths}))
+
+
+def check_domain(built: BuiltStudy, s: FloatArray, b: FloatArray) -> None:
+    """Refuse a set-up outside the model's domain, naming the field and the rule."""
+    with np.errstate(all="ignore"):
+        values = np.asarray(built.domain(s, b).full(), dtype=float).ravel()
+    for rule, value in zip(built.domain_rules, values):
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidInput(rule.field, rule.text)
+
+
+def lab_violations(built: BuiltStudy, s: FloatArray, b: FloatArray, lab: FloatArray,
+                   tol: float = 1e-6) -> list[str]:
+    """Names and wording of the lab constraints the set-up breaks."""
+    if not built.lab_rules:
+        return []
+    values = np.asarray(built.lab_function(s, b, lab).full(), dtype=float).ravel()
+    return [f"{r.name}: {r.text}" for r, v in zip(built.lab_rules, values) if v < -tol]
+
+
+def own_block(built: BuiltStudy, instrument: Instrument, m0: FloatArray) -> ObservationBlock:
+    obs = built.observations
+    return independent_readings(
+        [o.name for o in obs],
+        [o.unit for o in obs],
+        [o.kind for o in obs],
+        m0,
+        [instrument.resolution(o) for o in obs],
+        [instrument.distribution] * len(obs),
+    )
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """Internal results of step 3: estimates, sensitivities and the primitive blocks."""
+
+    q0: FloatArray
+    jacobian: FloatArray  # (k, n_src + n_own)
+    blocks: tuple[ObservationBlock, ...]
+    own: ObservationBlock
+
+
+def linearize(
+    built: BuiltStudy,
+    s: FloatArray,
+    instrument: Instrument,
+    inputs: InputSource | None,
+    estimator: str,
+) -> Linearization:
+    """Readings, estimates and the sensitivity to every primitive observation."""
+    if estimator not in ESTIMATORS:
+        raise InvalidInput("estimator", f"must be one of {list(ESTIMATORS)}")
+    b0 = inputs.values if inputs is not None else np.zeros(0)
+    m0 = np.asarray(built.readings(s, b0).full(), dtype=float).ravel()
+    own = own_block(built, instrument, m0)
+    if estimator == "closed_form":
+        q0 = np.asarray(built.closed_form(m0, b0).full(), dtype=float).ravel()
+        jm, jb = estimator_jacobian(built.closed_jacobian, m0, b0)
+    else:
+        u0 = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
+        hu, hb = (np.asarray(x.full(), dtype=float) for x in built.forward_jacobian(u0, b0))
+        du_dm, du_db = implicit_jacobian(hu, hb, _weight(own))
+        idx = list(built.study.estimate_index)
+        q0, jm, jb = u0[idx], du_dm[idx], du_db[idx]
+    if not (np.all(np.isfinite(jm)) and np.all(np.isfinite(q0))):
+        raise InvalidInput("setup", "the estimator is singular at this geometry")
+    if inputs is None:
+        return Linearization(q0, jm, (own,), own)
+    jac = np.hstack([jb @ inputs.jacobian, jm])
+    return Linearization(q0, jac, (*inputs.blocks, own), own)
+
+
+def _weight(own: ObservationBlock) -> FloatArray:
+    std = own.standard_uncertainties
+    floor = np.where(std > 0, std, np.max(std) if np.max(std) > 0 else 1.0)
+    return np.diag(1.0 / floor**2)
+
+
+def batch_estimator(
+    built: BuiltStudy,
+    s: FloatArray,
+    instrument: Instrument,
+    inputs: InputSource | None,
+    estimator: str,
+    own: ObservationBlock,
+):  # type: ignore[no-untyped-def]
+    """The real estimator on draws of all primitives: (N, n_src + n_own) -> (N, k)."""
+    n_src = inputs.n_primitives if inputs is not None else 0
+    b0 = inputs.values if inputs is not None else np.zeros(0)
+    u_nominal = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
+    weight = _weight(own)
+    angular = np.array(built.angular_observations)
+    idx = list(built.study.estimate_index)
+
+    def run(draws: FloatArray) -> FloatArray:
+        n = draws.shape[0]
+        b = inputs.estimator(draws[:, :n_src]) if inputs is not None else np.zeros((n, 0))
+        m = draws[:, n_src:]
+        if estimator == "closed_form":
+            return evaluate_rows(built.closed_form, m, b)[0]
+        res = solve_batch(built.forward, built.forward_jacobian, m, b,
+                          np.tile(u_nominal, (n, 1)), weight, angular)
+        out = res.u[:, idx]
+        out[~res.converged] = np.nan
+        return out
+
+    return run
+
+
+def _region(names: tuple[str, ...], unit: str, ell: regions.Ellipsoid, f: float) -> Region:
+    return Region(
+        names=names,
+        unit=unit,
+        radii=tuple(float(r * f) for r in ell.radii),
+        axes=tuple(tuple(float(x) for x in row) for row in ell.axes),
+        coverage=ell.probability,
+        quantile=ell.quantile,
+        kappa=ell.kappa,
+        method=ell.method,
+    )
+
+
+def analyze(
+    study: Study,
+    *,
+    setup: Mapping[str, float] | None = None,
+    instrument: Instrument | None = None,
+    inputs: InputSource | None = None,
+    estimator: str = "closed_form",
+    coverage: float = 0.95,
+    lab: Mapping[str, float] | None = None,
+    monte_carlo: tuple[int, int] | None = None,
+    chi2_quantile: float | None = None,
+    kappa: float | None = None,
+) -> Analysis:
+    """Predict the estimation errors of ``study`` at one set-up.
+
+    Parameters
+    ----------
+    setup : mapping, optional
+        Set-up variables in API units (mm, degrees); missing ones take the study default.
+    instrument : Instrument, optional
+        Resolutions; the thesis's 3" theodolites and 0.1 mm ruler by default.
+    inputs : InputSource, optional
+        Carried-in quantities (required when the study has inputs, e.g. ``point``).
+    estimator : {"closed_form", "least_squares"}
+    coverage : float
+        Coverage probability of the expanded uncertainties and the ellipsoids.
+    monte_carlo : (samples, seed), optional
+        Run the Monte Carlo check with the real estimator.
+    """
+    instrument = instrument or Instrument()
+    if not (0.0 < coverage < 1.0):
+        raise InvalidInput("coverage", "must lie strictly between 0 and 1")
+    full_setup = resolve_setup(study, setup)
+    full_lab = resolve_lab(study, lab)
+    if study.inputs and inputs is None:
+        raise InvalidInput("baseline", f"study {study.name!r} needs its inputs "
+                           f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)")
+    built = structure(study, instrument)
+    s = setup_vector(study, full_setup)
+    b0 = inputs.values if inputs is not None else np.zeros(0)
+    check_domain(built, s, b0)
+    lin = linearize(built, s, instrument, inputs, estimator)
+    allobs = stack(lin.blocks)
+    cov_q = measures.propagate_covariance(lin.jacobian, allobs.covariance)
+    wc = measures.worst_case(lin.jacobian, allobs.half_widths)
+    u = measures.standard_uncertainty(cov_q)
+    kp = measures.coverage_factor(coverage)
+    bud = measures.budget(lin.jacobian, allobs.covariance, allobs.half_widths)
+
+    q_units = [q.unit for q in study.estimates]
+    fq = np.array([1.0 / to_internal(x) for x in q_units])  # internal -> API
+    res_units = _resolution_units(built, instrument, inputs)
+    fres = np.array([to_internal(x) for x in res_units])  # resolution unit -> internal
+
+    estimates = []
+    for i, q in enumerate(study.estimates):
+        contribs = tuple(
+            Contribution(
+                observation=name,
+                sensitivity=float(bud.sensitivity[i, j] * fq[i] * fres[j]),
+                sensitivity_unit=f"{q.unit}/{res_units[j]}",
+                worst_case=float(bud.worst_case[i, j] * fq[i]),
+                standard_uncertainty=float(bud.standard[i, j] * fq[i]),
+                variance_share=float(bud.variance_share[i, j]),
+            )
+            for j, name in enumerate(allobs.names)
+        )
+        estimates.append(EstimateResult(
+            name=q.name, unit=q.unit, value=float(lin.q0[i] * fq[i]),
+            worst_case=float(wc[i] * fq[i]), standard_uncertainty=float(u[i] * fq[i]),
+            expanded_uncertainty=float(kp * u[i] * fq[i]), coverage=coverage,
+            coverage_factor=kp, contributions=contribs,
+        ))
+    cov_api = cov_q * np.outer(fq, fq)
+
+    observations = tuple(
+        ObservationResult(
+            name=name, unit=allobs.units[j], kind=allobs.kinds[j],
+            value=float(allobs.values[j] / to_internal(allobs.units[j])),
+            resolution=float(allobs.half_widths[j] / fres[j]), resolution_unit=res_units[j],
+            standard_uncertainty=float(np.sqrt(allobs.covariance[j, j]) / fres[j]),
+            distribution=instrument.distribution if allobs.kinds[j] != "input" else "normal",
+        )
+        for j, name in enumerate(allobs.names)
+    )
+
+    ellipsoid = zonotope = None
+    region_idx: list[int] = []
+    if study.region:
+        region_idx = [study.estimate_names.index(n) for n in study.region]
+        unit = q_units[region_idx[0]]
+        f = fq[region_idx[0]]
+        sub_cov = cov_q[np.ix_(region_idx, region_idx)]
+        ellipsoid = _region(study.region, unit,
+                            regions.confidence_ellipsoid(sub_cov, coverage, chi2_quantile), f)
+        zonotope = _region(study.region, unit, regions.zonotope_ellipsoid(
+            lin.jacobian[region_idx], allobs.covariance, coverage, kappa), f)
+
+    summary = None
+    if monte_carlo is not None:
+        samples, seed = monte_carlo
+        est = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
+        angular = [x == "deg" for x in q_units]
+        r = mc.run(est, lin.blocks, estimate=lin.q0, covariance=cov_q, samples=samples,
+                   seed=seed, probability=coverage, region=region_idx, angular=angular)
+        summary = _mc_summary(study, r, fq, estimator)
+
+    warnings = tuple(f"the set-up breaks the lab constraint {v}"
+                     for v in lab_violations(built, s, b0, lab_vector(study, full_lab)))
+    source = InputSource(
+        names=study.estimate_names,
+        units=tuple(q_units),
+        values=lin.q0,
+        blocks=lin.blocks,
+        jacobian=lin.jacobian,
+        estimator=batch_estimator(built, s, instrument, inputs, estimator, lin.own),
+        origin=study.name,
+    )
+    return Analysis(
+        study=study.name,
+        estimator=estimator,
+        setup=full_setup,
+        lab=full_lab,
+        estimates=tuple(estimates),
+        covariance_names=study.estimate_names,
+        covariance=_rows(cov_api),
+        correlation=_rows(measures.correlation(cov_q)),
+        observations=observations,
+        ellipsoid=ellipsoid,
+        zonotope_ellipsoid=zonotope,
+        monte_carlo=summary,
+        warnings=warnings,
+        inputs_origin=inputs.origin if inputs is not None else None,
+        source=source,
+    )
+
+
+def _rows(a: FloatArray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(x) for x in row) for row in a)
+
+
+def _resolution_units(built: BuiltStudy, instrument: Instrument,
+                      inputs: InputSource | None) -> list[str]:
+    units: list[str] = []
+    if inputs is not None:
+        for blk in inputs.blocks:
+            units += ["arcsec" if k in ("azimuth", "elevation") else u
+                      for k, u in zip(blk.kinds, blk.units)]
+    units += [instrument.resolution_unit(o) for o in built.observations]
+    return units
+
+
+def _mc_summary(study: Study, r: mc.MonteCarloResult, fq: FloatArray,
+                estimator: str) -> MonteCarloSummary:
+    names = study.estimate_names
+
+    def per(a: FloatArray) -> dict[str, float]:
+        return {n: float(a[i] * fq[i]) for i, n in enumerate(names)}
+
+    bad = [n for i, n in enumerate(names) if not r.adequate[i]]
+    odd = [n for i, n in enumerate(names) if r.adequate[i] and not r.interval_validated[i]]
+    if bad:
+        message = (f"the first-order (linearised) result is not adequate for {bad}: its "
+                   "standard uncertainty or estimate disagrees with Monte Carlo; use the Monte "
+                   "Carlo mean, standard deviation and interval")
+    elif odd:
+        message = (f"first-order standard uncertainties confirmed; for {odd} the output is not "
+                   "normal, so the coverage interval y +/- k u is not validated at the stated "
+                   "tolerance (JCGM 101, 8.2): prefer the Monte Carlo interval")
+    else:
+        message = "first-order results validated by Monte Carlo (JCGM 101, 8.2)"
+    return MonteCarloSummary(
+        samples=r.samples, seed=r.seed, valid_samples=r.valid_samples, estimator=estimator,
+        coverage=r.probability, mean=per(r.mean), standard_deviation=per(r.std),
+        std_ratio={n: float(r.std_ratio[i]) for i, n in enumerate(names)},
+        interval_low=per(r.interval_low), interval_high=per(r.interval_high),
+        first_order_coverage={n: float(r.first_order_coverage[i]) for i, n in enumerate(names)},
+        tolerance=per(r.tolerance),
+        interval_validated={n: bool(r.interval_validated[i]) for i, n in enumerate(names)},
+        adequate={n: bool(r.adequate[i]) for i, n in enumerate(names)},
+        region_coverage=r.region_coverage, linearization_adequate=not bad, message=message,
+    )

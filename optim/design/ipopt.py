@@ -1,0 +1,106 @@
+"""The only module that calls ``casadi.nlpsol``: build once, re-solve with new parameters.
+
+CasADi's ``RuntimeError`` is translated here into an answer with status ``error``; a solve
+never raises for a numerical failure.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from optim.design.problem import DesignNLP
+from optim.design.settings import DesignSettings
+from optim.design.status import Status, from_ipopt
+from optim.propagation.observations import FloatArray
+
+_INF = 1e20
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Solver-neutral outcome of one solve (after cvxpy's ``Solution``)."""
+
+    status: Status
+    solver_status: str
+    x: FloatArray
+    f: float
+    g: FloatArray
+    lam_x: FloatArray
+    lam_g: FloatArray
+    iterations: int
+    time_s: float
+
+
+class IpoptSolver:
+    """Ipopt on a :class:`DesignNLP` with exact derivatives from CasADi."""
+
+    def __init__(self, nlp: DesignNLP, settings: DesignSettings) -> None:
+        opts: dict[str, Any] = {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": settings.max_iter,
+            "ipopt.tol": settings.tol,
+            "ipopt.max_wall_time": settings.time_limit_s,
+            "ipopt.bound_relax_factor": 0.0,
+        }
+        if not settings.exact_hessian:
+            opts["ipopt.hessian_approximation"] = "limited-memory"
+        opts.update(dict(settings.nlpsol_opts))
+        self.nlp = nlp
+        self._solver = ca.nlpsol(
+            "design", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts
+        )
+
+    def solve(
+        self,
+        x0: FloatArray,
+        p: FloatArray,
+        lbx: FloatArray,
+        ubx: FloatArray,
+        lbg: FloatArray,
+        ubg: FloatArray,
+    ) -> Solution:
+        t0 = time.perf_counter()
+        try:
+            r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:  # CasADi's own failure: an answer, not a crash
+            n = x0.size
+            return Solution(Status.ERROR, f"casadi: {exc}", x0, float("nan"),
+                            np.full(self.nlp.g.numel(), np.nan), np.zeros(n),
+                            np.zeros(self.nlp.g.numel()), 0, time.perf_counter() - t0)
+        stats = self._solver.stats()
+        return Solution(
+            status=from_ipopt(str(stats.get("return_status", ""))),
+            solver_status=str(stats.get("return_status", "")),
+            x=np.asarray(r["x"].full(), dtype=float).ravel(),
+            f=float(r["f"]),
+            g=np.asarray(r["g"].full(), dtype=float).ravel(),
+            lam_x=np.asarray(r["lam_x"].full(), dtype=float).ravel(),
+            lam_g=np.asarray(r["lam_g"].full(), dtype=float).ravel(),
+            iterations=int(stats.get("iter_count", 0)),
+            time_s=time.perf_counter() - t0,
+        )
+
+
+_SOLVERS: dict[tuple[Any, ...], IpoptSolver] = {}
+
+
+def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
+    """The cached solver of this NLP and solver options (built on first use)."""
+    key = (nlp.structure, settings.max_iter, settings.tol, settings.time_limit_s,
+           settings.exact_hessian, repr(sorted(dict(settings.nlpsol_opts).items())))
+    solver = _SOLVERS.get(key)
+    if solver is None:
+        solver = _SOLVERS[key] = IpoptSolver(nlp, settings)
+    return solver
+
+
+def infinity() -> float:
+    return _INF

@@ -1,0 +1,399 @@
+"""Design of experiments: the set-up that makes the estimation errors smallest.
+
+Orchestrates a seeded multistart of the cached Ipopt solver of the study structure, then
+reports the best set-up with its analysis, every start's outcome, the active constraints
+with their multipliers (what a larger room or a finer instrument would buy) and an honest
+status when the lab is infeasible or the solver does not converge.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optim.analysis import (
+    Analysis,
+    analyze,
+    lab_vector,
+    resolve_lab,
+    resolve_setup,
+    setup_vector,
+    structure,
+)
+from optim.chain import InputSource
+from optim.design.ipopt import get_solver, infinity
+from optim.design.multistart import sobol_points
+from optim.design.problem import (
+    DesignNLP,
+    Structure,
+    build_nlp,
+    objective_value,
+    pack_parameters,
+    rule_values,
+)
+from optim.design.settings import DesignSettings
+from optim.design.status import Status
+from optim.errors import InvalidInput
+from optim.instruments import Instrument
+from optim.propagation.observations import FloatArray, stack
+from optim.studies.base import Study
+from optim.units import OBJECTIVE_UNIT, to_internal
+
+_ACTIVE_TOL = 1e-6
+_FEAS_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What "smallest errors" means: measure, form and weights per estimate."""
+
+    measure: str = "worst_case"
+    form: str = "sum_of_squares"
+    weights: Mapping[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    index: int
+    start: dict[str, float]
+    status: str
+    solver_status: str
+    objective_value: float | None
+    setup: dict[str, float] | None
+    iterations: int
+    time_ms: float
+
+
+@dataclass(frozen=True)
+class ActiveConstraint:
+    """A bound or constraint that holds with equality at the optimum.
+
+    ``multiplier`` is the derivative of the optimal objective value with respect to the
+    limit (objective units per unit of the limit): positive means raising the limit makes
+    the optimum worse.
+    """
+
+    name: str
+    kind: str
+    field: str
+    text: str
+    value: float
+    limit: float
+    unit: str
+    multiplier: float
+
+
+@dataclass(frozen=True)
+class ViolatedConstraint:
+    name: str
+    field: str
+    text: str
+    violation: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    status: str
+    setup: dict[str, float]
+    analysis: Analysis | None
+    initial: Analysis
+    objective_value: float | None
+    initial_objective_value: float
+    objective_units: dict[str, str]
+    measure: str
+    form: str
+    weights: dict[str, float]
+    free: tuple[str, ...]
+    bounds: dict[str, tuple[float, float]]
+    starts: tuple[StartOutcome, ...]
+    successful_starts: int
+    iterations: int
+    time_ms: float
+    active_constraints: tuple[ActiveConstraint, ...]
+    violated_constraints: tuple[ViolatedConstraint, ...]
+    message: str
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+def resolve_bounds(study: Study, bounds: Mapping[str, Sequence[float]] | None
+                   ) -> dict[str, tuple[float, float]]:
+    """Default (thesis lab) bounds overridden by the request's, checked."""
+    out = {v.name: (float(v.bounds[0]), float(v.bounds[1])) for v in study.setup}
+    for name, pair in (bounds or {}).items():
+        if name not in out:
+            raise InvalidInput(f"bounds.{name}", f"unknown setup variable; {study.name} "
+                               f"takes {list(study.setup_names)}")
+        if len(pair) != 2:
+            raise InvalidInput(f"bounds.{name}", "must be a pair [low, high]")
+        lo, hi = float(pair[0]), float(pair[1])
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise InvalidInput(f"bounds.{name}", "must be finite numbers")
+        if lo > hi:
+            raise InvalidInput(f"bounds.{name}", f"the low end {lo} exceeds the high end {hi}")
+        out[name] = (lo, hi)
+    return out
+
+
+def resolve_weights(study: Study, weights: Mapping[str, float] | None) -> dict[str, float]:
+    out = {q.name: 1.0 for q in study.estimates}
+    for name, w in (weights or {}).items():
+        if name not in out:
+            raise InvalidInput(f"objective.weights.{name}", f"unknown estimate; {study.name} "
+                               f"estimates {list(study.estimate_names)}")
+        if not math.isfinite(w) or w < 0:
+            raise InvalidInput(f"objective.weights.{name}", "must be a finite number >= 0")
+        out[name] = float(w)
+    if not any(v > 0 for v in out.values()):
+        raise InvalidInput("objective.weights", "at least one weight must be positive")
+    return out
+
+
+def _free(study: Study, free: Sequence[str] | None) -> tuple[str, ...]:
+    if free is None:
+        return study.setup_names
+    for name in free:
+        if name not in study.setup_names:
+            raise InvalidInput("free", f"unknown setup variable {name!r}; {study.name} takes "
+                               f"{list(study.setup_names)}")
+    if not free:
+        raise InvalidInput("free", "name at least one setup variable to optimize")
+    return tuple(n for n in study.setup_names if n in set(free))
+
+
+def optimize(
+    study: Study,
+    *,
+    setup: Mapping[str, float] | None = None,
+    instrument: Instrument | None = None,
+    inputs: InputSource | None = None,
+    estimator: str = "closed_form",
+    coverage: float = 0.95,
+    lab: Mapping[str, float] | None = None,
+    free: Sequence[str] | None = None,
+    bounds: Mapping[str, Sequence[float]] | None = None,
+    objective: Objective | None = None,
+    settings: DesignSettings | None = None,
+    monte_carlo: tuple[int, int] | None = None,
+) -> DesignResult:
+    """Search the set-up that minimises the weighted estimation errors of ``study``."""
+    t_begin = time.perf_counter()
+    instrument = instrument or Instrument()
+    objective = objective or Objective()
+    settings = settings or DesignSettings()
+    full_setup = resolve_setup(study, setup)
+    full_lab = resolve_lab(study, lab)
+    box = resolve_bounds(study, bounds)
+    free_names = _free(study, free)
+    weights = resolve_weights(study, objective.weights)
+    common = dict(instrument=instrument, inputs=inputs, estimator=estimator,
+                  coverage=coverage, lab=full_lab)
+    initial = analyze(study, setup=full_setup, **common)  # validates the domain
+
+    built = structure(study, instrument)
+    n_src = inputs.n_primitives if inputs is not None else 0
+    nlp = build_nlp(Structure(built, estimator, objective.measure, objective.form, n_src))
+    solver = get_solver(nlp, settings)
+    allobs = stack(initial.source.blocks)
+    b0 = inputs.values if inputs is not None else np.zeros(0)
+    jsrc = inputs.jacobian if inputs is not None else np.zeros((0, 0))
+    wvec = np.array([weights[q.name] for q in study.estimates])
+    params = dict(b0=b0, jsrc=jsrc, delta=allobs.half_widths, cov=allobs.covariance,
+                  weights=wvec, lab=lab_vector(study, full_lab))
+    s_init = setup_vector(study, full_setup)
+    f_init = objective_value(nlp, s_init, pack_parameters(nlp, **params))
+    obj_scale = 1.0 / f_init if f_init > 0 and math.isfinite(f_init) else 1.0
+    p = pack_parameters(nlp, **params, obj_scale=obj_scale)
+
+    units = np.array([to_internal(v.unit) for v in study.setup])
+    to_z = units / nlp.scale
+    lbz = np.array([box[n][0] for n in study.setup_names]) * to_z
+    ubz = np.array([box[n][1] for n in study.setup_names]) * to_z
+    z_init = s_init / nlp.scale
+    fixed = np.array([n not in free_names for n in study.setup_names])
+    lbz[fixed] = ubz[fixed] = z_init[fixed]
+
+    starts = _starts(nlp, p, z_init, lbz, ubz, settings)
+    n_g = nlp.g.numel()
+    lbx = np.concatenate([lbz, np.zeros(nlp.n_t + nlp.n_zeta)])
+    ubx = np.concatenate([ubz, np.full(nlp.n_t + nlp.n_zeta, infinity())])
+    lbg, ubg = nlp.g_lower, np.full(n_g, infinity())
+
+    outcomes: list[StartOutcome] = []
+    solutions = []
+    iterations = 0
+    for i, z0 in enumerate(starts):
+        start_api = _api(study, z0 * nlp.scale)
+        if time.perf_counter() - t_begin > settings.time_limit_s:
+            outcomes.append(StartOutcome(i, start_api, Status.TIME_LIMIT.value, "not started",
+                                         None, None, 0, 0.0))
+            continue
+        sol = solver.solve(_x0(nlp, z0, p), p, lbx, ubx, lbg, ubg)
+        iterations += sol.iterations
+        z = sol.x[: nlp.n_z]
+        s = z * nlp.scale
+        status = sol.status
+        feasible = _feasible(nlp, s, p, z, lbz, ubz)
+        if status.solved and not feasible:
+            status = Status.NOT_CONVERGED
+        value = objective_value(nlp, s, p) if np.all(np.isfinite(s)) else float("nan")
+        outcomes.append(StartOutcome(
+            i, start_api, status.value, sol.solver_status,
+            value if math.isfinite(value) else None,
+            _api(study, s) if np.all(np.isfinite(s)) else None, sol.iterations,
+            1000.0 * sol.time_s))
+        solutions.append((status, value, sol, i))
+
+    solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
+    elapsed = 1000.0 * (time.perf_counter() - t_begin)
+    shared = dict(initial=initial, initial_objective_value=f_init,
+                  objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit)
+                                   for q in study.estimates},
+                  measure=objective.measure, form=objective.form, weights=weights,
+                  free=free_names, bounds=box, starts=tuple(outcomes),
+                  successful_starts=len(solved), iterations=iterations, time_ms=elapsed)
+    if not solved:
+        status = _failure_status([x[0] for x in solutions], len(starts))
+        violated: tuple[ViolatedConstraint, ...] = ()
+        if status is Status.INFEASIBLE and solutions:
+            least = min(solutions, key=lambda x: _violation(nlp, x[2]))
+            violated = _violated(nlp, least[2])
+        msg = {
+            Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
+                               "the constraints listed in violated_constraints",
+            Status.TIME_LIMIT: "the time limit was reached before any start converged",
+        }.get(status, "no start converged; try more starts or other bounds")
+        return DesignResult(status=status.value, setup=full_setup, analysis=None,
+                            objective_value=None, active_constraints=(),
+                            violated_constraints=violated, message=msg, **shared)
+    best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
+    s_best = best.x[: nlp.n_z] * nlp.scale
+    best_setup = _api(study, s_best)
+    analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
+    status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
+    active = _active(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
+    return DesignResult(
+        status=status.value, setup=best_setup, analysis=analysis, objective_value=best_value,
+        active_constraints=active, violated_constraints=(),
+        message=f"best of {len(solved)} converged starts out of {len(starts)}",
+        **shared,
+    )
+
+
+def _api(study: Study, s: FloatArray) -> dict[str, float]:
+    return {v.name: float(s[i] / to_internal(v.unit)) for i, v in enumerate(study.setup)}
+
+
+def _n_domain(nlp: DesignNLP) -> int:
+    return sum(1 for k in nlp.g_kinds if k == "domain")
+
+
+def _starts(nlp: DesignNLP, p: FloatArray, z_init: FloatArray, lbz: FloatArray,
+            ubz: FloatArray, settings: DesignSettings) -> list[FloatArray]:
+    """The user's set-up (clipped to the box) first, then domain-feasible Sobol points."""
+    n_dom = _n_domain(nlp)
+    starts = [np.clip(z_init, lbz, ubz)]
+    need = settings.starts - 1
+    if need <= 0:
+        return starts
+    cand = sobol_points(lbz, ubz, 8 * need + 8, settings.seed)
+    with np.errstate(all="ignore"):
+        ok = np.all(rule_values(nlp, cand * nlp.scale, p)[:, :n_dom] >= 0, axis=1)
+    starts += list(cand[ok][:need])
+    return starts
+
+
+def _x0(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> FloatArray:
+    s0 = z0 * nlp.scale
+    parts = [z0]
+    if nlp.n_t:
+        parts.append(np.asarray(nlp.epigraph_init(s0, p).full()).ravel() * 1.001 + 1e-9)
+    if nlp.n_zeta:
+        e = np.asarray(nlp.errors(s0, p).full()).ravel()
+        w = p[nlp.param_layout["weights"]]
+        parts.append(np.array([1.01 * float(np.max(w * e)) + 1e-9]))
+    return np.concatenate(parts)
+
+
+def _feasible(nlp: DesignNLP, s: FloatArray, p: FloatArray, z: FloatArray,
+              lbz: FloatArray, ubz: FloatArray) -> bool:
+    if not np.all(np.isfinite(s)):
+        return False
+    rules = rule_values(nlp, s[None, :], p)[0]
+    inside = np.all(z >= lbz - _FEAS_TOL) and np.all(z <= ubz + _FEAS_TOL)
+    return bool(inside and np.all(rules >= -_FEAS_TOL))
+
+
+def _failure_status(statuses: list[Status], n_starts: int) -> Status:
+    if not statuses:
+        return Status.TIME_LIMIT
+    if all(s is Status.INFEASIBLE for s in statuses):
+        return Status.INFEASIBLE
+    if any(s is Status.TIME_LIMIT for s in statuses) or len(statuses) < n_starts:
+        return Status.TIME_LIMIT
+    if Status.INFEASIBLE in statuses:
+        return Status.INFEASIBLE
+    return Status.NOT_CONVERGED
+
+
+def _constraint_rows(nlp: DesignNLP) -> list[int]:
+    return [i for i, k in enumerate(nlp.g_kinds) if k in ("domain", "lab")]
+
+
+def _violation(nlp: DesignNLP, sol) -> float:  # type: ignore[no-untyped-def]
+    rows = _constraint_rows(nlp)
+    g = sol.g[rows]
+    return float(np.sum(np.clip(nlp.g_lower[rows] - g, 0, None))) if np.all(np.isfinite(g)) \
+        else math.inf
+
+
+def _violated(nlp: DesignNLP, sol) -> tuple[ViolatedConstraint, ...]:  # type: ignore[no-untyped-def]
+    out = []
+    for i in _constraint_rows(nlp):
+        v = nlp.g_lower[i] - sol.g[i]
+        if np.isfinite(v) and v > _FEAS_TOL:
+            out.append(ViolatedConstraint(nlp.g_names[i], nlp.g_fields[i], nlp.g_texts[i],
+                                          float(v * 1e3), "mm"))
+    return tuple(out)
+
+
+def _active(study: Study, nlp: DesignNLP, sol, p: FloatArray, lbz: FloatArray,  # type: ignore[no-untyped-def]
+            ubz: FloatArray, fixed: FloatArray, obj_scale: float,
+            to_z: FloatArray) -> tuple[ActiveConstraint, ...]:
+    out = []
+    z = sol.x[: nlp.n_z]
+    for i, v in enumerate(study.setup):
+        if fixed[i]:
+            continue
+        for kind, bound in (("lower_bound", lbz[i]), ("upper_bound", ubz[i])):
+            if abs(z[i] - bound) <= _ACTIVE_TOL * max(1.0, abs(bound)):
+                mult = -sol.lam_x[i] * to_z[i] / obj_scale
+                out.append(ActiveConstraint(
+                    f"{v.name}_{kind}", kind, f"bounds.{v.name}",
+                    f"{v.name} {'>=' if kind == 'lower_bound' else '<='} its bound",
+                    float(z[i] / to_z[i]), float(bound / to_z[i]), v.unit, float(mult)))
+    lab_jac = np.asarray(nlp.lab_jacobian(sol.x, p).full(), dtype=float)
+    lab_names = [lp.name for lp in study.lab_parameters]
+    lab_units = [lp.unit for lp in study.lab_parameters]
+    lab_vals = p[nlp.param_layout["lab"]]
+    for i in _constraint_rows(nlp):
+        slack = sol.g[i] - nlp.g_lower[i]
+        if abs(slack) > 1e-7:
+            continue
+        j = int(np.argmax(np.abs(lab_jac[i]))) if lab_jac.shape[1] else -1
+        if nlp.g_kinds[i] == "lab" and j >= 0 and lab_jac[i, j] != 0:
+            mult = sol.lam_g[i] * lab_jac[i, j] / obj_scale
+            f = to_internal(lab_units[j]) if lab_units[j] == "deg" else 1.0
+            out.append(ActiveConstraint(
+                nlp.g_names[i], "lab", f"lab.{lab_names[j]}", nlp.g_texts[i],
+                float(lab_vals[j] / f), float(lab_vals[j] / f), lab_units[j], float(mult * f)))
+        else:
+            out.append(ActiveConstraint(
+                nlp.g_names[i], nlp.g_kinds[i], nlp.g_fields[i], nlp.g_texts[i],
+                float(sol.g[i] * 1e3), float(nlp.g_lower[i] * 1e3), "mm",
+                float(-sol.lam_g[i] * 1e-3 / obj_scale)))
+    return tuple(out)

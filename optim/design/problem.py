@@ -1,0 +1,260 @@
+"""The design NLP of a study structure, built once and re-solved with new parameters.
+
+Decision variables ``x = [z, t, zeta]``:
+
+* ``z`` — the set-up, scaled (``s = z * scale``: metres for lengths);
+* ``t`` — epigraph variables of the worst-case bound, one per (estimate, observation):
+  ``t_qi >= +/- c_q J_qi Delta_i``, so ``sum_i t_qi`` is the bound without absolute values;
+* ``zeta`` — the epigraph of the weighted maximum (minimax form).
+
+Objective, in objective units (mm for lengths, arc-seconds for angles; ``c_q`` converts):
+the thesis's weighted sum of squares ``sum_q w_q e_q^2`` (eq. 5.2.9) or the weighted maximum
+``max_q w_q e_q``, over ``e_q`` the worst-case bound or the standard uncertainty
+``sqrt(diag(J Sigma J^T))``, times a scale parameter so that Ipopt sees values near one.
+
+Parameters ``p`` (so one built solver serves every request of the structure): the carried-in
+inputs ``b0``, their sensitivity ``J_src``, the half-widths ``Delta``, the covariance
+``Sigma`` of all primitives, the weights, the lab numbers and the objective scale.
+
+Constraints: the epigraph rows, the model's domain (``expr >= margin``, so iterates stay
+where the formulas are defined) and the lab (``expr >= 0``), the latter two in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from optim.errors import InvalidInput
+from optim.fastcall import evaluate, evaluate_rows
+from optim.propagation.observations import FloatArray
+from optim.studies.base import BuiltStudy
+from optim.units import objective_factor, to_internal
+
+MEASURES = ("worst_case", "standard")
+FORMS = ("sum_of_squares", "max")
+_RULE_SCALE = 1e-3  # domain and lab rows in metres
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What fixes the shape of the NLP (the solver cache key)."""
+
+    built: BuiltStudy
+    estimator: str
+    measure: str
+    form: str
+    n_src: int
+
+
+@dataclass(frozen=True, eq=False)
+class DesignNLP:
+    """The symbolic design problem and its layout."""
+
+    structure: Structure
+    x: ca.SX
+    p: ca.SX
+    f: ca.SX
+    g: ca.SX
+    n_z: int
+    n_t: int
+    n_zeta: int
+    scale: FloatArray  # z -> internal set-up
+    param_layout: dict[str, slice]
+    g_names: tuple[str, ...]  # row names (epigraph rows are "epigraph")
+    g_kinds: tuple[str, ...]  # "epigraph" | "objective" | "domain" | "lab"
+    g_fields: tuple[str, ...]
+    g_texts: tuple[str, ...]
+    g_lower: FloatArray
+    lab_jacobian: ca.Function  # (x, p) -> dg/dlab
+    objective: ca.Function  # (s_internal, p) -> true objective (no epigraph)
+    errors: ca.Function  # (s_internal, p) -> e_q in objective units
+    rules: ca.Function  # (s_internal, p) -> [domain - margin; lab] (scaled)
+    epigraph_init: ca.Function  # (s_internal, p) -> |c J Delta| flattened
+
+
+def _jacobian_total(st: Structure, s: ca.SX, b0: ca.SX, jsrc: ca.SX, cov: ca.SX) -> ca.SX:
+    """Sensitivity of the estimates to all primitives at set-up ``s`` (symbolic)."""
+    built = st.built
+    n_own = built.n_obs
+    if st.estimator == "closed_form":
+        m0 = built.readings(s, b0)
+        jm, jb = built.closed_jacobian(m0, b0)
+    else:
+        u0 = built.truth(s, b0)
+        hu, hb = built.forward_jacobian(u0, b0)
+        own = cov[st.n_src :, st.n_src :]
+        root_w = ca.diag(1.0 / ca.sqrt(ca.diag(own)))
+        a = root_w @ hu  # whitened rows
+        col = 1.0 / ca.sqrt(ca.sum1(a**2))  # unit columns: a well-conditioned normal matrix
+        a = a @ ca.diag(col)
+        gain = ca.diag(col) @ ca.solve(a.T @ a, a.T) @ root_w
+        idx = list(built.study.estimate_index)
+        jm, jb = gain[idx, :], -(gain @ hb)[idx, :]
+    if st.n_src == 0:
+        return jm
+    return ca.horzcat(jb @ jsrc, jm) if n_own else jb @ jsrc
+
+
+@cache
+def build_nlp(st: Structure) -> DesignNLP:
+    """Build the symbolic NLP of a structure (cached)."""
+    built = st.built
+    study = built.study
+    if st.measure not in MEASURES:
+        raise InvalidInput("objective.measure", f"must be one of {list(MEASURES)}")
+    if st.form not in FORMS:
+        raise InvalidInput("objective.form", f"must be one of {list(FORMS)}")
+    n_s = len(study.setup)
+    n_b = len(study.inputs)
+    n_tot = st.n_src + built.n_obs
+    k = len(study.estimates)
+    n_lab = len(study.lab_parameters)
+
+    groups = {
+        "b0": n_b, "jsrc": n_b * st.n_src, "delta": n_tot, "cov": n_tot * n_tot,
+        "weights": k, "lab": n_lab, "obj_scale": 1,
+    }
+    layout, i = {}, 0
+    for name, size in groups.items():
+        layout[name] = slice(i, i + size)
+        i += size
+    p = ca.SX.sym("p", i)
+    b0 = p[layout["b0"]]
+    jsrc = ca.reshape(p[layout["jsrc"]], n_b, st.n_src)
+    delta = p[layout["delta"]]
+    cov = ca.reshape(p[layout["cov"]], n_tot, n_tot)
+    w = p[layout["weights"]]
+    lab = p[layout["lab"]]
+    obj_scale = p[layout["obj_scale"]]
+
+    scale = np.array([v.scale * to_internal(v.unit) for v in study.setup])
+    c = np.array([objective_factor(q.unit) for q in study.estimates])
+
+    s_sym = ca.SX.sym("s", n_s)
+    jac = ca.diag(ca.DM(c)) @ _jacobian_total(st, s_sym, b0, jsrc, cov)  # objective units
+    signed = jac * ca.repmat(delta.T, k, 1)  # c_q J_qi Delta_i
+    wc = ca.sum2(ca.fabs(signed))
+    var = ca.diag(jac @ cov @ jac.T)
+    err = wc if st.measure == "worst_case" else ca.sqrt(var)
+    true_obj = ca.sum1(w * err**2) if st.form == "sum_of_squares" else ca.mmax(w * err)
+
+    z = ca.SX.sym("z", n_s)
+    s = z * ca.DM(scale)
+    jac_z = ca.substitute(jac, s_sym, s)
+    signed_z = ca.substitute(signed, s_sym, s)
+    g_rows, names, kinds, fields, texts, lower = [], [], [], [], [], []
+    parts = [z]
+    n_t = n_zeta = 0
+    if st.measure == "worst_case":
+        t = ca.SX.sym("t", k * n_tot)
+        parts.append(t)
+        n_t = k * n_tot
+        tm = ca.reshape(t, k, n_tot)
+        flat_signed = ca.reshape(signed_z, k * n_tot, 1)
+        g_rows += [t - flat_signed, t + flat_signed]
+        names += ["epigraph"] * (2 * n_t)
+        kinds += ["epigraph"] * (2 * n_t)
+        fields += [""] * (2 * n_t)
+        texts += [""] * (2 * n_t)
+        lower += [0.0] * (2 * n_t)
+        e_z = ca.sum2(tm)
+        e_sq = e_z**2
+    else:
+        var_z = ca.diag(jac_z @ cov @ jac_z.T)
+        e_sq = var_z
+    if st.form == "sum_of_squares":
+        f = ca.sum1(w * e_sq) * obj_scale
+    else:
+        zeta = ca.SX.sym("zeta")
+        parts.append(zeta)
+        n_zeta = 1
+        if st.measure == "worst_case":
+            g_rows.append(zeta - w * e_z)
+        else:
+            g_rows.append(zeta**2 - w**2 * e_sq)
+        names += [f"max_{q.name}" for q in study.estimates]
+        kinds += ["objective"] * k
+        fields += [""] * k
+        texts += [""] * k
+        lower += [0.0] * k
+        f = zeta * obj_scale
+
+    lab_map = dict(zip([lp.name for lp in study.lab_parameters],
+                       [lab[j] for j in range(n_lab)]))
+    dom_rules = study.domain(s, b0, built.options)
+    lab_rules = study.lab(s, b0, lab_map, built.options)
+    dom_expr = [(r.expr - r.margin) * _RULE_SCALE for r in dom_rules]
+    lab_expr = [r.expr * _RULE_SCALE for r in lab_rules]
+    g_rows += dom_expr + lab_expr
+    for r in dom_rules:
+        names.append(r.name)
+        kinds.append("domain")
+        fields.append(r.field)
+        texts.append(r.text)
+        lower.append(0.0)
+    for r in lab_rules:
+        names.append(r.name)
+        kinds.append("lab")
+        fields.append(r.field)
+        texts.append(r.text)
+        lower.append(0.0)
+    x = ca.vertcat(*parts)
+    g = ca.vertcat(*g_rows)
+    rules_expr = ca.vertcat(*(dom_expr + lab_expr))
+    rules_s = ca.substitute(rules_expr, z, s_sym / ca.DM(scale))
+    return DesignNLP(
+        structure=st, x=x, p=p, f=f, g=g, n_z=n_s, n_t=n_t, n_zeta=n_zeta, scale=scale,
+        param_layout=layout, g_names=tuple(names), g_kinds=tuple(kinds),
+        g_fields=tuple(fields), g_texts=tuple(texts), g_lower=np.array(lower),
+        lab_jacobian=ca.Function("lab_jac", [x, p], [ca.densify(ca.jacobian(g, lab))]),
+        objective=ca.Function("objective", [s_sym, p], [true_obj]),
+        errors=ca.Function("errors", [s_sym, p], [ca.densify(err)]),
+        rules=ca.Function("rules", [s_sym, p], [ca.densify(rules_s)]),
+        epigraph_init=ca.Function("epi0", [s_sym, p],
+                                  [ca.densify(ca.reshape(ca.fabs(signed), k * n_tot, 1))]),
+    )
+
+
+def pack_parameters(
+    nlp: DesignNLP,
+    *,
+    b0: FloatArray,
+    jsrc: FloatArray,
+    delta: FloatArray,
+    cov: FloatArray,
+    weights: FloatArray,
+    lab: FloatArray,
+    obj_scale: float = 1.0,
+) -> FloatArray:
+    """The numeric parameter vector (column-major matrices, as CasADi reshapes)."""
+    values = {
+        "b0": b0, "jsrc": np.asarray(jsrc).reshape(-1, order="F"), "delta": delta,
+        "cov": np.asarray(cov).reshape(-1, order="F"), "weights": weights, "lab": lab,
+        "obj_scale": [obj_scale],
+    }
+    out = np.zeros(nlp.p.numel())
+    for name, sl in nlp.param_layout.items():
+        out[sl] = np.asarray(values[name], dtype=float).ravel()
+    return out
+
+
+def objective_value(nlp: DesignNLP, s: FloatArray, p: FloatArray) -> float:
+    """The true (non-epigraph) objective at internal set-up ``s``."""
+    return float(evaluate(nlp.objective, s, p)[0][0])
+
+
+def objective_values(nlp: DesignNLP, s_rows: FloatArray, p: FloatArray) -> FloatArray:
+    """Objective at every row of ``s_rows`` (N, n_s): for grid searches and baselines."""
+    n = s_rows.shape[0]
+    return evaluate_rows(nlp.objective, s_rows, np.tile(p, (n, 1)))[0][:, 0]
+
+
+def rule_values(nlp: DesignNLP, s_rows: FloatArray, p: FloatArray) -> FloatArray:
+    """Domain (minus margin) and lab rule values (>= 0 when satisfied), (N, n_rules)."""
+    n = s_rows.shape[0]
+    with np.errstate(all="ignore"):
+        return evaluate_rows(nlp.rules, s_rows, np.tile(p, (n, 1)))[0]

@@ -1,0 +1,45 @@
+"""Settings of the design optimizer (frozen; after do-mpc's ``_controllersettings``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from optim.errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """How the design problem is solved."""
+
+    starts: int = 8
+    """Number of starts of the multistart (the user's set-up first, then a Sobol design)."""
+
+    seed: int = 0
+    """Seed of the space-filling start design: the same seed gives the same starts."""
+
+    max_iter: int = 300
+    """Ipopt iteration limit per start."""
+
+    tol: float = 1e-9
+    """Ipopt's relative convergence tolerance."""
+
+    time_limit_s: float = 60.0
+    """Wall-clock budget for the whole multistart; each start gets what is left."""
+
+    exact_hessian: bool = True
+    """Exact second derivatives by AD; ``False`` uses Ipopt's limited-memory quasi-Newton."""
+
+    nlpsol_opts: Mapping[str, Any] = field(default_factory=dict)
+    """Extra options passed through to ``casadi.nlpsol`` (e.g. ``{"ipopt.mu_init": 1e-2}``)."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.starts <= 1000:
+            raise InvalidInput("solver.starts", "must be between 1 and 1000")
+        if not 1 <= self.max_iter <= 100_000:
+            raise InvalidInput("solver.max_iter", "must be between 1 and 100000")
+        if not 0 < self.tol < 1:
+            raise InvalidInput("solver.tol", "must lie between 0 and 1")
+        if not 0 < self.time_limit_s <= 86_400:
+            raise InvalidInput("solver.time_limit_s", "must be positive and at most a day")

@@ -1,0 +1,84 @@
+"""The instruments of a study: resolutions and how they are read.
+
+Resolutions are the bounds ``Delta`` of the thesis's worst-case measure.  Their standard
+uncertainty follows ``distribution`` (see
+:func:`optim.propagation.observations.standard_from_resolution`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from optim.errors import InvalidInput
+from optim.propagation.observations import DISTRIBUTIONS
+from optim.studies.base import ObservationSpec
+from optim.units import to_internal
+
+
+@dataclass(frozen=True)
+class Instrument:
+    """Theodolite and reference-length accuracies (API units).
+
+    Attributes
+    ----------
+    azimuth_arcsec, elevation_arcsec : float
+        Horizontal and vertical circle resolutions of the theodolites, arc-seconds.
+    length_mm : float or mapping
+        Accuracy of the reference lengths, mm: one number for all, or one per reference
+        length (``{"R": 0.1, "r1": 0.05}``).
+    distribution : str
+        How a resolution is read: ``rectangular``, ``quantization`` or ``normal``.
+    """
+
+    azimuth_arcsec: float = 3.0
+    elevation_arcsec: float = 3.0
+    length_mm: float | Mapping[str, float] = 0.1
+    distribution: str = "rectangular"
+    _lengths: tuple[tuple[str, float], ...] = field(default=(), init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("azimuth_arcsec", "elevation_arcsec"):
+            _check_resolution(f"instrument.{name}", getattr(self, name))
+        if isinstance(self.length_mm, Mapping):
+            for key, value in self.length_mm.items():
+                _check_resolution(f"instrument.length_accuracy_mm.{key}", value)
+            object.__setattr__(self, "_lengths", tuple(sorted(self.length_mm.items())))
+        else:
+            _check_resolution("instrument.length_accuracy_mm", self.length_mm)
+        if self.distribution not in DISTRIBUTIONS:
+            raise InvalidInput("instrument.distribution", f"must be one of {list(DISTRIBUTIONS)}")
+
+    @property
+    def named_lengths(self) -> frozenset[str]:
+        """Reference lengths given their own accuracy."""
+        return frozenset(k for k, _ in self._lengths)
+
+    def resolution(self, spec: ObservationSpec) -> float:
+        """Worst-case bound ``Delta`` of an observation, internal units (rad or mm)."""
+        if spec.kind == "azimuth":
+            return self.azimuth_arcsec * to_internal("arcsec")
+        if spec.kind == "elevation":
+            return self.elevation_arcsec * to_internal("arcsec")
+        if spec.kind == "length":
+            if not isinstance(self.length_mm, Mapping):
+                return float(self.length_mm)
+            lengths = dict(self._lengths)
+            if spec.reference not in lengths:
+                raise InvalidInput(
+                    f"instrument.length_accuracy_mm.{spec.reference}",
+                    f"the accuracy of reference length {spec.reference} is required",
+                )
+            return float(lengths[spec.reference])
+        raise InvalidInput("instrument", f"no resolution for observations of kind {spec.kind!r}")
+
+    def resolution_unit(self, spec: ObservationSpec) -> str:
+        return "arcsec" if spec.kind in ("azimuth", "elevation") else spec.unit
+
+
+def _check_resolution(name: str, value: float) -> None:
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        raise InvalidInput(name, "must be a finite number")
+    if value < 0:
+        raise InvalidInput(name, "must not be negative")

@@ -1,0 +1,63 @@
+"""The propagation core shared by every study: sensitivities, error measures, regions, MC."""
+
+from __future__ import annotations
+
+from optim.propagation.measures import (
+    Budget,
+    budget,
+    correlation,
+    coverage_factor,
+    propagate_covariance,
+    standard_uncertainty,
+    worst_case,
+)
+from optim.propagation.montecarlo import MonteCarloResult, numerical_tolerance
+from optim.propagation.montecarlo import run as monte_carlo
+from optim.propagation.observations import (
+    DISTRIBUTIONS,
+    ObservationBlock,
+    correlated_quantities,
+    independent_readings,
+    sample_blocks,
+    stack,
+    standard_from_resolution,
+)
+from optim.propagation.regions import (
+    Ellipsoid,
+    confidence_ellipsoid,
+    moment_matched_radii,
+    polytope_moments,
+    principal_axes,
+    zonotope_ellipsoid,
+    zonotope_vertices,
+)
+from optim.propagation.sensitivity import estimator_jacobian, implicit_jacobian
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "Budget",
+    "Ellipsoid",
+    "MonteCarloResult",
+    "ObservationBlock",
+    "budget",
+    "confidence_ellipsoid",
+    "correlated_quantities",
+    "correlation",
+    "coverage_factor",
+    "estimator_jacobian",
+    "implicit_jacobian",
+    "independent_readings",
+    "moment_matched_radii",
+    "monte_carlo",
+    "numerical_tolerance",
+    "polytope_moments",
+    "principal_axes",
+    "propagate_covariance",
+    "sample_blocks",
+    "stack",
+    "standard_from_resolution",
+    "standard_uncertainty",
+    "worst_case",
+    "zonotope_ellipsoid",
+    "zonotope_vertices",
+]

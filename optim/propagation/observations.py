@@ -1,0 +1,188 @@
+"""Primitive observations: their values, worst-case half-widths, covariance and sampling.
+
+A *block* is a group of primitive observations that are sampled together: independent
+instrument readings (each with its own distribution), or correlated quantities carried in
+from another study (a multivariate normal with a full covariance).  Blocks are stacked to
+form the primitive observation vector ``m`` of a study, with a block-diagonal covariance.
+
+All values are internal units (mm, rad).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from optim.errors import InvalidInput
+
+FloatArray = NDArray[np.float64]
+
+#: Distributions a resolution ``Delta`` may be read as (the GUM's type-B evaluations).
+DISTRIBUTIONS = ("rectangular", "quantization", "normal")
+
+
+def standard_from_resolution(delta: float, distribution: str) -> float:
+    """Standard uncertainty of a reading with resolution ``delta`` (GUM 4.3.7, 4.3.9).
+
+    ``rectangular``: the error lies in ``[-delta, +delta]``, so ``u = delta / sqrt(3)``;
+    ``quantization``: a reading step ``delta``, error in ``[-delta/2, +delta/2]``, so
+    ``u = delta / sqrt(12)``; ``normal``: ``delta`` is the standard deviation itself.
+    """
+    if distribution == "rectangular":
+        return delta / math.sqrt(3.0)
+    if distribution == "quantization":
+        return delta / math.sqrt(12.0)
+    if distribution == "normal":
+        return delta
+    raise InvalidInput("instrument.distribution", f"must be one of {DISTRIBUTIONS}")
+
+
+def _sample_errors(rng: np.random.Generator, delta: FloatArray, dist: str, n: int) -> FloatArray:
+    if dist == "rectangular":
+        return rng.uniform(-1.0, 1.0, size=(n, delta.size)) * delta
+    if dist == "quantization":
+        return rng.uniform(-0.5, 0.5, size=(n, delta.size)) * delta
+    return rng.standard_normal(size=(n, delta.size)) * delta
+
+
+@dataclass(frozen=True)
+class ObservationBlock:
+    """A group of primitive observations.
+
+    Attributes
+    ----------
+    names, units, kinds : tuple of str, length n
+        Observation names (``"alpha_C"``), API units (``"deg"``, ``"mm"``) and kinds
+        (``"azimuth"``, ``"elevation"``, ``"length"``, ``"input"``).
+    values : ndarray, shape (n,)
+        Nominal (exact) values, internal units.
+    half_widths : ndarray, shape (n,)
+        Worst-case bounds ``Delta_i`` of the thesis's linear error measure, internal units.
+    covariance : ndarray, shape (n, n)
+        Covariance of the observation errors, internal units.
+    distributions : tuple of str or None
+        Per-observation distribution for independent readings; ``None`` means the block is
+        a multivariate normal with ``covariance``.
+    """
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    kinds: tuple[str, ...]
+    values: FloatArray
+    half_widths: FloatArray
+    covariance: FloatArray
+    distributions: tuple[str, ...] | None
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    @property
+    def standard_uncertainties(self) -> FloatArray:
+        return np.sqrt(np.diag(self.covariance))
+
+    def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
+        """Draw ``n`` realisations of the observations, shape ``(n, size)``."""
+        if self.distributions is None:
+            chol = _psd_factor(self.covariance)
+            return self.values + rng.standard_normal(size=(n, self.size)) @ chol.T
+        out = np.empty((n, self.size))
+        for dist in set(self.distributions):
+            idx = np.array([i for i, d in enumerate(self.distributions) if d == dist])
+            out[:, idx] = _sample_errors(rng, self.half_widths[idx], dist, n)
+        return self.values + out
+
+
+def _psd_factor(cov: FloatArray) -> FloatArray:
+    """A factor ``F`` with ``F F^T = cov`` for a symmetric positive semi-definite ``cov``."""
+    w, v = np.linalg.eigh(0.5 * (cov + cov.T))
+    return np.asarray(v * np.sqrt(np.clip(w, 0.0, None)), dtype=float)
+
+
+def independent_readings(
+    names: Sequence[str],
+    units: Sequence[str],
+    kinds: Sequence[str],
+    values: Sequence[float],
+    half_widths: Sequence[float],
+    distributions: Sequence[str],
+) -> ObservationBlock:
+    """A block of independent instrument readings with their resolutions."""
+    delta = np.asarray(half_widths, dtype=float)
+    std = np.array([standard_from_resolution(d, s) for d, s in zip(delta, distributions)])
+    return ObservationBlock(
+        names=tuple(names),
+        units=tuple(units),
+        kinds=tuple(kinds),
+        values=np.asarray(values, dtype=float),
+        half_widths=delta,
+        covariance=np.diag(std**2),
+        distributions=tuple(distributions),
+    )
+
+
+def correlated_quantities(
+    names: Sequence[str],
+    units: Sequence[str],
+    values: Sequence[float],
+    covariance: FloatArray,
+    half_widths: Sequence[float] | None = None,
+) -> ObservationBlock:
+    """A block of correlated normal quantities (e.g. L, gamma1, gamma2 from a pre-calibration).
+
+    Without stated worst-case bounds, each quantity's bound is taken as ``sqrt(3) u``, the
+    half-width of the rectangular distribution with the same standard uncertainty.
+    """
+    cov = np.asarray(covariance, dtype=float)
+    n = len(names)
+    if cov.shape != (n, n):
+        raise InvalidInput("covariance", f"must be a {n}x{n} matrix, got shape {cov.shape}")
+    if not np.all(np.isfinite(cov)):
+        raise InvalidInput("covariance", "must contain finite numbers only")
+    if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-300):
+        raise InvalidInput("covariance", "must be symmetric")
+    if np.linalg.eigvalsh(0.5 * (cov + cov.T)).min() < -1e-12 * max(1.0, np.abs(cov).max()):
+        raise InvalidInput("covariance", "must be positive semi-definite")
+    hw = np.sqrt(3.0 * np.clip(np.diag(cov), 0, None)) if half_widths is None else half_widths
+    return ObservationBlock(
+        names=tuple(names),
+        units=tuple(units),
+        kinds=tuple("input" for _ in names),
+        values=np.asarray(values, dtype=float),
+        half_widths=np.asarray(hw, dtype=float),
+        covariance=cov,
+        distributions=None,
+    )
+
+
+def stack(blocks: Sequence[ObservationBlock]) -> ObservationBlock:
+    """Concatenate blocks into one primitive vector with a block-diagonal covariance.
+
+    The stacked block keeps no single distribution; sample it with :func:`sample_blocks`.
+    """
+    n = sum(b.size for b in blocks)
+    cov = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        cov[i : i + b.size, i : i + b.size] = b.covariance
+        i += b.size
+    return ObservationBlock(
+        names=tuple(x for b in blocks for x in b.names),
+        units=tuple(x for b in blocks for x in b.units),
+        kinds=tuple(x for b in blocks for x in b.kinds),
+        values=np.concatenate([b.values for b in blocks]) if blocks else np.zeros(0),
+        half_widths=np.concatenate([b.half_widths for b in blocks]) if blocks else np.zeros(0),
+        covariance=cov,
+        distributions=None,
+    )
+
+
+def sample_blocks(
+    blocks: Sequence[ObservationBlock], rng: np.random.Generator, n: int
+) -> FloatArray:
+    """Sample each block with its own law and concatenate, shape ``(n, total size)``."""
+    return np.concatenate([b.sample(rng, n) for b in blocks], axis=1)
