@@ -146,8 +146,10 @@ def resolve_setup(study: Study, setup: Mapping[str, float] | None) -> dict[str, 
     given = dict(setup or {})
     unknown = set(given) - set(study.setup_names)
     if unknown:
-        raise InvalidInput(f"setup.{sorted(unknown)[0]}",
-                           f"unknown setup variable; {study.name} takes {list(study.setup_names)}")
+        raise InvalidInput(
+            f"setup.{sorted(unknown)[0]}",
+            f"unknown setup variable; {study.name} takes {list(study.setup_names)}",
+        )
     out = {}
     for v in study.setup:
         value = float(given.get(v.name, v.default))
@@ -163,8 +165,10 @@ def resolve_lab(study: Study, lab: Mapping[str, float] | None) -> dict[str, floa
     known = {p.name for p in study.lab_parameters}
     unknown = set(given) - known
     if unknown:
-        raise InvalidInput(f"lab.{sorted(unknown)[0]}",
-                           f"unknown lab parameter; {study.name} takes {sorted(known)}")
+        raise InvalidInput(
+            f"lab.{sorted(unknown)[0]}",
+            f"unknown lab parameter; {study.name} takes {sorted(known)}",
+        )
     out = {}
     for p in study.lab_parameters:
         value = float(given.get(p.name, p.default))
@@ -180,8 +184,12 @@ def setup_vector(study: Study, setup: Mapping[str, float]) -> FloatArray:
 
 
 def lab_vector(study: Study, lab: Mapping[str, float]) -> FloatArray:
-    return np.array([lab[p.name] * (to_internal(p.unit) if p.unit == "deg" else 1.0)
-                     for p in study.lab_parameters])
+    return np.array(
+        [
+            lab[p.name] * (to_internal(p.unit) if p.unit == "deg" else 1.0)
+            for p in study.lab_parameters
+        ]
+    )
 
 
 def structure(study: Study, instrument: Instrument) -> BuiltStudy:
@@ -198,8 +206,9 @@ def check_domain(built: BuiltStudy, s: FloatArray, b: FloatArray) -> None:
             raise InvalidInput(rule.field, rule.text)
 
 
-def lab_violations(built: BuiltStudy, s: FloatArray, b: FloatArray, lab: FloatArray,
-                   tol: float = 1e-6) -> list[str]:
+def lab_violations(
+    built: BuiltStudy, s: FloatArray, b: FloatArray, lab: FloatArray, tol: float = 1e-6
+) -> list[str]:
     """Names and wording of the lab constraints the set-up breaks."""
     if not built.lab_rules:
         return []
@@ -287,8 +296,9 @@ def batch_estimator(
         m = draws[:, n_src:]
         if estimator == "closed_form":
             return evaluate_rows(built.closed_form, m, b)[0]
-        res = solve_batch(built.forward, built.forward_jacobian, m, b,
-                          np.tile(u_nominal, (n, 1)), weight, angular)
+        res = solve_batch(
+            built.forward, built.forward_jacobian, m, b, np.tile(u_nominal, (n, 1)), weight, angular
+        )
         out = res.u[:, idx]
         out[~res.converged] = np.nan
         return out
@@ -344,8 +354,11 @@ def analyze(
     full_setup = resolve_setup(study, setup)
     full_lab = resolve_lab(study, lab)
     if study.inputs and inputs is None:
-        raise InvalidInput("baseline", f"study {study.name!r} needs its inputs "
-                           f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)")
+        raise InvalidInput(
+            "baseline",
+            f"study {study.name!r} needs its inputs "
+            f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)",
+        )
     built = structure(study, instrument)
     s = setup_vector(study, full_setup)
     b0 = inputs.values if inputs is not None else np.zeros(0)
@@ -376,19 +389,29 @@ def analyze(
             )
             for j, name in enumerate(allobs.names)
         )
-        estimates.append(EstimateResult(
-            name=q.name, unit=q.unit, value=float(lin.q0[i] * fq[i]),
-            worst_case=float(wc[i] * fq[i]), standard_uncertainty=float(u[i] * fq[i]),
-            expanded_uncertainty=float(kp * u[i] * fq[i]), coverage=coverage,
-            coverage_factor=kp, contributions=contribs,
-        ))
+        estimates.append(
+            EstimateResult(
+                name=q.name,
+                unit=q.unit,
+                value=float(lin.q0[i] * fq[i]),
+                worst_case=float(wc[i] * fq[i]),
+                standard_uncertainty=float(u[i] * fq[i]),
+                expanded_uncertainty=float(kp * u[i] * fq[i]),
+                coverage=coverage,
+                coverage_factor=kp,
+                contributions=contribs,
+            )
+        )
     cov_api = cov_q * np.outer(fq, fq)
 
     observations = tuple(
         ObservationResult(
-            name=name, unit=allobs.units[j], kind=allobs.kinds[j],
+            name=name,
+            unit=allobs.units[j],
+            kind=allobs.kinds[j],
             value=float(allobs.values[j] / to_internal(allobs.units[j])),
-            resolution=float(allobs.half_widths[j] / fres[j]), resolution_unit=res_units[j],
+            resolution=float(allobs.half_widths[j] / fres[j]),
+            resolution_unit=res_units[j],
             standard_uncertainty=float(np.sqrt(allobs.covariance[j, j]) / fres[j]),
             distribution=instrument.distribution if allobs.kinds[j] != "input" else "normal",
         )
@@ -402,22 +425,40 @@ def analyze(
         unit = q_units[region_idx[0]]
         f = fq[region_idx[0]]
         sub_cov = cov_q[np.ix_(region_idx, region_idx)]
-        ellipsoid = _region(study.region, unit,
-                            regions.confidence_ellipsoid(sub_cov, coverage, chi2_quantile), f)
-        zonotope = _region(study.region, unit, regions.zonotope_ellipsoid(
-            lin.jacobian[region_idx], allobs.covariance, coverage, kappa), f)
+        ellipsoid = _region(
+            study.region, unit, regions.confidence_ellipsoid(sub_cov, coverage, chi2_quantile), f
+        )
+        zonotope = _region(
+            study.region,
+            unit,
+            regions.zonotope_ellipsoid(
+                lin.jacobian[region_idx], allobs.covariance, coverage, kappa
+            ),
+            f,
+        )
 
     summary = None
     if monte_carlo is not None:
         samples, seed = monte_carlo
         est = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
         angular = [x == "deg" for x in q_units]
-        r = mc.run(est, lin.blocks, estimate=lin.q0, covariance=cov_q, samples=samples,
-                   seed=seed, probability=coverage, region=region_idx, angular=angular)
+        r = mc.run(
+            est,
+            lin.blocks,
+            estimate=lin.q0,
+            covariance=cov_q,
+            samples=samples,
+            seed=seed,
+            probability=coverage,
+            region=region_idx,
+            angular=angular,
+        )
         summary = _mc_summary(study, r, fq, estimator)
 
-    warnings = tuple(f"the set-up breaks the lab constraint {v}"
-                     for v in lab_violations(built, s, b0, lab_vector(study, full_lab)))
+    warnings = tuple(
+        f"the set-up breaks the lab constraint {v}"
+        for v in lab_violations(built, s, b0, lab_vector(study, full_lab))
+    )
     source = InputSource(
         names=study.estimate_names,
         units=tuple(q_units),
@@ -450,19 +491,23 @@ def _rows(a: FloatArray) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(x) for x in row) for row in a)
 
 
-def _resolution_units(built: BuiltStudy, instrument: Instrument,
-                      inputs: InputSource | None) -> list[str]:
+def _resolution_units(
+    built: BuiltStudy, instrument: Instrument, inputs: InputSource | None
+) -> list[str]:
     units: list[str] = []
     if inputs is not None:
         for blk in inputs.blocks:
-            units += ["arcsec" if k in ("azimuth", "elevation") else u
-                      for k, u in zip(blk.kinds, blk.units)]
+            units += [
+                "arcsec" if k in ("azimuth", "elevation") else u
+                for k, u in zip(blk.kinds, blk.units)
+            ]
     units += [instrument.resolution_unit(o) for o in built.observations]
     return units
 
 
-def _mc_summary(study: Study, r: mc.MonteCarloResult, fq: FloatArray,
-                estimator: str) -> MonteCarloSummary:
+def _mc_summary(
+    study: Study, r: mc.MonteCarloResult, fq: FloatArray, estimator: str
+) -> MonteCarloSummary:
     names = study.estimate_names
 
     def per(a: FloatArray) -> dict[str, float]:
@@ -471,23 +516,35 @@ def _mc_summary(study: Study, r: mc.MonteCarloResult, fq: FloatArray,
     bad = [n for i, n in enumerate(names) if not r.adequate[i]]
     odd = [n for i, n in enumerate(names) if r.adequate[i] and not r.interval_validated[i]]
     if bad:
-        message = (f"the first-order (linearised) result is not adequate for {bad}: its "
-                   "standard uncertainty or estimate disagrees with Monte Carlo; use the Monte "
-                   "Carlo mean, standard deviation and interval")
+        message = (
+            f"the first-order (linearised) result is not adequate for {bad}: its "
+            "standard uncertainty or estimate disagrees with Monte Carlo; use the Monte "
+            "Carlo mean, standard deviation and interval"
+        )
     elif odd:
-        message = (f"first-order standard uncertainties confirmed; for {odd} the output is not "
-                   "normal, so the coverage interval y +/- k u is not validated at the stated "
-                   "tolerance (JCGM 101, 8.2): prefer the Monte Carlo interval")
+        message = (
+            f"first-order standard uncertainties confirmed; for {odd} the output is not "
+            "normal, so the coverage interval y +/- k u is not validated at the stated "
+            "tolerance (JCGM 101, 8.2): prefer the Monte Carlo interval"
+        )
     else:
         message = "first-order results validated by Monte Carlo (JCGM 101, 8.2)"
     return MonteCarloSummary(
-        samples=r.samples, seed=r.seed, valid_samples=r.valid_samples, estimator=estimator,
-        coverage=r.probability, mean=per(r.mean), standard_deviation=per(r.std),
+        samples=r.samples,
+        seed=r.seed,
+        valid_samples=r.valid_samples,
+        estimator=estimator,
+        coverage=r.probability,
+        mean=per(r.mean),
+        standard_deviation=per(r.std),
         std_ratio={n: float(r.std_ratio[i]) for i, n in enumerate(names)},
-        interval_low=per(r.interval_low), interval_high=per(r.interval_high),
+        interval_low=per(r.interval_low),
+        interval_high=per(r.interval_high),
         first_order_coverage={n: float(r.first_order_coverage[i]) for i, n in enumerate(names)},
         tolerance=per(r.tolerance),
         interval_validated={n: bool(r.interval_validated[i]) for i, n in enumerate(names)},
         adequate={n: bool(r.adequate[i]) for i, n in enumerate(names)},
-        region_coverage=r.region_coverage, linearization_adequate=not bad, message=message,
+        region_coverage=r.region_coverage,
+        linearization_adequate=not bad,
+        message=message,
     )

@@ -23,8 +23,9 @@ def evaluate(fn: ca.Function, *args: FloatArray) -> list[FloatArray]:
     for i, a in enumerate(args):
         arr = np.ascontiguousarray(a, dtype=float).reshape(-1)
         if arr.size != fn.nnz_in(i):
-            raise ValueError(f"argument {i} of {fn.name()} has {arr.size} values, "
-                             f"expected {fn.nnz_in(i)}")
+            raise ValueError(
+                f"argument {i} of {fn.name()} has {arr.size} values, expected {fn.nnz_in(i)}"
+            )
         keep.append(arr)
         buf.set_arg(i, memoryview(arr))
     outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())]

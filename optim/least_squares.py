@@ -34,10 +34,14 @@ def solve_batch(
     weight: FloatArray,
     angular: FloatArray,
     *,
-    max_iter: int = 60,
-    tol: float = 1e-13,
+    max_iter: int = 100,
+    tol: float = 1e-10,
 ) -> LeastSquaresResult:
     """Weighted least-squares estimates for every row of ``m`` (shape (N, n)).
+
+    A row has converged when its last accepted step moved every unknown by less than
+    ``tol`` relative (the error left is then of the order of ``tol`` squared), or when the
+    cost can no longer decrease.
 
     ``b`` (N, p) are the carried-in inputs of each row, ``u0`` (N, k) the starting points,
     ``weight`` (n, n) the weight matrix, ``angular`` (n,) a mask of angular residuals.

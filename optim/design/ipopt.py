@@ -72,9 +72,17 @@ class IpoptSolver:
             r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         except RuntimeError as exc:  # CasADi's own failure: an answer, not a crash
             n = x0.size
-            return Solution(Status.ERROR, f"casadi: {exc}", x0, float("nan"),
-                            np.full(self.nlp.g.numel(), np.nan), np.zeros(n),
-                            np.zeros(self.nlp.g.numel()), 0, time.perf_counter() - t0)
+            return Solution(
+                Status.ERROR,
+                f"casadi: {exc}",
+                x0,
+                float("nan"),
+                np.full(self.nlp.g.numel(), np.nan),
+                np.zeros(n),
+                np.zeros(self.nlp.g.numel()),
+                0,
+                time.perf_counter() - t0,
+            )
         stats = self._solver.stats()
         return Solution(
             status=from_ipopt(str(stats.get("return_status", ""))),
@@ -94,8 +102,14 @@ _SOLVERS: dict[tuple[Any, ...], IpoptSolver] = {}
 
 def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
     """The cached solver of this NLP and solver options (built on first use)."""
-    key = (nlp.structure, settings.max_iter, settings.tol, settings.time_limit_s,
-           settings.exact_hessian, repr(sorted(dict(settings.nlpsol_opts).items())))
+    key = (
+        nlp.structure,
+        settings.max_iter,
+        settings.tol,
+        settings.time_limit_s,
+        settings.exact_hessian,
+        repr(sorted(dict(settings.nlpsol_opts).items())),
+    )
     solver = _SOLVERS.get(key)
     if solver is None:
         solver = _SOLVERS[key] = IpoptSolver(nlp, settings)

@@ -120,14 +120,17 @@ class DesignResult:
     extra: dict[str, float] = field(default_factory=dict)
 
 
-def resolve_bounds(study: Study, bounds: Mapping[str, Sequence[float]] | None
-                   ) -> dict[str, tuple[float, float]]:
+def resolve_bounds(
+    study: Study, bounds: Mapping[str, Sequence[float]] | None
+) -> dict[str, tuple[float, float]]:
     """Default (thesis lab) bounds overridden by the request's, checked."""
     out = {v.name: (float(v.bounds[0]), float(v.bounds[1])) for v in study.setup}
     for name, pair in (bounds or {}).items():
         if name not in out:
-            raise InvalidInput(f"bounds.{name}", f"unknown setup variable; {study.name} "
-                               f"takes {list(study.setup_names)}")
+            raise InvalidInput(
+                f"bounds.{name}",
+                f"unknown setup variable; {study.name} takes {list(study.setup_names)}",
+            )
         if len(pair) != 2:
             raise InvalidInput(f"bounds.{name}", "must be a pair [low, high]")
         lo, hi = float(pair[0]), float(pair[1])
@@ -143,8 +146,10 @@ def resolve_weights(study: Study, weights: Mapping[str, float] | None) -> dict[s
     out = {q.name: 1.0 for q in study.estimates}
     for name, w in (weights or {}).items():
         if name not in out:
-            raise InvalidInput(f"objective.weights.{name}", f"unknown estimate; {study.name} "
-                               f"estimates {list(study.estimate_names)}")
+            raise InvalidInput(
+                f"objective.weights.{name}",
+                f"unknown estimate; {study.name} estimates {list(study.estimate_names)}",
+            )
         if not math.isfinite(w) or w < 0:
             raise InvalidInput(f"objective.weights.{name}", "must be a finite number >= 0")
         out[name] = float(w)
@@ -158,8 +163,10 @@ def _free(study: Study, free: Sequence[str] | None) -> tuple[str, ...]:
         return study.setup_names
     for name in free:
         if name not in study.setup_names:
-            raise InvalidInput("free", f"unknown setup variable {name!r}; {study.name} takes "
-                               f"{list(study.setup_names)}")
+            raise InvalidInput(
+                "free",
+                f"unknown setup variable {name!r}; {study.name} takes {list(study.setup_names)}",
+            )
     if not free:
         raise InvalidInput("free", "name at least one setup variable to optimize")
     return tuple(n for n in study.setup_names if n in set(free))
@@ -190,8 +197,9 @@ def optimize(
     box = resolve_bounds(study, bounds)
     free_names = _free(study, free)
     weights = resolve_weights(study, objective.weights)
-    common = dict(instrument=instrument, inputs=inputs, estimator=estimator,
-                  coverage=coverage, lab=full_lab)
+    common = dict(
+        instrument=instrument, inputs=inputs, estimator=estimator, coverage=coverage, lab=full_lab
+    )
     initial = analyze(study, setup=full_setup, **common)  # validates the domain
 
     built = structure(study, instrument)
@@ -202,8 +210,14 @@ def optimize(
     b0 = inputs.values if inputs is not None else np.zeros(0)
     jsrc = inputs.jacobian if inputs is not None else np.zeros((0, 0))
     wvec = np.array([weights[q.name] for q in study.estimates])
-    params = dict(b0=b0, jsrc=jsrc, delta=allobs.half_widths, cov=allobs.covariance,
-                  weights=wvec, lab=lab_vector(study, full_lab))
+    params = dict(
+        b0=b0,
+        jsrc=jsrc,
+        delta=allobs.half_widths,
+        cov=allobs.covariance,
+        weights=wvec,
+        lab=lab_vector(study, full_lab),
+    )
     s_init = setup_vector(study, full_setup)
     f_init = objective_value(nlp, s_init, pack_parameters(nlp, **params))
     obj_scale = 1.0 / f_init if f_init > 0 and math.isfinite(f_init) else 1.0
@@ -229,8 +243,11 @@ def optimize(
     for i, z0 in enumerate(starts):
         start_api = _api(study, z0 * nlp.scale)
         if time.perf_counter() - t_begin > settings.time_limit_s:
-            outcomes.append(StartOutcome(i, start_api, Status.TIME_LIMIT.value, "not started",
-                                         None, None, 0, 0.0))
+            outcomes.append(
+                StartOutcome(
+                    i, start_api, Status.TIME_LIMIT.value, "not started", None, None, 0, 0.0
+                )
+            )
             continue
         sol = solver.solve(_x0(nlp, z0, p), p, lbx, ubx, lbg, ubg)
         iterations += sol.iterations
@@ -241,21 +258,36 @@ def optimize(
         if status.solved and not feasible:
             status = Status.NOT_CONVERGED
         value = objective_value(nlp, s, p) if np.all(np.isfinite(s)) else float("nan")
-        outcomes.append(StartOutcome(
-            i, start_api, status.value, sol.solver_status,
-            value if math.isfinite(value) else None,
-            _api(study, s) if np.all(np.isfinite(s)) else None, sol.iterations,
-            1000.0 * sol.time_s))
+        outcomes.append(
+            StartOutcome(
+                i,
+                start_api,
+                status.value,
+                sol.solver_status,
+                value if math.isfinite(value) else None,
+                _api(study, s) if np.all(np.isfinite(s)) else None,
+                sol.iterations,
+                1000.0 * sol.time_s,
+            )
+        )
         solutions.append((status, value, sol, i))
 
     solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
     elapsed = 1000.0 * (time.perf_counter() - t_begin)
-    shared = dict(initial=initial, initial_objective_value=f_init,
-                  objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit)
-                                   for q in study.estimates},
-                  measure=objective.measure, form=objective.form, weights=weights,
-                  free=free_names, bounds=box, starts=tuple(outcomes),
-                  successful_starts=len(solved), iterations=iterations, time_ms=elapsed)
+    shared = dict(
+        initial=initial,
+        initial_objective_value=f_init,
+        objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit) for q in study.estimates},
+        measure=objective.measure,
+        form=objective.form,
+        weights=weights,
+        free=free_names,
+        bounds=box,
+        starts=tuple(outcomes),
+        successful_starts=len(solved),
+        iterations=iterations,
+        time_ms=elapsed,
+    )
     if not solved:
         status = _failure_status([x[0] for x in solutions], len(starts))
         violated: tuple[ViolatedConstraint, ...] = ()
@@ -264,12 +296,19 @@ def optimize(
             violated = _violated(nlp, least[2])
         msg = {
             Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
-                               "the constraints listed in violated_constraints",
+            "the constraints listed in violated_constraints",
             Status.TIME_LIMIT: "the time limit was reached before any start converged",
         }.get(status, "no start converged; try more starts or other bounds")
-        return DesignResult(status=status.value, setup=full_setup, analysis=None,
-                            objective_value=None, active_constraints=(),
-                            violated_constraints=violated, message=msg, **shared)
+        return DesignResult(
+            status=status.value,
+            setup=full_setup,
+            analysis=None,
+            objective_value=None,
+            active_constraints=(),
+            violated_constraints=violated,
+            message=msg,
+            **shared,
+        )
     best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
     s_best = best.x[: nlp.n_z] * nlp.scale
     best_setup = _api(study, s_best)
@@ -277,8 +316,12 @@ def optimize(
     status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
     active = _active(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
     return DesignResult(
-        status=status.value, setup=best_setup, analysis=analysis, objective_value=best_value,
-        active_constraints=active, violated_constraints=(),
+        status=status.value,
+        setup=best_setup,
+        analysis=analysis,
+        objective_value=best_value,
+        active_constraints=active,
+        violated_constraints=(),
         message=f"best of {len(solved)} converged starts out of {len(starts)}",
         **shared,
     )
@@ -292,8 +335,14 @@ def _n_domain(nlp: DesignNLP) -> int:
     return sum(1 for k in nlp.g_kinds if k == "domain")
 
 
-def _starts(nlp: DesignNLP, p: FloatArray, z_init: FloatArray, lbz: FloatArray,
-            ubz: FloatArray, settings: DesignSettings) -> list[FloatArray]:
+def _starts(
+    nlp: DesignNLP,
+    p: FloatArray,
+    z_init: FloatArray,
+    lbz: FloatArray,
+    ubz: FloatArray,
+    settings: DesignSettings,
+) -> list[FloatArray]:
     """The user's set-up (clipped to the box) first, then domain-feasible Sobol points."""
     n_dom = _n_domain(nlp)
     starts = [np.clip(z_init, lbz, ubz)]
@@ -319,8 +368,9 @@ def _x0(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> FloatArray:
     return np.concatenate(parts)
 
 
-def _feasible(nlp: DesignNLP, s: FloatArray, p: FloatArray, z: FloatArray,
-              lbz: FloatArray, ubz: FloatArray) -> bool:
+def _feasible(
+    nlp: DesignNLP, s: FloatArray, p: FloatArray, z: FloatArray, lbz: FloatArray, ubz: FloatArray
+) -> bool:
     if not np.all(np.isfinite(s)):
         return False
     rules = rule_values(nlp, s[None, :], p)[0]
@@ -347,8 +397,11 @@ def _constraint_rows(nlp: DesignNLP) -> list[int]:
 def _violation(nlp: DesignNLP, sol) -> float:  # type: ignore[no-untyped-def]
     rows = _constraint_rows(nlp)
     g = sol.g[rows]
-    return float(np.sum(np.clip(nlp.g_lower[rows] - g, 0, None))) if np.all(np.isfinite(g)) \
+    return (
+        float(np.sum(np.clip(nlp.g_lower[rows] - g, 0, None)))
+        if np.all(np.isfinite(g))
         else math.inf
+    )
 
 
 def _violated(nlp: DesignNLP, sol) -> tuple[ViolatedConstraint, ...]:  # type: ignore[no-untyped-def]
@@ -356,14 +409,25 @@ def _violated(nlp: DesignNLP, sol) -> tuple[ViolatedConstraint, ...]:  # type: i
     for i in _constraint_rows(nlp):
         v = nlp.g_lower[i] - sol.g[i]
         if np.isfinite(v) and v > _FEAS_TOL:
-            out.append(ViolatedConstraint(nlp.g_names[i], nlp.g_fields[i], nlp.g_texts[i],
-                                          float(v * 1e3), "mm"))
+            out.append(
+                ViolatedConstraint(
+                    nlp.g_names[i], nlp.g_fields[i], nlp.g_texts[i], float(v * 1e3), "mm"
+                )
+            )
     return tuple(out)
 
 
-def _active(study: Study, nlp: DesignNLP, sol, p: FloatArray, lbz: FloatArray,  # type: ignore[no-untyped-def]
-            ubz: FloatArray, fixed: FloatArray, obj_scale: float,
-            to_z: FloatArray) -> tuple[ActiveConstraint, ...]:
+def _active(
+    study: Study,
+    nlp: DesignNLP,
+    sol,
+    p: FloatArray,
+    lbz: FloatArray,  # type: ignore[no-untyped-def]
+    ubz: FloatArray,
+    fixed: FloatArray,
+    obj_scale: float,
+    to_z: FloatArray,
+) -> tuple[ActiveConstraint, ...]:
     out = []
     z = sol.x[: nlp.n_z]
     for i, v in enumerate(study.setup):
@@ -372,10 +436,18 @@ def _active(study: Study, nlp: DesignNLP, sol, p: FloatArray, lbz: FloatArray,  
         for kind, bound in (("lower_bound", lbz[i]), ("upper_bound", ubz[i])):
             if abs(z[i] - bound) <= _ACTIVE_TOL * max(1.0, abs(bound)):
                 mult = -sol.lam_x[i] * to_z[i] / obj_scale
-                out.append(ActiveConstraint(
-                    f"{v.name}_{kind}", kind, f"bounds.{v.name}",
-                    f"{v.name} {'>=' if kind == 'lower_bound' else '<='} its bound",
-                    float(z[i] / to_z[i]), float(bound / to_z[i]), v.unit, float(mult)))
+                out.append(
+                    ActiveConstraint(
+                        f"{v.name}_{kind}",
+                        kind,
+                        f"bounds.{v.name}",
+                        f"{v.name} {'>=' if kind == 'lower_bound' else '<='} its bound",
+                        float(z[i] / to_z[i]),
+                        float(bound / to_z[i]),
+                        v.unit,
+                        float(mult),
+                    )
+                )
     lab_jac = np.asarray(nlp.lab_jacobian(sol.x, p).full(), dtype=float)
     lab_names = [lp.name for lp in study.lab_parameters]
     lab_units = [lp.unit for lp in study.lab_parameters]
@@ -388,12 +460,29 @@ def _active(study: Study, nlp: DesignNLP, sol, p: FloatArray, lbz: FloatArray,  
         if nlp.g_kinds[i] == "lab" and j >= 0 and lab_jac[i, j] != 0:
             mult = sol.lam_g[i] * lab_jac[i, j] / obj_scale
             f = to_internal(lab_units[j]) if lab_units[j] == "deg" else 1.0
-            out.append(ActiveConstraint(
-                nlp.g_names[i], "lab", f"lab.{lab_names[j]}", nlp.g_texts[i],
-                float(lab_vals[j] / f), float(lab_vals[j] / f), lab_units[j], float(mult * f)))
+            out.append(
+                ActiveConstraint(
+                    nlp.g_names[i],
+                    "lab",
+                    f"lab.{lab_names[j]}",
+                    nlp.g_texts[i],
+                    float(lab_vals[j] / f),
+                    float(lab_vals[j] / f),
+                    lab_units[j],
+                    float(mult * f),
+                )
+            )
         else:
-            out.append(ActiveConstraint(
-                nlp.g_names[i], nlp.g_kinds[i], nlp.g_fields[i], nlp.g_texts[i],
-                float(sol.g[i] * 1e3), float(nlp.g_lower[i] * 1e3), "mm",
-                float(-sol.lam_g[i] * 1e-3 / obj_scale)))
+            out.append(
+                ActiveConstraint(
+                    nlp.g_names[i],
+                    nlp.g_kinds[i],
+                    nlp.g_fields[i],
+                    nlp.g_texts[i],
+                    float(sol.g[i] * 1e3),
+                    float(nlp.g_lower[i] * 1e3),
+                    "mm",
+                    float(-sol.lam_g[i] * 1e-3 / obj_scale),
+                )
+            )
     return tuple(out)

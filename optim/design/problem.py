@@ -115,8 +115,13 @@ def build_nlp(st: Structure) -> DesignNLP:
     n_lab = len(study.lab_parameters)
 
     groups = {
-        "b0": n_b, "jsrc": n_b * st.n_src, "delta": n_tot, "cov": n_tot * n_tot,
-        "weights": k, "lab": n_lab, "obj_scale": 1,
+        "b0": n_b,
+        "jsrc": n_b * st.n_src,
+        "delta": n_tot,
+        "cov": n_tot * n_tot,
+        "weights": k,
+        "lab": n_lab,
+        "obj_scale": 1,
     }
     layout, i = {}, 0
     for name, size in groups.items():
@@ -183,8 +188,7 @@ def build_nlp(st: Structure) -> DesignNLP:
         lower += [0.0] * k
         f = zeta * obj_scale
 
-    lab_map = dict(zip([lp.name for lp in study.lab_parameters],
-                       [lab[j] for j in range(n_lab)]))
+    lab_map = dict(zip([lp.name for lp in study.lab_parameters], [lab[j] for j in range(n_lab)]))
     dom_rules = study.domain(s, b0, built.options)
     lab_rules = study.lab(s, b0, lab_map, built.options)
     dom_expr = [(r.expr - r.margin) * _RULE_SCALE for r in dom_rules]
@@ -207,15 +211,28 @@ def build_nlp(st: Structure) -> DesignNLP:
     rules_expr = ca.vertcat(*(dom_expr + lab_expr))
     rules_s = ca.substitute(rules_expr, z, s_sym / ca.DM(scale))
     return DesignNLP(
-        structure=st, x=x, p=p, f=f, g=g, n_z=n_s, n_t=n_t, n_zeta=n_zeta, scale=scale,
-        param_layout=layout, g_names=tuple(names), g_kinds=tuple(kinds),
-        g_fields=tuple(fields), g_texts=tuple(texts), g_lower=np.array(lower),
+        structure=st,
+        x=x,
+        p=p,
+        f=f,
+        g=g,
+        n_z=n_s,
+        n_t=n_t,
+        n_zeta=n_zeta,
+        scale=scale,
+        param_layout=layout,
+        g_names=tuple(names),
+        g_kinds=tuple(kinds),
+        g_fields=tuple(fields),
+        g_texts=tuple(texts),
+        g_lower=np.array(lower),
         lab_jacobian=ca.Function("lab_jac", [x, p], [ca.densify(ca.jacobian(g, lab))]),
         objective=ca.Function("objective", [s_sym, p], [true_obj]),
         errors=ca.Function("errors", [s_sym, p], [ca.densify(err)]),
         rules=ca.Function("rules", [s_sym, p], [ca.densify(rules_s)]),
-        epigraph_init=ca.Function("epi0", [s_sym, p],
-                                  [ca.densify(ca.reshape(ca.fabs(signed), k * n_tot, 1))]),
+        epigraph_init=ca.Function(
+            "epi0", [s_sym, p], [ca.densify(ca.reshape(ca.fabs(signed), k * n_tot, 1))]
+        ),
     )
 
 
@@ -232,8 +249,12 @@ def pack_parameters(
 ) -> FloatArray:
     """The numeric parameter vector (column-major matrices, as CasADi reshapes)."""
     values = {
-        "b0": b0, "jsrc": np.asarray(jsrc).reshape(-1, order="F"), "delta": delta,
-        "cov": np.asarray(cov).reshape(-1, order="F"), "weights": weights, "lab": lab,
+        "b0": b0,
+        "jsrc": np.asarray(jsrc).reshape(-1, order="F"),
+        "delta": delta,
+        "cov": np.asarray(cov).reshape(-1, order="F"),
+        "weights": weights,
+        "lab": lab,
         "obj_scale": [obj_scale],
     }
     out = np.zeros(nlp.p.numel())

@@ -52,7 +52,8 @@ class MonteCarloResult:
     region_coverage : float or None
         Fraction of draws inside the first-order confidence ellipsoid (region outputs).
     tolerance : ndarray, shape (k,)
-        JCGM 101 numerical tolerance ``delta`` of each estimate.
+        Tolerance of the interval check: JCGM 101's ``delta``, or three standard errors of
+        the Monte Carlo end points when the run is too short to resolve ``delta``.
     interval_validated : ndarray of bool, shape (k,)
         Whether the first-order interval ``y +/- k_p u`` is validated (JCGM 101 8.2).
     adequate : ndarray of bool, shape (k,)
@@ -76,10 +77,16 @@ class MonteCarloResult:
     adequate: np.ndarray
 
 
+def _column_std(dev: FloatArray) -> FloatArray:
+    """Sample standard deviation of each column."""
+    return np.asarray(dev.std(axis=0, ddof=1), dtype=float)
 
 
 def numerical_tolerance(u: float, ndig: int = 2) -> float:
-    """JCGM 101 7.9.2: write ``u = c x 10^l`` with ``c`` of ``ndig`` digits; ``delta = 10^l / 2``."""
+    """Numerical tolerance of JCGM 101 7.9.2.
+
+    Write ``u = c x 10^l`` with ``c`` an integer of ``ndig`` digits; ``delta = 10^l / 2``.
+    """
     if not u > 0 or not math.isfinite(u):
         return 0.0
     exponent = math.floor(math.log10(u)) - (ndig - 1)
@@ -133,7 +140,14 @@ def run(
     kp = coverage_factor(probability)
     lo_q, hi_q = np.quantile(dev, [0.5 * (1 - probability), 0.5 * (1 + probability)], axis=0)
     inside = np.abs(dev) <= kp * u1
-    tol = np.array([numerical_tolerance(x, ndig) for x in u1])
+    # JCGM 101's delta, but never below three standard errors of the Monte Carlo end points
+    # themselves (a short run cannot resolve a finer tolerance; JCGM 101 7.9 would ask for
+    # more draws).
+    density = stats.norm.pdf(stats.norm.ppf(0.5 * (1 + probability))) / np.maximum(
+        _column_std(dev), 1e-300
+    )
+    se_end = math.sqrt(0.5 * (1 - probability) * 0.5 * (1 + probability) / dev.shape[0]) / density
+    tol = np.maximum([numerical_tolerance(x, ndig) for x in u1], 3.0 * se_end)
     d_low = np.abs(-kp * u1 - lo_q)
     d_high = np.abs(kp * u1 - hi_q)
     validated = (d_low <= tol) & (d_high <= tol)

@@ -5,7 +5,7 @@ The service reads :data:`STUDIES` to serve every study without special cases.
 
 from __future__ import annotations
 
-from optim.errors import InvalidInput
+from optim.errors import InvalidInput as _InvalidInput
 from optim.studies.base import (
     BuiltStudy,
     LabParameter,
@@ -28,7 +28,7 @@ def get_study(name: str) -> Study:
     try:
         return STUDIES[name]
     except KeyError as exc:
-        raise InvalidInput("study", f"unknown study {name!r}; known: {sorted(STUDIES)}") from exc
+        raise _InvalidInput("study", f"unknown study {name!r}; known: {sorted(STUDIES)}") from exc
 
 
 __all__ = [

@@ -33,8 +33,9 @@ from optim.studies.base import (
 SETUP = (
     SetupVariable("X", "mm", "Target coordinate along AB (R_f)", 800.0, (-1000.0, 4000.0)),
     SetupVariable("Y", "mm", "Target coordinate in front of AB (R_f)", 1500.0, (100.0, 4000.0)),
-    SetupVariable("Z", "mm", "Target height above A's horizontal plane (R_f)", 300.0,
-                  (-1500.0, 1500.0)),
+    SetupVariable(
+        "Z", "mm", "Target height above A's horizontal plane (R_f)", 300.0, (-1500.0, 1500.0)
+    ),
 )
 
 ESTIMATES = (
@@ -56,10 +57,19 @@ OBSERVATIONS = (
 )
 
 LAB = (
-    LabParameter("min_focus_distance_mm", "mm", "Minimum focusing distance: the target's "
-                 "distance from each theodolite must be at least this", 1400.0),
-    LabParameter("min_intersection_angle_deg", "deg", "Smallest admissible angle APB between "
-                 "the two lines of sight", 10.0),
+    LabParameter(
+        "min_focus_distance_mm",
+        "mm",
+        "Minimum focusing distance: the target's "
+        "distance from each theodolite must be at least this",
+        1400.0,
+    ),
+    LabParameter(
+        "min_intersection_angle_deg",
+        "deg",
+        "Smallest admissible angle APB between the two lines of sight",
+        10.0,
+    ),
 )
 
 
@@ -99,10 +109,21 @@ def _domain(s: ca.SX, b: ca.SX, opts: Options) -> list[Rule]:
     L = b[0]
     return [
         Rule("baseline_positive", "baseline.L", "L must be positive", L, 1.0),
-        Rule("in_front", "setup.Y", "the target must lie in front of the theodolite baseline "
-             "(Y > 0), where the lines of sight intersect", Y, 10.0),
-        Rule("off_axis_A", "setup", "the target must not coincide with theodolite A",
-             X**2 + Y**2, 1.0),
+        Rule(
+            "in_front",
+            "setup.Y",
+            "the target must lie in front of the theodolite baseline "
+            "(Y > 0), where the lines of sight intersect",
+            Y,
+            10.0,
+        ),
+        Rule(
+            "off_axis_A",
+            "setup",
+            "the target must not coincide with theodolite A",
+            X**2 + Y**2,
+            1.0,
+        ),
     ]
 
 
@@ -112,12 +133,24 @@ def _lab(s: ca.SX, b: ca.SX, lab: Mapping[str, ca.SX], opts: Options) -> list[Ru
     f = lab["min_focus_distance_mm"]
     angle = ca.pi - ca.atan2(Y, X) - ca.atan2(Y, L - X)
     return [
-        Rule("focus_A", "setup", "distance A-P >= min_focus_distance_mm",
-             ca.sqrt(X**2 + Y**2 + Z**2) - f),
-        Rule("focus_B", "setup", "distance B-P >= min_focus_distance_mm",
-             ca.sqrt((L - X) ** 2 + Y**2 + Z**2) - f),
-        Rule("intersection_angle", "setup", "angle APB >= min_intersection_angle_deg",
-             (angle - lab["min_intersection_angle_deg"] * ca.pi / 180.0) * 1000.0),
+        Rule(
+            "focus_A",
+            "setup",
+            "distance A-P >= min_focus_distance_mm",
+            ca.sqrt(X**2 + Y**2 + Z**2) - f,
+        ),
+        Rule(
+            "focus_B",
+            "setup",
+            "distance B-P >= min_focus_distance_mm",
+            ca.sqrt((L - X) ** 2 + Y**2 + Z**2) - f,
+        ),
+        Rule(
+            "intersection_angle",
+            "setup",
+            "angle APB >= min_intersection_angle_deg",
+            (angle - lab["min_intersection_angle_deg"] * ca.pi / 180.0) * 1000.0,
+        ),
     ]
 
 

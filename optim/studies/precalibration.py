@@ -50,26 +50,44 @@ from optim.studies.base import (
 )
 
 SETUP = (
-    SetupVariable("L", "mm", "Distance between the theodolite centres A and B", 1610.0,
-                  (500.0, 3000.0)),
-    SetupVariable("R", "mm", "Distance CE between the outer ruler marks", 1850.0,
-                  (500.0, 3000.0)),
-    SetupVariable("r1", "mm", "Distance CD between the first two ruler marks", 900.0,
-                  (50.0, 2950.0)),
-    SetupVariable("X1", "mm", "Position of A's foot on the ruler line, measured from C "
-                  "towards E", 100.0, (-1800.0, 1800.0)),
-    SetupVariable("Y1", "mm", "Perpendicular distance of theodolite A from the ruler line",
-                  1500.0, (100.0, 4000.0)),
-    SetupVariable("Y2", "mm", "Perpendicular distance of theodolite B from the ruler line",
-                  1500.0, (100.0, 4000.0)),
+    SetupVariable(
+        "L", "mm", "Distance between the theodolite centres A and B", 1610.0, (500.0, 3000.0)
+    ),
+    SetupVariable("R", "mm", "Distance CE between the outer ruler marks", 1850.0, (500.0, 3000.0)),
+    SetupVariable(
+        "r1", "mm", "Distance CD between the first two ruler marks", 900.0, (50.0, 2950.0)
+    ),
+    SetupVariable(
+        "X1",
+        "mm",
+        "Position of A's foot on the ruler line, measured from C towards E",
+        100.0,
+        (-1800.0, 1800.0),
+    ),
+    SetupVariable(
+        "Y1",
+        "mm",
+        "Perpendicular distance of theodolite A from the ruler line",
+        1500.0,
+        (100.0, 4000.0),
+    ),
+    SetupVariable(
+        "Y2",
+        "mm",
+        "Perpendicular distance of theodolite B from the ruler line",
+        1500.0,
+        (100.0, 4000.0),
+    ),
 )
 
 ESTIMATES = (
     Quantity("L", "mm", "Distance between the theodolite centres (eq. 4.2.1)"),
-    Quantity("gamma1", "deg", "Azimuth offset of theodolite A: its reading when sighting B "
-             "(eq. 4.2.5)"),
-    Quantity("gamma2", "deg", "Azimuth offset of theodolite B: its reading when sighting A "
-             "(eq. 4.2.5)"),
+    Quantity(
+        "gamma1", "deg", "Azimuth offset of theodolite A: its reading when sighting B (eq. 4.2.5)"
+    ),
+    Quantity(
+        "gamma2", "deg", "Azimuth offset of theodolite B: its reading when sighting A (eq. 4.2.5)"
+    ),
 )
 
 UNKNOWNS = (
@@ -84,10 +102,14 @@ UNKNOWNS = (
 )
 
 LAB = (
-    LabParameter("min_focus_distance_mm", "mm", "Minimum optical focusing distance Y_opt of "
-                 "the theodolites: Y1, Y2 >= Y_opt (thesis 5.2.9)", 1400.0),
-    LabParameter("min_mark_spacing_mm", "mm", "Smallest distance between two ruler marks",
-                 50.0),
+    LabParameter(
+        "min_focus_distance_mm",
+        "mm",
+        "Minimum optical focusing distance Y_opt of "
+        "the theodolites: Y1, Y2 >= Y_opt (thesis 5.2.9)",
+        1400.0,
+    ),
+    LabParameter("min_mark_spacing_mm", "mm", "Smallest distance between two ruler marks", 50.0),
 )
 
 
@@ -158,7 +180,9 @@ def _readings(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
 def _triangle_at_c(d1: ca.SX, d2: ca.SX, R: ca.SX, r1: ca.SX, r2: ca.SX):  # type: ignore[no-untyped-def]
     """Angle at C (theta), angle at E (phi) and the distance from C (eqs. 4.2.2-4.2.3)."""
     total = d1 + d2
-    theta = ca.atan2(r2 * ca.sin(d1) * ca.sin(total), r1 * ca.sin(d2) - r2 * ca.sin(d1) * ca.cos(total))
+    theta = ca.atan2(
+        r2 * ca.sin(d1) * ca.sin(total), r1 * ca.sin(d2) - r2 * ca.sin(d1) * ca.cos(total)
+    )
     phi = ca.pi - total - theta
     return theta, phi, R * ca.sin(phi) / ca.sin(total)
 
@@ -185,20 +209,33 @@ def _domain(s: ca.SX, b: ca.SX, opts: Options) -> list[Rule]:
     rules = [
         Rule("L_positive", "setup.L", "L must be positive", L, 1.0),
         Rule("r1_positive", "setup.r1", "r1 must be positive", r1, 1.0),
-        Rule("r1_below_R", "setup.r1", "r1 must be smaller than R (D lies between C and E)",
-             R - r1, 1.0),
+        Rule(
+            "r1_below_R",
+            "setup.r1",
+            "r1 must be smaller than R (D lies between C and E)",
+            R - r1,
+            1.0,
+        ),
         Rule("Y1_positive", "setup.Y1", "Y1 must be positive (the ruler in front of A)", Y1, 1.0),
         Rule("Y2_positive", "setup.Y2", "Y2 must be positive (the ruler in front of B)", Y2, 1.0),
-        Rule("baseline_exists_1", "setup.L", "|Y1 - Y2| must be smaller than L", L - (Y1 - Y2),
-             1.0),
-        Rule("baseline_exists_2", "setup.L", "|Y1 - Y2| must be smaller than L", L + (Y1 - Y2),
-             1.0),
+        Rule(
+            "baseline_exists_1", "setup.L", "|Y1 - Y2| must be smaller than L", L - (Y1 - Y2), 1.0
+        ),
+        Rule(
+            "baseline_exists_2", "setup.L", "|Y1 - Y2| must be smaller than L", L + (Y1 - Y2), 1.0
+        ),
     ]
     marks, _, ex, ey = _geometry(L, R, r1, X1, Y1, Y2)
     for p, (x, y) in marks.items():
-        rules.append(Rule(f"{p}_in_front", "setup.X1",
-                          f"ruler mark {p} must lie in front of the theodolite baseline AB",
-                          x * ey[0] + y * ey[1], 10.0))
+        rules.append(
+            Rule(
+                f"{p}_in_front",
+                "setup.X1",
+                f"ruler mark {p} must lie in front of the theodolite baseline AB",
+                x * ey[0] + y * ey[1],
+                10.0,
+            )
+        )
     return rules
 
 

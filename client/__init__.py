@@ -1,0 +1,1 @@
+"""Python client of the caldoe REST API (built on httpx and :mod:`schemas`)."""

@@ -1,0 +1,125 @@
+"""Building blocks shared by every study's request and response.
+
+Units at the boundary: lengths in mm, angles in degrees, instrument resolutions in
+arc-seconds.  Every model refuses unknown fields and non-finite numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+
+class Strict(BaseModel):
+    """Base of every wire model: unknown fields and NaN/infinite numbers are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+NonNegative = Annotated[float, Field(ge=0)]
+Probability = Annotated[float, Field(gt=0, lt=1)]
+
+
+class Instrument(Strict):
+    """Theodolite resolutions and reference-length accuracy.
+
+    Resolutions are the bounds ``Delta`` of the thesis's worst-case measure; the standard
+    uncertainty follows ``distribution``.
+    """
+
+    azimuth_resolution_arcsec: NonNegative = Field(
+        3.0,
+        description="Horizontal-circle resolution of both theodolites, arc-seconds "
+        "(the thesis's TM-20C: 3).",
+    )
+    elevation_resolution_arcsec: NonNegative = Field(
+        3.0, description="Vertical-circle resolution, arc-seconds."
+    )
+    length_accuracy_mm: NonNegative | dict[Literal["R", "r1", "r2"], NonNegative] = Field(
+        0.1,
+        description="Accuracy of the ruler's reference lengths, mm: one number for all, "
+        "or one per length. Giving r2 its own accuracy makes DE a third, independent "
+        "observation; otherwise r2 = R - r1.",
+    )
+    distribution: Literal["rectangular", "quantization", "normal"] = Field(
+        "rectangular",
+        description="How a resolution Delta is read: 'rectangular' (error within "
+        "+/- Delta, u = Delta/sqrt(3)), 'quantization' (reading step Delta, u = Delta/sqrt(12)) "
+        "or 'normal' (Delta is the standard deviation).",
+    )
+
+    @field_validator("length_accuracy_mm")
+    @classmethod
+    def _lengths_complete(cls, v: float | dict[str, float]) -> float | dict[str, float]:
+        if isinstance(v, dict):
+            missing = [k for k in ("R", "r1") if k not in v]
+            if missing:
+                raise ValueError(f"give the accuracy of every reference length; missing {missing}")
+        return v
+
+
+class MonteCarloSpec(Strict):
+    """Monte Carlo check with the real estimator (JCGM 101)."""
+
+    samples: int = Field(10_000, ge=100, le=2_000_000, description="Number of draws.")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="Seed of numpy's default_rng.")
+
+
+class Objective(Strict):
+    """What the design minimises.
+
+    Errors enter in objective units: mm for lengths, arc-seconds for angles.
+    """
+
+    measure: Literal["worst_case", "standard"] = Field(
+        "worst_case", description="The thesis's worst-case bound, or the GUM standard uncertainty."
+    )
+    form: Literal["sum_of_squares", "max"] = Field(
+        "sum_of_squares",
+        description="Weighted sum of squares (thesis eq. 5.2.9) or weighted maximum.",
+    )
+    weights: dict[str, NonNegative] | None = Field(
+        None, description="Weight per estimate (default 1 each)."
+    )
+
+
+class SolverOptions(Strict):
+    """How the design problem is solved."""
+
+    starts: int = Field(8, ge=1, le=200, description="Starts of the seeded multistart.")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the Sobol start design.")
+    max_iter: int = Field(300, ge=1, le=10_000, description="Ipopt iterations per start.")
+    time_limit_s: float = Field(60.0, gt=0, le=3600, description="Wall-clock budget, seconds.")
+
+
+class Baseline(Strict):
+    """The theodolite baseline and offsets with their covariance, given directly."""
+
+    L: float = Field(..., gt=0, description="Distance between the theodolites, mm.")
+    gamma1: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of A, degrees.")
+    gamma2: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of B, degrees.")
+    covariance: list[list[float]] = Field(
+        ...,
+        description="3x3 covariance of (L, gamma1, gamma2) in mm and degrees "
+        "(mm^2, mm*deg, deg^2).",
+    )
+    worst_case: list[NonNegative] | None = Field(
+        None,
+        description="Optional worst-case bounds of (L, gamma1, gamma2), mm and degrees; "
+        "default sqrt(3) times the standard uncertainty.",
+    )
+
+    @field_validator("covariance")
+    @classmethod
+    def _square(cls, v: list[list[float]]) -> list[list[float]]:
+        if len(v) != 3 or any(len(row) != 3 for row in v):
+            raise ValueError("must be a 3x3 matrix in the order L, gamma1, gamma2")
+        return v
+
+    @field_validator("worst_case")
+    @classmethod
+    def _three(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != 3:
+            raise ValueError("must give 3 numbers: L, gamma1, gamma2")
+        return v

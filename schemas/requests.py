@@ -1,0 +1,199 @@
+"""Requests: one model per study, told apart by ``study``.
+
+The same request serves ``analyze`` and ``optimize``; ``free``, ``bounds``, ``objective``
+and ``solver`` matter only to ``optimize``.  Missing set-up values take the thesis lab's
+defaults; default bounds are the thesis lab's (``GET /v1/studies`` lists them).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, field_validator, model_validator
+
+from schemas.common import (
+    Baseline,
+    Instrument,
+    MonteCarloSpec,
+    Objective,
+    Probability,
+    SolverOptions,
+    Strict,
+)
+
+Estimator = Literal["closed_form", "least_squares"]
+
+
+def _check_bounds(
+    v: dict[str, tuple[float, float]] | None,
+) -> dict[str, tuple[float, float]] | None:
+    for name, (lo, hi) in (v or {}).items():
+        if lo > hi:
+            raise ValueError(f"bounds of {name}: the low end {lo} exceeds the high end {hi}")
+    return v
+
+
+class _Common(Strict):
+    instrument: Instrument = Field(
+        default_factory=Instrument, description="Instrument resolutions."
+    )
+    coverage: Probability = Field(
+        0.95,
+        description="Coverage probability of the expanded uncertainties and confidence regions.",
+    )
+    estimator: Estimator = Field(
+        "closed_form",
+        description="The thesis's closed form, or weighted least squares on the forward model.",
+    )
+    monte_carlo: MonteCarloSpec | None = Field(None, description="Run a Monte Carlo check.")
+    objective: Objective = Field(default_factory=Objective, description="optimize only.")
+    solver: SolverOptions = Field(default_factory=SolverOptions, description="optimize only.")
+
+
+# --- precalibration -----------------------------------------------------------------------
+
+PrecalibrationVar = Literal["L", "R", "r1", "X1", "Y1", "Y2"]
+
+
+class PrecalibrationSetup(Strict):
+    """Geometry of the pre-calibration (thesis Fig. 4.1.b), mm."""
+
+    L: float | None = Field(
+        None, description="Distance AB between the theodolites, mm (default 1610)."
+    )
+    R: float | None = Field(
+        None, description="Distance CE between the outer ruler marks, mm (default 1850)."
+    )
+    r1: float | None = Field(None, description="Distance CD, mm; 0 < r1 < R (default 900).")
+    X1: float | None = Field(
+        None,
+        description="Foot of A on the ruler line, measured from C towards E, mm (default 100).",
+    )
+    Y1: float | None = Field(
+        None, description="Distance of theodolite A from the ruler line, mm (default 1500)."
+    )
+    Y2: float | None = Field(
+        None,
+        description="Distance of theodolite B from the ruler line, "
+        "mm; |Y1 - Y2| < L (default 1500).",
+    )
+
+
+class PrecalibrationLab(Strict):
+    """The lab of the pre-calibration."""
+
+    min_focus_distance_mm: float | None = Field(
+        None, ge=0, description="Y_opt: Y1, Y2 >= Y_opt (default 1400)."
+    )
+    min_mark_spacing_mm: float | None = Field(
+        None, ge=0, description="Smallest distance between ruler marks, mm (default 50)."
+    )
+
+
+class PrecalibrationRequest(_Common):
+    """Pre-calibration: estimate L, gamma1, gamma2 from a ruler (thesis 4.2, 5.2)."""
+
+    study: Literal["precalibration"] = Field(description="The study: 'precalibration'.")
+    setup: PrecalibrationSetup = Field(default_factory=PrecalibrationSetup)
+    lab: PrecalibrationLab = Field(default_factory=PrecalibrationLab)
+    free: list[PrecalibrationVar] | None = Field(
+        None, description="Set-up variables to optimize (default all)."
+    )
+    bounds: dict[PrecalibrationVar, tuple[float, float]] | None = Field(
+        None,
+        description="[low, high] per set-up variable, mm (default the thesis lab: "
+        "500 <= L, R <= 3000, Y_opt <= Y1, Y2 <= 4000).",
+    )
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds_ordered(
+        cls, v: dict[str, tuple[float, float]] | None
+    ) -> dict[str, tuple[float, float]] | None:
+        return _check_bounds(v)
+
+    @field_validator("objective")
+    @classmethod
+    def _weights(cls, v: Objective) -> Objective:
+        return _check_weights(v, ("L", "gamma1", "gamma2"))
+
+
+# --- point ---------------------------------------------------------------------------------
+
+PointVar = Literal["X", "Y", "Z"]
+
+
+class PointSetup(Strict):
+    """Target position in R_f, mm."""
+
+    X: float | None = Field(None, description="Along AB, mm (default 800).")
+    Y: float | None = Field(None, description="In front of AB, mm; Y > 0 (default 1500).")
+    Z: float | None = Field(None, description="Above A's horizontal plane, mm (default 300).")
+
+
+class PointLab(Strict):
+    min_focus_distance_mm: float | None = Field(
+        None, ge=0, description="Smallest distance from either theodolite (default 1400)."
+    )
+    min_intersection_angle_deg: float | None = Field(
+        None, ge=0, lt=180, description="Smallest angle APB (default 10)."
+    )
+
+
+class PointRequest(_Common):
+    """Triangulation of a point from two azimuths and one elevation (A.2, B.3)."""
+
+    study: Literal["point"] = Field(description="The study: 'point'.")
+    setup: PointSetup = Field(default_factory=PointSetup)
+    lab: PointLab = Field(default_factory=PointLab)
+    baseline: Baseline | None = Field(
+        None, description="L, gamma1, gamma2 and covariance, given directly."
+    )
+    precalibration: PrecalibrationRequest | None = Field(
+        None, description="A whole pre-calibration request whose result feeds the baseline."
+    )
+    chi2_quantile: float | None = Field(None, gt=0, description="Override of chi2_p(3).")
+    kappa: float | None = Field(
+        None, gt=0, description="Override of the polyhedron multiplier sqrt(3) p^(1/3)."
+    )
+    free: list[PointVar] | None = Field(None, description="Coordinates to optimize.")
+    bounds: dict[PointVar, tuple[float, float]] | None = Field(
+        None, description="[low, high] per coordinate, mm."
+    )
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds_ordered(
+        cls, v: dict[str, tuple[float, float]] | None
+    ) -> dict[str, tuple[float, float]] | None:
+        return _check_bounds(v)
+
+    @field_validator("objective")
+    @classmethod
+    def _weights(cls, v: Objective) -> Objective:
+        return _check_weights(v, ("X", "Y", "Z"))
+
+    @model_validator(mode="after")
+    def _one_source(self) -> PointRequest:
+        if (self.baseline is None) == (self.precalibration is None):
+            raise ValueError("give exactly one of 'baseline' or 'precalibration'")
+        return self
+
+
+def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:
+    for key in v.weights or {}:
+        if key not in names:
+            raise ValueError(f"weights: unknown estimate {key!r}; expected one of {list(names)}")
+    return v
+
+
+#: Every study's request model by study name (the service and client read this).
+REQUEST_MODELS: dict[str, type[_Common]] = {
+    "precalibration": PrecalibrationRequest,
+    "point": PointRequest,
+}
+
+StudyRequest = Annotated[
+    Union[PrecalibrationRequest, PointRequest],  # noqa: UP007
+    Field(discriminator="study"),
+]

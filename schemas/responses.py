@@ -1,0 +1,170 @@
+"""Responses of ``analyze`` and ``optimize`` (the same for every study).
+
+Angles in degrees, lengths in mm, resolutions in arc-seconds; worst-case bounds and
+uncertainties of angles in degrees.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Contribution(Out):
+    """One primitive observation's share in an estimate's error."""
+
+    observation: str = Field(description="Observation name (e.g. 'alpha_C', 'R').")
+    sensitivity: float = Field(description="d estimate / d observation.")
+    sensitivity_unit: str = Field(description="Unit of the sensitivity, e.g. 'mm/arcsec'.")
+    worst_case: float = Field(description="|sensitivity| x resolution, estimate unit.")
+    standard_uncertainty: float = Field(description="|sensitivity| x u(observation).")
+    variance_share: float = Field(
+        description="Share of the estimate's variance (sums to 1; "
+        "correlated inputs may give negative shares)."
+    )
+
+
+class Estimate(Out):
+    value: float = Field(description="Estimate at the exact readings of the set-up.")
+    unit: str
+    worst_case: float = Field(description="The thesis's worst-case linear bound.")
+    standard_uncertainty: float = Field(description="GUM standard uncertainty.")
+    expanded_uncertainty: float = Field(description="k_p x standard uncertainty.")
+    coverage: float = Field(description="Coverage probability p of the expanded uncertainty.")
+    coverage_factor: float = Field(description="k_p, the normal quantile (1 + p) / 2.")
+    contributions: list[Contribution] = Field(description="The uncertainty budget.")
+
+
+class Covariance(Out):
+    names: list[str]
+    matrix: list[list[float]] = Field(description="Covariance of the estimates (API units).")
+    correlation: list[list[float]]
+
+
+class Observation(Out):
+    name: str
+    unit: str
+    kind: str = Field(description="'azimuth', 'elevation', 'length' or 'input'.")
+    value: float = Field(description="Exact reading of the set-up.")
+    resolution: float = Field(description="Worst-case bound Delta.")
+    resolution_unit: str
+    standard_uncertainty: float = Field(description="In resolution_unit.")
+    distribution: str
+
+
+class Ellipsoid(Out):
+    """Confidence ellipse/ellipsoid of the region's estimates."""
+
+    names: list[str]
+    unit: str
+    coverage: float = Field(description="Probability p the region is drawn for.")
+    radii: list[float] = Field(description="Principal radii, largest first.")
+    axes: list[list[float]] = Field(description="Unit vector of each radius's axis.")
+    quantile: float | None = Field(None, description="chi2_p(n) used (analytic method).")
+    kappa: float | None = Field(None, description="Multiplier used (polyhedron method).")
+    method: str = Field(description="'chi_square' or 'zonotope'.")
+
+
+class MonteCarlo(Out):
+    samples: int
+    seed: int
+    valid_samples: int = Field(description="Draws the estimator solved.")
+    estimator: str
+    coverage: float
+    mean: dict[str, float]
+    standard_deviation: dict[str, float]
+    std_ratio: dict[str, float] = Field(description="Monte Carlo over first-order u.")
+    interval_low: dict[str, float] = Field(description="Probabilistically symmetric interval.")
+    interval_high: dict[str, float]
+    first_order_coverage: dict[str, float] = Field(
+        description="Fraction of draws inside y +/- k_p u."
+    )
+    tolerance: dict[str, float] = Field(description="JCGM 101 numerical tolerance delta.")
+    interval_validated: dict[str, bool] = Field(description="JCGM 101 8.2 on the interval.")
+    adequate: dict[str, bool] = Field(description="Linearisation adequate (std and mean).")
+    region_coverage: float | None = Field(None, description="Fraction inside the ellipsoid.")
+    linearization_adequate: bool
+    message: str
+
+
+class AnalyzeResponse(Out):
+    study: str
+    estimator: str
+    setup: dict[str, float] = Field(description="The full set-up used (defaults filled in).")
+    lab: dict[str, float]
+    estimates: dict[str, Estimate]
+    covariance: Covariance
+    observations: list[Observation]
+    ellipsoid: Ellipsoid | None = None
+    zonotope_ellipsoid: Ellipsoid | None = None
+    monte_carlo: MonteCarlo | None = None
+    inputs_origin: str | None = Field(None, description="Where carried-in inputs came from.")
+    precalibration: AnalyzeResponse | None = Field(
+        None, description="The nested pre-calibration's own analysis."
+    )
+    warnings: list[str] = Field(default_factory=list)
+
+
+class StartReport(Out):
+    index: int
+    start: dict[str, float]
+    status: str
+    solver_status: str
+    objective_value: float | None
+    setup: dict[str, float] | None
+    iterations: int
+    time_ms: float
+
+
+class SolverReport(Out):
+    status: str = Field(
+        description="'optimal', 'acceptable', 'infeasible', 'not_converged', "
+        "'time_limit', 'diverged' or 'error'."
+    )
+    starts: list[StartReport]
+    successful_starts: int
+    iterations: int
+    time_ms: float
+    message: str
+
+
+class ActiveConstraint(Out):
+    name: str
+    kind: str = Field(description="'lower_bound', 'upper_bound', 'lab' or 'domain'.")
+    field: str = Field(description="The request field that sets the limit.")
+    text: str
+    value: float
+    limit: float
+    unit: str
+    multiplier: float = Field(
+        description="d optimal objective / d limit, objective units per "
+        "unit of the limit: what relaxing it would buy."
+    )
+
+
+class ViolatedConstraint(Out):
+    name: str
+    field: str
+    text: str
+    violation: float
+    unit: str
+
+
+class OptimizeResponse(AnalyzeResponse):
+    """The best set-up's analysis, plus the design's report."""
+
+    status: str = Field(description="Same as solver.status.")
+    initial: AnalyzeResponse = Field(description="Analysis of the request's own set-up.")
+    solver: SolverReport
+    objective_value: float | None = Field(description="At the best set-up.")
+    initial_objective_value: float
+    objective_units: dict[str, str] = Field(
+        description="Unit each estimate's error has in the objective (mm or arcsec)."
+    )
+    free: list[str]
+    bounds: dict[str, tuple[float, float]]
+    active_constraints: list[ActiveConstraint]
+    violated_constraints: list[ViolatedConstraint]

@@ -1,0 +1,1 @@
+"""Application layer: requests to the core and back; the CLI (REST app and jobs to come)."""

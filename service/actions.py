@@ -1,0 +1,134 @@
+"""The application layer: a validated request in, a response out (no HTTP here).
+
+The REST routes, the CLI and the batch runner all call :func:`parse`, :func:`analyze`
+and :func:`optimize`.  Bad input raises :class:`RequestError` with one entry per offending
+field (``loc`` as a list of path parts, ``msg`` the rule).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from optim import analysis as core_analysis
+from optim.chain import InputSource
+from optim.design import optimize as core_optimize
+from optim.errors import InvalidInput
+from optim.studies import get_study
+from schemas import REQUEST_MODELS
+from schemas.responses import AnalyzeResponse, OptimizeResponse
+from service import convert
+
+
+class RequestError(ValueError):
+    """A request was refused; ``errors`` lists ``{"loc": [...], "msg": ...}`` per field."""
+
+    def __init__(self, errors: list[dict[str, Any]]) -> None:
+        self.errors = errors
+        super().__init__("; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in errors))
+
+    @classmethod
+    def from_invalid(cls, exc: InvalidInput, prefix: tuple[str, ...] = ()) -> RequestError:
+        return cls(
+            [{"loc": [*prefix, *exc.field.split(".")], "msg": exc.rule, "type": "invalid_input"}]
+        )
+
+
+def parse(data: Any) -> BaseModel:
+    """Validate a decoded JSON request against its study's model."""
+    if not isinstance(data, dict):
+        raise RequestError(
+            [{"loc": [], "msg": "the request must be a JSON object", "type": "type_error"}]
+        )
+    study = data.get("study")
+    model = REQUEST_MODELS.get(study) if isinstance(study, str) else None
+    if model is None:
+        raise RequestError(
+            [
+                {
+                    "loc": ["study"],
+                    "msg": f"unknown study {study!r}; known: {sorted(REQUEST_MODELS)}",
+                    "type": "unknown_study",
+                }
+            ]
+        )
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise RequestError(
+            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
+        ) from exc
+
+
+def _inputs(req: Any) -> tuple[InputSource | None, AnalyzeResponse | None]:
+    study = get_study(req.study)
+    if not study.inputs:
+        return None, None
+    if getattr(req, "baseline", None) is not None:
+        return convert.baseline(study, req.baseline), None
+    pre = req.precalibration
+    try:
+        a = core_analysis.analyze(get_study(pre.study), **_kwargs(pre))
+    except InvalidInput as exc:
+        raise RequestError.from_invalid(exc, ("precalibration",)) from exc
+    return a.source, convert.analysis_response(a)
+
+
+def _kwargs(req: Any) -> dict[str, Any]:
+    kw: dict[str, Any] = dict(
+        setup=convert.given_values(req.setup),
+        instrument=convert.instrument(req.instrument),
+        estimator=req.estimator,
+        coverage=req.coverage,
+        lab=convert.given_values(req.lab),
+    )
+    if req.monte_carlo is not None:
+        kw["monte_carlo"] = (req.monte_carlo.samples, req.monte_carlo.seed)
+    return kw
+
+
+def _extras(req: Any) -> dict[str, Any]:
+    return {
+        k: getattr(req, k) for k in ("chi2_quantile", "kappa") if getattr(req, k, None) is not None
+    }
+
+
+def analyze(req: BaseModel) -> AnalyzeResponse:
+    """Analyze the request's set-up."""
+    r: Any = req
+    inputs, precal = _inputs(r)
+    try:
+        a = core_analysis.analyze(get_study(r.study), inputs=inputs, **_kwargs(r), **_extras(r))
+    except InvalidInput as exc:
+        raise RequestError.from_invalid(exc) from exc
+    return convert.analysis_response(a, precal)
+
+
+def optimize(req: BaseModel) -> OptimizeResponse:
+    """Optimize the request's free set-up variables."""
+    r: Any = req
+    inputs, precal = _inputs(r)
+    try:
+        result = core_optimize(
+            get_study(r.study),
+            inputs=inputs,
+            free=r.free,
+            bounds=r.bounds,
+            objective=convert.objective(r.objective),
+            settings=convert.settings(r.solver),
+            **_kwargs(r),
+        )
+    except InvalidInput as exc:
+        raise RequestError.from_invalid(exc) from exc
+    return convert.design_response(result, precal)
+
+
+def run(data: Any, action: str) -> AnalyzeResponse | OptimizeResponse:
+    """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
+    if action not in ("analyze", "optimize"):
+        raise RequestError(
+            [{"loc": ["action"], "msg": "must be 'analyze' or 'optimize'", "type": "value_error"}]
+        )
+    req = parse(data)
+    return analyze(req) if action == "analyze" else optimize(req)

@@ -1,0 +1,120 @@
+"""Translate between the wire contract (schemas) and the core (optim dataclasses)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+from optim.analysis import Analysis, Region
+from optim.chain import InputSource, given
+from optim.design import DesignResult, DesignSettings, Objective
+from optim.instruments import Instrument
+from optim.studies import Study
+from schemas import common as wire
+from schemas import responses as out
+
+
+def instrument(spec: wire.Instrument) -> Instrument:
+    return Instrument(
+        azimuth_arcsec=spec.azimuth_resolution_arcsec,
+        elevation_arcsec=spec.elevation_resolution_arcsec,
+        length_mm=dict(spec.length_accuracy_mm)
+        if isinstance(spec.length_accuracy_mm, dict)
+        else spec.length_accuracy_mm,
+        distribution=spec.distribution,
+    )
+
+
+def given_values(model: Any) -> dict[str, float]:
+    """The fields of a set-up or lab model that the request actually gives."""
+    return {k: v for k, v in model.model_dump().items() if v is not None}
+
+
+def baseline(study: Study, spec: wire.Baseline) -> InputSource:
+    names = [q.name for q in study.inputs]
+    units = [q.unit for q in study.inputs]
+    values = [getattr(spec, n) for n in names]
+    return given(names, units, values, spec.covariance, spec.worst_case, field="baseline")
+
+
+def objective(spec: wire.Objective) -> Objective:
+    return Objective(measure=spec.measure, form=spec.form, weights=spec.weights)
+
+
+def settings(spec: wire.SolverOptions) -> DesignSettings:
+    return DesignSettings(
+        starts=spec.starts, seed=spec.seed, max_iter=spec.max_iter, time_limit_s=spec.time_limit_s
+    )
+
+
+def _region(r: Region | None) -> out.Ellipsoid | None:
+    if r is None:
+        return None
+    d = asdict(r)
+    d["names"], d["radii"] = list(r.names), list(r.radii)
+    d["axes"] = [list(a) for a in r.axes]
+    return out.Ellipsoid(**d)
+
+
+def analysis_fields(a: Analysis) -> dict[str, Any]:
+    """The fields of an :class:`~schemas.responses.AnalyzeResponse` for an analysis."""
+    estimates = {}
+    for e in a.estimates:
+        d = asdict(e)
+        name = d.pop("name")
+        d["contributions"] = [out.Contribution(**c) for c in d["contributions"]]
+        estimates[name] = out.Estimate(**d)
+    return dict(
+        study=a.study,
+        estimator=a.estimator,
+        setup=a.setup,
+        lab=a.lab,
+        estimates=estimates,
+        covariance=out.Covariance(
+            names=list(a.covariance_names),
+            matrix=[list(r) for r in a.covariance],
+            correlation=[list(r) for r in a.correlation],
+        ),
+        observations=[out.Observation(**asdict(o)) for o in a.observations],
+        ellipsoid=_region(a.ellipsoid),
+        zonotope_ellipsoid=_region(a.zonotope_ellipsoid),
+        monte_carlo=out.MonteCarlo(**asdict(a.monte_carlo)) if a.monte_carlo else None,
+        inputs_origin=a.inputs_origin,
+        warnings=list(a.warnings),
+    )
+
+
+def analysis_response(
+    a: Analysis, precal: out.AnalyzeResponse | None = None
+) -> out.AnalyzeResponse:
+    return out.AnalyzeResponse(**analysis_fields(a), precalibration=precal)
+
+
+def design_response(
+    r: DesignResult, precal: out.AnalyzeResponse | None = None
+) -> out.OptimizeResponse:
+    initial = analysis_response(r.initial, precal)
+    best = analysis_fields(r.analysis) if r.analysis is not None else analysis_fields(r.initial)
+    if r.analysis is None:  # no design: report the initial set-up's analysis, status says why
+        best["warnings"] = [*best["warnings"], r.message]
+    return out.OptimizeResponse(
+        **best,
+        precalibration=precal,
+        status=r.status,
+        initial=initial,
+        solver=out.SolverReport(
+            status=r.status,
+            starts=[out.StartReport(**asdict(s)) for s in r.starts],
+            successful_starts=r.successful_starts,
+            iterations=r.iterations,
+            time_ms=r.time_ms,
+            message=r.message,
+        ),
+        objective_value=r.objective_value,
+        initial_objective_value=r.initial_objective_value,
+        objective_units=r.objective_units,
+        free=list(r.free),
+        bounds=r.bounds,
+        active_constraints=[out.ActiveConstraint(**asdict(c)) for c in r.active_constraints],
+        violated_constraints=[out.ViolatedConstraint(**asdict(c)) for c in r.violated_constraints],
+    )

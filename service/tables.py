@@ -1,0 +1,102 @@
+"""Human-readable tables of responses (``--format table``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from schemas.responses import AnalyzeResponse, OptimizeResponse
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)
+    ]
+    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths))
+    sep = "  ".join("-" * w for w in widths)
+    body = [
+        "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))
+        for r in rows
+    ]
+    return "\n".join([line, sep, *body])
+
+
+def _g(x: float | None, digits: int = 6) -> str:
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
+    parts = [title or f"{r.study} ({r.estimator})"]
+    parts.append("set-up: " + ", ".join(f"{k} = {_g(v)}" for k, v in r.setup.items()))
+    any_e = next(iter(r.estimates.values()))
+    rows = [
+        [
+            name,
+            _g(e.value, 8),
+            e.unit,
+            _g(e.worst_case, 4),
+            _g(e.standard_uncertainty, 4),
+            _g(e.expanded_uncertainty, 4),
+        ]
+        for name, e in r.estimates.items()
+    ]
+    parts.append(
+        _table(
+            ["estimate", "value", "unit", "worst-case", "std. u", f"U ({any_e.coverage:g})"], rows
+        )
+    )
+    top = []
+    for name, e in r.estimates.items():
+        main = max(e.contributions, key=lambda c: abs(c.variance_share))
+        top.append(f"{name}: {main.observation} ({100 * main.variance_share:.0f}% of variance)")
+    parts.append("largest contributions: " + "; ".join(top))
+    for label, ell in (("ellipsoid", r.ellipsoid), ("zonotope ellipsoid", r.zonotope_ellipsoid)):
+        if ell is not None:
+            parts.append(
+                f"{label} (p = {ell.coverage:g}): radii "
+                + ", ".join(_g(x, 4) for x in ell.radii)
+                + f" {ell.unit}"
+            )
+    if r.monte_carlo is not None:
+        mc = r.monte_carlo
+        parts.append(
+            f"Monte Carlo ({mc.valid_samples}/{mc.samples} draws): std ratio "
+            + ", ".join(f"{k} {v:.3f}" for k, v in mc.std_ratio.items())
+            + f" -- {mc.message}"
+        )
+    parts += [f"warning: {w}" for w in r.warnings]
+    return "\n".join(parts)
+
+
+def optimize_table(r: OptimizeResponse) -> str:
+    parts = [
+        f"{r.study}: design status {r.status} ({r.solver.successful_starts}/"
+        f"{len(r.solver.starts)} starts converged, {r.solver.time_ms:.0f} ms)"
+    ]
+    units = ", ".join(f"{k} in {v}" for k, v in r.objective_units.items())
+    parts.append(
+        f"objective (errors of {units}): initial {_g(r.initial_objective_value)}"
+        f" -> best {_g(r.objective_value)}"
+    )
+    rows = [
+        [
+            k,
+            _g(r.initial.setup[k]),
+            _g(v),
+            "free" if k in r.free else "fixed",
+            f"[{_g(r.bounds[k][0])}, {_g(r.bounds[k][1])}]",
+        ]
+        for k, v in r.setup.items()
+    ]
+    parts.append(_table(["setup", "initial", "best", "", "bounds"], rows))
+    parts.append(analysis_table(r, "best set-up"))
+    if r.active_constraints:
+        rows = [
+            [c.name, c.kind, _g(c.limit), c.unit, _g(c.multiplier, 4)] for c in r.active_constraints
+        ]
+        parts.append(
+            _table(["active constraint", "kind", "limit", "unit", "d obj / d limit"], rows)
+        )
+    if r.violated_constraints:
+        rows = [[c.name, c.field, _g(c.violation, 4), c.unit] for c in r.violated_constraints]
+        parts.append(_table(["violated constraint", "field", "by", "unit"], rows))
+    return "\n\n".join(parts)

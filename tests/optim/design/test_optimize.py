@@ -1,0 +1,210 @@
+"""The design optimizer on the pre-calibration and point studies."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from optim.analysis import analyze, lab_vector, resolve_lab, structure
+from optim.chain import given
+from optim.design import DesignSettings, Objective, Status, optimize
+from optim.design.ipopt import get_solver
+from optim.design.problem import (
+    Structure,
+    build_nlp,
+    objective_values,
+    pack_parameters,
+    rule_values,
+)
+from optim.errors import InvalidInput
+from optim.instruments import Instrument
+from optim.propagation import stack
+from optim.studies import POINT, PRECALIBRATION
+from optim.units import to_internal
+
+INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
+
+
+@pytest.fixture(scope="module")
+def best():  # type: ignore[no-untyped-def]
+    return optimize(PRECALIBRATION, setup=INITIAL)
+
+
+def _grid_best(points_per_axis: int) -> float:
+    """Best feasible objective of a dense grid over the default box (the thesis's search)."""
+    inst = Instrument()
+    built = structure(PRECALIBRATION, inst)
+    nlp = build_nlp(Structure(built, "closed_form", "worst_case", "sum_of_squares", 0))
+    lin_obs = analyze(PRECALIBRATION, setup=INITIAL).source.blocks
+    obs = stack(lin_obs)
+    p = pack_parameters(
+        nlp,
+        b0=np.zeros(0),
+        jsrc=np.zeros((0, 0)),
+        delta=obs.half_widths,
+        cov=obs.covariance,
+        weights=np.ones(3),
+        lab=lab_vector(PRECALIBRATION, resolve_lab(PRECALIBRATION, None)),
+    )
+    axes = [np.linspace(*v.bounds, points_per_axis) for v in PRECALIBRATION.setup]
+    grid = np.array(list(itertools.product(*axes)))
+    rules = rule_values(nlp, grid, p)
+    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
+    values = objective_values(nlp, grid[ok], p)
+    return float(np.nanmin(values))
+
+
+def test_optimal_inside_the_bounds_and_no_worse_than_a_dense_grid(best) -> None:  # type: ignore[no-untyped-def]
+    assert best.status == "optimal"
+    for name, (lo, hi) in best.bounds.items():
+        assert lo - 1e-6 <= best.setup[name] <= hi + 1e-6
+    assert best.objective_value <= _grid_best(8) * (1 + 1e-9)
+    assert best.objective_value < 0.2 * best.initial_objective_value
+    assert best.successful_starts == len(best.starts) == 8
+
+
+def test_lab_constraints_hold_and_the_thesis_trends_show(best) -> None:  # type: ignore[no-untyped-def]
+    s = best.setup
+    assert s["Y1"] >= 1400 - 1e-6 and s["Y2"] >= 1400 - 1e-6
+    assert s["R"] - s["r1"] >= 50 - 1e-6
+    # all errors fall as Y shrinks and the gamma errors as R grows: both at their limits
+    names = {c.name for c in best.active_constraints}
+    assert {"focus_Y1", "focus_Y2", "R_upper_bound"} <= names
+
+
+def test_local_optimality_by_feasible_perturbations(best) -> None:  # type: ignore[no-untyped-def]
+    """No small feasible move of the set-up improves the objective (first-order check)."""
+    rng = np.random.default_rng(0)
+    base = best.objective_value
+    for _ in range(30):
+        trial = {k: v + rng.normal(0, 2.0) for k, v in best.setup.items()}
+        trial["Y1"] = max(trial["Y1"], 1400.0)
+        trial["Y2"] = max(trial["Y2"], 1400.0)
+        trial["R"] = min(trial["R"], 3000.0)
+        r = optimize(PRECALIBRATION, setup=trial, settings=DesignSettings(starts=1, max_iter=1))
+        assert r.initial_objective_value >= base * (1 - 1e-9)
+
+
+def test_multiplier_predicts_the_price_of_the_focusing_distance(best) -> None:  # type: ignore[no-untyped-def]
+    mult = sum(
+        c.multiplier for c in best.active_constraints if c.field == "lab.min_focus_distance_mm"
+    )
+    step = 10.0
+    worse = optimize(PRECALIBRATION, setup=INITIAL, lab={"min_focus_distance_mm": 1400 + step})
+    fd = (worse.objective_value - best.objective_value) / step
+    assert mult > 0
+    assert mult == pytest.approx(fd, rel=0.05)
+
+
+def test_upper_bound_multiplier_predicts_a_longer_ruler(best) -> None:  # type: ignore[no-untyped-def]
+    (c,) = [c for c in best.active_constraints if c.name == "R_upper_bound"]
+    longer = optimize(PRECALIBRATION, setup=INITIAL, bounds={"R": [500, 3010]})
+    fd = (longer.objective_value - best.objective_value) / 10.0
+    assert c.multiplier < 0
+    assert c.multiplier == pytest.approx(fd, rel=0.05)
+
+
+def test_infeasible_lab_is_an_answer_naming_the_constraints() -> None:
+    r = optimize(PRECALIBRATION, setup=INITIAL, lab={"min_focus_distance_mm": 4500})
+    assert r.status == Status.INFEASIBLE.value
+    assert {v.name for v in r.violated_constraints} == {"focus_Y1", "focus_Y2"}
+    assert r.analysis is None and r.objective_value is None
+    assert r.initial.estimate("L").worst_case > 0
+
+
+@pytest.mark.parametrize("measure", ["worst_case", "standard"])
+@pytest.mark.parametrize("form", ["sum_of_squares", "max"])
+def test_every_objective_converges_and_improves(measure: str, form: str) -> None:
+    r = optimize(PRECALIBRATION, setup=INITIAL, objective=Objective(measure, form))
+    assert r.status == "optimal"
+    a = r.analysis
+    assert a is not None
+    key = "worst_case" if measure == "worst_case" else "standard_uncertainty"
+    errs = np.array([getattr(e, key) for e in a.estimates]) * np.array([1, 3600, 3600])
+    expected = np.sum(errs**2) if form == "sum_of_squares" else np.max(errs)
+    assert r.objective_value == pytest.approx(expected, rel=1e-9)
+    assert r.objective_value < r.initial_objective_value
+
+
+def test_least_squares_design_matches_closed_form_design() -> None:
+    a = optimize(PRECALIBRATION, setup=INITIAL, estimator="closed_form")
+    b = optimize(PRECALIBRATION, setup=INITIAL, estimator="least_squares")
+    assert b.objective_value == pytest.approx(a.objective_value, rel=1e-6)
+
+
+def test_fixed_variables_stay_and_weights_steer() -> None:
+    r = optimize(PRECALIBRATION, setup=INITIAL, free=["R", "r1"])
+    assert r.status == "optimal"
+    for k in ("L", "X1", "Y1", "Y2"):
+        assert r.setup[k] == pytest.approx(INITIAL[k], abs=1e-9)
+    only_l = optimize(
+        PRECALIBRATION,
+        setup=INITIAL,
+        objective=Objective(weights={"L": 1, "gamma1": 0, "gamma2": 0}),
+    )
+    assert only_l.analysis.estimate("L").worst_case <= r.analysis.estimate("L").worst_case
+
+
+def test_one_solver_per_structure_is_reused() -> None:
+    inst = Instrument()
+    st = Structure(
+        structure(PRECALIBRATION, inst), "closed_form", "worst_case", "sum_of_squares", 0
+    )
+    settings = DesignSettings()
+    assert get_solver(build_nlp(st), settings) is get_solver(build_nlp(st), settings)
+    a = optimize(PRECALIBRATION, setup=INITIAL, instrument=Instrument(azimuth_arcsec=1))
+    b = optimize(PRECALIBRATION, setup=INITIAL, instrument=Instrument(azimuth_arcsec=10))
+    assert a.status == b.status == "optimal"
+    assert a.objective_value < b.objective_value
+
+
+def test_seeded_multistart_is_reproducible() -> None:
+    a = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(starts=5, seed=7))
+    b = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(starts=5, seed=7))
+    assert [s.start for s in a.starts] == [s.start for s in b.starts]
+    assert a.starts[0].start == pytest.approx(INITIAL)
+
+
+def test_iteration_limit_is_reported_not_raised() -> None:
+    r = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(starts=2, max_iter=2))
+    assert r.status == "not_converged"
+    assert all(s.status == "not_converged" for s in r.starts)
+
+
+def test_point_design_with_carried_in_baseline() -> None:
+    base = given(
+        ["L", "gamma1", "gamma2"],
+        ["mm", "deg", "deg"],
+        [1610, 0, 0],
+        [[0.01, 0, 0], [0, 1e-5, 0], [0, 0, 1e-5]],
+    )
+    r = optimize(POINT, setup={"X": 800, "Y": 1500, "Z": 300}, inputs=base)
+    assert r.status == "optimal"
+    x, y, z = (r.setup[k] for k in "XYZ")
+    assert np.sqrt(x**2 + y**2 + z**2) >= 1400 - 1e-6
+    assert r.objective_value < r.initial_objective_value
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"bounds": {"L": [3000, 500]}}, "bounds.L"),
+        ({"bounds": {"Q": [0, 1]}}, "bounds.Q"),
+        ({"bounds": {"L": [0, float("inf")]}}, "bounds.L"),
+        ({"free": ["nope"]}, "free"),
+        ({"objective": Objective(weights={"L": -1})}, "objective.weights.L"),
+        ({"objective": Objective(measure="median")}, "objective.measure"),
+        ({"setup": {"r1": 5000}}, "setup.r1"),
+    ],
+)
+def test_bad_design_requests_are_refused(kwargs: dict, field: str) -> None:  # type: ignore[type-arg]
+    kwargs = {"setup": INITIAL, **kwargs}
+    with pytest.raises(InvalidInput) as info:
+        optimize(PRECALIBRATION, **kwargs)
+    assert info.value.field == field
+
+
+def test_internal_units_round_trip() -> None:
+    assert to_internal("deg") * 180 == pytest.approx(np.pi)

@@ -1,0 +1,223 @@
+"""The pre-calibration study (thesis 4.2, 5.2): round trips, derivatives, thesis numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optim.analysis import analyze, linearize, setup_vector, structure
+from optim.errors import InvalidInput
+from optim.fastcall import evaluate_rows
+from optim.instruments import Instrument
+from optim.least_squares import solve_batch
+from optim.studies import PRECALIBRATION
+from tests.optim.studies.conftest import random_precal_unknowns
+
+FIG_5_4 = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    return np.angle(np.exp(1j * x))
+
+
+def test_round_trip_closed_form_1000_geometries(precal_built) -> None:  # type: ignore[no-untyped-def]
+    u = random_precal_unknowns(precal_built, 1000, seed=0)
+    m = evaluate_rows(precal_built.forward, u, np.zeros((1000, 0)))[0]
+    q = evaluate_rows(precal_built.closed_form, m, np.zeros((1000, 0)))[0]
+    np.testing.assert_allclose(q[:, 0], u[:, 0], rtol=1e-9)
+    assert np.max(np.abs(_wrap(q[:, 1:] - u[:, 1:3]))) < 1e-9  # radians, |gamma| <= pi
+
+
+def test_round_trip_least_squares_1000_geometries(precal_built) -> None:  # type: ignore[no-untyped-def]
+    u = random_precal_unknowns(precal_built, 1000, seed=1)
+    b = np.zeros((1000, 0))
+    m = evaluate_rows(precal_built.forward, u, b)[0]
+    rng = np.random.default_rng(2)
+    start = u * (1 + rng.uniform(-0.02, 0.02, u.shape))  # a geometry known to 2 %
+    start[:, 1:3] = u[:, 1:3] + rng.uniform(-0.01, 0.01, (1000, 2))
+    weight = np.diag(1 / np.array([1.5e-5] * 6 + [0.06] * 2) ** 2)  # 3", 0.1 mm
+    res = solve_batch(
+        precal_built.forward,
+        precal_built.forward_jacobian,
+        m,
+        b,
+        start,
+        weight,
+        np.array(precal_built.angular_observations),
+    )
+    assert res.converged.all()
+    np.testing.assert_allclose(res.u[:, [0, 3, 4, 5, 6, 7]], u[:, [0, 3, 4, 5, 6, 7]], rtol=1e-9)
+    assert np.max(np.abs(_wrap(res.u[:, 1:3] - u[:, 1:3]))) < 1e-9
+
+
+@pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
+@pytest.mark.parametrize("r2_observed", [False, True])
+def test_sensitivities_match_central_differences(estimator: str, r2_observed: bool) -> None:
+    instrument = Instrument(length_mm={"R": 0.1, "r1": 0.1, "r2": 0.1} if r2_observed else 0.1)
+    built = structure(PRECALIBRATION, instrument)
+    s = setup_vector(PRECALIBRATION, FIG_5_4)
+    lin = linearize(built, s, instrument, None, estimator)
+    m0 = lin.own.values
+    steps = np.array([1e-6 if a else 1e-4 for a in built.angular_observations])
+    rows = np.vstack([m0 + np.diag(steps), m0 - np.diag(steps)])
+    b = np.zeros((rows.shape[0], 0))
+    if estimator == "closed_form":
+        q = evaluate_rows(built.closed_form, rows, b)[0]
+    else:
+        u0 = np.asarray(built.truth(s, np.zeros(0)).full()).ravel()
+        w = np.diag(1 / lin.own.standard_uncertainties**2)
+        res = solve_batch(
+            built.forward,
+            built.forward_jacobian,
+            rows,
+            b,
+            np.tile(u0, (rows.shape[0], 1)),
+            w,
+            np.array(built.angular_observations),
+            tol=1e-12,
+        )
+        assert res.converged.all()
+        q = res.u[:, :3]
+    n = m0.size
+    fd = ((q[:n] - q[n:]) / (2 * steps[:, None])).T
+    scale = np.abs(lin.jacobian).max(axis=1, keepdims=True)
+    np.testing.assert_allclose(lin.jacobian / scale, fd / scale, atol=1e-6)
+
+
+def test_closed_form_and_least_squares_agree_when_exactly_determined() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, estimator="closed_form")
+    b = analyze(PRECALIBRATION, setup=FIG_5_4, estimator="least_squares")
+    for ea, eb in zip(a.estimates, b.estimates):
+        assert eb.value == pytest.approx(ea.value, abs=1e-9)
+        assert eb.worst_case == pytest.approx(ea.worst_case, rel=1e-9)
+        assert eb.standard_uncertainty == pytest.approx(ea.standard_uncertainty, rel=1e-9)
+
+
+def test_least_squares_uses_the_redundant_length() -> None:
+    """With DE certified on its own the set-up is redundant: both estimators return the
+    geometry, and weighted least squares (the best linear unbiased estimator) is at least as
+    precise as the closed form."""
+    inst = Instrument(length_mm={"R": 0.1, "r1": 0.1, "r2": 0.1})
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=inst, estimator="closed_form")
+    b = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=inst, estimator="least_squares")
+    assert len(a.observations) == 9
+    for ea, eb in zip(a.estimates, b.estimates):
+        assert eb.value == pytest.approx(ea.value, abs=1e-9)
+        assert eb.standard_uncertainty <= ea.standard_uncertainty * (1 + 1e-12)
+    assert b.estimate("L").standard_uncertainty < 0.99 * a.estimate("L").standard_uncertainty
+
+
+def test_thesis_fig_5_4_order_of_magnitude() -> None:
+    """Fig. 5.4 (3" theodolites, 2 m ruler): errors 0.3 mm, 0.013 deg, 0.010 deg."""
+    a = analyze(PRECALIBRATION, setup=FIG_5_4)
+    assert 0.1 <= a.estimate("L").worst_case <= 1.0
+    for g in ("gamma1", "gamma2"):
+        assert 0.005 <= a.estimate(g).worst_case <= 0.05
+    assert a.estimate("L").value == pytest.approx(1610.0, rel=1e-12)
+
+
+def _wc(**setup: float) -> list[float]:
+    return [e.worst_case for e in analyze(PRECALIBRATION, setup=setup).estimates]
+
+
+@pytest.mark.parametrize("L", [800.0, 1600.0])
+def test_fig_5_1_gamma_errors_fall_as_R_grows(L: float) -> None:
+    rs = [500.0, 800.0, 1100.0, 1400.0, 1800.0]
+    errs = np.array([_wc(L=L, R=R, r1=R / 2, X1=100, Y1=1500, Y2=1500) for R in rs])
+    assert np.all(np.diff(errs[:, 1]) < 0) and np.all(np.diff(errs[:, 2]) < 0)
+    assert errs[-1, 1] < 0.2 * errs[0, 1]  # thesis: 85-97 % less from 500 to 1800 mm
+
+
+@pytest.mark.parametrize("R", [800.0, 1800.0])
+def test_fig_5_2_all_errors_fall_as_Y_shrinks(R: float) -> None:
+    ys = [4000.0, 3000.0, 2000.0, 1400.0]
+    errs = np.array([_wc(L=1600, R=R, r1=R / 2, X1=100, Y1=y, Y2=y) for y in ys])
+    assert np.all(np.diff(errs, axis=0) < 0)
+
+
+@pytest.mark.parametrize("L", [800.0, 1600.0])
+def test_fig_5_3_gamma_errors_smallest_near_x1_100(L: float) -> None:
+    """With the ruler as long as the baseline (A and B straddling it), the gamma errors are
+    smallest for X1 near 100 mm and grow on both sides."""
+    xs = np.arange(-1800.0, 1801.0, 100.0)
+    total = np.array([sum(_wc(L=L, R=L, r1=L / 2, X1=x, Y1=1500, Y2=1500)[1:]) for x in xs])
+    best = xs[np.argmin(total)]
+    assert abs(best - 100.0) <= 200.0
+    assert total[0] > 2 * total.min() and total[-1] > 2 * total.min()
+
+
+def test_monte_carlo_agrees_with_first_order_closed_form() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, monte_carlo=(100_000, 0))
+    assert a.monte_carlo is not None
+    for name, ratio in a.monte_carlo.std_ratio.items():
+        assert ratio == pytest.approx(1.0, abs=0.02), name
+    assert a.monte_carlo.linearization_adequate
+
+
+def test_monte_carlo_agrees_with_first_order_least_squares() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, estimator="least_squares", monte_carlo=(100_000, 1))
+    assert a.monte_carlo is not None and a.monte_carlo.valid_samples == 100_000
+    for name, ratio in a.monte_carlo.std_ratio.items():
+        assert ratio == pytest.approx(1.0, abs=0.02), name
+
+
+def test_monte_carlo_flags_a_linearisation_that_breaks_down() -> None:
+    """A ruler so poorly known that the geometry moves: the check must say so."""
+    a = analyze(
+        PRECALIBRATION,
+        setup={**FIG_5_4, "R": 520, "r1": 500},
+        instrument=Instrument(azimuth_arcsec=300, length_mm=5.0),
+        monte_carlo=(20_000, 0),
+    )
+    assert a.monte_carlo is not None
+    assert not a.monte_carlo.linearization_adequate
+
+
+def test_errors_scale_with_the_resolutions() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(3, 3, 0.1))
+    b = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(6, 6, 0.2))
+    for ea, eb in zip(a.estimates, b.estimates):
+        assert eb.worst_case == pytest.approx(2 * ea.worst_case, rel=1e-12)
+        assert eb.standard_uncertainty == pytest.approx(2 * ea.standard_uncertainty, rel=1e-12)
+
+
+def test_distribution_changes_u_not_the_worst_case() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(distribution="rectangular"))
+    b = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(distribution="quantization"))
+    for ea, eb in zip(a.estimates, b.estimates):
+        assert eb.worst_case == pytest.approx(ea.worst_case, rel=1e-12)
+        assert eb.standard_uncertainty == pytest.approx(ea.standard_uncertainty / 2, rel=1e-12)
+
+
+def test_budget_names_every_primitive_and_sums() -> None:
+    a = analyze(PRECALIBRATION, setup=FIG_5_4)
+    names = [o.name for o in a.observations]
+    assert names == ["alpha_C", "alpha_D", "alpha_E", "beta_C", "beta_D", "beta_E", "R", "r1"]
+    for e in a.estimates:
+        assert sum(c.worst_case for c in e.contributions) == pytest.approx(e.worst_case)
+        assert sum(c.variance_share for c in e.contributions) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("setup", "field", "words"),
+    [
+        ({"r1": 1850}, "setup.r1", "smaller than R"),
+        ({"r1": 2000}, "setup.r1", "smaller than R"),
+        ({"r1": -5}, "setup.r1", "positive"),
+        ({"Y1": 500, "Y2": 2500, "L": 1500}, "setup.L", "|Y1 - Y2|"),
+        ({"Y1": -10}, "setup.Y1", "positive"),
+        ({"L": 2000, "Y1": 1500, "Y2": 3400, "X1": 1800}, "setup.X1", "in front"),
+        ({"Q": 3}, "setup.Q", "unknown setup variable"),
+        ({"L": float("nan")}, "setup.L", "finite"),
+    ],
+)
+def test_bad_setups_are_refused_by_name(setup: dict, field: str, words: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(InvalidInput) as info:
+        analyze(PRECALIBRATION, setup={**FIG_5_4, **setup})
+    assert info.value.field == field
+    assert words in info.value.rule
+
+
+def test_negative_resolution_is_refused() -> None:
+    with pytest.raises(InvalidInput, match="instrument.azimuth_arcsec"):
+        Instrument(azimuth_arcsec=-1)
