@@ -221,7 +221,11 @@ def optimize(
     s_init = setup_vector(study, full_setup)
     f_init = objective_value(nlp, s_init, pack_parameters(nlp, **params))
     obj_scale = 1.0 / f_init if f_init > 0 and math.isfinite(f_init) else 1.0
-    p = pack_parameters(nlp, **params, obj_scale=obj_scale)
+    e0 = np.asarray(nlp.errors(s_init, pack_parameters(nlp, **params)).full()).ravel()
+    err_scale = np.maximum(e0, 1e-12 * max(float(e0.max()), 1e-300))
+    zeta_scale = float(np.max(wvec * e0)) or 1.0
+    p = pack_parameters(nlp, **params, obj_scale=obj_scale, err_scale=err_scale,
+                        zeta_scale=zeta_scale)
 
     units = np.array([to_internal(v.unit) for v in study.setup])
     to_z = units / nlp.scale
@@ -364,7 +368,8 @@ def _x0(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> FloatArray:
     if nlp.n_zeta:
         e = np.asarray(nlp.errors(s0, p).full()).ravel()
         w = p[nlp.param_layout["weights"]]
-        parts.append(np.array([1.01 * float(np.max(w * e)) + 1e-9]))
+        zeta_scale = float(p[nlp.param_layout["zeta_scale"]][0])
+        parts.append(np.array([1.01 * float(np.max(w * e)) / zeta_scale + 1e-9]))
     return np.concatenate(parts)
 
 

@@ -122,6 +122,8 @@ def build_nlp(st: Structure) -> DesignNLP:
         "weights": k,
         "lab": n_lab,
         "obj_scale": 1,
+        "err_scale": k,
+        "zeta_scale": 1,
     }
     layout, i = {}, 0
     for name, size in groups.items():
@@ -135,6 +137,8 @@ def build_nlp(st: Structure) -> DesignNLP:
     w = p[layout["weights"]]
     lab = p[layout["lab"]]
     obj_scale = p[layout["obj_scale"]]
+    err_scale = p[layout["err_scale"]]  # typical error of each estimate (objective units)
+    zeta_scale = p[layout["zeta_scale"]]
 
     scale = np.array([v.scale * to_internal(v.unit) for v in study.setup])
     c = np.array([objective_factor(q.unit) for q in study.estimates])
@@ -158,15 +162,15 @@ def build_nlp(st: Structure) -> DesignNLP:
         t = ca.SX.sym("t", k * n_tot)
         parts.append(t)
         n_t = k * n_tot
-        tm = ca.reshape(t, k, n_tot)
-        flat_signed = ca.reshape(signed_z, k * n_tot, 1)
+        tm = ca.reshape(t, k, n_tot)  # t in units of err_scale: all near one
+        flat_signed = ca.reshape(signed_z / ca.repmat(err_scale, 1, n_tot), k * n_tot, 1)
         g_rows += [t - flat_signed, t + flat_signed]
         names += ["epigraph"] * (2 * n_t)
         kinds += ["epigraph"] * (2 * n_t)
         fields += [""] * (2 * n_t)
         texts += [""] * (2 * n_t)
         lower += [0.0] * (2 * n_t)
-        e_z = ca.sum2(tm)
+        e_z = ca.sum2(tm) * err_scale
         e_sq = e_z**2
     else:
         var_z = ca.diag(jac_z @ cov @ jac_z.T)
@@ -178,15 +182,15 @@ def build_nlp(st: Structure) -> DesignNLP:
         parts.append(zeta)
         n_zeta = 1
         if st.measure == "worst_case":
-            g_rows.append(zeta - w * e_z)
+            g_rows.append(zeta - w * e_z / zeta_scale)
         else:
-            g_rows.append(zeta**2 - w**2 * e_sq)
+            g_rows.append(zeta**2 - w**2 * e_sq / zeta_scale**2)
         names += [f"max_{q.name}" for q in study.estimates]
         kinds += ["objective"] * k
         fields += [""] * k
         texts += [""] * k
         lower += [0.0] * k
-        f = zeta * obj_scale
+        f = zeta * zeta_scale * obj_scale
 
     lab_map = dict(zip([lp.name for lp in study.lab_parameters], [lab[j] for j in range(n_lab)]))
     dom_rules = study.domain(s, b0, built.options)
@@ -246,6 +250,8 @@ def pack_parameters(
     weights: FloatArray,
     lab: FloatArray,
     obj_scale: float = 1.0,
+    err_scale: FloatArray | None = None,
+    zeta_scale: float = 1.0,
 ) -> FloatArray:
     """The numeric parameter vector (column-major matrices, as CasADi reshapes)."""
     values = {
@@ -256,6 +262,8 @@ def pack_parameters(
         "weights": weights,
         "lab": lab,
         "obj_scale": [obj_scale],
+        "err_scale": np.ones(len(weights)) if err_scale is None else err_scale,
+        "zeta_scale": [zeta_scale],
     }
     out = np.zeros(nlp.p.numel())
     for name, sl in nlp.param_layout.items():
