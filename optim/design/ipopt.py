@@ -49,7 +49,16 @@ class IpoptSolver:
             "ipopt.tol": settings.tol,
             "ipopt.max_wall_time": settings.time_limit_s,
             "ipopt.bound_relax_factor": 0.0,
+            "ipopt.constr_viol_tol": 1e-8,  # rows are in metres: 1e-5 mm
         }
+        if settings.jit:
+            opts.update(
+                {
+                    "jit": True,
+                    "compiler": "shell",
+                    "jit_options": {"flags": ["-O2"], "verbose": False},
+                }
+            )
         if not settings.exact_hessian:
             opts["ipopt.hessian_approximation"] = "limited-memory"
         opts.update(dict(settings.nlpsol_opts))
@@ -108,6 +117,7 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
         settings.tol,
         settings.time_limit_s,
         settings.exact_hessian,
+        settings.jit,
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)

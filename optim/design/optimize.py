@@ -224,8 +224,9 @@ def optimize(
     e0 = np.asarray(nlp.errors(s_init, pack_parameters(nlp, **params)).full()).ravel()
     err_scale = np.maximum(e0, 1e-12 * max(float(e0.max()), 1e-300))
     zeta_scale = float(np.max(wvec * e0)) or 1.0
-    p = pack_parameters(nlp, **params, obj_scale=obj_scale, err_scale=err_scale,
-                        zeta_scale=zeta_scale)
+    p = pack_parameters(
+        nlp, **params, obj_scale=obj_scale, err_scale=err_scale, zeta_scale=zeta_scale
+    )
 
     units = np.array([to_internal(v.unit) for v in study.setup])
     to_z = units / nlp.scale

@@ -31,6 +31,10 @@ class DesignSettings:
     exact_hessian: bool = True
     """Exact second derivatives by AD; ``False`` uses Ipopt's limited-memory quasi-Newton."""
 
+    jit: bool = False
+    """Compile the NLP's derivatives to machine code with CasADi's JIT (needs a C compiler;
+    about 10 s once per structure and process, then each start runs about 1.6x faster)."""
+
     nlpsol_opts: Mapping[str, Any] = field(default_factory=dict)
     """Extra options passed through to ``casadi.nlpsol`` (e.g. ``{"ipopt.mu_init": 1e-2}``)."""
 

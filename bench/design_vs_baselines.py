@@ -1,0 +1,156 @@
+"""Design optimizer against the thesis's grid search and scipy SLSQP (finite differences).
+
+Prints, from one run on this machine, for the pre-calibration of the thesis lab
+(worst-case bound, weighted sum of squares, 3" theodolites, 0.1 mm ruler):
+
+* the objective of the multistart optimum against a 7^6 grid search over the same box
+  (the thesis's approach) and against SLSQP with finite-difference gradients from the same
+  starts, as ratios (>= 1 means caldoe is no worse);
+* time ratios: the grid search and an SLSQP start over one Ipopt start (goals: >= 20 and
+  >= 5), and the median time of one Ipopt start with the solver already built (goal < 5 ms).
+
+Run: ``python bench/design_vs_baselines.py [--starts N] [--grid K] [--jit]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import statistics
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from optim.analysis import analyze, lab_vector, resolve_lab, setup_vector, structure
+from optim.design import DesignSettings, optimize
+from optim.design.problem import (
+    Structure,
+    build_nlp,
+    objective_value,
+    objective_values,
+    pack_parameters,
+    rule_values,
+)
+from optim.instruments import Instrument
+from optim.propagation import stack
+from optim.studies import PRECALIBRATION as STUDY
+
+INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--starts", type=int, default=16)
+    ap.add_argument("--grid", type=int, default=7, help="points per axis of the grid search")
+    ap.add_argument("--jit", action="store_true", help="also time CasADi's JIT (needs gcc)")
+    args = ap.parse_args()
+
+    inst = Instrument()
+    nlp = build_nlp(
+        Structure(structure(STUDY, inst), "closed_form", "worst_case", "sum_of_squares", 0)
+    )
+    blocks = analyze(STUDY, setup=INITIAL, instrument=inst).source.blocks
+    obs = stack(blocks)
+    p = pack_parameters(
+        nlp,
+        b0=np.zeros(0),
+        jsrc=np.zeros((0, 0)),
+        delta=obs.half_widths,
+        cov=obs.covariance,
+        weights=np.ones(3),
+        lab=lab_vector(STUDY, resolve_lab(STUDY, None)),
+    )
+
+    settings = DesignSettings(starts=args.starts, seed=0)
+    t0 = time.perf_counter()
+    optimize(STUDY, setup=INITIAL, instrument=inst, settings=settings)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = optimize(STUDY, setup=INITIAL, instrument=inst, settings=settings)
+    total = time.perf_counter() - t0
+    start_ms = [s.time_ms for s in res.starts if s.status == "optimal"]
+    ours = float(res.objective_value)
+    single = statistics.median(start_ms) / 1000.0
+
+    # Grid search over the same box, every point checked against the same constraints.
+    axes = [np.linspace(*v.bounds, args.grid) for v in STUDY.setup]
+    t0 = time.perf_counter()
+    grid = np.array(list(itertools.product(*axes)))
+    rules = rule_values(nlp, grid, p)
+    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
+    values = objective_values(nlp, grid[ok], p)
+    grid_best = float(np.nanmin(values))
+    grid_time = time.perf_counter() - t0
+
+    # SLSQP with finite-difference gradients from the same starts, in the same scaling.
+    lo = np.array([v.bounds[0] for v in STUDY.setup]) / nlp.scale
+    hi = np.array([v.bounds[1] for v in STUDY.setup]) / nlp.scale
+
+    def f(z: np.ndarray) -> float:
+        return objective_value(nlp, z * nlp.scale, p)
+
+    def g(z: np.ndarray) -> np.ndarray:
+        return rule_values(nlp, (z * nlp.scale)[None, :], p)[0]
+
+    slsqp = []
+    for s in res.starts:
+        z0 = setup_vector(STUDY, s.start) / nlp.scale
+        t0 = time.perf_counter()
+        r = minimize(
+            f,
+            z0,
+            method="SLSQP",
+            bounds=list(zip(lo, hi)),
+            constraints=[{"type": "ineq", "fun": g}],
+            options={"maxiter": 500, "ftol": 1e-12},
+        )
+        dt = time.perf_counter() - t0
+        violation = float(max(0.0, -g(r.x).min()) * 1e3)  # mm
+        slsqp.append((r.fun if violation <= 1e-3 else np.inf, dt, r.nit, violation))
+    best_run = min(slsqp, key=lambda x: x[0])
+    slsqp_best = best_run[0]
+    worst_violation = max(x[3] for x in slsqp)
+    slsqp_time = statistics.median(x[1] for x in slsqp)
+
+    print(
+        f"pre-calibration design, {args.starts} starts (solver built in {first:.2f} s with "
+        f"the first design; a whole design {1000 * total:.0f} ms)"
+    )
+    print(
+        f"  caldoe multistart optimum      {ours:.6f}  ({res.successful_starts}/"
+        f"{len(res.starts)} starts converged)"
+    )
+    print(
+        f"  grid search {args.grid}^6 optimum       {grid_best:.6f}  "
+        f"({ok.sum()} feasible points, {grid_time:.2f} s)"
+    )
+    print(
+        f"  SLSQP (finite differences)     {slsqp_best:.6f}  (median {1000 * slsqp_time:.1f}"
+        f" ms, {statistics.median(x[2] for x in slsqp):.0f} iterations a start; starts that "
+        f"end more than 1 um outside the lab are discarded, worst {worst_violation:.1e} mm)"
+    )
+    print("ratios (goal)")
+    print(f"  objective grid / caldoe        {grid_best / ours:10.7f}  (>= 1)")
+    print(
+        f"  objective SLSQP / caldoe       {slsqp_best / ours:10.7f}  (>= 1; SLSQP's best "
+        f"point lies {1e3 * best_run[3]:.2g} um outside the lab)"
+    )
+    print(f"  time grid / one Ipopt start    {grid_time / single:8.1f}  (>= 20)")
+    print(f"  time SLSQP / Ipopt, a start    {slsqp_time / single:8.1f}  (>= 5)")
+    print(f"  median Ipopt start             {1000 * single:8.2f} ms (< 5 ms)")
+    if args.jit:
+        jset = DesignSettings(starts=args.starts, seed=0, jit=True)
+        t0 = time.perf_counter()
+        optimize(STUDY, setup=INITIAL, instrument=inst, settings=jset)
+        build = time.perf_counter() - t0
+        rj = optimize(STUDY, setup=INITIAL, instrument=inst, settings=jset)
+        med = statistics.median(s.time_ms for s in rj.starts)
+        print(
+            f"  with CasADi JIT (compiled in {build:.1f} s): median start {med:.2f} ms, "
+            f"objective {rj.objective_value:.6f}; time SLSQP / Ipopt {slsqp_time / med * 1e3:.1f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
