@@ -331,6 +331,7 @@ def analyze(
     monte_carlo: tuple[int, int] | None = None,
     chi2_quantile: float | None = None,
     kappa: float | None = None,
+    deadline: float | None = None,
 ) -> Analysis:
     """Predict the estimation errors of ``study`` at one set-up.
 
@@ -347,6 +348,8 @@ def analyze(
         Coverage probability of the expanded uncertainties and the ellipsoids.
     monte_carlo : (samples, seed), optional
         Run the Monte Carlo check with the real estimator.
+    deadline : float, optional
+        ``time.monotonic()`` after which the Monte Carlo check stops drawing.
     """
     instrument = instrument or Instrument()
     if not (0.0 < coverage < 1.0):
@@ -452,6 +455,7 @@ def analyze(
             probability=coverage,
             region=region_idx,
             angular=angular,
+            deadline=deadline,
         )
         summary = _mc_summary(study, r, fq, estimator)
 
@@ -513,6 +517,11 @@ def _mc_summary(
     def per(a: FloatArray) -> dict[str, float]:
         return {n: float(a[i] * fq[i]) for i, n in enumerate(names)}
 
+    note = (
+        f" (stopped at the time limit after {r.valid_samples} of {r.samples} draws)"
+        if r.stopped_early
+        else ""
+    )
     bad = [n for i, n in enumerate(names) if not r.adequate[i]]
     odd = [n for i, n in enumerate(names) if r.adequate[i] and not r.interval_validated[i]]
     if bad:
@@ -546,5 +555,5 @@ def _mc_summary(
         adequate={n: bool(r.adequate[i]) for i, n in enumerate(names)},
         region_coverage=r.region_coverage,
         linearization_adequate=not bad,
-        message=message,
+        message=message + note,
     )

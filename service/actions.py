@@ -7,6 +7,7 @@ field (``loc`` as a list of path parts, ``msg`` the rule).
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -88,25 +89,39 @@ def _kwargs(req: Any) -> dict[str, Any]:
     return kw
 
 
+def _deadline(time_limit_s: float | None) -> float | None:
+    return None if time_limit_s is None else time.monotonic() + time_limit_s
+
+
 def _extras(req: Any) -> dict[str, Any]:
     return {
         k: getattr(req, k) for k in ("chi2_quantile", "kappa") if getattr(req, k, None) is not None
     }
 
 
-def analyze(req: BaseModel) -> AnalyzeResponse:
-    """Analyze the request's set-up."""
+def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeResponse:
+    """Analyze the request's set-up; a Monte Carlo check stops at ``time_limit_s``."""
     r: Any = req
     inputs, precal = _inputs(r)
     try:
-        a = core_analysis.analyze(get_study(r.study), inputs=inputs, **_kwargs(r), **_extras(r))
+        a = core_analysis.analyze(
+            get_study(r.study),
+            inputs=inputs,
+            **_kwargs(r),
+            **_extras(r),
+            deadline=_deadline(time_limit_s),
+        )
     except InvalidInput as exc:
         raise RequestError.from_invalid(exc) from exc
     return convert.analysis_response(a, precal)
 
 
-def optimize(req: BaseModel) -> OptimizeResponse:
-    """Optimize the request's free set-up variables."""
+def optimize(req: BaseModel, time_limit_s: float | None = None) -> OptimizeResponse:
+    """Optimize the request's free set-up variables.
+
+    The multistart stops at ``time_limit_s`` (or the request's own ``solver.time_limit_s``,
+    whichever is smaller); an answer with no converged start then has status ``time_limit``.
+    """
     r: Any = req
     inputs, precal = _inputs(r)
     try:
@@ -116,7 +131,7 @@ def optimize(req: BaseModel) -> OptimizeResponse:
             free=r.free,
             bounds=r.bounds,
             objective=convert.objective(r.objective),
-            settings=convert.settings(r.solver),
+            settings=convert.settings(r.solver, time_limit_s),
             **_kwargs(r),
         )
     except InvalidInput as exc:
@@ -124,11 +139,18 @@ def optimize(req: BaseModel) -> OptimizeResponse:
     return convert.design_response(result, precal)
 
 
-def run(data: Any, action: str) -> AnalyzeResponse | OptimizeResponse:
+ACTIONS = ("analyze", "optimize")
+
+
+def run(
+    data: Any, action: str, time_limit_s: float | None = None
+) -> AnalyzeResponse | OptimizeResponse:
     """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
-    if action not in ("analyze", "optimize"):
+    if action not in ACTIONS:
         raise RequestError(
             [{"loc": ["action"], "msg": "must be 'analyze' or 'optimize'", "type": "value_error"}]
         )
     req = parse(data)
-    return analyze(req) if action == "analyze" else optimize(req)
+    if action == "analyze":
+        return analyze(req, time_limit_s)
+    return optimize(req, time_limit_s)

@@ -41,9 +41,11 @@ def objective(spec: wire.Objective) -> Objective:
     return Objective(measure=spec.measure, form=spec.form, weights=spec.weights)
 
 
-def settings(spec: wire.SolverOptions) -> DesignSettings:
+def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> DesignSettings:
+    """Solver settings; a server's time limit caps the request's own."""
+    limit = spec.time_limit_s if time_limit_s is None else min(spec.time_limit_s, time_limit_s)
     return DesignSettings(
-        starts=spec.starts, seed=spec.seed, max_iter=spec.max_iter, time_limit_s=spec.time_limit_s
+        starts=spec.starts, seed=spec.seed, max_iter=spec.max_iter, time_limit_s=limit
     )
 
 

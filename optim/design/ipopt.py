@@ -47,7 +47,7 @@ class IpoptSolver:
             "ipopt.sb": "yes",
             "ipopt.max_iter": settings.max_iter,
             "ipopt.tol": settings.tol,
-            "ipopt.max_wall_time": settings.time_limit_s,
+            "ipopt.max_wall_time": settings.start_time_limit_s,
             "ipopt.bound_relax_factor": 0.0,
             "ipopt.constr_viol_tol": 1e-8,  # rows are in metres: 1e-5 mm
         }
@@ -115,7 +115,7 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
         nlp.structure,
         settings.max_iter,
         settings.tol,
-        settings.time_limit_s,
+        settings.start_time_limit_s,
         settings.exact_hessian,
         settings.jit,
         repr(sorted(dict(settings.nlpsol_opts).items())),

@@ -26,7 +26,10 @@ class DesignSettings:
     """Ipopt's relative convergence tolerance."""
 
     time_limit_s: float = 60.0
-    """Wall-clock budget for the whole multistart; each start gets what is left."""
+    """Wall-clock budget for the whole multistart: no start begins after it has passed."""
+
+    start_time_limit_s: float = 60.0
+    """Ipopt's own wall-clock limit for one start (``max_wall_time``, fixed per solver)."""
 
     exact_hessian: bool = True
     """Exact second derivatives by AD; ``False`` uses Ipopt's limited-memory quasi-Newton."""

@@ -15,6 +15,7 @@ not normal (a sum of a few rectangular errors) while the first-order ``u`` is ri
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -75,6 +76,7 @@ class MonteCarloResult:
     tolerance: FloatArray
     interval_validated: np.ndarray
     adequate: np.ndarray
+    stopped_early: bool = False
 
 
 def _column_std(dev: FloatArray) -> FloatArray:
@@ -107,19 +109,26 @@ def run(
     rel_tol: float = 0.05,
     bias_tol: float = 0.2,
     angular: Sequence[bool] | None = None,
+    deadline: float | None = None,
 ) -> MonteCarloResult:
     """Monte Carlo propagation through the real ``estimator`` (maps (N, n) -> (N, k)).
 
     ``estimate`` and ``covariance`` are the first-order results to compare against;
     ``region`` lists the outputs whose joint ellipsoid coverage is checked; ``angular``
-    marks outputs whose deviations are wrapped to (-pi, pi].
+    marks outputs whose deviations are wrapped to (-pi, pi].  With ``deadline`` (a
+    ``time.monotonic()`` value) the draws stop after the chunk that passes it; the result
+    then counts fewer ``valid_samples`` and says ``stopped_early``.
     """
     if not 1 <= samples <= MAX_SAMPLES:
         raise InvalidInput("monte_carlo.samples", f"must be between 1 and {MAX_SAMPLES}")
     rng = np.random.default_rng(seed)
     chunks = []
     left = samples
+    stopped = False
     while left > 0:
+        if deadline is not None and chunks and time.monotonic() > deadline:
+            stopped = True
+            break
         n = min(_CHUNK, left)
         chunks.append(np.asarray(estimator(sample_blocks(blocks, rng, n)), dtype=float))
         left -= n
@@ -177,4 +186,5 @@ def run(
         tolerance=tol,
         interval_validated=validated,
         adequate=adequate,
+        stopped_early=stopped,
     )

@@ -1,0 +1,73 @@
+"""Service configuration: environment variables with the ``CALDOE_`` prefix.
+
+Every number here is a documented limit; the README lists them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+
+def _default_workers() -> int:
+    return max(
+        1,
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+    )
+
+
+class Settings(BaseSettings):
+    """How the service runs.  ``CALDOE_API_KEYS=key1,key2`` turns on authentication."""
+
+    model_config = SettingsConfigDict(env_prefix="CALDOE_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="Address to bind.")
+    port: int = Field(8000, ge=0, le=65535, description="Port to bind.")
+    db_path: Path = Field(
+        Path("caldoe-data/caldoe.sqlite"),
+        description="SQLite job store (created with its folder; WAL mode).",
+    )
+    api_keys: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Accepted API keys, comma separated. With none the "
+        "service binds to localhost only.",
+    )
+    workers: int = Field(
+        default_factory=_default_workers,
+        ge=1,
+        le=256,
+        description="Worker processes of the local pool (default: the CPUs).",
+    )
+    dask_scheduler: str | None = Field(
+        None,
+        description="tcp://host:port of an existing Dask "
+        "scheduler: batch items then run on that cluster.",
+    )
+    max_body_bytes: int = Field(5_000_000, ge=1_000, description="Largest request body, bytes.")
+    max_batch_items: int = Field(10_000, ge=1, description="Most requests in one batch job.")
+    max_concurrent_solves: int = Field(
+        4,
+        ge=1,
+        description="Optimize requests served at once on the synchronous route; more get 429.",
+    )
+    request_time_limit_s: float = Field(
+        60.0, gt=0, description="Time limit of one synchronous request and of one batch item."
+    )
+    poll_interval_s: float = Field(
+        0.05, gt=0, description="How often idle dispatchers look for queued items."
+    )
+
+    @field_validator("api_keys", mode="before")
+    @classmethod
+    def _split(cls, v: object) -> object:
+        if isinstance(v, str):
+            return [k.strip() for k in v.split(",") if k.strip()]
+        return v
+
+    @property
+    def auth_enabled(self) -> bool:
+        return bool(self.api_keys)

@@ -1,0 +1,321 @@
+"""The job store: SQLite (WAL), one row per job and per item, each result written once.
+
+An item moves ``queued -> running -> done | failed`` (or ``cancelled``).  A result is
+written by ``UPDATE ... WHERE state = 'running'``, so an item can be finished only once; a
+service killed at any moment leaves its items ``running``, and the next dispatcher (which
+holds the dispatch lock, so no other is alive) puts them back in the queue.  Nothing
+submitted is lost: the job and all its items are written in one transaction before the
+submission is acknowledged.
+
+sqlite3's errors are translated here into :class:`StoreError`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import sqlite3
+import time
+import uuid
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: An item that made its worker crash this many times is failed instead of retried.
+MAX_ATTEMPTS = 3
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    owner TEXT NOT NULL,
+    idempotency_key TEXT,
+    created REAL NOT NULL,
+    cancelled INTEGER NOT NULL DEFAULT 0,
+    total INTEGER NOT NULL,
+    UNIQUE (owner, idempotency_key)
+);
+CREATE TABLE IF NOT EXISTS items (
+    job_id TEXT NOT NULL REFERENCES jobs(id),
+    idx INTEGER NOT NULL,
+    client_id TEXT,
+    action TEXT NOT NULL,
+    request TEXT NOT NULL,
+    state TEXT NOT NULL,
+    result TEXT,
+    error TEXT,
+    attempts INTEGER NOT NULL DEFAULT 0,
+    finished REAL,
+    PRIMARY KEY (job_id, idx)
+);
+CREATE INDEX IF NOT EXISTS items_by_state ON items (state);
+"""
+
+
+class StoreError(RuntimeError):
+    """The job store could not be read or written."""
+
+
+@dataclass(frozen=True)
+class ItemIn:
+    client_id: str | None
+    action: str
+    request: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Claimed:
+    job_id: str
+    idx: int
+    client_id: str | None
+    action: str
+    request: str
+
+
+@dataclass(frozen=True)
+class JobRow:
+    id: str
+    owner: str
+    created: float
+    cancelled: bool
+    total: int
+    queued: int
+    running: int
+    done: int
+    failed: int
+
+    @property
+    def status(self) -> str:
+        if self.cancelled:
+            return "cancelled"
+        if self.done + self.failed >= self.total:
+            return "done"
+        if self.queued == self.total:
+            return "queued"
+        return "running"
+
+
+class JobStore:
+    """Jobs and items in one SQLite file."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with self._connect() as db:
+                db.execute("PRAGMA journal_mode=WAL")
+                db.executescript(_SCHEMA)
+        except (OSError, sqlite3.Error) as exc:
+            raise StoreError(f"cannot open the job store {self.path}: {exc}") from exc
+
+    @contextlib.contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            db.execute("PRAGMA busy_timeout=30000")
+            db.execute("PRAGMA synchronous=NORMAL")
+            yield db
+        except sqlite3.Error as exc:
+            raise StoreError(f"job store error: {exc}") from exc
+        finally:
+            db.close()
+
+    # -- submission ------------------------------------------------------------------------
+
+    def create_job(
+        self, *, owner: str, items: Sequence[ItemIn], idempotency_key: str | None = None
+    ) -> tuple[str, bool]:
+        """Store a job and its items atomically; returns ``(job_id, created)``.
+
+        With an idempotency key already used by this owner, the existing job is returned.
+        """
+        job_id = uuid.uuid4().hex
+        with self._connect() as db:
+            if idempotency_key is not None:
+                row = db.execute(
+                    "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?",
+                    (owner, idempotency_key),
+                ).fetchone()
+                if row:
+                    return str(row[0]), False
+            try:
+                db.execute("BEGIN IMMEDIATE")
+                db.execute(
+                    "INSERT INTO jobs (id, owner, idempotency_key, created, total) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (job_id, owner, idempotency_key, time.time(), len(items)),
+                )
+                db.executemany(
+                    "INSERT INTO items (job_id, idx, client_id, action, request, state) "
+                    "VALUES (?, ?, ?, ?, ?, 'queued')",
+                    [
+                        (job_id, i, it.client_id, it.action, json.dumps(it.request))
+                        for i, it in enumerate(items)
+                    ],
+                )
+                db.execute("COMMIT")
+            except sqlite3.IntegrityError:
+                db.execute("ROLLBACK")
+                row = db.execute(
+                    "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?",
+                    (owner, idempotency_key),
+                ).fetchone()
+                if row:
+                    return str(row[0]), False
+                raise
+        return job_id, True
+
+    # -- reading ---------------------------------------------------------------------------
+
+    _JOB_SQL = """
+        SELECT j.id, j.owner, j.created, j.cancelled, j.total,
+               SUM(i.state = 'queued'), SUM(i.state = 'running'),
+               SUM(i.state = 'done'), SUM(i.state = 'failed')
+        FROM jobs j LEFT JOIN items i ON i.job_id = j.id
+    """
+
+    @staticmethod
+    def _job(row: tuple[Any, ...]) -> JobRow:
+        return JobRow(
+            id=row[0],
+            owner=row[1],
+            created=row[2],
+            cancelled=bool(row[3]),
+            total=row[4],
+            queued=row[5] or 0,
+            running=row[6] or 0,
+            done=row[7] or 0,
+            failed=row[8] or 0,
+        )
+
+    def get_job(self, *, owner: str, job_id: str) -> JobRow | None:
+        """The job if it exists and belongs to ``owner``."""
+        with self._connect() as db:
+            row = db.execute(
+                self._JOB_SQL + " WHERE j.id = ? AND j.owner = ? GROUP BY j.id", (job_id, owner)
+            ).fetchone()
+        return self._job(row) if row else None
+
+    def list_jobs(
+        self, *, owner: str, limit: int = 100, offset: int = 0
+    ) -> tuple[list[JobRow], int]:
+        with self._connect() as db:
+            rows = db.execute(
+                self._JOB_SQL + " WHERE j.owner = ? GROUP BY j.id "
+                "ORDER BY j.created DESC LIMIT ? OFFSET ?",
+                (owner, limit, offset),
+            ).fetchall()
+            count = db.execute("SELECT COUNT(*) FROM jobs WHERE owner = ?", (owner,)).fetchone()
+        return [self._job(r) for r in rows], int(count[0])
+
+    def results(self, *, job_id: str, offset: int = 0, limit: int = -1) -> Iterator[str]:
+        """Finished items as JSON lines, in item order."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT idx, client_id, action, state, result, error FROM items "
+                "WHERE job_id = ? AND state IN ('done', 'failed', 'cancelled') "
+                "ORDER BY idx LIMIT ? OFFSET ?",
+                (job_id, limit, offset),
+            ).fetchall()
+        for idx, client_id, action, state, result, error in rows:
+            head = json.dumps({"id": client_id, "index": idx, "action": action, "status": state})[
+                :-1
+            ]
+            yield (f'{head}, "result": {result or "null"}, "error": {error or "null"}}}')
+
+    # -- cancelling ------------------------------------------------------------------------
+
+    def cancel_job(self, *, owner: str, job_id: str) -> bool:
+        with self._connect() as db:
+            cur = db.execute(
+                "UPDATE jobs SET cancelled = 1 WHERE id = ? AND owner = ?", (job_id, owner)
+            )
+            if cur.rowcount == 0:
+                return False
+            db.execute(
+                "UPDATE items SET state = 'cancelled', finished = ? WHERE job_id = ? "
+                "AND state IN ('queued', 'running')",
+                (time.time(), job_id),
+            )
+        return True
+
+    # -- dispatching -----------------------------------------------------------------------
+
+    def recover(self) -> int:
+        """Requeue items left ``running`` by a dead dispatcher; fail repeat offenders."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            db.execute(
+                "UPDATE items SET state = 'failed', finished = ?, error = ? "
+                "WHERE state = 'running' AND attempts >= ?",
+                (
+                    time.time(),
+                    json.dumps(
+                        {
+                            "type": "worker_crash",
+                            "message": f"the item stopped its worker {MAX_ATTEMPTS} times",
+                        }
+                    ),
+                    MAX_ATTEMPTS,
+                ),
+            )
+            n = db.execute("UPDATE items SET state = 'queued' WHERE state = 'running'").rowcount
+            db.execute("COMMIT")
+        return int(n)
+
+    def claim(self, n: int = 1) -> list[Claimed]:
+        """Atomically take up to ``n`` queued items, oldest first."""
+        with self._connect() as db:
+            rows = db.execute(
+                "UPDATE items SET state = 'running', attempts = attempts + 1 "
+                "WHERE rowid IN (SELECT rowid FROM items WHERE state = 'queued' "
+                "ORDER BY rowid LIMIT ?) "
+                "RETURNING job_id, idx, client_id, action, request",
+                (n,),
+            ).fetchall()
+        return [Claimed(*r) for r in rows]
+
+    def finish(self, *, job_id: str, idx: int, ok: bool, payload: str) -> bool:
+        """Record an item's result (JSON text) once; ``False`` if it was not running."""
+        column = "result" if ok else "error"
+        with self._connect() as db:
+            cur = db.execute(
+                f"UPDATE items SET state = ?, {column} = ?, finished = ? "
+                "WHERE job_id = ? AND idx = ? AND state = 'running'",
+                ("done" if ok else "failed", payload, time.time(), job_id, idx),
+            )
+        return cur.rowcount == 1
+
+    def finished_at(self, *, job_id: str) -> dict[int, float]:
+        """When each finished item was finished (for tests and diagnostics)."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT idx, finished FROM items WHERE job_id = ? AND finished IS NOT NULL",
+                (job_id,),
+            ).fetchall()
+        return {int(i): float(t) for i, t in rows}
+
+
+class DispatchLock:
+    """An exclusive lock on the store: the one process holding it runs the queue."""
+
+    def __init__(self, store_path: Path) -> None:
+        self.path = Path(str(store_path) + ".dispatch.lock")
+        self._fh: Any = None
+
+    def acquire(self) -> bool:
+        fh = open(self.path, "a+")  # noqa: SIM115 - held for the process's lifetime
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            return False
+        self._fh = fh
+        return True
+
+    def release(self) -> None:
+        if self._fh is not None:
+            fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
