@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+from schemas.catalogue import QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
+from schemas.jobs import (
+    BATCH_ITEM_MODELS,
+    JobCreate,
+    JobPublic,
+    JobsPublic,
+    Progress,
+    ResultLine,
+)
 from schemas.requests import (
     REQUEST_MODELS,
     PointRequest,
@@ -12,7 +21,17 @@ from schemas.requests import (
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 
 __all__ = [
+    "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
+    "JobCreate",
+    "JobPublic",
+    "JobsPublic",
+    "Progress",
+    "QuantityInfo",
+    "ResultLine",
+    "StudiesPublic",
+    "StudyInfo",
+    "VariableInfo",
     "AnalyzeResponse",
     "Baseline",
     "Instrument",

@@ -4,36 +4,47 @@
 
     caldoe analyze FILE [--format json|table]    analyze a request file (- reads stdin)
     caldoe optimize FILE [--format json|table]   optimize its set-up
+    caldoe serve [--host H] [--port P] [--db PATH] [--workers N]
+    caldoe batch FILE [--out FILE] [--server URL [--api-key K] | --dask ADDRESS]
+    caldoe schema {request,batch}                print a JSON Schema
 
 Exit status: 0 on an answer (an infeasible lab is an answer, with its status), 2 when the
-request is refused (each offending field and rule on standard error).
+request is refused (each offending field and rule on standard error), 1 when a batch ran
+but some items failed.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
 import sys
 from collections.abc import Sequence
 from typing import Any
 
+from pydantic import TypeAdapter, ValidationError
+
 from service import actions, tables
 
 EXIT_OK = 0
+EXIT_ITEMS_FAILED = 1
 EXIT_BAD_INPUT = 2
 
 
-def _read(path: str) -> Any:
+def _read_text(path: str) -> str:
     try:
         if path == "-":
-            text = sys.stdin.read()
-        else:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
+            return sys.stdin.read()
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
     except OSError as exc:
         raise actions.RequestError(
             [{"loc": ["file"], "msg": f"cannot read {path}: {exc.strerror}", "type": "os_error"}]
         ) from exc
+
+
+def _read(path: str) -> Any:
+    text = _read_text(path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -60,18 +71,34 @@ def _parser() -> argparse.ArgumentParser:
         c = sub.add_parser(name, help=text, description=text)
         c.add_argument("file", help="request JSON file, or - for standard input")
         c.add_argument("--format", choices=("json", "table"), default="json")
+    s = sub.add_parser("serve", help="run the REST service (SQLite job store, local workers)")
+    s.add_argument("--host", help="address to bind (default 127.0.0.1, CALDOE_HOST)")
+    s.add_argument("--port", type=int, help="port (default 8000, CALDOE_PORT)")
+    s.add_argument("--db", help="SQLite job store path (CALDOE_DB_PATH)")
+    s.add_argument("--workers", type=int, help="local worker processes (CALDOE_WORKERS)")
+    b = sub.add_parser("batch", help="run a batch file of analyze/optimize requests")
+    b.add_argument("file", help="batch JSON file ({'requests': [...]}), or - for stdin")
+    b.add_argument("--out", help="write result JSON lines here (default standard output)")
+    b.add_argument("--server", help="send the batch to a caldoe server at this URL")
+    b.add_argument("--api-key", help="API key for --server")
+    b.add_argument("--dask", help="run on the Dask scheduler at this address")
+    b.add_argument("--workers", type=int, help="local worker processes (default: the CPUs)")
+    b.add_argument("--time-limit", type=float, default=600.0, help="seconds per item")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sc = sub.add_parser("schema", help="print the JSON Schema of a request or a batch file")
+    sc.add_argument("what", choices=("request", "batch"))
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    try:
-        response = actions.run(_read(args.file), args.command)
-    except actions.RequestError as exc:
-        for e in exc.errors:
-            loc = ".".join(str(x) for x in e["loc"]) or "request"
-            print(f"caldoe: {loc}: {e['msg']}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+def _refuse(exc: actions.RequestError) -> int:
+    for e in exc.errors:
+        loc = ".".join(str(x) for x in e["loc"]) or "request"
+        print(f"caldoe: {loc}: {e['msg']}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _single(args: argparse.Namespace) -> int:
+    response = actions.run(_read(args.file), args.command)
     if args.format == "json":
         print(response.model_dump_json(indent=2))
     elif args.command == "optimize":
@@ -79,6 +106,134 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print(tables.analysis_table(response))
     return EXIT_OK
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.app import create_app
+    from service.config import Settings
+
+    overrides = {
+        k: v
+        for k, v in (
+            ("host", args.host),
+            ("port", args.port),
+            ("db_path", args.db),
+            ("workers", args.workers),
+        )
+        if v is not None
+    }
+    settings = Settings(**overrides)
+    if not settings.auth_enabled and not _is_loopback(settings.host):
+        print(
+            f"caldoe: no API keys configured (CALDOE_API_KEYS): binding to 127.0.0.1 "
+            f"instead of {settings.host}",
+            file=sys.stderr,
+        )
+        settings = settings.model_copy(update={"host": "127.0.0.1"})
+    elif not settings.auth_enabled:
+        print("caldoe: no API keys configured: serving on localhost only", file=sys.stderr)
+    print(
+        f"caldoe: http://{settings.host}:{settings.port}  (docs at /docs, job store "
+        f"{settings.db_path}, {settings.workers} local workers"
+        f"{', Dask ' + settings.dask_scheduler if settings.dask_scheduler else ''})",
+        file=sys.stderr,
+    )
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    return EXIT_OK
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _batch(args: argparse.Namespace) -> int:
+    from client.progress import ProgressBar
+    from schemas.jobs import JobCreate
+
+    data = _read(args.file)
+    try:
+        job = JobCreate.model_validate(data)
+    except ValidationError as exc:
+        raise actions.RequestError(
+            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
+        ) from exc
+    out = open(args.out, "w", encoding="utf-8") if args.out else sys.stdout  # noqa: SIM115
+    failed = 0
+    try:
+        if args.server:
+            from client import Client
+
+            with Client(args.server, api_key=args.api_key) as client:
+                remote = client.submit(job.requests)
+                final = remote.wait(progress=not args.no_progress)
+                for line in remote.results():
+                    out.write(line.model_dump_json() + "\n")
+                failed = final.progress.failed
+        else:
+            from service.batch import items_of, run_local
+            from service.config import Settings
+            from service.executors import make_executor
+
+            items = items_of(job)
+            workers = args.workers or Settings().workers
+            executor = make_executor(workers=workers, time_limit_s=args.time_limit, dask=args.dask)
+            bar = None if args.no_progress else ProgressBar(len(items))
+            counts = {"done": 0, "failed": 0}
+
+            def on_line(line: str, ok: bool) -> None:
+                out.write(line + "\n")
+                out.flush()
+                counts["done" if ok else "failed"] += 1
+                if bar:
+                    bar.update(
+                        counts["done"],
+                        counts["failed"],
+                        final=counts["done"] + counts["failed"] == len(items),
+                    )
+
+            try:
+                run_local(items, executor, on_line)
+            finally:
+                executor.close()
+            failed = counts["failed"]
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    return EXIT_ITEMS_FAILED if failed else EXIT_OK
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from schemas import JobCreate, StudyRequest
+
+    schema = (
+        JobCreate.model_json_schema()
+        if args.what == "batch"
+        else TypeAdapter(StudyRequest).json_schema()
+    )
+    print(json.dumps(schema, indent=2))
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    handlers = {
+        "analyze": _single,
+        "optimize": _single,
+        "serve": _serve,
+        "batch": _batch,
+        "schema": _schema,
+    }
+    try:
+        return handlers[args.command](args)
+    except actions.RequestError as exc:
+        return _refuse(exc)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from service.lines import result_line
+
 #: An item that made its worker crash this many times is failed instead of retried.
 MAX_ATTEMPTS = 3
 
@@ -219,10 +221,14 @@ class JobStore:
                 (job_id, limit, offset),
             ).fetchall()
         for idx, client_id, action, state, result, error in rows:
-            head = json.dumps({"id": client_id, "index": idx, "action": action, "status": state})[
-                :-1
-            ]
-            yield (f'{head}, "result": {result or "null"}, "error": {error or "null"}}}')
+            yield result_line(
+                index=idx,
+                client_id=client_id,
+                action=action,
+                status=state,
+                result=result,
+                error=error,
+            )
 
     # -- cancelling ------------------------------------------------------------------------
 

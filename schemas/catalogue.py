@@ -1,0 +1,37 @@
+"""``GET /v1/studies``: what each study takes and estimates."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+
+class VariableInfo(BaseModel):
+    name: str
+    unit: str
+    description: str
+    default: float
+    bounds: tuple[float, float] = Field(description="Default bounds (the thesis lab).")
+
+
+class QuantityInfo(BaseModel):
+    name: str
+    unit: str
+    description: str
+
+
+class StudyInfo(BaseModel):
+    name: str
+    title: str
+    reference: str = Field(description="Where in the thesis the model comes from.")
+    setup: list[VariableInfo]
+    estimates: list[QuantityInfo]
+    inputs: list[QuantityInfo] = Field(description="Quantities carried in from another study.")
+    lab: list[VariableInfo] = Field(description="Lab parameters with their defaults.")
+    request_schema: dict[str, Any] = Field(description="JSON Schema of the study's request.")
+
+
+class StudiesPublic(BaseModel):
+    data: list[StudyInfo]
+    count: int

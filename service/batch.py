@@ -1,0 +1,60 @@
+"""Running a batch file without a server: the local pool or a Dask cluster."""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from schemas.jobs import JobCreate
+from service.executors import Executor
+from service.lines import result_line
+
+
+def items_of(job: JobCreate) -> list[tuple[str | None, str, str]]:
+    """``(client id, action, request JSON)`` of every item, as the server stores them."""
+    out = []
+    for r in job.requests:
+        body = r.model_dump(mode="json", exclude_unset=True, exclude={"id", "action"})
+        body["study"] = r.study  # type: ignore[attr-defined]
+        out.append((r.id, r.action, json.dumps(body)))  # type: ignore[attr-defined]
+    return out
+
+
+def run_local(
+    items: Sequence[tuple[str | None, str, str]],
+    executor: Executor,
+    on_line: Callable[[str, bool], Any],
+) -> None:
+    """Run every item on the executor's slots; ``on_line(line, ok)`` as each finishes."""
+    todo: queue.Queue[int] = queue.Queue()
+    for i in range(len(items)):
+        todo.put(i)
+    lock = threading.Lock()
+
+    def slot(k: int) -> None:
+        while True:
+            try:
+                i = todo.get_nowait()
+            except queue.Empty:
+                return
+            cid, action, req = items[i]
+            ok, payload = executor.run(k, action, req)
+            line = result_line(
+                index=i,
+                client_id=cid,
+                action=action,
+                status="done" if ok else "failed",
+                result=payload if ok else None,
+                error=None if ok else payload,
+            )
+            with lock:
+                on_line(line, ok)
+
+    threads = [threading.Thread(target=slot, args=(k,), daemon=True) for k in range(executor.slots)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()

@@ -1,0 +1,56 @@
+"""FastAPI dependencies: settings, the store, the caller's identity."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, Header, HTTPException, Request, status
+
+from service.config import Settings
+from service.store import JobStore
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+def get_store(request: Request) -> JobStore:
+    return request.app.state.store  # type: ignore[no-any-return]
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[JobStore, Depends(get_store)]
+
+LOCAL_OWNER = "local"
+
+
+def owner_of(key: str) -> str:
+    """A stable, non-reversible owner id for an API key."""
+    return hashlib.sha256(key.encode()).hexdigest()[:24]
+
+
+def get_owner(
+    settings: SettingsDep,
+    x_api_key: Annotated[
+        str | None, Header(description="API key (when keys are configured)")
+    ] = None,
+    authorization: Annotated[str | None, Header(description="'Bearer <API key>'")] = None,
+) -> str:
+    """Who is calling: the owner of the jobs they submit."""
+    if not settings.auth_enabled:
+        return LOCAL_OWNER
+    key = x_api_key
+    if key is None and authorization and authorization.lower().startswith("bearer "):
+        key = authorization[7:].strip()
+    if key and any(hmac.compare_digest(key, k) for k in settings.api_keys):
+        return owner_of(key)
+    raise HTTPException(
+        status_code=status.HTTP_401_UNAUTHORIZED,
+        detail="a valid API key is required (X-API-Key header or 'Authorization: Bearer')",
+        headers={"WWW-Authenticate": "Bearer"},
+    )
+
+
+OwnerDep = Annotated[str, Depends(get_owner)]

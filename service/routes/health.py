@@ -1,0 +1,28 @@
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any
+
+from fastapi import APIRouter, Request
+
+router = APIRouter(prefix="/v1", tags=["health"])
+
+
+def _version() -> str:
+    try:
+        return version("caldoe")
+    except PackageNotFoundError:  # pragma: no cover - running from a plain checkout
+        return "unknown"
+
+
+@router.get("/health", summary="Liveness and configuration summary (no key needed)")
+def health(request: Request) -> dict[str, Any]:
+    settings = request.app.state.settings
+    dispatcher = request.app.state.dispatcher
+    return {
+        "status": "ok",
+        "version": _version(),
+        "auth": settings.auth_enabled,
+        "executor": "dask" if settings.dask_scheduler else "local",
+        "dispatching": bool(dispatcher is not None and dispatcher.active),
+    }

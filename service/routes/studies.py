@@ -1,0 +1,129 @@
+"""The study catalogue and the synchronous analyze/optimize routes.
+
+Routes are made for every study that both the core's catalogue and the schemas know, so a
+new study appears here without touching this file.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from fastapi import APIRouter, Body, HTTPException, status
+from fastapi.responses import Response
+from pydantic import BaseModel
+
+from optim.studies import STUDIES, Study
+from schemas import REQUEST_MODELS
+from schemas.catalogue import QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from schemas.responses import AnalyzeResponse, OptimizeResponse
+from service import actions
+from service.deps import OwnerDep, SettingsDep
+
+
+def study_info(study: Study) -> StudyInfo:
+    return StudyInfo(
+        name=study.name,
+        title=study.title,
+        reference=study.reference,
+        setup=[
+            VariableInfo(
+                name=v.name,
+                unit=v.unit,
+                description=v.description,
+                default=v.default,
+                bounds=v.bounds,
+            )
+            for v in study.setup
+        ],
+        estimates=[
+            QuantityInfo(name=q.name, unit=q.unit, description=q.description)
+            for q in study.estimates
+        ],
+        inputs=[
+            QuantityInfo(name=q.name, unit=q.unit, description=q.description) for q in study.inputs
+        ],
+        lab=[
+            VariableInfo(
+                name=p.name,
+                unit=p.unit,
+                description=p.description,
+                default=p.default,
+                bounds=(0.0, float("inf")),
+            )
+            for p in study.lab_parameters
+        ],
+        request_schema=REQUEST_MODELS[study.name].model_json_schema(),
+    )
+
+
+def served_studies() -> list[Study]:
+    return [s for name, s in STUDIES.items() if name in REQUEST_MODELS]
+
+
+def make_router(max_concurrent_solves: int) -> APIRouter:
+    router = APIRouter(prefix="/v1/studies", tags=["studies"])
+    solves = threading.BoundedSemaphore(max_concurrent_solves)
+    catalogue = StudiesPublic(
+        data=[study_info(s) for s in served_studies()], count=len(served_studies())
+    )
+
+    @router.get("", response_model=StudiesPublic, summary="The study catalogue")
+    def studies(owner: OwnerDep) -> StudiesPublic:
+        return catalogue
+
+    def _json(resp: BaseModel) -> Response:
+        return Response(content=resp.model_dump_json(), media_type="application/json")
+
+    def add(study: Study) -> None:
+        model = REQUEST_MODELS[study.name]
+
+        def analyze(request: model, owner: OwnerDep, settings: SettingsDep) -> Response:  # type: ignore[valid-type]
+            return _json(actions.analyze(request, settings.request_time_limit_s))
+
+        def optimize(request: model, owner: OwnerDep, settings: SettingsDep) -> Response:  # type: ignore[valid-type]
+            if not solves.acquire(blocking=False):
+                raise HTTPException(
+                    status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+                    detail=f"{max_concurrent_solves} optimize requests are being served "
+                    "(CALDOE_MAX_CONCURRENT_SOLVES); retry shortly or submit a batch job",
+                    headers={"Retry-After": "1"},
+                )
+            try:
+                return _json(actions.optimize(request, settings.request_time_limit_s))
+            finally:
+                solves.release()
+
+        # the annotations are strings (PEP 563); the body model is local, so set it here
+        analyze.__annotations__["request"] = optimize.__annotations__["request"] = model
+        for fn, action, model_out in (
+            (analyze, "analyze", AnalyzeResponse),
+            (optimize, "optimize", OptimizeResponse),
+        ):
+            router.add_api_route(
+                f"/{study.name}/{action}",
+                fn,
+                methods=["POST"],
+                summary=f"{action.capitalize()} a {study.name} set-up",
+                description=f"{study.title} ({study.reference}).",
+                responses={
+                    200: {"model": model_out},
+                    422: {"description": "Refused input, with the field paths and rules"},
+                },
+                response_class=Response,
+                name=f"{study.name}_{action}",
+            )
+
+    for s in served_studies():
+        add(s)
+
+    @router.post("/{study}/{action}", include_in_schema=False)
+    def unknown(study: str, action: str, owner: OwnerDep, body: Any = Body(None)) -> Response:  # noqa: B008
+        known = sorted(REQUEST_MODELS)
+        if study not in REQUEST_MODELS:
+            detail = f"unknown study {study!r}; known: {known}"
+        else:
+            detail = f"unknown action {action!r}; use {list(actions.ACTIONS)}"
+        raise HTTPException(status_code=404, detail=detail)
+
+    return router
