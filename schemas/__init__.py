@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from schemas.catalogue import QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
 from schemas.jobs import (
     BATCH_ITEM_MODELS,
@@ -26,6 +26,7 @@ __all__ = [
     "JobCreate",
     "JobPublic",
     "JobsPublic",
+    "LabInfo",
     "Progress",
     "QuantityInfo",
     "ResultLine",

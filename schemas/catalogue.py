@@ -15,6 +15,13 @@ class VariableInfo(BaseModel):
     bounds: tuple[float, float] = Field(description="Default bounds (the thesis lab).")
 
 
+class LabInfo(BaseModel):
+    name: str
+    unit: str
+    description: str
+    default: float
+
+
 class QuantityInfo(BaseModel):
     name: str
     unit: str
@@ -28,7 +35,7 @@ class StudyInfo(BaseModel):
     setup: list[VariableInfo]
     estimates: list[QuantityInfo]
     inputs: list[QuantityInfo] = Field(description="Quantities carried in from another study.")
-    lab: list[VariableInfo] = Field(description="Lab parameters with their defaults.")
+    lab: list[LabInfo] = Field(description="Lab parameters with their defaults.")
     request_schema: dict[str, Any] = Field(description="JSON Schema of the study's request.")
 
 

@@ -8,6 +8,7 @@ concurrent optimize requests 429, a job store that cannot be written 503.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from typing import Any
@@ -85,7 +86,8 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         else None
     )
     app.include_router(health.router)
-    app.include_router(studies.make_router(settings.max_concurrent_solves))
+    app.state.solves = threading.BoundedSemaphore(settings.max_concurrent_solves)
+    app.include_router(studies.make_router(app.state.solves, settings.max_concurrent_solves))
     app.include_router(jobs.router)
 
     @app.exception_handler(RequestValidationError)

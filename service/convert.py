@@ -43,9 +43,19 @@ def objective(spec: wire.Objective) -> Objective:
 
 def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> DesignSettings:
     """Solver settings; a server's time limit caps the request's own."""
-    limit = spec.time_limit_s if time_limit_s is None else min(spec.time_limit_s, time_limit_s)
+    if time_limit_s is None:
+        return DesignSettings(
+            starts=spec.starts,
+            seed=spec.seed,
+            max_iter=spec.max_iter,
+            time_limit_s=spec.time_limit_s,
+        )
     return DesignSettings(
-        starts=spec.starts, seed=spec.seed, max_iter=spec.max_iter, time_limit_s=limit
+        starts=spec.starts,
+        seed=spec.seed,
+        max_iter=spec.max_iter,
+        time_limit_s=min(spec.time_limit_s, time_limit_s),
+        start_time_limit_s=time_limit_s,
     )
 
 

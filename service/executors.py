@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import threading
+from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
@@ -28,7 +29,7 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-def _serve(conn: Connection) -> None:
+def _serve(conn: Connection, target: Callable[..., tuple[bool, str]]) -> None:
     """Worker process loop: one item at a time until the pipe closes."""
     while True:
         try:
@@ -38,20 +39,21 @@ def _serve(conn: Connection) -> None:
         if msg is None:
             return
         try:
-            conn.send(run_item(*msg))
+            conn.send(target(*msg))
         except (BrokenPipeError, OSError):
             return
 
 
 class _Worker:
-    def __init__(self, ctx: Any) -> None:
+    def __init__(self, ctx: Any, target: Callable[..., tuple[bool, str]]) -> None:
         self._ctx = ctx
+        self._target = target
         self._proc: Any = None
         self._conn: Connection | None = None
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
-        self._proc = self._ctx.Process(target=_serve, args=(child,), daemon=True)
+        self._proc = self._ctx.Process(target=_serve, args=(child, self._target), daemon=True)
         self._proc.start()
         child.close()
         self._conn = parent
@@ -94,13 +96,19 @@ class _Worker:
 
 
 class LocalPool:
-    """``workers`` processes, one per slot, started on first use."""
+    """``workers`` processes, one per slot, started on first use.
 
-    def __init__(self, workers: int, time_limit_s: float) -> None:
+    ``target`` is the function a worker runs per item (importable, as processes are
+    spawned); tests use it to crash or hang a worker on purpose.
+    """
+
+    def __init__(
+        self, workers: int, time_limit_s: float, target: Callable[..., tuple[bool, str]] = run_item
+    ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
         ctx = mp.get_context("spawn")
-        self._workers = [_Worker(ctx) for _ in range(workers)]
+        self._workers = [_Worker(ctx, target) for _ in range(workers)]
         self._locks = [threading.Lock() for _ in range(workers)]
 
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:

@@ -45,7 +45,7 @@ def submit(
 ) -> JobPublic:
     if len(job.requests) > settings.max_batch_items:
         raise HTTPException(
-            status_code=status.HTTP_413_REQUEST_ENTITY_TOO_LARGE,
+            status_code=413,
             detail=f"requests: {len(job.requests)} items; at most "
             f"{settings.max_batch_items} in one job (CALDOE_MAX_BATCH_ITEMS)",
         )

@@ -15,7 +15,7 @@ from pydantic import BaseModel
 
 from optim.studies import STUDIES, Study
 from schemas import REQUEST_MODELS
-from schemas.catalogue import QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
 from service.deps import OwnerDep, SettingsDep
@@ -44,13 +44,7 @@ def study_info(study: Study) -> StudyInfo:
             QuantityInfo(name=q.name, unit=q.unit, description=q.description) for q in study.inputs
         ],
         lab=[
-            VariableInfo(
-                name=p.name,
-                unit=p.unit,
-                description=p.description,
-                default=p.default,
-                bounds=(0.0, float("inf")),
-            )
+            LabInfo(name=p.name, unit=p.unit, description=p.description, default=p.default)
             for p in study.lab_parameters
         ],
         request_schema=REQUEST_MODELS[study.name].model_json_schema(),
@@ -61,9 +55,9 @@ def served_studies() -> list[Study]:
     return [s for name, s in STUDIES.items() if name in REQUEST_MODELS]
 
 
-def make_router(max_concurrent_solves: int) -> APIRouter:
+def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) -> APIRouter:
+    """The routes; ``solves`` bounds the optimize requests served at once."""
     router = APIRouter(prefix="/v1/studies", tags=["studies"])
-    solves = threading.BoundedSemaphore(max_concurrent_solves)
     catalogue = StudiesPublic(
         data=[study_info(s) for s in served_studies()], count=len(served_studies())
     )

@@ -1,0 +1,86 @@
+"""Executors: a crashing or hanging item fails alone; Dask gives the local pool's results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from service.batch import run_local
+from service.executors import DaskPool, LocalPool
+from tests.service.faulty import crash_or_hang
+
+
+def _run(executor, items):  # type: ignore[no-untyped-def]
+    lines: list[dict] = []  # type: ignore[type-arg]
+    run_local(items, executor, lambda line, ok: lines.append(json.loads(line)))
+    return sorted(lines, key=lambda x: x["index"])
+
+
+def test_a_crash_or_a_hang_fails_only_that_item() -> None:
+    pool = LocalPool(2, time_limit_s=2.0, target=crash_or_hang)
+    items = [
+        (str(i), "analyze", json.dumps({"tag": t}))
+        for i, t in enumerate(["ok", "crash", "ok", "hang", "ok", "ok"])
+    ]
+    try:
+        lines = _run(pool, items)
+    finally:
+        pool.close()
+    status = [x["status"] for x in lines]
+    assert status == ["done", "failed", "done", "failed", "done", "done"]
+    assert (
+        lines[1]["error"]["type"] == "worker_crash"
+        and "exit code 3" in lines[1]["error"]["message"]
+    )
+    assert lines[3]["error"]["type"] == "time_limit"
+
+
+BATCH = [
+    ("a", "analyze", json.dumps({"study": "precalibration"})),
+    ("b", "optimize", json.dumps({"study": "precalibration", "solver": {"starts": 3}})),
+    (
+        "c",
+        "analyze",
+        json.dumps(
+            {
+                "study": "point",
+                "baseline": {"L": 1610, "covariance": [[0.01, 0, 0], [0, 1e-5, 0], [0, 0, 1e-5]]},
+            }
+        ),
+    ),
+    ("d", "analyze", json.dumps({"study": "precalibration", "setup": {"r1": 5000}})),
+]
+
+
+def _numbers(line: dict) -> object:  # type: ignore[type-arg]
+    r = line["result"]
+    if r is None:
+        return line["error"]["message"]
+    return (
+        r.get("objective_value"),
+        r["setup"],
+        {
+            k: (v["value"], v["worst_case"], v["standard_uncertainty"])
+            for k, v in r["estimates"].items()
+        },
+    )
+
+
+def test_dask_cluster_gives_the_local_pool_results() -> None:
+    distributed = pytest.importorskip("distributed")
+    local = LocalPool(2, time_limit_s=60.0)
+    try:
+        expected = _run(local, BATCH)
+    finally:
+        local.close()
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        pool = DaskPool(cluster.scheduler_address, time_limit_s=60.0)
+        try:
+            got = _run(pool, BATCH)
+        finally:
+            pool.close()
+    assert [x["status"] for x in got] == ["done", "done", "done", "failed"]
+    assert [_numbers(x) for x in got] == [_numbers(x) for x in expected]

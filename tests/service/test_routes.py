@@ -1,0 +1,203 @@
+"""Contract tests of every route (FastAPI's TestClient, a real local pool behind it)."""
+
+from __future__ import annotations
+
+import json
+
+from fastapi.testclient import TestClient
+
+from tests.service.conftest import example, make_settings, wait_done
+
+
+def test_health(client: TestClient) -> None:
+    body = client.get("/v1/health").json()
+    assert body["status"] == "ok" and body["auth"] is False and body["executor"] == "local"
+
+
+def test_catalogue_lists_every_study_with_units_bounds_and_schema(client: TestClient) -> None:
+    body = client.get("/v1/studies").json()
+    assert body["count"] == len(body["data"]) >= 2
+    pre = {s["name"]: s for s in body["data"]}["precalibration"]
+    setup = {v["name"]: v for v in pre["setup"]}
+    assert setup["L"]["unit"] == "mm" and setup["L"]["bounds"] == [500.0, 3000.0]
+    assert [e["name"] for e in pre["estimates"]] == ["L", "gamma1", "gamma2"]
+    assert pre["request_schema"]["properties"]["study"]["const"] == "precalibration"
+
+
+def test_analyze_returns_the_foundation_contract(client: TestClient) -> None:
+    r = client.post("/v1/studies/precalibration/analyze", json=example("precalibration.json"))
+    assert r.status_code == 200
+    body = r.json()
+    assert set(body["estimates"]) == {"L", "gamma1", "gamma2"}
+    assert body["estimates"]["L"]["unit"] == "mm"
+    assert body["covariance"]["names"] == ["L", "gamma1", "gamma2"]
+    r = client.post("/v1/studies/point/analyze", json=example("point.json"))
+    assert r.status_code == 200 and len(r.json()["ellipsoid"]["radii"]) == 3
+
+
+def test_optimize_returns_status_and_report(client: TestClient) -> None:
+    r = client.post("/v1/studies/precalibration/optimize", json=example("precalibration.json"))
+    assert r.status_code == 200
+    body = r.json()
+    assert body["status"] == "optimal" == body["solver"]["status"]
+    assert body["objective_value"] < body["initial_objective_value"]
+
+
+def test_optimize_time_limit_is_an_answer(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from service.app import create_app
+
+    app = create_app(make_settings(tmp_path, request_time_limit_s=1e-6), dispatch=False)
+    with TestClient(app) as c:
+        r = c.post("/v1/studies/precalibration/optimize", json={"study": "precalibration"})
+    assert r.status_code == 200
+    assert r.json()["status"] == "time_limit"
+
+
+def test_concurrent_solves_are_limited(client: TestClient) -> None:
+    solves = client.app.state.solves  # type: ignore[attr-defined]
+    taken = 0
+    while solves.acquire(blocking=False):
+        taken += 1
+    try:
+        r = client.post("/v1/studies/precalibration/optimize", json={"study": "precalibration"})
+        assert r.status_code == 429 and "retry" in r.json()["detail"]
+        assert r.headers["retry-after"] == "1"
+    finally:
+        for _ in range(taken):
+            solves.release()
+
+
+BAD = [
+    (b'{"study": "precalibration", "setup": {"L": NaN}}', ["setup", "L"], "finite"),
+    (b'{"study": "precalibration", "setup": {"r1": 2000}}', ["setup", "r1"], "smaller than R"),
+    (b'{"study": "precalibration", "colour": 1}', ["colour"], "Extra inputs"),
+    (
+        b'{"study": "precalibration", "instrument": {"azimuth_resolution_arcsec": -1}}',
+        ["instrument", "azimuth_resolution_arcsec"],
+        "greater than or equal",
+    ),
+    (b'{"study": "precalibration", "setup": {"L": "far"}}', ["setup", "L"], "number"),
+    (b'{"study": ', ["body"], "malformed JSON"),
+    (b"[1, 2]", [], "object"),
+]
+
+
+def test_bad_input_is_422_with_field_paths(client: TestClient) -> None:
+    for body, loc, words in BAD:
+        for action in ("analyze", "optimize"):
+            r = client.post(
+                f"/v1/studies/precalibration/{action}",
+                content=body,
+                headers={"content-type": "application/json"},
+            )
+            assert r.status_code == 422, body
+            detail = r.json()["detail"]
+            assert any(d["loc"] == loc and words in d["msg"] for d in detail), (body, detail)
+
+
+def test_unknown_study_and_route_are_404(client: TestClient) -> None:
+    r = client.post("/v1/studies/triangle/analyze", json={})
+    assert r.status_code == 404 and "unknown study" in r.json()["detail"]
+    r = client.post("/v1/studies/precalibration/guess", json={})
+    assert r.status_code == 404 and "unknown action" in r.json()["detail"]
+    assert client.get("/v1/nowhere").status_code == 404
+
+
+def test_body_size_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from service.app import create_app
+
+    app = create_app(
+        make_settings(tmp_path, max_body_bytes=1000, max_batch_items=2), dispatch=False
+    )
+    with TestClient(app) as c:
+        big = {"study": "precalibration", "setup": {}, "pad": "x" * 2000}
+        r = c.post("/v1/studies/precalibration/analyze", json=big)
+        assert r.status_code == 413 and "CALDOE_MAX_BODY_BYTES" in r.json()["detail"]
+        r = c.post("/v1/jobs", json={"requests": [{"study": "precalibration"}] * 3})
+        assert r.status_code == 413 and "CALDOE_MAX_BATCH_ITEMS" in r.json()["detail"]
+
+
+def test_jobs_lifecycle(client: TestClient) -> None:
+    items = [
+        {"id": "a", "study": "precalibration"},
+        {"id": "b", "study": "precalibration", "action": "optimize", "solver": {"starts": 2}},
+        {"id": "c", "study": "precalibration", "setup": {"r1": 5000}},  # fails when run
+    ]
+    r = client.post("/v1/jobs", json={"requests": items})
+    assert r.status_code == 202
+    job = r.json()
+    assert job["status"] in ("queued", "running") and job["progress"]["total"] == 3
+    done = wait_done(client, job["id"])
+    assert done["status"] == "done"
+    assert done["progress"] == {"done": 2, "failed": 1, "total": 3}
+    by_id = {x["id"]: x for x in done["results"]}
+    assert by_id["a"]["status"] == "done" and by_id["a"]["result"]["study"] == "precalibration"
+    assert by_id["b"]["action"] == "optimize" and by_id["b"]["result"]["status"] == "optimal"
+    assert by_id["c"]["status"] == "failed"
+    assert "setup.r1" in by_id["c"]["error"]["message"]
+    r = client.get(f"/v1/jobs/{job['id']}/results")
+    assert r.headers["content-type"].startswith("application/x-ndjson")
+    lines = [json.loads(x) for x in r.text.splitlines()]
+    assert [x["index"] for x in lines] == [0, 1, 2]
+    listed = client.get("/v1/jobs").json()
+    assert job["id"] in [j["id"] for j in listed["data"]] and listed["count"] >= 1
+
+
+def test_job_validation_names_the_item(client: TestClient) -> None:
+    r = client.post(
+        "/v1/jobs",
+        json={
+            "requests": [
+                {"study": "precalibration"},
+                {"study": "precalibration", "setup": {"L": "x"}},
+            ]
+        },
+    )
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"][:2] == ["requests", 1]
+    assert client.post("/v1/jobs", json={"requests": []}).status_code == 422
+    assert (
+        client.post(
+            "/v1/jobs", json={"requests": [{"study": "precalibration", "action": "dance"}]}
+        ).status_code
+        == 422
+    )
+
+
+def test_idempotency_key_returns_the_same_job(client: TestClient) -> None:
+    body = {"requests": [{"study": "precalibration"}]}
+    h = {"Idempotency-Key": "retry-me"}
+    a = client.post("/v1/jobs", json=body, headers=h).json()
+    b = client.post("/v1/jobs", json=body, headers=h).json()
+    c = client.post("/v1/jobs", json=body).json()
+    assert a["id"] == b["id"] != c["id"]
+
+
+def test_cancel(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from service.app import create_app
+
+    app = create_app(make_settings(tmp_path), dispatch=False)  # nothing runs: stays queued
+    with TestClient(app) as c:
+        job = c.post("/v1/jobs", json={"requests": [{"study": "precalibration"}] * 3}).json()
+        assert job["status"] == "queued"
+        r = c.delete(f"/v1/jobs/{job['id']}")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        assert c.get(f"/v1/jobs/{job['id']}").json()["status"] == "cancelled"
+        assert c.delete("/v1/jobs/nope").status_code == 404
+        assert c.get("/v1/jobs/nope").status_code == 404
+        assert c.get("/v1/jobs/nope/results").status_code == 404
+
+
+def test_openapi_and_docs(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    paths = set(spec["paths"])
+    assert {
+        "/v1/health",
+        "/v1/studies",
+        "/v1/studies/precalibration/analyze",
+        "/v1/studies/point/optimize",
+        "/v1/jobs",
+        "/v1/jobs/{job_id}",
+        "/v1/jobs/{job_id}/results",
+    } <= paths
+    assert client.get("/docs").status_code == 200
