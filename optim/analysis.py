@@ -368,9 +368,16 @@ def analyze(
     check_domain(built, s, b0)
     lin = linearize(built, s, instrument, inputs, estimator)
     allobs = stack(lin.blocks)
-    cov_q = measures.propagate_covariance(lin.jacobian, allobs.covariance)
-    wc = measures.worst_case(lin.jacobian, allobs.half_widths)
-    u = measures.standard_uncertainty(cov_q)
+    with np.errstate(all="ignore"):
+        cov_q = measures.propagate_covariance(lin.jacobian, allobs.covariance)
+        wc = measures.worst_case(lin.jacobian, allobs.half_widths)
+        u = measures.standard_uncertainty(cov_q)
+    if not (np.all(np.isfinite(cov_q)) and np.all(np.isfinite(wc))):
+        raise InvalidInput(
+            "instrument",
+            "the predicted errors overflow: the resolutions are "
+            "far too coarse for a first-order analysis at this set-up",
+        )
     kp = measures.coverage_factor(coverage)
     bud = measures.budget(lin.jacobian, allobs.covariance, allobs.half_widths)
 

@@ -82,3 +82,7 @@ def _check_resolution(name: str, value: float) -> None:
         raise InvalidInput(name, "must be a finite number")
     if value < 0:
         raise InvalidInput(name, "must not be negative")
+    if value > (3600.0 if name.endswith("arcsec") else 1000.0):
+        raise InvalidInput(
+            name, "is beyond a first-order analysis (at most 3600 arc-seconds or 1000 mm)"
+        )

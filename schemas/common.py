@@ -18,6 +18,12 @@ class Strict(BaseModel):
 
 
 NonNegative = Annotated[float, Field(ge=0)]
+#: An angle resolution: at most 1 degree (beyond that a linear error analysis means nothing).
+ArcsecResolution = Annotated[float, Field(ge=0, le=3600)]
+#: A length accuracy: at most 1 m.
+LengthAccuracy = Annotated[float, Field(ge=0, le=1000)]
+#: A lab length or coordinate: within 1 km.
+Millimetres = Annotated[float, Field(ge=-1e6, le=1e6)]
 Probability = Annotated[float, Field(gt=0, lt=1)]
 
 
@@ -28,15 +34,15 @@ class Instrument(Strict):
     uncertainty follows ``distribution``.
     """
 
-    azimuth_resolution_arcsec: NonNegative = Field(
+    azimuth_resolution_arcsec: ArcsecResolution = Field(
         3.0,
         description="Horizontal-circle resolution of both theodolites, arc-seconds "
         "(the thesis's TM-20C: 3).",
     )
-    elevation_resolution_arcsec: NonNegative = Field(
+    elevation_resolution_arcsec: ArcsecResolution = Field(
         3.0, description="Vertical-circle resolution, arc-seconds."
     )
-    length_accuracy_mm: NonNegative | dict[Literal["R", "r1", "r2"], NonNegative] = Field(
+    length_accuracy_mm: LengthAccuracy | dict[Literal["R", "r1", "r2"], LengthAccuracy] = Field(
         0.1,
         description="Accuracy of the ruler's reference lengths, mm: one number for all, "
         "or one per length. Giving r2 its own accuracy makes DE a third, independent "
@@ -79,7 +85,7 @@ class Objective(Strict):
         "sum_of_squares",
         description="Weighted sum of squares (thesis eq. 5.2.9) or weighted maximum.",
     )
-    weights: dict[str, NonNegative] | None = Field(
+    weights: dict[str, Annotated[float, Field(ge=0, le=1e6)]] | None = Field(
         None, description="Weight per estimate (default 1 each)."
     )
 
@@ -96,15 +102,15 @@ class SolverOptions(Strict):
 class Baseline(Strict):
     """The theodolite baseline and offsets with their covariance, given directly."""
 
-    L: float = Field(..., gt=0, description="Distance between the theodolites, mm.")
+    L: float = Field(..., gt=0, le=1e6, description="Distance between the theodolites, mm.")
     gamma1: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of A, degrees.")
     gamma2: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of B, degrees.")
-    covariance: list[list[float]] = Field(
+    covariance: list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]] = Field(
         ...,
         description="3x3 covariance of (L, gamma1, gamma2) in mm and degrees "
         "(mm^2, mm*deg, deg^2).",
     )
-    worst_case: list[NonNegative] | None = Field(
+    worst_case: list[Annotated[float, Field(ge=0, le=1e6)]] | None = Field(
         None,
         description="Optional worst-case bounds of (L, gamma1, gamma2), mm and degrees; "
         "default sqrt(3) times the standard uncertainty.",

@@ -14,6 +14,7 @@ from pydantic import Field, field_validator, model_validator
 from schemas.common import (
     Baseline,
     Instrument,
+    Millimetres,
     MonteCarloSpec,
     Objective,
     Probability,
@@ -58,21 +59,21 @@ PrecalibrationVar = Literal["L", "R", "r1", "X1", "Y1", "Y2"]
 class PrecalibrationSetup(Strict):
     """Geometry of the pre-calibration (thesis Fig. 4.1.b), mm."""
 
-    L: float | None = Field(
+    L: Millimetres | None = Field(
         None, description="Distance AB between the theodolites, mm (default 1610)."
     )
-    R: float | None = Field(
+    R: Millimetres | None = Field(
         None, description="Distance CE between the outer ruler marks, mm (default 1850)."
     )
-    r1: float | None = Field(None, description="Distance CD, mm; 0 < r1 < R (default 900).")
-    X1: float | None = Field(
+    r1: Millimetres | None = Field(None, description="Distance CD, mm; 0 < r1 < R (default 900).")
+    X1: Millimetres | None = Field(
         None,
         description="Foot of A on the ruler line, measured from C towards E, mm (default 100).",
     )
-    Y1: float | None = Field(
+    Y1: Millimetres | None = Field(
         None, description="Distance of theodolite A from the ruler line, mm (default 1500)."
     )
-    Y2: float | None = Field(
+    Y2: Millimetres | None = Field(
         None,
         description="Distance of theodolite B from the ruler line, "
         "mm; |Y1 - Y2| < L (default 1500).",
@@ -82,10 +83,10 @@ class PrecalibrationSetup(Strict):
 class PrecalibrationLab(Strict):
     """The lab of the pre-calibration."""
 
-    min_focus_distance_mm: float | None = Field(
+    min_focus_distance_mm: Millimetres | None = Field(
         None, ge=0, description="Y_opt: Y1, Y2 >= Y_opt (default 1400)."
     )
-    min_mark_spacing_mm: float | None = Field(
+    min_mark_spacing_mm: Millimetres | None = Field(
         None, ge=0, description="Smallest distance between ruler marks, mm (default 50)."
     )
 
@@ -99,7 +100,7 @@ class PrecalibrationRequest(_Common):
     free: list[PrecalibrationVar] | None = Field(
         None, description="Set-up variables to optimize (default all)."
     )
-    bounds: dict[PrecalibrationVar, tuple[float, float]] | None = Field(
+    bounds: dict[PrecalibrationVar, tuple[Millimetres, Millimetres]] | None = Field(
         None,
         description="[low, high] per set-up variable, mm (default the thesis lab: "
         "500 <= L, R <= 3000, Y_opt <= Y1, Y2 <= 4000).",
@@ -126,13 +127,13 @@ PointVar = Literal["X", "Y", "Z"]
 class PointSetup(Strict):
     """Target position in R_f, mm."""
 
-    X: float | None = Field(None, description="Along AB, mm (default 800).")
-    Y: float | None = Field(None, description="In front of AB, mm; Y > 0 (default 1500).")
-    Z: float | None = Field(None, description="Above A's horizontal plane, mm (default 300).")
+    X: Millimetres | None = Field(None, description="Along AB, mm (default 800).")
+    Y: Millimetres | None = Field(None, description="In front of AB, mm; Y > 0 (default 1500).")
+    Z: Millimetres | None = Field(None, description="Above A's horizontal plane, mm (default 300).")
 
 
 class PointLab(Strict):
-    min_focus_distance_mm: float | None = Field(
+    min_focus_distance_mm: Millimetres | None = Field(
         None, ge=0, description="Smallest distance from either theodolite (default 1400)."
     )
     min_intersection_angle_deg: float | None = Field(
@@ -152,12 +153,12 @@ class PointRequest(_Common):
     precalibration: PrecalibrationRequest | None = Field(
         None, description="A whole pre-calibration request whose result feeds the baseline."
     )
-    chi2_quantile: float | None = Field(None, gt=0, description="Override of chi2_p(3).")
+    chi2_quantile: float | None = Field(None, gt=0, le=1000, description="Override of chi2_p(3).")
     kappa: float | None = Field(
         None, gt=0, description="Override of the polyhedron multiplier sqrt(3) p^(1/3)."
     )
     free: list[PointVar] | None = Field(None, description="Coordinates to optimize.")
-    bounds: dict[PointVar, tuple[float, float]] | None = Field(
+    bounds: dict[PointVar, tuple[Millimetres, Millimetres]] | None = Field(
         None, description="[low, high] per coordinate, mm."
     )
 

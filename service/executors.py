@@ -77,7 +77,10 @@ class _Worker:
                 ok, payload = self._conn.recv()
                 return bool(ok), str(payload)
         except (EOFError, OSError):
-            code = self._proc.exitcode if self._proc is not None else None
+            code = None
+            if self._proc is not None:
+                self._proc.join(2.0)  # reap it, so the exit code is known
+                code = self._proc.exitcode
             self._kill()
             return False, error_json(
                 "worker_crash",
