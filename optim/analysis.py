@@ -18,11 +18,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from optim.chain import InputSource
 from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
+from optim.fastcall import evaluate, evaluate_rows
 from optim.instruments import Instrument
 from optim.least_squares import solve_batch
 from optim.propagation import measures, regions
@@ -33,7 +34,7 @@ from optim.propagation.observations import (
     independent_readings,
     stack,
 )
-from optim.propagation.sensitivity import estimator_jacobian, implicit_jacobian
+from optim.propagation.sensitivity import implicit_jacobian
 from optim.studies.base import BuiltStudy, Study, build
 from optim.units import to_internal
 
@@ -197,13 +198,22 @@ def structure(study: Study, instrument: Instrument) -> BuiltStudy:
     return build(study, study.options_from({"named_lengths": instrument.named_lengths}))
 
 
-def check_domain(built: BuiltStudy, s: FloatArray, b: FloatArray) -> None:
-    """Refuse a set-up outside the model's domain, naming the field and the rule."""
-    with np.errstate(all="ignore"):
-        values = np.asarray(built.domain(s, b).full(), dtype=float).ravel()
+def check_domain(built: BuiltStudy, values: FloatArray) -> None:
+    """Refuse a set-up whose domain rule values are not all positive, naming the field."""
     for rule, value in zip(built.domain_rules, values):
         if not (np.isfinite(value) and value > 0):
             raise InvalidInput(rule.field, rule.text)
+
+
+def _call(fn: ca.Function, *args: FloatArray) -> list[FloatArray]:
+    """Evaluate a dense-output CasADi function; matrices come back shaped (column-major)."""
+    with np.errstate(all="ignore"):
+        flat = evaluate(fn, *args)
+    out = []
+    for k, x in enumerate(flat):
+        rows, cols = fn.size_out(k)
+        out.append(x if cols == 1 else x.reshape(cols, rows).T)
+    return out
 
 
 def lab_violations(
@@ -212,7 +222,7 @@ def lab_violations(
     """Names and wording of the lab constraints the set-up breaks."""
     if not built.lab_rules:
         return []
-    values = np.asarray(built.lab_function(s, b, lab).full(), dtype=float).ravel()
+    (values,) = _call(built.lab_function, s, b, lab)
     return [f"{r.name}: {r.text}" for r, v in zip(built.lab_rules, values) if v < -tol]
 
 
@@ -245,18 +255,18 @@ def linearize(
     inputs: InputSource | None,
     estimator: str,
 ) -> Linearization:
-    """Readings, estimates and the sensitivity to every primitive observation."""
+    """Check the domain, then readings, estimates and the sensitivity to every primitive."""
     if estimator not in ESTIMATORS:
         raise InvalidInput("estimator", f"must be one of {list(ESTIMATORS)}")
     b0 = inputs.values if inputs is not None else np.zeros(0)
-    m0 = np.asarray(built.readings(s, b0).full(), dtype=float).ravel()
-    own = own_block(built, instrument, m0)
     if estimator == "closed_form":
-        q0 = np.asarray(built.closed_form(m0, b0).full(), dtype=float).ravel()
-        jm, jb = estimator_jacobian(built.closed_jacobian, m0, b0)
+        domain, m0, q0, jm, jb = _call(built.at_setup_closed, s, b0)
+        check_domain(built, domain)
+        own = own_block(built, instrument, m0)
     else:
-        u0 = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
-        hu, hb = (np.asarray(x.full(), dtype=float) for x in built.forward_jacobian(u0, b0))
+        domain, m0, u0, hu, hb = _call(built.at_setup_ls, s, b0)
+        check_domain(built, domain)
+        own = own_block(built, instrument, m0)
         du_dm, du_db = implicit_jacobian(hu, hb, _weight(own))
         idx = list(built.study.estimate_index)
         q0, jm, jb = u0[idx], du_dm[idx], du_db[idx]
@@ -285,7 +295,6 @@ def batch_estimator(
     """The real estimator on draws of all primitives: (N, n_src + n_own) -> (N, k)."""
     n_src = inputs.n_primitives if inputs is not None else 0
     b0 = inputs.values if inputs is not None else np.zeros(0)
-    u_nominal = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
     weight = _weight(own)
     angular = np.array(built.angular_observations)
     idx = list(built.study.estimate_index)
@@ -296,6 +305,7 @@ def batch_estimator(
         m = draws[:, n_src:]
         if estimator == "closed_form":
             return evaluate_rows(built.closed_form, m, b)[0]
+        u_nominal = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
         res = solve_batch(
             built.forward, built.forward_jacobian, m, b, np.tile(u_nominal, (n, 1)), weight, angular
         )
@@ -365,7 +375,6 @@ def analyze(
     built = structure(study, instrument)
     s = setup_vector(study, full_setup)
     b0 = inputs.values if inputs is not None else np.zeros(0)
-    check_domain(built, s, b0)
     lin = linearize(built, s, instrument, inputs, estimator)
     allobs = stack(lin.blocks)
     with np.errstate(all="ignore"):

@@ -7,9 +7,11 @@ concurrent optimize requests 429, a job store that cannot be written 503.
 
 from __future__ import annotations
 
+import gc
+import json
 import logging
 import threading
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -25,6 +27,73 @@ from service.routes import health, jobs, studies
 from service.store import JobStore, StoreError
 
 log = logging.getLogger("caldoe")
+
+
+class BodyLimit:
+    """Pure ASGI middleware: a body over ``max_bytes`` gets 413 before anything parses it.
+
+    (Starlette's ``BaseHTTPMiddleware`` costs about a millisecond a request; this costs
+    nothing on requests within the limit.)
+    """
+
+    def __init__(self, app: Any, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or ())
+        length = headers.get(b"content-length")
+        if length is not None:
+            try:
+                too_big = int(length) > self.max_bytes
+            except ValueError:
+                await self._reply(send, 400, "bad Content-Length header")
+                return
+            if too_big:
+                await self._reply(send, 413, self._message())
+                return
+            await self.app(scope, receive, send)
+            return
+        seen = 0
+
+        async def counting_receive() -> Any:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.max_bytes:
+                    raise _BodyTooLarge
+            return message
+
+        try:
+            await self.app(scope, counting_receive, send)
+        except _BodyTooLarge:
+            await self._reply(send, 413, self._message())
+
+    def _message(self) -> str:
+        return f"the request body is larger than {self.max_bytes} bytes (CALDOE_MAX_BODY_BYTES)"
+
+    @staticmethod
+    async def _reply(send: Any, status: int, detail: str) -> None:
+        body = json.dumps({"detail": detail}).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": status,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
+
+
+class _BodyTooLarge(Exception):
+    pass
 
 
 def field_errors(errors: Any) -> list[dict[str, Any]]:
@@ -49,6 +118,11 @@ def field_errors(errors: Any) -> list[dict[str, Any]]:
     return out
 
 
+def app_from_env() -> FastAPI:
+    """The app configured from ``CALDOE_*`` variables (uvicorn's factory for its workers)."""
+    return create_app(Settings())
+
+
 def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> FastAPI:
     """Build the app; ``dispatch=False`` serves the API without running batch items."""
     settings = settings or Settings()
@@ -56,6 +130,11 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # Long-lived objects (modules, CasADi functions) out of the collector's way: fewer,
+        # shorter collection pauses in the request path.
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(20_000, 20, 20)
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
         yield
@@ -107,34 +186,5 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             headers={"Retry-After": "2"},
         )
 
-    @app.middleware("http")
-    async def _limit_body(request: Request, call_next: Callable[[Request], Awaitable[Any]]) -> Any:
-        length = request.headers.get("content-length")
-        too_big = JSONResponse(
-            status_code=413,
-            content={
-                "detail": f"the request body is "
-                f"larger than {settings.max_body_bytes} bytes "
-                "(CALDOE_MAX_BODY_BYTES)"
-            },
-        )
-        if length is not None:
-            try:
-                if int(length) > settings.max_body_bytes:
-                    return too_big
-            except ValueError:
-                return JSONResponse(status_code=400, content={"detail": "bad Content-Length"})
-        elif request.method in ("POST", "PUT", "PATCH"):
-            body = b""
-            async for chunk in request.stream():
-                body += chunk
-                if len(body) > settings.max_body_bytes:
-                    return too_big
-
-            async def receive() -> dict[str, Any]:
-                return {"type": "http.request", "body": body, "more_body": False}
-
-            request = Request(request.scope, receive)
-        return await call_next(request)
-
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import json
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -76,6 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--port", type=int, help="port (default 8000, CALDOE_PORT)")
     s.add_argument("--db", help="SQLite job store path (CALDOE_DB_PATH)")
     s.add_argument("--workers", type=int, help="local worker processes (CALDOE_WORKERS)")
+    s.add_argument("--http-workers", type=int, help="uvicorn processes (CALDOE_HTTP_WORKERS)")
     b = sub.add_parser("batch", help="run a batch file of analyze/optimize requests")
     b.add_argument("file", help="batch JSON file ({'requests': [...]}), or - for stdin")
     b.add_argument("--out", help="write result JSON lines here (default standard output)")
@@ -114,17 +116,14 @@ def _serve(args: argparse.Namespace) -> int:
     from service.app import create_app
     from service.config import Settings
 
-    overrides = {
-        k: v
-        for k, v in (
-            ("host", args.host),
-            ("port", args.port),
-            ("db_path", args.db),
-            ("workers", args.workers),
-        )
-        if v is not None
+    given = {
+        "host": args.host,
+        "port": args.port,
+        "db_path": args.db,
+        "workers": args.workers,
+        "http_workers": args.http_workers,
     }
-    settings = Settings(**overrides)
+    settings = Settings(**{k: v for k, v in given.items() if v is not None})
     if not settings.auth_enabled and not _is_loopback(settings.host):
         print(
             f"caldoe: no API keys configured (CALDOE_API_KEYS): binding to 127.0.0.1 "
@@ -134,13 +133,35 @@ def _serve(args: argparse.Namespace) -> int:
         settings = settings.model_copy(update={"host": "127.0.0.1"})
     elif not settings.auth_enabled:
         print("caldoe: no API keys configured: serving on localhost only", file=sys.stderr)
+    dask = f", Dask {settings.dask_scheduler}" if settings.dask_scheduler else ""
     print(
         f"caldoe: http://{settings.host}:{settings.port}  (docs at /docs, job store "
-        f"{settings.db_path}, {settings.workers} local workers"
-        f"{', Dask ' + settings.dask_scheduler if settings.dask_scheduler else ''})",
+        f"{settings.db_path}, {settings.http_workers} HTTP and {settings.workers} local "
+        f"worker processes{dask})",
         file=sys.stderr,
     )
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    if settings.http_workers == 1:
+        uvicorn.run(
+            create_app(settings), host=settings.host, port=settings.port, log_level="warning"
+        )
+        return EXIT_OK
+    # several processes: each builds its own app from the environment
+    os.environ.update(
+        {
+            "CALDOE_DB_PATH": str(settings.db_path),
+            "CALDOE_WORKERS": str(settings.workers),
+            "CALDOE_HOST": settings.host,
+            "CALDOE_PORT": str(settings.port),
+        }
+    )
+    uvicorn.run(
+        "service.app:app_from_env",
+        factory=True,
+        host=settings.host,
+        port=settings.port,
+        workers=settings.http_workers,
+        log_level="warning",
+    )
     return EXIT_OK
 
 

@@ -42,6 +42,13 @@ class Settings(BaseSettings):
         le=256,
         description="Worker processes of the local pool (default: the CPUs).",
     )
+    http_workers: int = Field(
+        default_factory=_default_workers,
+        ge=1,
+        le=64,
+        description="uvicorn processes serving HTTP (default: the CPUs); one of them runs "
+        "the batch queue.",
+    )
     dask_scheduler: str | None = Field(
         None,
         description="tcp://host:port of an existing Dask "

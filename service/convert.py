@@ -62,35 +62,52 @@ def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> Des
 def _region(r: Region | None) -> out.Ellipsoid | None:
     if r is None:
         return None
-    d = asdict(r)
-    d["names"], d["radii"] = list(r.names), list(r.radii)
-    d["axes"] = [list(a) for a in r.axes]
-    return out.Ellipsoid(**d)
+    return out.Ellipsoid.model_construct(
+        names=list(r.names),
+        unit=r.unit,
+        coverage=r.coverage,
+        radii=list(r.radii),
+        axes=[list(a) for a in r.axes],
+        quantile=r.quantile,
+        kappa=r.kappa,
+        method=r.method,
+    )
+
+
+def _fields(obj: Any) -> dict[str, Any]:
+    """A flat dataclass's fields (``dataclasses.asdict`` deep-copies: ten times slower)."""
+    return dict(vars(obj))
 
 
 def analysis_fields(a: Analysis) -> dict[str, Any]:
-    """The fields of an :class:`~schemas.responses.AnalyzeResponse` for an analysis."""
+    """The fields of an :class:`~schemas.responses.AnalyzeResponse` for an analysis.
+
+    The core's results are already checked, so the models are constructed unvalidated.
+    """
     estimates = {}
     for e in a.estimates:
-        d = asdict(e)
+        d = _fields(e)
         name = d.pop("name")
-        d["contributions"] = [out.Contribution(**c) for c in d["contributions"]]
-        estimates[name] = out.Estimate(**d)
+        d["contributions"] = [
+            out.Contribution.model_construct(**_fields(c)) for c in e.contributions
+        ]
+        estimates[name] = out.Estimate.model_construct(**d)
+    mc = a.monte_carlo
     return dict(
         study=a.study,
         estimator=a.estimator,
         setup=a.setup,
         lab=a.lab,
         estimates=estimates,
-        covariance=out.Covariance(
+        covariance=out.Covariance.model_construct(
             names=list(a.covariance_names),
             matrix=[list(r) for r in a.covariance],
             correlation=[list(r) for r in a.correlation],
         ),
-        observations=[out.Observation(**asdict(o)) for o in a.observations],
+        observations=[out.Observation.model_construct(**_fields(o)) for o in a.observations],
         ellipsoid=_region(a.ellipsoid),
         zonotope_ellipsoid=_region(a.zonotope_ellipsoid),
-        monte_carlo=out.MonteCarlo(**asdict(a.monte_carlo)) if a.monte_carlo else None,
+        monte_carlo=out.MonteCarlo.model_construct(**_fields(mc)) if mc else None,
         inputs_origin=a.inputs_origin,
         warnings=list(a.warnings),
     )

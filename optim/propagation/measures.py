@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from optim.errors import InvalidInput
 from optim.propagation.observations import FloatArray
@@ -49,7 +49,7 @@ def coverage_factor(probability: float) -> float:
     """Coverage factor ``k_p`` of a normal output, ``Phi^-1((1 + p) / 2)`` (JCGM 100 G.1.3)."""
     if not 0.0 < probability < 1.0:
         raise InvalidInput("coverage", "must lie strictly between 0 and 1")
-    return float(stats.norm.ppf(0.5 * (1.0 + probability)))
+    return float(special.ndtri(0.5 * (1.0 + probability)))  # norm.ppf, without its overhead
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import spatial, stats
+from scipy import spatial, special
 
 from optim.errors import InvalidInput
 from optim.propagation.observations import FloatArray, _psd_factor
@@ -76,6 +76,11 @@ def principal_axes(matrix: FloatArray) -> tuple[FloatArray, FloatArray]:
     return np.clip(w, 0.0, None), v.T.copy()
 
 
+def chi2_quantile(probability: float, dof: int) -> float:
+    """``chi2_p(n)``: ``2 P^-1(n/2, p)`` with the regularised incomplete gamma function."""
+    return float(2.0 * special.gammaincinv(0.5 * dof, probability))
+
+
 def confidence_ellipsoid(
     covariance: FloatArray, probability: float, quantile: float | None = None
 ) -> Ellipsoid:
@@ -92,7 +97,7 @@ def confidence_ellipsoid(
     _check_probability(probability)
     cov = np.asarray(covariance, dtype=float)
     n = cov.shape[0]
-    q = float(stats.chi2.ppf(probability, n)) if quantile is None else float(quantile)
+    q = chi2_quantile(probability, n) if quantile is None else float(quantile)
     if not q > 0 or not math.isfinite(q):
         raise InvalidInput("chi2_quantile", "must be a positive finite number")
     lam, axes = principal_axes(cov)

@@ -153,6 +153,8 @@ class BuiltStudy:
     domain: ca.Function  # (s, b) -> rule values (> 0 required)
     lab_rules: tuple[Rule, ...]
     lab_function: ca.Function  # (s, b, lab) -> rule values (>= 0 required)
+    at_setup_closed: ca.Function  # (s, b) -> (domain, m0, q0, dq/dm, dq/db), one call
+    at_setup_ls: ca.Function  # (s, b) -> (domain, m0, u0, dh/du, dh/db), one call
 
     @property
     def n_obs(self) -> int:
@@ -201,9 +203,39 @@ def build(study: Study, options: Options = ()) -> BuiltStudy:
         domain=ca.Function("domain", [s, b], [ca.vertcat(*[r.expr for r in dom])]),
         lab_rules=tuple(labr),
         lab_function=ca.Function(
-            "lab", [s, b, lab_vec], [ca.vertcat(*[r.expr for r in labr]) if labr else ca.SX(0, 1)]
+            "lab",
+            [s, b, lab_vec],
+            [D(ca.vertcat(*[r.expr for r in labr])) if labr else ca.SX(0, 1)],
         ),
+        **_at_setup(study, options, s, b, m, q, u, h, dom),
     )
+
+
+def _at_setup(
+    study: Study,
+    options: Options,
+    s: ca.SX,
+    b: ca.SX,
+    m: ca.SX,
+    q: ca.SX,
+    u: ca.SX,
+    h: ca.SX,
+    dom: list[Rule],
+) -> dict[str, ca.Function]:
+    """Everything an analysis needs at one set-up, in one call per estimator route."""
+    m0 = study.readings(s, b, options)
+    u0 = study.truth(s, b, options)
+    domain = ca.vertcat(*[r.expr for r in dom])
+    sub_m = [ca.substitute(x, m, m0) for x in (q, ca.jacobian(q, m), ca.jacobian(q, b))]
+    sub_u = [ca.substitute(x, u, u0) for x in (ca.jacobian(h, u), ca.jacobian(h, b))]
+    return {
+        "at_setup_closed": ca.Function(
+            "at_setup_closed", [s, b], [D(domain), D(m0), *[D(x) for x in sub_m]]
+        ),
+        "at_setup_ls": ca.Function(
+            "at_setup_ls", [s, b], [D(domain), D(m0), D(u0), *[D(x) for x in sub_u]]
+        ),
+    }
 
 
 def wrap_angle(x: ca.SX) -> ca.SX:

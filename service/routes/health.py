@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -8,6 +9,7 @@ from fastapi import APIRouter, Request
 router = APIRouter(prefix="/v1", tags=["health"])
 
 
+@cache
 def _version() -> str:
     try:
         return version("caldoe")
@@ -16,7 +18,7 @@ def _version() -> str:
 
 
 @router.get("/health", summary="Liveness and configuration summary (no key needed)")
-def health(request: Request) -> dict[str, Any]:
+async def health(request: Request) -> dict[str, Any]:
     settings = request.app.state.settings
     dispatcher = request.app.state.dispatcher
     return {

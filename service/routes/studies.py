@@ -10,6 +10,7 @@ import threading
 from typing import Any
 
 from fastapi import APIRouter, Body, HTTPException, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from pydantic import BaseModel
 
@@ -72,8 +73,16 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
     def add(study: Study) -> None:
         model = REQUEST_MODELS[study.name]
 
-        def analyze(request: model, owner: OwnerDep, settings: SettingsDep) -> Response:  # type: ignore[valid-type]
-            return _json(actions.analyze(request, settings.request_time_limit_s))
+        async def analyze(
+            request: model,  # type: ignore[valid-type]
+            owner: OwnerDep,
+            settings: SettingsDep,
+        ) -> Response:
+            limit = settings.request_time_limit_s
+            if request.monte_carlo is None:  # type: ignore[attr-defined]
+                # about a millisecond of CPU: on the loop, as a thread hop costs more
+                return _json(actions.analyze(request, limit))
+            return _json(await run_in_threadpool(actions.analyze, request, limit))
 
         def optimize(request: model, owner: OwnerDep, settings: SettingsDep) -> Response:  # type: ignore[valid-type]
             if not solves.acquire(blocking=False):

@@ -1,0 +1,147 @@
+"""REST latency and batch throughput, measured in one run on loopback.
+
+Prints analyze latency p50/p99 and requests per second at concurrency 1 and 16 against a
+real ``caldoe serve`` (goals: p99 under 20 ms at concurrency 16, at least 500 requests per
+second), and the batch throughput of the local process pool against serial execution
+(goal: a speed-up of at least 1.7 on this 2-core machine).
+
+Run: ``python bench/service_load.py [--requests N] [--items M]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from service.batch import run_local
+from service.executors import LocalPool
+from service.worker import run_item
+
+ROOT = Path(__file__).resolve().parents[1]
+REQUEST = json.loads((ROOT / "examples" / "precalibration.json").read_text())
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _start(port: int, db: Path) -> subprocess.Popen[bytes]:
+    env = dict(os.environ, CALDOE_DB_PATH=str(db))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+        env=env,
+        start_new_session=True,
+        stderr=subprocess.DEVNULL,
+    )
+    for _ in range(300):
+        try:
+            httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=1)
+            return proc
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    raise SystemExit("server did not start")
+
+
+def _stats(lat: list[float], wall: float) -> str:
+    a = np.array(lat) * 1000
+    return (
+        f"p50 {np.percentile(a, 50):6.2f} ms  p99 {np.percentile(a, 99):6.2f} ms  "
+        f"{len(a) / wall:7.0f} req/s"
+    )
+
+
+def sequential(url: str, n: int) -> str:
+    lat = []
+    with httpx.Client(base_url=url) as c:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            t = time.perf_counter()
+            c.post("/v1/studies/precalibration/analyze", json=REQUEST).raise_for_status()
+            lat.append(time.perf_counter() - t)
+        wall = time.perf_counter() - t0
+    return _stats(lat, wall)
+
+
+async def concurrent(url: str, n: int, conc: int) -> str:
+    lat: list[float] = []
+    limits = httpx.Limits(max_connections=conc, max_keepalive_connections=conc)
+    async with httpx.AsyncClient(base_url=url, limits=limits) as c:
+
+        async def worker(k: int) -> None:
+            for _ in range(k):
+                t = time.perf_counter()
+                r = await c.post("/v1/studies/precalibration/analyze", json=REQUEST)
+                r.raise_for_status()
+                lat.append(time.perf_counter() - t)
+
+        t0 = time.perf_counter()
+        await asyncio.gather(*(worker(n // conc) for _ in range(conc)))
+        wall = time.perf_counter() - t0
+    return _stats(lat, wall)
+
+
+def batch(items: int) -> tuple[float, float]:
+    reqs = [
+        (
+            f"i{i}",
+            "optimize",
+            json.dumps({**REQUEST, "setup": {**REQUEST["setup"], "X1": -200 + 10 * i}}),
+        )
+        for i in range(items)
+    ]
+    t0 = time.perf_counter()
+    for _cid, action, req in reqs:
+        run_item(action, req, None)
+    serial = time.perf_counter() - t0
+    pool = LocalPool(2, 600.0)
+    try:
+        run_local(reqs[:2], pool, lambda line, ok: None)  # start the workers first
+        t0 = time.perf_counter()
+        run_local(reqs, pool, lambda line, ok: None)
+        pooled = time.perf_counter() - t0
+    finally:
+        pool.close()
+    return items / serial, items / pooled
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--requests", type=int, default=1600)
+    ap.add_argument("--items", type=int, default=60)
+    args = ap.parse_args()
+    port = _port()
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = _start(port, Path(tmp) / "jobs.sqlite")
+        url = f"http://127.0.0.1:{port}"
+        try:
+            sequential(url, 50)  # warm up
+            print("analyze, pre-calibration of the thesis lab, loopback, one uvicorn process")
+            print(f"  concurrency  1: {sequential(url, args.requests // 4)}")
+            print(f"  concurrency 16: {asyncio.run(concurrent(url, args.requests, 16))}")
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(15)
+    serial, pooled = batch(args.items)
+    print(
+        f"batch of {args.items} optimize items: serial {serial:.1f} items/s, local pool of 2 "
+        f"{pooled:.1f} items/s, speed-up {pooled / serial:.2f} (goal >= 1.7)"
+    )
+    print("goals: p99 < 20 ms at concurrency 16; >= 500 analyze requests per second")
+
+
+if __name__ == "__main__":
+    main()
