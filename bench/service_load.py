@@ -5,7 +5,10 @@ real ``caldoe serve`` (goals: p99 under 20 ms at concurrency 16, at least 500 re
 second), and the batch throughput of the local process pool against serial execution
 (goal: a speed-up of at least 1.7 on this 2-core machine).
 
-Run: ``python bench/service_load.py [--requests N] [--items M]``.
+The load comes from ``wrk`` when it is installed (``apt-get install wrk``: a C client that
+leaves the two cores to the server), else from httpx in this process.
+
+Run: ``python bench/service_load.py [--requests N] [--items M] [--seconds S]``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import argparse
 import asyncio
 import json
 import os
+import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -94,6 +99,45 @@ async def concurrent(url: str, n: int, conc: int) -> str:
     return _stats(lat, wall)
 
 
+_WRK_SCRIPT = """
+wrk.method = "POST"
+wrk.headers["Content-Type"] = "application/json"
+wrk.body = [[%s]]
+"""
+
+
+def with_wrk(url: str, conc: int, seconds: float) -> str:
+    with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as fh:
+        fh.write(_WRK_SCRIPT % json.dumps(REQUEST))
+    out = subprocess.run(
+        [
+            "wrk",
+            "-t1",
+            f"-c{conc}",
+            f"-d{int(seconds)}s",
+            "--latency",
+            "-s",
+            fh.name,
+            f"{url}/v1/studies/precalibration/analyze",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    os.unlink(fh.name)
+
+    def ms(tag: str) -> float:
+        m = re.search(rf"{tag}\s+([\d.]+)(us|ms|s)", out)
+        if not m:
+            return float("nan")
+        return float(m.group(1)) * {"us": 1e-3, "ms": 1.0, "s": 1e3}[m.group(2)]
+
+    rate = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
+    errors = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
+    bad = f", {errors.group(1)} non-2xx" if errors else ""
+    return f"p50 {ms('50%'):6.2f} ms  p99 {ms('99%'):6.2f} ms  {rate:7.0f} req/s (wrk{bad})"
+
+
 def batch(items: int) -> tuple[float, float]:
     reqs = [
         (
@@ -122,16 +166,24 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--requests", type=int, default=1600)
     ap.add_argument("--items", type=int, default=60)
+    ap.add_argument("--seconds", type=float, default=10.0, help="duration of a wrk run")
     args = ap.parse_args()
     port = _port()
     with tempfile.TemporaryDirectory() as tmp:
         proc = _start(port, Path(tmp) / "jobs.sqlite")
         url = f"http://127.0.0.1:{port}"
         try:
-            sequential(url, 50)  # warm up
-            print("analyze, pre-calibration of the thesis lab, loopback, one uvicorn process")
-            print(f"  concurrency  1: {sequential(url, args.requests // 4)}")
-            print(f"  concurrency 16: {asyncio.run(concurrent(url, args.requests, 16))}")
+            sequential(url, 200)  # warm up every server process
+            print("analyze, pre-calibration of the thesis lab, loopback, `caldoe serve` defaults")
+            if shutil.which("wrk"):
+                for conc in (1, 16):
+                    print(f"  concurrency {conc:2d}: {with_wrk(url, conc, args.seconds)}")
+            else:
+                print(f"  concurrency  1: {sequential(url, args.requests // 4)} (httpx)")
+                print(
+                    f"  concurrency 16: {asyncio.run(concurrent(url, args.requests, 16))} "
+                    "(httpx, sharing the cores with the server)"
+                )
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(15)
