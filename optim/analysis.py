@@ -142,41 +142,39 @@ class Analysis:
         raise KeyError(name)
 
 
-def resolve_setup(study: Study, setup: Mapping[str, float] | None) -> dict[str, float]:
-    """The full set-up in API units: the request's values, study defaults for the rest."""
-    given = dict(setup or {})
-    unknown = set(given) - set(study.setup_names)
+def _resolve(
+    field: str,
+    kind: str,
+    study: Study,
+    defaults: Mapping[str, float],
+    given: Mapping[str, float] | None,
+) -> dict[str, float]:
+    """``defaults`` overridden by ``given``, each value checked finite, unknown names refused."""
+    values = dict(given or {})
+    unknown = set(values) - set(defaults)
     if unknown:
         raise InvalidInput(
-            f"setup.{sorted(unknown)[0]}",
-            f"unknown setup variable; {study.name} takes {list(study.setup_names)}",
+            f"{field}.{sorted(unknown)[0]}", f"unknown {kind}; {study.name} takes {list(defaults)}"
         )
     out = {}
-    for v in study.setup:
-        value = float(given.get(v.name, v.default))
+    for name, default in defaults.items():
+        value = float(values.get(name, default))
         if not math.isfinite(value):
-            raise InvalidInput(f"setup.{v.name}", "must be a finite number")
-        out[v.name] = value
+            raise InvalidInput(f"{field}.{name}", "must be a finite number")
+        out[name] = value
     return out
+
+
+def resolve_setup(study: Study, setup: Mapping[str, float] | None) -> dict[str, float]:
+    """The full set-up in API units: the request's values, study defaults for the rest."""
+    defaults = {v.name: v.default for v in study.setup}
+    return _resolve("setup", "setup variable", study, defaults, setup)
 
 
 def resolve_lab(study: Study, lab: Mapping[str, float] | None) -> dict[str, float]:
     """Lab parameters in API units: the request's, thesis defaults for the rest."""
-    given = dict(lab or {})
-    known = {p.name for p in study.lab_parameters}
-    unknown = set(given) - known
-    if unknown:
-        raise InvalidInput(
-            f"lab.{sorted(unknown)[0]}",
-            f"unknown lab parameter; {study.name} takes {sorted(known)}",
-        )
-    out = {}
-    for p in study.lab_parameters:
-        value = float(given.get(p.name, p.default))
-        if not math.isfinite(value):
-            raise InvalidInput(f"lab.{p.name}", "must be a finite number")
-        out[p.name] = value
-    return out
+    defaults = {p.name: p.default for p in study.lab_parameters}
+    return _resolve("lab", "lab parameter", study, defaults, lab)
 
 
 def setup_vector(study: Study, setup: Mapping[str, float]) -> FloatArray:

@@ -7,7 +7,7 @@ defaults; default bounds are the thesis lab's (``GET /v1/studies`` lists them).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, ClassVar, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
@@ -49,6 +49,21 @@ class _Common(Strict):
     monte_carlo: MonteCarloSpec | None = Field(None, description="Run a Monte Carlo check.")
     objective: Objective = Field(default_factory=Objective, description="optimize only.")
     solver: SolverOptions = Field(default_factory=SolverOptions, description="optimize only.")
+
+    #: The study's estimates: the names ``objective.weights`` may use.
+    estimate_names: ClassVar[tuple[str, ...]] = ()
+
+    @field_validator("bounds", check_fields=False)
+    @classmethod
+    def _bounds_ordered(
+        cls, v: dict[str, tuple[float, float]] | None
+    ) -> dict[str, tuple[float, float]] | None:
+        return _check_bounds(v)
+
+    @field_validator("objective")
+    @classmethod
+    def _weights_named(cls, v: Objective) -> Objective:
+        return _check_weights(v, cls.estimate_names)
 
 
 # --- precalibration -----------------------------------------------------------------------
@@ -94,6 +109,8 @@ class PrecalibrationLab(Strict):
 class PrecalibrationRequest(_Common):
     """Pre-calibration: estimate L, gamma1, gamma2 from a ruler (thesis 4.2, 5.2)."""
 
+    estimate_names: ClassVar[tuple[str, ...]] = ("L", "gamma1", "gamma2")
+
     study: Literal["precalibration"] = Field(description="The study: 'precalibration'.")
     setup: PrecalibrationSetup = Field(default_factory=PrecalibrationSetup)
     lab: PrecalibrationLab = Field(default_factory=PrecalibrationLab)
@@ -105,18 +122,6 @@ class PrecalibrationRequest(_Common):
         description="[low, high] per set-up variable, mm (default the thesis lab: "
         "500 <= L, R <= 3000, Y_opt <= Y1, Y2 <= 4000).",
     )
-
-    @field_validator("bounds")
-    @classmethod
-    def _bounds_ordered(
-        cls, v: dict[str, tuple[float, float]] | None
-    ) -> dict[str, tuple[float, float]] | None:
-        return _check_bounds(v)
-
-    @field_validator("objective")
-    @classmethod
-    def _weights(cls, v: Objective) -> Objective:
-        return _check_weights(v, ("L", "gamma1", "gamma2"))
 
 
 # --- point ---------------------------------------------------------------------------------
@@ -144,6 +149,8 @@ class PointLab(Strict):
 class PointRequest(_Common):
     """Triangulation of a point from two azimuths and one elevation (A.2, B.3)."""
 
+    estimate_names: ClassVar[tuple[str, ...]] = ("X", "Y", "Z")
+
     study: Literal["point"] = Field(description="The study: 'point'.")
     setup: PointSetup = Field(default_factory=PointSetup)
     lab: PointLab = Field(default_factory=PointLab)
@@ -161,18 +168,6 @@ class PointRequest(_Common):
     bounds: dict[PointVar, tuple[Millimetres, Millimetres]] | None = Field(
         None, description="[low, high] per coordinate, mm."
     )
-
-    @field_validator("bounds")
-    @classmethod
-    def _bounds_ordered(
-        cls, v: dict[str, tuple[float, float]] | None
-    ) -> dict[str, tuple[float, float]] | None:
-        return _check_bounds(v)
-
-    @field_validator("objective")
-    @classmethod
-    def _weights(cls, v: Objective) -> Objective:
-        return _check_weights(v, ("X", "Y", "Z"))
 
     @model_validator(mode="after")
     def _one_source(self) -> PointRequest:
