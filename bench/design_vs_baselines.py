@@ -24,6 +24,7 @@ from scipy.optimize import minimize
 
 from optim.analysis import analyze, lab_vector, resolve_lab, setup_vector, structure
 from optim.design import DesignSettings, optimize
+from optim.design.ipopt import get_solver
 from optim.design.problem import (
     Structure,
     build_nlp,
@@ -113,13 +114,23 @@ def main() -> None:
     worst_violation = max(x[3] for x in slsqp)
     slsqp_time = statistics.median(x[1] for x in slsqp)
 
+    timings = {"interpreted": single}
+    cset = DesignSettings(starts=args.starts, seed=0, compiled=True)
+    t0 = time.perf_counter()
+    optimize(STUDY, setup=INITIAL, instrument=inst, settings=cset)
+    build = time.perf_counter() - t0
+    rc = optimize(STUDY, setup=INITIAL, instrument=inst, settings=cset)
+    if get_solver(nlp, cset).compiled:
+        timings["compiled"] = statistics.median(x.time_ms for x in rc.starts) / 1000.0
+
     print(
-        f"pre-calibration design, {args.starts} starts (solver built in {first:.2f} s with "
-        f"the first design; a whole design {1000 * total:.0f} ms)"
+        f"pre-calibration design, {args.starts} starts (interpreted solver built in "
+        f"{first:.2f} s with the first design, compiled one in {build:.1f} s incl. cache; a "
+        f"whole design {1000 * total:.0f} ms)"
     )
     print(
         f"  caldoe multistart optimum      {ours:.6f}  ({res.successful_starts}/"
-        f"{len(res.starts)} starts converged)"
+        f"{len(res.starts)} starts converged; compiled: {rc.objective_value:.6f})"
     )
     print(
         f"  grid search {args.grid}^6 optimum       {grid_best:.6f}  "
@@ -136,20 +147,10 @@ def main() -> None:
         f"  objective SLSQP / caldoe       {slsqp_best / ours:10.7f}  (>= 1; SLSQP's best "
         f"point lies {1e3 * best_run[3]:.2g} um outside the lab)"
     )
-    print(f"  time grid / one Ipopt start    {grid_time / single:8.1f}  (>= 20)")
-    print(f"  time SLSQP / Ipopt, a start    {slsqp_time / single:8.1f}  (>= 5)")
-    print(f"  median Ipopt start             {1000 * single:8.2f} ms (< 5 ms)")
-    if args.jit:
-        jset = DesignSettings(starts=args.starts, seed=0, jit=True)
-        t0 = time.perf_counter()
-        optimize(STUDY, setup=INITIAL, instrument=inst, settings=jset)
-        build = time.perf_counter() - t0
-        rj = optimize(STUDY, setup=INITIAL, instrument=inst, settings=jset)
-        med = statistics.median(s.time_ms for s in rj.starts)
-        print(
-            f"  with CasADi JIT (compiled in {build:.1f} s): median start {med:.2f} ms, "
-            f"objective {rj.objective_value:.6f}; time SLSQP / Ipopt {slsqp_time / med * 1e3:.1f}"
-        )
+    for label, t in timings.items():
+        print(f"  {label:12s} time grid / one Ipopt start  {grid_time / t:8.1f}  (>= 20)")
+        print(f"  {label:12s} time SLSQP / one Ipopt start {slsqp_time / t:8.1f}  (>= 5)")
+        print(f"  {label:12s} median Ipopt start           {1000 * t:8.2f} ms (< 5 ms)")
 
 
 if __name__ == "__main__":

@@ -116,7 +116,9 @@ def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeRespons
     return convert.analysis_response(a, precal)
 
 
-def optimize(req: BaseModel, time_limit_s: float | None = None) -> OptimizeResponse:
+def optimize(
+    req: BaseModel, time_limit_s: float | None = None, *, compiled: bool = False
+) -> OptimizeResponse:
     """Optimize the request's free set-up variables.
 
     The multistart stops at ``time_limit_s`` (or the request's own ``solver.time_limit_s``,
@@ -131,7 +133,7 @@ def optimize(req: BaseModel, time_limit_s: float | None = None) -> OptimizeRespo
             free=r.free,
             bounds=r.bounds,
             objective=convert.objective(r.objective),
-            settings=convert.settings(r.solver, time_limit_s),
+            settings=convert.settings(r.solver, time_limit_s, compiled=compiled),
             **_kwargs(r),
         )
     except InvalidInput as exc:
@@ -143,7 +145,7 @@ ACTIONS = ("analyze", "optimize")
 
 
 def run(
-    data: Any, action: str, time_limit_s: float | None = None
+    data: Any, action: str, time_limit_s: float | None = None, *, compiled: bool = False
 ) -> AnalyzeResponse | OptimizeResponse:
     """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
     if action not in ACTIONS:
@@ -153,4 +155,4 @@ def run(
     req = parse(data)
     if action == "analyze":
         return analyze(req, time_limit_s)
-    return optimize(req, time_limit_s)
+    return optimize(req, time_limit_s, compiled=compiled)

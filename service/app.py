@@ -157,6 +157,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             lambda: make_executor(
                 workers=settings.workers,
                 time_limit_s=settings.request_time_limit_s,
+                compiled=settings.compile_nlp,
                 dask=settings.dask_scheduler,
             ),
             settings.poll_interval_s,

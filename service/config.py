@@ -54,6 +54,12 @@ class Settings(BaseSettings):
         description="tcp://host:port of an existing Dask "
         "scheduler: batch items then run on that cluster.",
     )
+    compile_nlp: bool = Field(
+        False,
+        description="Compile each design NLP to C once (needs "
+        "a C compiler; cached in CALDOE_CACHE_DIR): optimize runs about "
+        "1.6x faster after a first build of about 10 s per structure.",
+    )
     max_body_bytes: int = Field(5_000_000, ge=1_000, description="Largest request body, bytes.")
     max_batch_items: int = Field(10_000, ge=1, description="Most requests in one batch job.")
     max_concurrent_solves: int = Field(

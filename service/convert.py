@@ -41,7 +41,9 @@ def objective(spec: wire.Objective) -> Objective:
     return Objective(measure=spec.measure, form=spec.form, weights=spec.weights)
 
 
-def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> DesignSettings:
+def settings(
+    spec: wire.SolverOptions, time_limit_s: float | None = None, *, compiled: bool = False
+) -> DesignSettings:
     """Solver settings; a server's time limit caps the request's own."""
     if time_limit_s is None:
         return DesignSettings(
@@ -49,6 +51,7 @@ def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> Des
             seed=spec.seed,
             max_iter=spec.max_iter,
             time_limit_s=spec.time_limit_s,
+            compiled=compiled,
         )
     return DesignSettings(
         starts=spec.starts,
@@ -56,6 +59,7 @@ def settings(spec: wire.SolverOptions, time_limit_s: float | None = None) -> Des
         max_iter=spec.max_iter,
         time_limit_s=min(spec.time_limit_s, time_limit_s),
         start_time_limit_s=time_limit_s,
+        compiled=compiled,
     )
 
 

@@ -106,10 +106,15 @@ class LocalPool:
     """
 
     def __init__(
-        self, workers: int, time_limit_s: float, target: Callable[..., tuple[bool, str]] = run_item
+        self,
+        workers: int,
+        time_limit_s: float,
+        target: Callable[..., tuple[bool, str]] = run_item,
+        compiled: bool = False,
     ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
+        self.compiled = compiled
         ctx = mp.get_context("spawn")
         self._workers = [_Worker(ctx, target) for _ in range(workers)]
         self._locks = [threading.Lock() for _ in range(workers)]
@@ -117,7 +122,8 @@ class LocalPool:
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
         with self._locks[slot]:
             return self._workers[slot].call(
-                (action, request_json, self.time_limit_s), self.time_limit_s + _GRACE_S
+                (action, request_json, self.time_limit_s, self.compiled),
+                self.time_limit_s + _GRACE_S,
             )
 
     def close(self) -> None:
@@ -128,7 +134,9 @@ class LocalPool:
 class DaskPool:
     """Items as tasks on an existing Dask distributed cluster."""
 
-    def __init__(self, address: str, time_limit_s: float, slots: int | None = None) -> None:
+    def __init__(
+        self, address: str, time_limit_s: float, slots: int | None = None, compiled: bool = False
+    ) -> None:
         try:
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - depends on the install
@@ -139,11 +147,14 @@ class DaskPool:
         threads = sum(self.client.nthreads().values()) or 1
         self.slots = slots or threads
         self.time_limit_s = time_limit_s
+        self.compiled = compiled
 
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
         from distributed import TimeoutError as DaskTimeout
 
-        fut = self.client.submit(run_item, action, request_json, self.time_limit_s, pure=False)
+        fut = self.client.submit(
+            run_item, action, request_json, self.time_limit_s, self.compiled, pure=False
+        )
         try:
             ok, payload = fut.result(timeout=self.time_limit_s + _GRACE_S)
             return bool(ok), str(payload)
@@ -157,8 +168,10 @@ class DaskPool:
         self.client.close()
 
 
-def make_executor(*, workers: int, time_limit_s: float, dask: str | None) -> Executor:
+def make_executor(
+    *, workers: int, time_limit_s: float, dask: str | None, compiled: bool = False
+) -> Executor:
     """The local pool, or the Dask cluster at ``dask``."""
     if dask:
-        return DaskPool(dask, time_limit_s)
-    return LocalPool(workers, time_limit_s)
+        return DaskPool(dask, time_limit_s, compiled=compiled)
+    return LocalPool(workers, time_limit_s, compiled=compiled)

@@ -13,11 +13,13 @@ from typing import Any
 from service import actions
 
 
-def run_item(action: str, request_json: str, time_limit_s: float | None) -> tuple[bool, str]:
+def run_item(
+    action: str, request_json: str, time_limit_s: float | None, compiled: bool = False
+) -> tuple[bool, str]:
     """Run ``action`` on a request; returns ``(ok, JSON text)`` of the response or error."""
     try:
         data: Any = json.loads(request_json)
-        response = actions.run(data, action, time_limit_s)
+        response = actions.run(data, action, time_limit_s, compiled=compiled)
     except actions.RequestError as exc:
         return False, json.dumps(
             {"type": "invalid_request", "message": str(exc), "errors": exc.errors}

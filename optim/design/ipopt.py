@@ -6,6 +6,7 @@ never raises for a numerical failure.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -13,12 +14,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from optim.design.compiled import compiled_nlp
 from optim.design.problem import DesignNLP
 from optim.design.settings import DesignSettings
 from optim.design.status import Status, from_ipopt
+from optim.errors import SolverError
 from optim.propagation.observations import FloatArray
 
 _INF = 1e20
+log = logging.getLogger("caldoe.design")
 
 
 @dataclass(frozen=True)
@@ -51,18 +55,19 @@ class IpoptSolver:
             "ipopt.bound_relax_factor": 0.0,
             "ipopt.constr_viol_tol": 1e-8,  # rows are in metres: 1e-5 mm
         }
-        if settings.jit:
-            opts.update(
-                {
-                    "jit": True,
-                    "compiler": "shell",
-                    "jit_options": {"flags": ["-O2"], "verbose": False},
-                }
-            )
         if not settings.exact_hessian:
             opts["ipopt.hessian_approximation"] = "limited-memory"
         opts.update(dict(settings.nlpsol_opts))
         self.nlp = nlp
+        self.compiled = False
+        if settings.compiled:
+            try:
+                library = compiled_nlp(nlp.x, nlp.p, nlp.f, nlp.g)
+                self._solver = ca.nlpsol("design", "ipopt", str(library), opts)
+                self.compiled = True
+                return
+            except (SolverError, RuntimeError) as exc:  # no compiler: interpret instead
+                log.warning("using the interpreted design NLP: %s", exc)
         self._solver = ca.nlpsol(
             "design", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts
         )
@@ -117,7 +122,7 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
         settings.tol,
         settings.start_time_limit_s,
         settings.exact_hessian,
-        settings.jit,
+        settings.compiled,
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)

@@ -237,10 +237,9 @@ def optimize(
     lbz[fixed] = ubz[fixed] = z_init[fixed]
 
     starts = _starts(nlp, p, z_init, lbz, ubz, settings)
-    n_g = nlp.g.numel()
     lbx = np.concatenate([lbz, np.zeros(nlp.n_t + nlp.n_zeta)])
     ubx = np.concatenate([ubz, np.full(nlp.n_t + nlp.n_zeta, infinity())])
-    lbg, ubg = nlp.g_lower, np.full(n_g, infinity())
+    lbg, ubg = nlp.g_lower, np.minimum(nlp.g_upper, infinity())
 
     outcomes: list[StartOutcome] = []
     solutions = []
@@ -365,7 +364,8 @@ def _x0(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> FloatArray:
     s0 = z0 * nlp.scale
     parts = [z0]
     if nlp.n_t:
-        parts.append(np.asarray(nlp.epigraph_init(s0, p).full()).ravel() * 1.001 + 1e-9)
+        v = np.asarray(nlp.epigraph_init(s0, p).full()).ravel()
+        parts += [np.maximum(v, 0.0) + 1e-3, np.maximum(-v, 0.0) + 1e-3]
     if nlp.n_zeta:
         e = np.asarray(nlp.errors(s0, p).full()).ravel()
         w = p[nlp.param_layout["weights"]]

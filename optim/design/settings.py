@@ -34,9 +34,10 @@ class DesignSettings:
     exact_hessian: bool = True
     """Exact second derivatives by AD; ``False`` uses Ipopt's limited-memory quasi-Newton."""
 
-    jit: bool = False
-    """Compile the NLP's derivatives to machine code with CasADi's JIT (needs a C compiler;
-    about 10 s once per structure and process, then each start runs about 1.6x faster)."""
+    compiled: bool = False
+    """Run the NLP's derivatives as compiled C (needs a C compiler; built once per structure
+    and machine, about 10 s, and cached in ``$CALDOE_CACHE_DIR``): each start then runs
+    about 1.6x faster.  Without a compiler the interpreted NLP is used."""
 
     nlpsol_opts: Mapping[str, Any] = field(default_factory=dict)
     """Extra options passed through to ``casadi.nlpsol`` (e.g. ``{"ipopt.mu_init": 1e-2}``)."""

@@ -93,7 +93,11 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
                     headers={"Retry-After": "1"},
                 )
             try:
-                return _json(actions.optimize(request, settings.request_time_limit_s))
+                return _json(
+                    actions.optimize(
+                        request, settings.request_time_limit_s, compiled=settings.compile_nlp
+                    )
+                )
             finally:
                 solves.release()
 

@@ -9,10 +9,12 @@ import time
 from service.worker import run_item
 
 
-def crash_or_hang(action: str, request_json: str, time_limit_s: float | None) -> tuple[bool, str]:
+def crash_or_hang(
+    action: str, request_json: str, time_limit_s: float | None, compiled: bool = False
+) -> tuple[bool, str]:
     tag = json.loads(request_json).get("tag")
     if tag == "crash":
         os._exit(3)
     if tag == "hang":
         time.sleep(3600)
-    return run_item(action, json.dumps({"study": "precalibration"}), time_limit_s)
+    return run_item(action, json.dumps({"study": "precalibration"}), time_limit_s, compiled)

@@ -1,0 +1,47 @@
+"""The compiled design NLP gives the interpreted one's answer and is cached on disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from optim.analysis import structure
+from optim.design import DesignSettings, optimize
+from optim.design.compiled import compiler
+from optim.design.ipopt import get_solver
+from optim.design.problem import Structure, build_nlp
+from optim.instruments import Instrument
+from optim.studies import PRECALIBRATION
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine")
+
+
+def test_compiled_matches_interpreted_and_is_cached(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
+    plain = optimize(PRECALIBRATION, settings=DesignSettings(starts=4))
+    fast = optimize(PRECALIBRATION, settings=DesignSettings(starts=4, compiled=True))
+    nlp = build_nlp(
+        Structure(
+            structure(PRECALIBRATION, Instrument()),
+            "closed_form",
+            "worst_case",
+            "sum_of_squares",
+            0,
+        )
+    )
+    assert get_solver(nlp, DesignSettings(starts=4, compiled=True)).compiled
+    assert fast.status == "optimal"
+    assert fast.objective_value == pytest.approx(plain.objective_value, rel=1e-9)
+    for k, v in plain.setup.items():
+        assert fast.setup[k] == pytest.approx(v, rel=1e-6, abs=1e-6)
+    assert len(list(tmp_path.glob("nlp-*.so"))) == 1
+
+
+def test_without_a_compiler_the_interpreted_nlp_answers(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.delenv("CC", raising=False)
+    r = optimize(PRECALIBRATION, settings=DesignSettings(starts=2, compiled=True, max_iter=299))
+    assert r.status == "optimal"
