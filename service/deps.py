@@ -31,14 +31,8 @@ def owner_of(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:24]
 
 
-def get_owner(
-    settings: SettingsDep,
-    x_api_key: Annotated[
-        str | None, Header(description="API key (when keys are configured)")
-    ] = None,
-    authorization: Annotated[str | None, Header(description="'Bearer <API key>'")] = None,
-) -> str:
-    """Who is calling: the owner of the jobs they submit."""
+def authenticate(settings: Settings, x_api_key: str | None, authorization: str | None) -> str:
+    """Who is calling, from the key headers: the owner of the jobs they submit."""
     if not settings.auth_enabled:
         return LOCAL_OWNER
     key = x_api_key
@@ -51,6 +45,24 @@ def get_owner(
         detail="a valid API key is required (X-API-Key header or 'Authorization: Bearer')",
         headers={"WWW-Authenticate": "Bearer"},
     )
+
+
+def get_owner(
+    settings: SettingsDep,
+    x_api_key: Annotated[
+        str | None, Header(description="API key (when keys are configured)")
+    ] = None,
+    authorization: Annotated[str | None, Header(description="'Bearer <API key>'")] = None,
+) -> str:
+    """The caller's owner id (a FastAPI dependency)."""
+    return authenticate(settings, x_api_key, authorization)
+
+
+def owner_of_request(request: Request) -> str:
+    """:func:`get_owner` without FastAPI's dependency machinery, for the hot study routes
+    (resolving two header parameters costs about as much as an analysis)."""
+    h = request.headers
+    return authenticate(request.app.state.settings, h.get("x-api-key"), h.get("authorization"))
 
 
 OwnerDep = Annotated[str, Depends(get_owner)]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from fastapi import APIRouter, Body, HTTPException, status
+from fastapi import APIRouter, Body, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from pydantic import BaseModel
@@ -19,7 +19,7 @@ from schemas import REQUEST_MODELS
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
-from service.deps import OwnerDep, SettingsDep
+from service.deps import OwnerDep, owner_of_request
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -73,18 +73,17 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
     def add(study: Study) -> None:
         model = REQUEST_MODELS[study.name]
 
-        async def analyze(
-            request: model,  # type: ignore[valid-type]
-            owner: OwnerDep,
-            settings: SettingsDep,
-        ) -> Response:
-            limit = settings.request_time_limit_s
+        async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+            owner_of_request(http)
+            limit = http.app.state.settings.request_time_limit_s
             if request.monte_carlo is None:  # type: ignore[attr-defined]
                 # about a millisecond of CPU: on the loop, as a thread hop costs more
                 return _json(actions.analyze(request, limit))
             return _json(await run_in_threadpool(actions.analyze, request, limit))
 
-        def optimize(request: model, owner: OwnerDep, settings: SettingsDep) -> Response:  # type: ignore[valid-type]
+        def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+            owner_of_request(http)
+            settings = http.app.state.settings
             if not solves.acquire(blocking=False):
                 raise HTTPException(
                     status_code=status.HTTP_429_TOO_MANY_REQUESTS,
