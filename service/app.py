@@ -118,6 +118,30 @@ def field_errors(errors: Any) -> list[dict[str, Any]]:
     return out
 
 
+def _openapi_with_keys(app: FastAPI) -> dict[str, Any]:
+    """The OpenAPI document, with the API-key schemes on every route but health."""
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+
+        schema = get_openapi(
+            title=app.title,
+            version=app.version,
+            summary=app.summary,
+            description=app.description,
+            routes=app.routes,
+        )
+        schema.setdefault("components", {})["securitySchemes"] = {
+            "APIKey": {"type": "apiKey", "in": "header", "name": "X-API-Key"},
+            "Bearer": {"type": "http", "scheme": "bearer"},
+        }
+        for path, ops in schema.get("paths", {}).items():
+            if path != "/v1/health":
+                for op in ops.values():
+                    op["security"] = [{"APIKey": []}, {"Bearer": []}]
+        app.openapi_schema = schema
+    return app.openapi_schema
+
+
 def app_from_env() -> FastAPI:
     """The app configured from ``CALDOE_*`` variables (uvicorn's factory for its workers)."""
     return create_app(Settings())
@@ -165,6 +189,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         if dispatch
         else None
     )
+    app.openapi = lambda: _openapi_with_keys(app)  # type: ignore[method-assign]
     app.include_router(health.router)
     app.state.solves = threading.BoundedSemaphore(settings.max_concurrent_solves)
     app.include_router(studies.make_router(app.state.solves, settings.max_concurrent_solves))
