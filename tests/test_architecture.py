@@ -46,7 +46,16 @@ def test_layers_import_only_downwards(package: str) -> None:
 
 
 @pytest.mark.parametrize(
-    "name", ["optim", "optim.propagation", "optim.design", "optim.studies", "schemas"]
+    "name",
+    [
+        "optim",
+        "optim.propagation",
+        "optim.design",
+        "optim.studies",
+        "optim.kinematics",
+        "client",
+        "schemas",
+    ],
 )
 def test_all_is_the_public_surface(name: str) -> None:
     mod = importlib.import_module(name)

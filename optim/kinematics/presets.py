@@ -1,0 +1,55 @@
+"""Robots of the seeds, by name.
+
+* ``planar_2r`` — seed 002 eq. (13): two revolute joints, links ``l`` (default 1000 mm);
+* ``spatial_3r`` — seed 002 eq. (31): a waist joint and two parallel joints with links
+  ``l`` (the paper's fourth joint does not move the hand point, so it is left out);
+* ``kermack_3dof`` — seed 003 Table B.1: the three-link arm (lengths 457.2 and 431.8 mm,
+  twist 90 deg on link 1) with its masses, centres of mass and inertias.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from optim.errors import InvalidInput
+from optim.kinematics.chain import Link, Robot
+
+PRESETS = ("planar_2r", "spatial_3r", "kermack_3dof")
+
+
+@dataclass(frozen=True)
+class LinkInertia:
+    """Mass (kg), centre of mass in the link frame (mm) and principal inertias (kg m^2)."""
+
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[float, float, float]
+
+
+#: Seed 003 Table B.1, links 1-3 (the OCR drops two signs of the centre of mass; the
+#: printed magnitudes are kept with the signs the table shows).
+KERMACK_INERTIA = (
+    LinkInertia(4.51, (0.0, 0.0, 0.0), (0.0038, 0.0038, 0.017)),
+    LinkInertia(15.91, (-128.0, 0.0, 0.0), (0.1237, 0.1237, 0.9897)),
+    LinkInertia(11.36, (85.0, 0.0, 0.0), (0.0074, 0.0074, 0.707)),
+)
+
+
+def preset(name: str, link_length_mm: float = 1000.0) -> Robot:
+    """The robot called ``name``; ``link_length_mm`` sizes the two seed-002 arms."""
+    if not (math.isfinite(link_length_mm) and link_length_mm > 0):
+        raise InvalidInput("robot.link_length_mm", "must be a positive number")
+    ell = float(link_length_mm)
+    if name == "planar_2r":
+        return Robot((Link(a=ell), Link(a=ell)), name=name)
+    if name == "spatial_3r":
+        # X = (l C2 + l C23) C1, Y = l S2 + l S23, Z = (l C2 + l C23) S1: the waist turns
+        # about -Y and the arm moves in the vertical plane through Y (eq. 31).
+        base = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+        return Robot((Link(alpha=-math.pi / 2), Link(a=ell), Link(a=ell)), base=base, name=name)
+    if name == "kermack_3dof":
+        return Robot((Link(alpha=math.pi / 2), Link(a=457.2), Link(a=431.8)), name=name)
+    raise InvalidInput("robot", f"unknown preset {name!r}; known: {list(PRESETS)}")

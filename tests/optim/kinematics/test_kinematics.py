@@ -1,0 +1,172 @@
+"""Chains, the error matrix and the presets (seed 003 II, IV.A; seed 002 eqs. 13, 31)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from optim.errors import InvalidInput
+from optim.kinematics import (
+    KERMACK_INERTIA,
+    Link,
+    Robot,
+    common_normal,
+    dh_offset_and_length,
+    error_matrix,
+    preset,
+)
+from optim.propagation import confidence_ellipsoid, zonotope_ellipsoid
+
+RNG = np.random.default_rng(0)
+
+
+def _random_links(convention: str, n: int = 6) -> tuple[Link, ...]:
+    return tuple(
+        Link(
+            type="revolute" if RNG.random() < 0.8 else "prismatic",
+            convention=convention,
+            theta=RNG.uniform(-3, 3),
+            d=RNG.uniform(-300, 300),
+            a=RNG.uniform(-500, 500),
+            alpha=RNG.uniform(-3, 3),
+        )
+        for _ in range(n)
+    )
+
+
+def test_standard_and_modified_dh_agree_when_gamma_is_zero() -> None:
+    for _ in range(20):
+        links = _random_links("dh")
+        std = Robot(links)
+        mod = Robot(tuple(Link(**{**vars(k), "convention": "modified"}) for k in links))
+        q = RNG.uniform(-3, 3, 6)
+        np.testing.assert_allclose(mod.fk(q), std.fk(q), atol=1e-9)
+
+
+def test_nearly_parallel_axes_dh_offset_explodes_modified_stays_on_the_link() -> None:
+    """Seed 003 II.A-II.C (after Mooring 1983): joint 2 sits on a 500 mm link, 100 mm up,
+    its axis tilted by eps towards joint 1's.  The modified link describes it with
+    d = 100, a = 500 and a skew gamma = -eps; the standard DH parameters of the same two
+    axes put the frame where they meet, d = 100 + 500 cot(eps), unbounded as eps -> 0."""
+    offsets = []
+    for eps in (1e-2, 1e-3, 1e-4, 1e-5):
+        link = Robot((Link(convention="modified", d=100.0, a=500.0, gamma=-eps),))
+        t = link.fk([0.0])
+        d_dh, a_dh = dh_offset_and_length(np.zeros(3), [0, 0, 1], t[:3, 3], t[:3, 2])
+        offsets.append(d_dh)
+        assert d_dh == pytest.approx(100.0 + 500.0 / math.tan(eps), rel=1e-6)
+        assert a_dh == pytest.approx(0.0, abs=1e-6 * d_dh)  # the axes intersect
+        np.testing.assert_allclose(t[:3, 3], [500.0, 0.0, 100.0], atol=1e-9)  # on the link
+    ratios = np.array(offsets[1:]) / np.array(offsets[:-1])
+    np.testing.assert_allclose(ratios, 10.0, rtol=0.02)  # |d| ~ 1 / eps
+    assert offsets[-1] > 1e7
+
+
+def test_common_normal_of_skew_lines() -> None:
+    cn = common_normal([0, 0, 0], [1, 0, 0], [0, 5, 3], [0, 0, 1])
+    assert cn.length == pytest.approx(5.0)
+    np.testing.assert_allclose(cn.foot1, [0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(cn.foot2, [0, 5, 0], atol=1e-12)
+    with pytest.raises(InvalidInput, match="parallel"):
+        common_normal([0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0])
+
+
+def test_error_matrix_matches_finite_differences() -> None:
+    robot = Robot(_random_links("modified"))
+    q = RNG.uniform(-3, 3, robot.dof)
+    dp = RNG.normal(0, 1e-6, 5 * robot.dof) * np.tile([1, 1000, 1000, 1, 1], robot.dof)
+    err = error_matrix(robot, q, dp)
+    p0 = robot.nominal_parameters
+    fd = (robot.fk(q, p0 + dp) - robot.fk(q, p0 - dp)) / 2
+    np.testing.assert_allclose(err.matrix, fd, atol=1e-9 * max(1.0, np.abs(fd).max()) + 1e-12)
+
+
+KERMACK = preset("kermack_3dof")
+A2, A3 = 457.2, 431.8
+
+
+@pytest.mark.parametrize(
+    ("param", "expected"),
+    [
+        ("a", lambda q, dx: abs(dx)),
+        ("d", lambda q, dx: abs(dx)),
+        ("alpha", lambda q, dx: abs(A3 * math.sin(q[2]) * dx)),
+        ("gamma", lambda q, dx: abs(A3 * math.cos(q[2]) * dx)),
+        ("theta", lambda q, dx: math.sqrt(A2**2 + A3**2 + 2 * A2 * A3 * math.cos(q[2])) * abs(dx)),
+    ],
+)
+def test_seed003_closed_forms_for_link2_misalignments(param: str, expected) -> None:  # type: ignore[no-untyped-def]
+    """Seed 003 IV.A: single misalignments of link 2 of the three-link arm."""
+    idx = 5 * 1 + ("theta", "d", "a", "alpha", "gamma").index(param)
+    for _ in range(200):
+        q = RNG.uniform(-math.pi, math.pi, 3)
+        dx = RNG.uniform(-1e-3, 1e-3) * (1000 if param in ("a", "d") else 1)
+        dp = np.zeros(15)
+        dp[idx] = dx
+        got = error_matrix(KERMACK, q, dp).position_norm
+        assert got == pytest.approx(expected(q, dx), rel=1e-9, abs=1e-12)
+
+
+def test_orientation_error_of_a_twist() -> None:
+    """A twist error of link 1 turns the tool by exactly that angle."""
+    dp = np.zeros(15)
+    dp[3] = 1e-4
+    err = error_matrix(KERMACK, [0.3, -0.4, 1.1], dp)
+    assert err.angle == pytest.approx(1e-4, rel=1e-9)
+    assert err.shares[3] == pytest.approx(err.position_norm, rel=1e-12)
+
+
+def test_kermack_table_b1() -> None:
+    assert [k.a for k in KERMACK.links] == [0.0, 457.2, 431.8]
+    assert KERMACK.links[0].alpha == pytest.approx(math.pi / 2)
+    assert [i.mass for i in KERMACK_INERTIA] == [4.51, 15.91, 11.36]
+
+
+def test_seed002_arms_give_the_paper_jacobians_and_ellipses() -> None:
+    """The presets reproduce eq. (13) and (31) and so seed 002's examples."""
+    planar = preset("planar_2r")
+    j = planar.jacobian([0.0, math.pi / 2])[:2]
+    np.testing.assert_allclose(j, [[-1000, -1000], [1000, 0]], atol=1e-9)
+    cov = j @ (1e-4 * np.eye(2)) @ j.T
+    np.testing.assert_allclose(
+        confidence_ellipsoid(cov, 0.683, 2.26).radii, [24.32, 9.29], atol=0.005
+    )
+    spatial = preset("spatial_3r")
+    j3 = spatial.jacobian([0.0, 0.0, math.pi / 2])
+    np.testing.assert_allclose(j3, [[0, -1000, -1000], [0, 1000, 0], [1000, 0, 0]], atol=1e-9)
+    z = zonotope_ellipsoid(j3, 1e-4 * np.eye(3), 0.683, kappa=1.525)
+    np.testing.assert_allclose(z.radii, [31.11, 19.22, 11.88], atol=0.011)
+    for q in RNG.uniform(-3, 3, (50, 3)):  # eq. (31) itself
+        t1, t2, t3 = q
+        r = 1000 * (math.cos(t2) + math.cos(t2 + t3))
+        np.testing.assert_allclose(
+            spatial.fk(q)[:3, 3],
+            [r * math.cos(t1), 1000 * (math.sin(t2) + math.sin(t2 + t3)), r * math.sin(t1)],
+            atol=1e-9,
+        )
+
+
+def test_vectorized_positions_match_single_poses() -> None:
+    qs = RNG.uniform(-3, 3, (100, 3))
+    many = KERMACK.fk_many(qs)
+    np.testing.assert_allclose(many, [KERMACK.fk(q)[:3, 3] for q in qs], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("build", "field"),
+    [
+        (lambda: Link(type="spherical"), "robot.links.type"),
+        (lambda: Link(convention="dh", gamma=0.1), "robot.links.gamma"),
+        (lambda: Link(a=float("nan")), "robot.links.a"),
+        (lambda: Robot(()), "robot.links"),
+        (lambda: Robot((Link(),), base=np.ones((4, 4))), "robot.base"),
+        (lambda: preset("puma9000"), "robot"),
+        (lambda: KERMACK.fk([0.0, 1.0]), "joints"),
+    ],
+)
+def test_bad_robots_are_refused(build, field: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(InvalidInput) as info:
+        build()
+    assert info.value.field == field
