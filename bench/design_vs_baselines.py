@@ -22,19 +22,16 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from optim.analysis import analyze, lab_vector, resolve_lab, setup_vector, structure
+from optim.analysis import analyze, resolve_lab, setup_vector
 from optim.design import DesignSettings, optimize
 from optim.design.ipopt import get_solver
+from optim.design.optimize import design_problem
 from optim.design.problem import (
-    Structure,
-    build_nlp,
     objective_value,
     objective_values,
-    pack_parameters,
     rule_values,
 )
 from optim.instruments import Instrument
-from optim.propagation import stack
 from optim.studies import PRECALIBRATION as STUDY
 
 INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
@@ -48,19 +45,16 @@ def main() -> None:
     args = ap.parse_args()
 
     inst = Instrument()
-    nlp = build_nlp(
-        Structure(structure(STUDY, inst), "closed_form", "worst_case", "sum_of_squares", 0)
-    )
-    blocks = analyze(STUDY, setup=INITIAL, instrument=inst).source.blocks
-    obs = stack(blocks)
-    p = pack_parameters(
-        nlp,
-        b0=np.zeros(0),
-        jsrc=np.zeros((0, 0)),
-        delta=obs.half_widths,
-        cov=obs.covariance,
+    nlp, p, _, _ = design_problem(
+        STUDY,
+        analyze(STUDY, setup=INITIAL, instrument=inst),
+        instrument=inst,
+        inputs=None,
+        estimator="closed_form",
+        measure="worst_case",
+        form="sum_of_squares",
+        lab=resolve_lab(STUDY, None),
         weights=np.ones(3),
-        lab=lab_vector(STUDY, resolve_lab(STUDY, None)),
     )
 
     settings = DesignSettings(starts=args.starts, seed=0)

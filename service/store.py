@@ -135,12 +135,9 @@ class JobStore:
         job_id = uuid.uuid4().hex
         with self._connect() as db:
             if idempotency_key is not None:
-                row = db.execute(
-                    "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?",
-                    (owner, idempotency_key),
-                ).fetchone()
-                if row:
-                    return str(row[0]), False
+                existing = self._existing(db, owner, idempotency_key)
+                if existing:
+                    return existing, False
             try:
                 db.execute("BEGIN IMMEDIATE")
                 db.execute(
@@ -159,14 +156,19 @@ class JobStore:
                 db.execute("COMMIT")
             except sqlite3.IntegrityError:
                 db.execute("ROLLBACK")
-                row = db.execute(
-                    "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?",
-                    (owner, idempotency_key),
-                ).fetchone()
-                if row:
-                    return str(row[0]), False
+                existing = self._existing(db, owner, idempotency_key)
+                if existing:
+                    return existing, False
                 raise
         return job_id, True
+
+    @staticmethod
+    def _existing(db: sqlite3.Connection, owner: str, key: str | None) -> str | None:
+        """The job this owner already submitted with this idempotency key."""
+        row = db.execute(
+            "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?", (owner, key)
+        ).fetchone()
+        return str(row[0]) if row else None
 
     # -- reading ---------------------------------------------------------------------------
 

@@ -202,31 +202,20 @@ def optimize(
     )
     initial = analyze(study, setup=full_setup, **common)  # validates the domain
 
-    built = structure(study, instrument)
-    n_src = inputs.n_primitives if inputs is not None else 0
-    nlp = build_nlp(Structure(built, estimator, objective.measure, objective.form, n_src))
-    solver = get_solver(nlp, settings)
-    allobs = stack(initial.source.blocks)
-    b0 = inputs.values if inputs is not None else np.zeros(0)
-    jsrc = inputs.jacobian if inputs is not None else np.zeros((0, 0))
     wvec = np.array([weights[q.name] for q in study.estimates])
-    params = dict(
-        b0=b0,
-        jsrc=jsrc,
-        delta=allobs.half_widths,
-        cov=allobs.covariance,
+    nlp, p, f_init, obj_scale = design_problem(
+        study,
+        initial,
+        instrument=instrument,
+        inputs=inputs,
+        estimator=estimator,
+        measure=objective.measure,
+        form=objective.form,
+        lab=full_lab,
         weights=wvec,
-        lab=lab_vector(study, full_lab),
     )
+    solver = get_solver(nlp, settings)
     s_init = setup_vector(study, full_setup)
-    f_init = objective_value(nlp, s_init, pack_parameters(nlp, **params))
-    obj_scale = 1.0 / f_init if f_init > 0 and math.isfinite(f_init) else 1.0
-    e0 = np.asarray(nlp.errors(s_init, pack_parameters(nlp, **params)).full()).ravel()
-    err_scale = np.maximum(e0, 1e-12 * max(float(e0.max()), 1e-300))
-    zeta_scale = float(np.max(wvec * e0)) or 1.0
-    p = pack_parameters(
-        nlp, **params, obj_scale=obj_scale, err_scale=err_scale, zeta_scale=zeta_scale
-    )
 
     units = np.array([to_internal(v.unit) for v in study.setup])
     to_z = units / nlp.scale
@@ -329,6 +318,47 @@ def optimize(
         message=f"best of {len(solved)} converged starts out of {len(starts)}",
         **shared,
     )
+
+
+def design_problem(
+    study: Study,
+    initial: Analysis,
+    *,
+    instrument: Instrument,
+    inputs: InputSource | None,
+    estimator: str,
+    measure: str,
+    form: str,
+    lab: Mapping[str, float],
+    weights: FloatArray,
+) -> tuple[DesignNLP, FloatArray, float, float]:
+    """The NLP of this study structure and its parameters, scaled at the initial set-up.
+
+    Returns ``(nlp, p, f_init, obj_scale)``: the objective at the initial set-up and the
+    factor that makes it one (errors in units of their initial values, likewise).
+    """
+    n_src = inputs.n_primitives if inputs is not None else 0
+    nlp = build_nlp(Structure(structure(study, instrument), estimator, measure, form, n_src))
+    allobs = stack(initial.source.blocks)
+    params = dict(
+        b0=inputs.values if inputs is not None else np.zeros(0),
+        jsrc=inputs.jacobian if inputs is not None else np.zeros((0, 0)),
+        delta=allobs.half_widths,
+        cov=allobs.covariance,
+        weights=weights,
+        lab=lab_vector(study, lab),
+    )
+    s_init = setup_vector(study, initial.setup)
+    unscaled = pack_parameters(nlp, **params)
+    f_init = objective_value(nlp, s_init, unscaled)
+    obj_scale = 1.0 / f_init if f_init > 0 and math.isfinite(f_init) else 1.0
+    e0 = np.asarray(nlp.errors(s_init, unscaled).full()).ravel()
+    err_scale = np.maximum(e0, 1e-12 * max(float(e0.max()), 1e-300))
+    zeta_scale = float(np.max(weights * e0)) or 1.0
+    p = pack_parameters(
+        nlp, **params, obj_scale=obj_scale, err_scale=err_scale, zeta_scale=zeta_scale
+    )
+    return nlp, p, f_init, obj_scale
 
 
 def _api(study: Study, s: FloatArray) -> dict[str, float]:

@@ -7,20 +7,19 @@ import itertools
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, lab_vector, resolve_lab, structure
+from optim.analysis import analyze, resolve_lab, structure
 from optim.chain import given
 from optim.design import DesignSettings, Objective, Status, optimize
 from optim.design.ipopt import get_solver
+from optim.design.optimize import design_problem
 from optim.design.problem import (
     Structure,
     build_nlp,
     objective_values,
-    pack_parameters,
     rule_values,
 )
 from optim.errors import InvalidInput
 from optim.instruments import Instrument
-from optim.propagation import stack
 from optim.studies import POINT, PRECALIBRATION
 from optim.units import to_internal
 
@@ -35,18 +34,16 @@ def best():  # type: ignore[no-untyped-def]
 def _grid_best(points_per_axis: int) -> float:
     """Best feasible objective of a dense grid over the default box (the thesis's search)."""
     inst = Instrument()
-    built = structure(PRECALIBRATION, inst)
-    nlp = build_nlp(Structure(built, "closed_form", "worst_case", "sum_of_squares", 0))
-    lin_obs = analyze(PRECALIBRATION, setup=INITIAL).source.blocks
-    obs = stack(lin_obs)
-    p = pack_parameters(
-        nlp,
-        b0=np.zeros(0),
-        jsrc=np.zeros((0, 0)),
-        delta=obs.half_widths,
-        cov=obs.covariance,
+    nlp, p, _, _ = design_problem(
+        PRECALIBRATION,
+        analyze(PRECALIBRATION, setup=INITIAL),
+        instrument=inst,
+        inputs=None,
+        estimator="closed_form",
+        measure="worst_case",
+        form="sum_of_squares",
+        lab=resolve_lab(PRECALIBRATION, None),
         weights=np.ones(3),
-        lab=lab_vector(PRECALIBRATION, resolve_lab(PRECALIBRATION, None)),
     )
     axes = [np.linspace(*v.bounds, points_per_axis) for v in PRECALIBRATION.setup]
     grid = np.array(list(itertools.product(*axes)))
