@@ -19,10 +19,23 @@ from schemas.requests import (
     StudyRequest,
 )
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.robots import (
+    LinkSpec,
+    PositioningAccuracyRequest,
+    PositioningAccuracyResponse,
+    RobotSpec,
+)
+
+#: The analyze response of the studies that do not answer with an AnalyzeResponse.
+RESPONSE_MODELS = {"positioning_accuracy": PositioningAccuracyResponse}
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
+    "RESPONSE_MODELS",
+    "LinkSpec",
+    "PositioningAccuracyResponse",
+    "RobotSpec",
     "JobCreate",
     "JobPublic",
     "JobsPublic",
@@ -40,6 +53,7 @@ __all__ = [
     "Objective",
     "OptimizeResponse",
     "PointRequest",
+    "PositioningAccuracyRequest",
     "PrecalibrationRequest",
     "SolverOptions",
     "StudyRequest",

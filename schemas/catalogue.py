@@ -32,10 +32,15 @@ class StudyInfo(BaseModel):
     name: str
     title: str
     reference: str = Field(description="Where in the thesis the model comes from.")
-    setup: list[VariableInfo]
-    estimates: list[QuantityInfo]
-    inputs: list[QuantityInfo] = Field(description="Quantities carried in from another study.")
-    lab: list[LabInfo] = Field(description="Lab parameters with their defaults.")
+    actions: list[str] = Field(description="'analyze', and 'optimize' for set-up studies.")
+    setup: list[VariableInfo] = Field(default_factory=list)
+    estimates: list[QuantityInfo] = Field(default_factory=list)
+    inputs: list[QuantityInfo] = Field(
+        default_factory=list, description="Quantities carried in from another study."
+    )
+    lab: list[LabInfo] = Field(
+        default_factory=list, description="Lab parameters with their defaults."
+    )
     request_schema: dict[str, Any] = Field(description="JSON Schema of the study's request.")
 
 

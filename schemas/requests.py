@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Annotated, ClassVar, Literal, Union
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 from schemas.common import (
     Baseline,
@@ -21,6 +21,7 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
+from schemas.robots import PositioningAccuracyRequest
 
 Estimator = Literal["closed_form", "least_squares"]
 
@@ -184,12 +185,13 @@ def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:
 
 
 #: Every study's request model by study name (the service and client read this).
-REQUEST_MODELS: dict[str, type[_Common]] = {
+REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "precalibration": PrecalibrationRequest,
     "point": PointRequest,
+    "positioning_accuracy": PositioningAccuracyRequest,
 }
 
 StudyRequest = Annotated[
-    Union[PrecalibrationRequest, PointRequest],  # noqa: UP007
+    Union[PrecalibrationRequest, PointRequest, PositioningAccuracyRequest],  # noqa: UP007
     Field(discriminator="study"),
 ]

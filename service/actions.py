@@ -16,8 +16,8 @@ from optim import analysis as core_analysis
 from optim.chain import InputSource
 from optim.design import optimize as core_optimize
 from optim.errors import InvalidInput
-from optim.studies import get_study
-from schemas import REQUEST_MODELS
+from optim.studies import ANALYSIS_STUDIES, get_study
+from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import convert
 
@@ -146,13 +146,30 @@ ACTIONS = ("analyze", "optimize")
 
 def run(
     data: Any, action: str, time_limit_s: float | None = None, *, compiled: bool = False
-) -> AnalyzeResponse | OptimizeResponse:
+) -> BaseModel:
     """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
     if action not in ACTIONS:
         raise RequestError(
             [{"loc": ["action"], "msg": "must be 'analyze' or 'optimize'", "type": "value_error"}]
         )
     req = parse(data)
+    study = getattr(req, "study", None)
+    if study in ANALYSIS_STUDIES:
+        if action != "analyze":
+            raise RequestError(
+                [{"loc": ["action"], "msg": f"{study} only analyzes", "type": "value_error"}]
+            )
+        return run_analysis_study(req)
     if action == "analyze":
         return analyze(req, time_limit_s)
     return optimize(req, time_limit_s, compiled=compiled)
+
+
+def run_analysis_study(req: BaseModel) -> BaseModel:
+    """An analysis-only study: plain data to the core and its answer into the response."""
+    name = getattr(req, "study")  # noqa: B009 - every request model has one
+    try:
+        answer = ANALYSIS_STUDIES[name].run(req.model_dump(mode="python"))
+    except InvalidInput as exc:
+        raise RequestError.from_invalid(exc) from exc
+    return RESPONSE_MODELS[name].model_validate(answer)

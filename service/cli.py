@@ -25,6 +25,7 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
+from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions, tables
 
 EXIT_OK = 0
@@ -103,10 +104,12 @@ def _single(args: argparse.Namespace) -> int:
     response = actions.run(_read(args.file), args.command)
     if args.format == "json":
         print(response.model_dump_json(indent=2))
-    elif args.command == "optimize":
-        print(tables.optimize_table(response))  # type: ignore[arg-type]
-    else:
+    elif isinstance(response, OptimizeResponse):
+        print(tables.optimize_table(response))
+    elif isinstance(response, AnalyzeResponse):
         print(tables.analysis_table(response))
+    else:
+        print(tables.accuracy_table(response))
     return EXIT_OK
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 
@@ -100,3 +101,25 @@ def optimize_table(r: OptimizeResponse) -> str:
         rows = [[c.name, c.field, _g(c.violation, 4), c.unit] for c in r.violated_constraints]
         parts.append(_table(["violated constraint", "field", "by", "unit"], rows))
     return "\n\n".join(parts)
+
+
+def accuracy_table(r: Any) -> str:
+    """A positioning-accuracy answer as text."""
+    parts = [
+        f"{r.study}: robot {r.robot} at joints {', '.join(_g(x) for x in r.joints)}",
+        "hand at " + ", ".join(_g(x, 6) for x in r.position) + " mm",
+    ]
+    for label, e in (("ellipsoid", r.ellipsoid), ("zonotope ellipsoid", r.zonotope_ellipsoid)):
+        used = f"quantile {e.quantile:.4g}" if e.quantile is not None else f"kappa {e.kappa:.4g}"
+        parts.append(
+            f"{label} (p = {e.probability:g}, {used}): radii "
+            + ", ".join(_g(x, 4) for x in e.radii)
+            + " mm"
+        )
+    if r.monte_carlo is not None:
+        parts.append(
+            "Monte Carlo: std ratio "
+            + ", ".join(f"{x:.3f}" for x in r.monte_carlo.std_ratio)
+            + f", coverage {r.monte_carlo.coverage:.3f}"
+        )
+    return "\n".join(parts)

@@ -6,7 +6,9 @@ The service reads :data:`STUDIES` to serve every study without special cases.
 from __future__ import annotations
 
 from optim.errors import InvalidInput as _InvalidInput
+from optim.studies import positioning_accuracy as _positioning_accuracy
 from optim.studies.base import (
+    AnalysisStudy,
     BuiltStudy,
     LabParameter,
     ObservationSpec,
@@ -19,8 +21,14 @@ from optim.studies.base import (
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
 
-#: Every study by name.
+#: Every set-up study (analyze and optimize) by name.
 STUDIES: dict[str, Study] = {s.name: s for s in (PRECALIBRATION, POINT)}
+
+
+#: Studies that only analyze, by name.
+ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
+    m.NAME: AnalysisStudy(m.NAME, m.TITLE, m.REFERENCE, m.run) for m in (_positioning_accuracy,)
+}
 
 
 def get_study(name: str) -> Study:
@@ -32,9 +40,11 @@ def get_study(name: str) -> Study:
 
 
 __all__ = [
+    "ANALYSIS_STUDIES",
     "POINT",
     "PRECALIBRATION",
     "STUDIES",
+    "AnalysisStudy",
     "BuiltStudy",
     "LabParameter",
     "ObservationSpec",

@@ -130,6 +130,16 @@ class Study:
         return tuple(q.name for q in self.estimates)
 
 
+@dataclass(frozen=True)
+class AnalysisStudy:
+    """A study with no set-up to design: plain data (API units) in, plain data out."""
+
+    name: str
+    title: str
+    reference: str
+    run: Callable[[Mapping[str, Any]], dict[str, Any]]
+
+
 @dataclass(frozen=True, eq=False)
 class BuiltStudy:
     """CasADi functions of one study structure (a study with fixed options).

@@ -14,8 +14,8 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from pydantic import BaseModel
 
-from optim.studies import STUDIES, Study
-from schemas import REQUEST_MODELS
+from optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
+from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
@@ -25,6 +25,7 @@ from service.deps import OwnerDep, owner_of_request
 def study_info(study: Study) -> StudyInfo:
     return StudyInfo(
         name=study.name,
+        actions=["analyze", "optimize"],
         title=study.title,
         reference=study.reference,
         setup=[
@@ -56,12 +57,27 @@ def served_studies() -> list[Study]:
     return [s for name, s in STUDIES.items() if name in REQUEST_MODELS]
 
 
+def served_analysis_studies() -> list[AnalysisStudy]:
+    return [s for name, s in ANALYSIS_STUDIES.items() if name in REQUEST_MODELS]
+
+
+def analysis_study_info(study: AnalysisStudy) -> StudyInfo:
+    return StudyInfo(
+        name=study.name,
+        title=study.title,
+        reference=study.reference,
+        actions=["analyze"],
+        request_schema=REQUEST_MODELS[study.name].model_json_schema(),
+    )
+
+
 def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) -> APIRouter:
     """The routes; ``solves`` bounds the optimize requests served at once."""
     router = APIRouter(prefix="/v1/studies", tags=["studies"])
-    catalogue = StudiesPublic(
-        data=[study_info(s) for s in served_studies()], count=len(served_studies())
-    )
+    infos = [study_info(s) for s in served_studies()] + [
+        analysis_study_info(s) for s in served_analysis_studies()
+    ]
+    catalogue = StudiesPublic(data=infos, count=len(infos))
 
     @router.get("", response_model=StudiesPublic, summary="The study catalogue")
     def studies(owner: OwnerDep) -> StudiesPublic:
@@ -120,14 +136,42 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
                 name=f"{study.name}_{action}",
             )
 
+    def add_analysis(study: AnalysisStudy) -> None:
+        model = REQUEST_MODELS[study.name]
+
+        async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+            owner_of_request(http)
+            if request.monte_carlo is None:  # type: ignore[attr-defined]
+                return _json(actions.run_analysis_study(request))
+            return _json(await run_in_threadpool(actions.run_analysis_study, request))
+
+        analyze.__annotations__["request"] = model
+        router.add_api_route(
+            f"/{study.name}/analyze",
+            analyze,
+            methods=["POST"],
+            summary=f"Analyze a {study.name} request",
+            description=f"{study.title} ({study.reference}).",
+            responses={
+                200: {"model": RESPONSE_MODELS[study.name]},
+                422: {"description": "Refused input, with the field paths and rules"},
+            },
+            response_class=Response,
+            name=f"{study.name}_analyze",
+        )
+
     for s in served_studies():
         add(s)
+    for a in served_analysis_studies():
+        add_analysis(a)
 
     @router.post("/{study}/{action}", include_in_schema=False)
     def unknown(study: str, action: str, owner: OwnerDep, body: Any = Body(None)) -> Response:  # noqa: B008
         known = sorted(REQUEST_MODELS)
         if study not in REQUEST_MODELS:
             detail = f"unknown study {study!r}; known: {known}"
+        elif study in ANALYSIS_STUDIES:
+            detail = f"{study} only analyzes: POST /v1/studies/{study}/analyze"
         else:
             detail = f"unknown action {action!r}; use {list(actions.ACTIONS)}"
         raise HTTPException(status_code=404, detail=detail)

@@ -201,3 +201,42 @@ def test_openapi_and_docs(client: TestClient) -> None:
         "/v1/jobs/{job_id}/results",
     } <= paths
     assert client.get("/docs").status_code == 200
+
+
+def test_analysis_only_study_is_served_from_the_catalogue(client: TestClient) -> None:
+    cat = {s["name"]: s for s in client.get("/v1/studies").json()["data"]}
+    assert cat["positioning_accuracy"]["actions"] == ["analyze"]
+    assert cat["precalibration"]["actions"] == ["analyze", "optimize"]
+    r = client.post(
+        "/v1/studies/positioning_accuracy/analyze", json=example("positioning_accuracy.json")
+    )
+    assert r.status_code == 200
+    body = r.json()
+    assert len(body["ellipsoid"]["radii"]) == 2 and body["monte_carlo"]["samples"] == 20000
+    r = client.post("/v1/studies/positioning_accuracy/optimize", json={})
+    assert r.status_code == 404 and "only analyzes" in r.json()["detail"]
+    r = client.post(
+        "/v1/studies/positioning_accuracy/analyze",
+        json={
+            "study": "positioning_accuracy",
+            "robot": "planar_2r",
+            "joints": [0],
+            "joint_std": [1, 1],
+        },
+    )
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["joints"]
+    job = client.post(
+        "/v1/jobs",
+        json={
+            "requests": [
+                {"id": "acc", **example("positioning_accuracy.json")},
+                {"id": "opt", "action": "optimize", **example("positioning_accuracy.json")},
+            ]
+        },
+    ).json()
+    done = wait_done(client, job["id"])
+    by_id = {x["id"]: x for x in done["results"]}
+    assert by_id["acc"]["status"] == "done"
+    assert (
+        by_id["opt"]["status"] == "failed" and "only analyzes" in by_id["opt"]["error"]["message"]
+    )

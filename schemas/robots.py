@@ -1,0 +1,122 @@
+"""Robots and the ``positioning_accuracy`` study (seed 002): request and response.
+
+A robot is a preset name, or a list of links in the standard (``dh``) or modified
+(``modified``, with the skew ``gamma``) Denavit-Hartenberg convention; degrees and mm.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from schemas.common import MonteCarloSpec, Probability, Strict
+
+Preset = Literal["planar_2r", "spatial_3r", "kermack_3dof"]
+Angle = Annotated[float, Field(ge=-3600, le=3600)]
+Length = Annotated[float, Field(ge=-1e6, le=1e6)]
+
+
+class LinkSpec(Strict):
+    """One link: D = Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha) Rot(y, gamma)."""
+
+    type: Literal["revolute", "prismatic"] = Field("revolute", description="Joint type.")
+    convention: Literal["dh", "modified"] = Field(
+        "modified", description="'dh' (standard, no skew) or 'modified' (seed 003 II.C)."
+    )
+    theta: Angle = Field(0.0, description="Joint angle offset, degrees.")
+    d: Length = Field(0.0, description="Offset along z, mm.")
+    a: Length = Field(0.0, description="Length along x, mm.")
+    alpha: Angle = Field(0.0, description="Twist about x, degrees.")
+    gamma: Angle = Field(0.0, description="Skew about y, degrees (modified links only).")
+
+
+Matrix4 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]
+
+
+class RobotSpec(Strict):
+    """A serial robot given link by link."""
+
+    links: list[LinkSpec] = Field(min_length=1, max_length=24)
+    base: Matrix4 | None = Field(None, description="4x4 world-to-base transform (mm).")
+    tool: Matrix4 | None = Field(None, description="4x4 last-link-to-tool transform (mm).")
+
+    @field_validator("base", "tool")
+    @classmethod
+    def _four_by_four(cls, v: Matrix4 | None) -> Matrix4 | None:
+        if v is not None and (len(v) != 4 or any(len(r) != 4 for r in v)):
+            raise ValueError("must be a 4x4 matrix")
+        return v
+
+
+JointValues = list[Annotated[float, Field(ge=-1e6, le=1e6)]]
+
+
+class PositioningAccuracyRequest(Strict):
+    """The hand's error ellipsoids at a pose, from the joints' standard deviations."""
+
+    study: Literal["positioning_accuracy"] = Field(description="The study.")
+    robot: Preset | RobotSpec = Field(description="A preset name or a robot's links.")
+    link_length_mm: float | None = Field(
+        None, gt=0, le=1e6, description="Link length of planar_2r and spatial_3r (default 1000)."
+    )
+    joints: JointValues = Field(description="The pose: degrees (mm for prismatic joints).")
+    joint_std: list[Annotated[float, Field(ge=0, le=3600)]] = Field(
+        description="Standard deviation of each joint, degrees (mm for prismatic joints)."
+    )
+    probability: Probability = Field(0.95, description="Probability p of the regions.")
+    chi2_quantile: float | None = Field(
+        None,
+        gt=0,
+        le=1000,
+        description="Override of chi2_p(n) (seed 002 rounds: 2.26 for n = 2, 3.5 for n = 3).",
+    )
+    kappa: float | None = Field(
+        None,
+        gt=0,
+        le=10,
+        description="Override of the polygon multiplier sqrt(3) p^(1/n) (seed 002: 1.43, 1.525).",
+    )
+    monte_carlo: MonteCarloSpec | None = Field(
+        None, description="Check with the real forward kinematics."
+    )
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RegionOut(_Out):
+    radii: list[float] = Field(description="Principal radii, mm, largest first.")
+    axes: list[list[float]] = Field(description="Unit vector of each radius, world frame.")
+    probability: float
+    quantile: float | None = Field(description="chi2_p(n) used (analytic method).")
+    kappa: float | None = Field(description="Multiplier used (polygon/polyhedron method).")
+    method: str
+
+
+class HandCovariance(_Out):
+    names: list[str] = Field(description="World axes of the space the hand moves in.")
+    matrix: list[list[float]] = Field(description="mm^2.")
+
+
+class AccuracyMonteCarloOut(_Out):
+    samples: int
+    seed: int
+    mean_offset: list[float] = Field(description="Mean hand deviation, mm (non-linearity).")
+    covariance: list[list[float]]
+    std_ratio: list[float] = Field(description="Monte Carlo over first order, per axis.")
+    coverage: float = Field(description="Fraction of draws inside the ellipsoid.")
+
+
+class PositioningAccuracyResponse(_Out):
+    study: str
+    robot: str
+    joints: list[float]
+    position: list[float] = Field(description="Nominal hand position, mm.")
+    covariance: HandCovariance
+    ellipsoid: RegionOut = Field(
+        description="Ellipse/ellipsoid of probability concentration (seed 002, 2.1/3.1)."
+    )
+    zonotope_ellipsoid: RegionOut = Field(description="Polygon/polyhedron method (2.2/3.2).")
+    monte_carlo: AccuracyMonteCarloOut | None = None
