@@ -21,19 +21,26 @@ from schemas.requests import (
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from schemas.robots import (
     LinkSpec,
+    MisalignmentRequest,
+    MisalignmentResponse,
     PositioningAccuracyRequest,
     PositioningAccuracyResponse,
     RobotSpec,
 )
 
 #: The analyze response of the studies that do not answer with an AnalyzeResponse.
-RESPONSE_MODELS = {"positioning_accuracy": PositioningAccuracyResponse}
+RESPONSE_MODELS = {
+    "positioning_accuracy": PositioningAccuracyResponse,
+    "misalignment": MisalignmentResponse,
+}
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
     "LinkSpec",
+    "MisalignmentRequest",
+    "MisalignmentResponse",
     "PositioningAccuracyResponse",
     "RobotSpec",
     "JobCreate",

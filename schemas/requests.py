@@ -21,7 +21,7 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
-from schemas.robots import PositioningAccuracyRequest
+from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 Estimator = Literal["closed_form", "least_squares"]
 
@@ -189,9 +189,10 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "precalibration": PrecalibrationRequest,
     "point": PointRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
+    "misalignment": MisalignmentRequest,
 }
 
 StudyRequest = Annotated[
-    Union[PrecalibrationRequest, PointRequest, PositioningAccuracyRequest],  # noqa: UP007
+    Union[PrecalibrationRequest, PointRequest, PositioningAccuracyRequest, MisalignmentRequest],  # noqa: UP007
     Field(discriminator="study"),
 ]

@@ -120,3 +120,57 @@ class PositioningAccuracyResponse(_Out):
     )
     zonotope_ellipsoid: RegionOut = Field(description="Polygon/polyhedron method (2.2/3.2).")
     monte_carlo: AccuracyMonteCarloOut | None = None
+
+
+class WorkspaceSearch(Strict):
+    """Search the joint space for the largest position error."""
+
+    joint_limits: list[tuple[Angle, Angle]] | None = Field(
+        None,
+        description="[low, high] per joint, degrees (mm for prismatic joints); default +/-180.",
+    )
+    starts: int = Field(16, ge=1, le=200, description="Ipopt multistart starts.")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the Sobol starts.")
+
+
+class MisalignmentRequest(Strict):
+    """The error matrix of small link misalignments at a pose (seed 003 IV.A)."""
+
+    study: Literal["misalignment"] = Field(description="The study.")
+    robot: Preset | RobotSpec = Field(description="A preset name or a robot's links.")
+    link_length_mm: float | None = Field(
+        None, gt=0, le=1e6, description="Link length of planar_2r and spatial_3r (default 1000)."
+    )
+    joints: JointValues = Field(description="The pose: degrees (mm for prismatic joints).")
+    misalignments: dict[str, Annotated[float, Field(ge=-1e3, le=1e3)]] = Field(
+        description="Parameter name and error, e.g. {'theta2': 0.01, 'a2': 0.1}: degrees "
+        "for theta, alpha, gamma; mm for d, a."
+    )
+    workspace_maximum: WorkspaceSearch | None = Field(
+        None, description="Also find the largest position error and where."
+    )
+
+
+class Share(_Out):
+    parameter: str
+    position_error: float = Field(description="This misalignment's position error alone, mm.")
+
+
+class WorkspaceMaximumOut(_Out):
+    position_error_norm: float = Field(description="Largest |position error|, mm.")
+    joints: list[float] = Field(description="Where it occurs, degrees (mm).")
+    starts: int
+    converged: int
+    status: str
+
+
+class MisalignmentResponse(_Out):
+    study: str
+    robot: str
+    joints: list[float]
+    error_matrix: list[list[float]] = Field(description="E = sum dT/dp dp, 4x4 (mm).")
+    position_error: list[float] = Field(description="Tool position error, mm.")
+    position_error_norm: float
+    orientation_error_deg: float = Field(description="Tool rotation angle xi, degrees.")
+    shares: list[Share] = Field(description="Each misalignment's part, largest first.")
+    workspace_maximum: WorkspaceMaximumOut | None = None

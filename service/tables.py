@@ -103,6 +103,24 @@ def optimize_table(r: OptimizeResponse) -> str:
     return "\n\n".join(parts)
 
 
+def misalignment_table(r: Any) -> str:
+    """A misalignment answer as text."""
+    parts = [
+        f"{r.study}: robot {r.robot} at joints {', '.join(_g(x) for x in r.joints)}",
+        f"position error {_g(r.position_error_norm, 4)} mm, orientation error "
+        f"{_g(r.orientation_error_deg, 4)} deg",
+    ]
+    parts += [f"  {s.parameter}: {_g(s.position_error, 4)} mm" for s in r.shares]
+    if r.workspace_maximum is not None:
+        w = r.workspace_maximum
+        parts.append(
+            f"workspace maximum {_g(w.position_error_norm, 4)} mm at joints "
+            + ", ".join(_g(x, 5) for x in w.joints)
+            + f" ({w.status})"
+        )
+    return "\n".join(parts)
+
+
 def accuracy_table(r: Any) -> str:
     """A positioning-accuracy answer as text."""
     parts = [

@@ -141,8 +141,7 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             owner_of_request(http)
-            if request.monte_carlo is None:  # type: ignore[attr-defined]
-                return _json(actions.run_analysis_study(request))
+            # may search or sample at length (workspace maximum, Monte Carlo): off the loop
             return _json(await run_in_threadpool(actions.run_analysis_study, request))
 
         analyze.__annotations__["request"] = model

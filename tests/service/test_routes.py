@@ -240,3 +240,14 @@ def test_analysis_only_study_is_served_from_the_catalogue(client: TestClient) ->
     assert (
         by_id["opt"]["status"] == "failed" and "only analyzes" in by_id["opt"]["error"]["message"]
     )
+
+
+def test_misalignment_is_served(client: TestClient) -> None:
+    r = client.post("/v1/studies/misalignment/analyze", json=example("misalignment.json"))
+    assert r.status_code == 200
+    body = r.json()
+    assert body["shares"][0]["parameter"] == "theta2"
+    assert body["workspace_maximum"]["status"] == "optimal"
+    bad = {**example("misalignment.json"), "misalignments": {"zeta1": 1.0}}
+    r = client.post("/v1/studies/misalignment/analyze", json=bad)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "zeta1"]

@@ -1,0 +1,85 @@
+"""``misalignment``: what small link misalignments do to the tool (seed 003, IV.A).
+
+Plain data in and out (degrees, mm).  At a pose: the error matrix E, the tool's position
+error and its size, the orientation error angle xi, and each misalignment's own position
+error ranked (which one matters most there); on request, the largest position error over
+the joint space and where it occurs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from optim.errors import InvalidInput
+from optim.kinematics.errors import error_matrix
+from optim.kinematics.worst import workspace_maximum
+from optim.studies.positioning_accuracy import robot_from
+
+NAME = "misalignment"
+TITLE = "Tool errors caused by link misalignments (error matrix)"
+REFERENCE = "Kermack 1986, section IV.A"
+_DEG = math.pi / 180.0
+_ANGLES = ("theta", "alpha", "gamma")
+
+
+def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    robot = robot_from(request.get("robot"), request.get("link_length_mm"))
+    names = robot.parameter_names()
+    dp = np.zeros(len(names))
+    given = dict(request.get("misalignments") or {})
+    if not given:
+        raise InvalidInput(
+            "misalignments", f"give at least one, e.g. {{'theta2': 0.01}}; names: {names}"
+        )
+    for key, value in given.items():
+        if key not in names:
+            raise InvalidInput(f"misalignments.{key}", f"unknown parameter; this robot has {names}")
+        kind = key.rstrip("0123456789")
+        dp[names.index(key)] = float(value) * (_DEG if kind in _ANGLES else 1.0)
+    units = np.array([_DEG if ln.type == "revolute" else 1.0 for ln in robot.links])
+    joints = np.asarray(request.get("joints", ()), dtype=float)
+    if joints.size != robot.dof:
+        raise InvalidInput("joints", f"the robot has {robot.dof} joints; got {joints.size}")
+    err = error_matrix(robot, joints * units, dp)
+    ranked = sorted(
+        ((names[i], float(err.shares[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1]
+    )
+    out: dict[str, Any] = {
+        "study": NAME,
+        "robot": robot.name if isinstance(request.get("robot"), str) else "custom",
+        "joints": [float(x) for x in joints],
+        "error_matrix": [[float(x) for x in row] for row in err.matrix],
+        "position_error": [float(x) for x in err.position],
+        "position_error_norm": err.position_norm,
+        "orientation_error_deg": err.angle / _DEG,
+        "shares": [{"parameter": n, "position_error": v} for n, v in ranked],
+        "workspace_maximum": None,
+    }
+    wm = request.get("workspace_maximum")
+    if wm:
+        lim = np.asarray(wm.get("joint_limits") or [[-180.0, 180.0]] * robot.dof, dtype=float)
+        if lim.shape != (robot.dof, 2) or np.any(lim[:, 0] > lim[:, 1]):
+            raise InvalidInput(
+                "workspace_maximum.joint_limits",
+                f"needs {robot.dof} pairs [low, high] with low <= high",
+            )
+        res = workspace_maximum(
+            robot,
+            dp,
+            lim[:, 0] * units,
+            lim[:, 1] * units,
+            starts=int(wm.get("starts", 16)),
+            seed=int(wm.get("seed", 0)),
+        )
+        out["workspace_maximum"] = {
+            "position_error_norm": res.value,
+            "joints": [float(x) for x in res.joints / units],
+            "starts": res.starts,
+            "converged": res.converged,
+            "status": res.status,
+        }
+    return out
