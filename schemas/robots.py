@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.common import MonteCarloSpec, Probability, Strict
 
-Preset = Literal["planar_2r", "spatial_3r", "kermack_3dof"]
+Preset = Literal["planar_2r", "spatial_3r", "kermack_3dof", "puma560_thesis"]
 Angle = Annotated[float, Field(ge=-3600, le=3600)]
 Length = Annotated[float, Field(ge=-1e6, le=1e6)]
 

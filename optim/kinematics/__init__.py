@@ -5,12 +5,22 @@ from __future__ import annotations
 from optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
 from optim.kinematics.errors import PoseError, error_matrix
 from optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
-from optim.kinematics.presets import KERMACK_INERTIA, PRESETS, LinkInertia, preset
+from optim.kinematics.presets import (
+    KERMACK_INERTIA,
+    PRESETS,
+    PUMA_READY,
+    PUMA_THESIS,
+    LinkInertia,
+    preset,
+    puma_tool,
+)
 
 __all__ = [
     "KERMACK_INERTIA",
     "PARAMETERS",
     "PRESETS",
+    "PUMA_READY",
+    "PUMA_THESIS",
     "CommonNormal",
     "Link",
     "LinkInertia",
@@ -21,4 +31,5 @@ __all__ = [
     "error_matrix",
     "link_transform",
     "preset",
+    "puma_tool",
 ]

@@ -4,7 +4,13 @@
 * ``spatial_3r`` — seed 002 eq. (31): a waist joint and two parallel joints with links
   ``l`` (the paper's fourth joint does not move the hand point, so it is left out);
 * ``kermack_3dof`` — seed 003 Table B.1: the three-link arm (lengths 457.2 and 431.8 mm,
-  twist 90 deg on link 1) with its masses, centres of mass and inertias.
+  twist 90 deg on link 1) with its masses, centres of mass and inertias;
+* ``puma560_thesis`` — seed 001 Fig. 3.5 and the A-matrices printed after it (twists -90,
+  180, 90, -90, 90, 0 deg; a1, a2 on links 2, 3; d1, d2, d3 on links 2, 4, 6), with the
+  specified values of Fig. 5.10 (a1 = 432.0, a2 = -20.3, d1 = 149.1, d2 = 432.0,
+  d3 = 57.1 mm) and the tool transform E (the flange axes reversed, offset by X_t, Y_t, Z_t:
+  :func:`puma_tool`).  :data:`PUMA_READY` is the READY position of Fig. 3.2: joints 1, 4, 6
+  vertical and 2, 3, 5 horizontal.
 """
 
 from __future__ import annotations
@@ -17,7 +23,20 @@ import numpy as np
 from optim.errors import InvalidInput
 from optim.kinematics.chain import Link, Robot
 
-PRESETS = ("planar_2r", "spatial_3r", "kermack_3dof")
+PRESETS = ("planar_2r", "spatial_3r", "kermack_3dof", "puma560_thesis")
+
+#: Seed 001 Fig. 5.10, "specified" column (mm).
+PUMA_THESIS = {"a1": 432.0, "a2": -20.3, "d1": 149.1, "d2": 432.0, "d3": 57.1}
+#: The READY position (degrees): joints 1, 4, 6 vertical; 2, 3, 5 horizontal.
+PUMA_READY = (0.0, -90.0, 90.0, 0.0, 0.0, 0.0)
+
+
+def puma_tool(x_t: float = 0.0, y_t: float = 0.0, z_t: float = 0.0) -> np.ndarray:
+    """The tool transform E of seed 001 section 3.4: axes reversed, offset by -X_t, -Y_t,
+    -Z_t in the flange frame."""
+    e = np.diag([-1.0, -1.0, -1.0, 1.0])
+    e[:3, 3] = [-x_t, -y_t, -z_t]
+    return e
 
 
 @dataclass(frozen=True)
@@ -52,4 +71,16 @@ def preset(name: str, link_length_mm: float = 1000.0) -> Robot:
         return Robot((Link(alpha=-math.pi / 2), Link(a=ell), Link(a=ell)), base=base, name=name)
     if name == "kermack_3dof":
         return Robot((Link(alpha=math.pi / 2), Link(a=457.2), Link(a=431.8)), name=name)
+    if name == "puma560_thesis":
+        p = PUMA_THESIS
+        h = math.pi / 2
+        links = (
+            Link(alpha=-h),
+            Link(a=p["a1"], d=p["d1"], alpha=math.pi),
+            Link(a=p["a2"], alpha=h),
+            Link(d=p["d2"], alpha=-h),
+            Link(alpha=h),
+            Link(d=p["d3"]),
+        )
+        return Robot(links, tool=puma_tool(), name=name)
     raise InvalidInput("robot", f"unknown preset {name!r}; known: {list(PRESETS)}")

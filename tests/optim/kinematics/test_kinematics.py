@@ -170,3 +170,39 @@ def test_bad_robots_are_refused(build, field: str) -> None:  # type: ignore[no-u
     with pytest.raises(InvalidInput) as info:
         build()
     assert info.value.field == field
+
+
+def _printed_a(j: int, t: float) -> np.ndarray:
+    """The A-matrices printed after seed 001 Fig. 3.5 (a1, a2, d1, d2, d3 of Fig. 5.10)."""
+    c, s = math.cos(t), math.sin(t)
+    a1, a2, d1, d2, d3 = 432.0, -20.3, 149.1, 432.0, 57.1
+    m = {
+        1: [[c, 0, -s, 0], [s, 0, c, 0], [0, -1, 0, 0]],
+        2: [[c, s, 0, a1 * c], [s, -c, 0, a1 * s], [0, 0, -1, d1]],
+        3: [[c, 0, s, a2 * c], [s, 0, -c, a2 * s], [0, 1, 0, 0]],
+        4: [[c, 0, -s, 0], [s, 0, c, 0], [0, -1, 0, d2]],
+        5: [[c, 0, s, 0], [s, 0, -c, 0], [0, 1, 0, 0]],
+        6: [[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, d3]],
+    }[j]
+    return np.array([*m, [0, 0, 0, 1]], dtype=float)
+
+
+def test_puma560_thesis_matches_the_printed_a_matrices_and_ready_position() -> None:
+    from optim.kinematics import PUMA_READY, puma_tool
+
+    puma = preset("puma560_thesis")
+    for _ in range(20):
+        q = RNG.uniform(-math.pi, math.pi, 6)
+        expected = np.eye(4)
+        for j in range(6):
+            expected = expected @ _printed_a(j + 1, q[j])
+        np.testing.assert_allclose(puma.fk(q), expected @ puma_tool(), atol=1e-9)
+    # READY: joint axes 1, 4, 6 vertical, 2, 3, 5 horizontal
+    q = np.radians(PUMA_READY)
+    t = np.eye(4)
+    axes = [t[:3, 2]]
+    for j in range(5):
+        t = t @ _printed_a(j + 1, q[j])
+        axes.append(t[:3, 2])
+    vertical = [abs(a[2]) > 1 - 1e-12 for a in axes]
+    assert vertical == [True, False, False, True, False, True]
