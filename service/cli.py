@@ -147,7 +147,11 @@ def _serve(args: argparse.Namespace) -> int:
     )
     if settings.http_workers == 1:
         uvicorn.run(
-            create_app(settings), host=settings.host, port=settings.port, log_level="warning"
+            create_app(settings),
+            host=settings.host,
+            port=settings.port,
+            log_level="warning",
+            access_log=False,
         )
         return EXIT_OK
     # several processes: each builds its own app from the environment
@@ -166,6 +170,7 @@ def _serve(args: argparse.Namespace) -> int:
         port=settings.port,
         workers=settings.http_workers,
         log_level="warning",
+        access_log=False,
     )
     return EXIT_OK
 
