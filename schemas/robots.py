@@ -52,15 +52,20 @@ class RobotSpec(Strict):
 JointValues = list[Annotated[float, Field(ge=-1e6, le=1e6)]]
 
 
-class PositioningAccuracyRequest(Strict):
-    """The hand's error ellipsoids at a pose, from the joints' standard deviations."""
+class RobotAtPose(Strict):
+    """A robot and a pose: the part every robot study's request shares."""
 
-    study: Literal["positioning_accuracy"] = Field(description="The study.")
     robot: Preset | RobotSpec = Field(description="A preset name or a robot's links.")
     link_length_mm: float | None = Field(
         None, gt=0, le=1e6, description="Link length of planar_2r and spatial_3r (default 1000)."
     )
     joints: JointValues = Field(description="The pose: degrees (mm for prismatic joints).")
+
+
+class PositioningAccuracyRequest(RobotAtPose):
+    """The hand's error ellipsoids at a pose, from the joints' standard deviations."""
+
+    study: Literal["positioning_accuracy"] = Field(description="The study.")
     joint_std: list[Annotated[float, Field(ge=0, le=3600)]] = Field(
         description="Standard deviation of each joint, degrees (mm for prismatic joints)."
     )
@@ -133,15 +138,10 @@ class WorkspaceSearch(Strict):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the Sobol starts.")
 
 
-class MisalignmentRequest(Strict):
+class MisalignmentRequest(RobotAtPose):
     """The error matrix of small link misalignments at a pose (seed 003 IV.A)."""
 
     study: Literal["misalignment"] = Field(description="The study.")
-    robot: Preset | RobotSpec = Field(description="A preset name or a robot's links.")
-    link_length_mm: float | None = Field(
-        None, gt=0, le=1e6, description="Link length of planar_2r and spatial_3r (default 1000)."
-    )
-    joints: JointValues = Field(description="The pose: degrees (mm for prismatic joints).")
     misalignments: dict[str, Annotated[float, Field(ge=-1e3, le=1e3)]] = Field(
         description="Parameter name and error, e.g. {'theta2': 0.01, 'a2': 0.1}: degrees "
         "for theta, alpha, gamma; mm for d, a."

@@ -83,6 +83,23 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
     def studies(owner: OwnerDep) -> StudiesPublic:
         return catalogue
 
+    def register(
+        name: str, action: str, fn: Any, title: str, reference: str, model_out: type[BaseModel]
+    ) -> None:
+        router.add_api_route(
+            f"/{name}/{action}",
+            fn,
+            methods=["POST"],
+            summary=f"{action.capitalize()} a {name} request",
+            description=f"{title} ({reference}).",
+            responses={
+                200: {"model": model_out},
+                422: {"description": "Refused input, with the field paths and rules"},
+            },
+            response_class=Response,
+            name=f"{name}_{action}",
+        )
+
     def _json(resp: BaseModel) -> Response:
         return Response(content=resp.model_dump_json(), media_type="application/json")
 
@@ -122,19 +139,7 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
             (analyze, "analyze", AnalyzeResponse),
             (optimize, "optimize", OptimizeResponse),
         ):
-            router.add_api_route(
-                f"/{study.name}/{action}",
-                fn,
-                methods=["POST"],
-                summary=f"{action.capitalize()} a {study.name} set-up",
-                description=f"{study.title} ({study.reference}).",
-                responses={
-                    200: {"model": model_out},
-                    422: {"description": "Refused input, with the field paths and rules"},
-                },
-                response_class=Response,
-                name=f"{study.name}_{action}",
-            )
+            register(study.name, action, fn, study.title, study.reference, model_out)
 
     def add_analysis(study: AnalysisStudy) -> None:
         model = REQUEST_MODELS[study.name]
@@ -145,18 +150,13 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
             return _json(await run_in_threadpool(actions.run_analysis_study, request))
 
         analyze.__annotations__["request"] = model
-        router.add_api_route(
-            f"/{study.name}/analyze",
+        register(
+            study.name,
+            "analyze",
             analyze,
-            methods=["POST"],
-            summary=f"Analyze a {study.name} request",
-            description=f"{study.title} ({study.reference}).",
-            responses={
-                200: {"model": RESPONSE_MODELS[study.name]},
-                422: {"description": "Refused input, with the field paths and rules"},
-            },
-            response_class=Response,
-            name=f"{study.name}_analyze",
+            study.title,
+            study.reference,
+            RESPONSE_MODELS[study.name],
         )
 
     for s in served_studies():
