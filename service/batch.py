@@ -8,19 +8,27 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from pydantic import BaseModel
+
 from schemas.jobs import JobCreate
 from service.executors import Executor
 from service.lines import result_line
 
 
+def request_of(item: BaseModel) -> dict[str, Any]:
+    """A batch item's request as it is stored and run: what the user gave, less its client
+    ``id`` and ``action``, with its ``study`` (a tag that ``exclude_unset`` could drop)."""
+    body = item.model_dump(mode="json", exclude_unset=True, exclude={"id", "action"})
+    body["study"] = item.study  # type: ignore[attr-defined]
+    return body
+
+
 def items_of(job: JobCreate) -> list[tuple[str | None, str, str]]:
     """``(client id, action, request JSON)`` of every item, as the server stores them."""
-    out = []
-    for r in job.requests:
-        body = r.model_dump(mode="json", exclude_unset=True, exclude={"id", "action"})
-        body["study"] = r.study  # type: ignore[attr-defined]
-        out.append((r.id, r.action, json.dumps(body)))  # type: ignore[attr-defined]
-    return out
+    return [
+        (r.id, r.action, json.dumps(request_of(r)))  # type: ignore[attr-defined]
+        for r in job.requests
+    ]
 
 
 def run_local(

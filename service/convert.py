@@ -44,22 +44,24 @@ def objective(spec: wire.Objective) -> Objective:
 def settings(
     spec: wire.SolverOptions, time_limit_s: float | None = None, *, compiled: bool = False
 ) -> DesignSettings:
-    """Solver settings; a server's time limit caps the request's own."""
-    if time_limit_s is None:
-        return DesignSettings(
-            starts=spec.starts,
-            seed=spec.seed,
-            max_iter=spec.max_iter,
-            time_limit_s=spec.time_limit_s,
-            compiled=compiled,
-        )
+    """Solver settings; a server's time limit caps the request's own and Ipopt's per start."""
+    limits = (
+        {}
+        if time_limit_s is None
+        else {
+            "time_limit_s": min(spec.time_limit_s, time_limit_s),
+            "start_time_limit_s": time_limit_s,
+        }
+    )
     return DesignSettings(
-        starts=spec.starts,
-        seed=spec.seed,
-        max_iter=spec.max_iter,
-        time_limit_s=min(spec.time_limit_s, time_limit_s),
-        start_time_limit_s=time_limit_s,
-        compiled=compiled,
+        **{
+            "starts": spec.starts,
+            "seed": spec.seed,
+            "max_iter": spec.max_iter,
+            "time_limit_s": spec.time_limit_s,
+            "compiled": compiled,
+            **limits,
+        }
     )
 
 

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Header, HTTPException, Query, status
 from fastapi.responses import StreamingResponse
 
 from schemas.jobs import JobCreate, JobPublic, JobsPublic, Progress, ResultLine
+from service.batch import request_of
 from service.deps import OwnerDep, SettingsDep, StoreDep
 from service.store import ItemIn, JobRow
 
@@ -50,15 +51,9 @@ def submit(
             f"{settings.max_batch_items} in one job (CALDOE_MAX_BATCH_ITEMS)",
         )
     items = [
-        ItemIn(
-            client_id=r.id,
-            action=r.action,  # type: ignore[attr-defined]
-            request=r.model_dump(mode="json", exclude_unset=True, exclude={"id", "action"}),
-        )
+        ItemIn(client_id=r.id, action=r.action, request=request_of(r))  # type: ignore[attr-defined]
         for r in job.requests
     ]
-    for it, r in zip(items, job.requests):
-        it.request["study"] = r.study  # type: ignore[attr-defined]
     job_id, _ = store.create_job(owner=owner, items=items, idempotency_key=idempotency_key)
     row = store.get_job(owner=owner, job_id=job_id)
     assert row is not None
