@@ -1,10 +1,13 @@
-"""Kinematics of (misaligned) serial robots: chains, error matrix, axes, presets."""
+"""Kinematics of (misaligned) serial robots: chains, error matrix, inverse kinematics,
+axes, presets."""
 
 from __future__ import annotations
 
 from optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
 from optim.kinematics.errors import PoseError, error_matrix
 from optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
+from optim.kinematics.inverse import STATUSES as IK_STATUSES
+from optim.kinematics.inverse import InverseKinematics, inverse_kinematics
 from optim.kinematics.presets import (
     KERMACK_INERTIA,
     PRESETS,
@@ -16,12 +19,14 @@ from optim.kinematics.presets import (
 )
 
 __all__ = [
+    "IK_STATUSES",
     "KERMACK_INERTIA",
     "PARAMETERS",
     "PRESETS",
     "PUMA_READY",
     "PUMA_THESIS",
     "CommonNormal",
+    "InverseKinematics",
     "Link",
     "LinkInertia",
     "PoseError",
@@ -29,6 +34,7 @@ __all__ = [
     "common_normal",
     "dh_offset_and_length",
     "error_matrix",
+    "inverse_kinematics",
     "link_transform",
     "preset",
     "puma_tool",

@@ -119,12 +119,29 @@ class Robot:
         """All link parameters, link by link in the order of :data:`PARAMETERS`."""
         return np.array([v for link in self.links for v in link.values])
 
+    def with_parameters(self, p: FloatArray, name: str | None = None) -> Robot:
+        """The same chain with the link parameters ``p`` (e.g. nominal + misalignments).
+
+        A link that gains a skew is written in the modified convention (with ``gamma = 0``
+        the two conventions are the same transform).
+        """
+        p = np.asarray(p, dtype=float).ravel()
+        if p.size != 5 * self.dof:
+            raise InvalidInput("parameters", f"needs {5 * self.dof} values, got {p.size}")
+        links = []
+        for j, link in enumerate(self.links):
+            vals = dict(zip(PARAMETERS, p[5 * j : 5 * j + 5], strict=True))
+            conv = "modified" if vals["gamma"] != 0.0 else link.convention
+            links.append(Link(type=link.type, convention=conv, **vals))
+        return Robot(tuple(links), self.base, self.tool, name or self.name)
+
     def parameter_names(self) -> list[str]:
         return [f"{p}{j + 1}" for j in range(self.dof) for p in PARAMETERS]
 
-    def symbolic(self, q: ca.SX, p: ca.SX) -> ca.SX:
-        """Base-to-tool transform for joint values ``q`` and parameters ``p`` (symbolic)."""
+    def link_frames(self, q: ca.SX, p: ca.SX) -> list[ca.SX]:
+        """World transforms of the base and of every link frame (``n + 1``, symbolic)."""
         t = ca.SX(self.base)
+        frames = [t]
         for j, link in enumerate(self.links):
             theta, d, a, alpha, gamma = (p[5 * j + i] for i in range(5))
             if link.type == "revolute":
@@ -132,7 +149,12 @@ class Robot:
             else:
                 d = d + q[j]
             t = t @ link_transform(theta, d, a, alpha, gamma, link.convention)
-        return t @ ca.SX(self.tool)
+            frames.append(t)
+        return frames
+
+    def symbolic(self, q: ca.SX, p: ca.SX) -> ca.SX:
+        """Base-to-tool transform for joint values ``q`` and parameters ``p`` (symbolic)."""
+        return self.link_frames(q, p)[-1] @ ca.SX(self.tool)
 
     @cached_property
     def functions(self) -> dict[str, ca.Function]:

@@ -1,0 +1,294 @@
+"""Inverse kinematics of a misaligned robot: damped Newton from the ideal's closed form.
+
+Seed 003 chapter III.A: with misalignments the joint equations lose their explicit solution,
+so the thesis seeds a numerical search with the ideal robot's inverse equations.  Here the
+search is a Levenberg-Marquardt (damped Gauss-Newton) iteration on the tool's residual,
+batched over many targets, with exact Jacobians by automatic differentiation and joint
+limits as a box the iterates are projected into.  It converges quadratically from the
+closed-form seed, so a target is met to 1e-10 mm in a handful of iterations.
+
+The residual is the tool position error (mm) and, for robots of six or more joints, the
+orientation error ``w`` with ``[w]x = (R*^T R - R^T R*) / 2`` scaled by the robot's reach
+(so both parts are in mm).  A robot of fewer joints is solved for the tool point.
+
+Every target gets a status:
+
+* ``solved`` — met within the tolerances, in the requested configuration;
+* ``singular`` — the Jacobian has lost rank at the answer (relative singular value below
+  ``singular_tol``: the z axis of seed 003 Fig. III.2, a stretched elbow, an aligned wrist),
+  so nearby targets have far-apart joints; the joints are given only if the target was met;
+* ``unreachable`` — outside the ideal robot's reach and not met by the real one;
+* ``outside_limits`` — not met inside the joint limits;
+* ``configuration_changed`` — met only in another configuration than the one asked for;
+* ``not_converged`` — none of the above explains it.
+
+Every other status comes without joints: never a pose that misses the target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from optim.errors import InvalidInput
+from optim.fastcall import evaluate_rows
+from optim.kinematics.chain import Robot
+from optim.kinematics.closed_form import Family, configuration_measures, family_of, solve
+from optim.propagation.observations import FloatArray
+
+STATUSES = (
+    "solved",
+    "singular",
+    "unreachable",
+    "outside_limits",
+    "configuration_changed",
+    "not_converged",
+)
+FLAGS = ("arm", "elbow", "wrist")
+
+
+@dataclass(frozen=True)
+class InverseKinematics:
+    """Joints per target (rad or mm; NaN rows where ``found`` is false) and diagnostics."""
+
+    joints: FloatArray  # (N, dof)
+    status: list[str]
+    iterations: FloatArray  # (N,) Newton iterations
+    position_error: FloatArray  # (N,) mm
+    orientation_error: FloatArray  # (N,) rad (0 for position-only robots)
+    condition: FloatArray  # (N,) smallest / largest singular value of the scaled Jacobian
+    configuration: FloatArray  # (N, 3) the (arm, elbow, wrist) flags of the answer
+    seeded_by: str  # "closed form (<family>)" or "initial joints"
+
+    @property
+    def found(self) -> FloatArray:
+        """Targets that came with joints."""
+        return np.all(np.isfinite(self.joints), axis=1)
+
+
+@lru_cache(maxsize=16)
+def _residual_function(robot: Robot, full_pose: bool, family: str | None) -> ca.Function:
+    q = ca.SX.sym("q", robot.dof)
+    p = ca.SX.sym("p", 5 * robot.dof)
+    target = ca.SX.sym("target", 12)  # R* column-major, then p*
+    t = robot.symbolic(q, p)
+    pos_err = t[:3, 3] - target[9:]
+    if full_pose:
+        m = ca.reshape(target[:9], 3, 3).T @ t[:3, :3]
+        w = 0.5 * ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1])
+        res = ca.vertcat(pos_err, _reach(robot) * w)
+    else:
+        res = pos_err
+    flags = configuration_measures(family, robot, q, p) if family else ca.SX.ones(3)
+    return ca.Function(
+        "ik_residual",
+        [q, p, target],
+        [ca.densify(res), ca.densify(ca.jacobian(res, q)), ca.densify(flags)],
+    )
+
+
+def _reach(robot: Robot) -> float:
+    """A length that makes orientation residuals comparable with positions (mm)."""
+    return max(1.0, float(sum(abs(link.a) + abs(link.d) for link in robot.links)))
+
+
+def _flag(value: int | FloatArray, n: int, name: str) -> FloatArray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    if not np.all(np.isin(arr, (-1.0, 1.0))):
+        raise InvalidInput(f"configuration.{name}", "must be +1 or -1")
+    return arr
+
+
+def _targets(robot: Robot, targets: FloatArray, full_pose: bool) -> tuple[FloatArray, FloatArray]:
+    """World targets as ``(N, 12)`` rows for the residual, and as given for the seed."""
+    t = np.asarray(targets, dtype=float)
+    if full_pose:
+        if t.ndim == 2 and t.shape == (4, 4):
+            t = t[None]
+        if t.ndim != 3 or t.shape[1:] != (4, 4):
+            raise InvalidInput("targets", "a robot of six or more joints needs 4x4 poses")
+        rows = np.concatenate([t[:, :3, :3].transpose(0, 2, 1).reshape(-1, 9), t[:, :3, 3]], 1)
+    else:
+        if t.ndim == 3 and t.shape[1:] == (4, 4):
+            t = t[:, :3, 3]
+        t = np.atleast_2d(t)
+        if t.shape[1] != 3:
+            raise InvalidInput("targets", "needs points (x, y, z) in mm")
+        rows = np.concatenate([np.tile(np.eye(3).ravel(), (t.shape[0], 1)), t], axis=1)
+    if not np.all(np.isfinite(rows)):
+        raise InvalidInput("targets", "must be finite numbers")
+    return rows, t
+
+
+def inverse_kinematics(
+    robot: Robot,
+    targets: FloatArray,
+    *,
+    arm: int | FloatArray = 1,
+    elbow: int | FloatArray = 1,
+    wrist: int | FloatArray = 1,
+    initial: FloatArray | None = None,
+    limits: FloatArray | None = None,
+    tol_mm: float = 1e-10,
+    tol_rad: float = 1e-13,
+    max_iter: int = 100,
+    singular_tol: float = 1e-7,
+) -> InverseKinematics:
+    """Joint values that put ``robot``'s tool at each target.
+
+    ``targets`` are world 4x4 poses (robots of six or more joints) or points (fewer).  The
+    seed is the closed form of the robot's ideal in the configuration ``arm, elbow, wrist``
+    (each +1 or -1, one for all targets or one per target; see
+    :mod:`optim.kinematics.closed_form`), or ``initial`` joints when given or when the robot
+    has no closed-form family.  ``limits`` is ``(dof, 2)`` [low, high] (rad or mm).
+    """
+    full_pose = robot.dof >= 6
+    rows, given = _targets(robot, targets, full_pose)
+    n = rows.shape[0]
+    fam = family_of(robot)
+    flags = np.stack(
+        [_flag(v, n, k) for v, k in zip((arm, elbow, wrist), FLAGS, strict=True)], axis=1
+    )
+    lo, hi = _limits(robot, limits)
+    reachable = np.ones(n, dtype=bool)
+    if initial is not None:
+        q = np.broadcast_to(np.asarray(initial, dtype=float), (n, robot.dof)).copy()
+        if not np.all(np.isfinite(q)):
+            raise InvalidInput("initial", "must be finite numbers")
+        seeded_by = "initial joints"
+    elif fam is not None:
+        q, reachable = _seed(robot, fam, given, flags)
+        seeded_by = f"closed form ({fam.name})"
+    else:
+        q = np.zeros((n, robot.dof))
+        seeded_by = "initial joints"
+    q = np.clip(q, lo, hi)
+    fn = _residual_function(robot, full_pose, fam.name if fam else None)
+    p = np.tile(robot.nominal_parameters, (n, 1))
+    reach = _reach(robot)
+
+    def unmet(r: FloatArray) -> FloatArray:
+        pos, ori = _errors(r, reach, full_pose)
+        return (pos > tol_mm) | (ori > tol_rad)
+
+    q, res, jac, meas, iters = _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter)
+    pos, ori = _errors(res, reach, full_pose)
+    met = (pos <= tol_mm) & (ori <= tol_rad)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    cond = sv[:, -1] / np.maximum(sv[:, 0], 1e-300)
+    got = np.where(meas >= 0, 1.0, -1.0)
+    same = np.all(got == flags, axis=1) if fam is not None else np.ones(n, dtype=bool)
+    revolute = np.array([link.type == "revolute" for link in robot.links])
+    q = _wrap_into(q, lo, hi, revolute)
+    at_limit = np.any(np.isclose(q, lo) | np.isclose(q, hi), axis=1)
+    status = [
+        _status(*flags_i)
+        for flags_i in zip(met, cond < singular_tol, same, reachable, at_limit, strict=True)
+    ]
+    found = met & np.isin(status, ("solved", "singular"))
+    joints = np.where(found[:, None], q, np.nan)
+    return InverseKinematics(joints, status, iters, pos, ori, cond, got, seeded_by)
+
+
+def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):
+    """Levenberg-Marquardt, batched: each target keeps its own damping ``mu`` (Marquardt's
+    diagonal scaling), a step is kept only if it lowers that target's residual, and the
+    iterates are projected into the joint limits."""
+    res, jac, meas = evaluate_rows(fn, q, p, rows)
+    jac = np.swapaxes(jac, 1, 2)  # (N, n_res, dof)
+    n, dof = q.shape
+    mu = np.full(n, 1e-8)
+    iters = np.zeros(n)
+    active = unmet(res)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        j, r = jac[idx], res[idx]
+        jt = np.swapaxes(j, 1, 2)
+        jtj = jt @ j
+        scale = np.einsum("nii->ni", jtj) + 1e-12
+        lhs = jtj + (mu[idx, None] * scale)[:, :, None] * np.eye(dof)
+        step = -np.linalg.solve(lhs, jt @ r[:, :, None])[:, :, 0]
+        q_new = np.clip(q[idx] + step, lo, hi)
+        r_new, j_new, m_new = evaluate_rows(fn, q_new, p[idx], rows[idx])
+        better = np.einsum("ni,ni->n", r_new, r_new) < np.einsum("ni,ni->n", r, r)
+        keep = idx[better]
+        q[keep], res[keep], meas[keep] = q_new[better], r_new[better], m_new[better]
+        jac[keep] = np.swapaxes(j_new[better], 1, 2)
+        mu[keep] = np.maximum(mu[keep] / 10.0, 1e-12)
+        mu[idx[~better]] *= 10.0
+        iters[idx] += 1
+        active = unmet(res) & (mu < 1e12)
+    return q, res, jac, meas, iters
+
+
+def _poses(robot: Robot, q: FloatArray) -> FloatArray:
+    """World 4x4 tool poses at many joint vectors."""
+    p = np.tile(robot.nominal_parameters, (q.shape[0], 1))
+    return np.swapaxes(evaluate_rows(robot.functions["fk"], q, p)[0], 1, 2)
+
+
+def _seed(
+    robot: Robot, fam: Family, given: FloatArray, flags: FloatArray, rounds: int = 3
+) -> tuple[FloatArray, FloatArray]:
+    """The ideal's closed form for targets corrected by the misalignments.
+
+    With ``T_real(q) = T_ideal(q) C(q)`` and ``C`` slowly varying, the ideal robot is sent to
+    ``T C(q_k)^-1`` to get ``q_{k+1}``: a fixed point that converges at the rate of the
+    misalignments' size, so the Newton steps start very near the answer (and the ideal need
+    not reach ``T`` itself, only the real robot does).
+    """
+    f0, f1, f2 = flags.T
+    cf = solve(fam, given, f0, f1, f2)
+    q, reachable = cf.joints, cf.reachable
+    if robot is fam.ideal:
+        return q, reachable
+    for _ in range(rounds):
+        real, ideal = _poses(robot, q), _poses(fam.ideal, q)
+        if given.ndim == 3:
+            corrected = given @ np.linalg.inv(np.linalg.inv(ideal) @ real)
+        else:
+            corrected = given + ideal[:, :3, 3] - real[:, :3, 3]
+        cf = solve(fam, corrected, f0, f1, f2)
+        q = np.where(cf.reachable[:, None], cf.joints, q)
+        reachable = reachable | cf.reachable
+    return q, reachable
+
+
+def _limits(robot: Robot, limits: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    if limits is None:
+        return np.full(robot.dof, -np.inf), np.full(robot.dof, np.inf)
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (robot.dof, 2) or np.any(lim[:, 0] > lim[:, 1]) or np.any(np.isnan(lim)):
+        raise InvalidInput("joint_limits", f"needs {robot.dof} pairs [low, high], low <= high")
+    return lim[:, 0], lim[:, 1]
+
+
+def _errors(res: FloatArray, reach: float, full_pose: bool) -> tuple[FloatArray, FloatArray]:
+    """Position error (mm) and orientation error angle (rad) from residual rows."""
+    pos = np.linalg.norm(res[:, :3], axis=1)
+    ori = np.linalg.norm(res[:, 3:], axis=1) / reach if full_pose else np.zeros(res.shape[0])
+    return pos, ori
+
+
+def _wrap_into(q: FloatArray, lo: FloatArray, hi: FloatArray, revolute: FloatArray) -> FloatArray:
+    """Revolute joints by whole turns into [lo, lo + 2 pi) (or (-pi, pi] without limits)."""
+    base = np.where(np.isfinite(lo), lo, -math.pi)
+    turned = base + (q - base) % (2 * math.pi)
+    turned = np.where(np.isfinite(lo), turned, (q + math.pi) % (2 * math.pi) - math.pi)
+    return np.where(revolute, turned, q)
+
+
+def _status(met, singular, same, reachable, at_limit) -> str:
+    if singular:
+        return "singular"
+    if met:
+        return "solved" if same else "configuration_changed"
+    if not reachable:
+        return "unreachable"
+    return "outside_limits" if at_limit else "not_converged"
