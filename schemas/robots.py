@@ -138,6 +138,17 @@ class WorkspaceSearch(Strict):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the Sobol starts.")
 
 
+class PathSpec(Strict):
+    """A Cartesian straight line from the request's pose to another (seed 003 Fig. III.5)."""
+
+    end_joints: JointValues = Field(
+        description="The pose at the end of the line: degrees (mm for prismatic joints)."
+    )
+    samples: int = Field(
+        21, ge=2, le=10_001, description="Samples at equal steps of the time t (0 to 1)."
+    )
+
+
 class MisalignmentRequest(RobotAtPose):
     """The error matrix of small link misalignments at a pose (seed 003 IV.A)."""
 
@@ -145,6 +156,11 @@ class MisalignmentRequest(RobotAtPose):
     misalignments: dict[str, Annotated[float, Field(ge=-1e3, le=1e3)]] = Field(
         description="Parameter name and error, e.g. {'theta2': 0.01, 'a2': 0.1}: degrees "
         "for theta, alpha, gamma; mm for d, a."
+    )
+    path: PathSpec | None = Field(
+        None,
+        description="Also follow a straight line with the shifted-cosine time history "
+        "s = (1 - cos(pi t)) / 2 (seed 003 Fig. III.6).",
     )
     workspace_maximum: WorkspaceSearch | None = Field(
         None, description="Also find the largest position error and where."
@@ -164,6 +180,37 @@ class WorkspaceMaximumOut(_Out):
     status: str
 
 
+class PathSample(_Out):
+    time: float = Field(description="Non-dimensional time t, 0 to 1.")
+    s: float = Field(description="Fraction of the line covered, (1 - cos(pi t)) / 2.")
+    status: str = Field(description="The inverse kinematics' status at this sample.")
+    joints: list[float] | None = Field(description="Commanded joints, degrees (mm).")
+    position_error_norm: float | None = Field(description="|E p| here, mm.")
+    orientation_error_deg: float | None = Field(description="xi here, degrees.")
+
+
+class PathMaximum(_Out):
+    time: float
+    s: float
+    joints: list[float]
+    position_error_norm: float = Field(description="The largest |E p| along the path, mm.")
+
+
+class PathOut(_Out):
+    configuration: dict[str, int] | None = Field(
+        description="The start pose's arm, elbow and wrist flags (+1 right/up/theta5 >= 0), "
+        "kept along the line; None for robots without a closed-form family."
+    )
+    end_in_other_configuration: bool = Field(
+        description="The end joints are in another configuration: the line ends at their "
+        "tool pose, reached in the start's configuration."
+    )
+    samples: list[PathSample]
+    maximum: PathMaximum | None = Field(description="None when no sample was solved.")
+    shares: list[Share] = Field(description="Each misalignment's largest part on the path.")
+    unsolved: int = Field(description="Samples the inverse kinematics could not solve.")
+
+
 class MisalignmentResponse(_Out):
     study: str
     robot: str
@@ -173,4 +220,5 @@ class MisalignmentResponse(_Out):
     position_error_norm: float
     orientation_error_deg: float = Field(description="Tool rotation angle xi, degrees.")
     shares: list[Share] = Field(description="Each misalignment's part, largest first.")
+    path: PathOut | None = None
     workspace_maximum: WorkspaceMaximumOut | None = None

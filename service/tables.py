@@ -111,6 +111,25 @@ def misalignment_table(r: Any) -> str:
         f"{_g(r.orientation_error_deg, 4)} deg",
     ]
     parts += [f"  {s.parameter}: {_g(s.position_error, 4)} mm" for s in r.shares]
+    if r.path is not None:
+        rows = [
+            [
+                _g(x.time, 3),
+                _g(x.s, 3),
+                x.status,
+                _g(x.position_error_norm, 4),
+                _g(x.orientation_error_deg, 4),
+            ]
+            if x.joints is not None
+            else [_g(x.time, 3), _g(x.s, 3), x.status, "-", "-"]
+            for x in r.path.samples
+        ]
+        parts.append(_table(["t", "s", "status", "|E p| mm", "xi deg"], rows))
+        if r.path.maximum is not None:
+            parts.append(
+                f"path maximum {_g(r.path.maximum.position_error_norm, 4)} mm at t = "
+                f"{_g(r.path.maximum.time, 3)}"
+            )
     if r.workspace_maximum is not None:
         w = r.workspace_maximum
         parts.append(

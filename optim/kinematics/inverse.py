@@ -91,6 +91,18 @@ def _residual_function(robot: Robot, full_pose: bool, family: str | None) -> ca.
     )
 
 
+def configuration_of(robot: Robot, q: FloatArray) -> FloatArray | None:
+    """The (arm, elbow, wrist) flags (+1 / -1) of the pose ``q``, or ``None`` for a robot
+    without a closed-form family (:mod:`optim.kinematics.closed_form` defines them)."""
+    fam = family_of(robot)
+    if fam is None:
+        return None
+    fn = _residual_function(robot, robot.dof >= 6, fam.name)
+    rows = np.zeros((1, 12))
+    meas = evaluate_rows(fn, robot._q(q)[None], robot.nominal_parameters[None], rows)[2]
+    return np.where(meas[0] >= 0, 1.0, -1.0)
+
+
 def _reach(robot: Robot) -> float:
     """A length that makes orientation residuals comparable with positions (mm)."""
     return max(1.0, float(sum(abs(link.a) + abs(link.d) for link in robot.links)))

@@ -2,8 +2,11 @@
 
 Plain data in and out (degrees, mm).  At a pose: the error matrix E, the tool's position
 error and its size, the orientation error angle xi, and each misalignment's own position
-error ranked (which one matters most there); on request, the largest position error over
-the joint space and where it occurs.
+error ranked (which one matters most there).  On request, the same along a Cartesian
+straight line from the pose to ``path.end_joints`` with the shifted-cosine time history of
+seed 003 Fig. III.5-III.6 (the ideal robot's inverse kinematics gives the joints the
+controller commands; E says how far the misaligned robot strays from the line), and the
+largest position error over the joint space and where it occurs.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import numpy as np
 
 from optim.errors import InvalidInput
 from optim.kinematics.errors import error_matrix
+from optim.kinematics.inverse import FLAGS, configuration_of
+from optim.kinematics.path import straight_line
 from optim.kinematics.worst import workspace_maximum
 from optim.studies.positioning_accuracy import robot_from
 
@@ -57,8 +62,11 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "position_error_norm": err.position_norm,
         "orientation_error_deg": err.angle / _DEG,
         "shares": [{"parameter": n, "position_error": v} for n, v in ranked],
+        "path": None,
         "workspace_maximum": None,
     }
+    if request.get("path"):
+        out["path"] = _along_path(robot, joints * units, dp, request["path"], units, names)
     wm = request.get("workspace_maximum")
     if wm:
         lim = np.asarray(wm.get("joint_limits") or [[-180.0, 180.0]] * robot.dof, dtype=float)
@@ -83,3 +91,43 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             "status": res.status,
         }
     return out
+
+
+def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
+    end = np.asarray(spec.get("end_joints", ()), dtype=float)
+    if end.size != robot.dof:
+        raise InvalidInput("path.end_joints", f"the robot has {robot.dof} joints; got {end.size}")
+    path = straight_line(robot, start, end * units, int(spec.get("samples", 21)))
+    samples, worst, per = [], None, np.zeros(len(names))
+    for i, status in enumerate(path.ik.status):
+        row: dict[str, Any] = {
+            "time": float(path.time[i]),
+            "s": float(path.s[i]),
+            "status": status,
+            "joints": None,
+            "position_error_norm": None,
+            "orientation_error_deg": None,
+        }
+        if path.ik.found[i]:
+            q = path.ik.joints[i]
+            err = error_matrix(robot, q, dp)
+            per = np.maximum(per, err.shares)
+            row |= {
+                "joints": [float(x) for x in q / units],
+                "position_error_norm": err.position_norm,
+                "orientation_error_deg": err.angle / _DEG,
+            }
+            if worst is None or err.position_norm > worst["position_error_norm"]:
+                worst = {k: row[k] for k in ("time", "s", "joints", "position_error_norm")}
+        samples.append(row)
+    ranked = sorted(((names[i], float(per[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1])
+    flags = configuration_of(robot, start)
+    end_flags = configuration_of(robot, end * units)
+    return {
+        "configuration": None if flags is None else dict(zip(FLAGS, map(int, flags), strict=True)),
+        "end_in_other_configuration": flags is not None and bool(np.any(flags != end_flags)),
+        "samples": samples,
+        "maximum": worst,
+        "shares": [{"parameter": n, "position_error": v} for n, v in ranked],
+        "unsolved": sum(not f for f in path.ik.found),
+    }

@@ -40,6 +40,69 @@ def test_closed_form_through_the_study_and_the_ranking() -> None:
         assert values == sorted(values, reverse=True)
 
 
+def test_path_follows_the_line_with_the_shifted_cosine_history() -> None:
+    """Seed 003 Fig. III.5-III.6 and IV.A: along a straight line the closed forms hold at
+    every sample, the commanded tool stays on the line, and s = (1 - cos(pi t)) / 2."""
+    robot = preset("kermack_3dof")
+    start, end = [20.0, 30.0, -70.0], [70.0, 10.0, -40.0]
+    r = RUN(
+        {
+            "robot": "kermack_3dof",
+            "joints": start,
+            "misalignments": {"theta2": 0.01},
+            "path": {"end_joints": end, "samples": 31},
+        }
+    )
+    path = r["path"]
+    assert path["unsolved"] == 0 and len(path["samples"]) == 31
+    p0 = robot.fk(np.radians(start))[:3, 3]
+    p1 = robot.fk(np.radians(end))[:3, 3]
+    worst = 0.0
+    for sample in path["samples"]:
+        t, s = sample["time"], sample["s"]
+        assert s == pytest.approx((1 - math.cos(math.pi * t)) / 2, abs=1e-15)
+        q = np.radians(sample["joints"])
+        assert robot.fk(q)[:3, 3] == pytest.approx(p0 + s * (p1 - p0), abs=1e-9)
+        c3 = math.cos(q[2])
+        expected = math.sqrt(A2**2 + A3**2 + 2 * A2 * A3 * c3) * math.radians(0.01)
+        assert sample["position_error_norm"] == pytest.approx(expected, rel=1e-9)
+        worst = max(worst, expected)
+    assert path["maximum"]["position_error_norm"] == pytest.approx(worst, rel=1e-12)
+    assert path["shares"][0]["position_error"] == pytest.approx(worst, rel=1e-12)
+    # Equal time steps give unequal path steps: slow at both ends, fastest in the middle.
+    steps = np.diff([s["s"] for s in path["samples"]])
+    assert steps[0] < steps[15] > steps[-1]
+
+
+def test_path_on_the_puma_keeps_the_configuration() -> None:
+    start = [10.0, -80.0, 100.0, 10.0, 30.0, 0.0]
+    end = [40.0, -70.0, 95.0, -20.0, 50.0, 30.0]
+    r = RUN(
+        {
+            "robot": "puma560_thesis",
+            "joints": start,
+            "misalignments": {"alpha3": 0.1, "gamma2": 0.05, "d4": 0.2},
+            "path": {"end_joints": end, "samples": 11},
+        }
+    )
+    path = r["path"]
+    assert path["unsolved"] == 0
+    assert path["samples"][0]["joints"] == pytest.approx(start, abs=1e-9)
+    assert path["samples"][-1]["joints"] == pytest.approx(end, abs=1e-9)
+    assert path["configuration"] == {"arm": 1, "elbow": -1, "wrist": 1}  # elbow below S-W
+    assert not path["end_in_other_configuration"]
+    # An end pose in another configuration is reached in the start's one, and said so.
+    other = RUN(
+        {
+            "robot": "puma560_thesis",
+            "joints": start,
+            "misalignments": {"alpha3": 0.1},
+            "path": {"end_joints": [40.0, -60.0, 80.0, -20.0, 50.0, 30.0], "samples": 3},
+        }
+    )["path"]
+    assert other["end_in_other_configuration"] and other["unsolved"] == 0
+
+
 def test_workspace_maximum_beats_a_dense_grid() -> None:
     mis = {"theta2": 0.01, "a2": 0.1, "alpha2": 0.01}
     r = RUN(
