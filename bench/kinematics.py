@@ -1,9 +1,16 @@
-"""Forward kinematics and Jacobians per second for the thesis's PUMA 560, in one run.
+"""Kinematics throughput and inverse kinematics against the thesis's method, in one run.
 
-caldoe's CasADi functions evaluated on many poses at once (``Robot.fk_many`` and the mapped
-Jacobian) against a plain numpy loop over poses that multiplies the six DH matrices.
+1. Forward kinematics and Jacobians per second for the thesis's PUMA 560: caldoe's CasADi
+   functions evaluated on many poses at once (``Robot.fk_many`` and the mapped Jacobian)
+   against a plain numpy loop over poses that multiplies the six DH matrices.
+2. Inverse kinematics of misaligned robots: caldoe's damped Newton seeded by the corrected
+   closed form, against seed 003's perturbation method (III.A: start from the ideal robot's
+   inverse equations, try every joint +-h, keep the combination whose endpoint is nearest
+   the target; here h halves when no combination improves).  The thesis reports fewer than
+   sixteen iterations to 0.001 % of the target on its three-link arm; both methods run to
+   that tolerance on the same targets, and caldoe also to 1e-10 mm.
 
-Run: ``python bench/kinematics.py [--poses N]``.
+Run: ``python bench/kinematics.py [--poses N] [--ik-poses M]``.
 """
 
 from __future__ import annotations
@@ -15,7 +22,9 @@ import time
 import numpy as np
 
 from optim.fastcall import evaluate_rows
-from optim.kinematics import preset
+from optim.kinematics import Robot, inverse_kinematics, preset
+from optim.kinematics.closed_form import family_of, solve
+from optim.kinematics.inverse import configuration_of
 
 
 def _dh(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
@@ -33,7 +42,117 @@ def _dh(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--poses", type=int, default=100_000)
+    ap.add_argument("--ik-poses", type=int, default=2_000)
     args = ap.parse_args()
+    throughput(args.poses)
+    inverse(args.ik_poses)
+
+
+def misaligned(robot: Robot, rng: np.random.Generator) -> Robot:
+    """Lengths off by up to 1 mm, twists and skews by up to 0.3 deg, like seed 001 Fig. 5.10."""
+    p = robot.nominal_parameters.copy()
+    for j in range(robot.dof):
+        p[5 * j] += math.radians(rng.uniform(-0.3, 0.3))
+        p[5 * j + 1] += rng.uniform(-1, 1)
+        p[5 * j + 2] += rng.uniform(-1, 1)
+        p[5 * j + 3] += math.radians(rng.uniform(-0.3, 0.3))
+        p[5 * j + 4] += math.radians(rng.uniform(-0.3, 0.3))
+    return robot.with_parameters(p, f"misaligned {robot.name}")
+
+
+def perturbation_method(
+    robot: Robot, targets: np.ndarray, q0: np.ndarray, rel_tol: float, max_iter: int = 400
+) -> tuple[np.ndarray, np.ndarray]:
+    """Seed 003 III.A, batched over targets: per iteration 3^n endpoint evaluations."""
+    n, dof = q0.shape
+    combos = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * dof, indexing="ij")).reshape(dof, -1).T
+    q, h = q0.copy(), np.full(n, 0.01)
+    iters = np.zeros(n)
+    tol = rel_tol * np.linalg.norm(targets, axis=1)
+    err = np.linalg.norm(robot.fk_many(q) - targets, axis=1)
+    for _ in range(max_iter):
+        active = np.flatnonzero(err > tol)
+        if active.size == 0:
+            break
+        cand = q[active, None, :] + h[active, None, None] * combos[None]
+        pos = robot.fk_many(cand.reshape(-1, dof)).reshape(active.size, len(combos), 3)
+        dist = np.linalg.norm(pos - targets[active, None, :], axis=2)
+        best = np.argmin(dist, axis=1)
+        moved = dist[np.arange(active.size), best] < err[active]
+        q[active[moved]] = cand[moved, best[moved]]
+        err[active[moved]] = dist[moved, best[moved]]
+        h[active[~moved]] /= 2.0
+        iters[active] += 1
+    return iters, err <= tol
+
+
+def inverse(n_poses: int) -> None:
+    rng = np.random.default_rng(1)
+    print(f"\ninverse kinematics, {n_poses} random poses of misaligned robots")
+    arm = misaligned(preset("kermack_3dof"), rng)
+    qs = rng.uniform([-math.pi, -math.pi / 2, -2.8], [math.pi, math.pi / 2, -0.2], (n_poses, 3))
+    targets = arm.fk_many(qs)
+    flags = np.array([configuration_of(arm, q) for q in qs])
+    fam = family_of(arm)
+    ideal = solve(fam, targets, flags[:, 0], flags[:, 1], flags[:, 2]).joints
+    t0 = time.perf_counter()
+    it_p, ok_p = perturbation_method(arm, targets, ideal, 1e-5)
+    t_pert = time.perf_counter() - t0
+    rel = 1e-5 * float(np.min(np.linalg.norm(targets, axis=1)))
+    inverse_kinematics(arm, targets[:10])  # build once
+    t0 = time.perf_counter()
+    ours = inverse_kinematics(arm, targets, arm=flags[:, 0], elbow=flags[:, 1], tol_mm=rel)
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    same_seed = inverse_kinematics(
+        arm, targets, arm=flags[:, 0], elbow=flags[:, 1], initial=ideal, tol_mm=rel
+    )
+    t_same = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tight = inverse_kinematics(arm, targets, arm=flags[:, 0], elbow=flags[:, 1])
+    t_tight = time.perf_counter() - t0
+    print(f"  {arm.name}, to 0.001 % of the target (position only, as the thesis)")
+    print(
+        f"    perturbation method   median {np.median(it_p):5.1f} iterations, max "
+        f"{it_p.max():4.0f}, converged {ok_p.mean():6.1%}, {t_pert * 1e3:8.1f} ms"
+    )
+    print(
+        f"    caldoe damped Newton  median {np.median(ours.iterations):5.1f} iterations, max "
+        f"{ours.iterations.max():4.0f}, solved {ours.found.mean():6.1%}, {t_ours * 1e3:8.1f} ms"
+    )
+    print(
+        f"    caldoe, ideal seed    median {np.median(same_seed.iterations):5.1f} iterations, "
+        f"max {same_seed.iterations.max():4.0f}, solved {same_seed.found.mean():6.1%}, "
+        f"{t_same * 1e3:8.1f} ms  (the perturbation method's start)"
+    )
+    print(
+        f"    caldoe to 1e-10 mm    median {np.median(tight.iterations):5.1f} iterations, max "
+        f"{tight.iterations.max():4.0f}, solved {tight.found.mean():6.1%}, "
+        f"{t_tight * 1e3:8.1f} ms"
+    )
+    print(f"    ratio perturbation / caldoe, time        {t_pert / t_ours:8.1f}")
+    print(
+        f"    ratio perturbation / caldoe, iterations from the same seed  "
+        f"{np.median(it_p) / max(np.median(same_seed.iterations), 1):8.1f} (medians)"
+    )
+    puma = misaligned(preset("puma560_thesis"), rng)
+    qs = rng.uniform(-math.pi, math.pi, (n_poses, 6))
+    poses = np.array([puma.fk(q) for q in qs])
+    flags = np.array([configuration_of(puma, q) for q in qs])
+    inverse_kinematics(puma, poses[:10])
+    t0 = time.perf_counter()
+    ik = inverse_kinematics(puma, poses, arm=flags[:, 0], elbow=flags[:, 1], wrist=flags[:, 2])
+    t_puma = time.perf_counter() - t0
+    statuses = {s: ik.status.count(s) for s in sorted(set(ik.status))}
+    print(f"  {puma.name}, full pose to 1e-10 mm and 1e-13 rad")
+    print(
+        f"    caldoe damped Newton  median {np.median(ik.iterations):5.1f} iterations, "
+        f"{n_poses / t_puma:8.0f} poses/s; {statuses}"
+    )
+
+
+def throughput(n_poses: int) -> None:
+    args = argparse.Namespace(poses=n_poses)
     puma = preset("puma560_thesis")
     rng = np.random.default_rng(0)
     qs = rng.uniform(-math.pi, math.pi, (args.poses, 6))
