@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
+from schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
 from schemas.jobs import (
     BATCH_ITEM_MODELS,
     JobCreate,
@@ -32,12 +33,15 @@ from schemas.robots import (
 RESPONSE_MODELS = {
     "positioning_accuracy": PositioningAccuracyResponse,
     "misalignment": MisalignmentResponse,
+    "inverse_kinematics": InverseKinematicsResponse,
 }
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
+    "InverseKinematicsRequest",
+    "InverseKinematicsResponse",
     "LinkSpec",
     "MisalignmentRequest",
     "MisalignmentResponse",

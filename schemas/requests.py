@@ -21,6 +21,7 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
+from schemas.inverse import InverseKinematicsRequest
 from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 Estimator = Literal["closed_form", "least_squares"]
@@ -190,9 +191,16 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "point": PointRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
     "misalignment": MisalignmentRequest,
+    "inverse_kinematics": InverseKinematicsRequest,
 }
 
 StudyRequest = Annotated[
-    Union[PrecalibrationRequest, PointRequest, PositioningAccuracyRequest, MisalignmentRequest],  # noqa: UP007
+    Union[  # noqa: UP007
+        PrecalibrationRequest,
+        PointRequest,
+        PositioningAccuracyRequest,
+        MisalignmentRequest,
+        InverseKinematicsRequest,
+    ],
     Field(discriminator="study"),
 ]

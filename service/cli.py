@@ -108,10 +108,8 @@ def _single(args: argparse.Namespace) -> int:
         print(tables.optimize_table(response))
     elif isinstance(response, AnalyzeResponse):
         print(tables.analysis_table(response))
-    elif getattr(response, "study", None) == "misalignment":
-        print(tables.misalignment_table(response))
     else:
-        print(tables.accuracy_table(response))
+        print(tables.STUDY_TABLES[response.study](response))
     return EXIT_OK
 
 

@@ -160,3 +160,29 @@ def accuracy_table(r: Any) -> str:
             + f", coverage {r.monte_carlo.coverage:.3f}"
         )
     return "\n".join(parts)
+
+
+def inverse_table(r: Any) -> str:
+    """An inverse-kinematics answer as text."""
+    cfg = ", ".join(f"{k} {v}" for k, v in r.configuration.items())
+    head = f"{r.study}: robot {r.robot}, {cfg}; seeded by {r.seeded_by}"
+    rows = [
+        [
+            str(i),
+            s.status,
+            "-" if s.joints is None else ", ".join(_g(x, 8) for x in s.joints),
+            _g(s.position_error_mm, 3),
+            str(s.iterations),
+        ]
+        for i, s in enumerate(r.solutions)
+    ]
+    table = _table(["target", "status", "joints", "error mm", "iterations"], rows)
+    return f"{head}\n\n{table}"
+
+
+#: The text form of each plain-data study's answer.
+STUDY_TABLES = {
+    "positioning_accuracy": accuracy_table,
+    "misalignment": misalignment_table,
+    "inverse_kinematics": inverse_table,
+}

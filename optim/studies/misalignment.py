@@ -22,33 +22,25 @@ from optim.kinematics.errors import error_matrix
 from optim.kinematics.inverse import FLAGS, configuration_of
 from optim.kinematics.path import straight_line
 from optim.kinematics.worst import workspace_maximum
-from optim.studies.positioning_accuracy import robot_from
+from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
 
 NAME = "misalignment"
 TITLE = "Tool errors caused by link misalignments (error matrix)"
 REFERENCE = "Kermack 1986, section IV.A"
 _DEG = math.pi / 180.0
-_ANGLES = ("theta", "alpha", "gamma")
 
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     robot = robot_from(request.get("robot"), request.get("link_length_mm"))
     names = robot.parameter_names()
-    dp = np.zeros(len(names))
     given = dict(request.get("misalignments") or {})
     if not given:
         raise InvalidInput(
             "misalignments", f"give at least one, e.g. {{'theta2': 0.01}}; names: {names}"
         )
-    for key, value in given.items():
-        if key not in names:
-            raise InvalidInput(f"misalignments.{key}", f"unknown parameter; this robot has {names}")
-        kind = key.rstrip("0123456789")
-        dp[names.index(key)] = float(value) * (_DEG if kind in _ANGLES else 1.0)
-    units = np.array([_DEG if ln.type == "revolute" else 1.0 for ln in robot.links])
-    joints = np.asarray(request.get("joints", ()), dtype=float)
-    if joints.size != robot.dof:
-        raise InvalidInput("joints", f"the robot has {robot.dof} joints; got {joints.size}")
+    dp = misalignment_vector(robot, given, "misalignments")
+    units = joint_units(robot)
+    joints = joints_of(robot, request.get("joints")) / units
     err = error_matrix(robot, joints * units, dp)
     ranked = sorted(
         ((names[i], float(err.shares[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1]

@@ -15,48 +15,13 @@ import numpy as np
 
 from optim.errors import InvalidInput
 from optim.kinematics.accuracy import positioning_accuracy
-from optim.kinematics.chain import Link, Robot
-from optim.kinematics.presets import preset
 from optim.propagation.regions import Ellipsoid
+from optim.studies.robot_input import joint_units, robot_from
 
 NAME = "positioning_accuracy"
 TITLE = "Positioning accuracy of the hand from the joints' errors"
 REFERENCE = "Kotulski & Szczepanski 1992, sections 2 and 3"
 _DEG = math.pi / 180.0
-
-
-def robot_from(spec: Any, link_length_mm: float | None) -> Robot:
-    """A preset name or ``{"links": [...], "base", "tool"}`` (degrees and mm)."""
-    if isinstance(spec, str):
-        return preset(spec, 1000.0 if link_length_mm is None else link_length_mm)
-    if not isinstance(spec, Mapping) or "links" not in spec:
-        raise InvalidInput("robot", "must be a preset name or an object with 'links'")
-    links = []
-    for i, ln in enumerate(spec["links"]):
-        try:
-            links.append(
-                Link(
-                    type=ln.get("type", "revolute"),
-                    convention=ln.get("convention", "modified"),
-                    theta=float(ln.get("theta", 0.0)) * _DEG,
-                    d=float(ln.get("d", 0.0)),
-                    a=float(ln.get("a", 0.0)),
-                    alpha=float(ln.get("alpha", 0.0)) * _DEG,
-                    gamma=float(ln.get("gamma", 0.0)) * _DEG,
-                )
-            )
-        except InvalidInput as exc:
-            raise InvalidInput(
-                exc.field.replace("robot.links", f"robot.links.{i}"), exc.rule
-            ) from exc
-    extra = {
-        k: np.asarray(spec[k], dtype=float) for k in ("base", "tool") if spec.get(k) is not None
-    }
-    return Robot(tuple(links), name="custom", **extra)
-
-
-def _joint_units(robot: Robot) -> np.ndarray:
-    return np.array([_DEG if ln.type == "revolute" else 1.0 for ln in robot.links])
 
 
 def _ellipsoid(e: Ellipsoid, plane: np.ndarray) -> dict[str, Any]:
@@ -73,7 +38,7 @@ def _ellipsoid(e: Ellipsoid, plane: np.ndarray) -> dict[str, Any]:
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     """Answer a positioning-accuracy request given as plain data."""
     robot = robot_from(request.get("robot"), request.get("link_length_mm"))
-    units = _joint_units(robot)
+    units = joint_units(robot)
     joints = np.asarray(request.get("joints", ()), dtype=float)
     std = np.asarray(request.get("joint_std", ()), dtype=float)
     if joints.size != robot.dof:

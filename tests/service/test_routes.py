@@ -251,3 +251,24 @@ def test_misalignment_is_served(client: TestClient) -> None:
     bad = {**example("misalignment.json"), "misalignments": {"zeta1": 1.0}}
     r = client.post("/v1/studies/misalignment/analyze", json=bad)
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "zeta1"]
+
+
+def test_inverse_kinematics_is_served(client: TestClient) -> None:
+    r = client.post(
+        "/v1/studies/inverse_kinematics/analyze", json=example("inverse_kinematics.json")
+    )
+    assert r.status_code == 200
+    body = r.json()
+    assert [s["status"] for s in body["solutions"]] == ["singular", "solved", "solved"]
+    assert body["solutions"][0]["joints"] is None  # READY is singular: no joints, a status
+    bad = {**example("inverse_kinematics.json"), "targets": [{"position": [1, 2, 3]}]}
+    r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
+    assert r.status_code == 422 and "not both" in r.json()["detail"][0]["msg"]
+    bad = {
+        "study": "inverse_kinematics",
+        "robot": "puma560_thesis",
+        "targets": [{"position": [500, 100, 300]}],
+    }
+    r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["targets", "0", "rotation"]

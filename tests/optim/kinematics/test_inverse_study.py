@@ -1,0 +1,90 @@
+"""The inverse_kinematics study: corrected commands for a misaligned robot, plain data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optim.errors import InvalidInput
+from optim.kinematics import preset
+from optim.studies import ANALYSIS_STUDIES
+from optim.studies.robot_input import misalignment_vector
+
+RUN = ANALYSIS_STUDIES["inverse_kinematics"].run
+MIS = {"a2": -1.0, "a3": -9.4, "d2": 5.4, "alpha2": 0.143, "alpha3": -0.107, "gamma2": 0.05}
+
+
+def test_corrected_commands_put_the_real_tool_where_the_nominal_one_would_be() -> None:
+    rng = np.random.default_rng(4)
+    nominal = preset("puma560_thesis")
+    real = nominal.with_parameters(
+        nominal.nominal_parameters + misalignment_vector(nominal, MIS, "misalignments")
+    )
+    commands = rng.uniform(
+        [-150, -150, 30, -150, 20, -150], [150, -30, 150, 150, 150, 150], (40, 6)
+    )
+    r = RUN(
+        {
+            "robot": "puma560_thesis",
+            "misalignments": MIS,
+            "target_joints": commands.tolist(),
+            "configuration": {"elbow": "down"},
+        }
+    )
+    solved = [i for i, s in enumerate(r["solutions"]) if s["status"] == "solved"]
+    assert len(solved) >= 0.8 * len(commands)
+    for i in solved:
+        q = np.radians(r["solutions"][i]["joints"])
+        want = nominal.fk(np.radians(commands[i]))
+        assert real.fk(q)[:3, 3] == pytest.approx(want[:3, 3], abs=1e-9)
+        assert real.fk(q)[:3, :3] == pytest.approx(want[:3, :3], abs=1e-12)
+    assert sum(r["counts"].values()) == len(commands)
+    assert r["configuration"] == {"arm": "right", "elbow": "down", "wrist": "positive"}
+
+
+def test_points_for_a_three_joint_arm_and_left_handed_tool_frames() -> None:
+    r = RUN(
+        {
+            "robot": "kermack_3dof",
+            "targets": [{"position": [600.0, 200.0, 300.0]}, {"position": [5000.0, 0.0, 0.0]}],
+            "configuration": {"arm": "left"},
+        }
+    )
+    assert [s["status"] for s in r["solutions"]] == ["solved", "unreachable"]
+    assert r["solutions"][1]["joints"] is None and not r["full_pose"]
+    q = np.radians(r["solutions"][0]["joints"])
+    assert preset("kermack_3dof").fk(q)[:3, 3] == pytest.approx([600, 200, 300], abs=1e-9)
+    # The thesis's tool E makes the PUMA's tool frame left-handed: a valid target rotation.
+    pose = preset("puma560_thesis").fk(np.radians([10, -80, 100, 10, 30, 0]))
+    assert np.linalg.det(pose[:3, :3]) == pytest.approx(-1.0)
+    r = RUN(
+        {
+            "robot": "puma560_thesis",
+            "targets": [{"position": pose[:3, 3].tolist(), "rotation": pose[:3, :3].tolist()}],
+            "configuration": {"elbow": "down"},
+        }
+    )
+    assert r["solutions"][0]["joints"] == pytest.approx([10, -80, 100, 10, 30, 0], abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        (
+            {"targets": [{"position": [1, 2, 3], "rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 2]]}]},
+            "targets.0.rotation",
+        ),
+        ({"target_joints": [[0, 0, 0, 0, 0]]}, "target_joints.0"),
+        (
+            {"target_joints": [[0] * 6], "configuration": {"elbow": "sideways"}},
+            "configuration.elbow",
+        ),
+        ({"target_joints": [[0] * 6], "misalignments": {"b2": 1.0}}, "misalignments.b2"),
+        ({}, "targets"),
+    ],
+)
+def test_bad_requests_name_the_field(extra: dict, field: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(InvalidInput) as e:
+        RUN({"robot": "puma560_thesis", **extra})
+    assert e.value.field == field
+    assert e.value.rule
