@@ -11,10 +11,13 @@ from optim.kinematics.inverse import InverseKinematics, inverse_kinematics
 from optim.kinematics.presets import (
     KERMACK_INERTIA,
     PRESETS,
+    PUMA_CONTROLLER_OFFSETS,
+    PUMA_CONTROLLER_SIGNS,
     PUMA_READY,
     PUMA_THESIS,
     LinkInertia,
     preset,
+    puma_joints_from_controller,
     puma_tool,
 )
 
@@ -23,6 +26,8 @@ __all__ = [
     "KERMACK_INERTIA",
     "PARAMETERS",
     "PRESETS",
+    "PUMA_CONTROLLER_OFFSETS",
+    "PUMA_CONTROLLER_SIGNS",
     "PUMA_READY",
     "PUMA_THESIS",
     "CommonNormal",
@@ -37,5 +42,6 @@ __all__ = [
     "inverse_kinematics",
     "link_transform",
     "preset",
+    "puma_joints_from_controller",
     "puma_tool",
 ]

@@ -31,6 +31,20 @@ PUMA_THESIS = {"a1": 432.0, "a2": -20.3, "d1": 149.1, "d2": 432.0, "d3": 57.1}
 PUMA_READY = (0.0, -90.0, 90.0, 0.0, 0.0, 0.0)
 
 
+#: Seed 001 chapter 6 reads the PUMA's joint angles from its controller; the chain here
+#: (Fig. 3.5's frames) takes ``q = sign * theta + offset`` (degrees).  Found by matching the
+#: coefficient table printed with Fig. 6.4 (tests/optim/identification): every printed
+#: coefficient is reproduced within its rounding.
+PUMA_CONTROLLER_SIGNS = (-1.0, 1.0, -1.0, 1.0, 1.0, 1.0)
+PUMA_CONTROLLER_OFFSETS = (180.0, 180.0, 180.0, 180.0, 0.0, 180.0)
+
+
+def puma_joints_from_controller(theta_deg: np.ndarray) -> np.ndarray:
+    """Chain joint values (rad) from the PUMA controller's angles (degrees, chapter 6)."""
+    t = np.asarray(theta_deg, dtype=float)
+    return np.radians(t * np.array(PUMA_CONTROLLER_SIGNS) + np.array(PUMA_CONTROLLER_OFFSETS))
+
+
 def puma_tool(x_t: float = 0.0, y_t: float = 0.0, z_t: float = 0.0) -> np.ndarray:
     """The tool transform E of seed 001 section 3.4: axes reversed, offset by -X_t, -Y_t,
     -Z_t in the flange frame."""
