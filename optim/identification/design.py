@@ -1,0 +1,425 @@
+"""Optimal calibration poses: convex relaxation, rounding, exchange, Ipopt refinement.
+
+Each candidate pose ``i`` contributes the information ``M_i = J_i^T Sigma_i^-1 J_i`` of its
+tool point, with ``Sigma_i`` the theodolites' covariance *at that point* (distance and
+intersection angle matter, baseline errors included) and ``J_i`` the point's sensitivity to
+the parameters (columns in mm per unit, angles at a 1 m lever).  Choosing ``N`` poses to
+make ``M = sum M_i`` large is relaxed to weights ``0 <= w_i <= 1, sum w = N`` (a convex
+problem solved in cvxpy):
+
+* D: maximise ``log det M(w)``;  A: minimise ``trace M(w)^-1``;  E: maximise ``lambda_min``.
+
+Every exact design is feasible for the relaxation, so its optimum bounds what any ``N``
+poses from the pool can reach; the answer reports the gap.  The ``N`` largest weights are
+rounded to a design, improved by exchanging single poses with pool candidates (Fedorov),
+and, for D and A, refined by Ipopt with the joint angles as continuous variables (joint
+limits and the theodolites' sight limits kept), optionally moving the robot's placement
+and the tool.  The per-pose covariance treats poses as independent; the shared baseline
+error is left to the prediction (:func:`optim.identification.predicted_covariance`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import cvxpy as cp
+import numpy as np
+
+from optim.errors import InvalidInput, SolverError
+from optim.identification.identify import column_scales
+from optim.identification.measurement import TheodolitePair
+from optim.identification.model import CalibrationModel
+from optim.identification.observability import criteria
+from optim.propagation.observations import FloatArray
+
+CRITERIA = ("D", "A", "E")
+
+
+@dataclass(frozen=True)
+class Pool:
+    """Candidate poses with their per-pose information (only visible ones are kept)."""
+
+    joints: FloatArray  # (K, dof)
+    points: FloatArray  # (K, 3) tool points in R_f
+    information: FloatArray  # (K, k, k), scaled parameters
+    dropped: int  # candidates the theodolites cannot see
+    mean_variance: float  # mm^2, the pool's mean per-axis variance
+
+
+WEIGHTINGS = ("triangulation", "equal")
+
+
+def pool(
+    model: CalibrationModel,
+    pair: TheodolitePair,
+    joints: FloatArray,
+    weighting: str = "triangulation",
+) -> Pool:
+    """The information of every visible candidate pose.
+
+    ``weighting="equal"`` replaces each pose's covariance by the pool's mean variance times
+    the identity: the design of a tool that knows no instruments (FIGAROH-style).
+    """
+    if weighting not in WEIGHTINGS:
+        raise InvalidInput("weighting", f"must be one of {list(WEIGHTINGS)}")
+    qs = np.atleast_2d(np.asarray(joints, dtype=float))
+    points = model.positions(qs)
+    seen = pair.visibility(points)
+    qs, points = qs[seen], points[seen]
+    if qs.shape[0] == 0:
+        raise InvalidInput("candidates", "the theodolites can see none of the candidate poses")
+    jac = model.jacobians(qs) / column_scales(model.identify)
+    cov = pair.covariances(points)
+    mean_var = float(np.mean(np.einsum("nii->n", cov)) / 3.0)
+    if weighting == "equal":
+        cov = np.broadcast_to(mean_var * np.eye(3), cov.shape)
+    cinv = np.linalg.inv(cov)
+    info = np.swapaxes(jac, 1, 2) @ cinv @ jac
+    return Pool(qs, points, 0.5 * (info + np.swapaxes(info, 1, 2)), int((~seen).sum()), mean_var)
+
+
+def value(information: FloatArray, criterion: str) -> FloatArray:
+    """Criterion to *maximise*, batched over leading axes: log det, -trace(M^-1), lambda_min."""
+    info = np.asarray(information)
+    w = np.linalg.eigvalsh(info)
+    bad = w[..., 0] <= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if criterion == "D":
+            v = np.sum(np.log(np.where(w > 0, w, 1.0)), axis=-1)
+        elif criterion == "A":
+            v = -np.sum(1.0 / np.where(w > 0, w, 1.0), axis=-1)
+        else:
+            v = w[..., 0]
+    return np.where(bad, -np.inf, v) if criterion != "E" else np.where(bad, 0.0, v)
+
+
+@dataclass(frozen=True)
+class Relaxation:
+    weights: FloatArray
+    bound: float  # the relaxed optimum, in :func:`value`'s sense (an upper bound)
+    solver: str
+    status: str
+
+
+def relax(info: FloatArray, n: int, criterion: str, solver: str | None = None) -> Relaxation:
+    """The convex relaxation over weights ``0 <= w <= 1``, ``sum w = n``."""
+    k = info.shape[1]
+    c = float(np.abs(info).max()) or 1.0  # conic solvers want entries near one
+    w = cp.Variable(info.shape[0], nonneg=True)
+    flat = (info / c).reshape(info.shape[0], k * k)
+    m = cp.reshape(flat.T @ w, (k, k), order="C")
+    m = 0.5 * (m + m.T)
+    if criterion == "D":
+        objective = cp.Maximize(cp.log_det(m))
+    constraints = [w <= 1, cp.sum(w) == n]
+    if criterion == "A":
+        # trace(M^-1) = min trace(Y) s.t. [[M, I], [I, Y]] >= 0 (Schur complement): one
+        # semidefinite block, some thirty times faster to solve than cvxpy's tr_inv atom.
+        y = cp.Variable((k, k), symmetric=True)
+        eye = np.eye(k)
+        constraints.append(cp.bmat([[m, eye], [eye, y]]) >> 0)
+        objective = cp.Minimize(cp.trace(y))
+    elif criterion == "E":
+        objective = cp.Maximize(cp.lambda_min(m))
+    prob = cp.Problem(objective, constraints)
+    chosen = solver or ("CLARABEL" if "CLARABEL" in cp.installed_solvers() else "SCS")
+    try:
+        prob.solve(solver=chosen)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
+    if w.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+        raise SolverError(f"the {criterion}-optimal relaxation ended {prob.status} in {chosen}")
+    weights = np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0)
+    if criterion == "D":
+        bound = float(prob.value) + k * np.log(c)
+    elif criterion == "A":
+        bound = -float(prob.value) / c
+    else:
+        bound = float(prob.value) * c
+    return Relaxation(weights, bound, chosen, str(prob.status))
+
+
+def exchange(
+    info: FloatArray, start: FloatArray, criterion: str, max_sweeps: int = 50
+) -> FloatArray:
+    """Fedorov exchange: swap one chosen pose for one candidate while that improves."""
+    chosen = list(np.asarray(start, dtype=int))
+    m = info[chosen].sum(axis=0)
+    current = float(value(m, criterion))
+    for _ in range(max_sweeps):
+        best = (current, None, None)
+        for pos, i in enumerate(chosen):
+            trial = value(m - info[i] + info, criterion)
+            trial[chosen] = -np.inf
+            j = int(np.argmax(trial))
+            if trial[j] > best[0] + 1e-12 * max(1.0, abs(best[0])):
+                best = (float(trial[j]), pos, j)
+        if best[1] is None:
+            break
+        _, pos, j = best
+        m = m - info[chosen[pos]] + info[j]
+        chosen[pos] = j
+        current = float(value(m, criterion))
+    return np.array(chosen)
+
+
+@dataclass(frozen=True)
+class Refinement:
+    joints: FloatArray
+    placement: FloatArray
+    tool_point: FloatArray
+    value: float
+    status: str
+    iterations: int
+
+
+def refine(
+    model: CalibrationModel,
+    pair: TheodolitePair,
+    joints: FloatArray,
+    criterion: str,
+    limits: FloatArray,
+    *,
+    placement_bounds: FloatArray | None = None,
+    tool_bounds: FloatArray | None = None,
+    max_iter: int = 300,
+    equal_variance: float | None = None,
+) -> Refinement:
+    """Ipopt on the chosen poses' joints (and optionally X_c1, Y_c1, Z_c1 and X_t, Y_t, Z_t)."""
+    if criterion == "E":
+        raise InvalidInput("refine", "the E-criterion is not smooth; refine only D or A designs")
+    n, dof = joints.shape
+    q = ca.SX.sym("q", n, dof)
+    nfull = len(model.names)
+    full0 = model.full_nominal
+    xyz = ca.SX.sym("placement", 3)
+    tool = ca.SX.sym("tool", 3)
+    nl = 5 * model.robot.dof
+    full = ca.vertcat(ca.DM(full0[:nl]), xyz, ca.DM(full0[nl + 3 : nl + 6]), tool)
+    assert full.shape[0] == nfull
+    scale = ca.DM(column_scales(model.identify))
+    info = ca.SX.zeros(len(model.identify), len(model.identify))
+    sight: list[ca.SX] = []
+    ell = float(pair.baseline.values[0])
+    for i in range(n):
+        qi = q[i, :].T
+        p = model.functions["position"](qi, full)
+        jac = model.functions["jacobian"](qi, full) / ca.repmat(scale.T, 3, 1)
+        cov = pair.symbolic_covariance(p)
+        if equal_variance is not None:
+            cov = equal_variance * ca.DM.eye(3)
+        info += jac.T @ ca.inv(cov) @ jac
+        sight += _sight(p, ell, pair)
+    obj = -_log_det(info) if criterion == "D" else _trace_inverse(info)
+    x = ca.vertcat(ca.vec(q), xyz, tool)
+    g = ca.vertcat(*sight)
+    x0 = np.concatenate([joints.ravel(order="F"), full0[nl : nl + 3], full0[nl + 6 :]])
+    lbx = np.concatenate([np.repeat(limits[:, 0], n), _lo(placement_bounds, full0[nl : nl + 3])])
+    ubx = np.concatenate([np.repeat(limits[:, 1], n), _hi(placement_bounds, full0[nl : nl + 3])])
+    lbx = np.concatenate([lbx, _lo(tool_bounds, full0[nl + 6 :])])
+    ubx = np.concatenate([ubx, _hi(tool_bounds, full0[nl + 6 :])])
+    solver = ca.nlpsol(
+        "pose_refine",
+        "ipopt",
+        {"x": x, "f": obj, "g": g},
+        {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": max_iter,
+            "ipopt.hessian_approximation": "limited-memory",
+        },
+    )
+    r = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
+    stats = solver.stats()
+    xo = np.asarray(r["x"]).ravel()
+    qo = xo[: n * dof].reshape(n, dof, order="F")
+    return Refinement(
+        qo,
+        xo[n * dof : n * dof + 3],
+        xo[n * dof + 3 :],
+        -float(r["f"]),
+        str(stats.get("return_status", "unknown")),
+        int(stats.get("iter_count", 0)),
+    )
+
+
+def _lo(bounds: FloatArray | None, x0: FloatArray) -> FloatArray:
+    return x0 if bounds is None else np.asarray(bounds, dtype=float)[:, 0]
+
+
+def _hi(bounds: FloatArray | None, x0: FloatArray) -> FloatArray:
+    return x0 if bounds is None else np.asarray(bounds, dtype=float)[:, 1]
+
+
+def _sight(p: ca.SX, ell: float, pair: TheodolitePair) -> list[ca.SX]:
+    """The visibility rules of :meth:`TheodolitePair.visibility` as ``g >= 0`` (scaled)."""
+    x, y, z = p[0], p[1], p[2]
+    f = pair.min_focus_distance_mm
+    angle = ca.pi - ca.atan2(y, x) - ca.atan2(y, ell - x)
+    lo, hi = (
+        np.radians(pair.min_intersection_angle_deg),
+        np.radians(pair.max_intersection_angle_deg),
+    )
+    eps = 1e-6  # keep Ipopt's iterates strictly inside (it may end on a bound to 1e-8)
+    return [
+        y / 1000.0 - eps,
+        (ca.sqrt(x**2 + y**2 + z**2) - f) / 1000.0 - eps,
+        (ca.sqrt((ell - x) ** 2 + y**2 + z**2) - f) / 1000.0 - eps,
+        angle - lo - eps,
+        hi - angle - eps,
+    ]
+
+
+def _cholesky(m: ca.SX) -> list[list[ca.SX]]:
+    k = m.shape[0]
+    low = [[ca.SX(0) for _ in range(k)] for _ in range(k)]
+    for j in range(k):
+        s = m[j, j] - sum(low[j][t] ** 2 for t in range(j))
+        low[j][j] = ca.sqrt(s)
+        for i in range(j + 1, k):
+            low[i][j] = (m[i, j] - sum(low[i][t] * low[j][t] for t in range(j))) / low[j][j]
+    return low
+
+
+def _log_det(m: ca.SX) -> ca.SX:
+    low = _cholesky(m)
+    return 2 * sum(ca.log(low[j][j]) for j in range(m.shape[0]))
+
+
+def _trace_inverse(m: ca.SX) -> ca.SX:
+    """``trace(M^-1) = |L^-1|_F^2`` by forward substitution on the Cholesky factor."""
+    low = _cholesky(m)
+    k = m.shape[0]
+    total = ca.SX(0)
+    for c in range(k):
+        y = [ca.SX(0)] * k
+        for i in range(k):
+            rhs = (1.0 if i == c else 0.0) - sum(low[i][t] * y[t] for t in range(i))
+            y[i] = rhs / low[i][i]
+        total += sum(v**2 for v in y)
+    return total
+
+
+@dataclass(frozen=True)
+class PoseDesign:
+    criterion: str
+    n: int
+    chosen: FloatArray  # indices into the pool
+    joints: FloatArray  # final poses (rad)
+    points: FloatArray  # their tool points in R_f
+    placement: FloatArray  # X_c1, Y_c1, Z_c1 used
+    tool_point: FloatArray  # X_t, Y_t, Z_t used
+    relaxation: Relaxation
+    steps: dict[str, float]  # criterion value after rounding, exchange, refinement
+    final: float  # criterion value of the answer (pool designs: the exchanged one)
+    gap: float  # relaxation bound minus the exchanged design's value (>= 0)
+    refinement: Refinement | None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def design_poses(
+    model: CalibrationModel,
+    pair: TheodolitePair,
+    candidates: FloatArray,
+    n: int,
+    criterion: str = "D",
+    *,
+    limits: FloatArray | None = None,
+    refine_joints: bool = True,
+    placement_bounds: FloatArray | None = None,
+    tool_bounds: FloatArray | None = None,
+    solver: str | None = None,
+    weighting: str = "triangulation",
+) -> PoseDesign:
+    """Choose ``n`` poses from ``candidates`` (K, dof) for the ``criterion`` (see module)."""
+    if criterion not in CRITERIA:
+        raise InvalidInput("criterion", f"must be one of {list(CRITERIA)}")
+    clock = {}
+    t0 = time.perf_counter()
+    pl = pool(model, pair, candidates, weighting)
+    clock["pool"] = time.perf_counter() - t0
+    k = len(model.identify)
+    if n > pl.joints.shape[0]:
+        raise InvalidInput("poses", f"only {pl.joints.shape[0]} candidates are visible; asked {n}")
+    if 3 * n < k:
+        raise InvalidInput("poses", f"{k} parameters need at least {-(-k // 3)} poses")
+    t0 = time.perf_counter()
+    rel = relax(pl.information, n, criterion, solver)
+    clock["relaxation"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rounded = np.argsort(-rel.weights, kind="stable")[:n]
+    steps = {"rounded": float(value(pl.information[rounded].sum(0), criterion))}
+    chosen = exchange(pl.information, rounded, criterion)
+    exchanged = float(value(pl.information[chosen].sum(0), criterion))
+    steps["exchanged"] = exchanged
+    clock["exchange"] = time.perf_counter() - t0
+    joints, placement, tool = pl.joints[chosen], model.full_nominal[-9:-6], model.full_nominal[-3:]
+    ref = None
+    if refine_joints and criterion != "E":
+        t0 = time.perf_counter()
+        lim = np.tile([-np.pi, np.pi], (model.robot.dof, 1)) if limits is None else limits
+        ref = refine(
+            model,
+            pair,
+            joints,
+            criterion,
+            lim,
+            placement_bounds=placement_bounds,
+            tool_bounds=tool_bounds,
+            equal_variance=pl.mean_variance if weighting == "equal" else None,
+        )
+        clock["refinement"] = time.perf_counter() - t0
+        steps["refined"] = ref.value
+        if steps["refined"] > exchanged and _admissible(model, pair, ref, lim):
+            joints, placement, tool = ref.joints, ref.placement, ref.tool_point
+        else:
+            steps["refined"] = exchanged  # the refinement's end point was kept out
+    final_model = CalibrationModel(
+        model.robot,
+        placement=(*placement, *model.placement[3:]),
+        tool_point=tuple(tool),
+        identify=model.identify,
+    )
+    points = final_model.positions(joints)
+    return PoseDesign(
+        criterion=criterion,
+        n=n,
+        chosen=chosen,
+        joints=joints,
+        points=points,
+        placement=np.asarray(placement),
+        tool_point=np.asarray(tool),
+        relaxation=rel,
+        steps=steps,
+        final=max(steps.values()) if ref is not None else exchanged,
+        gap=max(rel.bound - exchanged, 0.0),
+        refinement=ref,
+        timings_s=clock,
+    )
+
+
+def _admissible(
+    model: CalibrationModel, pair: TheodolitePair, ref: Refinement, limits: FloatArray
+) -> bool:
+    """The refined poses are inside the joint limits and seen by both theodolites."""
+    moved = CalibrationModel(
+        model.robot,
+        placement=(*ref.placement, *model.placement[3:]),
+        tool_point=tuple(ref.tool_point),
+        identify=model.identify,
+    )
+    inside = np.all(ref.joints >= limits[:, 0] - 1e-9) and np.all(ref.joints <= limits[:, 1] + 1e-9)
+    return bool(inside and pair.visibility(moved.positions(ref.joints)).all())
+
+
+def design_information(
+    model: CalibrationModel, pair: TheodolitePair, joints: FloatArray
+) -> tuple[FloatArray, dict[str, float]]:
+    """The information matrix (scaled parameters) of given poses and its A, D, E values."""
+    pl = pool(model, pair, joints)
+    info = pl.information.sum(axis=0)
+    return info, criteria(info)
