@@ -235,7 +235,8 @@ def refine(
     )
     r = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
     stats = solver.stats()
-    xo = np.asarray(r["x"]).ravel()
+    # Ipopt relaxes bounds by 1e-8; the answer is projected back inside them.
+    xo = np.clip(np.asarray(r["x"]).ravel(), lbx, ubx)
     qo = xo[: n * dof].reshape(n, dof, order="F")
     return Refinement(
         qo,
