@@ -184,7 +184,7 @@ def refine(
     *,
     placement_bounds: FloatArray | None = None,
     tool_bounds: FloatArray | None = None,
-    max_iter: int = 300,
+    max_iter: int = 3000,
     equal_variance: float | None = None,
 ) -> Refinement:
     """Ipopt on the chosen poses' joints (and optionally X_c1, Y_c1, Z_c1 and X_t, Y_t, Z_t)."""
@@ -230,6 +230,8 @@ def refine(
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.max_iter": max_iter,
+            # L-BFGS: the exact Hessian of a log-determinant over many poses costs more to
+            # build than the extra iterations.
             "ipopt.hessian_approximation": "limited-memory",
         },
     )
