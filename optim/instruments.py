@@ -10,11 +10,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from optim.errors import InvalidInput
 from optim.propagation.observations import DISTRIBUTIONS
-from optim.studies.base import ObservationSpec
 from optim.units import to_internal
+
+if TYPE_CHECKING:  # the studies package imports this module
+    from optim.studies.base import ObservationSpec
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+from schemas.calibration import (
+    IdentificationRequest,
+    IdentificationResponse,
+    PoseDesignRequest,
+    PoseDesignResponse,
+)
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
 from schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
@@ -13,12 +19,8 @@ from schemas.jobs import (
     Progress,
     ResultLine,
 )
-from schemas.requests import (
-    REQUEST_MODELS,
-    PointRequest,
-    PrecalibrationRequest,
-    StudyRequest,
-)
+from schemas.registry import REQUEST_MODELS, StudyRequest
+from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from schemas.robots import (
     LinkSpec,
@@ -34,12 +36,16 @@ RESPONSE_MODELS = {
     "positioning_accuracy": PositioningAccuracyResponse,
     "misalignment": MisalignmentResponse,
     "inverse_kinematics": InverseKinematicsResponse,
+    "identification": IdentificationResponse,
+    "pose_design": PoseDesignResponse,
 }
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
+    "IdentificationRequest",
+    "IdentificationResponse",
     "InverseKinematicsRequest",
     "InverseKinematicsResponse",
     "LinkSpec",
@@ -64,6 +70,8 @@ __all__ = [
     "Objective",
     "OptimizeResponse",
     "PointRequest",
+    "PoseDesignRequest",
+    "PoseDesignResponse",
     "PositioningAccuracyRequest",
     "PrecalibrationRequest",
     "SolverOptions",

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from schemas.requests import REQUEST_MODELS
+from schemas.registry import REQUEST_MODELS
 
 Action = Literal["analyze", "optimize"]
 

@@ -7,9 +7,9 @@ defaults; default bounds are the thesis lab's (``GET /v1/studies`` lists them).
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar, Literal, Union
+from typing import ClassVar, Literal
 
-from pydantic import BaseModel, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from schemas.common import (
     Baseline,
@@ -21,8 +21,6 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
-from schemas.inverse import InverseKinematicsRequest
-from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 Estimator = Literal["closed_form", "least_squares"]
 
@@ -183,24 +181,3 @@ def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:
         if key not in names:
             raise ValueError(f"weights: unknown estimate {key!r}; expected one of {list(names)}")
     return v
-
-
-#: Every study's request model by study name (the service and client read this).
-REQUEST_MODELS: dict[str, type[BaseModel]] = {
-    "precalibration": PrecalibrationRequest,
-    "point": PointRequest,
-    "positioning_accuracy": PositioningAccuracyRequest,
-    "misalignment": MisalignmentRequest,
-    "inverse_kinematics": InverseKinematicsRequest,
-}
-
-StudyRequest = Annotated[
-    Union[  # noqa: UP007
-        PrecalibrationRequest,
-        PointRequest,
-        PositioningAccuracyRequest,
-        MisalignmentRequest,
-        InverseKinematicsRequest,
-    ],
-    Field(discriminator="study"),
-]

@@ -159,17 +159,23 @@ def run(
             raise RequestError(
                 [{"loc": ["action"], "msg": f"{study} only analyzes", "type": "value_error"}]
             )
-        return run_analysis_study(req)
+        return run_analysis_study(req, time_limit_s)
     if action == "analyze":
         return analyze(req, time_limit_s)
     return optimize(req, time_limit_s, compiled=compiled)
 
 
-def run_analysis_study(req: BaseModel) -> BaseModel:
-    """An analysis-only study: plain data to the core and its answer into the response."""
+def run_analysis_study(req: BaseModel, time_limit_s: float | None = None) -> BaseModel:
+    """An analysis-only study: plain data to the core and its answer into the response.
+
+    A study whose request has ``time_limit_s`` gets it capped by the server's limit.
+    """
     name = getattr(req, "study")  # noqa: B009 - every request model has one
+    data = req.model_dump(mode="python")
+    if time_limit_s is not None and "time_limit_s" in data:
+        data["time_limit_s"] = min(data["time_limit_s"], time_limit_s)
     try:
-        answer = ANALYSIS_STUDIES[name].run(req.model_dump(mode="python"))
+        answer = ANALYSIS_STUDIES[name].run(data)
     except InvalidInput as exc:
         raise RequestError.from_invalid(exc) from exc
     return RESPONSE_MODELS[name].model_validate(answer)

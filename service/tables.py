@@ -180,9 +180,71 @@ def inverse_table(r: Any) -> str:
     return f"{head}\n\n{table}"
 
 
+def _parameters_table(params: Any, with_value: bool) -> str:
+    head = ["parameter", "thesis", "unit", "nominal"] + (["value"] if with_value else []) + ["u"]
+    rows = [
+        [p.name, p.thesis_name or "-", p.unit, _g(p.nominal)]
+        + ([_g(p.value)] if with_value else [])
+        + [_g(p.std, 3)]
+        for p in params
+    ]
+    return _table(head, rows)
+
+
+def pose_design_table(r: Any) -> str:
+    """A pose-design answer as text."""
+    d = r.design
+    parts = [
+        f"{r.study}: robot {r.robot}, {len(r.poses)} poses, {r.criterion}-optimal "
+        f"({r.weighting} weights): {r.status}" + (f" ({r.message})" if r.message else ""),
+        "criterion: "
+        + ", ".join(f"{k} {_g(v, 6)}" for k, v in r.steps.items())
+        + f"; relaxation bound {_g(r.relaxation_bound, 6)}, gap {_g(r.gap, 3)}",
+        _table(
+            ["pose", "joints (deg)", "point (mm)", "u (mm)"],
+            [
+                [
+                    str(i),
+                    ", ".join(_g(x, 5) for x in p.joints),
+                    ", ".join(_g(x, 6) for x in p.point),
+                    ", ".join(_g(x, 2) for x in p.point_std),
+                ]
+                for i, p in enumerate(r.poses)
+            ],
+        ),
+        _parameters_table(d.parameters, with_value=False)
+        if r.comparison is None
+        else _table(
+            ["parameter", "unit", "u designed", "u your poses"],
+            [
+                [a.name, a.unit, _g(a.std, 3), _g(b.std, 3)]
+                for a, b in zip(d.parameters, r.comparison.parameters, strict=True)
+            ],
+        ),
+        "observability: "
+        + ", ".join(
+            f"{k} {_g(getattr(d.observability, k), 4)}" for k in ("O1", "O2", "O3", "O4", "O5")
+        ),
+    ]
+    return "\n\n".join(parts)
+
+
+def identification_table(r: Any) -> str:
+    """An identification answer as text."""
+    parts = [
+        f"{r.study}: robot {r.robot}: {r.status}; residual rms {_g(r.residual_rms_mm, 3)} mm, "
+        f"chi2 {_g(r.chi2, 4)} on {r.degrees_of_freedom} degrees of freedom",
+        _parameters_table(r.parameters, with_value=True),
+    ]
+    parts += [c.text for c in r.identifiability.combinations]
+    return "\n\n".join(parts)
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
     "misalignment": misalignment_table,
     "inverse_kinematics": inverse_table,
+    "pose_design": pose_design_table,
+    "identification": identification_table,
 }

@@ -21,6 +21,7 @@ error is left to the prediction (:func:`optim.identification.predicted_covarianc
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -103,8 +104,17 @@ class Relaxation:
     status: str
 
 
-def relax(info: FloatArray, n: int, criterion: str, solver: str | None = None) -> Relaxation:
-    """The convex relaxation over weights ``0 <= w <= 1``, ``sum w = n``."""
+def relax(
+    info: FloatArray,
+    n: int,
+    criterion: str,
+    solver: str | None = None,
+    time_limit_s: float | None = None,
+) -> Relaxation:
+    """The convex relaxation over weights ``0 <= w <= 1``, ``sum w = n``.
+
+    Raises :class:`SolverError` when the conic solver fails or runs out of time.
+    """
     k = info.shape[1]
     c = float(np.abs(info).max()) or 1.0  # conic solvers want entries near one
     w = cp.Variable(info.shape[0], nonneg=True)
@@ -125,11 +135,17 @@ def relax(info: FloatArray, n: int, criterion: str, solver: str | None = None) -
         objective = cp.Maximize(cp.lambda_min(m))
     prob = cp.Problem(objective, constraints)
     chosen = solver or ("CLARABEL" if "CLARABEL" in cp.installed_solvers() else "SCS")
+    opts = {}
+    if time_limit_s is not None:
+        opts = {"time_limit": max(time_limit_s, 0.01)} if chosen == "CLARABEL" else {}
     try:
-        prob.solve(solver=chosen)
+        with warnings.catch_warnings():  # an inaccurate end is reported below, as a status
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=chosen, **opts)
     except cp.error.SolverError as exc:
         raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
-    if w.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+    if w.value is None or prob.status != "optimal":
+        # "optimal_inaccurate" (a time limit, or poor conditioning) gives no valid bound.
         raise SolverError(f"the {criterion}-optimal relaxation ended {prob.status} in {chosen}")
     weights = np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0)
     if criterion == "D":
@@ -142,13 +158,22 @@ def relax(info: FloatArray, n: int, criterion: str, solver: str | None = None) -
 
 
 def exchange(
-    info: FloatArray, start: FloatArray, criterion: str, max_sweeps: int = 50
-) -> FloatArray:
-    """Fedorov exchange: swap one chosen pose for one candidate while that improves."""
+    info: FloatArray,
+    start: FloatArray,
+    criterion: str,
+    max_sweeps: int = 50,
+    deadline: float | None = None,
+) -> tuple[FloatArray, bool]:
+    """Fedorov exchange: swap one chosen pose for one candidate while that improves.
+
+    Returns the design and whether it converged (no swap improves) before ``deadline``.
+    """
     chosen = list(np.asarray(start, dtype=int))
     m = info[chosen].sum(axis=0)
     current = float(value(m, criterion))
     for _ in range(max_sweeps):
+        if deadline is not None and time.monotonic() > deadline:
+            return np.array(chosen), False
         best = (current, None, None)
         for pos, i in enumerate(chosen):
             trial = value(m - info[i] + info, criterion)
@@ -157,12 +182,12 @@ def exchange(
             if trial[j] > best[0] + 1e-12 * max(1.0, abs(best[0])):
                 best = (float(trial[j]), pos, j)
         if best[1] is None:
-            break
+            return np.array(chosen), True
         _, pos, j = best
         m = m - info[chosen[pos]] + info[j]
         chosen[pos] = j
         current = float(value(m, criterion))
-    return np.array(chosen)
+    return np.array(chosen), False
 
 
 @dataclass(frozen=True)
@@ -186,6 +211,7 @@ def refine(
     tool_bounds: FloatArray | None = None,
     max_iter: int = 3000,
     equal_variance: float | None = None,
+    time_limit_s: float | None = None,
 ) -> Refinement:
     """Ipopt on the chosen poses' joints (and optionally X_c1, Y_c1, Z_c1 and X_t, Y_t, Z_t)."""
     if criterion == "E":
@@ -230,6 +256,7 @@ def refine(
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.max_iter": max_iter,
+            **({} if time_limit_s is None else {"ipopt.max_wall_time": max(time_limit_s, 0.01)}),
             # L-BFGS: the exact Hessian of a log-determinant over many poses costs more to
             # build than the extra iterations.
             "ipopt.hessian_approximation": "limited-memory",
@@ -316,11 +343,14 @@ class PoseDesign:
     points: FloatArray  # their tool points in R_f
     placement: FloatArray  # X_c1, Y_c1, Z_c1 used
     tool_point: FloatArray  # X_t, Y_t, Z_t used
-    relaxation: Relaxation
+    relaxation: Relaxation | None  # None when the conic solver failed or ran out of time
     steps: dict[str, float]  # criterion value after rounding, exchange, refinement
     final: float  # criterion value of the answer (pool designs: the exchanged one)
-    gap: float  # relaxation bound minus the exchanged design's value (>= 0)
+    gap: float | None  # relaxation bound minus the exchanged design's value (>= 0)
     refinement: Refinement | None
+    status: str = "optimal"  # "optimal", "time_limit" or "no_bound" (relaxation failed)
+    message: str = ""
+    not_visible: int = 0  # candidates the theodolites cannot see
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
@@ -337,6 +367,7 @@ def design_poses(
     tool_bounds: FloatArray | None = None,
     solver: str | None = None,
     weighting: str = "triangulation",
+    time_limit_s: float | None = None,
 ) -> PoseDesign:
     """Choose ``n`` poses from ``candidates`` (K, dof) for the ``criterion`` (see module)."""
     if criterion not in CRITERIA:
@@ -350,13 +381,22 @@ def design_poses(
         raise InvalidInput("poses", f"only {pl.joints.shape[0]} candidates are visible; asked {n}")
     if 3 * n < k:
         raise InvalidInput("poses", f"{k} parameters need at least {-(-k // 3)} poses")
+    deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
+    status, message = "optimal", ""
     t0 = time.perf_counter()
-    rel = relax(pl.information, n, criterion, solver)
+    try:
+        rel = relax(pl.information, n, criterion, solver, _left(deadline))
+        rounded = np.argsort(-rel.weights, kind="stable")[:n]
+    except SolverError as exc:
+        # No bound: start the exchange from the n poses of largest information instead.
+        rel, status, message = None, "no_bound", str(exc)
+        rounded = np.argsort(-np.einsum("kii->k", pl.information), kind="stable")[:n]
     clock["relaxation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    rounded = np.argsort(-rel.weights, kind="stable")[:n]
     steps = {"rounded": float(value(pl.information[rounded].sum(0), criterion))}
-    chosen = exchange(pl.information, rounded, criterion)
+    chosen, converged = exchange(pl.information, rounded, criterion, deadline=deadline)
+    if not converged and status == "optimal":
+        status, message = "time_limit", "the exchange stopped at the time limit"
     exchanged = float(value(pl.information[chosen].sum(0), criterion))
     steps["exchanged"] = exchanged
     clock["exchange"] = time.perf_counter() - t0
@@ -374,7 +414,10 @@ def design_poses(
             placement_bounds=placement_bounds,
             tool_bounds=tool_bounds,
             equal_variance=pl.mean_variance if weighting == "equal" else None,
+            time_limit_s=_left(deadline),
         )
+        if ref.status == "Maximum_WallTime_Exceeded" and status == "optimal":
+            status, message = "time_limit", "the refinement stopped at the time limit"
         clock["refinement"] = time.perf_counter() - t0
         steps["refined"] = ref.value
         if steps["refined"] > exchanged and _admissible(model, pair, ref, lim):
@@ -399,10 +442,17 @@ def design_poses(
         relaxation=rel,
         steps=steps,
         final=max(steps.values()) if ref is not None else exchanged,
-        gap=max(rel.bound - exchanged, 0.0),
+        gap=None if rel is None else max(rel.bound - exchanged, 0.0),
         refinement=ref,
+        not_visible=pl.dropped,
+        status=status,
+        message=message,
         timings_s=clock,
     )
+
+
+def _left(deadline: float | None) -> float | None:
+    return None if deadline is None else deadline - time.monotonic()
 
 
 def _admissible(

@@ -29,8 +29,6 @@ from optim.propagation.observations import (
     independent_readings,
     standard_from_resolution,
 )
-from optim.studies.base import build
-from optim.studies.point import POINT
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,7 +42,12 @@ class TheodolitePair:
     max_intersection_angle_deg: float = 170.0
 
     @cached_property
-    def _built(self):
+    def _built(self):  # noqa: ANN202 - a BuiltStudy
+        # Imported here: the studies package imports this module through its plain-data
+        # studies, so a module-level import would be circular.
+        from optim.studies.base import build
+        from optim.studies.point import POINT
+
         return build(POINT)
 
     @cached_property

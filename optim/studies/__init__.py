@@ -6,8 +6,10 @@ The service reads :data:`STUDIES` to serve every study without special cases.
 from __future__ import annotations
 
 from optim.errors import InvalidInput as _InvalidInput
+from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
 from optim.studies import misalignment as _misalignment
+from optim.studies import pose_design as _pose_design
 from optim.studies import positioning_accuracy as _positioning_accuracy
 from optim.studies.base import (
     AnalysisStudy,
@@ -30,7 +32,13 @@ STUDIES: dict[str, Study] = {s.name: s for s in (PRECALIBRATION, POINT)}
 #: Studies that only analyze, by name.
 ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
     m.NAME: AnalysisStudy(m.NAME, m.TITLE, m.REFERENCE, m.run)
-    for m in (_positioning_accuracy, _misalignment, _inverse_kinematics)
+    for m in (
+        _positioning_accuracy,
+        _misalignment,
+        _inverse_kinematics,
+        _identification,
+        _pose_design,
+    )
 }
 
 

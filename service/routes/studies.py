@@ -147,7 +147,8 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             owner_of_request(http)
             # may search or sample at length (workspace maximum, Monte Carlo): off the loop
-            return _json(await run_in_threadpool(actions.run_analysis_study, request))
+            limit = http.app.state.settings.request_time_limit_s
+            return _json(await run_in_threadpool(actions.run_analysis_study, request, limit))
 
         analyze.__annotations__["request"] = model
         register(

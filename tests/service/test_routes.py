@@ -272,3 +272,15 @@ def test_inverse_kinematics_is_served(client: TestClient) -> None:
     r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == ["targets", "0", "rotation"]
+
+
+def test_chapter_6_studies_are_served(client: TestClient) -> None:
+    body = {**example("pose_design.json"), "candidates": {"count": 200}, "refine": False}
+    r = client.post("/v1/studies/pose_design/analyze", json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["status"] == "optimal" and len(r.json()["poses"]) == 12
+    r = client.post("/v1/studies/identification/analyze", json=example("identification.json"))
+    assert r.status_code == 200 and r.json()["status"] == "identified"
+    bad = {**example("identification.json"), "measured": [[0, 0, 0]]}
+    r = client.post("/v1/studies/identification/analyze", json=bad)
+    assert r.status_code == 422 and "one measured point per pose" in r.text

@@ -1,0 +1,124 @@
+"""Requests of the chapter-6 studies as core objects: the calibration model and the
+theodolite pair that measures its tool points (plain data: degrees, mm, arc-seconds)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from optim.chain import InputSource, given
+from optim.errors import InvalidInput
+from optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
+from optim.identification.model import is_angle
+from optim.instruments import Instrument
+from optim.kinematics.chain import Robot
+from optim.studies.precalibration import PRECALIBRATION
+from optim.studies.robot_input import joint_units, robot_from
+
+_DEG = math.pi / 180.0
+_PLACEMENT_DEFAULT = {"X_c1": 800.0, "Y_c1": 2500.0, "Z_c1": -300.0}
+_TOOL_DEFAULT = {"X_t": 700.0, "Y_t": 50.0, "Z_t": 0.0}
+#: The thesis's names of the PUMA 560's lengths and offsets (Fig. 3.5, eq. 6.6).
+PUMA_THESIS_NAMES = {"d2": "d1", "d4": "d2", "d6": "d3", "a2": "a1", "a3": "a2"}
+#: Eq. 6.6's parameters (Z_t left out: it moves the tool point exactly as d3 does).
+PUMA_SET = ("d2", "d4", "d6", "a2", "a3", "X_t", "Y_t", "X_c1", "Y_c1", "Z_c1")
+
+
+def thesis_name(request: Mapping[str, Any], name: str) -> str | None:
+    if request.get("robot") == "puma560_thesis":
+        return PUMA_THESIS_NAMES.get(name, name if name in (*PLACEMENT, *TOOL) else None)
+    return name if name in (*PLACEMENT, *TOOL) else None
+
+
+def default_parameters(robot: Robot, request: Mapping[str, Any]) -> tuple[str, ...]:
+    if request.get("robot") == "puma560_thesis":
+        return PUMA_SET
+    lengths = [n for n in robot.parameter_names() if n[0] in "ad"]
+    return (*lengths, "X_c1", "Y_c1", "Z_c1", "X_t", "Y_t", "Z_t")
+
+
+def model_from(request: Mapping[str, Any]) -> CalibrationModel:
+    robot = robot_from(request.get("robot"), request.get("link_length_mm"))
+    pl = {**_PLACEMENT_DEFAULT, **dict(request.get("placement") or {})}
+    tool = {**_TOOL_DEFAULT, **dict(request.get("tool") or {})}
+    placement = tuple(
+        float(pl.get(k, 0.0)) * (_DEG if k.startswith("dtheta") else 1.0) for k in PLACEMENT
+    )
+    names = request.get("parameters") or default_parameters(robot, request)
+    return CalibrationModel(
+        robot,
+        placement=placement,  # type: ignore[arg-type]
+        tool_point=tuple(float(tool[k]) for k in TOOL),  # type: ignore[arg-type]
+        identify=tuple(names),
+    )
+
+
+def unit_of(name: str) -> str:
+    return "deg" if is_angle(name) else "mm"
+
+
+def to_api(name: str, value: float) -> float:
+    """A parameter value (or its uncertainty) from internal units to degrees or mm."""
+    return value / _DEG if is_angle(name) else value
+
+
+def instrument_from(spec: Mapping[str, Any] | None) -> Instrument:
+    s = dict(spec or {})
+    return Instrument(
+        azimuth_arcsec=float(s.get("azimuth_resolution_arcsec", 3.0)),
+        elevation_arcsec=float(s.get("elevation_resolution_arcsec", 3.0)),
+        length_mm=s.get("length_accuracy_mm", 0.1),
+        distribution=s.get("distribution", "rectangular"),
+    )
+
+
+def baseline_from(spec: Mapping[str, Any], instrument: Instrument) -> InputSource:
+    """The baseline given directly, from a nested pre-calibration, or the thesis lab's."""
+    if spec.get("baseline") is not None:
+        b = spec["baseline"]
+        return given(
+            ["L", "gamma1", "gamma2"],
+            ["mm", "deg", "deg"],
+            [b["L"], b.get("gamma1", 0.0), b.get("gamma2", 0.0)],
+            b["covariance"],
+            b.get("worst_case"),
+            field="theodolites.baseline",
+        )
+    from optim.analysis import analyze  # optim.analysis imports this package
+
+    pre = dict(spec.get("precalibration") or {})
+    inst = instrument_from(pre["instrument"]) if pre.get("instrument") else instrument
+    try:
+        a = analyze(
+            PRECALIBRATION,
+            setup={k: v for k, v in dict(pre.get("setup") or {}).items() if v is not None},
+            instrument=inst,
+            estimator=pre.get("estimator", "closed_form"),
+            lab={k: v for k, v in dict(pre.get("lab") or {}).items() if v is not None},
+        )
+    except InvalidInput as exc:
+        raise InvalidInput(f"theodolites.precalibration.{exc.field}", exc.rule) from exc
+    return a.source
+
+
+def pair_from(request: Mapping[str, Any]) -> TheodolitePair:
+    spec = dict(request.get("theodolites") or {})
+    instrument = instrument_from(spec.get("instrument"))
+    return TheodolitePair(
+        instrument,
+        baseline_from(spec, instrument),
+        float(spec.get("min_focus_distance_mm", 1400.0)),
+        float(spec.get("min_intersection_angle_deg", 10.0)),
+        float(spec.get("max_intersection_angle_deg", 170.0)),
+    )
+
+
+def joint_rows(robot: Robot, rows: Any, field: str) -> np.ndarray:
+    """Poses in API units as internal joint values (N, dof)."""
+    q = np.asarray(rows, dtype=float)
+    if q.ndim != 2 or q.shape[1] != robot.dof:
+        raise InvalidInput(field, f"each pose needs {robot.dof} joint values")
+    return q * joint_units(robot)

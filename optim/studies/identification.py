@@ -1,0 +1,50 @@
+"""``identification``: calibration parameters from measured tool positions (thesis 6.2).
+
+Plain data in and out (degrees, mm).  Each measured point is weighted by the theodolites'
+covariance at it (with ``correlated``, by the joint covariance of all points: the shared
+baseline error correlates them); parameters the poses cannot separate are named, and the
+base set is identified with the others at their nominal values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from optim.errors import InvalidInput
+from optim.identification import identify, whitener
+from optim.studies.calibration_input import joint_rows, model_from, pair_from
+from optim.studies.calibration_report import identifiability_out, observability_out, parameters_out
+
+NAME = "identification"
+TITLE = "Identification of robot parameters from triangulated tool positions"
+REFERENCE = "Rajagopalan 1986, sections 6.2-6.4"
+
+
+def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    model = model_from(request)
+    pair = pair_from(request)
+    joints = joint_rows(model.robot, request.get("poses"), "poses")
+    measured = np.asarray(request.get("measured"), dtype=float)
+    if measured.shape != (joints.shape[0], 3):
+        raise InvalidInput("measured", "give one (X, Y, Z) point per pose")
+    n = joints.shape[0]
+    own = pair.covariances(measured)
+    cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
+    r = identify(model, joints, measured, cov)
+    jw = whitener(own, n) @ model.jacobians(joints, r.estimates).reshape(3 * n, -1)
+    return {
+        "study": NAME,
+        "robot": model.robot.name if isinstance(request.get("robot"), str) else "custom",
+        "status": r.status,
+        "parameters": parameters_out(request, model, r.std, r.estimates),
+        "identifiability": identifiability_out(r.identifiability),
+        "observability": observability_out(jw, model.identify, n),
+        "residual_rms_mm": r.residual_rms_mm,
+        "chi2": r.chi2,
+        "degrees_of_freedom": 3 * n - r.identifiability.rank,
+        "iterations": r.iterations,
+        "invisible_points": int((~pair.visibility(measured)).sum()),
+    }

@@ -1,0 +1,127 @@
+"""``pose_design``: calibration poses that make the identified parameters most precise.
+
+Plain data in and out (degrees, mm).  A pool of candidate poses (given, or sampled in the
+joint limits), the theodolites' covariance at each pose's tool point, and the convex
+relaxation / exchange / Ipopt chain of :mod:`optim.identification.design`.  The answer
+judges the chosen poses (and the user's own, when given) with the joint covariance of
+their points, baseline correlations included.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy.stats import qmc
+
+from optim.errors import InvalidInput
+from optim.identification import CalibrationModel
+from optim.identification.design import design_poses
+from optim.studies.calibration_input import joint_rows, model_from, pair_from
+from optim.studies.calibration_report import assess
+from optim.studies.robot_input import joint_units
+
+NAME = "pose_design"
+TITLE = "Calibration pose design (A-, D-, E-optimal, instrument-aware)"
+REFERENCE = "Rajagopalan 1986, chapter 6; Borm & Menq 1991; Sun & Hollerbach 2008"
+
+
+def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    model = model_from(request)
+    pair = pair_from(request)
+    robot = model.robot
+    units = joint_units(robot)
+    spec = dict(request.get("candidates") or {})
+    limits = np.asarray(spec.get("joint_limits") or [[-180.0, 180.0]] * robot.dof, dtype=float)
+    if limits.shape != (robot.dof, 2) or np.any(limits[:, 0] > limits[:, 1]):
+        raise InvalidInput("candidates.joint_limits", f"needs {robot.dof} pairs [low, high]")
+    limits = limits * units[:, None]
+    if spec.get("joints") is not None:
+        cand = joint_rows(robot, spec["joints"], "candidates.joints")
+    else:
+        count = int(spec.get("count", 1000))
+        m = max(1, math.ceil(math.log2(max(count, 2))))
+        u = qmc.Sobol(robot.dof, scramble=True, seed=int(spec.get("seed", 0))).random_base2(m)
+        cand = limits[:, 0] + u[:count] * (limits[:, 1] - limits[:, 0])
+    bounds = {
+        key: _bounds(request.get(key), names, current, key)
+        for key, names, current in (
+            ("placement_bounds", ("X_c1", "Y_c1", "Z_c1"), model.placement[:3]),
+            ("tool_bounds", ("X_t", "Y_t", "Z_t"), model.tool_point),
+        )
+    }
+    d = design_poses(
+        model,
+        pair,
+        cand,
+        int(request.get("poses", 20)),
+        request.get("criterion", "D"),
+        limits=limits,
+        refine_joints=bool(request.get("refine", True)),
+        placement_bounds=bounds.get("placement_bounds"),
+        tool_bounds=bounds.get("tool_bounds"),
+        weighting=request.get("weighting", "triangulation"),
+        time_limit_s=float(request.get("time_limit_s", 120.0)),
+    )
+    final = CalibrationModel(
+        robot,
+        placement=(*d.placement, *model.placement[3:]),
+        tool_point=tuple(d.tool_point),
+        identify=model.identify,
+    )
+    cov = pair.covariances(d.points)
+    poses = [
+        {
+            "joints": [float(x) for x in d.joints[i] / units],
+            "point": [float(x) for x in d.points[i]],
+            "point_std": [float(x) for x in np.sqrt(np.diag(cov[i]))],
+        }
+        for i in range(d.n)
+    ]
+    comparison = None
+    if request.get("compare_poses"):
+        theirs = joint_rows(robot, request["compare_poses"], "compare_poses")
+        seen = pair.visibility(model.positions(theirs))
+        if not seen.all():
+            raise InvalidInput(
+                "compare_poses",
+                f"the theodolites cannot see poses {np.flatnonzero(~seen).tolist()}",
+            )
+        comparison = assess(request, model, pair, theirs)
+    ref = d.refinement
+    return {
+        "study": NAME,
+        "robot": robot.name if isinstance(request.get("robot"), str) else "custom",
+        "criterion": d.criterion,
+        "weighting": request.get("weighting", "triangulation"),
+        "poses": poses,
+        "placement": dict(zip(("X_c1", "Y_c1", "Z_c1"), map(float, d.placement), strict=True)),
+        "tool": dict(zip(("X_t", "Y_t", "Z_t"), map(float, d.tool_point), strict=True)),
+        "status": d.status,
+        "message": d.message,
+        "relaxation_bound": None if d.relaxation is None else d.relaxation.bound,
+        "gap": d.gap,
+        "steps": d.steps,
+        "solver": {
+            "relaxation": "none" if d.relaxation is None else d.relaxation.solver,
+            "relaxation_status": "failed" if d.relaxation is None else d.relaxation.status,
+            "refinement_status": ref.status if ref else "not run",
+            "refinement_iterations": ref.iterations if ref else 0,
+        },
+        "design": assess(request, final, pair, d.joints),
+        "comparison": comparison,
+        "candidates": {"given": int(cand.shape[0]), "not_visible": d.not_visible},
+        "timings_s": d.timings_s,
+    }
+
+
+def _bounds(given: Any, names: tuple[str, ...], current: Any, field: str) -> np.ndarray | None:
+    """[low, high] per variable (mm); a variable left out stays where it is."""
+    if not given:
+        return None
+    arr = np.array([given.get(n, (c, c)) for n, c in zip(names, current, strict=True)], float)
+    if np.any(arr[:, 0] > arr[:, 1]):
+        raise InvalidInput(field, "each bound needs low <= high")
+    return arr

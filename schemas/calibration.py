@@ -1,0 +1,241 @@
+"""Robot identification and calibration pose design (thesis chapter 6): requests, answers.
+
+Tool positions are measured by the two theodolites; their covariance at each position
+comes from the triangulation study with the baseline of a pre-calibration (given, nested,
+or by default the thesis lab's).  Parameters are named as the chain names them (``d2``,
+``a3``, ``alpha3``, ... per link), plus the placement ``X_c1, Y_c1, Z_c1, dtheta_x, dtheta_y,
+dtheta_z`` and the tool ``X_t, Y_t, Z_t``.  For the thesis's PUMA 560 the answers also give
+the thesis's names (its d1, d2, d3, a1, a2 are the chain's d2, d4, d6, a2, a3).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.common import Baseline, Instrument, Millimetres, Strict
+from schemas.requests import PrecalibrationRequest
+from schemas.robots import Angle, JointValues, Preset, RobotSpec
+
+Bounds = tuple[Millimetres, Millimetres]
+
+
+class Placement(Strict):
+    """The robot's world frame in R_f (thesis 6.1): position, mm, and small turns, deg."""
+
+    X_c1: Millimetres = Field(800.0, description="mm, along AB.")
+    Y_c1: Millimetres = Field(2500.0, description="mm, in front of AB.")
+    Z_c1: Millimetres = Field(-300.0, description="mm, above A's horizontal plane.")
+    dtheta_x: Angle = Field(0.0, description="Turn about X of R_f, degrees.")
+    dtheta_y: Angle = Field(0.0, description="Turn about Y, degrees.")
+    dtheta_z: Angle = Field(0.0, description="Turn about Z, degrees.")
+
+
+class ToolPoint(Strict):
+    """The measured point on the tool, along the tool frame's axes (thesis 6.4), mm."""
+
+    X_t: Millimetres = Field(700.0, description="mm (Fig. 6.4: 700).")
+    Y_t: Millimetres = Field(50.0, description="mm (Fig. 6.4: 50).")
+    Z_t: Millimetres = Field(0.0, description="mm (inseparable from the last offset d).")
+
+
+class Theodolites(Strict):
+    """How tool positions are measured: resolutions, the baseline, and the sight limits."""
+
+    instrument: Instrument = Field(default_factory=Instrument)
+    baseline: Baseline | None = Field(None, description="L, gamma1, gamma2 with covariance.")
+    precalibration: PrecalibrationRequest | None = Field(
+        None,
+        description="A pre-calibration whose result is the baseline (default: the thesis "
+        "lab's, with this instrument).",
+    )
+    min_focus_distance_mm: Millimetres = Field(1400.0, ge=0, description="Y_opt, mm.")
+    min_intersection_angle_deg: float = Field(10.0, ge=0, lt=180)
+    max_intersection_angle_deg: float = Field(170.0, gt=0, le=180)
+
+    @model_validator(mode="after")
+    def _one_baseline(self) -> Theodolites:
+        if self.baseline is not None and self.precalibration is not None:
+            raise ValueError("give at most one of 'baseline' or 'precalibration'")
+        if self.min_intersection_angle_deg >= self.max_intersection_angle_deg:
+            raise ValueError("min_intersection_angle_deg must be below the maximum")
+        return self
+
+
+class _Calibration(Strict):
+    robot: Preset | RobotSpec = Field(description="The nominal robot: a preset or links.")
+    link_length_mm: float | None = Field(None, gt=0, le=1e6)
+    placement: Placement = Field(default_factory=Placement)
+    tool: ToolPoint = Field(default_factory=ToolPoint)
+    parameters: list[str] | None = Field(
+        None,
+        min_length=1,
+        max_length=200,
+        description="Parameters to identify (default: every link length and offset, the "
+        "placement's position and the tool point; for puma560_thesis the set of eq. 6.6).",
+    )
+    theodolites: Theodolites = Field(default_factory=Theodolites)
+
+
+class CandidateSpec(Strict):
+    """The pool of candidate poses: given, or sampled (Sobol) inside joint limits."""
+
+    joints: list[JointValues] | None = Field(
+        None, max_length=20_000, description="Candidate poses, degrees (mm)."
+    )
+    count: int = Field(1000, ge=1, le=20_000, description="Poses to sample when not given.")
+    joint_limits: list[tuple[Angle, Angle]] | None = Field(
+        None, description="[low, high] per joint, degrees; default +/-180."
+    )
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+
+
+class PoseDesignRequest(_Calibration):
+    """Choose calibration poses that make the identified parameters most precise."""
+
+    study: Literal["pose_design"] = Field(description="The study.")
+    poses: int = Field(20, ge=1, le=200, description="How many poses to choose (N).")
+    criterion: Literal["D", "A", "E"] = Field(
+        "D",
+        description="D: log det of the information; A: trace of the covariance; "
+        "E: smallest eigenvalue of the information.",
+    )
+    weighting: Literal["triangulation", "equal"] = Field(
+        "triangulation",
+        description="Each pose's own measurement covariance, or equal weights (to compare).",
+    )
+    candidates: CandidateSpec = Field(default_factory=CandidateSpec)
+    refine: bool = Field(True, description="Refine the chosen joints with Ipopt (D and A).")
+    placement_bounds: dict[Literal["X_c1", "Y_c1", "Z_c1"], Bounds] | None = Field(
+        None, description="Let the refinement move the robot within these bounds, mm."
+    )
+    tool_bounds: dict[Literal["X_t", "Y_t", "Z_t"], Bounds] | None = Field(
+        None, description="Let the refinement size the tool within these bounds, mm."
+    )
+    compare_poses: list[JointValues] | None = Field(
+        None, max_length=2_000, description="Your own poses, to compare with, degrees."
+    )
+    time_limit_s: float = Field(
+        120.0,
+        gt=0,
+        le=3600,
+        description="Stop the relaxation, exchange and refinement by then (a server may "
+        "cap it); the answer's status says so.",
+    )
+
+
+class IdentificationRequest(_Calibration):
+    """Identify parameters from tool positions measured at known joint angles."""
+
+    study: Literal["identification"] = Field(description="The study.")
+    poses: list[JointValues] = Field(min_length=1, max_length=2_000)
+    measured: list[tuple[Millimetres, Millimetres, Millimetres]] = Field(
+        min_length=1, max_length=2_000, description="Measured tool points in R_f, mm."
+    )
+    correlated: bool = Field(
+        True,
+        description="Weight with the joint covariance of all points (the shared baseline "
+        "error correlates them); false: each point's own covariance only.",
+    )
+
+    @model_validator(mode="after")
+    def _paired(self) -> IdentificationRequest:
+        if len(self.poses) != len(self.measured):
+            raise ValueError("give one measured point per pose")
+        return self
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ParameterOut(_Out):
+    name: str
+    thesis_name: str | None
+    unit: str
+    nominal: float
+    value: float | None = Field(description="Identified value (identification only).")
+    std: float = Field(description="Standard uncertainty (0 for an inseparable parameter).")
+
+
+class CombinationOut(_Out):
+    dependent: str
+    base: list[str]
+    coefficients: list[float]
+    text: str
+
+
+class IdentifiabilityOut(_Out):
+    rank: int
+    base: list[str]
+    dependent: list[str]
+    combinations: list[CombinationOut]
+    condition_number: float | None = Field(description="None when rank deficient.")
+
+
+class Observability(_Out):
+    O1: float
+    O2: float
+    O3: float
+    O4: float
+    O5: float
+    condition_number: float | None
+
+
+class DesignValues(_Out):
+    A: float | None = Field(description="trace of the covariance (scaled parameters).")
+    D: float | None = Field(description="log det of the information.")
+    E: float = Field(description="Smallest eigenvalue of the information.")
+
+
+class PoseOut(_Out):
+    joints: list[float] = Field(description="Degrees (mm).")
+    point: list[float] = Field(description="Tool point in R_f, mm.")
+    point_std: list[float] = Field(description="Its standard uncertainty per axis, mm.")
+
+
+class Assessment(_Out):
+    values: DesignValues
+    observability: Observability
+    parameters: list[ParameterOut]
+    identifiability: IdentifiabilityOut
+
+
+class PoseDesignResponse(_Out):
+    study: str
+    robot: str
+    criterion: str
+    weighting: str
+    poses: list[PoseOut]
+    placement: dict[str, float]
+    tool: dict[str, float]
+    status: str = Field(
+        description="optimal, time_limit (best so far) or no_bound (the relaxation failed: "
+        "the design comes from the exchange alone)."
+    )
+    message: str
+    relaxation_bound: float | None = Field(description="No N poses of the pool can do better.")
+    gap: float | None = Field(description="Bound minus the pool design's value (>= 0).")
+    steps: dict[str, float] = Field(description="Criterion after rounding, exchange, refinement.")
+    solver: dict[str, str | int | float]
+    design: Assessment = Field(
+        description="The chosen poses, judged with the joint covariance of their points."
+    )
+    comparison: Assessment | None = Field(description="The same for compare_poses.")
+    candidates: dict[str, int]
+    timings_s: dict[str, float]
+
+
+class IdentificationResponse(_Out):
+    study: str
+    robot: str
+    status: str = Field(description="identified, rank_deficient (base set) or not_converged.")
+    parameters: list[ParameterOut]
+    identifiability: IdentifiabilityOut
+    observability: Observability
+    residual_rms_mm: float
+    chi2: float = Field(description="Weighted residual sum of squares (about 3N - rank).")
+    degrees_of_freedom: int
+    iterations: int
+    invisible_points: int = Field(description="Measured points outside the sight limits.")

@@ -1,0 +1,28 @@
+"""Every study's request model, by study name (the service, the client and batch files
+read this)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Union
+
+from pydantic import BaseModel, Field
+
+from schemas.calibration import IdentificationRequest, PoseDesignRequest
+from schemas.inverse import InverseKinematicsRequest
+from schemas.requests import PointRequest, PrecalibrationRequest
+from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
+
+REQUEST_MODELS: dict[str, type[BaseModel]] = {
+    "precalibration": PrecalibrationRequest,
+    "point": PointRequest,
+    "positioning_accuracy": PositioningAccuracyRequest,
+    "misalignment": MisalignmentRequest,
+    "inverse_kinematics": InverseKinematicsRequest,
+    "identification": IdentificationRequest,
+    "pose_design": PoseDesignRequest,
+}
+
+StudyRequest = Annotated[
+    Union[tuple(REQUEST_MODELS.values())],  # type: ignore[valid-type]  # noqa: UP007
+    Field(discriminator="study"),
+]

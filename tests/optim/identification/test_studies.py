@@ -1,0 +1,83 @@
+"""The identification and pose_design studies through plain data (degrees, mm)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optim.errors import InvalidInput
+from optim.studies import ANALYSIS_STUDIES
+from optim.studies.calibration_input import model_from
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+IDENTIFY = ANALYSIS_STUDIES["identification"].run
+DESIGN = ANALYSIS_STUDIES["pose_design"].run
+
+
+def example(name: str) -> dict:  # type: ignore[type-arg]
+    return json.loads((EXAMPLES / name).read_text())
+
+
+def test_exact_points_give_the_parameters_back_through_the_study() -> None:
+    req = example("identification.json")
+    model = model_from(req)
+    truth = model.nominal + np.linspace(-1.0, 1.0, len(model.identify))
+    points = model.positions(np.radians(req["poses"]), truth)
+    r = IDENTIFY({**req, "measured": points.tolist()})
+    assert r["status"] == "identified" and r["residual_rms_mm"] < 1e-8
+    values = np.array([p["value"] for p in r["parameters"]])
+    assert values == pytest.approx(truth, abs=1e-6)
+    assert [p["thesis_name"] for p in r["parameters"]][:5] == ["d1", "d2", "d3", "a1", "a2"]
+    assert r["degrees_of_freedom"] == 3 * len(req["poses"]) - len(truth)
+
+
+def test_the_example_is_consistent_with_its_noise() -> None:
+    r = IDENTIFY(example("identification.json"))
+    assert r["status"] == "identified" and r["invisible_points"] == 0
+    # chi-square of 14 degrees of freedom: well inside its 0.1 %-99.9 % range.
+    assert 3.0 < r["chi2"] < 37.0
+
+
+def test_inseparable_parameters_are_named_in_the_answer() -> None:
+    req = example("identification.json")
+    r = IDENTIFY({**req, "parameters": ["d2", "d6", "Z_t", "X_c1"]})
+    assert r["status"] == "rank_deficient"
+    (combo,) = r["identifiability"]["combinations"]
+    assert {combo["dependent"], *combo["base"]} == {"d6", "Z_t"}
+    assert "inseparable" in combo["text"]
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"measured": [[0.0, 0.0, 0.0]]}, "measured"),
+        ({"parameters": ["q7"]}, "parameters.q7"),
+        ({"poses": [[0.0, 1.0]]}, "poses"),
+    ],
+)
+def test_bad_identification_requests_name_the_field(change: dict, field: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(InvalidInput) as e:
+        IDENTIFY({**example("identification.json"), **change})
+    assert e.value.field == field
+
+
+def test_pose_design_study_beats_the_thesis_poses() -> None:
+    req = {**example("pose_design.json"), "candidates": {"count": 300, "seed": 1}, "poses": 8}
+    r = DESIGN({**req, "refine": False})
+    assert r["status"] == "optimal" and r["gap"] >= 0
+    assert r["relaxation_bound"] >= r["steps"]["exchanged"]
+    ours = {p["name"]: p["std"] for p in r["design"]["parameters"]}
+    theirs = {p["name"]: p["std"] for p in r["comparison"]["parameters"]}
+    assert r["design"]["values"]["A"] < r["comparison"]["values"]["A"]
+    assert sum(ours.values()) < sum(theirs.values())
+    assert len(r["poses"]) == 8 and r["candidates"]["given"] == 300
+
+
+def test_pose_design_answers_at_its_time_limit() -> None:
+    req = {**example("pose_design.json"), "candidates": {"count": 300}, "poses": 8}
+    r = DESIGN({**req, "time_limit_s": 1e-4, "compare_poses": None})
+    assert r["status"] in ("time_limit", "no_bound") and r["message"]
+    assert len(r["poses"]) == 8
