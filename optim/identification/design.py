@@ -82,18 +82,22 @@ def pool(
 
 
 def value(information: FloatArray, criterion: str) -> FloatArray:
-    """Criterion to *maximise*, batched over leading axes: log det, -trace(M^-1), lambda_min."""
+    """Criterion to *maximise*, batched over leading axes: log det, -trace(M^-1), lambda_min.
+
+    A singular information matrix scores -inf (D, A) or 0 (E).
+    """
     info = np.asarray(information)
-    w = np.linalg.eigvalsh(info)
-    bad = w[..., 0] <= 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if criterion == "D":
-            v = np.sum(np.log(np.where(w > 0, w, 1.0)), axis=-1)
-        elif criterion == "A":
-            v = -np.sum(1.0 / np.where(w > 0, w, 1.0), axis=-1)
-        else:
-            v = w[..., 0]
-    return np.where(bad, -np.inf, v) if criterion != "E" else np.where(bad, 0.0, v)
+    if criterion == "E":
+        return np.maximum(np.linalg.eigvalsh(info)[..., 0], 0.0)
+    sign, logdet = np.linalg.slogdet(info)  # five times faster than eigenvalues
+    ok = (sign > 0) & np.isfinite(logdet)
+    if criterion == "D":
+        return np.where(ok, logdet, -np.inf)
+    with np.errstate(all="ignore"):
+        eye = np.broadcast_to(np.eye(info.shape[-1]), info.shape)
+        inv = np.linalg.solve(np.where(ok[..., None, None], info, eye), eye)
+        tr = np.einsum("...ii->...", inv)
+    return np.where(ok & (tr > 0), -tr, -np.inf)
 
 
 @dataclass(frozen=True)
@@ -116,9 +120,20 @@ def relax(
     Raises :class:`SolverError` when the conic solver fails or runs out of time.
     """
     k = info.shape[1]
-    c = float(np.abs(info).max()) or 1.0  # conic solvers want entries near one
+    # Conic solvers want entries near one: each parameter is scaled to unit mean information
+    # (M' = S M S).  log det M = log det M' - 2 sum log s, and trace M^-1 = trace(S^2 M'^-1),
+    # so D and A are solved exactly in the scaled form; lambda_min is not invariant under it,
+    # so E gets one scalar factor instead.
+    if criterion in ("D", "A"):
+        d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->i", info) / info.shape[0], 1e-300))
+        c = 1.0
+        scaled = info * np.outer(d, d)
+    else:
+        d = np.ones(k)
+        c = float(np.abs(info).max()) or 1.0
+        scaled = info / c
     w = cp.Variable(info.shape[0], nonneg=True)
-    flat = (info / c).reshape(info.shape[0], k * k)
+    flat = scaled.reshape(info.shape[0], k * k)
     m = cp.reshape(flat.T @ w, (k, k), order="C")
     m = 0.5 * (m + m.T)
     if criterion == "D":
@@ -130,7 +145,7 @@ def relax(
         y = cp.Variable((k, k), symmetric=True)
         eye = np.eye(k)
         constraints.append(cp.bmat([[m, eye], [eye, y]]) >> 0)
-        objective = cp.Minimize(cp.trace(y))
+        objective = cp.Minimize(cp.sum(cp.multiply(d**2, cp.diag(y))))
     elif criterion == "E":
         objective = cp.Maximize(cp.lambda_min(m))
     prob = cp.Problem(objective, constraints)
@@ -149,7 +164,7 @@ def relax(
         raise SolverError(f"the {criterion}-optimal relaxation ended {prob.status} in {chosen}")
     weights = np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0)
     if criterion == "D":
-        bound = float(prob.value) + k * np.log(c)
+        bound = float(prob.value) - 2.0 * float(np.sum(np.log(d)))
     elif criterion == "A":
         bound = -float(prob.value) / c
     else:
@@ -164,7 +179,7 @@ def exchange(
     max_sweeps: int = 50,
     deadline: float | None = None,
 ) -> tuple[FloatArray, bool]:
-    """Fedorov exchange: swap one chosen pose for one candidate while that improves.
+    """Exchange: swap chosen poses for pool candidates while that improves the criterion.
 
     Returns the design and whether it converged (no swap improves) before ``deadline``.
     """
@@ -172,21 +187,22 @@ def exchange(
     m = info[chosen].sum(axis=0)
     current = float(value(m, criterion))
     for _ in range(max_sweeps):
-        if deadline is not None and time.monotonic() > deadline:
-            return np.array(chosen), False
-        best = (current, None, None)
-        for pos, i in enumerate(chosen):
-            trial = value(m - info[i] + info, criterion)
+        swapped = False
+        # Modified Fedorov (Cook and Nachtsheim 1980): each position in turn takes the best
+        # candidate at once, instead of one swap per sweep over all positions.
+        for pos in range(len(chosen)):
+            if deadline is not None and time.monotonic() > deadline:
+                return np.array(chosen), False
+            trial = value(m - info[chosen[pos]] + info, criterion)
             trial[chosen] = -np.inf
             j = int(np.argmax(trial))
-            if trial[j] > best[0] + 1e-12 * max(1.0, abs(best[0])):
-                best = (float(trial[j]), pos, j)
-        if best[1] is None:
+            if trial[j] > current + 1e-12 * max(1.0, abs(current)):
+                m = m - info[chosen[pos]] + info[j]
+                chosen[pos] = j
+                current = float(trial[j])
+                swapped = True
+        if not swapped:
             return np.array(chosen), True
-        _, pos, j = best
-        m = m - info[chosen[pos]] + info[j]
-        chosen[pos] = j
-        current = float(value(m, criterion))
     return np.array(chosen), False
 
 
