@@ -97,3 +97,18 @@ def test_observability_indices_are_consistent(pair) -> None:
     half = observability(jw[:12], model.identify, 4)
     assert half["O3"] <= o["O3"] + 1e-12
     assert FIG_6_4.shape == (8, 6)
+
+
+def test_nonlinear_parameters_by_gauss_newton(pair) -> None:
+    """Twists, skews and joint offsets enter nonlinearly; from 24 random poses and exact
+    points Gauss-Newton finds them from the nominal start to 1e-9."""
+    names = ("alpha3", "gamma3", "theta4", "a3", "d4", "X_c1", "Y_c1", "Z_c1", "dtheta_z")
+    model = thesis_model(names)
+    rng = np.random.default_rng(2)
+    q = rng.uniform(-np.pi, np.pi, (200, 6))
+    q = q[pair.visibility(model.positions(q))][:24]
+    truth = model.nominal + np.array([2e-3, -1.5e-3, 3e-3, 0.8, -0.5, 1.0, -2.0, 0.5, 1e-3])
+    points = model.positions(q, truth)
+    r = identify(model, q, points, pair.covariances(points))
+    assert r.status == "identified" and 2 < r.iterations < 10
+    assert r.estimates == pytest.approx(truth, abs=1e-9)
