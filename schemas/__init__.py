@@ -19,6 +19,7 @@ from schemas.jobs import (
     Progress,
     ResultLine,
 )
+from schemas.joints import CrossCouplingRequest, CrossCouplingResponse
 from schemas.registry import REQUEST_MODELS, StudyRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.responses import AnalyzeResponse, OptimizeResponse
@@ -38,12 +39,15 @@ RESPONSE_MODELS = {
     "inverse_kinematics": InverseKinematicsResponse,
     "identification": IdentificationResponse,
     "pose_design": PoseDesignResponse,
+    "cross_coupling": CrossCouplingResponse,
 }
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
+    "CrossCouplingRequest",
+    "CrossCouplingResponse",
     "IdentificationRequest",
     "IdentificationResponse",
     "InverseKinematicsRequest",

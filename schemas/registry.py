@@ -9,6 +9,7 @@ from pydantic import BaseModel, Field
 
 from schemas.calibration import IdentificationRequest, PoseDesignRequest
 from schemas.inverse import InverseKinematicsRequest
+from schemas.joints import CrossCouplingRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
@@ -20,6 +21,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "inverse_kinematics": InverseKinematicsRequest,
     "identification": IdentificationRequest,
     "pose_design": PoseDesignRequest,
+    "cross_coupling": CrossCouplingRequest,
 }
 
 StudyRequest = Annotated[

@@ -240,6 +240,21 @@ def identification_table(r: Any) -> str:
     return "\n\n".join(parts)
 
 
+def cross_coupling_table(r: Any) -> str:
+    """A cross-coupling answer as text."""
+    rows = [
+        [
+            c.joints,
+            _g(c.delta_deg, 5),
+            _g(c.sigma, 4),
+            _g(c.standard_uncertainty, 2),
+            _g(c.per_revolution_deg, 4),
+        ]
+        for c in r.couplings
+    ]
+    return _table(["jk", "delta deg", "sigma_jk", "u", "per 360 deg"], rows)
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -247,4 +262,5 @@ STUDY_TABLES = {
     "inverse_kinematics": inverse_table,
     "pose_design": pose_design_table,
     "identification": identification_table,
+    "cross_coupling": cross_coupling_table,
 }

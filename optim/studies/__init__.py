@@ -6,6 +6,7 @@ The service reads :data:`STUDIES` to serve every study without special cases.
 from __future__ import annotations
 
 from optim.errors import InvalidInput as _InvalidInput
+from optim.studies import cross_coupling as _cross_coupling
 from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
 from optim.studies import misalignment as _misalignment
@@ -38,6 +39,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _inverse_kinematics,
         _identification,
         _pose_design,
+        _cross_coupling,
     )
 }
 
