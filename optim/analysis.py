@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -191,9 +192,13 @@ def lab_vector(study: Study, lab: Mapping[str, float]) -> FloatArray:
     )
 
 
-def structure(study: Study, instrument: Instrument) -> BuiltStudy:
-    """The built study for the options this instrument implies."""
-    return build(study, study.options_from({"named_lengths": instrument.named_lengths}))
+def structure(
+    study: Study, instrument: Instrument, options: Mapping[str, Any] | None = None
+) -> BuiltStudy:
+    """The built study for the options this instrument and the request imply (e.g. how
+    many positions a joint is turned to)."""
+    context = {"named_lengths": instrument.named_lengths, **dict(options or {})}
+    return build(study, study.options_from(context))
 
 
 def check_domain(built: BuiltStudy, values: FloatArray) -> None:
@@ -340,6 +345,7 @@ def analyze(
     chi2_quantile: float | None = None,
     kappa: float | None = None,
     deadline: float | None = None,
+    options: Mapping[str, Any] | None = None,
 ) -> Analysis:
     """Predict the estimation errors of ``study`` at one set-up.
 
@@ -358,6 +364,8 @@ def analyze(
         Run the Monte Carlo check with the real estimator.
     deadline : float, optional
         ``time.monotonic()`` after which the Monte Carlo check stops drawing.
+    options : mapping, optional
+        Structure options of the request (``Study.options_from`` reads them).
     """
     instrument = instrument or Instrument()
     if not (0.0 < coverage < 1.0):
@@ -370,7 +378,7 @@ def analyze(
             f"study {study.name!r} needs its inputs "
             f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)",
         )
-    built = structure(study, instrument)
+    built = structure(study, instrument, options)
     s = setup_vector(study, full_setup)
     b0 = inputs.values if inputs is not None else np.zeros(0)
     lin = linearize(built, s, instrument, inputs, estimator)
@@ -516,7 +524,7 @@ def _resolution_units(
     if inputs is not None:
         for blk in inputs.blocks:
             units += [
-                "arcsec" if k in ("azimuth", "elevation") else u
+                "arcsec" if k in ("azimuth", "elevation", "encoder") else u
                 for k, u in zip(blk.kinds, blk.units)
             ]
     units += [instrument.resolution_unit(o) for o in built.observations]

@@ -33,16 +33,20 @@ class Instrument:
         length (``{"R": 0.1, "r1": 0.05}``).
     distribution : str
         How a resolution is read: ``rectangular``, ``quantization`` or ``normal``.
+    encoder_arcsec : float
+        Resolution of the robot's joint encoders, arc-seconds (a PUMA 560 count is about
+        0.006 deg = 21.6"); it applies to joint positions read from the robot.
     """
 
     azimuth_arcsec: float = 3.0
     elevation_arcsec: float = 3.0
     length_mm: float | Mapping[str, float] = 0.1
     distribution: str = "rectangular"
+    encoder_arcsec: float = 21.6
     _lengths: tuple[tuple[str, float], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("azimuth_arcsec", "elevation_arcsec"):
+        for name in ("azimuth_arcsec", "elevation_arcsec", "encoder_arcsec"):
             _check_resolution(f"instrument.{name}", getattr(self, name))
         if isinstance(self.length_mm, Mapping):
             for key, value in self.length_mm.items():
@@ -64,6 +68,8 @@ class Instrument:
             return self.azimuth_arcsec * to_internal("arcsec")
         if spec.kind == "elevation":
             return self.elevation_arcsec * to_internal("arcsec")
+        if spec.kind == "encoder":
+            return self.encoder_arcsec * to_internal("arcsec")
         if spec.kind == "length":
             if not isinstance(self.length_mm, Mapping):
                 return float(self.length_mm)
@@ -77,7 +83,7 @@ class Instrument:
         raise InvalidInput("instrument", f"no resolution for observations of kind {spec.kind!r}")
 
     def resolution_unit(self, spec: ObservationSpec) -> str:
-        return "arcsec" if spec.kind in ("azimuth", "elevation") else spec.unit
+        return "arcsec" if spec.kind in ("azimuth", "elevation", "encoder") else spec.unit
 
 
 def _check_resolution(name: str, value: float) -> None:

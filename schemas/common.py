@@ -48,6 +48,11 @@ class Instrument(Strict):
         "or one per length. Giving r2 its own accuracy makes DE a third, independent "
         "observation; otherwise r2 = R - r1.",
     )
+    encoder_resolution_arcsec: ArcsecResolution = Field(
+        21.6,
+        description="Resolution of the robot's joint encoders, arc-seconds (PUMA 560: about "
+        "0.006 deg = 21.6); applies to joint positions read from the robot.",
+    )
     distribution: Literal["rectangular", "quantization", "normal"] = Field(
         "rectangular",
         description="How a resolution Delta is read: 'rectangular' (error within "

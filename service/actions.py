@@ -86,6 +86,9 @@ def _kwargs(req: Any) -> dict[str, Any]:
     )
     if req.monte_carlo is not None:
         kw["monte_carlo"] = (req.monte_carlo.samples, req.monte_carlo.seed)
+    names = get_study(req.study).request_options
+    if names:
+        kw["options"] = {n: getattr(req, n) for n in names}
     return kw
 
 

@@ -22,6 +22,7 @@ def instrument(spec: wire.Instrument) -> Instrument:
         if isinstance(spec.length_accuracy_mm, dict)
         else spec.length_accuracy_mm,
         distribution=spec.distribution,
+        encoder_arcsec=spec.encoder_resolution_arcsec,
     )
 
 

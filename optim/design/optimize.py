@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -143,7 +144,7 @@ def resolve_bounds(
 
 
 def resolve_weights(study: Study, weights: Mapping[str, float] | None) -> dict[str, float]:
-    out = {q.name: 1.0 for q in study.estimates}
+    out = {q.name: q.weight for q in study.estimates}
     for name, w in (weights or {}).items():
         if name not in out:
             raise InvalidInput(
@@ -158,9 +159,14 @@ def resolve_weights(study: Study, weights: Mapping[str, float] | None) -> dict[s
     return out
 
 
-def _free(study: Study, free: Sequence[str] | None) -> tuple[str, ...]:
+def _free(
+    study: Study, free: Sequence[str] | None, options: Mapping[str, Any] | None = None
+) -> tuple[str, ...]:
+    """The set-up variables to optimize: by default every designable one this structure
+    uses (not, e.g., the orientation of the axis being measured)."""
     if free is None:
-        return study.setup_names
+        used = study.used_setup(study.options_from(dict(options or {})))
+        return tuple(v.name for v in study.setup if v.designable and v.name in used)
     for name in free:
         if name not in study.setup_names:
             raise InvalidInput(
@@ -186,6 +192,7 @@ def optimize(
     objective: Objective | None = None,
     settings: DesignSettings | None = None,
     monte_carlo: tuple[int, int] | None = None,
+    options: Mapping[str, Any] | None = None,
 ) -> DesignResult:
     """Search the set-up that minimises the weighted estimation errors of ``study``."""
     t_begin = time.perf_counter()
@@ -195,10 +202,15 @@ def optimize(
     full_setup = resolve_setup(study, setup)
     full_lab = resolve_lab(study, lab)
     box = resolve_bounds(study, bounds)
-    free_names = _free(study, free)
+    free_names = _free(study, free, options)
     weights = resolve_weights(study, objective.weights)
     common = dict(
-        instrument=instrument, inputs=inputs, estimator=estimator, coverage=coverage, lab=full_lab
+        instrument=instrument,
+        inputs=inputs,
+        estimator=estimator,
+        coverage=coverage,
+        lab=full_lab,
+        options=options,
     )
     initial = analyze(study, setup=full_setup, **common)  # validates the domain
 
@@ -213,6 +225,7 @@ def optimize(
         form=objective.form,
         lab=full_lab,
         weights=wvec,
+        options=options,
     )
     solver = get_solver(nlp, settings)
     s_init = setup_vector(study, full_setup)
@@ -331,6 +344,7 @@ def design_problem(
     form: str,
     lab: Mapping[str, float],
     weights: FloatArray,
+    options: Mapping[str, Any] | None = None,
 ) -> tuple[DesignNLP, FloatArray, float, float]:
     """The NLP of this study structure and its parameters, scaled at the initial set-up.
 
@@ -338,7 +352,8 @@ def design_problem(
     factor that makes it one (errors in units of their initial values, likewise).
     """
     n_src = inputs.n_primitives if inputs is not None else 0
-    nlp = build_nlp(Structure(structure(study, instrument), estimator, measure, form, n_src))
+    built = structure(study, instrument, options)
+    nlp = build_nlp(Structure(built, estimator, measure, form, n_src))
     allobs = stack(initial.source.blocks)
     params = dict(
         b0=inputs.values if inputs is not None else np.zeros(0),

@@ -23,11 +23,12 @@ from optim.studies.base import (
     Study,
     build,
 )
+from optim.studies.joint_orientation import JOINT_ORIENTATION
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
 
 #: Every set-up study (analyze and optimize) by name.
-STUDIES: dict[str, Study] = {s.name: s for s in (PRECALIBRATION, POINT)}
+STUDIES: dict[str, Study] = {s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION)}
 
 
 #: Studies that only analyze, by name.
@@ -54,6 +55,7 @@ def get_study(name: str) -> Study:
 
 __all__ = [
     "ANALYSIS_STUDIES",
+    "JOINT_ORIENTATION",
     "POINT",
     "PRECALIBRATION",
     "STUDIES",

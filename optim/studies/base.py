@@ -36,7 +36,9 @@ class SetupVariable:
     """A geometry the experimenter chooses.
 
     ``default`` and ``bounds`` are API units (mm or degrees): the thesis lab.  ``scale`` is
-    the typical magnitude the optimizer divides by (metres for lengths).
+    the typical magnitude the optimizer divides by (metres for lengths).  ``designable`` is
+    false for a quantity of the set-up the experimenter does not choose (the orientation of
+    the axis being measured): it is held at its value unless ``free`` names it.
     """
 
     name: str
@@ -45,15 +47,18 @@ class SetupVariable:
     default: float
     bounds: tuple[float, float]
     scale: float = 1000.0
+    designable: bool = True
 
 
 @dataclass(frozen=True)
 class Quantity:
-    """An estimated, carried-in or unknown quantity (API unit)."""
+    """An estimated, carried-in or unknown quantity (API unit); ``weight`` is its default
+    weight in the design objective."""
 
     name: str
     unit: str
     description: str
+    weight: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,19 @@ class Study:
     domain: Callable[[ca.SX, ca.SX, Options], list[Rule]]
     lab: Callable[[ca.SX, ca.SX, Mapping[str, ca.SX], Options], list[Rule]]
     options_from: Callable[[Mapping[str, Any]], Options] = field(default=lambda _: ())
+    used_setup_names: Callable[[Options], tuple[str, ...]] | None = None
+    #: Request fields that are structure options (read by ``options_from``).
+    request_options: tuple[str, ...] = ()
+
+    unknowns_for: Callable[[Options], tuple[Quantity, ...]] | None = None
+
+    def unknowns_of(self, opts: Options) -> tuple[Quantity, ...]:
+        """The least-squares unknowns of this structure."""
+        return self.unknowns if self.unknowns_for is None else self.unknowns_for(opts)
+
+    def used_setup(self, opts: Options) -> tuple[str, ...]:
+        """The set-up variables this structure's model reads."""
+        return self.setup_names if self.used_setup_names is None else self.used_setup_names(opts)
 
     def setup_variable(self, name: str) -> SetupVariable:
         for v in self.setup:
@@ -172,7 +190,7 @@ class BuiltStudy:
 
     @property
     def angular_observations(self) -> tuple[bool, ...]:
-        return tuple(o.kind in ("azimuth", "elevation") for o in self.observations)
+        return tuple(o.kind in ("azimuth", "elevation", "encoder") for o in self.observations)
 
 
 D = ca.densify
@@ -185,7 +203,7 @@ def build(study: Study, options: Options = ()) -> BuiltStudy:
     s = ca.SX.sym("s", len(study.setup))
     b = ca.SX.sym("b", len(study.inputs))
     m = ca.SX.sym("m", len(obs))
-    u = ca.SX.sym("u", len(study.unknowns))
+    u = ca.SX.sym("u", len(study.unknowns_of(options)))
     lab = {p.name: ca.SX.sym(p.name) for p in study.lab_parameters}
     lab_vec = ca.vertcat(*lab.values()) if lab else ca.SX(0, 1)
     q = study.closed_form(m, b, options)

@@ -73,6 +73,25 @@ LAB = (
 )
 
 
+def sight_readings(p: ca.SX, b: ca.SX) -> ca.SX:
+    """What A and B read for a point ``p`` of R_f: (alpha', beta', phi) (A.2, inverted)."""
+    return _forward(p, b, ())
+
+
+def triangulate(m: ca.SX, b: ca.SX) -> ca.SX:
+    """The point from (alpha', beta', phi) and the baseline (A.2.1-A.2.3)."""
+    return _closed_form(m, b, ())
+
+
+def sight_rules(p: ca.SX, b: ca.SX, lab: Mapping[str, ca.SX], tag: str = "") -> list[Rule]:
+    """Focusing distance and intersection angle at ``p`` (lab rules ``>= 0``)."""
+    rules = _lab(p, b, lab, ())
+    return [
+        Rule(f"{r.name}{tag}", r.field, f"{r.text}{tag and ' at ' + tag.strip('_')}", r.expr)
+        for r in rules
+    ]
+
+
 def _observations(opts: Options) -> tuple[ObservationSpec, ...]:
     return OBSERVATIONS
 

@@ -284,3 +284,17 @@ def test_chapter_6_studies_are_served(client: TestClient) -> None:
     bad = {**example("identification.json"), "measured": [[0, 0, 0]]}
     r = client.post("/v1/studies/identification/analyze", json=bad)
     assert r.status_code == 422 and "one measured point per pose" in r.text
+
+
+def test_joint_orientation_is_served_with_its_structure_options(client: TestClient) -> None:
+    body = {**example("joint_orientation.json"), "positions": 3}
+    r = client.post("/v1/studies/joint_orientation/analyze", json=body)
+    assert r.status_code == 200, r.text
+    names = [o["name"] for o in r.json()["observations"]]
+    assert names[-1] == "joint_P3" and len(names) == 12 + 8  # 3 positions + pre-calibration
+    r = client.post(
+        "/v1/studies/joint_orientation/optimize", json={**body, "solver": {"starts": 2}}
+    )
+    assert r.status_code == 200 and r.json()["status"] == "optimal"
+    free = {k for k, v in r.json()["setup"].items() if v != body["setup"].get(k, v)}
+    assert "theta_x" not in free and "phi_4" not in free

@@ -1,0 +1,75 @@
+"""The ``joint_orientation`` study (thesis 4.3.1, 5.3.1): request."""
+
+from __future__ import annotations
+
+from typing import ClassVar, Literal
+
+from pydantic import Field, model_validator
+
+from schemas.common import Baseline, Millimetres, Strict
+from schemas.requests import PrecalibrationRequest, _Common
+
+JointOrientationVar = Literal[
+    "R_p", "X_c", "Y_c", "Z_c", "theta_x", "theta_y", "theta_z",
+    "phi_1", "phi_2", "phi_3", "phi_4", "phi_5", "phi_6",
+]  # fmt: skip
+Degrees = float
+
+
+class JointOrientationSetup(Strict):
+    """The circle the reference point sweeps (mm) and the joint positions (degrees)."""
+
+    R_p: Millimetres | None = Field(None, description="Radius about the axis, mm (700).")
+    X_c: Millimetres | None = Field(None, description="Centre along AB, mm (-500).")
+    Y_c: Millimetres | None = Field(None, description="Centre in front of AB, mm (2500).")
+    Z_c: Millimetres | None = Field(None, description="Centre height, mm (0).")
+    theta_x: float | None = Field(None, ge=-5, le=5, description="True tilt about X, deg.")
+    theta_y: float | None = Field(None, ge=-5, le=5, description="True tilt about Y, deg.")
+    theta_z: float | None = Field(None, ge=-180, le=180, description="Zero direction, deg.")
+    phi_1: float | None = Field(None, ge=-360, le=360, description="Position 1, deg (0).")
+    phi_2: float | None = Field(None, ge=-360, le=360, description="Position 2, deg (90).")
+    phi_3: float | None = Field(None, ge=-360, le=360, description="Position 3, deg (180).")
+    phi_4: float | None = Field(None, ge=-360, le=360, description="Position 4, deg (270).")
+    phi_5: float | None = Field(None, ge=-360, le=360, description="Position 5, deg (45).")
+    phi_6: float | None = Field(None, ge=-360, le=360, description="Position 6, deg (135).")
+
+
+class JointOrientationLab(Strict):
+    min_focus_distance_mm: Millimetres | None = Field(None, ge=0, description="Default 1400.")
+    min_intersection_angle_deg: float | None = Field(None, ge=0, lt=180, description="10.")
+
+
+class JointOrientationRequest(_Common):
+    """Orientation of a joint axis from a point swept about it (4.3.1, 5.3.1, B.4)."""
+
+    estimate_names: ClassVar[tuple[str, ...]] = (
+        "theta_x", "theta_y", "theta_z", "X_c", "Y_c", "Z_c", "R_p",
+    )  # fmt: skip
+
+    study: Literal["joint_orientation"] = Field(description="The study.")
+    positions: int = Field(4, ge=3, le=6, description="Joint positions used (phi_1..phi_n).")
+    axis: Literal["z", "x", "y"] = Field(
+        "z",
+        description="The R_f axis the joint axis is nearly parallel to (PUMA READY: "
+        "joints 1, 4, 6 along z; 2, 3, 5 horizontal).",
+    )
+    setup: JointOrientationSetup = Field(default_factory=JointOrientationSetup)
+    lab: JointOrientationLab = Field(default_factory=JointOrientationLab)
+    baseline: Baseline | None = Field(None, description="L, gamma1, gamma2 with covariance.")
+    precalibration: PrecalibrationRequest | None = Field(
+        None, description="A pre-calibration whose result feeds the baseline."
+    )
+    free: list[JointOrientationVar] | None = Field(
+        None,
+        description="Set-up variables to optimize (default R_p, the centre and the positions "
+        "in use; the axis's own orientation is not chosen).",
+    )
+    bounds: dict[JointOrientationVar, tuple[float, float]] | None = Field(
+        None, description="[low, high] per set-up variable (mm, deg)."
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> JointOrientationRequest:
+        if (self.baseline is None) == (self.precalibration is None):
+            raise ValueError("give exactly one of 'baseline' or 'precalibration'")
+        return self
