@@ -9,15 +9,16 @@ from pydantic import BaseModel, Field
 
 from schemas.calibration import IdentificationRequest, PoseDesignRequest
 from schemas.inverse import InverseKinematicsRequest
-from schemas.joint_orientation import JointOrientationRequest
 from schemas.joints import CrossCouplingRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
+from schemas.robot_studies import JointAngleRequest, JointOrientationRequest
 from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "precalibration": PrecalibrationRequest,
     "point": PointRequest,
     "joint_orientation": JointOrientationRequest,
+    "joint_angle": JointAngleRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
     "misalignment": MisalignmentRequest,
     "inverse_kinematics": InverseKinematicsRequest,

@@ -146,7 +146,24 @@ class PointLab(Strict):
     )
 
 
-class PointRequest(_Common):
+class Chained(_Common):
+    """A study that triangulates points: its baseline comes from a pre-calibration."""
+
+    baseline: Baseline | None = Field(
+        None, description="L, gamma1, gamma2 and covariance, given directly."
+    )
+    precalibration: PrecalibrationRequest | None = Field(
+        None, description="A whole pre-calibration request whose result feeds the baseline."
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Chained:
+        if (self.baseline is None) == (self.precalibration is None):
+            raise ValueError("give exactly one of 'baseline' or 'precalibration'")
+        return self
+
+
+class PointRequest(Chained):
     """Triangulation of a point from two azimuths and one elevation (A.2, B.3)."""
 
     estimate_names: ClassVar[tuple[str, ...]] = ("X", "Y", "Z")
@@ -154,12 +171,6 @@ class PointRequest(_Common):
     study: Literal["point"] = Field(description="The study: 'point'.")
     setup: PointSetup = Field(default_factory=PointSetup)
     lab: PointLab = Field(default_factory=PointLab)
-    baseline: Baseline | None = Field(
-        None, description="L, gamma1, gamma2 and covariance, given directly."
-    )
-    precalibration: PrecalibrationRequest | None = Field(
-        None, description="A whole pre-calibration request whose result feeds the baseline."
-    )
     chi2_quantile: float | None = Field(None, gt=0, le=1000, description="Override of chi2_p(3).")
     kappa: float | None = Field(
         None, gt=0, description="Override of the polyhedron multiplier sqrt(3) p^(1/3)."
@@ -168,12 +179,6 @@ class PointRequest(_Common):
     bounds: dict[PointVar, tuple[Millimetres, Millimetres]] | None = Field(
         None, description="[low, high] per coordinate, mm."
     )
-
-    @model_validator(mode="after")
-    def _one_source(self) -> PointRequest:
-        if (self.baseline is None) == (self.precalibration is None):
-            raise ValueError("give exactly one of 'baseline' or 'precalibration'")
-        return self
 
 
 def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:

@@ -23,12 +23,15 @@ from optim.studies.base import (
     Study,
     build,
 )
+from optim.studies.joint_angle import JOINT_ANGLE
 from optim.studies.joint_orientation import JOINT_ORIENTATION
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
 
 #: Every set-up study (analyze and optimize) by name.
-STUDIES: dict[str, Study] = {s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION)}
+STUDIES: dict[str, Study] = {
+    s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION, JOINT_ANGLE)
+}
 
 
 #: Studies that only analyze, by name.
@@ -55,6 +58,7 @@ def get_study(name: str) -> Study:
 
 __all__ = [
     "ANALYSIS_STUDIES",
+    "JOINT_ANGLE",
     "JOINT_ORIENTATION",
     "POINT",
     "PRECALIBRATION",

@@ -124,7 +124,7 @@ def _n(opts: Options) -> int:
     return int(dict(opts).get("positions", 4))
 
 
-def _nominal(opts: Options) -> ca.DM:
+def nominal_frame(opts: Options) -> ca.DM:
     """``N``: the nominal axis direction (the joint frame's z) in R_f."""
     axis = dict(opts).get("axis", "z")
     if axis == "x":  # Rot(y, 90 deg): z -> x
@@ -164,7 +164,7 @@ def _rot(axis: str, t: ca.SX) -> ca.SX:
 def positions(u: ca.SX, opts: Options) -> list[ca.SX]:
     """The reference point at each position, from (theta_x, theta_y, theta_z, X_c, Y_c,
     Z_c, R_p, phi_1, ..., phi_n)."""
-    frame = _nominal(opts) @ _rot("z", u[2]) @ _rot("y", u[1]) @ _rot("x", u[0])
+    frame = nominal_frame(opts) @ _rot("z", u[2]) @ _rot("y", u[1]) @ _rot("x", u[0])
     centre, radius = u[3:6], u[6]
     return [
         centre + radius * (ca.cos(u[7 + i]) * frame[:, 0] + ca.sin(u[7 + i]) * frame[:, 1])
@@ -190,7 +190,7 @@ def _readings(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
 
 def _closed_form(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
     n = _n(opts)
-    nominal_t = _nominal(opts).T
+    nominal_t = nominal_frame(opts).T
     rows, pts = [], []
     for i in range(n):
         p = triangulate(m[4 * i : 4 * i + 3], b)
@@ -203,7 +203,7 @@ def _closed_form(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
     theta_z = ca.atan2(a1[1], a1[0])
     theta_y = ca.atan2(-a1[2], ca.sqrt(a1[0] ** 2 + a1[1] ** 2))
     theta_x = ca.asin(a2[2] / (ca.norm_2(a2) * ca.cos(theta_y)))
-    centre = _nominal(opts) @ x[0, :].T
+    centre = nominal_frame(opts) @ x[0, :].T
     return ca.vertcat(theta_x, theta_y, theta_z, centre, ca.norm_2(a1))
 
 

@@ -1,19 +1,18 @@
-"""The ``joint_orientation`` study (thesis 4.3.1, 5.3.1): request."""
+"""The robot studies on triangulated points (thesis 4.3-4.5): requests."""
 
 from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from schemas.common import Baseline, Millimetres, Strict
-from schemas.requests import PrecalibrationRequest, _Common
+from schemas.common import Millimetres, Strict
+from schemas.requests import Chained
 
 JointOrientationVar = Literal[
     "R_p", "X_c", "Y_c", "Z_c", "theta_x", "theta_y", "theta_z",
     "phi_1", "phi_2", "phi_3", "phi_4", "phi_5", "phi_6",
 ]  # fmt: skip
-Degrees = float
 
 
 class JointOrientationSetup(Strict):
@@ -39,7 +38,7 @@ class JointOrientationLab(Strict):
     min_intersection_angle_deg: float | None = Field(None, ge=0, lt=180, description="10.")
 
 
-class JointOrientationRequest(_Common):
+class JointOrientationRequest(Chained):
     """Orientation of a joint axis from a point swept about it (4.3.1, 5.3.1, B.4)."""
 
     estimate_names: ClassVar[tuple[str, ...]] = (
@@ -55,10 +54,6 @@ class JointOrientationRequest(_Common):
     )
     setup: JointOrientationSetup = Field(default_factory=JointOrientationSetup)
     lab: JointOrientationLab = Field(default_factory=JointOrientationLab)
-    baseline: Baseline | None = Field(None, description="L, gamma1, gamma2 with covariance.")
-    precalibration: PrecalibrationRequest | None = Field(
-        None, description="A pre-calibration whose result feeds the baseline."
-    )
     free: list[JointOrientationVar] | None = Field(
         None,
         description="Set-up variables to optimize (default R_p, the centre and the positions "
@@ -68,8 +63,34 @@ class JointOrientationRequest(_Common):
         None, description="[low, high] per set-up variable (mm, deg)."
     )
 
-    @model_validator(mode="after")
-    def _one_source(self) -> JointOrientationRequest:
-        if (self.baseline is None) == (self.precalibration is None):
-            raise ValueError("give exactly one of 'baseline' or 'precalibration'")
-        return self
+
+JointAngleVar = Literal["X_t", "Y_t", "Z_t", "R_d", "theta"]
+
+
+class JointAngleSetup(Strict):
+    """The extended tool: midpoint of A1 A2 (mm), their distance, the joint angle."""
+
+    X_t: Millimetres | None = Field(None, description="Midpoint along AB, mm (800).")
+    Y_t: Millimetres | None = Field(None, description="Midpoint in front of AB, mm (1600).")
+    Z_t: Millimetres | None = Field(None, description="Midpoint height, mm (0).")
+    R_d: Millimetres | None = Field(None, description="Distance A1 A2, mm (600).")
+    theta: float | None = Field(None, ge=-180, le=180, description="Joint angle, deg (30).")
+
+
+class JointAngleRequest(Chained):
+    """A joint's angle from two points on an extended tool (4.4, 5.4, B.7)."""
+
+    estimate_names: ClassVar[tuple[str, ...]] = ("theta", "R_d")
+
+    study: Literal["joint_angle"] = Field(description="The study.")
+    axis: Literal["z", "x", "y"] = Field("z", description="The R_f axis the joint is along.")
+    setup: JointAngleSetup = Field(default_factory=JointAngleSetup)
+    lab: JointOrientationLab = Field(default_factory=JointOrientationLab)
+    free: list[JointAngleVar] | None = Field(
+        None, description="Set-up variables to optimize (default the tool: X_t, Y_t, Z_t, R_d)."
+    )
+    bounds: dict[JointAngleVar, tuple[float, float]] | None = Field(
+        None,
+        description="[low, high] per variable (default 100 <= R_d <= 1500, "
+        "Y_opt <= Y_t <= 4000 mm).",
+    )
