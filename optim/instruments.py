@@ -36,6 +36,9 @@ class Instrument:
     encoder_arcsec : float
         Resolution of the robot's joint encoders, arc-seconds (a PUMA 560 count is about
         0.006 deg = 21.6"); it applies to joint positions read from the robot.
+    load_N, lever_mm : float
+        Accuracy of a calibrated load (newtons) and of its lever arm about the joint (mm:
+        the joint centre's error), for the joint-stiffness study.
     """
 
     azimuth_arcsec: float = 3.0
@@ -43,10 +46,12 @@ class Instrument:
     length_mm: float | Mapping[str, float] = 0.1
     distribution: str = "rectangular"
     encoder_arcsec: float = 21.6
+    load_N: float = 0.5
+    lever_mm: float = 0.5
     _lengths: tuple[tuple[str, float], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("azimuth_arcsec", "elevation_arcsec", "encoder_arcsec"):
+        for name in ("azimuth_arcsec", "elevation_arcsec", "encoder_arcsec", "load_N", "lever_mm"):
             _check_resolution(f"instrument.{name}", getattr(self, name))
         if isinstance(self.length_mm, Mapping):
             for key, value in self.length_mm.items():
@@ -70,6 +75,10 @@ class Instrument:
             return self.elevation_arcsec * to_internal("arcsec")
         if spec.kind == "encoder":
             return self.encoder_arcsec * to_internal("arcsec")
+        if spec.kind == "load":
+            return float(self.load_N)
+        if spec.kind == "lever":
+            return float(self.lever_mm)
         if spec.kind == "length":
             if not isinstance(self.length_mm, Mapping):
                 return float(self.length_mm)

@@ -19,6 +19,7 @@ _TO_INTERNAL = {
     "1": 1.0,
     "N": 1.0,
     "N*mm/rad": 1.0,
+    "N*m/deg": 1000.0 * 180.0 / math.pi,
 }
 
 #: Units in which the design objective measures an error of a quantity of the given unit:

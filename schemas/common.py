@@ -53,6 +53,12 @@ class Instrument(Strict):
         description="Resolution of the robot's joint encoders, arc-seconds (PUMA 560: about "
         "0.006 deg = 21.6); applies to joint positions read from the robot.",
     )
+    load_accuracy_N: Annotated[float, Field(ge=0, le=1e5)] = Field(
+        0.5, description="Accuracy of a calibrated load, newtons (joint stiffness)."
+    )
+    lever_accuracy_mm: LengthAccuracy = Field(
+        0.5, description="Accuracy of the load's lever arm about the joint, mm."
+    )
     distribution: Literal["rectangular", "quantization", "normal"] = Field(
         "rectangular",
         description="How a resolution Delta is read: 'rectangular' (error within "

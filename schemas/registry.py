@@ -11,7 +11,11 @@ from schemas.calibration import IdentificationRequest, PoseDesignRequest
 from schemas.inverse import InverseKinematicsRequest
 from schemas.joints import CrossCouplingRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
-from schemas.robot_studies import JointAngleRequest, JointOrientationRequest
+from schemas.robot_studies import (
+    JointAngleRequest,
+    JointOrientationRequest,
+    JointStiffnessRequest,
+)
 from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 REQUEST_MODELS: dict[str, type[BaseModel]] = {
@@ -19,6 +23,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "point": PointRequest,
     "joint_orientation": JointOrientationRequest,
     "joint_angle": JointAngleRequest,
+    "joint_stiffness": JointStiffnessRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
     "misalignment": MisalignmentRequest,
     "inverse_kinematics": InverseKinematicsRequest,

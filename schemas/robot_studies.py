@@ -94,3 +94,44 @@ class JointAngleRequest(Chained):
         description="[low, high] per variable (default 100 <= R_d <= 1500, "
         "Y_opt <= Y_t <= 4000 mm).",
     )
+
+
+JointStiffnessVar = Literal["load_N", "L_j", "theta_i", "X_t", "Y_t", "Z_t", "R_d", "K"]
+
+
+class JointStiffnessSetup(Strict):
+    """The load, its lever, the joint angle, the extended tool and the true stiffness."""
+
+    load_N: float | None = Field(None, gt=0, le=1e5, description="The load, newtons (100).")
+    L_j: Millimetres | None = Field(None, description="Lever about the joint centre, mm (500).")
+    theta_i: float | None = Field(None, ge=-89, le=89, description="Joint angle, deg (0).")
+    X_t: Millimetres | None = Field(None, description="Tool midpoint along AB, mm (800).")
+    Y_t: Millimetres | None = Field(None, description="Tool midpoint in front of AB (1600).")
+    Z_t: Millimetres | None = Field(None, description="Tool midpoint height, mm (0).")
+    R_d: Millimetres | None = Field(None, description="Distance A1 A2, mm (600).")
+    K: float | None = Field(
+        None, gt=0, le=1e7, description="True stiffness, N*m/deg (2450: PUMA joint 4)."
+    )
+
+
+class JointStiffnessLab(JointOrientationLab):
+    max_torque_Nm: float | None = Field(
+        None, gt=0, le=1e6, description="Maximum static torque of the joint, N*m (100)."
+    )
+
+
+class JointStiffnessRequest(Chained):
+    """A joint's stiffness from the deflection under a known load (4.5, 5.5)."""
+
+    estimate_names: ClassVar[tuple[str, ...]] = ("K",)
+
+    study: Literal["joint_stiffness"] = Field(description="The study.")
+    axis: Literal["z", "x", "y"] = Field("y", description="The R_f axis the joint is along.")
+    setup: JointStiffnessSetup = Field(default_factory=JointStiffnessSetup)
+    lab: JointStiffnessLab = Field(default_factory=JointStiffnessLab)
+    free: list[JointStiffnessVar] | None = Field(
+        None, description="Set-up variables to optimize (default all but K)."
+    )
+    bounds: dict[JointStiffnessVar, tuple[float, float]] | None = Field(
+        None, description="[low, high] per variable (N, mm, deg)."
+    )

@@ -23,6 +23,8 @@ def instrument(spec: wire.Instrument) -> Instrument:
         else spec.length_accuracy_mm,
         distribution=spec.distribution,
         encoder_arcsec=spec.encoder_resolution_arcsec,
+        load_N=spec.load_accuracy_N,
+        lever_mm=spec.lever_accuracy_mm,
     )
 
 

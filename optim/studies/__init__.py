@@ -25,12 +25,13 @@ from optim.studies.base import (
 )
 from optim.studies.joint_angle import JOINT_ANGLE
 from optim.studies.joint_orientation import JOINT_ORIENTATION
+from optim.studies.joint_stiffness import JOINT_STIFFNESS
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
 
 #: Every set-up study (analyze and optimize) by name.
 STUDIES: dict[str, Study] = {
-    s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION, JOINT_ANGLE)
+    s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION, JOINT_ANGLE, JOINT_STIFFNESS)
 }
 
 
@@ -60,6 +61,7 @@ __all__ = [
     "ANALYSIS_STUDIES",
     "JOINT_ANGLE",
     "JOINT_ORIENTATION",
+    "JOINT_STIFFNESS",
     "POINT",
     "PRECALIBRATION",
     "STUDIES",

@@ -69,7 +69,7 @@ LAB = (
 )
 
 
-def _options(context: Mapping[str, Any]) -> Options:
+def options_from_request(context: Mapping[str, Any]) -> Options:
     axis = str(context.get("axis", "z"))
     if axis not in AXES:
         raise InvalidInput("axis", f"must be one of {list(AXES)}")
@@ -146,6 +146,6 @@ JOINT_ANGLE = Study(
     forward=_forward,
     domain=_domain,
     lab=_lab,
-    options_from=_options,
+    options_from=options_from_request,
     request_options=("axis",),
 )
