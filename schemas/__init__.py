@@ -19,7 +19,14 @@ from schemas.jobs import (
     Progress,
     ResultLine,
 )
-from schemas.joints import CrossCouplingRequest, CrossCouplingResponse
+from schemas.joints import (
+    BacklashRequest,
+    BacklashResponse,
+    CrossCouplingRequest,
+    CrossCouplingResponse,
+    TransmissionErrorRequest,
+    TransmissionErrorResponse,
+)
 from schemas.registry import REQUEST_MODELS, StudyRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.responses import AnalyzeResponse, OptimizeResponse
@@ -40,12 +47,16 @@ RESPONSE_MODELS = {
     "identification": IdentificationResponse,
     "pose_design": PoseDesignResponse,
     "cross_coupling": CrossCouplingResponse,
+    "transmission_error": TransmissionErrorResponse,
+    "backlash": BacklashResponse,
 }
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
+    "BacklashRequest",
+    "BacklashResponse",
     "CrossCouplingRequest",
     "CrossCouplingResponse",
     "IdentificationRequest",
@@ -79,5 +90,7 @@ __all__ = [
     "PositioningAccuracyRequest",
     "PrecalibrationRequest",
     "SolverOptions",
+    "TransmissionErrorRequest",
+    "TransmissionErrorResponse",
     "StudyRequest",
 ]

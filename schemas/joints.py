@@ -59,3 +59,71 @@ class CrossCouplingResponse(_Out):
     coverage: float
     coverage_factor: float
     couplings: list[CouplingOut]
+
+
+Series = list[Annotated[float, Field(ge=-1e6, le=1e6)]]
+
+
+class TransmissionErrorRequest(Strict):
+    """Joint angles measured against the controller's readings (5.4.2)."""
+
+    study: Literal["transmission_error"] = Field(description="The study.")
+    controller_deg: Series = Field(min_length=1, max_length=100_000)
+    measured_deg: Series | None = Field(None, description="The measured angles, degrees.")
+    error_deg: Series | None = Field(None, description="Or directly measured - controller.")
+    error_std_deg: float | Series = Field(
+        0.01, description="Standard uncertainty of each error (the joint_angle study's u)."
+    )
+    k: float | None = Field(
+        None,
+        gt=0,
+        le=100,
+        description="The harmonic k (thesis: 9/10 for joint 4, 9/5 for "
+        "joint 6); fitted with A when left out.",
+    )
+
+
+class Branch(Strict):
+    load_N: Series = Field(min_length=2, max_length=10_000, description="Loads, newtons.")
+    deflection_deg: Series = Field(
+        min_length=2, max_length=10_000, description="Joint angle change at each load, deg."
+    )
+
+
+class BacklashRequest(Strict):
+    """Deflections under loads applied and removed (4.5)."""
+
+    study: Literal["backlash"] = Field(description="The study.")
+    lever_mm: float = Field(gt=0, le=1e5, description="Lever of the load, mm.")
+    theta_i_deg: float = Field(0.0, ge=-89, le=89, description="Joint angle, degrees.")
+    loading: Branch
+    unloading: Branch | None = None
+
+
+class TransmissionErrorResponse(_Out):
+    study: str
+    amplitude_deg: float = Field(description="A of K = A sin(k theta), degrees.")
+    amplitude_std_deg: float
+    k: float
+    k_std: float | None
+    correlation: float | None = Field(description="Correlation of A and k when both fitted.")
+    k_fitted: bool
+    chi2: float
+    degrees_of_freedom: int
+    residual_rms_deg: float
+
+
+class BranchOut(_Out):
+    intercept_deg: float
+    slope_deg_per_Nm: float
+    stiffness_Nm_per_deg: float
+    stiffness_std: float
+    residual_rms_deg: float
+
+
+class BacklashResponse(_Out):
+    study: str
+    loading: BranchOut
+    unloading: BranchOut | None
+    dead_zone_deg: float | None = Field(description="Unloading minus loading intercept.")
+    slope_change: float | None = Field(description="Unloading slope over loading slope.")

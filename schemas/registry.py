@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 
 from schemas.calibration import IdentificationRequest, PoseDesignRequest
 from schemas.inverse import InverseKinematicsRequest
-from schemas.joints import CrossCouplingRequest
+from schemas.joints import BacklashRequest, CrossCouplingRequest, TransmissionErrorRequest
 from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.robot_studies import (
     JointAngleRequest,
@@ -30,6 +30,8 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "identification": IdentificationRequest,
     "pose_design": PoseDesignRequest,
     "cross_coupling": CrossCouplingRequest,
+    "transmission_error": TransmissionErrorRequest,
+    "backlash": BacklashRequest,
 }
 
 StudyRequest = Annotated[

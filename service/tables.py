@@ -255,6 +255,27 @@ def cross_coupling_table(r: Any) -> str:
     return _table(["jk", "delta deg", "sigma_jk", "u", "per 360 deg"], rows)
 
 
+def transmission_table(r: Any) -> str:
+    k = _g(r.k, 5) + ("" if r.k_std is None else f" +- {_g(r.k_std, 2)}")
+    return (
+        f"{r.study}: K = A sin(k theta), A = {_g(r.amplitude_deg, 4)} +- "
+        f"{_g(r.amplitude_std_deg, 2)} deg, k = {k}; chi2 {_g(r.chi2, 4)} on "
+        f"{r.degrees_of_freedom} degrees of freedom"
+    )
+
+
+def backlash_table(r: Any) -> str:
+    rows = [
+        [name, _g(b.stiffness_Nm_per_deg, 5), _g(b.stiffness_std, 2), _g(b.intercept_deg, 4)]
+        for name, b in (("loading", r.loading), ("unloading", r.unloading))
+        if b is not None
+    ]
+    text = _table(["branch", "K N*m/deg", "u", "intercept deg"], rows)
+    if r.dead_zone_deg is not None:
+        text += f"\n\ndead zone {_g(r.dead_zone_deg, 4)} deg"
+    return text
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -263,4 +284,6 @@ STUDY_TABLES = {
     "pose_design": pose_design_table,
     "identification": identification_table,
     "cross_coupling": cross_coupling_table,
+    "transmission_error": transmission_table,
+    "backlash": backlash_table,
 }

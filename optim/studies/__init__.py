@@ -9,6 +9,7 @@ from optim.errors import InvalidInput as _InvalidInput
 from optim.studies import cross_coupling as _cross_coupling
 from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
+from optim.studies import joint_curves as _joint_curves
 from optim.studies import misalignment as _misalignment
 from optim.studies import pose_design as _pose_design
 from optim.studies import positioning_accuracy as _positioning_accuracy
@@ -47,6 +48,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _cross_coupling,
     )
 }
+ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}
 
 
 def get_study(name: str) -> Study:

@@ -1,0 +1,184 @@
+"""Fits of measured joint curves: transmission error (5.4.2) and backlash (4.5).
+
+* ``transmission_error``: the error between the measured joint angle and the controller's
+  reading follows ``K(theta) = A sin(k theta)`` (thesis: ``K_4 = 0.050 sin(9/10 theta_4)``,
+  ``K_6 = 0.047 sin(9/5 theta_6)``).  ``A`` is fitted by weighted least squares for a given
+  ``k``, or ``A`` and ``k`` together (a grid over ``k``, then Gauss-Newton), with the
+  measurement's standard uncertainty as the weight; the answer gives ``A``, ``k``, their
+  standard uncertainties and correlation, and the chi-square of the fit.
+* ``backlash``: deflections under loads applied then removed.  Each branch is a line
+  ``theta = theta_0 + N L cos(theta_i) / K``: its slope gives a stiffness, and the gap
+  between the branches' intercepts is the dead zone the thesis calls backlash.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from optim.errors import InvalidInput
+
+_DEG = math.pi / 180.0
+
+
+def _series(values: Any, field: str, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(values if values is not None else (), dtype=float).ravel()
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise InvalidInput(field, "needs finite numbers")
+    if n is not None and arr.size != n:
+        raise InvalidInput(field, f"needs {n} values, one per reading")
+    return arr
+
+
+def _std(spec: Any, n: int, field: str) -> np.ndarray:
+    s = (
+        np.broadcast_to(np.asarray(spec, dtype=float), (n,))
+        if np.ndim(spec) == 0
+        else _series(spec, field, n)
+    )
+    if np.any(s <= 0):
+        raise InvalidInput(field, "standard uncertainties must be positive")
+    return np.asarray(s, dtype=float)
+
+
+def fit_sine(
+    theta_deg: np.ndarray, error_deg: np.ndarray, std_deg: np.ndarray, k: float | None
+) -> dict[str, Any]:
+    """Weighted least squares of ``error = A sin(k theta)``."""
+    th = theta_deg * _DEG
+    w = 1.0 / std_deg**2
+
+    def amplitude(kk: float) -> tuple[float, float]:
+        s = np.sin(kk * th)
+        den = float(np.sum(w * s * s))
+        if den <= 0:
+            return 0.0, float("inf")
+        a = float(np.sum(w * s * error_deg) / den)
+        return a, float(np.sum(w * (error_deg - a * s) ** 2))
+
+    if k is not None:
+        a, chi2 = amplitude(k)
+        s = np.sin(k * th)
+        cov = np.array([[1.0 / float(np.sum(w * s * s))]])
+        kk, fitted_k = float(k), False
+    else:
+        grid = np.linspace(0.05, 6.0, 1200)
+        sg = np.sin(np.outer(grid, th))  # every k of the grid at once
+        den = np.maximum(sg**2 @ w, 1e-300)
+        amps = (sg * error_deg) @ w / den
+        chi = ((error_deg - amps[:, None] * sg) ** 2) @ w
+        kk = float(grid[int(np.argmin(chi))])
+        a = amplitude(kk)[0]
+        for _ in range(50):  # Gauss-Newton on (A, k)
+            s, c = np.sin(kk * th), np.cos(kk * th)
+            r = error_deg - a * s
+            jac = np.stack([s, a * th * c], axis=1)
+            step = np.linalg.solve(jac.T @ (w[:, None] * jac), jac.T @ (w * r))
+            a, kk = a + step[0], kk + step[1]
+            if np.all(np.abs(step) < 1e-13 * np.maximum(1.0, np.abs([a, kk]))):
+                break
+        s, c = np.sin(kk * th), np.cos(kk * th)
+        jac = np.stack([s, a * th * c], axis=1)
+        cov = np.linalg.inv(jac.T @ (w[:, None] * jac))
+        chi2 = float(np.sum(w * (error_deg - a * s) ** 2))
+        fitted_k = True
+    dof = th.size - cov.shape[0]
+    return {
+        "amplitude_deg": a,
+        "amplitude_std_deg": float(math.sqrt(cov[0, 0])),
+        "k": kk,
+        "k_std": float(math.sqrt(cov[1, 1])) if fitted_k else None,
+        "correlation": float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])) if fitted_k else None,
+        "k_fitted": fitted_k,
+        "chi2": chi2,
+        "degrees_of_freedom": dof,
+        "residual_rms_deg": float(math.sqrt(np.mean((error_deg - a * np.sin(kk * th)) ** 2))),
+    }
+
+
+def run_transmission(request: Mapping[str, Any]) -> dict[str, Any]:
+    theta = _series(request.get("controller_deg"), "controller_deg")
+    n = theta.size
+    if request.get("error_deg") is not None:
+        error = _series(request.get("error_deg"), "error_deg", n)
+    else:
+        error = _series(request.get("measured_deg"), "measured_deg", n) - theta
+    std = _std(request.get("error_std_deg", 0.01), n, "error_std_deg")
+    k = request.get("k")
+    if k is None and n < 3:
+        raise InvalidInput("controller_deg", "fitting A and k needs at least three readings")
+    if k is not None and (not math.isfinite(float(k)) or float(k) <= 0):
+        raise InvalidInput("k", "must be a positive number")
+    out = fit_sine(theta, error, std, None if k is None else float(k))
+    return {"study": "transmission_error", **out}
+
+
+def _branch(load: np.ndarray, angle: np.ndarray, lever_m: float, cos_t: float) -> dict[str, float]:
+    torque = load * lever_m * cos_t  # N*m
+    x = np.stack([np.ones_like(torque), torque], axis=1)
+    coef, *_ = np.linalg.lstsq(x, angle, rcond=None)
+    res = angle - x @ coef
+    dof = max(load.size - 2, 1)
+    cov = np.linalg.inv(x.T @ x) * float(res @ res) / dof
+    slope = coef[1]
+    return {
+        "intercept_deg": float(coef[0]),
+        "slope_deg_per_Nm": float(slope),
+        "stiffness_Nm_per_deg": float(1.0 / slope) if slope != 0 else float("inf"),
+        "stiffness_std": float(math.sqrt(cov[1, 1]) / slope**2) if slope != 0 else float("inf"),
+        "residual_rms_deg": float(math.sqrt(np.mean(res**2))),
+    }
+
+
+def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
+    lever = float(request.get("lever_mm", 0.0))
+    if not lever > 0:
+        raise InvalidInput("lever_mm", "must be positive")
+    cos_t = math.cos(float(request.get("theta_i_deg", 0.0)) * _DEG)
+    branches: dict[str, Any] = {}
+    for name in ("loading", "unloading"):
+        spec = request.get(name)
+        if spec is None:
+            continue
+        load = _series(spec.get("load_N"), f"{name}.load_N")
+        angle = _series(spec.get("deflection_deg"), f"{name}.deflection_deg", load.size)
+        if load.size < 2 or np.ptp(load) == 0:
+            raise InvalidInput(f"{name}.load_N", "needs at least two different loads")
+        branches[name] = _branch(load, angle, lever / 1000.0, cos_t)
+    if "loading" not in branches:
+        raise InvalidInput("loading", "give the loading branch")
+    both = "unloading" in branches
+    return {
+        "study": "backlash",
+        "loading": branches["loading"],
+        "unloading": branches.get("unloading"),
+        "dead_zone_deg": (
+            branches["unloading"]["intercept_deg"] - branches["loading"]["intercept_deg"]
+            if both
+            else None
+        ),
+        "slope_change": (
+            branches["unloading"]["slope_deg_per_Nm"] / branches["loading"]["slope_deg_per_Nm"]
+            if both
+            else None
+        ),
+    }
+
+
+STUDIES: Sequence[tuple[str, str, str, Any]] = (
+    (
+        "transmission_error",
+        "Transmission error curve K = A sin(k theta) from measured joint angles",
+        "Rajagopalan 1986, section 5.4.2",
+        run_transmission,
+    ),
+    (
+        "backlash",
+        "Stiffness of the loading and unloading branches and the dead zone between them",
+        "Rajagopalan 1986, sections 4.5, 5.5",
+        run_backlash,
+    ),
+)

@@ -1,0 +1,88 @@
+"""Transmission error (5.4.2) and backlash (4.5) fits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optim.errors import InvalidInput
+from optim.studies import ANALYSIS_STUDIES
+
+TRANSMISSION = ANALYSIS_STUDIES["transmission_error"].run
+BACKLASH = ANALYSIS_STUDIES["backlash"].run
+
+
+@pytest.mark.parametrize(("a", "k"), [(0.050, 0.9), (0.047, 1.8)])  # the thesis's joints 4, 6
+def test_the_thesis_curves_are_recovered_exactly(a: float, k: float) -> None:
+    th = np.linspace(-150, 150, 41)
+    err = a * np.sin(k * np.radians(th))
+    fitted = TRANSMISSION({"controller_deg": th, "error_deg": err, "error_std_deg": 0.005})
+    assert fitted["amplitude_deg"] == pytest.approx(a, rel=1e-9)
+    assert fitted["k"] == pytest.approx(k, rel=1e-9) and fitted["k_fitted"]
+    measured = TRANSMISSION({"controller_deg": th, "measured_deg": th + err, "k": k})
+    assert measured["amplitude_deg"] == pytest.approx(a, rel=1e-9)
+
+
+def test_amplitude_uncertainty_matches_monte_carlo() -> None:
+    rng = np.random.default_rng(1)
+    th = np.linspace(0, 300, 31)
+    u = 0.01
+    draws = []
+    for _ in range(2000):
+        err = 0.05 * np.sin(0.9 * np.radians(th)) + rng.normal(0, u, th.size)
+        draws.append(TRANSMISSION({"controller_deg": th, "error_deg": err, "error_std_deg": u}))
+    a = np.array([d["amplitude_deg"] for d in draws])
+    k = np.array([d["k"] for d in draws])
+    assert a.std() == pytest.approx(draws[0]["amplitude_std_deg"], rel=0.06)
+    assert k.std() == pytest.approx(draws[0]["k_std"], rel=0.06)
+    chi2 = np.array([d["chi2"] for d in draws])
+    assert chi2.mean() == pytest.approx(29, rel=0.05)  # 31 readings, 2 parameters
+
+
+def test_backlash_gives_both_stiffnesses_and_the_dead_zone() -> None:
+    loads = np.array([0.0, 50, 100, 150, 200])
+    lever, k_up, k_down, gap = 400.0, 2450.0, 2900.0, 0.004
+    r = BACKLASH(
+        {
+            "lever_mm": lever,
+            "theta_i_deg": 30.0,
+            "loading": {
+                "load_N": loads,
+                "deflection_deg": loads * 0.4 * np.cos(np.radians(30)) / k_up,
+            },
+            "unloading": {
+                "load_N": loads,
+                "deflection_deg": gap + loads * 0.4 * np.cos(np.radians(30)) / k_down,
+            },
+        }
+    )
+    assert r["loading"]["stiffness_Nm_per_deg"] == pytest.approx(k_up, rel=1e-9)
+    assert r["unloading"]["stiffness_Nm_per_deg"] == pytest.approx(k_down, rel=1e-9)
+    assert r["dead_zone_deg"] == pytest.approx(gap, abs=1e-12)
+    assert r["slope_change"] == pytest.approx(k_up / k_down)
+    one = BACKLASH({"lever_mm": lever, "loading": {"load_N": loads, "deflection_deg": loads}})
+    assert one["unloading"] is None and one["dead_zone_deg"] is None
+
+
+@pytest.mark.parametrize(
+    ("run", "request_", "field"),
+    [
+        (TRANSMISSION, {"controller_deg": [1, 2], "error_deg": [0.1]}, "error_deg"),
+        (TRANSMISSION, {"controller_deg": [1, 2]}, "measured_deg"),
+        (
+            TRANSMISSION,
+            {"controller_deg": [1, 2], "error_deg": [0, 0], "error_std_deg": 0},
+            "error_std_deg",
+        ),
+        (
+            BACKLASH,
+            {"lever_mm": 1, "loading": {"load_N": [1, 1], "deflection_deg": [0, 1]}},
+            "loading.load_N",
+        ),
+        (BACKLASH, {"lever_mm": 1}, "loading"),
+    ],
+)
+def test_bad_requests_name_the_field(run, request_: dict, field: str) -> None:  # type: ignore[no-untyped-def, type-arg]
+    with pytest.raises(InvalidInput) as e:
+        run(request_)
+    assert e.value.field == field
