@@ -62,6 +62,7 @@ class CrossCouplingResponse(_Out):
 
 
 Series = list[Annotated[float, Field(ge=-1e6, le=1e6)]]
+StdDeg = Annotated[float, Field(ge=1e-9, le=1e3)]
 
 
 class TransmissionErrorRequest(Strict):
@@ -71,7 +72,7 @@ class TransmissionErrorRequest(Strict):
     controller_deg: Series = Field(min_length=1, max_length=100_000)
     measured_deg: Series | None = Field(None, description="The measured angles, degrees.")
     error_deg: Series | None = Field(None, description="Or directly measured - controller.")
-    error_std_deg: float | Series = Field(
+    error_std_deg: StdDeg | list[StdDeg] = Field(
         0.01, description="Standard uncertainty of each error (the joint_angle study's u)."
     )
     k: float | None = Field(

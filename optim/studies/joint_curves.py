@@ -39,8 +39,8 @@ def _std(spec: Any, n: int, field: str) -> np.ndarray:
         if np.ndim(spec) == 0
         else _series(spec, field, n)
     )
-    if np.any(s <= 0):
-        raise InvalidInput(field, "standard uncertainties must be positive")
+    if np.any(s < 1e-9) or np.any(s > 1e3):
+        raise InvalidInput(field, "standard uncertainties must lie between 1e-9 and 1000 deg")
     return np.asarray(s, dtype=float)
 
 
@@ -60,8 +60,12 @@ def fit_sine(
         return a, float(np.sum(w * (error_deg - a * s) ** 2))
 
     if k is not None:
-        a, chi2 = amplitude(k)
         s = np.sin(k * th)
+        if float(np.sum(w * s * s)) < 1e-300:
+            raise InvalidInput(
+                "controller_deg", "every reading sits at a zero of sin(k theta): A is undetermined"
+            )
+        a, chi2 = amplitude(k)
         cov = np.array([[1.0 / float(np.sum(w * s * s))]])
         kk, fitted_k = float(k), False
     else:
@@ -112,7 +116,16 @@ def run_transmission(request: Mapping[str, Any]) -> dict[str, Any]:
         raise InvalidInput("controller_deg", "fitting A and k needs at least three readings")
     if k is not None and (not math.isfinite(float(k)) or float(k) <= 0):
         raise InvalidInput("k", "must be a positive number")
-    out = fit_sine(theta, error, std, None if k is None else float(k))
+    if k is None and np.unique(theta).size < 3:
+        raise InvalidInput("controller_deg", "fitting A and k needs three different angles")
+    try:
+        with np.errstate(all="raise"):
+            out = fit_sine(theta, error, std, None if k is None else float(k))
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+        raise InvalidInput("controller_deg", "these readings do not determine A and k") from exc
+    numbers = [v for v in out.values() if isinstance(v, float)]
+    if not all(math.isfinite(v) for v in numbers):
+        raise InvalidInput("controller_deg", "these readings do not determine A and k")
     return {"study": "transmission_error", **out}
 
 
@@ -124,11 +137,13 @@ def _branch(load: np.ndarray, angle: np.ndarray, lever_m: float, cos_t: float) -
     dof = max(load.size - 2, 1)
     cov = np.linalg.inv(x.T @ x) * float(res @ res) / dof
     slope = coef[1]
+    if not abs(slope) > 1e-15:
+        raise InvalidInput("deflection_deg", "the deflections do not change with the load")
     return {
         "intercept_deg": float(coef[0]),
         "slope_deg_per_Nm": float(slope),
-        "stiffness_Nm_per_deg": float(1.0 / slope) if slope != 0 else float("inf"),
-        "stiffness_std": float(math.sqrt(cov[1, 1]) / slope**2) if slope != 0 else float("inf"),
+        "stiffness_Nm_per_deg": float(1.0 / slope),
+        "stiffness_std": float(math.sqrt(cov[1, 1]) / slope**2),
         "residual_rms_deg": float(math.sqrt(np.mean(res**2))),
     }
 
