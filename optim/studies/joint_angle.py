@@ -26,7 +26,6 @@ import casadi as ca
 
 from optim.errors import InvalidInput
 from optim.studies.base import (
-    LabParameter,
     ObservationSpec,
     Options,
     Quantity,
@@ -36,14 +35,25 @@ from optim.studies.base import (
 )
 from optim.studies.joint_orientation import AXES, nominal_frame
 from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from optim.studies.point import LAB as SIGHT_LAB
 
-SETUP = (
+#: The extended tool of 4.4: shared with the joint-stiffness study.
+TOOL_SETUP = (
     SetupVariable("X_t", "mm", "Midpoint of A1 A2 along AB (R_f)", 800.0, (-1500.0, 3000.0)),
     SetupVariable("Y_t", "mm", "Midpoint of A1 A2 in front of AB (R_f)", 1600.0, (1400.0, 4000.0)),
     SetupVariable(
         "Z_t", "mm", "Midpoint height above A's horizontal plane", 0.0, (-1500.0, 1500.0)
     ),
     SetupVariable("R_d", "mm", "Distance A1 A2 on the extended tool", 600.0, (100.0, 1500.0)),
+)
+TOOL_UNKNOWNS = (
+    Quantity("R_d", "mm", "Distance A1 A2"),
+    Quantity("X_t", "mm", "Midpoint of A1 A2"),
+    Quantity("Y_t", "mm", "Midpoint of A1 A2"),
+    Quantity("Z_t", "mm", "Midpoint of A1 A2"),
+)
+SETUP = (
+    *TOOL_SETUP,
     SetupVariable(
         "theta", "deg", "The joint angle (not chosen)", 30.0, (-180.0, 180.0), 100.0, False
     ),
@@ -53,20 +63,7 @@ ESTIMATES = (
     Quantity("theta", "deg", "Joint angle from A1 - A2 (eq. 4.4.1)"),
     Quantity("R_d", "mm", "Distance A1 A2 (a check of the tool)", weight=0.0),
 )
-UNKNOWNS = (
-    Quantity("theta", "deg", "Joint angle"),
-    Quantity("R_d", "mm", "Distance A1 A2"),
-    Quantity("X_t", "mm", "Midpoint"),
-    Quantity("Y_t", "mm", "Midpoint"),
-    Quantity("Z_t", "mm", "Midpoint"),
-)
-
-LAB = (
-    LabParameter(
-        "min_focus_distance_mm", "mm", "Smallest distance of A1, A2 from a theodolite", 1400.0
-    ),
-    LabParameter("min_intersection_angle_deg", "deg", "Smallest angle at A1 and A2", 10.0),
-)
+UNKNOWNS = (Quantity("theta", "deg", "Joint angle"), *TOOL_UNKNOWNS)
 
 
 def options_from_request(context: Mapping[str, Any]) -> Options:
@@ -138,7 +135,7 @@ JOINT_ANGLE = Study(
     unknowns=UNKNOWNS,
     estimate_index=(0, 1),
     region=(),
-    lab_parameters=LAB,
+    lab_parameters=SIGHT_LAB,
     observations=_observations,
     readings=_readings,
     closed_form=_closed_form,

@@ -36,7 +36,6 @@ import casadi as ca
 
 from optim.errors import InvalidInput
 from optim.studies.base import (
-    LabParameter,
     ObservationSpec,
     Options,
     Quantity,
@@ -45,6 +44,7 @@ from optim.studies.base import (
     Study,
 )
 from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from optim.studies.point import LAB as SIGHT_LAB
 
 MAX_POSITIONS = 6
 AXES = ("z", "x", "y")
@@ -97,16 +97,6 @@ ESTIMATES = (
     Quantity("Y_c", "mm", "Centre of the circle (A.3)", weight=0.0),
     Quantity("Z_c", "mm", "Centre of the circle (A.3)", weight=0.0),
     Quantity("R_p", "mm", "Radius of the circle (A.3)", weight=0.0),
-)
-
-LAB = (
-    LabParameter(
-        "min_focus_distance_mm",
-        "mm",
-        "Smallest distance of a position from either theodolite",
-        1400.0,
-    ),
-    LabParameter("min_intersection_angle_deg", "deg", "Smallest angle APB at every position", 10.0),
 )
 
 
@@ -257,7 +247,7 @@ JOINT_ORIENTATION = Study(
     ),
     estimate_index=tuple(range(7)),
     region=(),
-    lab_parameters=LAB,
+    lab_parameters=SIGHT_LAB,
     observations=_observations,
     readings=_readings,
     closed_form=_closed_form,

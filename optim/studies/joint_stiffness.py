@@ -29,9 +29,10 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.joint_angle import options_from_request, points
+from optim.studies.joint_angle import TOOL_SETUP, TOOL_UNKNOWNS, options_from_request, points
 from optim.studies.joint_orientation import nominal_frame
 from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from optim.studies.point import LAB as SIGHT_LAB
 
 SETUP = (
     SetupVariable("load_N", "N", "The load N", 100.0, (1.0, 2000.0), 100.0),
@@ -39,10 +40,7 @@ SETUP = (
     SetupVariable(
         "theta_i", "deg", "Joint angle when loaded (arm from horizontal)", 0.0, (-80.0, 80.0), 100.0
     ),
-    SetupVariable("X_t", "mm", "Midpoint of A1 A2 along AB (R_f)", 800.0, (-1500.0, 3000.0)),
-    SetupVariable("Y_t", "mm", "Midpoint of A1 A2 in front of AB (R_f)", 1600.0, (1400.0, 4000.0)),
-    SetupVariable("Z_t", "mm", "Midpoint height", 0.0, (-1500.0, 1500.0)),
-    SetupVariable("R_d", "mm", "Distance A1 A2 on the tool", 600.0, (100.0, 1500.0)),
+    *TOOL_SETUP,
     SetupVariable(
         "K",
         "N*m/deg",
@@ -53,23 +51,16 @@ SETUP = (
         False,
     ),
 )
-_K_UNIT = "N*m/deg"
-ESTIMATES = (Quantity("K", _K_UNIT, "Joint stiffness N L_j cos(theta_i) / theta_n (4.5)"),)
+ESTIMATES = (Quantity("K", "N*m/deg", "Joint stiffness N L_j cos(theta_i) / theta_n (4.5)"),)
 UNKNOWNS = (
     *ESTIMATES,
     Quantity("theta_i", "deg", "Joint angle unloaded"),
-    Quantity("R_d", "mm", "Distance A1 A2"),
-    Quantity("X_t", "mm", "Midpoint"),
-    Quantity("Y_t", "mm", "Midpoint"),
-    Quantity("Z_t", "mm", "Midpoint"),
+    *TOOL_UNKNOWNS,
     Quantity("load_N", "N", "Load"),
     Quantity("L_j", "mm", "Lever"),
 )
 LAB = (
-    LabParameter(
-        "min_focus_distance_mm", "mm", "Smallest distance of A1, A2 from a theodolite", 1400.0
-    ),
-    LabParameter("min_intersection_angle_deg", "deg", "Smallest angle at A1 and A2", 10.0),
+    *SIGHT_LAB,
     LabParameter("max_torque_Nm", "N*m", "The joint's maximum static torque", 100.0),
 )
 _N_MM_PER_N_M = 1000.0
