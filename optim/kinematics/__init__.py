@@ -3,6 +3,7 @@ axes, presets."""
 
 from __future__ import annotations
 
+from optim.kinematics.axes import Circle, MeasuredChain, chain_from_axes, fit_circle
 from optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
 from optim.kinematics.errors import PoseError, error_matrix
 from optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
@@ -30,15 +31,19 @@ __all__ = [
     "PUMA_CONTROLLER_SIGNS",
     "PUMA_READY",
     "PUMA_THESIS",
+    "Circle",
     "CommonNormal",
     "InverseKinematics",
     "Link",
     "LinkInertia",
+    "MeasuredChain",
     "PoseError",
     "Robot",
+    "chain_from_axes",
     "common_normal",
     "dh_offset_and_length",
     "error_matrix",
+    "fit_circle",
     "inverse_kinematics",
     "link_transform",
     "preset",
