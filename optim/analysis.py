@@ -271,8 +271,8 @@ def linearize(
         check_domain(built, domain)
         own = own_block(built, instrument, m0)
         du_dm, du_db = implicit_jacobian(hu, hb, _weight(own))
-        idx = list(built.study.estimate_index)
-        q0, jm, jb = u0[idx], du_dm[idx], du_db[idx]
+        q0, gu, gb = _call(built.from_unknowns, u0, b0)
+        jm, jb = gu @ du_dm, gu @ du_db + gb
     if not (np.all(np.isfinite(jm)) and np.all(np.isfinite(q0))):
         raise InvalidInput("setup", "the estimator is singular at this geometry")
     if inputs is None:
@@ -300,7 +300,6 @@ def batch_estimator(
     b0 = inputs.values if inputs is not None else np.zeros(0)
     weight = _weight(own)
     angular = np.array(built.angular_observations)
-    idx = list(built.study.estimate_index)
 
     def run(draws: FloatArray) -> FloatArray:
         n = draws.shape[0]
@@ -312,7 +311,7 @@ def batch_estimator(
         res = solve_batch(
             built.forward, built.forward_jacobian, m, b, np.tile(u_nominal, (n, 1)), weight, angular
         )
-        out = res.u[:, idx]
+        out = evaluate_rows(built.from_unknowns, res.u, b)[0]
         out[~res.converged] = np.nan
         return out
 

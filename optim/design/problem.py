@@ -94,8 +94,8 @@ def _jacobian_total(st: Structure, s: ca.SX, b0: ca.SX, jsrc: ca.SX, cov: ca.SX)
         col = 1.0 / ca.sqrt(ca.sum1(a**2))  # unit columns: a well-conditioned normal matrix
         a = a @ ca.diag(col)
         gain = ca.diag(col) @ ca.solve(a.T @ a, a.T) @ root_w
-        idx = list(built.study.estimate_index)
-        jm, jb = gain[idx, :], -(gain @ hb)[idx, :]
+        _, gu, gb = built.from_unknowns(u0, b0)
+        jm, jb = gu @ gain, -(gu @ gain @ hb) + gb
     if st.n_src == 0:
         return jm
     return ca.horzcat(jb @ jsrc, jm) if n_own else jb @ jsrc

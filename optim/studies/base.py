@@ -124,6 +124,9 @@ class Study:
     request_options: tuple[str, ...] = ()
 
     unknowns_for: Callable[[Options], tuple[Quantity, ...]] | None = None
+    #: ``q = g(u, b)`` when the estimates are functions of the least-squares unknowns rather
+    #: than some of them (default: ``u[estimate_index]``).
+    estimates_from: Callable[[ca.SX, ca.SX, Options], ca.SX] | None = None
 
     def unknowns_of(self, opts: Options) -> tuple[Quantity, ...]:
         """The least-squares unknowns of this structure."""
@@ -177,6 +180,7 @@ class BuiltStudy:
     truth: ca.Function  # (s, b) -> u
     forward: ca.Function  # (u, b) -> m
     forward_jacobian: ca.Function  # (u, b) -> (dh/du, dh/db)
+    from_unknowns: ca.Function  # (u, b) -> (q, dq/du, dq/db): the LS estimates
     domain_rules: tuple[Rule, ...]
     domain: ca.Function  # (s, b) -> rule values (> 0 required)
     lab_rules: tuple[Rule, ...]
@@ -227,6 +231,7 @@ def build(study: Study, options: Options = ()) -> BuiltStudy:
         forward_jacobian=ca.Function(
             "forward_jacobian", [u, b], [D(ca.jacobian(h, u)), D(ca.jacobian(h, b))]
         ),
+        from_unknowns=_from_unknowns(study, options, u, b),
         domain_rules=tuple(dom),
         domain=ca.Function("domain", [s, b], [ca.vertcat(*[r.expr for r in dom])]),
         lab_rules=tuple(labr),
@@ -236,6 +241,16 @@ def build(study: Study, options: Options = ()) -> BuiltStudy:
             [D(ca.vertcat(*[r.expr for r in labr])) if labr else ca.SX(0, 1)],
         ),
         **_at_setup(study, options, s, b, m, q, u, h, dom),
+    )
+
+
+def _from_unknowns(study: Study, options: Options, u: ca.SX, b: ca.SX) -> ca.Function:
+    if study.estimates_from is None:
+        q = u[list(study.estimate_index)]
+    else:
+        q = study.estimates_from(u, b, options)
+    return ca.Function(
+        "from_unknowns", [u, b], [D(q), D(ca.jacobian(q, u)), D(ca.jacobian(q, b))]
     )
 
 
