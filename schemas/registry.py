@@ -15,6 +15,7 @@ from schemas.robot_studies import (
     JointAngleRequest,
     JointOrientationRequest,
     JointStiffnessRequest,
+    LinkParametersRequest,
 )
 from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
@@ -24,6 +25,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "joint_orientation": JointOrientationRequest,
     "joint_angle": JointAngleRequest,
     "joint_stiffness": JointStiffnessRequest,
+    "link_parameters": LinkParametersRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
     "misalignment": MisalignmentRequest,
     "inverse_kinematics": InverseKinematicsRequest,

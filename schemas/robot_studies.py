@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field
 
@@ -134,4 +134,48 @@ class JointStiffnessRequest(Chained):
     )
     bounds: dict[JointStiffnessVar, tuple[float, float]] | None = Field(
         None, description="[low, high] per variable (N, mm, deg)."
+    )
+
+
+LinkParametersVar = Literal[
+    "X_c1", "Y_c1", "Z_c1", "R_1", "R_2", "R_3", "R_4", "R_5", "R_6", "sweep",
+]  # fmt: skip
+
+
+class LinkParametersSetup(Strict):
+    """Where the PUMA stands (mm), the reference points' radii (mm) and the sweep (deg)."""
+
+    X_c1: Millimetres | None = Field(None, description="Base along AB, mm (800).")
+    Y_c1: Millimetres | None = Field(None, description="Base in front of AB, mm (2500).")
+    Z_c1: Millimetres | None = Field(None, description="Base height, mm (-500).")
+    R_1: Millimetres | None = Field(None, description="Joint 1 point radius, mm (600).")
+    R_2: Millimetres | None = Field(None, description="Joint 2 point radius, mm (600).")
+    R_3: Millimetres | None = Field(None, description="Joint 3 point radius, mm (600).")
+    R_4: Millimetres | None = Field(None, description="Joint 4 point radius, mm (600).")
+    R_5: Millimetres | None = Field(None, description="Joint 5 point radius, mm (600).")
+    R_6: Millimetres | None = Field(None, description="Joint 6 point radius, mm (600).")
+    sweep: float | None = Field(None, gt=0, le=170, description="Half sweep, deg (60).")
+
+
+class LinkParametersRequest(Chained):
+    """PUMA 560 joint centres, link lengths and offsets (4.3.2, 5.3.2, A.3, B.5-B.6)."""
+
+    estimate_names: ClassVar[tuple[str, ...]] = (
+        "a1", "a2", "d1", "d2", "d3",
+        *(f"{c}_c{j}" for j in range(1, 7) for c in "XYZ"),
+    )  # fmt: skip
+
+    study: Literal["link_parameters"] = Field(description="The study.")
+    misalignments: dict[str, Annotated[float, Field(ge=-50, le=50)]] | None = Field(
+        None,
+        description="Errors of the PUMA's chain parameters (theta2, a3, alpha4, gamma2, ...: "
+        "degrees, mm) that make the robot measured.",
+    )
+    setup: LinkParametersSetup = Field(default_factory=LinkParametersSetup)
+    lab: JointOrientationLab = Field(default_factory=JointOrientationLab)
+    free: list[LinkParametersVar] | None = Field(None, description="Default all.")
+    bounds: dict[LinkParametersVar, tuple[float, float]] | None = Field(
+        None,
+        description="[low, high] (default the thesis lab: 100 <= R_j <= 1200, "
+        "Y_opt <= Y_c1 <= 4000 mm).",
     )

@@ -27,12 +27,21 @@ from optim.studies.base import (
 from optim.studies.joint_angle import JOINT_ANGLE
 from optim.studies.joint_orientation import JOINT_ORIENTATION
 from optim.studies.joint_stiffness import JOINT_STIFFNESS
+from optim.studies.link_parameters import LINK_PARAMETERS
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
 
 #: Every set-up study (analyze and optimize) by name.
 STUDIES: dict[str, Study] = {
-    s.name: s for s in (PRECALIBRATION, POINT, JOINT_ORIENTATION, JOINT_ANGLE, JOINT_STIFFNESS)
+    s.name: s
+    for s in (
+        PRECALIBRATION,
+        POINT,
+        JOINT_ORIENTATION,
+        LINK_PARAMETERS,
+        JOINT_ANGLE,
+        JOINT_STIFFNESS,
+    )
 }
 
 
@@ -64,6 +73,7 @@ __all__ = [
     "JOINT_ANGLE",
     "JOINT_ORIENTATION",
     "JOINT_STIFFNESS",
+    "LINK_PARAMETERS",
     "POINT",
     "PRECALIBRATION",
     "STUDIES",

@@ -249,9 +249,7 @@ def _from_unknowns(study: Study, options: Options, u: ca.SX, b: ca.SX) -> ca.Fun
         q = u[list(study.estimate_index)]
     else:
         q = study.estimates_from(u, b, options)
-    return ca.Function(
-        "from_unknowns", [u, b], [D(q), D(ca.jacobian(q, u)), D(ca.jacobian(q, b))]
-    )
+    return ca.Function("from_unknowns", [u, b], [D(q), D(ca.jacobian(q, u)), D(ca.jacobian(q, b))])
 
 
 def _at_setup(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from fastapi.testclient import TestClient
 
 from tests.service.conftest import example, make_settings, wait_done
@@ -298,3 +299,14 @@ def test_joint_orientation_is_served_with_its_structure_options(client: TestClie
     assert r.status_code == 200 and r.json()["status"] == "optimal"
     free = {k for k, v in r.json()["setup"].items() if v != body["setup"].get(k, v)}
     assert "theta_x" not in free and "phi_4" not in free
+
+
+def test_link_parameters_is_served(client: TestClient) -> None:
+    r = client.post("/v1/studies/link_parameters/analyze", json=example("link_parameters.json"))
+    assert r.status_code == 200, r.text
+    est = r.json()["estimates"]
+    assert est["a1"]["value"] == pytest.approx(431.0, abs=0.05)
+    assert est["d1"]["value"] == pytest.approx(154.5, abs=0.05)
+    bad = {**example("link_parameters.json"), "misalignments": {"q9": 1.0}}
+    r = client.post("/v1/studies/link_parameters/analyze", json=bad)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "q9"]

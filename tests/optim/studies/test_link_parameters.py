@@ -1,0 +1,197 @@
+"""link_parameters (thesis 4.3.2, 5.3.2, A.3, B.5-B.6) on the PUMA 560 in READY."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from optim.analysis import analyze, linearize, resolve_setup, setup_vector, structure
+from optim.chain import given
+from optim.design import DesignSettings, Objective, optimize
+from optim.fastcall import evaluate_rows
+from optim.instruments import Instrument
+from optim.least_squares import solve_batch
+from optim.studies import LINK_PARAMETERS, POINT, PRECALIBRATION
+from optim.studies.base import build
+from optim.studies.link_parameters import JOINTS, from_points
+
+DEG = math.pi / 180
+B0 = np.array([1609.9, -1.489 * DEG, 1.356 * DEG])
+#: Fig. 5.10's deviations, as errors of the chain (a1, a2, d1, d2, d3 are the chain's
+#: a2, a3, d2, d4, d6) and of three twists.
+FIG_5_10 = {"a2": -1.0, "a3": -9.4, "d2": 5.4, "d4": 0.2, "d6": -0.7, "alpha2": 0.143,
+            "alpha3": -0.107, "alpha4": -0.152}  # fmt: skip
+LINKS = ("a1", "a2", "d1", "d2", "d3")
+
+
+@pytest.fixture(scope="module")
+def pre():  # type: ignore[no-untyped-def]
+    return analyze(PRECALIBRATION)
+
+
+def _values(a) -> dict[str, float]:  # type: ignore[no-untyped-def]
+    return {e.name: e.value for e in a.estimates}
+
+
+def test_the_thesis_values_nominal_and_as_measured(pre) -> None:  # type: ignore[no-untyped-def]
+    nominal = _values(analyze(LINK_PARAMETERS, inputs=pre.source))
+    assert [nominal[k] for k in LINKS] == pytest.approx([432.0, 20.3, 149.1, 432.0, 57.1])
+    measured = _values(
+        analyze(LINK_PARAMETERS, inputs=pre.source, options={"misalignments": FIG_5_10})
+    )
+    # Fig. 5.10, "estimated": a1 431.0, a2 -29.7, d1 154.5, d2 432.2, d3 56.4
+    assert [measured[k] for k in LINKS] == pytest.approx(
+        [431.0, 29.7, 154.5, 432.2, 56.4], abs=0.05
+    )
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_round_trip_both_estimators(seed: int) -> None:
+    """Exact readings of a PUMA with random Fig. 5.10-sized misalignments (skews too) give
+    its axes' centres, lengths and offsets back, closed form and least squares."""
+    rng = np.random.default_rng(seed)
+    names = [f"{k}{j}" for j in range(1, 7) for k in ("a", "d")] + [
+        f"{k}{j}" for j in range(1, 7) for k in ("alpha", "gamma", "theta")
+    ]
+    mis = {n: float(rng.uniform(-1, 1) if n[0] in "ad" else rng.uniform(-0.3, 0.3)) for n in names}
+    built = structure(LINK_PARAMETERS, Instrument(), {"misalignments": mis})
+    rows = []
+    while len(rows) < 40:
+        setup = {"X_c1": rng.uniform(0, 1600), "Y_c1": rng.uniform(2200, 4000),
+                 "Z_c1": rng.uniform(-900, 0), "sweep": rng.uniform(30, 90),
+                 **{f"R_{j}": rng.uniform(150, 1200) for j in range(1, 7)}}  # fmt: skip
+        s = setup_vector(LINK_PARAMETERS, resolve_setup(LINK_PARAMETERS, setup))
+        if np.all(np.asarray(built.domain(s, B0).full()) > 0):
+            rows.append(np.asarray(built.truth(s, B0).full()).ravel())
+    u, b = np.array(rows), np.tile(B0, (len(rows), 1))
+    truth = evaluate_rows(built.from_unknowns, u, b)[0]
+    m = evaluate_rows(built.forward, u, b)[0]
+    q = evaluate_rows(built.closed_form, m, b)[0]
+    assert np.abs(q / truth - 1).max() < 1e-9
+    w = np.diag(1 / np.where(np.array(built.angular_observations), 1.5e-5, 1.0) ** 2)
+    start = u * (1 + rng.uniform(-1e-3, 1e-3, u.shape))
+    res = solve_batch(
+        built.forward, built.forward_jacobian, m, b, start, w, np.array(built.angular_observations)
+    )
+    assert res.converged.all()
+    q_ls = evaluate_rows(built.from_unknowns, res.u, b)[0]
+    assert np.abs(q_ls / truth - 1).max() < 1e-9
+
+
+def test_sensitivities_match_central_differences(pre) -> None:  # type: ignore[no-untyped-def]
+    inst = Instrument()
+    built = structure(LINK_PARAMETERS, inst, {"misalignments": FIG_5_10})
+    s = setup_vector(LINK_PARAMETERS, resolve_setup(LINK_PARAMETERS, None))
+    cf = linearize(built, s, inst, pre.source, "closed_form")
+    ls = linearize(built, s, inst, pre.source, "least_squares")
+    m0 = cf.own.values
+    h = np.full(m0.size, 1e-7)
+    rows = np.vstack([m0 + np.diag(h), m0 - np.diag(h)])
+    b = np.tile(pre.source.values, (rows.shape[0], 1))
+    q = evaluate_rows(built.closed_form, rows, b)[0][:, :5]
+    fd = ((q[: m0.size] - q[m0.size :]) / (2 * h[:, None])).T
+    scale = np.abs(fd).max()
+    np.testing.assert_allclose(cf.jacobian[:5, -m0.size :], fd, atol=1e-5 * scale)
+    # least squares is at least as precise (Gauss-Markov) over its own readings
+    own = np.diag(cf.own.standard_uncertainties**2)
+    n_own = m0.size
+    var_cf = np.einsum("ij,jk,ik->i", cf.jacobian[:5, -n_own:], own, cf.jacobian[:5, -n_own:])
+    var_ls = np.einsum("ij,jk,ik->i", ls.jacobian[:5, -n_own:], own, ls.jacobian[:5, -n_own:])
+    assert np.all(var_ls <= var_cf * (1 + 1e-9))
+
+
+def test_monte_carlo_agrees_with_first_order() -> None:
+    """Closed form: 100,000 draws of every raw reading, pre-calibration included.  Least
+    squares: 10,000 (its 63-unknown fit costs 4 ms a draw; bench/ can run more)."""
+    for estimator, n in (("closed_form", 100_000), ("least_squares", 10_000)):
+        pre = analyze(PRECALIBRATION, estimator=estimator)
+        a = analyze(
+            LINK_PARAMETERS,
+            inputs=pre.source,
+            estimator=estimator,
+            options={"misalignments": FIG_5_10},
+            monte_carlo=(n, 5),
+        )
+        for name in LINKS:
+            assert a.monte_carlo.std_ratio[name] == pytest.approx(1.0, abs=0.03), (estimator, name)
+
+
+def test_the_shared_baseline_matters_and_monte_carlo_sides_with_it(pre) -> None:  # type: ignore[no-untyped-def]
+    """Every point shares L, gamma1, gamma2.  Treating the triangulated points' errors as
+    independent (each with its own full covariance) misjudges a1 and d2; the Monte Carlo of
+    the real estimators agrees with the chained covariance."""
+    inst = Instrument()
+    built = structure(LINK_PARAMETERS, inst, {"misalignments": FIG_5_10})
+    a = analyze(
+        LINK_PARAMETERS,
+        inputs=pre.source,
+        options={"misalignments": FIG_5_10},
+        monte_carlo=(50_000, 6),
+    )
+    s = setup_vector(LINK_PARAMETERS, resolve_setup(LINK_PARAMETERS, None))
+    m0 = np.asarray(built.readings(s, pre.source.values).full()).ravel()
+    idx = [12 * j + 4 * k for j in range(JOINTS) for k in range(3)] + [12 * JOINTS]
+    pts = [ca.SX.sym(f"p{i}", 3) for i in range(len(idx))]
+    q = from_points(pts)[:5]
+    g = ca.Function("g", pts, [ca.jacobian(q, ca.vertcat(*pts))])
+    point_built = build(POINT)
+    point_cov = []
+    for i in idx:
+        p = analyze(
+            POINT,
+            setup=dict(
+                zip("XYZ", point_built.closed_form(m0[i : i + 3], pre.source.values).full().ravel())
+            ),
+            inputs=pre.source,
+        )
+        point_cov.append(p.covariance)
+    args = [point_built.closed_form(m0[i : i + 3], pre.source.values) for i in idx]
+    gq = np.asarray(g(*args))
+    block = np.zeros((3 * len(idx), 3 * len(idx)))
+    for i, c in enumerate(point_cov):
+        block[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = c
+    independent = np.sqrt(np.diag(gq @ block @ gq.T))
+    chained = np.array([a.estimate(n).standard_uncertainty for n in LINKS])
+    mc = np.array([a.monte_carlo.std_ratio[n] for n in LINKS]) * chained
+    assert np.max(np.abs(independent / chained - 1)) > 0.15
+    assert np.all(np.abs(mc / chained - 1) < 0.03)
+
+
+def test_errors_flatten_beyond_half_a_metre() -> None:
+    """Fig. 5.8-5.9: the link-parameter errors fall with the radius R, and change little
+    beyond about 500 mm.  That holds with an accurate baseline; with the thesis lab's
+    pre-calibration errors the baseline's distortion of space grows with the points'
+    spread and the errors rise again past 300-500 mm (see the study's docs)."""
+    base = given(["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [1609.9, -1.489, 1.356],
+                 np.diag([0.01, 0.0005, 0.0005]) ** 2)  # fmt: skip
+    total = {}
+    for r in (100, 300, 500, 800):
+        a = analyze(LINK_PARAMETERS, setup={f"R_{j}": r for j in range(1, 7)}, inputs=base)
+        total[r] = sum(a.estimate(n).worst_case for n in LINKS)
+    assert total[100] > total[300] > total[500]
+    assert total[500] < 0.8 * total[100]
+    assert abs(total[800] / total[500] - 1) < 0.1
+
+
+def test_optimize_is_optimal_and_no_worse_than_a_grid(pre) -> None:  # type: ignore[no-untyped-def]
+    free = ["Y_c1", "R_2", "sweep"]
+    bounds = {"Y_c1": (2200, 3500), "R_2": (200, 1000), "sweep": (30, 90)}
+    obj = Objective(weights=dict.fromkeys(LINKS, 1.0))
+    res = optimize(
+        LINK_PARAMETERS, inputs=pre.source, free=free, bounds=bounds, objective=obj,
+        settings=DesignSettings(starts=3),
+    )  # fmt: skip
+    assert res.status == "optimal"
+    best = np.inf
+    for y in np.linspace(2200, 3500, 5):
+        for r in np.linspace(200, 1000, 5):
+            for sw in np.linspace(30, 90, 5):
+                a = analyze(LINK_PARAMETERS, setup={"Y_c1": y, "R_2": r, "sweep": sw},
+                            inputs=pre.source)  # fmt: skip
+                if any("lab constraint" in w for w in a.warnings):
+                    continue
+                best = min(best, sum(a.estimate(n).worst_case ** 2 for n in LINKS))
+    assert res.objective_value <= best * (1 + 1e-6)
