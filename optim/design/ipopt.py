@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,7 +112,10 @@ class IpoptSolver:
         )
 
 
-_SOLVERS: dict[tuple[Any, ...], IpoptSolver] = {}
+#: Built solvers, least recently used last out: a request can name a new structure (a
+#: robot's misalignments), so the cache is bounded.
+_SOLVERS: OrderedDict[tuple[Any, ...], IpoptSolver] = OrderedDict()
+_MAX_SOLVERS = 64
 
 
 def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
@@ -128,6 +132,10 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
     solver = _SOLVERS.get(key)
     if solver is None:
         solver = _SOLVERS[key] = IpoptSolver(nlp, settings)
+        while len(_SOLVERS) > _MAX_SOLVERS:
+            _SOLVERS.popitem(last=False)
+    else:
+        _SOLVERS.move_to_end(key)
     return solver
 
 

@@ -24,7 +24,7 @@ where the formulas are defined) and the lab (``expr >= 0``), the latter two in m
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -101,7 +101,7 @@ def _jacobian_total(st: Structure, s: ca.SX, b0: ca.SX, jsrc: ca.SX, cov: ca.SX)
     return ca.horzcat(jb @ jsrc, jm) if n_own else jb @ jsrc
 
 
-@cache
+@lru_cache(maxsize=64)  # structures come from requests: bounded
 def build_nlp(st: Structure) -> DesignNLP:
     """Build the symbolic NLP of a structure (cached)."""
     built = st.built

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import cache
+from functools import lru_cache
 from typing import Any
 
 import casadi as ca
@@ -200,7 +200,7 @@ class BuiltStudy:
 D = ca.densify
 
 
-@cache
+@lru_cache(maxsize=128)  # structures come from requests: bounded
 def build(study: Study, options: Options = ()) -> BuiltStudy:
     """Build (once per structure) the CasADi functions of ``study`` with ``options``."""
     obs = study.observations(options)
