@@ -24,6 +24,8 @@ from schemas.joints import (
     BacklashResponse,
     CrossCouplingRequest,
     CrossCouplingResponse,
+    JointMisalignmentRequest,
+    JointMisalignmentResponse,
     TransmissionErrorRequest,
     TransmissionErrorResponse,
 )
@@ -49,6 +51,7 @@ RESPONSE_MODELS = {
     "cross_coupling": CrossCouplingResponse,
     "transmission_error": TransmissionErrorResponse,
     "backlash": BacklashResponse,
+    "joint_misalignment": JointMisalignmentResponse,
 }
 
 __all__ = [
@@ -62,6 +65,8 @@ __all__ = [
     "IdentificationRequest",
     "IdentificationResponse",
     "InverseKinematicsRequest",
+    "JointMisalignmentRequest",
+    "JointMisalignmentResponse",
     "InverseKinematicsResponse",
     "LinkSpec",
     "MisalignmentRequest",

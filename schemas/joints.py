@@ -128,3 +128,39 @@ class BacklashResponse(_Out):
     unloading: BranchOut | None
     dead_zone_deg: float | None = Field(description="Unloading minus loading intercept.")
     slope_change: float | None = Field(description="Unloading slope over loading slope.")
+
+
+Cov3 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]
+
+
+class JointOrientationIn(Strict):
+    """A joint's orientation in R_f, as the joint_orientation study estimates it."""
+
+    theta_x: float = Field(ge=-180, le=180, description="Degrees.")
+    theta_y: float = Field(ge=-180, le=180, description="Degrees.")
+    theta_z: float = Field(0.0, ge=-180, le=180, description="Degrees.")
+    covariance: Cov3 = Field(
+        default_factory=lambda: [[0.0] * 3 for _ in range(3)],
+        description="3x3 covariance of (theta_x, theta_y, theta_z), deg^2.",
+    )
+
+
+class JointMisalignmentRequest(Strict):
+    """Delta alpha_j and Delta theta_j from two joints' orientations (4.3.10-4.3.11)."""
+
+    study: Literal["joint_misalignment"] = Field(description="The study.")
+    joint: JointOrientationIn = Field(description="Joint j.")
+    previous: JointOrientationIn = Field(description="Joint j - 1.")
+    cross_covariance: Cov3 | None = Field(
+        None, description="Cov(joint, previous), deg^2, when measured together."
+    )
+
+
+class JointMisalignmentResponse(_Out):
+    study: str
+    relative: dict[str, float] = Field(description="theta_j - theta_(j-1), degrees.")
+    relative_std: dict[str, float]
+    delta_alpha_deg: float
+    delta_alpha_std_deg: float
+    delta_theta_deg: float
+    delta_theta_std_deg: float

@@ -9,7 +9,12 @@ from pydantic import BaseModel, Field
 
 from schemas.calibration import IdentificationRequest, PoseDesignRequest
 from schemas.inverse import InverseKinematicsRequest
-from schemas.joints import BacklashRequest, CrossCouplingRequest, TransmissionErrorRequest
+from schemas.joints import (
+    BacklashRequest,
+    CrossCouplingRequest,
+    JointMisalignmentRequest,
+    TransmissionErrorRequest,
+)
 from schemas.requests import PointRequest, PrecalibrationRequest
 from schemas.robot_studies import (
     JointAngleRequest,
@@ -34,6 +39,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "cross_coupling": CrossCouplingRequest,
     "transmission_error": TransmissionErrorRequest,
     "backlash": BacklashRequest,
+    "joint_misalignment": JointMisalignmentRequest,
 }
 
 StudyRequest = Annotated[

@@ -276,6 +276,13 @@ def backlash_table(r: Any) -> str:
     return text
 
 
+def joint_misalignment_table(r: Any) -> str:
+    return (
+        f"{r.study}: Delta alpha = {_g(r.delta_alpha_deg, 4)} +- {_g(r.delta_alpha_std_deg, 2)}"
+        f" deg, Delta theta = {_g(r.delta_theta_deg, 4)} +- {_g(r.delta_theta_std_deg, 2)} deg"
+    )
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -286,4 +293,5 @@ STUDY_TABLES = {
     "cross_coupling": cross_coupling_table,
     "transmission_error": transmission_table,
     "backlash": backlash_table,
+    "joint_misalignment": joint_misalignment_table,
 }

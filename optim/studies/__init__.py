@@ -10,6 +10,7 @@ from optim.studies import cross_coupling as _cross_coupling
 from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
 from optim.studies import joint_curves as _joint_curves
+from optim.studies import joint_misalignment as _joint_misalignment
 from optim.studies import misalignment as _misalignment
 from optim.studies import pose_design as _pose_design
 from optim.studies import positioning_accuracy as _positioning_accuracy
@@ -55,6 +56,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _identification,
         _pose_design,
         _cross_coupling,
+        _joint_misalignment,
     )
 }
 ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}

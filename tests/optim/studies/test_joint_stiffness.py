@@ -104,3 +104,28 @@ def test_the_design_keeps_the_torque_limit_and_beats_its_start() -> None:
     # says what one more N*m is worth.
     (torque_c,) = [c for c in res.active_constraints if c.name == "max_torque"]
     assert torque_c.multiplier < 0
+
+
+def test_the_design_is_no_worse_than_a_grid_over_the_same_box() -> None:
+    pre = analyze(PRECALIBRATION)
+    free = ["load_N", "L_j", "Y_t"]
+    bounds = {"load_N": (50, 400), "L_j": (200, 1000), "Y_t": (1500, 3000)}
+    res = optimize(
+        JOINT_STIFFNESS,
+        inputs=pre.source,
+        free=free,
+        bounds=bounds,
+        settings=DesignSettings(starts=6),
+    )
+    assert res.status == "optimal"
+    best = np.inf
+    for n_ in np.linspace(50, 400, 8):
+        for lj in np.linspace(200, 1000, 8):
+            for y in np.linspace(1500, 3000, 6):
+                a = analyze(
+                    JOINT_STIFFNESS, setup={"load_N": n_, "L_j": lj, "Y_t": y}, inputs=pre.source
+                )
+                if any("lab constraint" in w for w in a.warnings):
+                    continue
+                best = min(best, a.estimate("K").worst_case ** 2)
+    assert res.objective_value <= best * (1 + 1e-6)

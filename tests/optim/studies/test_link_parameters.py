@@ -103,20 +103,20 @@ def test_sensitivities_match_central_differences(pre) -> None:  # type: ignore[n
     assert np.all(var_ls <= var_cf * (1 + 1e-9))
 
 
-def test_monte_carlo_agrees_with_first_order() -> None:
-    """Closed form: 100,000 draws of every raw reading, pre-calibration included.  Least
-    squares: 10,000 (its 63-unknown fit costs 4 ms a draw; bench/ can run more)."""
-    for estimator, n in (("closed_form", 100_000), ("least_squares", 10_000)):
-        pre = analyze(PRECALIBRATION, estimator=estimator)
-        a = analyze(
-            LINK_PARAMETERS,
-            inputs=pre.source,
-            estimator=estimator,
-            options={"misalignments": FIG_5_10},
-            monte_carlo=(n, 5),
-        )
-        for name in LINKS:
-            assert a.monte_carlo.std_ratio[name] == pytest.approx(1.0, abs=0.03), (estimator, name)
+@pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
+def test_monte_carlo_agrees_with_first_order(estimator: str) -> None:
+    """100,000 draws of every raw reading, pre-calibration included, through the real
+    estimators (least squares: a 63-unknown fit per draw, about seven minutes)."""
+    pre = analyze(PRECALIBRATION, estimator=estimator)
+    a = analyze(
+        LINK_PARAMETERS,
+        inputs=pre.source,
+        estimator=estimator,
+        options={"misalignments": FIG_5_10},
+        monte_carlo=(100_000, 5),
+    )
+    for name in LINKS:
+        assert a.monte_carlo.std_ratio[name] == pytest.approx(1.0, abs=0.03), name
 
 
 def test_the_shared_baseline_matters_and_monte_carlo_sides_with_it(pre) -> None:  # type: ignore[no-untyped-def]
