@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.common import Probability, Strict
 
@@ -133,6 +133,12 @@ class BacklashResponse(_Out):
 Cov3 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]
 
 
+def _three_by_three(v: Cov3 | None) -> Cov3 | None:
+    if v is not None and (len(v) != 3 or any(len(row) != 3 for row in v)):
+        raise ValueError("must be a 3x3 matrix")
+    return v
+
+
 class JointOrientationIn(Strict):
     """A joint's orientation in R_f, as the joint_orientation study estimates it."""
 
@@ -144,6 +150,8 @@ class JointOrientationIn(Strict):
         description="3x3 covariance of (theta_x, theta_y, theta_z), deg^2.",
     )
 
+    _square = field_validator("covariance")(_three_by_three)
+
 
 class JointMisalignmentRequest(Strict):
     """Delta alpha_j and Delta theta_j from two joints' orientations (4.3.10-4.3.11)."""
@@ -154,6 +162,8 @@ class JointMisalignmentRequest(Strict):
     cross_covariance: Cov3 | None = Field(
         None, description="Cov(joint, previous), deg^2, when measured together."
     )
+
+    _cross = field_validator("cross_covariance")(_three_by_three)
 
 
 class JointMisalignmentResponse(_Out):

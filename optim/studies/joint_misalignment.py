@@ -32,7 +32,7 @@ def _orientation(spec: Any, field: str) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(spec, Mapping):
         raise InvalidInput(field, "needs theta_x, theta_y, theta_z (deg) and covariance")
     v = np.array([float(spec.get(k, 0.0)) for k in _KEYS])
-    cov = np.asarray(spec.get("covariance", np.zeros((3, 3))), dtype=float)
+    cov = _matrix(spec.get("covariance", np.zeros((3, 3))), f"{field}.covariance")
     if cov.shape != (3, 3) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T):
         raise InvalidInput(f"{field}.covariance", "must be a symmetric 3x3 matrix (deg^2)")
     if np.linalg.eigvalsh(cov).min() < -1e-12 * max(1.0, np.abs(cov).max()):
@@ -40,10 +40,20 @@ def _orientation(spec: Any, field: str) -> tuple[np.ndarray, np.ndarray]:
     return v, cov
 
 
+def _matrix(value: Any, field: str) -> np.ndarray:
+    try:
+        m = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(field, "must be a 3x3 matrix (deg^2)") from exc
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise InvalidInput(field, "must be a 3x3 matrix of finite numbers (deg^2)")
+    return m
+
+
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     a, ca = _orientation(request.get("joint"), "joint")
     b, cb = _orientation(request.get("previous"), "previous")
-    cross = np.asarray(request.get("cross_covariance") or np.zeros((3, 3)), dtype=float)
+    cross = _matrix(request.get("cross_covariance") or np.zeros((3, 3)), "cross_covariance")
     if cross.shape != (3, 3):
         raise InvalidInput("cross_covariance", "must be a 3x3 matrix (deg^2)")
     d = a - b
