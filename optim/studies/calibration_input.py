@@ -118,7 +118,10 @@ def pair_from(request: Mapping[str, Any]) -> TheodolitePair:
 
 def joint_rows(robot: Robot, rows: Any, field: str) -> np.ndarray:
     """Poses in API units as internal joint values (N, dof)."""
-    q = np.asarray(rows, dtype=float)
+    try:
+        q = np.asarray(rows, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(field, f"each pose needs {robot.dof} joint values") from exc
     if q.ndim != 2 or q.shape[1] != robot.dof:
         raise InvalidInput(field, f"each pose needs {robot.dof} joint values")
     return q * joint_units(robot)

@@ -102,7 +102,10 @@ def _targets(request: Mapping[str, Any], nominal) -> np.ndarray:
                 "a robot of fewer than six joints is solved for the tool point; leave it out",
             )
         if rot is not None:
-            r = np.asarray(rot, dtype=float)
+            try:
+                r = np.asarray(rot, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInput(f"targets.{i}.rotation", "must be a 3x3 matrix") from exc
             if r.shape != (3, 3) or not np.allclose(r.T @ r, np.eye(3), atol=1e-6):
                 raise InvalidInput(f"targets.{i}.rotation", "must be an orthonormal 3x3 matrix")
             out[i, :3, :3] = r
