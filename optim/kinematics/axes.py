@@ -22,10 +22,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from optim.errors import InvalidInput
-from optim.kinematics.chain import Link, Robot
+from optim.kinematics.chain import Link, Robot, link_transform
+from optim.kinematics.geometry import common_normal
 from optim.propagation.observations import FloatArray
 
 
@@ -65,18 +67,6 @@ def _unit(v: FloatArray) -> FloatArray:
 def _angle_about(axis: FloatArray, a: FloatArray, b: FloatArray) -> float:
     """Angle from ``a`` to ``b`` about ``axis`` (both across it)."""
     return math.atan2(float(np.cross(a, b) @ axis), float(a @ b))
-
-
-def _transform(theta: float, d: float, a: float, alpha: float, gamma: float) -> FloatArray:
-    ct, st, ca, sa, cg, sg = (f(x) for x in (theta, alpha, gamma) for f in (math.cos, math.sin))
-    rz = np.array([[ct, -st, 0, 0], [st, ct, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-    tz = np.eye(4)
-    tz[2, 3] = d
-    tx = np.eye(4)
-    tx[0, 3] = a
-    rx = np.array([[1.0, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1]])
-    ry = np.array([[cg, 0, sg, 0], [0, 1.0, 0, 0], [-sg, 0, cg, 0], [0, 0, 0, 1]])
-    return rz @ tz @ tx @ rx @ ry
 
 
 @dataclass(frozen=True)
@@ -129,13 +119,9 @@ def chain_from_axes(
             angle = math.acos(min(1.0, abs(float(zj @ v))))
             between.append(angle)
             if angle > tol:  # standard DH: the common normal
-                w = o - p
-                b = float(zj @ v)
-                t1 = (b * float(v @ w) - float(zj @ w)) / (1 - b * b)
-                t2 = (float(v @ w) - b * float(zj @ w)) / (1 - b * b)
-                f1, f2 = o + t1 * zj, p + t2 * v
-                d, a = t1, float(np.linalg.norm(f2 - f1))
-                xn = (f2 - f1) / a if a > 1e-9 else _unit(np.cross(zj, v))
+                cn = common_normal(o, zj, p, v)
+                d, a = cn.t1, cn.length
+                xn = (cn.foot2 - cn.foot1) / a if a > 1e-9 else _unit(np.cross(zj, v))
                 conventions.append("dh")
             else:  # modified: stay in the plane across the previous axis
                 s = float((o - p) @ zj) / float(v @ zj)
@@ -169,7 +155,7 @@ def chain_from_axes(
                 gamma=gamma,
             )
         )
-        frame = frame @ _transform(theta, d, a, alpha, gamma)
+        frame = frame @ np.asarray(ca.evalf(link_transform(theta, d, a, alpha, gamma)))
     tool_m = np.eye(4) if tool is None else np.asarray(tool, dtype=float)
     last_to_flange = np.linalg.inv(frame) @ np.asarray(flange, dtype=float)
     return MeasuredChain(

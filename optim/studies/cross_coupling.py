@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from optim.errors import InvalidInput
+from optim.propagation.measures import coverage_factor
 
 NAME = "cross_coupling"
 TITLE = "Cross coupling factors between joints from encoder readings"
@@ -69,12 +70,10 @@ def coupling(item: Mapping[str, Any], field: str, coverage_k: float) -> dict[str
 
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
-    from scipy.stats import norm
-
     coverage = float(request.get("coverage", 0.95))
     if not 0.0 < coverage < 1.0:
         raise InvalidInput("coverage", "must lie strictly between 0 and 1")
-    k = float(norm.ppf(0.5 + coverage / 2.0))
+    k = coverage_factor(coverage)
     items = list(request.get("couplings") or [])
     if not items:
         raise InvalidInput("couplings", "give at least one coupling measurement")

@@ -106,8 +106,13 @@ def _readings(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
     return _forward(_truth(s, b, opts), b, opts)
 
 
+def tool_line(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
+    """``A_1 - A_2`` in the axis's frame, from the six readings of the two points."""
+    return nominal_frame(opts).T @ (triangulate(m[0:3], b) - triangulate(m[3:6], b))
+
+
 def _closed_form(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
-    d = nominal_frame(opts).T @ (triangulate(m[0:3], b) - triangulate(m[3:6], b))
+    d = tool_line(m, b, opts)
     return ca.vertcat(ca.atan2(d[1], d[0]), ca.norm_2(d))
 
 

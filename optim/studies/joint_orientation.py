@@ -35,6 +35,7 @@ from typing import Any
 import casadi as ca
 
 from optim.errors import InvalidInput
+from optim.kinematics.chain import rot
 from optim.studies.base import (
     ObservationSpec,
     Options,
@@ -142,19 +143,15 @@ def _observations(opts: Options) -> tuple[ObservationSpec, ...]:
     return tuple(obs)
 
 
-def _rot(axis: str, t: ca.SX) -> ca.SX:
-    c, s = ca.cos(t), ca.sin(t)
-    if axis == "x":
-        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
-    if axis == "y":
-        return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+def tilted_frame(nominal: ca.DM, tx: ca.SX, ty: ca.SX, tz: ca.SX) -> ca.SX:
+    """``N Rot(z, tz) Rot(y, ty) Rot(x, tx)``: the frame of an axis tilted from ``N``."""
+    return nominal @ rot("z", tz)[:3, :3] @ rot("y", ty)[:3, :3] @ rot("x", tx)[:3, :3]
 
 
 def positions(u: ca.SX, opts: Options) -> list[ca.SX]:
     """The reference point at each position, from (theta_x, theta_y, theta_z, X_c, Y_c,
     Z_c, R_p, phi_1, ..., phi_n)."""
-    frame = nominal_frame(opts) @ _rot("z", u[2]) @ _rot("y", u[1]) @ _rot("x", u[0])
+    frame = tilted_frame(nominal_frame(opts), u[0], u[1], u[2])
     centre, radius = u[3:6], u[6]
     return [
         centre + radius * (ca.cos(u[7 + i]) * frame[:, 0] + ca.sin(u[7 + i]) * frame[:, 1])

@@ -29,9 +29,14 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.joint_angle import TOOL_SETUP, TOOL_UNKNOWNS, options_from_request, points
-from optim.studies.joint_orientation import nominal_frame
-from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from optim.studies.joint_angle import (
+    TOOL_SETUP,
+    TOOL_UNKNOWNS,
+    options_from_request,
+    points,
+    tool_line,
+)
+from optim.studies.point import INPUTS, sight_readings, sight_rules
 from optim.studies.point import LAB as SIGHT_LAB
 
 SETUP = (
@@ -106,7 +111,7 @@ def _readings(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
 
 
 def _angle(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
-    d = nominal_frame(opts).T @ (triangulate(m[0:3], b) - triangulate(m[3:6], b))
+    d = tool_line(m, b, opts)
     return ca.atan2(d[1], d[0])
 
 

@@ -45,6 +45,7 @@ import numpy as np
 from optim.errors import InvalidInput
 from optim.kinematics.presets import PUMA_READY, preset
 from optim.studies.base import ObservationSpec, Options, Quantity, Rule, SetupVariable, Study
+from optim.studies.joint_orientation import tilted_frame
 from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
 from optim.studies.point import LAB as SIGHT_LAB
 
@@ -150,18 +151,9 @@ def _observations(opts: Options) -> tuple[ObservationSpec, ...]:
     )
 
 
-def _rot(axis: str, t: ca.SX) -> ca.SX:
-    c, s = ca.cos(t), ca.sin(t)
-    if axis == "x":
-        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
-    if axis == "y":
-        return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
 def _circle_frame(j: int, u: ca.SX) -> ca.SX:
     """Joint j's circle frame from its unknowns (theta_x, theta_y, theta_z, ...)."""
-    return ca.DM(_NOMINAL[j]) @ _rot("z", u[2]) @ _rot("y", u[1]) @ _rot("x", u[0])
+    return tilted_frame(ca.DM(_NOMINAL[j]), u[0], u[1], u[2])
 
 
 def _truth(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
