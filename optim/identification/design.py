@@ -32,7 +32,6 @@ from optim.errors import InvalidInput, SolverError
 from optim.identification.identify import column_scales
 from optim.identification.measurement import TheodolitePair
 from optim.identification.model import CalibrationModel
-from optim.identification.observability import criteria
 from optim.propagation.observations import FloatArray
 
 CRITERIA = ("D", "A", "E")
@@ -357,8 +356,7 @@ class PoseDesign:
     chosen: FloatArray  # indices into the pool
     joints: FloatArray  # final poses (rad)
     points: FloatArray  # their tool points in R_f
-    placement: FloatArray  # X_c1, Y_c1, Z_c1 used
-    tool_point: FloatArray  # X_t, Y_t, Z_t used
+    model: CalibrationModel  # the model with the placement and tool used
     relaxation: Relaxation | None  # None when the conic solver failed or ran out of time
     steps: dict[str, float]  # criterion value after rounding, exchange, refinement
     final: float  # criterion value of the answer (pool designs: the exchanged one)
@@ -368,6 +366,16 @@ class PoseDesign:
     message: str = ""
     not_visible: int = 0  # candidates the theodolites cannot see
     timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def placement(self) -> FloatArray:
+        """X_c1, Y_c1, Z_c1 used (mm)."""
+        return np.asarray(self.model.placement[:3])
+
+    @property
+    def tool_point(self) -> FloatArray:
+        """X_t, Y_t, Z_t used (mm)."""
+        return np.asarray(self.model.tool_point)
 
 
 def design_poses(
@@ -416,7 +424,7 @@ def design_poses(
     exchanged = float(value(pl.information[chosen].sum(0), criterion))
     steps["exchanged"] = exchanged
     clock["exchange"] = time.perf_counter() - t0
-    joints, placement, tool = pl.joints[chosen], model.full_nominal[-9:-6], model.full_nominal[-3:]
+    joints, placement, tool = pl.joints[chosen], model.placement[:3], model.tool_point
     ref = None
     if refine_joints and criterion != "E":
         t0 = time.perf_counter()
@@ -440,12 +448,7 @@ def design_poses(
             joints, placement, tool = ref.joints, ref.placement, ref.tool_point
         else:
             steps["refined"] = exchanged  # the refinement's end point was kept out
-    final_model = CalibrationModel(
-        model.robot,
-        placement=(*placement, *model.placement[3:]),
-        tool_point=tuple(tool),
-        identify=model.identify,
-    )
+    final_model = model.moved(placement, tool)
     points = final_model.positions(joints)
     return PoseDesign(
         criterion=criterion,
@@ -453,8 +456,7 @@ def design_poses(
         chosen=chosen,
         joints=joints,
         points=points,
-        placement=np.asarray(placement),
-        tool_point=np.asarray(tool),
+        model=final_model,
         relaxation=rel,
         steps=steps,
         final=max(steps.values()) if ref is not None else exchanged,
@@ -475,20 +477,6 @@ def _admissible(
     model: CalibrationModel, pair: TheodolitePair, ref: Refinement, limits: FloatArray
 ) -> bool:
     """The refined poses are inside the joint limits and seen by both theodolites."""
-    moved = CalibrationModel(
-        model.robot,
-        placement=(*ref.placement, *model.placement[3:]),
-        tool_point=tuple(ref.tool_point),
-        identify=model.identify,
-    )
+    moved = model.moved(ref.placement, ref.tool_point)
     inside = np.all(ref.joints >= limits[:, 0] - 1e-9) and np.all(ref.joints <= limits[:, 1] + 1e-9)
     return bool(inside and pair.visibility(moved.positions(ref.joints)).all())
-
-
-def design_information(
-    model: CalibrationModel, pair: TheodolitePair, joints: FloatArray
-) -> tuple[FloatArray, dict[str, float]]:
-    """The information matrix (scaled parameters) of given poses and its A, D, E values."""
-    pl = pool(model, pair, joints)
-    info = pl.information.sum(axis=0)
-    return info, criteria(info)

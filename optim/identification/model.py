@@ -54,6 +54,16 @@ class CalibrationModel:
         if len(set(self.identify)) != len(self.identify):
             raise InvalidInput("parameters", "each parameter once")
 
+    def moved(self, position: FloatArray, tool_point: FloatArray) -> CalibrationModel:
+        """The same model with the robot at ``position`` (X_c1, Y_c1, Z_c1; its turns kept)
+        and the tool point at ``tool_point``."""
+        return CalibrationModel(
+            self.robot,
+            placement=(*(float(x) for x in position), *self.placement[3:]),  # type: ignore[arg-type]
+            tool_point=tuple(float(x) for x in tool_point),  # type: ignore[arg-type]
+            identify=self.identify,
+        )
+
     @property
     def names(self) -> list[str]:
         """Every parameter of the model, in the order of :attr:`full_nominal`."""

@@ -71,10 +71,6 @@ class Family:
     name: str
     ideal: Robot
 
-    @property
-    def full_pose(self) -> bool:
-        return self.name == "puma"
-
 
 def family_of(robot: Robot, angle_tol: float = math.radians(2.0), length_tol: float = 5.0):
     """The closed-form family whose structure ``robot`` has within the tolerances (rad, mm),

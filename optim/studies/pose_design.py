@@ -17,7 +17,6 @@ import numpy as np
 from scipy.stats import qmc
 
 from optim.errors import InvalidInput
-from optim.identification import CalibrationModel
 from optim.identification.design import design_poses
 from optim.studies.calibration_input import joint_rows, model_from, pair_from
 from optim.studies.calibration_report import assess
@@ -65,12 +64,6 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         weighting=request.get("weighting", "triangulation"),
         time_limit_s=float(request.get("time_limit_s", 120.0)),
     )
-    final = CalibrationModel(
-        robot,
-        placement=(*d.placement, *model.placement[3:]),
-        tool_point=tuple(d.tool_point),
-        identify=model.identify,
-    )
     cov = pair.covariances(d.points)
     poses = [
         {
@@ -110,7 +103,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             "refinement_status": ref.status if ref else "not run",
             "refinement_iterations": ref.iterations if ref else 0,
         },
-        "design": assess(request, final, pair, d.joints),
+        "design": assess(request, d.model, pair, d.joints),
         "comparison": comparison,
         "candidates": {"given": int(cand.shape[0]), "not_visible": d.not_visible},
         "timings_s": d.timings_s,
