@@ -33,6 +33,7 @@ class Path:
     s: FloatArray  # (N,) fraction of the line
     targets: FloatArray  # (N, 4, 4) world tool poses
     ik: InverseKinematics  # joints and a status per sample
+    configuration: FloatArray | None  # the start's (arm, elbow, wrist), kept along the line
 
 
 def straight_line(robot: Robot, start: FloatArray, end: FloatArray, samples: int = 21) -> Path:
@@ -57,7 +58,7 @@ def straight_line(robot: Robot, start: FloatArray, end: FloatArray, samples: int
         ik = inverse_kinematics(robot, targets, arm=flags[0], elbow=flags[1], wrist=flags[2])
     else:
         ik = _continued(robot, targets, np.asarray(start, dtype=float))
-    return Path(time, s, targets, ik)
+    return Path(time, s, targets, ik, flags)
 
 
 def _continued(robot: Robot, targets: FloatArray, start: FloatArray) -> InverseKinematics:

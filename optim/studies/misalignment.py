@@ -113,7 +113,7 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
                 worst = {k: row[k] for k in ("time", "s", "joints", "position_error_norm")}
         samples.append(row)
     ranked = sorted(((names[i], float(per[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1])
-    flags = configuration_of(robot, start)
+    flags = path.configuration
     end_flags = configuration_of(robot, end * units)
     return {
         "configuration": None if flags is None else dict(zip(FLAGS, map(int, flags), strict=True)),
