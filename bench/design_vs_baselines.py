@@ -26,11 +26,7 @@ from optim.analysis import analyze, resolve_lab, setup_vector
 from optim.design import DesignSettings, optimize
 from optim.design.ipopt import get_solver
 from optim.design.optimize import design_problem
-from optim.design.problem import (
-    objective_value,
-    objective_values,
-    rule_values,
-)
+from optim.design.problem import feasible_minimum, objective_value, rule_values
 from optim.instruments import Instrument
 from optim.studies import PRECALIBRATION as STUDY
 
@@ -72,10 +68,7 @@ def main() -> None:
     axes = [np.linspace(*v.bounds, args.grid) for v in STUDY.setup]
     t0 = time.perf_counter()
     grid = np.array(list(itertools.product(*axes)))
-    rules = rule_values(nlp, grid, p)
-    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
-    values = objective_values(nlp, grid[ok], p)
-    grid_best = float(np.nanmin(values))
+    grid_best, feasible = feasible_minimum(nlp, grid, p)
     grid_time = time.perf_counter() - t0
 
     # SLSQP with finite-difference gradients from the same starts, in the same scaling.
@@ -128,7 +121,7 @@ def main() -> None:
     )
     print(
         f"  grid search {args.grid}^6 optimum       {grid_best:.6f}  "
-        f"({ok.sum()} feasible points, {grid_time:.2f} s)"
+        f"({feasible} feasible points, {grid_time:.2f} s)"
     )
     print(
         f"  SLSQP (finite differences)     {slsqp_best:.6f}  (median {1000 * slsqp_time:.1f}"

@@ -27,7 +27,7 @@ from scipy.optimize import minimize
 from optim.analysis import analyze, resolve_lab, resolve_setup, setup_vector
 from optim.design import DesignSettings, Objective, optimize
 from optim.design.optimize import design_problem
-from optim.design.problem import objective_value, objective_values, rule_values
+from optim.design.problem import feasible_minimum, objective_value, rule_values
 from optim.instruments import Instrument
 from optim.studies import LINK_PARAMETERS as STUDY
 from optim.studies import PRECALIBRATION
@@ -46,28 +46,24 @@ def main() -> None:
     pre = analyze(PRECALIBRATION)
     opts = {"misalignments": MIS}
     weights = {n: (1.0 if n in LINKS else 0.0) for n in STUDY.estimate_names}
+
+    def design():  # noqa: ANN202 - a DesignResult
+        return optimize(
+            STUDY,
+            inputs=pre.source,
+            free=FREE,
+            objective=Objective(weights=weights),
+            settings=DesignSettings(starts=args.starts, seed=0),
+            options=opts,
+        )
+
     t0 = time.perf_counter()
-    first = optimize(
-        STUDY,
-        inputs=pre.source,
-        free=FREE,
-        objective=Objective(weights=weights),
-        settings=DesignSettings(starts=args.starts, seed=0),
-        options=opts,
-    )
+    design()  # builds the NLP and the solver
     t_first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = optimize(
-        STUDY,
-        inputs=pre.source,
-        free=FREE,
-        objective=Objective(weights=weights),
-        settings=DesignSettings(starts=args.starts, seed=0),
-        options=opts,
-    )
+    res = design()
     t_ours = time.perf_counter() - t0
     ours = float(res.objective_value)
-    del first
 
     nlp, p, _, _ = design_problem(
         STUDY,
@@ -95,9 +91,7 @@ def main() -> None:
         s[names.index("sweep")] = np.radians(sw)
         rows.append(s)
     grid = np.array(rows)
-    rules = rule_values(nlp, grid, p)
-    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
-    grid_best = float(np.nanmin(objective_values(nlp, grid[ok], p)))
+    grid_best, feasible = feasible_minimum(nlp, grid, p)
     t_grid = time.perf_counter() - t0
 
     free_idx = [names.index(n) for n in FREE]
@@ -138,7 +132,6 @@ def main() -> None:
         f"  caldoe multistart   {ours:.6f} mm^2  ({res.successful_starts}/{len(res.starts)} "
         f"converged, {t_ours:.1f} s with the solver built; first build {t_first:.1f} s)"
     )
-    feasible = int(ok.sum())
     print(
         f"  grid {args.grid}^3 (one R)   {grid_best:.6f} mm^2  "
         f"({feasible} feasible, {t_grid:.1f} s)"

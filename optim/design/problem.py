@@ -295,6 +295,16 @@ def objective_values(nlp: DesignNLP, s_rows: FloatArray, p: FloatArray) -> Float
     return evaluate_rows(nlp.objective, s_rows, np.tile(p, (n, 1)))[0][:, 0]
 
 
+def feasible_minimum(nlp: DesignNLP, s_rows: FloatArray, p: FloatArray) -> tuple[float, int]:
+    """The smallest objective over the rows that keep every rule, and how many rows do:
+    the grid search the optimizer is compared with."""
+    rules = rule_values(nlp, s_rows, p)
+    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
+    if not ok.any():
+        return float("inf"), 0
+    return float(np.nanmin(objective_values(nlp, s_rows[ok], p))), int(ok.sum())
+
+
 def rule_values(nlp: DesignNLP, s_rows: FloatArray, p: FloatArray) -> FloatArray:
     """Domain (minus margin) and lab rule values (>= 0 when satisfied), (N, n_rules)."""
     n = s_rows.shape[0]

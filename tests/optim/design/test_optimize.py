@@ -12,12 +12,7 @@ from optim.chain import given
 from optim.design import DesignSettings, Objective, Status, optimize
 from optim.design.ipopt import get_solver
 from optim.design.optimize import design_problem
-from optim.design.problem import (
-    Structure,
-    build_nlp,
-    objective_values,
-    rule_values,
-)
+from optim.design.problem import Structure, build_nlp, feasible_minimum
 from optim.errors import InvalidInput
 from optim.instruments import Instrument
 from optim.studies import POINT, PRECALIBRATION
@@ -47,10 +42,7 @@ def _grid_best(points_per_axis: int) -> float:
     )
     axes = [np.linspace(*v.bounds, points_per_axis) for v in PRECALIBRATION.setup]
     grid = np.array(list(itertools.product(*axes)))
-    rules = rule_values(nlp, grid, p)
-    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
-    values = objective_values(nlp, grid[ok], p)
-    return float(np.nanmin(values))
+    return feasible_minimum(nlp, grid, p)[0]
 
 
 def test_optimal_inside_the_bounds_and_no_worse_than_a_dense_grid(best) -> None:  # type: ignore[no-untyped-def]

@@ -12,7 +12,7 @@ import pytest
 from optim.analysis import analyze, linearize, resolve_lab, resolve_setup, setup_vector, structure
 from optim.design import DesignSettings, optimize
 from optim.design.optimize import design_problem
-from optim.design.problem import objective_values, rule_values
+from optim.design.problem import feasible_minimum
 from optim.fastcall import evaluate_rows
 from optim.instruments import Instrument
 from optim.least_squares import solve_batch
@@ -121,9 +121,9 @@ def test_optimum_beats_a_grid_and_is_of_the_thesis_order(pre) -> None:  # type: 
     )
     axes = [np.linspace(*v.bounds, 9) for v in JOINT_ANGLE.setup[:4]]
     grid = np.array([[*g, 30 * DEG] for g in itertools.product(*axes)])
-    ok = np.all(np.isfinite(rule_values(nlp, grid, p)) & (rule_values(nlp, grid, p) >= 0), 1)
-    assert ok.sum() > 100
-    assert res.objective_value <= float(np.nanmin(objective_values(nlp, grid[ok], p))) * (1 + 1e-6)
+    best, feasible = feasible_minimum(nlp, grid, p)
+    assert feasible > 100
+    assert res.objective_value <= best * (1 + 1e-6)
     # 5.4.1: "the minimum error attainable ... is 0.015 deg"
     best = res.analysis.estimate("theta").worst_case
     assert 0.005 < best < 0.045

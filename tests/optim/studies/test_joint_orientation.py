@@ -13,7 +13,7 @@ import pytest
 from optim.analysis import analyze, linearize, resolve_lab, resolve_setup, setup_vector, structure
 from optim.design import DesignSettings, Objective, optimize
 from optim.design.optimize import design_problem
-from optim.design.problem import objective_values, rule_values
+from optim.design.problem import feasible_minimum
 from optim.errors import InvalidInput
 from optim.fastcall import evaluate_rows
 from optim.instruments import Instrument
@@ -195,10 +195,8 @@ def test_optimize_is_no_worse_than_a_grid_over_the_same_box() -> None:
     idx = [JOINT_ORIENTATION.setup_names.index(n) for n in free]
     grid = np.tile(s0, (12**3, 1))
     grid[:, idx] = np.array(list(itertools.product(*axes)))  # mm: internal units
-    rules = rule_values(nlp, grid, p)
-    ok = np.all(np.isfinite(rules) & (rules >= 0), axis=1)
-    assert ok.sum() > 100
-    best = float(np.nanmin(objective_values(nlp, grid[ok], p)))
+    best, feasible = feasible_minimum(nlp, grid, p)
+    assert feasible > 100
     assert res.objective_value <= best * (1 + 1e-6)
 
 
