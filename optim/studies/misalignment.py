@@ -42,9 +42,6 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     units = joint_units(robot)
     joints = joints_of(robot, request.get("joints")) / units
     err = error_matrix(robot, joints * units, dp)
-    ranked = sorted(
-        ((names[i], float(err.shares[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1]
-    )
     out: dict[str, Any] = {
         "study": NAME,
         "robot": robot.name if isinstance(request.get("robot"), str) else "custom",
@@ -53,7 +50,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "position_error": [float(x) for x in err.position],
         "position_error_norm": err.position_norm,
         "orientation_error_deg": err.angle / _DEG,
-        "shares": [{"parameter": n, "position_error": v} for n, v in ranked],
+        "shares": _shares(names, err.shares, dp),
         "path": None,
         "workspace_maximum": None,
     }
@@ -112,7 +109,6 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
             if worst is None or err.position_norm > worst["position_error_norm"]:
                 worst = {k: row[k] for k in ("time", "s", "joints", "position_error_norm")}
         samples.append(row)
-    ranked = sorted(((names[i], float(per[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1])
     flags = path.configuration
     end_flags = configuration_of(robot, end * units)
     return {
@@ -120,6 +116,14 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
         "end_in_other_configuration": flags is not None and bool(np.any(flags != end_flags)),
         "samples": samples,
         "maximum": worst,
-        "shares": [{"parameter": n, "position_error": v} for n, v in ranked],
+        "shares": _shares(names, per, dp),
         "unsolved": sum(not f for f in path.ik.found),
     }
+
+
+def _shares(names: list[str], position_errors: np.ndarray, dp: np.ndarray) -> list[dict[str, Any]]:
+    """Each given misalignment's position error, largest first."""
+    ranked = sorted(
+        ((names[i], float(position_errors[i])) for i in np.flatnonzero(dp)), key=lambda x: -x[1]
+    )
+    return [{"parameter": n, "position_error": v} for n, v in ranked]
