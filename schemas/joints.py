@@ -95,7 +95,9 @@ class BacklashRequest(Strict):
     """Deflections under loads applied and removed (4.5)."""
 
     study: Literal["backlash"] = Field(description="The study.")
-    lever_mm: float = Field(gt=0, le=1e5, description="Lever of the load, mm.")
+    lever_mm: float = Field(
+        ge=1e-3, le=1e5, description="Lever of the load, mm (at least 1 micrometre)."
+    )
     theta_i_deg: float = Field(0.0, ge=-89, le=89, description="Joint angle, degrees.")
     loading: Branch
     unloading: Branch | None = None

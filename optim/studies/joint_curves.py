@@ -129,29 +129,56 @@ def run_transmission(request: Mapping[str, Any]) -> dict[str, Any]:
     return {"study": "transmission_error", **out}
 
 
-def _branch(load: np.ndarray, angle: np.ndarray, lever_m: float, cos_t: float) -> dict[str, float]:
+_MIN_TORQUE_SPAN = 1e-9  # N*m: below a nano-newton-metre no deflection is measurable
+
+
+def _branch(
+    load: np.ndarray, angle: np.ndarray, lever_m: float, cos_t: float, name: str
+) -> dict[str, float]:
+    """The straight line ``theta = theta_0 + T / K`` through one branch (thesis 4.5).
+
+    ``T = N L cos(theta_i)`` is the torque at each load.  The line is fitted in the centred,
+    unit-spread torque ``(T - mean T) / ptp T``, whose normal matrix is always well
+    conditioned, so a tiny lever or tiny loads cannot make a singular fit: torques that
+    span less than ``_MIN_TORQUE_SPAN`` are refused naming the loads.
+    """
     torque = load * lever_m * cos_t  # N*m
-    x = np.stack([np.ones_like(torque), torque], axis=1)
-    coef, *_ = np.linalg.lstsq(x, angle, rcond=None)
-    res = angle - x @ coef
+    spread = float(np.ptp(torque))
+    if not (spread >= _MIN_TORQUE_SPAN and math.isfinite(spread)):
+        raise InvalidInput(
+            f"{name}.load_N",
+            f"the torques N * lever * cos(theta_i) span {spread:.3g} N*m: they must span at "
+            f"least {_MIN_TORQUE_SPAN:g} N*m to give a slope",
+        )
+    centre = float(np.mean(torque))
+    u = (torque - centre) / spread
+    suu = float(u @ u)
+    slope_u = float(u @ (angle - angle.mean())) / suu
+    slope = slope_u / spread
+    intercept = float(angle.mean() - slope * centre)
+    res = angle - (intercept + slope * torque)
     dof = max(load.size - 2, 1)
-    cov = np.linalg.inv(x.T @ x) * float(res @ res) / dof
-    slope = coef[1]
+    var = float(res @ res) / dof
     if not abs(slope) > 1e-15:
-        raise InvalidInput("deflection_deg", "the deflections do not change with the load")
-    return {
-        "intercept_deg": float(coef[0]),
-        "slope_deg_per_Nm": float(slope),
-        "stiffness_Nm_per_deg": float(1.0 / slope),
-        "stiffness_std": float(math.sqrt(cov[1, 1]) / slope**2),
+        raise InvalidInput(f"{name}.deflection_deg", "the deflections do not change with the load")
+    out = {
+        "intercept_deg": intercept,
+        "slope_deg_per_Nm": slope,
+        "stiffness_Nm_per_deg": 1.0 / slope,
+        "stiffness_std": math.sqrt(var / suu) / spread / slope**2,
         "residual_rms_deg": float(math.sqrt(np.mean(res**2))),
     }
+    if not all(math.isfinite(v) for v in out.values()):
+        raise InvalidInput(
+            f"{name}.load_N", "the fit overflows: the loads, lever and deflections are out of scale"
+        )
+    return out
 
 
 def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
     lever = float(request.get("lever_mm", 0.0))
-    if not lever > 0:
-        raise InvalidInput("lever_mm", "must be positive")
+    if not 1e-3 <= lever <= 1e5:
+        raise InvalidInput("lever_mm", "must lie between 0.001 mm and 100 m")
     cos_t = math.cos(float(request.get("theta_i_deg", 0.0)) * _DEG)
     branches: dict[str, Any] = {}
     for name in ("loading", "unloading"):
@@ -162,7 +189,7 @@ def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
         angle = _series(spec.get("deflection_deg"), f"{name}.deflection_deg", load.size)
         if load.size < 2 or np.ptp(load) == 0:
             raise InvalidInput(f"{name}.load_N", "needs at least two different loads")
-        branches[name] = _branch(load, angle, lever / 1000.0, cos_t)
+        branches[name] = _branch(load, angle, lever / 1000.0, cos_t, name)
     if "loading" not in branches:
         raise InvalidInput("loading", "give the loading branch")
     both = "unloading" in branches

@@ -80,9 +80,45 @@ def test_backlash_gives_both_stiffnesses_and_the_dead_zone() -> None:
             "loading.load_N",
         ),
         (BACKLASH, {"lever_mm": 1}, "loading"),
+        # the fuzzer's case: a denormal lever made every torque 0 and the fit singular
+        (
+            BACKLASH,
+            {"lever_mm": 5e-324, "loading": {"load_N": [0, 1], "deflection_deg": [0, 0]}},
+            "lever_mm",
+        ),
+        # loads too close for their torques to differ in floating point
+        (
+            BACKLASH,
+            {"lever_mm": 1, "loading": {"load_N": [1e-320, 2e-320], "deflection_deg": [0, 1]}},
+            "loading.load_N",
+        ),
+        (
+            BACKLASH,
+            {"lever_mm": 1, "loading": {"load_N": [0, 1], "deflection_deg": [0, 0]}},
+            "loading.deflection_deg",
+        ),
     ],
 )
 def test_bad_requests_name_the_field(run, request_: dict, field: str) -> None:  # type: ignore[no-untyped-def, type-arg]
     with pytest.raises(InvalidInput) as e:
         run(request_)
     assert e.value.field == field
+
+
+def test_backlash_stiffness_uncertainty_matches_numpy_polyfit() -> None:
+    """The centred fit gives the slope covariance numpy's own polyfit gives (n - 2 scaling)."""
+    rng = np.random.default_rng(0)
+    loads = np.linspace(0, 200, 9)
+    lever, cos_t = 0.4, np.cos(np.radians(20))
+    angle = 0.001 + loads * lever * cos_t / 2450.0 + rng.normal(0, 2e-4, loads.size)
+    r = BACKLASH(
+        {
+            "lever_mm": 400.0,
+            "theta_i_deg": 20.0,
+            "loading": {"load_N": loads, "deflection_deg": angle},
+        }
+    )["loading"]
+    (slope, intercept), cov = np.polyfit(loads * lever * cos_t, angle, 1, cov=True)
+    assert r["slope_deg_per_Nm"] == pytest.approx(slope, rel=1e-10)
+    assert r["intercept_deg"] == pytest.approx(intercept, rel=1e-8)
+    assert r["stiffness_std"] == pytest.approx(np.sqrt(cov[0, 0]) / slope**2, rel=1e-8)
