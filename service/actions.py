@@ -3,12 +3,21 @@
 The REST routes, the CLI and the batch runner all call :func:`parse`, :func:`analyze`
 and :func:`optimize`.  Bad input raises :class:`RequestError` with one entry per offending
 field (``loc`` as a list of path parts, ``msg`` the rule).
+
+CasADi Functions and Ipopt solvers are cached per structure and must never be used by two
+threads at once, so the three entry points take one process-wide lock (:data:`ENGINE`).
+The service runs heavy work in single-threaded worker processes, where the lock is never
+contended; it makes a threaded caller (a Dask worker with several threads, a user's own
+thread pool) safe rather than fast.
 """
 
 from __future__ import annotations
 
+import functools
+import threading
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
@@ -20,6 +29,21 @@ from optim.studies import ANALYSIS_STUDIES, get_study
 from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import convert
+
+
+ENGINE = threading.RLock()
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _engine(fn: _F) -> _F:
+    """Run ``fn`` holding :data:`ENGINE`."""
+
+    @functools.wraps(fn)
+    def locked(*args: Any, **kwargs: Any) -> Any:
+        with ENGINE:
+            return fn(*args, **kwargs)
+
+    return locked  # type: ignore[return-value]
 
 
 class RequestError(ValueError):
@@ -102,6 +126,7 @@ def _extras(req: Any) -> dict[str, Any]:
     }
 
 
+@_engine
 def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeResponse:
     """Analyze the request's set-up; a Monte Carlo check stops at ``time_limit_s``."""
     r: Any = req
@@ -119,6 +144,7 @@ def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeRespons
     return convert.analysis_response(a, precal)
 
 
+@_engine
 def optimize(
     req: BaseModel, time_limit_s: float | None = None, *, compiled: bool = False
 ) -> OptimizeResponse:
@@ -168,6 +194,7 @@ def run(
     return optimize(req, time_limit_s, compiled=compiled)
 
 
+@_engine
 def run_analysis_study(req: BaseModel, time_limit_s: float | None = None) -> BaseModel:
     """An analysis-only study: plain data to the core and its answer into the response.
 

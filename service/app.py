@@ -10,7 +10,7 @@ from __future__ import annotations
 import gc
 import json
 import logging
-import threading
+import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -22,7 +22,7 @@ from fastapi.responses import JSONResponse
 from service import actions
 from service.config import Settings
 from service.dispatcher import Dispatcher
-from service.executors import make_executor
+from service.executors import SolvePool, make_executor
 from service.routes import health, jobs, studies
 from service.store import JobStore, StoreError
 
@@ -159,11 +159,13 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         gc.collect()
         gc.freeze()
         gc.set_threshold(20_000, 20, 20)
+        app.state.solve_pool.warm()
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
         yield
         if app.state.dispatcher is not None:
             app.state.dispatcher.stop()
+        app.state.solve_pool.close()
 
     app = FastAPI(
         title="caldoe",
@@ -183,6 +185,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
                 time_limit_s=settings.request_time_limit_s,
                 compiled=settings.compile_nlp,
                 dask=settings.dask_scheduler,
+                memory_mb=settings.worker_memory_mb,
             ),
             settings.poll_interval_s,
         )
@@ -191,8 +194,13 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
     )
     app.openapi = lambda: _openapi_with_keys(app)  # type: ignore[method-assign]
     app.include_router(health.router)
-    app.state.solves = threading.BoundedSemaphore(settings.max_concurrent_solves)
-    app.include_router(studies.make_router(app.state.solves, settings.max_concurrent_solves))
+    app.state.solve_pool = SolvePool(
+        settings.max_concurrent_solves,
+        settings.request_time_limit_s,
+        compiled=settings.compile_nlp,
+        memory_mb=settings.worker_memory_mb,
+    )
+    app.include_router(studies.make_router())
     app.include_router(jobs.router)
 
     @app.exception_handler(RequestValidationError)
@@ -210,6 +218,26 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             status_code=503,
             content={"detail": "the job store is not available; retry later"},
             headers={"Retry-After": "2"},
+        )
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        # the traceback stays in the server's log; the client gets an id to quote
+        error_id = uuid.uuid4().hex[:12]
+        log.error(
+            "internal error %s on %s %s",
+            error_id,
+            request.method,
+            request.url.path,
+            exc_info=exc,
+        )
+        return JSONResponse(
+            status_code=500,
+            content={
+                "detail": f"an internal error occurred (error id {error_id}); "
+                "the server's log has the details",
+                "error_id": error_id,
+            },
         )
 
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)

@@ -63,9 +63,25 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(5_000_000, ge=1_000, description="Largest request body, bytes.")
     max_batch_items: int = Field(10_000, ge=1, description="Most requests in one batch job.")
     max_concurrent_solves: int = Field(
-        4,
+        default_factory=_default_workers,
         ge=1,
-        description="Optimize requests served at once on the synchronous route; more get 429.",
+        le=64,
+        description="Heavy synchronous requests (optimize, Monte Carlo analyses, searches) "
+        "served at once per HTTP process, each in a worker process of its own; more get 429 "
+        "(default: the CPUs).",
+    )
+    worker_memory_mb: int = Field(
+        2048,
+        ge=256,
+        description="Data-segment cap of each worker process, MiB: a request that needs "
+        "more fails with memory_limit (HTTP 413) instead of taking the machine.",
+    )
+    max_work: float = Field(
+        5e7,
+        gt=0,
+        description="Largest work a request may ask for, in evaluated numbers (Monte Carlo "
+        "samples x readings, candidates x parameters, targets x joints, ...): more is "
+        "refused with 422 naming the field.",
     )
     request_time_limit_s: float = Field(
         60.0, gt=0, description="Time limit of one synchronous request and of one batch item."

@@ -4,13 +4,21 @@ Both expose ``slots`` (how many items may run at once) and ``run(slot, action, r
 a blocking call that returns ``(ok, JSON text)`` and never raises for an item's own
 failure.  The local pool gives each slot its own worker process: an item that outlives
 the time limit, or that kills its worker, is failed with the reason and the worker is
-restarted, so the rest of the job goes on.
+restarted, so the rest of the job goes on.  Each worker runs one item at a time on one
+thread, so no CasADi Function or Ipopt solver is ever used by two threads at once, and its
+data segment is capped (``memory_mb``): a request that would need more fails with
+``memory_limit`` instead of taking the machine.
+
+:class:`SolvePool` is the same pool for the synchronous routes: a free slot or ``None``
+(the caller answers 429), never a queue that grows.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing as mp
+import signal
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
@@ -19,6 +27,7 @@ from typing import Any, Protocol
 from service.worker import error_json, run_item
 
 _GRACE_S = 5.0
+log = logging.getLogger("caldoe.executors")
 
 
 class Executor(Protocol):
@@ -29,8 +38,22 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-def _serve(conn: Connection, target: Callable[..., tuple[bool, str]]) -> None:
+def _limit_memory(memory_mb: int | None) -> None:
+    """Cap this process's data segment (heap and anonymous mappings) at ``memory_mb``."""
+    if not memory_mb:
+        return
+    import resource
+
+    cap = int(memory_mb) * 1024 * 1024
+    with contextlib.suppress(ValueError, OSError):  # a platform without RLIMIT_DATA
+        resource.setrlimit(resource.RLIMIT_DATA, (cap, cap))
+
+
+def _serve(
+    conn: Connection, target: Callable[..., tuple[bool, str]], memory_mb: int | None = None
+) -> None:
     """Worker process loop: one item at a time until the pipe closes."""
+    _limit_memory(memory_mb)
     while True:
         try:
             msg = conn.recv()
@@ -44,19 +67,38 @@ def _serve(conn: Connection, target: Callable[..., tuple[bool, str]]) -> None:
             return
 
 
+def _exit_cause(code: int | None) -> str:
+    if code is None:
+        return "exit code unknown"
+    if code < 0:
+        with contextlib.suppress(ValueError):
+            return f"exit code {code}, killed by {signal.Signals(-code).name}"
+    return f"exit code {code}"
+
+
 class _Worker:
-    def __init__(self, ctx: Any, target: Callable[..., tuple[bool, str]]) -> None:
+    def __init__(
+        self, ctx: Any, target: Callable[..., tuple[bool, str]], memory_mb: int | None = None
+    ) -> None:
         self._ctx = ctx
         self._target = target
+        self._memory_mb = memory_mb
         self._proc: Any = None
         self._conn: Connection | None = None
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
-        self._proc = self._ctx.Process(target=_serve, args=(child, self._target), daemon=True)
+        self._proc = self._ctx.Process(
+            target=_serve, args=(child, self._target, self._memory_mb), daemon=True
+        )
         self._proc.start()
         child.close()
         self._conn = parent
+
+    def ensure_started(self) -> None:
+        if self._proc is None or not self._proc.is_alive():
+            self._kill()
+            self._start()
 
     def _kill(self) -> None:
         if self._proc is not None:
@@ -66,10 +108,8 @@ class _Worker:
             self._conn.close()
         self._proc = self._conn = None
 
-    def call(self, msg: tuple[str, str, float | None], timeout: float) -> tuple[bool, str]:
-        if self._proc is None or not self._proc.is_alive():
-            self._kill()
-            self._start()
+    def call(self, msg: tuple[Any, ...], timeout: float) -> tuple[bool, str]:
+        self.ensure_started()
         assert self._conn is not None
         try:
             self._conn.send(msg)
@@ -82,10 +122,12 @@ class _Worker:
                 self._proc.join(2.0)  # reap it, so the exit code is known
                 code = self._proc.exitcode
             self._kill()
+            cause = _exit_cause(code)
+            log.error("a worker process died running a %s item (%s)", msg[0], cause)
             return False, error_json(
-                "worker_crash",
-                f"the worker process died (exit code {code}) while running this item",
+                "worker_crash", f"the worker process died ({cause}) while running this item"
             )
+        log.warning("a %s item ran past %.0f s: its worker was stopped", msg[0], timeout)
         self._kill()
         return False, error_json(
             "time_limit", f"the item ran longer than {timeout:.0f} s and was stopped"
@@ -111,13 +153,20 @@ class LocalPool:
         time_limit_s: float,
         target: Callable[..., tuple[bool, str]] = run_item,
         compiled: bool = False,
+        memory_mb: int | None = None,
     ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
         self.compiled = compiled
         ctx = mp.get_context("spawn")
-        self._workers = [_Worker(ctx, target) for _ in range(workers)]
+        self._workers = [_Worker(ctx, target, memory_mb) for _ in range(workers)]
         self._locks = [threading.Lock() for _ in range(workers)]
+
+    def warm(self) -> None:
+        """Start every worker process now (they import the engine while the caller goes on)."""
+        for lock, w in zip(self._locks, self._workers):
+            with lock:
+                w.ensure_started()
 
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
         with self._locks[slot]:
@@ -129,6 +178,48 @@ class LocalPool:
     def close(self) -> None:
         for w in self._workers:
             w.close()
+
+
+class SolvePool:
+    """Worker processes for the synchronous routes' heavy work (optimize, Monte Carlo,
+    searches): :meth:`try_acquire` gives a free slot at once or ``None``.
+
+    Free slots are a stack, so a lone caller keeps reusing the same warm worker (its built
+    solvers stay cached there).
+    """
+
+    def __init__(
+        self,
+        workers: int,
+        time_limit_s: float,
+        *,
+        compiled: bool = False,
+        memory_mb: int | None = None,
+        target: Callable[..., tuple[bool, str]] = run_item,
+    ) -> None:
+        self._pool = LocalPool(
+            workers, time_limit_s, target=target, compiled=compiled, memory_mb=memory_mb
+        )
+        self.slots = workers
+        self._free = list(range(workers - 1, -1, -1))
+        self._guard = threading.Lock()
+
+    def try_acquire(self) -> int | None:
+        with self._guard:
+            return self._free.pop() if self._free else None
+
+    def release(self, slot: int) -> None:
+        with self._guard:
+            self._free.append(slot)
+
+    def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
+        return self._pool.run(slot, action, request_json)
+
+    def warm(self) -> None:
+        self._pool.warm()
+
+    def close(self) -> None:
+        self._pool.close()
 
 
 class DaskPool:
@@ -169,9 +260,14 @@ class DaskPool:
 
 
 def make_executor(
-    *, workers: int, time_limit_s: float, dask: str | None, compiled: bool = False
+    *,
+    workers: int,
+    time_limit_s: float,
+    dask: str | None,
+    compiled: bool = False,
+    memory_mb: int | None = None,
 ) -> Executor:
     """The local pool, or the Dask cluster at ``dask``."""
     if dask:
         return DaskPool(dask, time_limit_s, compiled=compiled)
-    return LocalPool(workers, time_limit_s, compiled=compiled)
+    return LocalPool(workers, time_limit_s, compiled=compiled, memory_mb=memory_mb)

@@ -1,16 +1,21 @@
 """One batch item, run in whatever process an executor chooses.
 
 :func:`run_item` never raises: refused requests and unexpected failures come back as an
-error document, so a bad item fails alone and the job goes on.
+error document, so a bad item fails alone and the job goes on.  An unexpected failure is
+logged here, with its traceback and an error id; the document carries only the id, so no
+server path reaches a client or a batch line.
 """
 
 from __future__ import annotations
 
 import json
-import traceback
+import logging
+import uuid
 from typing import Any
 
 from service import actions
+
+log = logging.getLogger("caldoe.worker")
 
 
 def run_item(
@@ -20,15 +25,28 @@ def run_item(
     try:
         data: Any = json.loads(request_json)
         response = actions.run(data, action, time_limit_s, compiled=compiled)
+        return True, response.model_dump_json()
     except actions.RequestError as exc:
         return False, json.dumps(
             {"type": "invalid_request", "message": str(exc), "errors": exc.errors}
         )
-    except Exception as exc:  # noqa: BLE001 - a bug in one item must not stop the job
-        return False, json.dumps(
-            {"type": "internal_error", "message": repr(exc), "trace": traceback.format_exc(limit=5)}
+    except MemoryError:
+        return False, error_json(
+            "memory_limit",
+            "the request needed more memory than a worker may use (CALDOE_WORKER_MEMORY_MB); "
+            "make it smaller (fewer samples, candidates or targets)",
         )
-    return True, response.model_dump_json()
+    except Exception:  # noqa: BLE001 - a bug in one item must not stop the job
+        error_id = uuid.uuid4().hex[:12]
+        log.exception("internal error %s in a %s item", error_id, action)
+        return False, json.dumps(
+            {
+                "type": "internal_error",
+                "message": f"an internal error occurred (error id {error_id}); "
+                "the server's log has the details",
+                "error_id": error_id,
+            }
+        )
 
 
 def error_json(kind: str, message: str) -> str:

@@ -6,12 +6,12 @@ new study appears here without touching this file.
 
 from __future__ import annotations
 
-import threading
+import json
 from typing import Any
 
 from fastapi import APIRouter, Body, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 
 from optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
@@ -20,6 +20,15 @@ from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, V
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
 from service.deps import OwnerDep, owner_of_request
+from service.executors import SolvePool
+
+#: HTTP status of each failure a worker reports (``service.worker``): a refused request is
+#: 422, a request stopped at the time limit 504, one over the memory cap 413.
+_WORKER_STATUS = {
+    "invalid_request": 422,
+    "time_limit": 504,
+    "memory_limit": 413,
+}
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -71,8 +80,50 @@ def analysis_study_info(study: AnalysisStudy) -> StudyInfo:
     )
 
 
-def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) -> APIRouter:
-    """The routes; ``solves`` bounds the optimize requests served at once."""
+def worker_answer(ok: bool, payload: str) -> Response:
+    """A worker's ``(ok, JSON text)`` as an HTTP answer (errors in the API's error shape)."""
+    if ok:
+        return Response(content=payload, media_type="application/json")
+    err = json.loads(payload)
+    kind = err.get("type")
+    if kind == "invalid_request":
+        return JSONResponse(status_code=422, content={"detail": err.get("errors", [])})
+    code = _WORKER_STATUS.get(kind, 500)
+    content: dict[str, Any] = {"detail": err.get("message", "the request failed")}
+    if code == 500:
+        content["error_id"] = err.get("error_id")
+    return JSONResponse(status_code=code, content=content)
+
+
+async def run_heavy(http: Request, action: str, request: BaseModel) -> Response:
+    """Run ``action`` in a worker process of the solve pool, or answer 429 when all are busy.
+
+    The worker stops the work at the time limit (the answer then says ``time_limit``) and
+    is itself stopped a few seconds later if a solver call does not return.
+    """
+    pool: SolvePool = http.app.state.solve_pool
+    slot = pool.try_acquire()
+    if slot is None:
+        raise HTTPException(
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+            detail=f"{pool.slots} heavy requests are being served "
+            "(CALDOE_MAX_CONCURRENT_SOLVES); retry shortly or submit a batch job",
+            headers={"Retry-After": "1"},
+        )
+    try:
+        ok, payload = await run_in_threadpool(pool.run, slot, action, request.model_dump_json())
+    finally:
+        pool.release(slot)
+    return worker_answer(ok, payload)
+
+
+def make_router() -> APIRouter:
+    """The catalogue and one analyze (and optimize) route per study.
+
+    A plain analysis costs about a millisecond and runs on the event loop, the one thread
+    of this process that uses CasADi; everything heavier runs in the solve pool's worker
+    processes (:func:`run_heavy`).
+    """
     router = APIRouter(prefix="/v1/studies", tags=["studies"])
     infos = [study_info(s) for s in served_studies()] + [
         analysis_study_info(s) for s in served_analysis_studies()
@@ -108,30 +159,14 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             owner_of_request(http)
+            if request.monte_carlo is not None:  # type: ignore[attr-defined]
+                return await run_heavy(http, "analyze", request)
             limit = http.app.state.settings.request_time_limit_s
-            if request.monte_carlo is None:  # type: ignore[attr-defined]
-                # about a millisecond of CPU: on the loop, as a thread hop costs more
-                return _json(actions.analyze(request, limit))
-            return _json(await run_in_threadpool(actions.analyze, request, limit))
+            return _json(actions.analyze(request, limit))
 
-        def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+        async def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             owner_of_request(http)
-            settings = http.app.state.settings
-            if not solves.acquire(blocking=False):
-                raise HTTPException(
-                    status_code=status.HTTP_429_TOO_MANY_REQUESTS,
-                    detail=f"{max_concurrent_solves} optimize requests are being served "
-                    "(CALDOE_MAX_CONCURRENT_SOLVES); retry shortly or submit a batch job",
-                    headers={"Retry-After": "1"},
-                )
-            try:
-                return _json(
-                    actions.optimize(
-                        request, settings.request_time_limit_s, compiled=settings.compile_nlp
-                    )
-                )
-            finally:
-                solves.release()
+            return await run_heavy(http, "optimize", request)
 
         # the annotations are strings (PEP 563); the body model is local, so set it here
         analyze.__annotations__["request"] = optimize.__annotations__["request"] = model
@@ -146,9 +181,8 @@ def make_router(solves: threading.BoundedSemaphore, max_concurrent_solves: int) 
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             owner_of_request(http)
-            # may search or sample at length (workspace maximum, Monte Carlo): off the loop
-            limit = http.app.state.settings.request_time_limit_s
-            return _json(await run_in_threadpool(actions.run_analysis_study, request, limit))
+            # may search or sample at length (workspace maximum, Monte Carlo)
+            return await run_heavy(http, "analyze", request)
 
         analyze.__annotations__["request"] = model
         register(

@@ -54,18 +54,29 @@ def test_optimize_time_limit_is_an_answer(tmp_path) -> None:  # type: ignore[no-
     assert r.json()["status"] == "time_limit"
 
 
-def test_concurrent_solves_are_limited(client: TestClient) -> None:
-    solves = client.app.state.solves  # type: ignore[attr-defined]
-    taken = 0
-    while solves.acquire(blocking=False):
-        taken += 1
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("precalibration/optimize", {"study": "precalibration"}),
+        ("precalibration/analyze", {"study": "precalibration", "monte_carlo": {"samples": 100}}),
+        ("positioning_accuracy/analyze", example("positioning_accuracy.json")),
+        ("pose_design/analyze", example("pose_design.json")),
+    ],
+)
+def test_every_heavy_action_shares_the_concurrency_limit(
+    client: TestClient, path: str, body: dict
+) -> None:  # type: ignore[type-arg]
+    pool = client.app.state.solve_pool  # type: ignore[attr-defined]
+    taken = []
+    while (slot := pool.try_acquire()) is not None:
+        taken.append(slot)
     try:
-        r = client.post("/v1/studies/precalibration/optimize", json={"study": "precalibration"})
+        r = client.post(f"/v1/studies/{path}", json=body)
         assert r.status_code == 429 and "retry" in r.json()["detail"]
         assert r.headers["retry-after"] == "1"
     finally:
-        for _ in range(taken):
-            solves.release()
+        for slot in taken:
+            pool.release(slot)
 
 
 BAD = [
