@@ -79,9 +79,6 @@ class JobPublic(BaseModel):
     status: Literal["queued", "running", "done", "cancelled"]
     progress: Progress
     created: float = Field(description="Submission time, seconds since the epoch.")
-    results: list[ResultLine] | None = Field(
-        None, description="Results finished so far (paged with ?offset=&limit=)."
-    )
 
 
 class JobsPublic(BaseModel):

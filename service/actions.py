@@ -30,7 +30,6 @@ from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import convert
 
-
 ENGINE = threading.RLock()
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -130,8 +129,8 @@ def _extras(req: Any) -> dict[str, Any]:
 def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeResponse:
     """Analyze the request's set-up; a Monte Carlo check stops at ``time_limit_s``."""
     r: Any = req
-    inputs, precal = _inputs(r)
     try:
+        inputs, precal = _inputs(r)
         a = core_analysis.analyze(
             get_study(r.study),
             inputs=inputs,
@@ -154,8 +153,8 @@ def optimize(
     whichever is smaller); an answer with no converged start then has status ``time_limit``.
     """
     r: Any = req
-    inputs, precal = _inputs(r)
     try:
+        inputs, precal = _inputs(r)
         result = core_optimize(
             get_study(r.study),
             inputs=inputs,

@@ -57,21 +57,23 @@ class BodyLimit:
                 return
             await self.app(scope, receive, send)
             return
+        # no Content-Length (a chunked body): read it here, up to the limit, then replay it
+        chunks: list[bytes] = []
         seen = 0
-
-        async def counting_receive() -> Any:
-            nonlocal seen
+        while True:
             message = await receive()
-            if message["type"] == "http.request":
-                seen += len(message.get("body", b""))
-                if seen > self.max_bytes:
-                    raise _BodyTooLarge
-            return message
-
-        try:
-            await self.app(scope, counting_receive, send)
-        except _BodyTooLarge:
-            await self._reply(send, 413, self._message())
+            if message["type"] != "http.request":
+                await self.app(scope, _replay([], message, receive), send)
+                return
+            body = message.get("body", b"")
+            seen += len(body)
+            if seen > self.max_bytes:
+                await self._reply(send, 413, self._message())
+                return
+            chunks.append(body)
+            if not message.get("more_body", False):
+                break
+        await self.app(scope, _replay(chunks, None, receive), send)
 
     def _message(self) -> str:
         return f"the request body is larger than {self.max_bytes} bytes (CALDOE_MAX_BODY_BYTES)"
@@ -92,8 +94,20 @@ class BodyLimit:
         await send({"type": "http.response.body", "body": body})
 
 
-class _BodyTooLarge(Exception):
-    pass
+def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
+    """An ASGI ``receive`` that gives the body read so far as one message, then defers."""
+    pending = (
+        [first]
+        if first is not None
+        else [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+    )
+
+    async def replayed() -> Any:
+        if pending:
+            return pending.pop()
+        return await receive()
+
+    return replayed
 
 
 def field_errors(errors: Any) -> list[dict[str, Any]]:
@@ -142,6 +156,34 @@ def _openapi_with_keys(app: FastAPI) -> dict[str, Any]:
     return app.openapi_schema
 
 
+def _docs_public(settings: Settings) -> bool:
+    """Docs are public without keys, and with keys only when CALDOE_DOCS_PUBLIC says so."""
+    return settings.docs_public or not settings.auth_enabled
+
+
+def _private_docs(app: FastAPI) -> None:
+    """``/openapi.json``, ``/docs`` and ``/redoc`` behind the API key."""
+    from fastapi import Depends
+    from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+    from fastapi.responses import HTMLResponse
+
+    from service.deps import owner_of_request
+
+    keyed = [Depends(owner_of_request)]
+
+    @app.get("/openapi.json", include_in_schema=False, dependencies=keyed)
+    def openapi_json() -> JSONResponse:
+        return JSONResponse(app.openapi())
+
+    @app.get("/docs", include_in_schema=False, dependencies=keyed)
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url="/openapi.json", title="caldoe - docs")
+
+    @app.get("/redoc", include_in_schema=False, dependencies=keyed)
+    def redoc() -> HTMLResponse:
+        return get_redoc_html(openapi_url="/openapi.json", title="caldoe - ReDoc")
+
+
 def app_from_env() -> FastAPI:
     """The app configured from ``CALDOE_*`` variables (uvicorn's factory for its workers)."""
     return create_app(Settings())
@@ -174,7 +216,14 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         description="Predict and minimise the estimation errors of a calibration set-up. "
         "Lengths in mm, angles in degrees, resolutions in arc-seconds.",
         lifespan=lifespan,
+        **(
+            {}
+            if _docs_public(settings)
+            else {"docs_url": None, "redoc_url": None, "openapi_url": None}
+        ),
     )
+    if not _docs_public(settings):
+        _private_docs(app)
     app.state.settings = settings
     app.state.store = store
     app.state.dispatcher = (
@@ -188,6 +237,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
                 memory_mb=settings.worker_memory_mb,
             ),
             settings.poll_interval_s,
+            retention_s=settings.job_retention_days * 86400.0,
         )
         if dispatch
         else None

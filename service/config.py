@@ -83,6 +83,24 @@ class Settings(BaseSettings):
         "samples x readings, candidates x parameters, targets x joints, ...): more is "
         "refused with 422 naming the field.",
     )
+    job_retention_days: float = Field(
+        30.0,
+        gt=0,
+        description="Finished jobs and their results are kept this long, then purged.",
+    )
+    max_jobs_in_flight: int = Field(
+        50, ge=1, description="Unfinished jobs one API key may have at once (429 beyond)."
+    )
+    max_stored_bytes: int = Field(
+        1_000_000_000,
+        ge=1_000,
+        description="Bytes of requests and results one API key may keep stored (413 beyond).",
+    )
+    docs_public: bool = Field(
+        False,
+        description="With API keys set: serve /docs, /redoc and /openapi.json without a key. "
+        "Without keys they are always served.",
+    )
     request_time_limit_s: float = Field(
         60.0, gt=0, description="Time limit of one synchronous request and of one batch item."
     )

@@ -35,10 +35,12 @@ def authenticate(settings: Settings, x_api_key: str | None, authorization: str |
     """Who is calling, from the key headers: the owner of the jobs they submit."""
     if not settings.auth_enabled:
         return LOCAL_OWNER
-    key = x_api_key
-    if key is None and authorization and authorization.lower().startswith("bearer "):
+    key = (x_api_key or "").strip()  # an empty X-API-Key does not hide a Bearer token
+    if not key and authorization and authorization.lower().startswith("bearer "):
         key = authorization[7:].strip()
-    if key and any(hmac.compare_digest(key, k) for k in settings.api_keys):
+    # bytes, not str: compare_digest refuses non-ASCII strings (a header is any latin-1)
+    given = key.encode("utf-8", "surrogateescape")
+    if key and any(hmac.compare_digest(given, k.encode()) for k in settings.api_keys):
         return owner_of(key)
     raise HTTPException(
         status_code=status.HTTP_401_UNAUTHORIZED,

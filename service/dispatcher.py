@@ -2,7 +2,8 @@
 
 Only the process that holds the store's dispatch lock dispatches (so several uvicorn
 workers may share one store); on taking the lock it requeues what a dead predecessor left
-running.  Each result is written back as soon as it is computed.
+running.  Each result is written back as soon as it is computed.  The lock holder also
+purges finished jobs past the retention, at start and then every ``purge_interval_s``.
 """
 
 from __future__ import annotations
@@ -23,8 +24,12 @@ class Dispatcher:
         store: JobStore,
         executor_factory: Callable[[], Executor],
         poll_interval_s: float = 0.05,
+        retention_s: float | None = None,
+        purge_interval_s: float = 3600.0,
     ) -> None:
         self.store = store
+        self._retention_s = retention_s
+        self._purge_interval_s = purge_interval_s
         self._factory = executor_factory
         self._poll = poll_interval_s
         self._stop = threading.Event()
@@ -48,6 +53,10 @@ class Dispatcher:
         requeued = self.store.recover()
         if requeued:
             log.warning("requeued %d items left running by a stopped service", requeued)
+        if self._retention_s is not None:
+            t = threading.Thread(target=self._purge, name="caldoe-purge", daemon=True)
+            t.start()
+            self._threads.append(t)
         self._executor = self._factory()
         self.active = True
         for slot in range(self._executor.slots):
@@ -56,6 +65,17 @@ class Dispatcher:
             )
             t.start()
             self._threads.append(t)
+
+    def _purge(self) -> None:
+        assert self._retention_s is not None
+        while not self._stop.is_set():
+            try:
+                n = self.store.purge(older_than_s=self._retention_s)
+                if n:
+                    log.info("purged %d finished jobs older than the retention", n)
+            except StoreError as exc:
+                log.error("cannot purge old jobs: %s", exc)
+            self._stop.wait(self._purge_interval_s)
 
     def _slot(self, slot: int) -> None:
         assert self._executor is not None

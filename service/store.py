@@ -7,6 +7,11 @@ holds the dispatch lock, so no other is alive) puts them back in the queue.  Not
 submitted is lost: the job and all its items are written in one transaction before the
 submission is acknowledged.
 
+Stores have a lifetime: :meth:`JobStore.purge` deletes finished jobs older than the
+retention and gives the space back (``auto_vacuum = INCREMENTAL``).  Each owner has a cap
+on jobs in flight and on stored bytes (:class:`QuotaExceeded`), and an idempotency key
+reused with another body is refused (:class:`IdempotencyConflict`).
+
 sqlite3's errors are translated here into :class:`StoreError`.
 """
 
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import sqlite3
 import time
@@ -36,6 +42,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     created REAL NOT NULL,
     cancelled INTEGER NOT NULL DEFAULT 0,
     total INTEGER NOT NULL,
+    body_hash TEXT,
     UNIQUE (owner, idempotency_key)
 );
 CREATE TABLE IF NOT EXISTS items (
@@ -52,11 +59,28 @@ CREATE TABLE IF NOT EXISTS items (
     PRIMARY KEY (job_id, idx)
 );
 CREATE INDEX IF NOT EXISTS items_by_state ON items (state);
+CREATE INDEX IF NOT EXISTS jobs_by_owner ON jobs (owner, created);
 """
+
+#: Results read from SQLite at a time when streaming (memory stays flat for any job size).
+PAGE = 500
 
 
 class StoreError(RuntimeError):
     """The job store could not be read or written."""
+
+
+class IdempotencyConflict(ValueError):
+    """An idempotency key was used before by this owner with a different body."""
+
+
+class QuotaExceeded(ValueError):
+    """An owner has too many jobs in flight (``kind="jobs"``) or too many stored bytes
+    (``kind="bytes"``)."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -106,8 +130,16 @@ class JobStore:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             with self._connect() as db:
+                db.execute("PRAGMA auto_vacuum=INCREMENTAL")  # takes effect on a new file
                 db.execute("PRAGMA journal_mode=WAL")
                 db.executescript(_SCHEMA)
+                if db.execute("PRAGMA auto_vacuum").fetchone()[0] == 0:
+                    # a store made before purging: switching needs one full VACUUM
+                    db.execute("PRAGMA auto_vacuum=INCREMENTAL")
+                    db.execute("VACUUM")
+                columns = {r[1] for r in db.execute("PRAGMA table_info(jobs)")}
+                if "body_hash" not in columns:  # a store made before idempotency checks
+                    db.execute("ALTER TABLE jobs ADD COLUMN body_hash TEXT")
         except (OSError, sqlite3.Error) as exc:
             raise StoreError(f"cannot open the job store {self.path}: {exc}") from exc
 
@@ -126,49 +158,108 @@ class JobStore:
     # -- submission ------------------------------------------------------------------------
 
     def create_job(
-        self, *, owner: str, items: Sequence[ItemIn], idempotency_key: str | None = None
+        self,
+        *,
+        owner: str,
+        items: Sequence[ItemIn],
+        idempotency_key: str | None = None,
+        max_in_flight: int | None = None,
+        max_bytes: int | None = None,
     ) -> tuple[str, bool]:
         """Store a job and its items atomically; returns ``(job_id, created)``.
 
-        With an idempotency key already used by this owner, the existing job is returned.
+        With an idempotency key already used by this owner, the existing job is returned if
+        the body is the same, and :class:`IdempotencyConflict` is raised if it is not.
+        ``max_in_flight`` (jobs not yet finished) and ``max_bytes`` (requests and results
+        stored) cap what one owner may hold; :class:`QuotaExceeded` says which.
         """
         job_id = uuid.uuid4().hex
+        texts = [json.dumps(it.request) for it in items]
+        digest = hashlib.sha256(
+            json.dumps([[it.client_id, it.action, t] for it, t in zip(items, texts)]).encode()
+        ).hexdigest()
         with self._connect() as db:
             if idempotency_key is not None:
-                existing = self._existing(db, owner, idempotency_key)
+                existing = self._existing(db, owner, idempotency_key, digest)
                 if existing:
                     return existing, False
             try:
                 db.execute("BEGIN IMMEDIATE")
+                self._check_quota(db, owner, sum(map(len, texts)), max_in_flight, max_bytes)
                 db.execute(
-                    "INSERT INTO jobs (id, owner, idempotency_key, created, total) "
-                    "VALUES (?, ?, ?, ?, ?)",
-                    (job_id, owner, idempotency_key, time.time(), len(items)),
+                    "INSERT INTO jobs (id, owner, idempotency_key, created, total, body_hash) "
+                    "VALUES (?, ?, ?, ?, ?, ?)",
+                    (job_id, owner, idempotency_key, time.time(), len(items), digest),
                 )
                 db.executemany(
                     "INSERT INTO items (job_id, idx, client_id, action, request, state) "
                     "VALUES (?, ?, ?, ?, ?, 'queued')",
                     [
-                        (job_id, i, it.client_id, it.action, json.dumps(it.request))
-                        for i, it in enumerate(items)
+                        (job_id, i, it.client_id, it.action, t)
+                        for i, (it, t) in enumerate(zip(items, texts))
                     ],
                 )
                 db.execute("COMMIT")
             except sqlite3.IntegrityError:
                 db.execute("ROLLBACK")
-                existing = self._existing(db, owner, idempotency_key)
+                existing = self._existing(db, owner, idempotency_key, digest)
                 if existing:
                     return existing, False
+                raise
+            except QuotaExceeded:
+                db.execute("ROLLBACK")
                 raise
         return job_id, True
 
     @staticmethod
-    def _existing(db: sqlite3.Connection, owner: str, key: str | None) -> str | None:
-        """The job this owner already submitted with this idempotency key."""
+    def _check_quota(
+        db: sqlite3.Connection,
+        owner: str,
+        new_bytes: int,
+        max_in_flight: int | None,
+        max_bytes: int | None,
+    ) -> None:
+        if max_in_flight is not None:
+            (n,) = db.execute(
+                "SELECT COUNT(DISTINCT j.id) FROM jobs j JOIN items i ON i.job_id = j.id "
+                "WHERE j.owner = ? AND j.cancelled = 0 AND i.state IN ('queued', 'running')",
+                (owner,),
+            ).fetchone()
+            if n >= max_in_flight:
+                raise QuotaExceeded(
+                    "jobs",
+                    f"{n} of your jobs are still running; at most {max_in_flight} at once "
+                    "(CALDOE_MAX_JOBS_IN_FLIGHT): wait for one to finish",
+                )
+        if max_bytes is not None:
+            (used,) = db.execute(
+                "SELECT COALESCE(SUM(LENGTH(i.request) + COALESCE(LENGTH(i.result), 0) "
+                "+ COALESCE(LENGTH(i.error), 0)), 0) FROM jobs j JOIN items i "
+                "ON i.job_id = j.id WHERE j.owner = ?",
+                (owner,),
+            ).fetchone()
+            if used + new_bytes > max_bytes:
+                raise QuotaExceeded(
+                    "bytes",
+                    f"your stored jobs hold {used} bytes; this one would pass the "
+                    f"{max_bytes}-byte quota (CALDOE_MAX_STORED_BYTES): delete finished jobs "
+                    "with DELETE /v1/jobs/{id}?purge=true",
+                )
+
+    @staticmethod
+    def _existing(db: sqlite3.Connection, owner: str, key: str | None, digest: str) -> str | None:
+        """The job this owner already submitted with this idempotency key (same body)."""
         row = db.execute(
-            "SELECT id FROM jobs WHERE owner = ? AND idempotency_key = ?", (owner, key)
+            "SELECT id, body_hash FROM jobs WHERE owner = ? AND idempotency_key = ?",
+            (owner, key),
         ).fetchone()
-        return str(row[0]) if row else None
+        if row is None:
+            return None
+        if row[1] is not None and row[1] != digest:
+            raise IdempotencyConflict(
+                "this Idempotency-Key was used for a different batch; use a new key for a new batch"
+            )
+        return str(row[0])
 
     # -- reading ---------------------------------------------------------------------------
 
@@ -213,24 +304,78 @@ class JobStore:
             count = db.execute("SELECT COUNT(*) FROM jobs WHERE owner = ?", (owner,)).fetchone()
         return [self._job(r) for r in rows], int(count[0])
 
-    def results(self, *, job_id: str, offset: int = 0, limit: int = -1) -> Iterator[str]:
-        """Finished items as JSON lines, in item order."""
+    def results(self, *, job_id: str, after: int = -1, limit: int | None = None) -> Iterator[str]:
+        """Finished items with an index above ``after`` as JSON lines, in item order, read
+        ``PAGE`` at a time (memory does not grow with the job); at most ``limit``."""
+        left = limit
+        while left is None or left > 0:
+            page = PAGE if left is None else min(PAGE, left)
+            with self._connect() as db:
+                rows = db.execute(
+                    "SELECT idx, client_id, action, state, result, error FROM items "
+                    "WHERE job_id = ? AND idx > ? AND state IN ('done', 'failed', 'cancelled') "
+                    "ORDER BY idx LIMIT ?",
+                    (job_id, after, page),
+                ).fetchall()
+            for idx, client_id, action, state, result, error in rows:
+                yield result_line(
+                    index=idx,
+                    client_id=client_id,
+                    action=action,
+                    status=state,
+                    result=result,
+                    error=error,
+                )
+            if len(rows) < page:
+                return
+            after = int(rows[-1][0])
+            if left is not None:
+                left -= len(rows)
+
+    # -- lifetime --------------------------------------------------------------------------
+
+    def purge(self, *, older_than_s: float, now: float | None = None) -> int:
+        """Delete finished (or cancelled) jobs whose last item finished more than
+        ``older_than_s`` ago, with their items, and give the pages back; returns how many."""
+        cutoff = (now if now is not None else time.time()) - older_than_s
         with self._connect() as db:
-            rows = db.execute(
-                "SELECT idx, client_id, action, state, result, error FROM items "
-                "WHERE job_id = ? AND state IN ('done', 'failed', 'cancelled') "
-                "ORDER BY idx LIMIT ? OFFSET ?",
-                (job_id, limit, offset),
-            ).fetchall()
-        for idx, client_id, action, state, result, error in rows:
-            yield result_line(
-                index=idx,
-                client_id=client_id,
-                action=action,
-                status=state,
-                result=result,
-                error=error,
-            )
+            db.execute("BEGIN IMMEDIATE")
+            ids = [
+                r[0]
+                for r in db.execute(
+                    "SELECT j.id FROM jobs j LEFT JOIN items i ON i.job_id = j.id "
+                    "GROUP BY j.id HAVING SUM(i.state IN ('queued', 'running')) = 0 "
+                    "AND COALESCE(MAX(i.finished), j.created) < ?",
+                    (cutoff,),
+                )
+            ]
+            self._delete(db, ids)
+            db.execute("COMMIT")
+            if ids:
+                db.executescript("PRAGMA incremental_vacuum;")  # execute() frees one page
+        return len(ids)
+
+    def delete_job(self, *, owner: str, job_id: str) -> bool:
+        """Remove a job and its results for good (cancelling what still runs)."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            row = db.execute(
+                "SELECT id FROM jobs WHERE id = ? AND owner = ?", (job_id, owner)
+            ).fetchone()
+            if row:
+                self._delete(db, [job_id])
+            db.execute("COMMIT")
+            if row:
+                db.executescript("PRAGMA incremental_vacuum;")  # execute() frees one page
+        return row is not None
+
+    @staticmethod
+    def _delete(db: sqlite3.Connection, ids: list[str]) -> None:
+        for k in range(0, len(ids), PAGE):
+            chunk = ids[k : k + PAGE]
+            marks = ",".join("?" * len(chunk))
+            db.execute(f"DELETE FROM items WHERE job_id IN ({marks})", chunk)
+            db.execute(f"DELETE FROM jobs WHERE id IN ({marks})", chunk)
 
     # -- cancelling ------------------------------------------------------------------------
 

@@ -31,7 +31,17 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     if measured.shape != (joints.shape[0], 3):
         raise InvalidInput("measured", "give one (X, Y, Z) point per pose")
     n = joints.shape[0]
+    if not np.all(np.isfinite(measured)):
+        raise InvalidInput("measured", "needs finite numbers")
     own = pair.covariances(measured)
+    singular = ~np.all(np.isfinite(own.reshape(n, -1)), axis=1)
+    if singular.any():
+        i = int(np.argmax(singular))
+        raise InvalidInput(
+            f"measured.{i}",
+            "the theodolites cannot triangulate this point: it lies on the line through "
+            "A and B (Y = 0), where the sight lines are parallel",
+        )
     cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
     r = identify(model, joints, measured, cov)
     jw = whitener(own, n) @ model.jacobians(joints, r.estimates).reshape(3 * n, -1)

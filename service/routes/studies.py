@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from fastapi import APIRouter, Body, HTTPException, Request, status
+from fastapi import APIRouter, Body, Depends, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
@@ -124,7 +124,10 @@ def make_router() -> APIRouter:
     of this process that uses CasADi; everything heavier runs in the solve pool's worker
     processes (:func:`run_heavy`).
     """
-    router = APIRouter(prefix="/v1/studies", tags=["studies"])
+    # the key before the body: an unauthenticated caller learns nothing of the schema
+    router = APIRouter(
+        prefix="/v1/studies", tags=["studies"], dependencies=[Depends(owner_of_request)]
+    )
     infos = [study_info(s) for s in served_studies()] + [
         analysis_study_info(s) for s in served_analysis_studies()
     ]
@@ -158,14 +161,12 @@ def make_router() -> APIRouter:
         model = REQUEST_MODELS[study.name]
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
-            owner_of_request(http)
             if request.monte_carlo is not None:  # type: ignore[attr-defined]
                 return await run_heavy(http, "analyze", request)
             limit = http.app.state.settings.request_time_limit_s
             return _json(actions.analyze(request, limit))
 
         async def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
-            owner_of_request(http)
             return await run_heavy(http, "optimize", request)
 
         # the annotations are strings (PEP 563); the body model is local, so set it here
@@ -180,7 +181,6 @@ def make_router() -> APIRouter:
         model = REQUEST_MODELS[study.name]
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
-            owner_of_request(http)
             # may search or sample at length (workspace maximum, Monte Carlo)
             return await run_heavy(http, "analyze", request)
 

@@ -46,3 +46,12 @@ def wait_done(
             return body  # type: ignore[no-any-return]
         time.sleep(0.05)
     raise AssertionError(f"job {job_id} not done in {timeout_s} s")
+
+
+def results_of(
+    c: TestClient, job_id: str, headers: dict[str, str] | None = None
+) -> list[dict[str, Any]]:
+    """A job's result lines, decoded."""
+    r = c.get(f"/v1/jobs/{job_id}/results", headers=headers or {})
+    assert r.status_code == 200, r.text
+    return [json.loads(x) for x in r.text.splitlines()]

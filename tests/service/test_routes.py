@@ -7,7 +7,7 @@ import json
 import pytest
 from fastapi.testclient import TestClient
 
-from tests.service.conftest import example, make_settings, wait_done
+from tests.service.conftest import example, make_settings, results_of, wait_done
 
 
 def test_health(client: TestClient) -> None:
@@ -142,7 +142,8 @@ def test_jobs_lifecycle(client: TestClient) -> None:
     done = wait_done(client, job["id"])
     assert done["status"] == "done"
     assert done["progress"] == {"done": 2, "failed": 1, "total": 3}
-    by_id = {x["id"]: x for x in done["results"]}
+    assert "results" not in done  # the status stays small: results are paged separately
+    by_id = {x["id"]: x for x in results_of(client, job["id"])}
     assert by_id["a"]["status"] == "done" and by_id["a"]["result"]["study"] == "precalibration"
     assert by_id["b"]["action"] == "optimize" and by_id["b"]["result"]["status"] == "optimal"
     assert by_id["c"]["status"] == "failed"
@@ -151,6 +152,14 @@ def test_jobs_lifecycle(client: TestClient) -> None:
     assert r.headers["content-type"].startswith("application/x-ndjson")
     lines = [json.loads(x) for x in r.text.splitlines()]
     assert [x["index"] for x in lines] == [0, 1, 2]
+    pages, after = [], -1
+    while True:  # the cursor walks the same lines two at a time
+        page = client.get(f"/v1/jobs/{job['id']}/results", params={"after": after, "limit": 2})
+        pages += [json.loads(x) for x in page.text.splitlines()]
+        if "x-next-cursor" not in page.headers:
+            break
+        after = int(page.headers["x-next-cursor"])
+    assert pages == lines
     listed = client.get("/v1/jobs").json()
     assert job["id"] in [j["id"] for j in listed["data"]] and listed["count"] >= 1
 
@@ -246,8 +255,8 @@ def test_analysis_only_study_is_served_from_the_catalogue(client: TestClient) ->
             ]
         },
     ).json()
-    done = wait_done(client, job["id"])
-    by_id = {x["id"]: x for x in done["results"]}
+    wait_done(client, job["id"])
+    by_id = {x["id"]: x for x in results_of(client, job["id"])}
     assert by_id["acc"]["status"] == "done"
     assert (
         by_id["opt"]["status"] == "failed" and "only analyzes" in by_id["opt"]["error"]["message"]
