@@ -5,6 +5,7 @@
     CaldoeError
      +-- InvalidInput(CaldoeError, ValueError)   a field breaks a rule; names both
      +-- SolverError(CaldoeError)                 a numerical solver failed unexpectedly
+     +-- TimeLimitReached(CaldoeError)            the request's time budget ran out
 
 An infeasible lab or a design that does not converge is *not* an error: it is an answer
 with a status (see :mod:`optim.design.status`).  Foreign exceptions (CasADi's
@@ -45,3 +46,15 @@ class SolverError(CaldoeError):
         super().__init__(message)
         self.status = status
         self.stats = stats or {}
+
+
+class TimeLimitReached(CaldoeError):
+    """The request's time budget (:mod:`optim.budget`) ran out in ``where``.
+
+    Raised by work that has no partial answer to give; work that has one stops early and
+    says so in its answer instead.
+    """
+
+    def __init__(self, where: str) -> None:
+        super().__init__(f"the time limit was reached in {where}")
+        self.where = where

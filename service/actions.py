@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from optim import analysis as core_analysis
+from optim import budget
 from optim.chain import InputSource
 from optim.design import optimize as core_optimize
 from optim.errors import InvalidInput
@@ -35,12 +36,13 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def _engine(fn: _F) -> _F:
-    """Run ``fn`` holding :data:`ENGINE`."""
+    """Run ``fn(req, time_limit_s, ...)`` holding :data:`ENGINE`, inside its time budget
+    (:mod:`optim.budget`: the core's long loops stop at it)."""
 
     @functools.wraps(fn)
-    def locked(*args: Any, **kwargs: Any) -> Any:
-        with ENGINE:
-            return fn(*args, **kwargs)
+    def locked(req: BaseModel, time_limit_s: float | None = None, **kwargs: Any) -> Any:
+        with ENGINE, budget.time_limit(time_limit_s):
+            return fn(req, time_limit_s, **kwargs)
 
     return locked  # type: ignore[return-value]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import queue
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 from pydantic import BaseModel
@@ -35,21 +35,33 @@ def run_local(
     items: Sequence[tuple[str | None, str, str]],
     executor: Executor,
     on_line: Callable[[str, bool], Any],
+    *,
+    skip: Collection[int] = (),
+    stop: threading.Event | None = None,
 ) -> None:
-    """Run every item on the executor's slots; ``on_line(line, ok)`` as each finishes."""
+    """Run every item on the executor's slots; ``on_line(line, ok)`` as each finishes.
+
+    Items whose index is in ``skip`` (finished by an earlier run) are not run again.  Once
+    ``stop`` is set, no item starts and no line is written for an item still running (its
+    worker may have been stopped under it: that is no answer of the item's own).
+    """
+    stop = stop or threading.Event()
     todo: queue.Queue[int] = queue.Queue()
     for i in range(len(items)):
-        todo.put(i)
+        if i not in skip:
+            todo.put(i)
     lock = threading.Lock()
 
     def slot(k: int) -> None:
-        while True:
+        while not stop.is_set():
             try:
                 i = todo.get_nowait()
             except queue.Empty:
                 return
             cid, action, req = items[i]
             ok, payload = executor.run(k, action, req)
+            if stop.is_set():
+                return
             line = result_line(
                 index=i,
                 client_id=cid,
@@ -64,5 +76,9 @@ def run_local(
     threads = [threading.Thread(target=slot, args=(k,), daemon=True) for k in range(executor.slots)]
     for t in threads:
         t.start()
-    for t in threads:
-        t.join()
+    try:
+        for t in threads:
+            t.join()
+    except KeyboardInterrupt:
+        stop.set()
+        raise

@@ -33,15 +33,35 @@ EXIT_ITEMS_FAILED = 1
 EXIT_BAD_INPUT = 2
 
 
+#: The largest request or batch file read (a larger one is refused before it is read whole).
+MAX_FILE_BYTES = 200_000_000
+
+
+def _file_error(msg: str, kind: str) -> actions.RequestError:
+    return actions.RequestError([{"loc": ["file"], "msg": msg, "type": kind}])
+
+
 def _read_text(path: str) -> str:
     try:
         if path == "-":
-            return sys.stdin.read()
-        with open(path, encoding="utf-8") as fh:
-            return fh.read()
+            stdin = getattr(sys.stdin, "buffer", None)  # a text-only stream in tests
+            raw = (
+                stdin.read(MAX_FILE_BYTES + 1)
+                if stdin is not None
+                else sys.stdin.read(MAX_FILE_BYTES + 1).encode()
+            )
+        else:
+            with open(path, "rb") as fh:
+                raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise actions.RequestError(
-            [{"loc": ["file"], "msg": f"cannot read {path}: {exc.strerror}", "type": "os_error"}]
+        raise _file_error(f"cannot read {path}: {exc.strerror}", "os_error") from exc
+    if len(raw) > MAX_FILE_BYTES:
+        raise _file_error(f"{path} is larger than {MAX_FILE_BYTES} bytes", "too_large")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise _file_error(
+            f"{path} is not a UTF-8 JSON text file (byte {exc.start} is not UTF-8)", "not_text"
         ) from exc
 
 
@@ -88,6 +108,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, help="local worker processes (default: the CPUs)")
     b.add_argument("--time-limit", type=float, default=600.0, help="seconds per item")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument(
+        "--resume",
+        metavar="OUT",
+        help="finish an interrupted batch: keep the lines already in OUT, run only the "
+        "items missing there, and append their lines to OUT",
+    )
     sc = sub.add_parser("schema", help="print the JSON Schema of a request or a batch file")
     sc.add_argument("what", choices=("request", "batch"))
     return p
@@ -183,7 +209,6 @@ def _is_loopback(host: str) -> bool:
 
 
 def _batch(args: argparse.Namespace) -> int:
-    from client.progress import ProgressBar
     from schemas.jobs import JobCreate
 
     data = _read(args.file)
@@ -193,7 +218,18 @@ def _batch(args: argparse.Namespace) -> int:
         raise actions.RequestError(
             [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
         ) from exc
-    out = open(args.out, "w", encoding="utf-8") if args.out else sys.stdout  # noqa: SIM115
+    if args.resume and (args.out or args.server):
+        raise actions.RequestError(
+            [
+                {
+                    "loc": ["--resume"],
+                    "msg": "--resume is its own --out, and runs locally",
+                    "type": "usage",
+                }
+            ]
+        )
+    done = _finished_indices(args.resume) if args.resume else set()
+    out = _open_out(args.resume or args.out, append=bool(args.resume))
     failed = 0
     try:
         if args.server:
@@ -206,36 +242,95 @@ def _batch(args: argparse.Namespace) -> int:
                     out.write(line.model_dump_json() + "\n")
                 failed = final.progress.failed
         else:
-            from service.batch import items_of, run_local
-            from service.config import Settings
-            from service.executors import make_executor
-
-            items = items_of(job)
-            workers = args.workers or Settings().workers
-            executor = make_executor(workers=workers, time_limit_s=args.time_limit, dask=args.dask)
-            bar = None if args.no_progress else ProgressBar(len(items))
-            counts = {"done": 0, "failed": 0}
-
-            def on_line(line: str, ok: bool) -> None:
-                out.write(line + "\n")
-                out.flush()
-                counts["done" if ok else "failed"] += 1
-                if bar:
-                    bar.update(
-                        counts["done"],
-                        counts["failed"],
-                        final=counts["done"] + counts["failed"] == len(items),
-                    )
-
-            try:
-                run_local(items, executor, on_line)
-            finally:
-                executor.close()
-            failed = counts["failed"]
+            failed = _batch_locally(args, job, out, done)
     finally:
         if out is not sys.stdout:
             out.close()
     return EXIT_ITEMS_FAILED if failed else EXIT_OK
+
+
+def _open_out(path: str | None, *, append: bool) -> Any:
+    if not path:
+        return sys.stdout
+    try:
+        return open(path, "a" if append else "w", encoding="utf-8")  # noqa: SIM115
+    except OSError as exc:
+        raise actions.RequestError(
+            [{"loc": ["--out"], "msg": f"cannot write {path}: {exc.strerror}", "type": "os_error"}]
+        ) from exc
+
+
+def _finished_indices(path: str) -> set[int]:
+    """Indices of the whole result lines in ``path``; a line cut short by an interruption is
+    dropped from the file, so it holds only true lines before more are appended."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+    except FileNotFoundError:
+        return set()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise actions.RequestError(
+            [{"loc": ["--resume"], "msg": f"cannot read {path}: {exc}", "type": "os_error"}]
+        ) from exc
+    kept, done = [], set()
+    for line in lines:
+        try:
+            index = json.loads(line)["index"]
+        except (ValueError, KeyError, TypeError):
+            continue
+        kept.append(line)
+        done.add(int(index))
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.writelines(x + "\n" for x in kept)
+    return done
+
+
+def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int]) -> int:
+    """Run the batch here; on Ctrl-C, write no line for the items cut short, say how to
+    finish, and exit 130."""
+    import threading
+
+    from client.progress import ProgressBar
+    from service.batch import items_of, run_local
+    from service.config import Settings
+    from service.executors import make_executor
+
+    items = items_of(job)
+    workers = args.workers or Settings().workers
+    executor = make_executor(workers=workers, time_limit_s=args.time_limit, dask=args.dask)
+    todo = len(items) - len(done & set(range(len(items))))
+    bar = None if args.no_progress else ProgressBar(todo)
+    counts = {"done": 0, "failed": 0}
+    stop = threading.Event()
+
+    def on_line(line: str, ok: bool) -> None:
+        out.write(line + "\n")
+        out.flush()
+        counts["done" if ok else "failed"] += 1
+        if bar:
+            bar.update(
+                counts["done"], counts["failed"], final=counts["done"] + counts["failed"] == todo
+            )
+
+    try:
+        run_local(items, executor, on_line, skip=done, stop=stop)
+    except KeyboardInterrupt:
+        stop.set()
+        written = len(done) + counts["done"] + counts["failed"]
+        where = args.resume or args.out
+        hint = (
+            f"; finish it with: caldoe batch {args.file} --resume {where}"
+            if where
+            else "; write to a file with --out to be able to resume"
+        )
+        print(
+            f"\ncaldoe: interrupted: {written} of {len(items)} items have a line{hint}",
+            file=sys.stderr,
+        )
+        raise SystemExit(130) from None
+    finally:
+        executor.close()
+    return counts["failed"]
 
 
 def _schema(args: argparse.Namespace) -> int:

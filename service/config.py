@@ -71,10 +71,11 @@ class Settings(BaseSettings):
         "(default: the CPUs).",
     )
     worker_memory_mb: int = Field(
-        2048,
-        ge=256,
-        description="Data-segment cap of each worker process, MiB: a request that needs "
-        "more fails with memory_limit (HTTP 413) instead of taking the machine.",
+        1024,
+        ge=64,
+        description="Memory one request may add to its worker process, MiB (a data-segment "
+        "cap above the loaded engine): a request that needs more fails with memory_limit "
+        "(HTTP 413) instead of taking the machine.",
     )
     max_work: float = Field(
         5e7,

@@ -27,6 +27,9 @@ from typing import Any, Protocol
 from service.worker import error_json, run_item
 
 _GRACE_S = 5.0
+_SYNC_GRACE_S = 1.5
+_START_S = 120.0  # a fresh worker imports numpy, CasADi and cvxpy: seconds on a busy machine
+_READY = "ready"
 log = logging.getLogger("caldoe.executors")
 
 
@@ -38,13 +41,32 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
+def _data_segment_bytes() -> int | None:
+    """This process's data segment now (``VmData``), or ``None`` where /proc has none."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmData:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 def _limit_memory(memory_mb: int | None) -> None:
-    """Cap this process's data segment (heap and anonymous mappings) at ``memory_mb``."""
+    """Give this process ``memory_mb`` of data segment above what the loaded engine takes.
+
+    The engine is imported first, so the cap measures what one request may add (numpy,
+    CasADi and the solvers reserve a few hundred MiB of address space on import).
+    """
     if not memory_mb:
         return
     import resource
 
-    cap = int(memory_mb) * 1024 * 1024
+    base = _data_segment_bytes()
+    if base is None:
+        return
+    cap = base + int(memory_mb) * 1024 * 1024
     with contextlib.suppress(ValueError, OSError):  # a platform without RLIMIT_DATA
         resource.setrlimit(resource.RLIMIT_DATA, (cap, cap))
 
@@ -52,8 +74,18 @@ def _limit_memory(memory_mb: int | None) -> None:
 def _serve(
     conn: Connection, target: Callable[..., tuple[bool, str]], memory_mb: int | None = None
 ) -> None:
-    """Worker process loop: one item at a time until the pipe closes."""
+    """Worker process loop: load the engine, say ready, then one item at a time until the
+    pipe closes (the item's clock starts only once the worker is ready)."""
+    import service.actions  # noqa: F401 - load the engine before measuring or serving
+
+    # Ctrl-C at a terminal reaches the whole process group: the parent decides what an
+    # interruption means, a worker dying under its item would be a false failure
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _limit_memory(memory_mb)
+    try:
+        conn.send(_READY)
+    except (BrokenPipeError, OSError):
+        return
     while True:
         try:
             msg = conn.recv()
@@ -85,6 +117,8 @@ class _Worker:
         self._memory_mb = memory_mb
         self._proc: Any = None
         self._conn: Connection | None = None
+        self._ready = False
+        self._closing = False
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
@@ -94,6 +128,7 @@ class _Worker:
         self._proc.start()
         child.close()
         self._conn = parent
+        self._ready = False
 
     def ensure_started(self) -> None:
         if self._proc is None or not self._proc.is_alive():
@@ -101,28 +136,36 @@ class _Worker:
             self._start()
 
     def _kill(self) -> None:
-        if self._proc is not None:
-            self._proc.kill()
-            self._proc.join(5)
-        if self._conn is not None:
-            self._conn.close()
+        proc, conn = self._proc, self._conn
         self._proc = self._conn = None
+        if proc is not None:
+            proc.kill()
+            proc.join(5)
+        if conn is not None:
+            conn.close()
 
     def call(self, msg: tuple[Any, ...], timeout: float) -> tuple[bool, str]:
         self.ensure_started()
-        assert self._conn is not None
+        conn, proc = self._conn, self._proc  # close() may clear them from another thread
+        assert conn is not None and proc is not None
         try:
-            self._conn.send(msg)
-            if self._conn.poll(timeout):
-                ok, payload = self._conn.recv()
+            if not self._ready:
+                if not conn.poll(_START_S):
+                    self._kill()
+                    return False, error_json(
+                        "worker_crash", f"a worker process did not start in {_START_S:.0f} s"
+                    )
+                self._ready = conn.recv() == _READY
+            conn.send(msg)
+            if conn.poll(timeout):
+                ok, payload = conn.recv()
                 return bool(ok), str(payload)
         except (EOFError, OSError):
-            code = None
-            if self._proc is not None:
-                self._proc.join(2.0)  # reap it, so the exit code is known
-                code = self._proc.exitcode
+            if self._closing:
+                return False, error_json("cancelled", "the pool was closed under this item")
+            proc.join(2.0)  # reap it, so the exit code is known
+            cause = _exit_cause(proc.exitcode)
             self._kill()
-            cause = _exit_cause(code)
             log.error("a worker process died running a %s item (%s)", msg[0], cause)
             return False, error_json(
                 "worker_crash", f"the worker process died ({cause}) while running this item"
@@ -134,6 +177,7 @@ class _Worker:
         )
 
     def close(self) -> None:
+        self._closing = True
         if self._conn is not None:
             with contextlib.suppress(OSError):
                 self._conn.send(None)
@@ -154,9 +198,11 @@ class LocalPool:
         target: Callable[..., tuple[bool, str]] = run_item,
         compiled: bool = False,
         memory_mb: int | None = None,
+        grace_s: float = _GRACE_S,
     ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
+        self.grace_s = grace_s
         self.compiled = compiled
         ctx = mp.get_context("spawn")
         self._workers = [_Worker(ctx, target, memory_mb) for _ in range(workers)]
@@ -172,7 +218,7 @@ class LocalPool:
         with self._locks[slot]:
             return self._workers[slot].call(
                 (action, request_json, self.time_limit_s, self.compiled),
-                self.time_limit_s + _GRACE_S,
+                self.time_limit_s + self.grace_s,
             )
 
     def close(self) -> None:
@@ -197,8 +243,15 @@ class SolvePool:
         memory_mb: int | None = None,
         target: Callable[..., tuple[bool, str]] = run_item,
     ) -> None:
+        # a synchronous caller waits: a solver call that ignores the deadline is stopped
+        # within 1.5 s of it
         self._pool = LocalPool(
-            workers, time_limit_s, target=target, compiled=compiled, memory_mb=memory_mb
+            workers,
+            time_limit_s,
+            target=target,
+            compiled=compiled,
+            memory_mb=memory_mb,
+            grace_s=_SYNC_GRACE_S,
         )
         self.slots = workers
         self._free = list(range(workers - 1, -1, -1))

@@ -13,6 +13,7 @@ import logging
 import uuid
 from typing import Any
 
+from optim.errors import TimeLimitReached
 from service import actions
 
 log = logging.getLogger("caldoe.worker")
@@ -29,6 +30,12 @@ def run_item(
     except actions.RequestError as exc:
         return False, json.dumps(
             {"type": "invalid_request", "message": str(exc), "errors": exc.errors}
+        )
+    except TimeLimitReached as exc:
+        return False, error_json(
+            "time_limit",
+            f"the request ran past its time limit ({exc}) and was stopped; give it a longer "
+            "limit (a batch job) or make it smaller",
         )
     except MemoryError:
         return False, error_json(

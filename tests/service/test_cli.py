@@ -145,3 +145,113 @@ def test_bad_input_exits_2_naming_the_field(
 def test_missing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     code, _, err = run(capsys, "analyze", str(tmp_path / "none.json"))
     assert code == 2 and "cannot read" in err
+
+
+def test_a_binary_file_is_refused_without_a_traceback(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    f = tmp_path / "x.bin"
+    f.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff")
+    code, _, err = run(capsys, "analyze", str(f))
+    assert code == 2 and "not a UTF-8 JSON text file" in err and "Traceback" not in err
+
+
+def test_an_oversized_file_is_refused_before_it_is_read_whole(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("service.cli.MAX_FILE_BYTES", 100)
+    f = tmp_path / "big.json"
+    f.write_text(json.dumps({"study": "precalibration", "pad": "x" * 500}))
+    code, _, err = run(capsys, "analyze", str(f))
+    assert code == 2 and "larger than 100 bytes" in err
+
+
+def test_batch_out_into_a_missing_folder_names_the_option(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "no" / "such" / "dir.jsonl"
+    code, _, err = run(capsys, "batch", str(EXAMPLES / "batch.json"), "--out", str(out))
+    assert code == 2 and "--out" in err and "Traceback" not in err
+
+
+def test_resume_runs_only_the_missing_items(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    batch = tmp_path / "b.json"
+    batch.write_text(
+        json.dumps({"requests": [{"id": f"r{i}", "study": "precalibration"} for i in range(4)]})
+    )
+    out = tmp_path / "out.jsonl"
+    code, _, _ = run(capsys, "batch", str(batch), "--out", str(out), "--no-progress")
+    assert code == 0
+    lines = out.read_text().splitlines()
+    # as an interruption leaves it: two whole lines and one cut short
+    out.write_text(lines[0] + "\n" + lines[2] + "\n" + lines[3][:20])
+    code, _, _ = run(capsys, "batch", str(batch), "--resume", str(out), "--no-progress")
+    assert code == 0
+    again = [json.loads(x) for x in out.read_text().splitlines()]
+    assert sorted(x["index"] for x in again) == [0, 1, 2, 3]  # each once, none redone
+    assert {x["id"] for x in again} == {"r0", "r1", "r2", "r3"}
+
+
+def test_ctrl_c_leaves_only_true_lines(tmp_path: Path) -> None:
+    """SIGINT to the whole process group, as a terminal sends it, mid-batch."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    batch = tmp_path / "b.json"
+    items = [
+        {"id": f"r{i}", "study": "precalibration", "action": "optimize", "solver": {"starts": 40}}
+        for i in range(40)
+    ]
+    batch.write_text(json.dumps({"requests": items}))
+    out = tmp_path / "out.jsonl"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "batch",
+            str(batch),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--no-progress",
+        ],
+        start_new_session=True,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and (not out.exists() or not out.read_text()):
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "--resume" in err
+    lines = [json.loads(x) for x in out.read_text().splitlines()]
+    assert 0 < len(lines) < 40
+    assert all(x["status"] == "done" for x in lines)  # no false worker_crash line
+    code = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "batch",
+            str(batch),
+            "--resume",
+            str(out),
+            "--workers",
+            "2",
+            "--no-progress",
+        ],
+        capture_output=True,
+        timeout=600,
+    ).returncode
+    assert code == 0
+    final = [json.loads(x) for x in out.read_text().splitlines()]
+    assert sorted(x["index"] for x in final) == list(range(40))

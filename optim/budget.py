@@ -1,0 +1,57 @@
+"""The time budget of the work in progress, checked where the work is done.
+
+The caller (the service, a batch worker, the CLI) opens :func:`time_limit` around one
+request; long loops of the core call :func:`check` between iterations (Monte Carlo chunks,
+workspace starts, inverse-kinematics rounds, Gauss-Newton steps, exchange sweeps) and stop
+with :class:`~optim.errors.TimeLimitReached` once the deadline has passed, or consult
+:func:`expired` to stop early and answer with what they have.  A context variable carries
+the deadline, so it follows the request into any function without a parameter and a
+thread (or a task) never sees another request's deadline.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+
+from optim.errors import TimeLimitReached
+
+_DEADLINE: ContextVar[float | None] = ContextVar("caldoe_deadline", default=None)
+
+
+@contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Give the work inside ``seconds`` (``None``: no limit; an enclosing limit still holds,
+    whichever ends first)."""
+    outer = _DEADLINE.get()
+    mine = None if seconds is None else time.monotonic() + seconds
+    deadline = mine if outer is None else (outer if mine is None else min(outer, mine))
+    token = _DEADLINE.set(deadline)
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
+
+
+def deadline() -> float | None:
+    """The ``time.monotonic()`` value at which the current work must stop, if any."""
+    return _DEADLINE.get()
+
+
+def remaining() -> float | None:
+    """Seconds left (never negative), or ``None`` without a limit."""
+    d = _DEADLINE.get()
+    return None if d is None else max(d - time.monotonic(), 0.0)
+
+
+def expired() -> bool:
+    d = _DEADLINE.get()
+    return d is not None and time.monotonic() > d
+
+
+def check(where: str) -> None:
+    """Raise :class:`TimeLimitReached` naming ``where`` once the deadline has passed."""
+    if expired():
+        raise TimeLimitReached(where)
