@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from optim import budget
 from optim.identification.model import CalibrationModel, is_angle
 from optim.propagation.observations import FloatArray
 
@@ -136,6 +137,7 @@ def identify(
     base = [names.index(b) for b in ident.base]
     status, it = "not_converged", 0
     while it < max_iter:
+        budget.check("the Gauss-Newton identification")
         it += 1
         r = winv @ (model.positions(qs, theta).reshape(-1) - y)
         jw = winv @ model.jacobians(qs, theta).reshape(3 * n, -1)[:, base]

@@ -14,10 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optim import budget
 from optim.errors import InvalidInput
 from optim.kinematics.chain import Robot
 from optim.propagation.observations import FloatArray
 from optim.propagation.regions import Ellipsoid, confidence_ellipsoid, zonotope_ellipsoid
+
+_MC_CHUNK = 20_000  # draws per batch of the Monte Carlo
 
 
 @dataclass(frozen=True)
@@ -105,15 +108,28 @@ def _monte_carlo(
     if not 100 <= samples <= 2_000_000:
         raise InvalidInput("monte_carlo.samples", "must be between 100 and 2000000")
     rng = np.random.default_rng(seed)
-    draws = q + rng.standard_normal((samples, q.size)) * sigma
-    dev = (robot.fk_many(draws) - pos) @ plane.T
-    emp = np.atleast_2d(np.cov(dev, rowvar=False))
+    inv = np.linalg.pinv(cov)
+    k = plane.shape[0]
+    total, outer, inside_count, n = np.zeros(k), np.zeros((k, k)), 0, 0
+    # in chunks: memory stays flat in ``samples``, and the deadline is checked between them
+    for start in range(0, samples, _MC_CHUNK):
+        if start:
+            budget.check("the positioning-accuracy Monte Carlo")
+        m = min(_MC_CHUNK, samples - start)
+        draws = q + rng.standard_normal((m, q.size)) * sigma
+        dev = (robot.fk_many(draws) - pos) @ plane.T
+        total += dev.sum(axis=0)
+        outer += dev.T @ dev
+        inside_count += int(
+            np.sum(np.einsum("ni,ij,nj->n", dev, inv, dev) <= (ell.quantile or 0.0))
+        )
+        n += m
+    mean = total / n
+    emp = np.atleast_2d((outer - n * np.outer(mean, mean)) / (n - 1))
     axes = ell.axes
     first = np.einsum("ij,jk,ik->i", axes, cov, axes)
     second = np.einsum("ij,jk,ik->i", axes, emp, axes)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.sqrt(np.where(first > 0, second / first, np.nan))
-    inv = np.linalg.pinv(cov)
-    d2 = np.einsum("ni,ij,nj->n", dev, inv, dev)
-    inside = float(np.mean(d2 <= (ell.quantile or 0.0)))
-    return AccuracyMonteCarlo(samples, seed, dev.mean(axis=0), emp, ratio, inside)
+    inside = inside_count / n
+    return AccuracyMonteCarlo(samples, seed, mean, emp, ratio, inside)

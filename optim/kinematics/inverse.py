@@ -34,6 +34,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from optim import budget
 from optim.errors import InvalidInput
 from optim.fastcall import evaluate_rows
 from optim.kinematics.chain import Robot
@@ -219,6 +220,7 @@ def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):
     for _ in range(max_iter):
         if not active.any():
             break
+        budget.check("inverse kinematics")
         idx = np.flatnonzero(active)
         j, r = jac[idx], res[idx]
         jt = np.swapaxes(j, 1, 2)

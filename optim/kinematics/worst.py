@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
+from optim import budget
 from optim.kinematics.chain import Robot
 from optim.propagation.observations import FloatArray
 
@@ -57,8 +58,11 @@ def workspace_maximum(
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     m = int(np.ceil(np.log2(max(starts, 2))))
     x0s = lo + qmc.Sobol(d=robot.dof, scramble=True, seed=seed).random_base2(m)[:starts] * (hi - lo)
-    best_v, best_q, ok = -1.0, x0s[0], 0
+    best_v, best_q, ok, ran = -1.0, x0s[0], 0, 0
     for x0 in x0s:
+        if ran and budget.expired():  # the request's time is up: the best start so far
+            break
+        ran += 1
         r = solver(x0=x0, p=par, lbx=lower, ubx=upper)
         v = float(np.sqrt(max(-float(r["f"]), 0.0)))
         if solver.stats().get("success", False):
@@ -66,4 +70,6 @@ def workspace_maximum(
             if v > best_v:
                 best_v, best_q = v, np.asarray(r["x"].full()).ravel()
     status = "optimal" if ok else "not_converged"
-    return WorkspaceMaximum(max(best_v, 0.0), best_q, len(x0s), ok, status)
+    if ran < len(x0s):
+        status = "time_limit"
+    return WorkspaceMaximum(max(best_v, 0.0), best_q, ran, ok, status)

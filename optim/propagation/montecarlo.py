@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from optim import budget
 from optim.errors import InvalidInput
 from optim.propagation.measures import coverage_factor
 from optim.propagation.observations import FloatArray, ObservationBlock, sample_blocks
@@ -126,7 +127,7 @@ def run(
     left = samples
     stopped = False
     while left > 0:
-        if deadline is not None and chunks and time.monotonic() > deadline:
+        if chunks and ((deadline is not None and time.monotonic() > deadline) or budget.expired()):
             stopped = True
             break
         n = min(_CHUNK, left)

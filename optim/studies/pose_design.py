@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import qmc
 
+from optim import budget
 from optim.errors import InvalidInput
 from optim.identification.design import design_poses
 from optim.studies.calibration_input import joint_rows, model_from, pair_from
@@ -62,7 +63,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         placement_bounds=bounds.get("placement_bounds"),
         tool_bounds=bounds.get("tool_bounds"),
         weighting=request.get("weighting", "triangulation"),
-        time_limit_s=float(request.get("time_limit_s", 120.0)),
+        time_limit_s=min(float(request.get("time_limit_s", 120.0)), budget.remaining() or 1e300),
     )
     cov = pair.covariances(d.points)
     poses = [

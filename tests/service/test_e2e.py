@@ -29,8 +29,8 @@ def _free_port() -> int:
 class Server:
     """``caldoe serve`` in its own process group, so a SIGKILL takes its workers too."""
 
-    def __init__(self, db: Path, port: int) -> None:
-        self.db, self.port = db, port
+    def __init__(self, db: Path, port: int, **env: str) -> None:
+        self.db, self.port, self.env = db, port, env
         self.url = f"http://127.0.0.1:{port}"
         self.proc: subprocess.Popen[bytes] | None = None
 
@@ -40,6 +40,7 @@ class Server:
             CALDOE_DB_PATH=str(self.db),
             CALDOE_WORKERS="2",
             CALDOE_POLL_INTERVAL_S="0.02",
+            **self.env,
         )
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port)],

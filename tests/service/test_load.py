@@ -1,0 +1,161 @@
+"""A real ``caldoe serve`` under concurrent load and oversized requests (loopback only, every
+loop bounded in count and time).
+
+Once, two concurrent optimize requests crashed the HTTP worker (segfault: cached Ipopt
+solvers shared by threads), and one accepted request could take gigabytes and ignore the
+time limit.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Iterator
+
+import httpx
+import psutil
+import pytest
+
+from tests.service.test_e2e import Server, _free_port
+
+TIME_LIMIT_S = 4.0
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    s = Server(
+        tmp_path_factory.mktemp("load") / "jobs.sqlite",
+        _free_port(),
+        CALDOE_HTTP_WORKERS="1",
+        CALDOE_MAX_CONCURRENT_SOLVES="2",
+        CALDOE_REQUEST_TIME_LIMIT_S=str(TIME_LIMIT_S),
+    )
+    s.start()
+    yield s
+    s.stop()
+
+
+def _clients(
+    url: str,
+    plan: list[tuple[str, dict]],
+    seconds: float,  # type: ignore[type-arg]
+) -> collections.Counter[tuple[str, object]]:
+    """One thread per ``(path, body)`` posting until ``seconds`` pass; counts outcomes."""
+    counts: collections.Counter[tuple[str, object]] = collections.Counter()
+    lock = threading.Lock()
+    t_end = time.monotonic() + seconds
+
+    def client(path: str, body: dict) -> None:  # type: ignore[type-arg]
+        with httpx.Client(base_url=url, timeout=60) as c:
+            for _ in range(100_000):  # bounded; time ends it first
+                if time.monotonic() > t_end:
+                    return
+                try:
+                    r = c.post(path, json=body)
+                    outcome: object = r.status_code
+                    if r.status_code == 200 and "optimize" in path:
+                        outcome = r.json()["status"]
+                except httpx.HTTPError as exc:
+                    outcome = type(exc).__name__
+                with lock:
+                    counts[(path.rsplit("/", 1)[-1], outcome)] += 1
+                if outcome == 429:
+                    time.sleep(0.02)
+
+    threads = [threading.Thread(target=client, args=p) for p in plan]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(seconds + 120)
+    return counts
+
+
+def _tree_rss(pid: int) -> int:
+    proc = psutil.Process(pid)
+    return sum(p.memory_info().rss for p in [proc, *proc.children(recursive=True)])
+
+
+OPTIMIZE = ("/v1/studies/precalibration/optimize", {"study": "precalibration"})
+ANALYZE = ("/v1/studies/precalibration/analyze", {"study": "precalibration"})
+
+
+def test_sixteen_concurrent_optimize_clients_on_one_http_worker(one_worker: Server) -> None:
+    counts = _clients(one_worker.url, [OPTIMIZE] * 16, seconds=30.0)
+    outcomes = {k[1] for k in counts}
+    assert outcomes <= {"optimal", 429}, counts
+    assert counts[("optimize", "optimal")] >= 30  # the solve pool kept working
+    with httpx.Client(base_url=one_worker.url) as c:  # and the server is still there
+        assert c.get("/v1/health").status_code == 200
+    assert one_worker.proc is not None and one_worker.proc.poll() is None
+
+
+def test_mixed_analyze_and_optimize_load_has_no_failures(one_worker: Server) -> None:
+    counts = _clients(one_worker.url, [ANALYZE] * 16 + [OPTIMIZE] * 8, seconds=10.0)
+    bad = {k: n for k, n in counts.items() if k[1] not in (200, 429, "optimal")}
+    assert not bad, counts
+    assert counts[("analyze", 200)] > 100 and counts[("optimize", "optimal")] > 5
+
+
+def _chain(links: int) -> dict:  # type: ignore[type-arg]
+    return {
+        "links": [
+            {"convention": "dh", "a": 100.0, "alpha": 90.0 if i % 2 else -90.0, "d": 50.0}
+            for i in range(links)
+        ]
+    }
+
+
+HEAVY = [
+    pytest.param(
+        "positioning_accuracy",
+        {
+            "study": "positioning_accuracy",
+            "robot": _chain(24),
+            "joints": [10.0] * 24,
+            "joint_std": [0.01] * 24,
+            "monte_carlo": {"samples": 2_000_000, "seed": 0},
+        },
+        id="24-link-2M-samples",
+    ),
+    pytest.param(
+        "precalibration",
+        {"study": "precalibration", "monte_carlo": {"samples": 1_000_000, "seed": 0}},
+        id="precalibration-1M-samples",
+    ),
+]
+
+
+@pytest.mark.parametrize(("study", "body"), HEAVY)
+def test_an_oversized_request_is_bounded_in_time_and_memory(
+    one_worker: Server,
+    study: str,
+    body: dict,  # type: ignore[type-arg]
+) -> None:
+    assert one_worker.proc is not None
+    before = _tree_rss(one_worker.proc.pid)
+    peak = [before]
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.wait(0.1):
+            peak[0] = max(peak[0], _tree_rss(one_worker.proc.pid))  # type: ignore[union-attr]
+
+    w = threading.Thread(target=watch)
+    w.start()
+    t0 = time.monotonic()
+    try:
+        with httpx.Client(base_url=one_worker.url, timeout=120) as c:
+            r = c.post(f"/v1/studies/{study}/analyze", json=body)
+    finally:
+        done.set()
+        w.join()
+    elapsed = time.monotonic() - t0
+    assert elapsed <= TIME_LIMIT_S + 2.0, elapsed
+    assert r.status_code in (200, 413, 422, 504), r.text
+    if r.status_code == 200:  # stopped early with what it had
+        mc = r.json()["monte_carlo"]
+        assert mc.get("stopped_early", True)
+    else:
+        assert "limit" in r.json()["detail"] or r.status_code == 422
+    assert peak[0] - before < 1024**3, (before, peak[0])
