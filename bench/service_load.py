@@ -2,7 +2,8 @@
 
 Prints analyze latency p50/p99 and requests per second at concurrency 1 and 16 against a
 real ``caldoe serve`` (goals: p99 under 20 ms at concurrency 16, at least 500 requests per
-second), and the batch throughput of the local process pool against serial execution
+second), the mixed analyze + optimize load (goal: no failure but 429) with the optimize
+throughput, and the batch throughput of the local process pool against serial execution
 (goal: a speed-up of at least 1.7 on this 2-core machine).
 
 The load comes from ``wrk`` when it is installed (``apt-get install wrk``: a C client that
@@ -138,6 +139,42 @@ def with_wrk(url: str, conc: int, seconds: float) -> str:
     return f"p50 {ms('50%'):6.2f} ms  p99 {ms('99%'):6.2f} ms  {rate:7.0f} req/s (wrk{bad})"
 
 
+async def mixed(url: str, seconds: float, analyzers: int = 16, optimizers: int = 8) -> str:
+    """Analyze clients beside optimize clients (the load that once crashed the workers):
+    counts every outcome; 429 is the only refusal allowed."""
+    counts: dict[str, int] = {}
+    lat: dict[str, list[float]] = {"analyze": [], "optimize": []}
+    limits = httpx.Limits(max_connections=analyzers + optimizers)
+    t_end = time.perf_counter() + seconds
+    async with httpx.AsyncClient(base_url=url, limits=limits, timeout=120) as c:
+
+        async def worker(action: str) -> None:
+            while time.perf_counter() < t_end:
+                t = time.perf_counter()
+                try:
+                    r = await c.post(f"/v1/studies/precalibration/{action}", json=REQUEST)
+                    key = f"{action} {r.status_code}"
+                    if r.status_code == 200:
+                        lat[action].append(time.perf_counter() - t)
+                    elif r.status_code == 429:
+                        await asyncio.sleep(0.02)
+                except httpx.HTTPError as exc:
+                    key = f"{action} {type(exc).__name__}"
+                counts[key] = counts.get(key, 0) + 1
+
+        await asyncio.gather(
+            *(worker("analyze") for _ in range(analyzers)),
+            *(worker("optimize") for _ in range(optimizers)),
+        )
+    failures = sum(n for k, n in counts.items() if not k.endswith((" 200", " 429")))
+    a = np.array(lat["analyze"]) * 1000
+    return (
+        f"{failures} failures; analyze p50 {np.percentile(a, 50):.2f} ms p99 "
+        f"{np.percentile(a, 99):.2f} ms; optimize {len(lat['optimize']) / seconds:.1f}/s "
+        f"answered; outcomes {dict(sorted(counts.items()))}"
+    )
+
+
 def batch(items: int) -> tuple[float, float]:
     reqs = [
         (
@@ -184,6 +221,10 @@ def main() -> None:
                     f"  concurrency 16: {asyncio.run(concurrent(url, args.requests, 16))} "
                     "(httpx, sharing the cores with the server)"
                 )
+            print(
+                f"mixed load, 16 analyze + 8 optimize clients for {args.seconds:.0f} s: "
+                f"{asyncio.run(mixed(url, args.seconds))}"
+            )
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(15)
