@@ -7,6 +7,11 @@ with :class:`~optim.errors.TimeLimitReached` once the deadline has passed, or co
 :func:`expired` to stop early and answer with what they have.  A context variable carries
 the deadline, so it follows the request into any function without a parameter and a
 thread (or a task) never sees another request's deadline.
+
+The same context carries a work limit (:func:`work_limit`): before a loop whose size the
+request chose (Monte Carlo draws, candidate poses, targets, workspace starts, fitted
+points), :func:`admit` compares what it will evaluate with the limit and refuses the
+request up front, naming the field, rather than running out of memory or time half way.
 """
 
 from __future__ import annotations
@@ -16,9 +21,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
-from optim.errors import TimeLimitReached
+from optim.errors import InvalidInput, TimeLimitReached
 
 _DEADLINE: ContextVar[float | None] = ContextVar("caldoe_deadline", default=None)
+_WORK: ContextVar[float | None] = ContextVar("caldoe_work_limit", default=None)
 
 
 @contextmanager
@@ -55,3 +61,25 @@ def check(where: str) -> None:
     """Raise :class:`TimeLimitReached` naming ``where`` once the deadline has passed."""
     if expired():
         raise TimeLimitReached(where)
+
+
+@contextmanager
+def work_limit(numbers: float | None) -> Iterator[None]:
+    """Allow at most ``numbers`` evaluated numbers per sized loop (``None``: no limit)."""
+    token = _WORK.set(numbers)
+    try:
+        yield
+    finally:
+        _WORK.reset(token)
+
+
+def admit(field: str, amount: float, what: str) -> None:
+    """Refuse the request (:class:`InvalidInput` on ``field``) if ``amount`` numbers of
+    ``what`` pass the work limit."""
+    limit = _WORK.get()
+    if limit is not None and amount > limit:
+        raise InvalidInput(
+            field,
+            f"asks for about {amount:.3g} evaluated numbers ({what}); this server allows "
+            f"{limit:.3g} per request (CALDOE_MAX_WORK): ask for less",
+        )

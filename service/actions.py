@@ -36,12 +36,19 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def _engine(fn: _F) -> _F:
-    """Run ``fn(req, time_limit_s, ...)`` holding :data:`ENGINE`, inside its time budget
-    (:mod:`optim.budget`: the core's long loops stop at it)."""
+    """Run ``fn(req, time_limit_s, ...)`` holding :data:`ENGINE`, inside its time budget and
+    its work limit ``max_work`` (:mod:`optim.budget`: the core's long loops stop at the one
+    and its sized loops refuse to start past the other)."""
 
     @functools.wraps(fn)
-    def locked(req: BaseModel, time_limit_s: float | None = None, **kwargs: Any) -> Any:
-        with ENGINE, budget.time_limit(time_limit_s):
+    def locked(
+        req: BaseModel,
+        time_limit_s: float | None = None,
+        *,
+        max_work: float | None = None,
+        **kwargs: Any,
+    ) -> Any:
+        with ENGINE, budget.time_limit(time_limit_s), budget.work_limit(max_work):
             return fn(req, time_limit_s, **kwargs)
 
     return locked  # type: ignore[return-value]
@@ -175,7 +182,12 @@ ACTIONS = ("analyze", "optimize")
 
 
 def run(
-    data: Any, action: str, time_limit_s: float | None = None, *, compiled: bool = False
+    data: Any,
+    action: str,
+    time_limit_s: float | None = None,
+    *,
+    compiled: bool = False,
+    max_work: float | None = None,
 ) -> BaseModel:
     """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
     if action not in ACTIONS:
@@ -189,10 +201,10 @@ def run(
             raise RequestError(
                 [{"loc": ["action"], "msg": f"{study} only analyzes", "type": "value_error"}]
             )
-        return run_analysis_study(req, time_limit_s)
+        return run_analysis_study(req, time_limit_s, max_work=max_work)
     if action == "analyze":
-        return analyze(req, time_limit_s)
-    return optimize(req, time_limit_s, compiled=compiled)
+        return analyze(req, time_limit_s, max_work=max_work)
+    return optimize(req, time_limit_s, compiled=compiled, max_work=max_work)
 
 
 @_engine

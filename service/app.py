@@ -29,6 +29,101 @@ from service.store import JobStore, StoreError
 log = logging.getLogger("caldoe")
 
 
+class RequireKey:
+    """Pure ASGI middleware: with API keys set, a request without a valid one gets 401
+    before anything reads its body (FastAPI parses a JSON body before any dependency)."""
+
+    def __init__(self, app: Any, settings: Settings, public: frozenset[str]) -> None:
+        self.app = app
+        self.settings = settings
+        self.public = public
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] == "http" and scope.get("path") not in self.public:
+            from fastapi import HTTPException
+
+            from service.deps import authenticate
+
+            headers = {
+                k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]
+            }
+            try:
+                authenticate(self.settings, headers.get("x-api-key"), headers.get("authorization"))
+            except HTTPException as exc:
+                body = json.dumps({"detail": exc.detail}).encode()
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": exc.status_code,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                            (b"www-authenticate", b"Bearer"),
+                        ],
+                    }
+                )
+                await send({"type": "http.response.body", "body": body})
+                return
+        await self.app(scope, receive, send)
+
+
+class CatchAll:
+    """Pure ASGI middleware: an unexpected error becomes a JSON 500 with an error id.
+
+    The traceback goes to the server's log only.  Unlike an exception handler (after which
+    Starlette re-raises, and the server drops the connection), the error ends here, so the
+    response is complete and the client's connection stays usable.
+    """
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracking_send(message: Any) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        except Exception as exc:  # noqa: BLE001 - the one place unknown errors end
+            error_id = uuid.uuid4().hex[:12]
+            log.error(
+                "internal error %s on %s %s",
+                error_id,
+                scope.get("method"),
+                scope.get("path"),
+                exc_info=exc,
+            )
+            if started:  # too late for a status: end the body so the framing stays valid
+                await send({"type": "http.response.body", "body": b"", "more_body": False})
+                return
+            body = json.dumps(
+                {
+                    "detail": f"an internal error occurred (error id {error_id}); "
+                    "the server's log has the details",
+                    "error_id": error_id,
+                }
+            ).encode()
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 500,
+                    "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", str(len(body)).encode()),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": body})
+
+
 class BodyLimit:
     """Pure ASGI middleware: a body over ``max_bytes`` gets 413 before anything parses it.
 
@@ -235,6 +330,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
                 compiled=settings.compile_nlp,
                 dask=settings.dask_scheduler,
                 memory_mb=settings.worker_memory_mb,
+                max_work=settings.max_work,
             ),
             settings.poll_interval_s,
             retention_s=settings.job_retention_days * 86400.0,
@@ -243,15 +339,20 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         else None
     )
     app.openapi = lambda: _openapi_with_keys(app)  # type: ignore[method-assign]
-    app.include_router(health.router)
+
+    def operation_id(route: Any) -> str:  # reads well in a generated client
+        return str(route.name)  # analyze_precalibration, submit_job, ...
+
+    app.include_router(health.router, generate_unique_id_function=operation_id)
     app.state.solve_pool = SolvePool(
         settings.max_concurrent_solves,
         settings.request_time_limit_s,
         compiled=settings.compile_nlp,
         memory_mb=settings.worker_memory_mb,
+        max_work=settings.max_work,
     )
-    app.include_router(studies.make_router())
-    app.include_router(jobs.router)
+    app.include_router(studies.make_router(), generate_unique_id_function=operation_id)
+    app.include_router(jobs.router, generate_unique_id_function=operation_id)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -270,25 +371,11 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             headers={"Retry-After": "2"},
         )
 
-    @app.exception_handler(Exception)
-    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
-        # the traceback stays in the server's log; the client gets an id to quote
-        error_id = uuid.uuid4().hex[:12]
-        log.error(
-            "internal error %s on %s %s",
-            error_id,
-            request.method,
-            request.url.path,
-            exc_info=exc,
-        )
-        return JSONResponse(
-            status_code=500,
-            content={
-                "detail": f"an internal error occurred (error id {error_id}); "
-                "the server's log has the details",
-                "error_id": error_id,
-            },
-        )
-
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    if settings.auth_enabled:
+        public = {"/v1/health"}
+        if _docs_public(settings):
+            public |= {"/docs", "/docs/oauth2-redirect", "/redoc", "/openapi.json"}
+        app.add_middleware(RequireKey, settings=settings, public=frozenset(public))
+    app.add_middleware(CatchAll)
     return app

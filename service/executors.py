@@ -165,16 +165,22 @@ class _Worker:
                 return False, error_json("cancelled", "the pool was closed under this item")
             proc.join(2.0)  # reap it, so the exit code is known
             cause = _exit_cause(proc.exitcode)
-            self._kill()
+            self._restart()
             log.error("a worker process died running a %s item (%s)", msg[0], cause)
             return False, error_json(
                 "worker_crash", f"the worker process died ({cause}) while running this item"
             )
         log.warning("a %s item ran past %.0f s: its worker was stopped", msg[0], timeout)
-        self._kill()
+        self._restart()
         return False, error_json(
             "time_limit", f"the item ran longer than {timeout:.0f} s and was stopped"
         )
+
+    def _restart(self) -> None:
+        """Replace a stopped worker at once: it loads the engine before the next item."""
+        self._kill()
+        if not self._closing:
+            self._start()
 
     def close(self) -> None:
         self._closing = True
@@ -199,10 +205,12 @@ class LocalPool:
         compiled: bool = False,
         memory_mb: int | None = None,
         grace_s: float = _GRACE_S,
+        max_work: float | None = None,
     ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
         self.grace_s = grace_s
+        self.max_work = max_work
         self.compiled = compiled
         ctx = mp.get_context("spawn")
         self._workers = [_Worker(ctx, target, memory_mb) for _ in range(workers)]
@@ -217,7 +225,7 @@ class LocalPool:
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
         with self._locks[slot]:
             return self._workers[slot].call(
-                (action, request_json, self.time_limit_s, self.compiled),
+                (action, request_json, self.time_limit_s, self.compiled, self.max_work),
                 self.time_limit_s + self.grace_s,
             )
 
@@ -241,6 +249,7 @@ class SolvePool:
         *,
         compiled: bool = False,
         memory_mb: int | None = None,
+        max_work: float | None = None,
         target: Callable[..., tuple[bool, str]] = run_item,
     ) -> None:
         # a synchronous caller waits: a solver call that ignores the deadline is stopped
@@ -252,6 +261,7 @@ class SolvePool:
             compiled=compiled,
             memory_mb=memory_mb,
             grace_s=_SYNC_GRACE_S,
+            max_work=max_work,
         )
         self.slots = workers
         self._free = list(range(workers - 1, -1, -1))
@@ -279,7 +289,12 @@ class DaskPool:
     """Items as tasks on an existing Dask distributed cluster."""
 
     def __init__(
-        self, address: str, time_limit_s: float, slots: int | None = None, compiled: bool = False
+        self,
+        address: str,
+        time_limit_s: float,
+        slots: int | None = None,
+        compiled: bool = False,
+        max_work: float | None = None,
     ) -> None:
         try:
             from distributed import Client
@@ -292,12 +307,19 @@ class DaskPool:
         self.slots = slots or threads
         self.time_limit_s = time_limit_s
         self.compiled = compiled
+        self.max_work = max_work
 
     def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
         from distributed import TimeoutError as DaskTimeout
 
         fut = self.client.submit(
-            run_item, action, request_json, self.time_limit_s, self.compiled, pure=False
+            run_item,
+            action,
+            request_json,
+            self.time_limit_s,
+            self.compiled,
+            self.max_work,
+            pure=False,
         )
         try:
             ok, payload = fut.result(timeout=self.time_limit_s + _GRACE_S)
@@ -319,8 +341,11 @@ def make_executor(
     dask: str | None,
     compiled: bool = False,
     memory_mb: int | None = None,
+    max_work: float | None = None,
 ) -> Executor:
     """The local pool, or the Dask cluster at ``dask``."""
     if dask:
-        return DaskPool(dask, time_limit_s, compiled=compiled)
-    return LocalPool(workers, time_limit_s, compiled=compiled, memory_mb=memory_mb)
+        return DaskPool(dask, time_limit_s, compiled=compiled, max_work=max_work)
+    return LocalPool(
+        workers, time_limit_s, compiled=compiled, memory_mb=memory_mb, max_work=max_work
+    )

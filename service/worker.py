@@ -20,12 +20,16 @@ log = logging.getLogger("caldoe.worker")
 
 
 def run_item(
-    action: str, request_json: str, time_limit_s: float | None, compiled: bool = False
+    action: str,
+    request_json: str,
+    time_limit_s: float | None,
+    compiled: bool = False,
+    max_work: float | None = None,
 ) -> tuple[bool, str]:
     """Run ``action`` on a request; returns ``(ok, JSON text)`` of the response or error."""
     try:
         data: Any = json.loads(request_json)
-        response = actions.run(data, action, time_limit_s, compiled=compiled)
+        response = actions.run(data, action, time_limit_s, compiled=compiled, max_work=max_work)
         return True, response.model_dump_json()
     except actions.RequestError as exc:
         return False, json.dumps(

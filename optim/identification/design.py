@@ -28,6 +28,7 @@ import casadi as ca
 import cvxpy as cp
 import numpy as np
 
+from optim import budget
 from optim.errors import InvalidInput, SolverError
 from optim.identification.identify import column_scales
 from optim.identification.measurement import TheodolitePair
@@ -65,6 +66,12 @@ def pool(
     if weighting not in WEIGHTINGS:
         raise InvalidInput("weighting", f"must be one of {list(WEIGHTINGS)}")
     qs = np.atleast_2d(np.asarray(joints, dtype=float))
+    k = len(model.identify)
+    budget.admit(
+        "candidates",
+        float(qs.shape[0]) * k * (k + 6),
+        f"{qs.shape[0]} candidate poses, each a {k}x{k} information matrix",
+    )
     points = model.positions(qs)
     seen = pair.visibility(points)
     qs, points = qs[seen], points[seen]

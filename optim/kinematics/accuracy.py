@@ -107,6 +107,11 @@ def _monte_carlo(
 ) -> AccuracyMonteCarlo:
     if not 100 <= samples <= 2_000_000:
         raise InvalidInput("monte_carlo.samples", "must be between 100 and 2000000")
+    budget.admit(
+        "monte_carlo.samples",
+        float(samples) * q.size,
+        f"{samples} draws of the forward kinematics of {q.size} joints",
+    )
     rng = np.random.default_rng(seed)
     inv = np.linalg.pinv(cov)
     k = plane.shape[0]

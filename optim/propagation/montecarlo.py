@@ -111,6 +111,7 @@ def run(
     bias_tol: float = 0.2,
     angular: Sequence[bool] | None = None,
     deadline: float | None = None,
+    cost_per_sample: float = 1.0,
 ) -> MonteCarloResult:
     """Monte Carlo propagation through the real ``estimator`` (maps (N, n) -> (N, k)).
 
@@ -118,10 +119,18 @@ def run(
     ``region`` lists the outputs whose joint ellipsoid coverage is checked; ``angular``
     marks outputs whose deviations are wrapped to (-pi, pi].  With ``deadline`` (a
     ``time.monotonic()`` value) the draws stop after the chunk that passes it; the result
-    then counts fewer ``valid_samples`` and says ``stopped_early``.
+    then counts fewer ``valid_samples`` and says ``stopped_early``.  ``cost_per_sample``
+    weighs a draw for the work limit (:func:`optim.budget.admit`): an iterative estimator
+    costs more than a closed form.
     """
     if not 1 <= samples <= MAX_SAMPLES:
         raise InvalidInput("monte_carlo.samples", f"must be between 1 and {MAX_SAMPLES}")
+    readings = sum(len(b.names) for b in blocks)
+    budget.admit(
+        "monte_carlo.samples",
+        float(samples) * (readings + len(estimate)) * cost_per_sample,
+        f"{samples} draws of {readings} readings through the estimator",
+    )
     rng = np.random.default_rng(seed)
     chunks = []
     left = samples

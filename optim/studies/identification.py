@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from optim import budget
 from optim.errors import InvalidInput
 from optim.identification import identify, whitener
 from optim.studies.calibration_input import joint_rows, model_from, pair_from
@@ -31,6 +32,11 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     if measured.shape != (joints.shape[0], 3):
         raise InvalidInput("measured", "give one (X, Y, Z) point per pose")
     n = joints.shape[0]
+    budget.admit(
+        "poses",
+        (3.0 * n) ** 2 * (4 if request.get("correlated", True) else 1),
+        f"the {3 * n}x{3 * n} covariance of {n} measured points",
+    )
     if not np.all(np.isfinite(measured)):
         raise InvalidInput("measured", "needs finite numbers")
     own = pair.covariances(measured)

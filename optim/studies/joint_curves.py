@@ -14,11 +14,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from optim import budget
 from optim.errors import InvalidInput
 
 _DEG = math.pi / 180.0
@@ -42,6 +43,27 @@ def _std(spec: Any, n: int, field: str) -> np.ndarray:
     if np.any(s < 1e-9) or np.any(s > 1e3):
         raise InvalidInput(field, "standard uncertainties must lie between 1e-9 and 1000 deg")
     return np.asarray(s, dtype=float)
+
+
+_GRID_NUMBERS = 2_000_000  # grid values held at once: memory stays flat in the readings
+
+
+def _rows(grid: np.ndarray, n: int) -> Iterator[np.ndarray]:
+    """``grid`` in pieces of at most ``_GRID_NUMBERS / n`` values, the deadline checked
+    before each piece after the first."""
+    step = max(1, _GRID_NUMBERS // max(n, 1))
+    for i in range(0, grid.size, step):
+        if i:
+            budget.check("the transmission-error grid over k")
+        yield grid[i : i + step]
+
+
+def _grid_chi2(ks: np.ndarray, th: np.ndarray, err: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The chi-square of the best amplitude at each ``k`` of ``ks``."""
+    sg = np.sin(np.outer(ks, th))
+    den = np.maximum(sg**2 @ w, 1e-300)
+    amps = (sg * err) @ w / den
+    return np.asarray(((err - amps[:, None] * sg) ** 2) @ w)
 
 
 def fit_sine(
@@ -70,10 +92,7 @@ def fit_sine(
         kk, fitted_k = float(k), False
     else:
         grid = np.linspace(0.05, 6.0, 1200)
-        sg = np.sin(np.outer(grid, th))  # every k of the grid at once
-        den = np.maximum(sg**2 @ w, 1e-300)
-        amps = (sg * error_deg) @ w / den
-        chi = ((error_deg - amps[:, None] * sg) ** 2) @ w
+        chi = np.concatenate([_grid_chi2(part, th, error_deg, w) for part in _rows(grid, th.size)])
         kk = float(grid[int(np.argmin(chi))])
         a = amplitude(kk)[0]
         for _ in range(50):  # Gauss-Newton on (A, k)

@@ -17,7 +17,7 @@ def _version() -> str:
         return "unknown"
 
 
-@router.get("/health", summary="Liveness and configuration summary (no key needed)")
+@router.get("/health", summary="Liveness and configuration summary (no key needed)", name="health")
 async def health(request: Request) -> dict[str, Any]:
     settings = request.app.state.settings
     dispatcher = request.app.state.dispatcher

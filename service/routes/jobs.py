@@ -31,7 +31,25 @@ def _public(row: JobRow) -> JobPublic:
     status_code=status.HTTP_202_ACCEPTED,
     response_model=JobPublic,
     summary="Submit a batch of analyze/optimize requests",
+    name="submit_job",
     responses={
+        202: {
+            "description": "The job, stored and queued",
+            "links": {
+                "GetJob": {
+                    "operationId": "get_job",
+                    "parameters": {"job_id": "$response.body#/id"},
+                },
+                "GetJobResults": {
+                    "operationId": "get_job_results",
+                    "parameters": {"job_id": "$response.body#/id"},
+                },
+                "CancelJob": {
+                    "operationId": "cancel_job",
+                    "parameters": {"job_id": "$response.body#/id"},
+                },
+            },
+        },
         413: {
             "description": "More items than CALDOE_MAX_BATCH_ITEMS, or the key's storage "
             "quota (CALDOE_MAX_STORED_BYTES) would be passed"
@@ -83,7 +101,9 @@ def submit(
     return _public(row)
 
 
-@router.get("", response_model=JobsPublic, summary="The caller's jobs, newest first")
+@router.get(
+    "", response_model=JobsPublic, summary="The caller's jobs, newest first", name="list_jobs"
+)
 def list_jobs(
     owner: OwnerDep,
     store: StoreDep,
@@ -98,6 +118,7 @@ def list_jobs(
     "/{job_id}",
     response_model=JobPublic,
     summary="Status and progress (the results are at /v1/jobs/{id}/results)",
+    name="get_job",
 )
 def get_job(job_id: str, owner: OwnerDep, store: StoreDep) -> JobPublic:
     row = store.get_job(owner=owner, job_id=job_id)
@@ -109,6 +130,7 @@ def get_job(job_id: str, owner: OwnerDep, store: StoreDep) -> JobPublic:
 @router.get(
     "/{job_id}/results",
     summary="Finished results as JSON lines, all of them or a page after a cursor",
+    name="get_job_results",
     response_class=StreamingResponse,
     responses={
         200: {
@@ -148,6 +170,7 @@ def stream_results(
     "/{job_id}",
     response_model=JobPublic,
     summary="Cancel a job; with purge=true, delete it and its results for good",
+    name="cancel_job",
 )
 def cancel(
     job_id: str,

@@ -133,7 +133,9 @@ def make_router() -> APIRouter:
     ]
     catalogue = StudiesPublic(data=infos, count=len(infos))
 
-    @router.get("", response_model=StudiesPublic, summary="The study catalogue")
+    @router.get(
+        "", response_model=StudiesPublic, summary="The study catalogue", name="list_studies"
+    )
     def studies(owner: OwnerDep) -> StudiesPublic:
         return catalogue
 
@@ -151,7 +153,7 @@ def make_router() -> APIRouter:
                 422: {"description": "Refused input, with the field paths and rules"},
             },
             response_class=Response,
-            name=f"{name}_{action}",
+            name=f"{action}_{name}",
         )
 
     def _json(resp: BaseModel) -> Response:
@@ -163,8 +165,10 @@ def make_router() -> APIRouter:
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             if request.monte_carlo is not None:  # type: ignore[attr-defined]
                 return await run_heavy(http, "analyze", request)
-            limit = http.app.state.settings.request_time_limit_s
-            return _json(actions.analyze(request, limit))
+            settings = http.app.state.settings
+            return _json(
+                actions.analyze(request, settings.request_time_limit_s, max_work=settings.max_work)
+            )
 
         async def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             return await run_heavy(http, "optimize", request)

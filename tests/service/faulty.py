@@ -10,7 +10,11 @@ from service.worker import run_item
 
 
 def crash_or_hang(
-    action: str, request_json: str, time_limit_s: float | None, compiled: bool = False
+    action: str,
+    request_json: str,
+    time_limit_s: float | None,
+    compiled: bool = False,
+    max_work: float | None = None,
 ) -> tuple[bool, str]:
     tag = json.loads(request_json).get("tag")
     if tag == "crash":

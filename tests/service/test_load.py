@@ -32,6 +32,9 @@ def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         CALDOE_REQUEST_TIME_LIMIT_S=str(TIME_LIMIT_S),
     )
     s.start()
+    with httpx.Client(base_url=s.url, timeout=120) as c:  # both solve workers loaded
+        for _ in range(2):
+            c.post(OPTIMIZE[0], json=OPTIMIZE[1]).raise_for_status()
     yield s
     s.stop()
 
@@ -106,6 +109,33 @@ def _chain(links: int) -> dict:  # type: ignore[type-arg]
     }
 
 
+def _example(name: str) -> dict:  # type: ignore[type-arg]
+    from tests.service.conftest import example
+
+    return example(name)
+
+
+def _identification(poses: int) -> dict:  # type: ignore[type-arg]
+    body = _example("identification.json")
+    k = len(body["poses"])
+    body["poses"] = [[x + 0.01 * (i // k) for x in body["poses"][i % k]] for i in range(poses)]
+    body["measured"] = [body["measured"][i % k] for i in range(poses)]
+    return body
+
+
+def _transmission(points: int) -> dict:  # type: ignore[type-arg]
+    import numpy as np
+
+    th = np.linspace(0, 300, points)
+    err = 0.05 * np.sin(0.9 * np.radians(th)) + 0.001 * np.cos(7 * th)
+    return {
+        "study": "transmission_error",
+        "controller_deg": th.tolist(),
+        "error_deg": err.tolist(),
+        "error_std_deg": 0.01,
+    }
+
+
 HEAVY = [
     pytest.param(
         "positioning_accuracy",
@@ -123,6 +153,53 @@ HEAVY = [
         {"study": "precalibration", "monte_carlo": {"samples": 1_000_000, "seed": 0}},
         id="precalibration-1M-samples",
     ),
+    pytest.param(
+        "link_parameters",
+        {
+            **_example("link_parameters.json"),
+            "estimator": "least_squares",
+            "monte_carlo": {"samples": 2_000_000, "seed": 0},
+        },
+        id="link-parameters-least-squares-2M-samples",
+    ),
+    pytest.param(
+        "pose_design",
+        {
+            **_example("pose_design.json"),
+            "robot": _chain(24),
+            "poses": 200,
+            "candidates": {"count": 20_000, "seed": 0},
+            "compare_poses": None,
+        },
+        id="pose-design-24-links-20000-candidates",
+    ),
+    pytest.param(
+        "misalignment",
+        {**_example("misalignment.json"), "workspace_maximum": {"starts": 200, "seed": 0}},
+        id="misalignment-200-workspace-starts",
+    ),
+    pytest.param(
+        "misalignment",
+        {
+            **_example("misalignment.json"),
+            "path": {"end_joints": [60, 10, 60], "samples": 10_001},
+            "workspace_maximum": None,
+        },
+        id="misalignment-10001-sample-path",
+    ),
+    pytest.param(
+        "inverse_kinematics",
+        {
+            **_example("inverse_kinematics.json"),
+            "target_joints": [
+                [(7 * i) % 360 - 180, -90 + (i % 50), 90 - (i % 40), i % 30, 20 + i % 60, i % 90]
+                for i in range(10_000)
+            ],
+        },
+        id="inverse-kinematics-10000-targets",
+    ),
+    pytest.param("identification", _identification(2000), id="identification-2000-poses"),
+    pytest.param("transmission_error", _transmission(100_000), id="transmission-100k-points"),
 ]
 
 
@@ -153,9 +230,9 @@ def test_an_oversized_request_is_bounded_in_time_and_memory(
     elapsed = time.monotonic() - t0
     assert elapsed <= TIME_LIMIT_S + 2.0, elapsed
     assert r.status_code in (200, 413, 422, 504), r.text
-    if r.status_code == 200:  # stopped early with what it had
-        mc = r.json()["monte_carlo"]
-        assert mc.get("stopped_early", True)
-    else:
-        assert "limit" in r.json()["detail"] or r.status_code == 422
+    if r.status_code == 422:  # refused up front, naming the field and the server's limit
+        (error,) = r.json()["detail"]
+        assert error["loc"] and "CALDOE_MAX_WORK" in error["msg"]
+    elif r.status_code != 200:  # stopped at the time or memory limit, and says which
+        assert "CALDOE_" in r.json()["detail"] or "time limit" in r.json()["detail"]
     assert peak[0] - before < 1024**3, (before, peak[0])

@@ -119,7 +119,7 @@ def test_a_chunked_body_over_the_limit_is_413(keyed: TestClient) -> None:
 
 
 def test_an_unexpected_error_is_a_json_500_with_an_id_and_no_server_path(
-    keyed: TestClient, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     from service import actions
 
@@ -127,13 +127,16 @@ def test_an_unexpected_error_is_a_json_500_with_an_id_and_no_server_path(
         raise RuntimeError(f"boom in {__file__}")
 
     monkeypatch.setattr(actions, "analyze", broken)
-    r = keyed.post(
-        "/v1/studies/precalibration/analyze", json={"study": "precalibration"}, headers=KEY
-    )
+    # raise_server_exceptions: the error must end in the app, not reach the server (which
+    # would then drop the connection)
+    c = TestClient(create_app(make_settings(tmp_path), dispatch=False))
+    r = c.post("/v1/studies/precalibration/analyze", json={"study": "precalibration"})
     assert r.status_code == 500
     body = r.json()
     assert len(body["error_id"]) == 12 and body["error_id"] in body["detail"]
     assert "boom" not in r.text and os.sep + "tests" not in r.text
+    assert body["error_id"] in caplog.text and "boom" in caplog.text  # the log has it
+    assert c.get("/v1/health").status_code == 200
 
 
 def test_a_batch_items_internal_error_carries_no_traceback() -> None:

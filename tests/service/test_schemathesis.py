@@ -25,3 +25,64 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", _APP)
 def test_no_server_errors(case) -> None:  # type: ignore[no-untyped-def]
     response = case.call()
     assert response.status_code < 500, (case.method, case.path, response.text[:500])
+
+
+# -- with the API key set, and statefully along the jobs' links --------------------------------
+
+KEY = "fuzz-key"
+_KEYED_APP = create_app(
+    make_settings(
+        Path(tempfile.mkdtemp(prefix="caldoe-fuzz-keyed-")),
+        request_time_limit_s=1.0,
+        api_keys=[KEY],
+    ),
+    dispatch=False,
+)
+keyed_schema = schemathesis.openapi.from_asgi(
+    "/openapi.json", _KEYED_APP, headers={"X-API-Key": KEY}
+)
+
+
+@keyed_schema.parametrize()
+@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+def test_no_server_errors_with_the_key_set(case) -> None:  # type: ignore[no-untyped-def]
+    response = case.call(headers={"X-API-Key": KEY})
+    assert response.status_code < 500, (case.method, case.path, response.text[:500])
+    unauthenticated = case.call(headers={"X-API-Key": "not-the-key"})
+    if case.path != "/v1/health" and response.status_code != 405:  # a method it does not serve
+        assert unauthenticated.status_code == 401, (case.method, case.path)
+
+
+_STATEFUL_APP = create_app(
+    make_settings(
+        Path(tempfile.mkdtemp(prefix="caldoe-fuzz-stateful-")),
+        request_time_limit_s=1.0,
+        max_jobs_in_flight=10**6,
+    ),
+    dispatch=False,
+)
+stateful_schema = schemathesis.openapi.from_asgi("/openapi.json", _STATEFUL_APP)
+
+
+class _NoServerErrors(stateful_schema.as_state_machine()):  # type: ignore[misc]
+    """Sequences along the OpenAPI links: submit a job, then read, page and cancel it.
+
+    Each sequence starts from an empty store, so a replay meets the state it was drawn in.
+    """
+
+    def setup(self) -> None:
+        with _STATEFUL_APP.state.store._connect() as db:
+            db.executescript("DELETE FROM items; DELETE FROM jobs;")
+
+    def validate_response(self, response, case, **kwargs):  # type: ignore[no-untyped-def]
+        assert response.status_code < 500, (case.method, case.path, response.text[:500])
+
+
+TestJobsStatefully = _NoServerErrors.TestCase
+TestJobsStatefully.settings = settings(
+    max_examples=15,
+    stateful_step_count=6,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=list(HealthCheck),
+)

@@ -103,20 +103,28 @@ def test_sensitivities_match_central_differences(pre) -> None:  # type: ignore[n
     assert np.all(var_ls <= var_cf * (1 + 1e-9))
 
 
-@pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
-def test_monte_carlo_agrees_with_first_order(estimator: str) -> None:
-    """100,000 draws of every raw reading, pre-calibration included, through the real
-    estimators (least squares: a 63-unknown fit per draw, about seven minutes)."""
+@pytest.mark.parametrize(
+    ("estimator", "draws"), [("closed_form", 100_000), ("least_squares", 12_000)]
+)
+def test_monte_carlo_agrees_with_first_order(estimator: str, draws: int) -> None:
+    """Draws of every raw reading, pre-calibration included, through the real estimators.
+
+    Least squares fits 63 unknowns per draw (100,000 draws took seven minutes and 12 GB),
+    so it gets fewer draws and a tolerance that follows from their number: an allowance of
+    0.02 for the linearisation, plus four standard errors of a sample standard deviation's
+    ratio, 1 / sqrt(2 (N - 1)) (0.033 at 100,000 draws, 0.046 at 12,000).
+    """
     pre = analyze(PRECALIBRATION, estimator=estimator)
     a = analyze(
         LINK_PARAMETERS,
         inputs=pre.source,
         estimator=estimator,
         options={"misalignments": FIG_5_10},
-        monte_carlo=(100_000, 5),
+        monte_carlo=(draws, 5),
     )
+    tol = 0.02 + 4.0 / np.sqrt(2.0 * (draws - 1))
     for name in LINKS:
-        assert a.monte_carlo.std_ratio[name] == pytest.approx(1.0, abs=0.03), name
+        assert a.monte_carlo.std_ratio[name] == pytest.approx(1.0, abs=tol), name
 
 
 def test_the_shared_baseline_matters_and_monte_carlo_sides_with_it(pre) -> None:  # type: ignore[no-untyped-def]
