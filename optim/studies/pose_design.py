@@ -45,6 +45,15 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         m = max(1, math.ceil(math.log2(max(count, 2))))
         u = qmc.Sobol(robot.dof, scramble=True, seed=int(spec.get("seed", 0))).random_base2(m)
         cand = limits[:, 0] + u[:count] * (limits[:, 1] - limits[:, 0])
+    theirs = None
+    if request.get("compare_poses"):  # a cheap check, before the design's expensive work
+        theirs = joint_rows(robot, request["compare_poses"], "compare_poses")
+        seen = pair.visibility(model.positions(theirs))
+        if not seen.all():
+            raise InvalidInput(
+                "compare_poses",
+                f"the theodolites cannot see poses {np.flatnonzero(~seen).tolist()}",
+            )
     bounds = {
         key: _bounds(request.get(key), names, current, key)
         for key, names, current in (
@@ -74,16 +83,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         }
         for i in range(d.n)
     ]
-    comparison = None
-    if request.get("compare_poses"):
-        theirs = joint_rows(robot, request["compare_poses"], "compare_poses")
-        seen = pair.visibility(model.positions(theirs))
-        if not seen.all():
-            raise InvalidInput(
-                "compare_poses",
-                f"the theodolites cannot see poses {np.flatnonzero(~seen).tolist()}",
-            )
-        comparison = assess(request, model, pair, theirs)
+    comparison = None if theirs is None else assess(request, model, pair, theirs)
     ref = d.refinement
     return {
         "study": NAME,

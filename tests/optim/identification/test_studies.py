@@ -81,3 +81,20 @@ def test_pose_design_answers_at_its_time_limit() -> None:
     r = DESIGN({**req, "time_limit_s": 1e-4, "compare_poses": None})
     assert r["status"] in ("time_limit", "no_bound") and r["message"]
     assert len(r["poses"]) == 8
+
+
+def test_invisible_compare_poses_are_refused_before_the_design_runs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optim.studies.pose_design as study
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the design ran before the cheap check")
+
+    monkeypatch.setattr(study, "design_poses", never)
+    req = example("pose_design.json")
+    # tool points about 2.7 m from theodolite A: a 2.9 m focus limit hides some of them
+    req["theodolites"] = {**req["theodolites"], "min_focus_distance_mm": 2900}
+    with pytest.raises(InvalidInput) as e:
+        DESIGN(req)
+    assert e.value.field == "compare_poses"
