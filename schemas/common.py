@@ -108,6 +108,18 @@ class SolverOptions(Strict):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the Sobol start design.")
     max_iter: int = Field(300, ge=1, le=10_000, description="Ipopt iterations per start.")
     time_limit_s: float = Field(60.0, gt=0, le=3600, description="Wall-clock budget, seconds.")
+    agree: int = Field(
+        3,
+        ge=0,
+        le=200,
+        description="Stop once this many converged starts agree on the best objective "
+        "(within 1e-6 relative); 0 runs every start.",
+    )
+    hessian: Literal["auto", "exact", "limited-memory"] = Field(
+        "auto",
+        description="Ipopt's Hessian: exact (by AD), limited-memory (L-BFGS), or auto (the "
+        "faster of the two at the same optimum, measured once per study structure).",
+    )
 
 
 class Baseline(Strict):

@@ -124,8 +124,13 @@ class SolverReport(Out):
         description="'optimal', 'acceptable', 'infeasible', 'not_converged', "
         "'time_limit', 'diverged' or 'error'."
     )
-    starts: list[StartReport]
+    starts: list[StartReport] = Field(
+        description="Every start that ran, or was skipped at the time limit, in order."
+    )
     successful_starts: int
+    starts_planned: int = Field(description="Starts the multistart would run at most.")
+    stop_reason: str = Field(description="Why the multistart stopped where it did.")
+    hessian: str = Field(description="'exact' or 'limited-memory': the Hessian Ipopt used.")
     iterations: int
     time_ms: float
     message: str

@@ -32,6 +32,9 @@ from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import convert
 
 ENGINE = threading.RLock()
+
+#: Progress of a multistart: (starts done, starts planned, best objective or None, seconds).
+Progress = Callable[[int, int, float | None, float], None]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
@@ -154,7 +157,11 @@ def analyze(req: BaseModel, time_limit_s: float | None = None) -> AnalyzeRespons
 
 @_engine
 def optimize(
-    req: BaseModel, time_limit_s: float | None = None, *, compiled: bool = False
+    req: BaseModel,
+    time_limit_s: float | None = None,
+    *,
+    compiled: bool = False,
+    on_start: Progress | None = None,
 ) -> OptimizeResponse:
     """Optimize the request's free set-up variables.
 
@@ -170,7 +177,7 @@ def optimize(
             free=r.free,
             bounds=r.bounds,
             objective=convert.objective(r.objective),
-            settings=convert.settings(r.solver, time_limit_s, compiled=compiled),
+            settings=convert.settings(r.solver, time_limit_s, compiled=compiled, on_start=on_start),
             **_kwargs(r),
         )
     except InvalidInput as exc:
@@ -188,6 +195,7 @@ def run(
     *,
     compiled: bool = False,
     max_work: float | None = None,
+    on_start: Progress | None = None,
 ) -> BaseModel:
     """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
     if action not in ACTIONS:
@@ -204,7 +212,7 @@ def run(
         return run_analysis_study(req, time_limit_s, max_work=max_work)
     if action == "analyze":
         return analyze(req, time_limit_s, max_work=max_work)
-    return optimize(req, time_limit_s, compiled=compiled, max_work=max_work)
+    return optimize(req, time_limit_s, compiled=compiled, max_work=max_work, on_start=on_start)
 
 
 @_engine

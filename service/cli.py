@@ -126,8 +126,20 @@ def _refuse(exc: actions.RequestError) -> int:
     return EXIT_BAD_INPUT
 
 
+def progress_line(done: int, planned: int, best: float | None, elapsed_s: float) -> str:
+    """One line of a multistart's progress, as ``caldoe optimize`` prints it."""
+    value = "none converged yet" if best is None else f"best objective {best:.6g}"
+    return f"caldoe: start {done} of {planned}, {value}, {elapsed_s:.1f} s"
+
+
 def _single(args: argparse.Namespace) -> int:
-    response = actions.run(_read(args.file), args.command)
+    on_start = None
+    if args.command == "optimize" and sys.stderr.isatty():
+
+        def on_start(done: int, planned: int, best: float | None, elapsed: float) -> None:
+            print(progress_line(done, planned, best, elapsed), file=sys.stderr, flush=True)
+
+    response = actions.run(_read(args.file), args.command, on_start=on_start)
     if args.format == "json":
         print(response.model_dump_json(indent=2))
     elif isinstance(response, OptimizeResponse):

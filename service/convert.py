@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict
 from typing import Any
 
@@ -45,7 +46,11 @@ def objective(spec: wire.Objective) -> Objective:
 
 
 def settings(
-    spec: wire.SolverOptions, time_limit_s: float | None = None, *, compiled: bool = False
+    spec: wire.SolverOptions,
+    time_limit_s: float | None = None,
+    *,
+    compiled: bool = False,
+    on_start: Callable[[int, int, float | None, float], None] | None = None,
 ) -> DesignSettings:
     """Solver settings; a server's time limit caps the request's own and Ipopt's per start."""
     limits = (
@@ -62,7 +67,10 @@ def settings(
             "seed": spec.seed,
             "max_iter": spec.max_iter,
             "time_limit_s": spec.time_limit_s,
+            "agree": spec.agree,
+            "hessian": spec.hessian,
             "compiled": compiled,
+            "on_start": on_start,
             **limits,
         }
     )
@@ -144,6 +152,9 @@ def design_response(
             status=r.status,
             starts=[out.StartReport(**asdict(s)) for s in r.starts],
             successful_starts=r.successful_starts,
+            starts_planned=r.starts_planned,
+            stop_reason=r.stop_reason,
+            hessian=r.hessian,
             iterations=r.iterations,
             time_ms=r.time_ms,
             message=r.message,

@@ -71,7 +71,10 @@ def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
 def optimize_table(r: OptimizeResponse) -> str:
     parts = [
         f"{r.study}: design status {r.status} ({r.solver.successful_starts}/"
-        f"{len(r.solver.starts)} starts converged, {r.solver.time_ms:.0f} ms)"
+        f"{len(r.solver.starts)} starts converged, {r.solver.time_ms:.0f} ms, "
+        f"{r.solver.hessian} Hessian)",
+        f"multistart: {len(r.solver.starts)} of {r.solver.starts_planned} starts run; "
+        f"{r.solver.stop_reason}",
     ]
     units = ", ".join(f"{k} in {v}" for k, v in r.objective_units.items())
     parts.append(

@@ -44,7 +44,7 @@ class Solution:
 class IpoptSolver:
     """Ipopt on a :class:`DesignNLP` with exact derivatives from CasADi."""
 
-    def __init__(self, nlp: DesignNLP, settings: DesignSettings) -> None:
+    def __init__(self, nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact") -> None:
         opts: dict[str, Any] = {
             "print_time": False,
             "error_on_fail": False,
@@ -56,8 +56,9 @@ class IpoptSolver:
             "ipopt.bound_relax_factor": 0.0,
             "ipopt.constr_viol_tol": 1e-8,  # rows are in metres: 1e-5 mm
         }
-        if not settings.exact_hessian:
+        if hessian == "limited-memory":
             opts["ipopt.hessian_approximation"] = "limited-memory"
+        self.hessian = hessian
         opts.update(dict(settings.nlpsol_opts))
         self.nlp = nlp
         self.compiled = False
@@ -118,20 +119,38 @@ _SOLVERS: OrderedDict[tuple[Any, ...], IpoptSolver] = OrderedDict()
 _MAX_SOLVERS = 64
 
 
-def get_solver(nlp: DesignNLP, settings: DesignSettings) -> IpoptSolver:
-    """The cached solver of this NLP and solver options (built on first use)."""
+#: The Hessian that measured faster, per structure (``hessian="auto"``).
+_HESSIAN_CHOICE: OrderedDict[Any, str] = OrderedDict()
+
+
+def hessian_choice(nlp: DesignNLP, settings: DesignSettings) -> str | None:
+    """The Hessian to use: the settings' own, or the one measured faster for this structure
+    (``None``: ``auto`` and not measured yet)."""
+    if settings.hessian != "auto":
+        return settings.hessian
+    return _HESSIAN_CHOICE.get(nlp.structure)
+
+
+def record_hessian(nlp: DesignNLP, hessian: str) -> None:
+    _HESSIAN_CHOICE[nlp.structure] = hessian
+    while len(_HESSIAN_CHOICE) > 4 * _MAX_SOLVERS:
+        _HESSIAN_CHOICE.popitem(last=False)
+
+
+def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact") -> IpoptSolver:
+    """The cached solver of this NLP, Hessian and solver options (built on first use)."""
     key = (
         nlp.structure,
         settings.max_iter,
         settings.tol,
         settings.start_time_limit_s,
-        settings.exact_hessian,
+        hessian,
         settings.compiled,
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)
     if solver is None:
-        solver = _SOLVERS[key] = IpoptSolver(nlp, settings)
+        solver = _SOLVERS[key] = IpoptSolver(nlp, settings, hessian)
         while len(_SOLVERS) > _MAX_SOLVERS:
             _SOLVERS.popitem(last=False)
     else:

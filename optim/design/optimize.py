@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from optim import budget
 from optim.analysis import (
     Analysis,
     analyze,
@@ -26,7 +27,7 @@ from optim.analysis import (
     structure,
 )
 from optim.chain import InputSource
-from optim.design.ipopt import get_solver, infinity
+from optim.design.ipopt import get_solver, hessian_choice, infinity, record_hessian
 from optim.design.multistart import sobol_points
 from optim.design.problem import (
     DesignNLP,
@@ -118,6 +119,9 @@ class DesignResult:
     active_constraints: tuple[ActiveConstraint, ...]
     violated_constraints: tuple[ViolatedConstraint, ...]
     message: str
+    hessian: str = "exact"
+    starts_planned: int = 0
+    stop_reason: str = ""
     extra: dict[str, float] = field(default_factory=dict)
 
 
@@ -227,7 +231,8 @@ def optimize(
         weights=wvec,
         options=options,
     )
-    solver = get_solver(nlp, settings)
+    hessian = hessian_choice(nlp, settings)
+    solver = get_solver(nlp, settings, hessian or "exact")
     s_init = setup_vector(study, full_setup)
 
     units = np.array([to_internal(v.unit) for v in study.setup])
@@ -242,20 +247,29 @@ def optimize(
     lbx = np.concatenate([lbz, np.zeros(nlp.n_t + nlp.n_zeta)])
     ubx = np.concatenate([ubz, np.full(nlp.n_t + nlp.n_zeta, infinity())])
     lbg, ubg = nlp.g_lower, np.minimum(nlp.g_upper, infinity())
+    bounds_ = (lbx, ubx, lbg, ubg)
 
     outcomes: list[StartOutcome] = []
     solutions = []
     iterations = 0
+    stop_reason = "every start ran"
+    best: float | None = None
     for i, z0 in enumerate(starts):
         start_api = _api(study, z0 * nlp.scale)
-        if time.perf_counter() - t_begin > settings.time_limit_s:
+        if time.perf_counter() - t_begin > settings.time_limit_s or (outcomes and budget.expired()):
             outcomes.append(
                 StartOutcome(
                     i, start_api, Status.TIME_LIMIT.value, "not started", None, None, 0, 0.0
                 )
             )
+            stop_reason = "the time limit was reached"
             continue
-        sol = solver.solve(_x0(nlp, z0, p), p, lbx, ubx, lbg, ubg)
+        x0 = _x0(nlp, z0, p)
+        if hessian is None:  # a new structure: measure both Hessians on its first start
+            sol, hessian = _measure_hessians(nlp, settings, x0, p, bounds_)
+            solver = get_solver(nlp, settings, hessian)
+        else:
+            sol = solver.solve(x0, p, *bounds_)
         iterations += sol.iterations
         z = sol.x[: nlp.n_z]
         s = z * nlp.scale
@@ -277,6 +291,20 @@ def optimize(
             )
         )
         solutions.append((status, value, sol, i))
+        good = [v for st_, v, _, _ in solutions if st_.solved and math.isfinite(v)]
+        best = min(good) if good else None
+        if settings.on_start is not None:
+            settings.on_start(i + 1, len(starts), best, time.perf_counter() - t_begin)
+        if settings.agree and best is not None:
+            agreeing = sum(
+                1 for v in good if v - best <= settings.agree_rtol * max(abs(best), 1e-300)
+            )
+            if agreeing >= settings.agree and i + 1 < len(starts):
+                stop_reason = (
+                    f"{agreeing} converged starts agree on the best objective within "
+                    f"{settings.agree_rtol:g} (relative)"
+                )
+                break
 
     solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
     elapsed = 1000.0 * (time.perf_counter() - t_begin)
@@ -293,6 +321,9 @@ def optimize(
         successful_starts=len(solved),
         iterations=iterations,
         time_ms=elapsed,
+        hessian=hessian or "exact",
+        starts_planned=len(starts),
+        stop_reason=stop_reason,
     )
     if not solved:
         status = _failure_status([x[0] for x in solutions], len(starts))
@@ -328,9 +359,34 @@ def optimize(
         objective_value=best_value,
         active_constraints=active,
         violated_constraints=(),
-        message=f"best of {len(solved)} converged starts out of {len(starts)}",
+        message=f"best of {len(solved)} converged starts; {len(outcomes)} of {len(starts)} "
+        f"run ({stop_reason})",
         **shared,
     )
+
+
+def _measure_hessians(
+    nlp: DesignNLP,
+    settings: DesignSettings,
+    x0: FloatArray,
+    p: FloatArray,
+    bounds: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+) -> tuple[Any, str]:
+    """Solve one start with the exact and the limited-memory Hessian; keep (and record for
+    the structure) the faster of the two where both reach the same optimum, else the one
+    that reaches the lower objective.  Returns its solution and its name."""
+    sols = {
+        h: get_solver(nlp, settings, h).solve(x0, p, *bounds) for h in ("exact", "limited-memory")
+    }
+    ok = {h: s for h, s in sols.items() if s.status.solved and math.isfinite(s.f)}
+    if len(ok) == 2:
+        fe, fl = ok["exact"].f, ok["limited-memory"].f
+        same = abs(fe - fl) <= 1e-6 * max(abs(fe), abs(fl), 1e-300)
+        pick = min(ok, key=lambda h: ok[h].time_s) if same else min(ok, key=lambda h: ok[h].f)
+    else:
+        pick = next(iter(ok), "exact")
+    record_hessian(nlp, pick)
+    return sols[pick], pick
 
 
 def design_problem(
@@ -353,7 +409,8 @@ def design_problem(
     """
     n_src = inputs.n_primitives if inputs is not None else 0
     built = structure(study, instrument, options)
-    nlp = build_nlp(Structure(built, estimator, measure, form, n_src))
+    active = tuple(bool(x > 0) for x in weights)
+    nlp = build_nlp(Structure(built, estimator, measure, form, n_src, active))
     allobs = stack(initial.source.blocks)
     params = dict(
         b0=inputs.values if inputs is not None else np.zeros(0),

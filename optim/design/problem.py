@@ -3,9 +3,12 @@
 Decision variables ``x = [z, t, zeta]``:
 
 * ``z`` — the set-up, scaled (``s = z * scale``: metres for lengths);
-* ``t`` — epigraph variables of the worst-case bound, one per (estimate, observation),
-  ``t_qi >= |c_q J_qi Delta_i|`` so that ``sum_i t_qi`` is the bound without absolute values;
-  held in split form ``t = p + n``, ``p - n = c_q J_qi Delta_i``, ``p, n >= 0``;
+* ``t`` — epigraph variables of the worst-case bound, ``t_qi >= |c_q J_qi Delta_i|`` so
+  that ``sum_i t_qi`` is the bound without absolute values; held in split form
+  ``t = p + n``, ``p - n = c_q J_qi Delta_i``, ``p, n >= 0``.  Only for the pairs that can
+  move the objective: estimates with a nonzero weight (:attr:`Structure.active`) and, of
+  their primitives, those whose sensitivity is not structurally zero.  The others'
+  errors are computed for the answer only;
 * ``zeta`` — the epigraph of the weighted maximum (minimax form).
 
 Objective, in objective units (mm for lengths, arc-seconds for angles; ``c_q`` converts):
@@ -49,6 +52,8 @@ class Structure:
     measure: str
     form: str
     n_src: int
+    active: tuple[bool, ...] = ()
+    """Per estimate: does its weight count (nonzero)?  ``()`` means every estimate."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +68,8 @@ class DesignNLP:
     n_z: int
     n_t: int
     n_zeta: int
+    active: tuple[int, ...]  # the estimates in the NLP's objective
+    pairs: tuple[tuple[int, int], ...]  # (estimate, primitive) of each epigraph term
     scale: FloatArray  # z -> internal set-up
     param_layout: dict[str, slice]
     g_names: tuple[str, ...]  # row names (epigraph rows are "epigraph")
@@ -75,7 +82,7 @@ class DesignNLP:
     objective: ca.Function  # (s_internal, p) -> true objective (no epigraph)
     errors: ca.Function  # (s_internal, p) -> e_q in objective units
     rules: ca.Function  # (s_internal, p) -> [domain - margin; lab] (scaled)
-    epigraph_init: ca.Function  # (s_internal, p) -> c J Delta / err_scale, flattened
+    epigraph_init: ca.Function  # (s_internal, p) -> c J Delta / err_scale at each pair
 
 
 def _jacobian_total(st: Structure, s: ca.SX, b0: ca.SX, jsrc: ca.SX, cov: ca.SX) -> ca.SX:
@@ -153,51 +160,65 @@ def build_nlp(st: Structure) -> DesignNLP:
     err = wc if st.measure == "worst_case" else ca.sqrt(var)
     true_obj = ca.sum1(w * err**2) if st.form == "sum_of_squares" else ca.mmax(w * err)
 
+    act = [i for i, a in enumerate(st.active) if a] or list(range(k))
+    n_a = len(act)
+    w_a = ca.vertcat(*[w[i] for i in act])
     z = ca.SX.sym("z", n_s)
     s = z * ca.DM(scale)
-    jac_z = ca.substitute(jac, s_sym, s)
-    signed_z = ca.substitute(signed, s_sym, s)
+    jac_z = ca.substitute(jac[act, :], s_sym, s)
+    signed_z = ca.substitute(signed[act, :], s_sym, s)
     g_rows, names, kinds, fields, texts, lower = [], [], [], [], [], []
     upper: list[float] = []
     parts = [z]
     n_t = n_zeta = 0
+    pairs: list[tuple[int, int]] = []
     if st.measure == "worst_case":
         # The epigraph t_qi >= |v_qi| in split form: t = p + n with p - n = v, p, n >= 0.
         # At a minimum p n = 0, so p + n = |v|; the bounds on p, n cost Ipopt less than two
         # inequality rows per term (a third smaller KKT system, ~20 % faster a start).
-        n_v = k * n_tot
+        # Terms only where v_qi is not structurally zero, for the weighted estimates.
+        pairs = [
+            (act[r], j) for r in range(n_a) for j in range(n_tot) if not signed_z[r, j].is_zero()
+        ]
+        n_v = len(pairs)
         pos, neg = ca.SX.sym("pos", n_v), ca.SX.sym("neg", n_v)
         parts += [pos, neg]
         n_t = 2 * n_v
-        flat_signed = ca.reshape(signed_z / ca.repmat(err_scale, 1, n_tot), n_v, 1)
-        g_rows.append(flat_signed - (pos - neg))  # in units of err_scale: all near one
+        row_of = {q: r for r, q in enumerate(act)}
+        flat_signed = ca.vertcat(
+            *[signed_z[row_of[q], j] / err_scale[q] for q, j in pairs]
+        )  # in units of err_scale: all near one
+        g_rows.append(flat_signed - (pos - neg))
         names += ["epigraph"] * n_v
         kinds += ["epigraph"] * n_v
         fields += [""] * n_v
         texts += [""] * n_v
         lower += [0.0] * n_v
         upper += [0.0] * n_v
-        e_z = ca.sum2(ca.reshape(pos + neg, k, n_tot)) * err_scale
+        summing = ca.DM.zeros(n_a, n_v)  # e_q = sum of its terms
+        for t, (q, _) in enumerate(pairs):
+            summing[row_of[q], t] = 1.0
+        err_a = ca.vertcat(*[err_scale[i] for i in act])
+        e_z = (summing @ (pos + neg)) * err_a
         e_sq = e_z**2
     else:
-        var_z = ca.diag(jac_z @ cov @ jac_z.T)
-        e_sq = var_z
+        e_sq = ca.diag(jac_z @ cov @ jac_z.T)
     if st.form == "sum_of_squares":
-        f = ca.sum1(w * e_sq) * obj_scale
+        f = ca.sum1(w_a * e_sq) * obj_scale
     else:
         zeta = ca.SX.sym("zeta")
         parts.append(zeta)
         n_zeta = 1
         if st.measure == "worst_case":
-            g_rows.append(zeta - w * e_z / zeta_scale)
+            g_rows.append(zeta - w_a * e_z / zeta_scale)
         else:
-            g_rows.append(zeta**2 - w**2 * e_sq / zeta_scale**2)
-        names += [f"max_{q.name}" for q in study.estimates]
-        kinds += ["objective"] * k
-        fields += [""] * k
-        texts += [""] * k
-        lower += [0.0] * k
-        upper += [np.inf] * k
+            g_rows.append(zeta**2 - w_a**2 * e_sq / zeta_scale**2)
+        names += [f"max_{study.estimates[i].name}" for i in act]
+        kinds += ["objective"] * n_a
+        fields += [""] * n_a
+        texts += [""] * n_a
+        lower += [0.0] * n_a
+        upper += [np.inf] * n_a
         f = zeta * zeta_scale * obj_scale
 
     lab_map = dict(zip([lp.name for lp in study.lab_parameters], [lab[j] for j in range(n_lab)]))
@@ -233,6 +254,8 @@ def build_nlp(st: Structure) -> DesignNLP:
         n_z=n_s,
         n_t=n_t,
         n_zeta=n_zeta,
+        active=tuple(act),
+        pairs=tuple(pairs),
         scale=scale,
         param_layout=layout,
         g_names=tuple(names),
@@ -248,7 +271,7 @@ def build_nlp(st: Structure) -> DesignNLP:
         epigraph_init=ca.Function(
             "epi0",
             [s_sym, p],
-            [ca.densify(ca.reshape(signed / ca.repmat(err_scale, 1, n_tot), k * n_tot, 1))],
+            [ca.densify(ca.vertcat(ca.SX(0, 1), *[signed[q, j] / err_scale[q] for q, j in pairs]))],
         ),
     )
 

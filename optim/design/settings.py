@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from optim.errors import InvalidInput
+
+HESSIANS = ("auto", "exact", "limited-memory")
 
 
 @dataclass(frozen=True)
@@ -31,8 +33,23 @@ class DesignSettings:
     start_time_limit_s: float = 60.0
     """Ipopt's own wall-clock limit for one start (``max_wall_time``, fixed per solver)."""
 
-    exact_hessian: bool = True
-    """Exact second derivatives by AD; ``False`` uses Ipopt's limited-memory quasi-Newton."""
+    hessian: str = "auto"
+    """``"exact"`` (second derivatives by AD), ``"limited-memory"`` (Ipopt's L-BFGS), or
+    ``"auto"``: the first start of a new structure runs both and the faster one at the same
+    optimum serves that structure from then on (the answer's ``solver.hessian`` says which)."""
+
+    agree: int = 3
+    """Stop the multistart once this many converged starts agree on the best objective
+    (within ``agree_rtol``); 0 runs every start."""
+
+    agree_rtol: float = 1e-6
+    """Relative tolerance within which two starts' objectives agree."""
+
+    on_start: Callable[[int, int, float | None, float], None] | None = field(
+        default=None, compare=False
+    )
+    """Called after each start with (starts done, starts planned, best objective so far or
+    None, seconds elapsed): progress for a terminal or a job."""
 
     compiled: bool = False
     """Run the NLP's derivatives as compiled C (needs a C compiler; built once per structure
@@ -49,5 +66,9 @@ class DesignSettings:
             raise InvalidInput("solver.max_iter", "must be between 1 and 100000")
         if not 0 < self.tol < 1:
             raise InvalidInput("solver.tol", "must lie between 0 and 1")
+        if self.hessian not in HESSIANS:
+            raise InvalidInput("solver.hessian", f"must be one of {list(HESSIANS)}")
+        if not 0 <= self.agree <= 1000:
+            raise InvalidInput("solver.agree", "must be between 0 and 1000")
         if not 0 < self.time_limit_s <= 86_400:
             raise InvalidInput("solver.time_limit_s", "must be positive and at most a day")

@@ -40,6 +40,11 @@ def coupling(item: Mapping[str, Any], field: str, coverage_k: float) -> dict[str
     s_k = item.get("resolution_read_deg")
     s_j = item.get("resolution_rotated_deg")
     if item.get("counts_with") is not None or item.get("counts_without") is not None:
+        for name in ("counts_with", "counts_without"):
+            if item.get(name) is None:
+                raise InvalidInput(
+                    f"{field}.{name}", "give both counts_with and counts_without (or readings)"
+                )
         if s_k is None:
             raise InvalidInput(
                 f"{field}.resolution_read_deg", "encoder counts need the resolution (deg/count)"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -51,7 +52,38 @@ def test_optimal_inside_the_bounds_and_no_worse_than_a_dense_grid(best) -> None:
         assert lo - 1e-6 <= best.setup[name] <= hi + 1e-6
     assert best.objective_value <= _grid_best(8) * (1 + 1e-9)
     assert best.objective_value < 0.2 * best.initial_objective_value
-    assert best.successful_starts == len(best.starts) == 8
+    # the multistart stops once three converged starts agree on the best objective
+    assert best.successful_starts == len(best.starts) == 3 and best.starts_planned == 8
+    assert "agree" in best.stop_reason
+    values = [s.objective_value for s in best.starts]
+    assert max(values) - min(values) <= 1e-6 * best.objective_value
+
+
+def test_every_start_runs_without_agreement_and_the_early_stop_loses_nothing(best) -> None:  # type: ignore[no-untyped-def]
+    every = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(agree=0))
+    assert len(every.starts) == 8 and every.stop_reason == "every start ran"
+    assert best.objective_value <= every.objective_value * (1 + 1e-6)
+
+
+def test_progress_is_reported_after_every_start() -> None:
+    seen: list[tuple[int, int, float | None]] = []
+    optimize(
+        PRECALIBRATION,
+        setup=INITIAL,
+        settings=DesignSettings(
+            starts=4, agree=0, on_start=lambda k, n, b, t: seen.append((k, n, b))
+        ),
+    )
+    assert [k for k, _, _ in seen] == [1, 2, 3, 4] and {n for _, n, _ in seen} == {4}
+    bests = [b for _, _, b in seen]
+    assert all(b is not None for b in bests) and bests == sorted(bests, reverse=True)
+
+
+@pytest.mark.parametrize("hessian", ["exact", "limited-memory"])
+def test_both_hessians_reach_the_same_optimum(best, hessian: str) -> None:  # type: ignore[no-untyped-def]
+    r = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(hessian=hessian))
+    assert r.hessian == hessian
+    assert r.objective_value == pytest.approx(best.objective_value, rel=1e-6)
 
 
 def test_lab_constraints_hold_and_the_thesis_trends_show(best) -> None:  # type: ignore[no-untyped-def]
@@ -197,3 +229,32 @@ def test_bad_design_requests_are_refused(kwargs: dict, field: str) -> None:  # t
 
 def test_internal_units_round_trip() -> None:
     assert to_internal("deg") * 180 == pytest.approx(np.pi)
+
+
+def test_the_nlp_carries_only_the_weighted_estimates() -> None:
+    """Zero-weight estimates are computed for the answer, not carried in the NLP, and the
+    optimum is the one of the full problem (checked against a dense grid of the same)."""
+    only_l = Objective(weights={"L": 1.0, "gamma1": 0.0, "gamma2": 0.0})
+    r = optimize(PRECALIBRATION, setup=INITIAL, objective=only_l)
+    assert r.status == "optimal"
+    nlp, p, _, _ = design_problem(
+        PRECALIBRATION,
+        analyze(PRECALIBRATION, setup=INITIAL),
+        instrument=Instrument(),
+        inputs=None,
+        estimator="closed_form",
+        measure="worst_case",
+        form="sum_of_squares",
+        lab=resolve_lab(PRECALIBRATION, None),
+        weights=np.array([1.0, 0.0, 0.0]),
+    )
+    assert nlp.active == (0,) and {q for q, _ in nlp.pairs} == {0}
+    n_primitives = nlp.structure.built.n_obs  # 6 azimuths, 2 ruler lengths
+    assert nlp.n_t == 2 * len(nlp.pairs) <= 2 * n_primitives
+    full = build_nlp(dataclasses.replace(nlp.structure, active=()))
+    assert full.n_t > 2 * n_primitives  # every estimate: more epigraph terms
+    assert r.analysis is not None
+    assert {e.name for e in r.analysis.estimates} == {"L", "gamma1", "gamma2"}
+    axes = [np.linspace(*v.bounds, 6) for v in PRECALIBRATION.setup]
+    grid = np.array(list(itertools.product(*axes)))
+    assert r.objective_value <= feasible_minimum(nlp, grid, p)[0] * (1 + 1e-9)

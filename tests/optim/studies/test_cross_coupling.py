@@ -95,6 +95,19 @@ def test_a_monte_carlo_of_quantized_readings_agrees_with_the_uncertainty() -> No
             "couplings.0.resolution_read_deg",
         ),
         ({"joint_rotated": 5, "joint_read": 6, "rotation_deg": 1}, "couplings.0"),
+        # the keyed fuzzer's case: one count given, the other left out (a 500 once)
+        (
+            {
+                "joint_rotated": 2,
+                "joint_read": 1,
+                "rotation_deg": 1.0,
+                "counts_with": 0.0,
+                "reading_with_deg": 0.0,
+                "reading_without_deg": 0.0,
+                "resolution_read_deg": 1.0,
+            },
+            "couplings.0.counts_without",
+        ),
     ],
 )
 def test_bad_items_name_the_field(item: dict, field: str) -> None:  # type: ignore[type-arg]
