@@ -57,10 +57,11 @@ def expired() -> bool:
     return d is not None and time.monotonic() > d
 
 
-def check(where: str) -> None:
-    """Raise :class:`TimeLimitReached` naming ``where`` once the deadline has passed."""
+def check(where: str, field: str = "") -> None:
+    """Raise :class:`TimeLimitReached` naming ``where`` (and the request ``field`` that sized
+    the work) once the deadline has passed."""
     if expired():
-        raise TimeLimitReached(where)
+        raise TimeLimitReached(where, field)
 
 
 @contextmanager

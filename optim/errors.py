@@ -49,12 +49,14 @@ class SolverError(CaldoeError):
 
 
 class TimeLimitReached(CaldoeError):
-    """The request's time budget (:mod:`optim.budget`) ran out in ``where``.
+    """The request's time budget (:mod:`optim.budget`) ran out in ``where``; ``field`` names
+    the request field that set the work's size, where one did.
 
     Raised by work that has no partial answer to give; work that has one stops early and
     says so in its answer instead.
     """
 
-    def __init__(self, where: str) -> None:
+    def __init__(self, where: str, field: str = "") -> None:
         super().__init__(f"the time limit was reached in {where}")
         self.where = where
+        self.field = field  # the request field whose size the work followed, if one did

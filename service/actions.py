@@ -161,6 +161,7 @@ def optimize(
     time_limit_s: float | None = None,
     *,
     compiled: bool = False,
+    compile_wait: bool = False,
     on_start: Progress | None = None,
 ) -> OptimizeResponse:
     """Optimize the request's free set-up variables.
@@ -177,7 +178,13 @@ def optimize(
             free=r.free,
             bounds=r.bounds,
             objective=convert.objective(r.objective),
-            settings=convert.settings(r.solver, time_limit_s, compiled=compiled, on_start=on_start),
+            settings=convert.settings(
+                r.solver,
+                time_limit_s,
+                compiled=compiled,
+                compile_wait=compile_wait,
+                on_start=on_start,
+            ),
             **_kwargs(r),
         )
     except InvalidInput as exc:

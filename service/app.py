@@ -19,7 +19,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from service import actions
+from service import actions, warm
 from service.config import Settings
 from service.dispatcher import Dispatcher
 from service.executors import SolvePool, make_executor
@@ -297,12 +297,14 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         gc.freeze()
         gc.set_threshold(20_000, 20, 20)
         app.state.solve_pool.warm()
+        warming = warm.start_in_background() if settings.warm and settings.compile_nlp else None
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
         yield
         if app.state.dispatcher is not None:
             app.state.dispatcher.stop()
         app.state.solve_pool.close()
+        warm.stop(warming)
 
     app = FastAPI(
         title="caldoe",

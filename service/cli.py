@@ -99,6 +99,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--db", help="SQLite job store path (CALDOE_DB_PATH)")
     s.add_argument("--workers", type=int, help="local worker processes (CALDOE_WORKERS)")
     s.add_argument("--http-workers", type=int, help="uvicorn processes (CALDOE_HTTP_WORKERS)")
+    s.add_argument(
+        "--no-warm",
+        action="store_true",
+        help="do not build the studies' default design NLPs at start-up (CALDOE_WARM=false)",
+    )
     b = sub.add_parser("batch", help="run a batch file of analyze/optimize requests")
     b.add_argument("file", help="batch JSON file ({'requests': [...]}), or - for stdin")
     b.add_argument("--out", help="write result JSON lines here (default standard output)")
@@ -139,7 +144,9 @@ def _single(args: argparse.Namespace) -> int:
         def on_start(done: int, planned: int, best: float | None, elapsed: float) -> None:
             print(progress_line(done, planned, best, elapsed), file=sys.stderr, flush=True)
 
-    response = actions.run(_read(args.file), args.command, on_start=on_start)
+    # compiled C for the small NLPs: the first run starts the build in the background (it
+    # outlives this process) and answers interpreted; later runs use the library
+    response = actions.run(_read(args.file), args.command, on_start=on_start, compiled=True)
     if args.format == "json":
         print(response.model_dump_json(indent=2))
     elif isinstance(response, OptimizeResponse):
@@ -163,6 +170,7 @@ def _serve(args: argparse.Namespace) -> int:
         "db_path": args.db,
         "workers": args.workers,
         "http_workers": args.http_workers,
+        "warm": False if args.no_warm else None,
     }
     settings = Settings(**{k: v for k, v in given.items() if v is not None})
     if not settings.auth_enabled and not _is_loopback(settings.host):
@@ -197,6 +205,7 @@ def _serve(args: argparse.Namespace) -> int:
             "CALDOE_WORKERS": str(settings.workers),
             "CALDOE_HOST": settings.host,
             "CALDOE_PORT": str(settings.port),
+            "CALDOE_WARM": "true" if settings.warm else "false",
         }
     )
     uvicorn.run(
@@ -309,7 +318,9 @@ def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int])
 
     items = items_of(job)
     workers = args.workers or Settings().workers
-    executor = make_executor(workers=workers, time_limit_s=args.time_limit, dask=args.dask)
+    executor = make_executor(
+        workers=workers, time_limit_s=args.time_limit, dask=args.dask, compiled=True
+    )
     todo = len(items) - len(done & set(range(len(items))))
     bar = None if args.no_progress else ProgressBar(todo)
     counts = {"done": 0, "failed": 0}

@@ -55,10 +55,15 @@ class Settings(BaseSettings):
         "scheduler: batch items then run on that cluster.",
     )
     compile_nlp: bool = Field(
-        False,
-        description="Compile each design NLP to C once (needs "
-        "a C compiler; cached in CALDOE_CACHE_DIR): optimize runs about "
-        "1.6x faster after a first build of about 10 s per structure.",
+        True,
+        description="Compile the small design NLPs to C (needs a C compiler; cached in "
+        "CALDOE_CACHE_DIR): a start runs about twice as fast.  The first use of a structure "
+        "starts the build in the background and is served interpreted meanwhile.",
+    )
+    warm: bool = Field(
+        True,
+        description="At start-up, build each study's default design NLP in a low-priority "
+        "background process, so their compiled libraries are ready for the first requests.",
     )
     max_body_bytes: int = Field(5_000_000, ge=1_000, description="Largest request body, bytes.")
     max_batch_items: int = Field(10_000, ge=1, description="Most requests in one batch job.")

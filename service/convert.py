@@ -50,6 +50,7 @@ def settings(
     time_limit_s: float | None = None,
     *,
     compiled: bool = False,
+    compile_wait: bool = False,
     on_start: Callable[[int, int, float | None, float], None] | None = None,
 ) -> DesignSettings:
     """Solver settings; a server's time limit caps the request's own and Ipopt's per start."""
@@ -70,6 +71,7 @@ def settings(
             "agree": spec.agree,
             "hessian": spec.hessian,
             "compiled": compiled,
+            "compile_wait": compile_wait,
             "on_start": on_start,
             **limits,
         }

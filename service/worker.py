@@ -36,10 +36,22 @@ def run_item(
             {"type": "invalid_request", "message": str(exc), "errors": exc.errors}
         )
     except TimeLimitReached as exc:
-        return False, error_json(
-            "time_limit",
-            f"the request ran past its time limit ({exc}) and was stopped; give it a longer "
-            "limit (a batch job) or make it smaller",
+        message = (
+            f"the request ran past its time limit ({exc}) and was stopped; make it smaller "
+            "or submit it as a batch job with a longer limit"
+        )
+        return False, json.dumps(
+            {
+                "type": "time_limit",
+                "message": message,
+                "errors": [
+                    {
+                        "loc": exc.field.split(".") if exc.field else [],
+                        "msg": message,
+                        "type": "time_limit",
+                    }
+                ],
+            }
         )
     except MemoryError:
         return False, error_json(

@@ -1,14 +1,19 @@
 """Compiled design NLPs: C code of the NLP's derivatives, built once per machine.
 
 CasADi's SX virtual machine spends about half of an Ipopt start evaluating the Hessian and
-Jacobians; compiled C runs them several times faster.  ``compiled_nlp`` returns the path
-of a shared library holding the NLP's functions (``nlp_f``, ``nlp_g``, ``nlp_grad_f``,
-``nlp_jac_g``, ``nlp_hess_l``) for ``casadi.nlpsol(name, "ipopt", path)``.
+Jacobians; compiled C runs them several times faster.  :func:`compiled_nlp` returns the
+path of a shared library holding the NLP's functions (``nlp_f``, ``nlp_g``,
+``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``) for ``casadi.nlpsol(name, "ipopt", path)``.
 
 The library is cached under ``$CALDOE_CACHE_DIR`` (default ``~/.cache/caldoe``), named by a
-hash of its C source, so the compiler runs once per NLP structure and machine (about 10
-s).  The code is generated in a child process, in a directory of its own: CasADi writes
-into the current directory, which a threaded service must not change.
+hash of the serialized NLP and the CasADi version, so the compiler runs once per NLP
+structure and machine (about 10 s for the pre-calibration).  The C code is generated and
+compiled by a child process (:data:`_BUILD`), in a directory of its own: CasADi writes into
+the current directory, which a threaded service must not change.
+
+:func:`compiled_nlp` waits for the build; :func:`start_build` starts it detached (its own
+session: it outlives a CLI run that started it) and returns at once, so the caller serves
+the interpreted NLP meanwhile and picks up the library once :func:`ready` finds it.
 """
 
 from __future__ import annotations
@@ -25,13 +30,24 @@ import casadi as ca
 
 from optim.errors import SolverError
 
-_CHILD = r"""
-import sys, casadi as ca
-fn = ca.Function.deserialize(open(sys.argv[1]).read())
+#: The child: oracle file, C compiler, target path.  Generates the C code, compiles it in a
+#: temporary folder beside the target and moves it into place atomically.
+_BUILD = r"""
+import os, subprocess, sys, tempfile
+import casadi as ca
+oracle, cc, target = sys.argv[1], sys.argv[2], sys.argv[3]
+fn = ca.Function.deserialize(open(oracle).read())
 x = ca.SX.sym("x", fn.size1_in(0)); p = ca.SX.sym("p", fn.size1_in(1))
 f, g = fn(x, p)
-ca.nlpsol("caldoe_nlp", "ipopt", {"x": x, "p": p, "f": f, "g": g}).generate_dependencies(
-    "caldoe_nlp.c")
+folder = os.path.dirname(target)
+with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
+    os.chdir(tmp)
+    ca.nlpsol("caldoe_nlp", "ipopt", {"x": x, "p": p, "f": f, "g": g}).generate_dependencies(
+        "caldoe_nlp.c")
+    subprocess.run([cc, "-O2", "-fPIC", "-shared", "caldoe_nlp.c", "-o", "nlp.so", "-lm"],
+                   check=True, capture_output=True, timeout=1200)
+    os.replace("nlp.so", target)
+os.unlink(oracle)
 """
 
 
@@ -47,45 +63,107 @@ def compiler() -> str | None:
     return None
 
 
-def compiled_nlp(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
-    """Path of the shared library of this NLP, compiling it on first use.
+def _oracle_text(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> str:
+    return str(ca.Function("caldoe_oracle", [x, p], [f, g]).serialize())
 
-    Raises :class:`~optim.errors.SolverError` when no compiler is available or it fails.
-    """
+
+def library_path(oracle_text: str) -> Path:
+    """Where the library of this serialized NLP is (or will be) cached."""
+    digest = hashlib.sha256((oracle_text + ca.__version__).encode()).hexdigest()[:24]
+    return cache_dir() / f"nlp-{digest}.so"
+
+
+def _write_oracle(oracle_text: str, target: Path) -> str:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, oracle = tempfile.mkstemp(dir=target.parent, prefix=".oracle-", suffix=".casadi")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(oracle_text)
+    return oracle
+
+
+def _compiler_or_fail() -> str:
     cc = compiler()
     if cc is None:
         raise SolverError("no C compiler found (set CC) for a compiled design NLP")
-    oracle = ca.Function("caldoe_oracle", [x, p], [f, g])
-    with tempfile.TemporaryDirectory(prefix="caldoe-cg-") as tmp:
-        Path(tmp, "oracle.casadi").write_text(oracle.serialize())
-        try:
-            subprocess.run(
-                [sys.executable, "-c", _CHILD, "oracle.casadi"],
-                cwd=tmp,
-                check=True,
-                capture_output=True,
-                timeout=600,
-            )
-        except (subprocess.SubprocessError, OSError) as exc:
-            raise SolverError(f"generating the NLP's C code failed: {exc}") from exc
-        source = Path(tmp, "caldoe_nlp.c").read_bytes()
-    digest = hashlib.sha256(source + ca.__version__.encode()).hexdigest()[:24]
-    target = cache_dir() / f"nlp-{digest}.so"
+    return cc
+
+
+def compiled_nlp(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
+    """Path of the shared library of this NLP, compiling it first if it is not cached.
+
+    Raises :class:`~optim.errors.SolverError` when no compiler is available or it fails.
+    """
+    text = _oracle_text(x, p, f, g)
+    target = library_path(text)
     if target.exists():
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
-        c_file = Path(tmp, "caldoe_nlp.c")
-        c_file.write_bytes(source)
-        so_file = Path(tmp, "nlp.so")
-        try:
-            subprocess.run(
-                [cc, "-O2", "-fPIC", "-shared", str(c_file), "-o", str(so_file), "-lm"],
-                check=True,
-                capture_output=True,
-                timeout=1200,
-            )
-        except (subprocess.SubprocessError, OSError) as exc:
-            raise SolverError(f"compiling the design NLP with {cc} failed: {exc}") from exc
-        os.replace(so_file, target)  # atomic: concurrent builders agree on the result
+    cc = _compiler_or_fail()
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _BUILD, _write_oracle(text, target), cc, str(target)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+    except OSError as exc:
+        raise SolverError(f"cannot start the NLP build: {exc}") from exc
+    try:
+        _, err = proc.communicate(timeout=1800)
+    except subprocess.TimeoutExpired as exc:
+        proc.kill()
+        raise SolverError("building the design NLP took longer than 30 minutes") from exc
+    if proc.returncode != 0 or not target.exists():
+        tail = (err or b"").decode(errors="replace").strip().splitlines()[-1:]
+        raise SolverError(f"building the design NLP failed: {' '.join(tail)}")
     return target
+
+
+_STARTED: dict[Path, int] = {}  # target -> pid of its detached build
+
+
+def _running(pid: int) -> bool:
+    """Whether a build started here still runs (reaping it if it has ended)."""
+    try:
+        done, _ = os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return False
+    return done == 0
+
+
+def start_build(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
+    """Start building this NLP's library in the background (once per process and target);
+    returns where it will appear.  Without a compiler, nothing starts.
+
+    The build runs detached (a session of its own, at the lowest CPU priority), so it
+    outlives a short-lived caller such as ``caldoe optimize`` and yields the cores to the
+    requests being served.
+    """
+    text = _oracle_text(x, p, f, g)
+    target = library_path(text)
+    pid = _STARTED.get(target)
+    if target.exists() or (pid is not None and _running(pid)):
+        return target
+    cc = compiler()
+    if cc is None:
+        return target
+    argv = [sys.executable, "-c", _BUILD, _write_oracle(text, target), cc, str(target)]
+    nice = shutil.which("nice")
+    if nice:
+        argv = [nice, "-n", "19", *argv]
+    try:
+        _STARTED[target] = os.posix_spawn(
+            argv[0],
+            argv,
+            os.environ,
+            setsid=True,
+            file_actions=[
+                (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0),
+                (os.POSIX_SPAWN_OPEN, 2, os.devnull, os.O_WRONLY, 0),
+            ],
+        )
+    except OSError as exc:
+        raise SolverError(f"cannot start the NLP build: {exc}") from exc
+    return target
+
+
+def ready(target: Path) -> bool:
+    return target.exists()

@@ -10,12 +10,13 @@ import logging
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from optim.design.compiled import compiled_nlp
+from optim.design.compiled import compiled_nlp, ready, start_build
 from optim.design.problem import DesignNLP
 from optim.design.settings import DesignSettings
 from optim.design.status import Status, from_ipopt
@@ -62,12 +63,20 @@ class IpoptSolver:
         opts.update(dict(settings.nlpsol_opts))
         self.nlp = nlp
         self.compiled = False
-        if settings.compiled:
+        #: The library being built in the background for this solver, if any.
+        self.pending: Path | None = None
+        if settings.compiled and worth_compiling(nlp, settings):
             try:
-                library = compiled_nlp(nlp.x, nlp.p, nlp.f, nlp.g)
-                self._solver = ca.nlpsol("design", "ipopt", str(library), opts)
-                self.compiled = True
-                return
+                if settings.compile_wait:
+                    library = compiled_nlp(nlp.x, nlp.p, nlp.f, nlp.g)
+                else:
+                    library = start_build(nlp.x, nlp.p, nlp.f, nlp.g)
+                    if not ready(library):  # interpreted until the build lands
+                        self.pending = library
+                if self.pending is None:
+                    self._solver = ca.nlpsol("design", "ipopt", str(library), opts)
+                    self.compiled = True
+                    return
             except (SolverError, RuntimeError) as exc:  # no compiler: interpret instead
                 log.warning("using the interpreted design NLP: %s", exc)
         self._solver = ca.nlpsol(
@@ -149,6 +158,8 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact")
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)
+    if solver is not None and solver.pending is not None and ready(solver.pending):
+        solver = None  # its compiled library has landed: swap the interpreted one out
     if solver is None:
         solver = _SOLVERS[key] = IpoptSolver(nlp, settings, hessian)
         while len(_SOLVERS) > _MAX_SOLVERS:
@@ -156,6 +167,14 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact")
     else:
         _SOLVERS.move_to_end(key)
     return solver
+
+
+def worth_compiling(nlp: DesignNLP, settings: DesignSettings) -> bool:
+    """Compile only NLPs whose oracle is small enough for the C compiler to finish in
+    seconds (the pre-calibration's has about 900 instructions and compiles in 10 s; the
+    link parameters' 13,000 took six minutes for a 1.3x faster start)."""
+    size = ca.Function("size", [nlp.x, nlp.p], [nlp.f, nlp.g]).n_instructions()
+    return bool(size <= settings.compile_max_instructions)
 
 
 def infinity() -> float:

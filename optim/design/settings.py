@@ -56,6 +56,14 @@ class DesignSettings:
     and machine, about 10 s, and cached in ``$CALDOE_CACHE_DIR``): each start then runs
     about 1.6x faster.  Without a compiler the interpreted NLP is used."""
 
+    compile_wait: bool = False
+    """With ``compiled``: wait for the first build (``True``), or start it in the background
+    and serve the interpreted NLP until the library is there (``False``)."""
+
+    compile_max_instructions: int = 5000
+    """With ``compiled``: compile only NLPs whose f and g take at most this many CasADi
+    instructions (larger ones take minutes to compile for a small gain)."""
+
     nlpsol_opts: Mapping[str, Any] = field(default_factory=dict)
     """Extra options passed through to ``casadi.nlpsol`` (e.g. ``{"ipopt.mu_init": 1e-2}``)."""
 

@@ -82,7 +82,12 @@ def pool(
     mean_var = float(np.mean(np.einsum("nii->n", cov)) / 3.0)
     if weighting == "equal":
         cov = np.broadcast_to(mean_var * np.eye(3), cov.shape)
-    cinv = np.linalg.inv(cov)
+    try:
+        cinv = np.linalg.inv(cov)
+    except np.linalg.LinAlgError as exc:
+        raise InvalidInput(
+            "theodolites.instrument", "the candidates' point covariances are singular"
+        ) from exc
     info = np.swapaxes(jac, 1, 2) @ cinv @ jac
     return Pool(qs, points, 0.5 * (info + np.swapaxes(info, 1, 2)), int((~seen).sum()), mean_var)
 

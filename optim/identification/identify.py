@@ -137,7 +137,7 @@ def identify(
     base = [names.index(b) for b in ident.base]
     status, it = "not_converged", 0
     while it < max_iter:
-        budget.check("the Gauss-Newton identification")
+        budget.check("the Gauss-Newton identification", "poses")
         it += 1
         r = winv @ (model.positions(qs, theta).reshape(-1) - y)
         jw = winv @ model.jacobians(qs, theta).reshape(3 * n, -1)[:, base]

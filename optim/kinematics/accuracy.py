@@ -119,7 +119,7 @@ def _monte_carlo(
     # in chunks: memory stays flat in ``samples``, and the deadline is checked between them
     for start in range(0, samples, _MC_CHUNK):
         if start:
-            budget.check("the positioning-accuracy Monte Carlo")
+            budget.check("the positioning-accuracy Monte Carlo", "monte_carlo.samples")
         m = min(_MC_CHUNK, samples - start)
         draws = q + rng.standard_normal((m, q.size)) * sigma
         dev = (robot.fk_many(draws) - pos) @ plane.T

@@ -220,7 +220,7 @@ def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):
     for _ in range(max_iter):
         if not active.any():
             break
-        budget.check("inverse kinematics")
+        budget.check("inverse kinematics", "targets")
         idx = np.flatnonzero(active)
         j, r = jac[idx], res[idx]
         jt = np.swapaxes(j, 1, 2)

@@ -30,6 +30,7 @@ from optim.propagation.observations import FloatArray, ObservationBlock, sample_
 #: Largest number of draws a request may ask for.
 MAX_SAMPLES = 2_000_000
 _CHUNK = 50_000
+_FIRST_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -135,13 +136,15 @@ def run(
     chunks = []
     left = samples
     stopped = False
-    while left > 0:
+    size = _FIRST_CHUNK  # doubling chunks: a slow estimator meets the deadline check early,
+    while left > 0:  # and the same seed always gives the same draws
         if chunks and ((deadline is not None and time.monotonic() > deadline) or budget.expired()):
             stopped = True
             break
-        n = min(_CHUNK, left)
+        n = min(size, left)
         chunks.append(np.asarray(estimator(sample_blocks(blocks, rng, n)), dtype=float))
         left -= n
+        size = min(2 * size, _CHUNK)
     out = np.concatenate(chunks, axis=0)
     dev = out - estimate
     if angular is not None:

@@ -65,8 +65,25 @@ def to_api(name: str, value: float) -> float:
     return value / _DEG if is_angle(name) else value
 
 
-def instrument_from(spec: Mapping[str, Any] | None) -> Instrument:
+#: The finest theodolite resolution a calibration study accepts, arc-seconds: each point is
+#: weighted by its covariance, which a zero (or a denormal) resolution makes singular.
+MIN_WEIGHTING_ARCSEC = 1e-3
+
+
+def instrument_from(spec: Mapping[str, Any] | None, field: str = "") -> Instrument:
+    """The theodolites' instrument; with ``field`` (where the spec sits in the request),
+    the angle resolutions must be fine enough to weight points by, and are refused there
+    when they are not."""
     s = dict(spec or {})
+    if field:
+        for name in ("azimuth_resolution_arcsec", "elevation_resolution_arcsec"):
+            v = float(s.get(name, 3.0))
+            if not v >= MIN_WEIGHTING_ARCSEC:
+                raise InvalidInput(
+                    f"{field}.{name}",
+                    f"must be at least {MIN_WEIGHTING_ARCSEC} arc-seconds: each measured "
+                    "point is weighted by the inverse of its covariance",
+                )
     return Instrument(
         azimuth_arcsec=float(s.get("azimuth_resolution_arcsec", 3.0)),
         elevation_arcsec=float(s.get("elevation_resolution_arcsec", 3.0)),
@@ -106,7 +123,7 @@ def baseline_from(spec: Mapping[str, Any], instrument: Instrument) -> InputSourc
 
 def pair_from(request: Mapping[str, Any]) -> TheodolitePair:
     spec = dict(request.get("theodolites") or {})
-    instrument = instrument_from(spec.get("instrument"))
+    instrument = instrument_from(spec.get("instrument"), "theodolites.instrument")
     return TheodolitePair(
         instrument,
         baseline_from(spec, instrument),

@@ -54,7 +54,7 @@ def _rows(grid: np.ndarray, n: int) -> Iterator[np.ndarray]:
     step = max(1, _GRID_NUMBERS // max(n, 1))
     for i in range(0, grid.size, step):
         if i:
-            budget.check("the transmission-error grid over k")
+            budget.check("the transmission-error grid over k", "controller_deg")
         yield grid[i : i + step]
 
 

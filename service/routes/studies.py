@@ -23,7 +23,9 @@ from service.deps import OwnerDep, owner_of_request
 from service.executors import SolvePool
 
 #: HTTP status of each failure a worker reports (``service.worker``): a refused request is
-#: 422, a request stopped at the time limit 504, one over the memory cap 413.
+#: 422, and so is one whose work outgrew the time limit at a loop sized by a field (it names
+#: the field); one over the memory cap is 413, and one whose solver would not stop and had
+#: to be stopped 504.
 _WORKER_STATUS = {
     "invalid_request": 422,
     "time_limit": 504,
@@ -86,7 +88,7 @@ def worker_answer(ok: bool, payload: str) -> Response:
         return Response(content=payload, media_type="application/json")
     err = json.loads(payload)
     kind = err.get("type")
-    if kind == "invalid_request":
+    if kind == "invalid_request" or (kind == "time_limit" and err.get("errors")):
         return JSONResponse(status_code=422, content={"detail": err.get("errors", [])})
     code = _WORKER_STATUS.get(kind, 500)
     content: dict[str, Any] = {"detail": err.get("message", "the request failed")}

@@ -20,7 +20,11 @@ def example(name: str) -> dict[str, Any]:
 
 def make_settings(tmp: Path, **kw: Any) -> Settings:
     base = dict(
-        db_path=tmp / "jobs.sqlite", workers=2, request_time_limit_s=30.0, poll_interval_s=0.02
+        db_path=tmp / "jobs.sqlite",
+        workers=2,
+        request_time_limit_s=30.0,
+        poll_interval_s=0.02,
+        warm=False,  # a test app does not warm the whole catalogue in the background
     )
     base.update(kw)
     return Settings(**base)

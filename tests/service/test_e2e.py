@@ -40,6 +40,7 @@ class Server:
             CALDOE_DB_PATH=str(self.db),
             CALDOE_WORKERS="2",
             CALDOE_POLL_INTERVAL_S="0.02",
+            CALDOE_WARM="false",
             **self.env,
         )
         self.proc = subprocess.Popen(

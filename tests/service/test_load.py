@@ -200,6 +200,19 @@ HEAVY = [
     ),
     pytest.param("identification", _identification(2000), id="identification-2000-poses"),
     pytest.param("transmission_error", _transmission(100_000), id="transmission-100k-points"),
+    pytest.param(  # the broad fuzz's case: least-squares draws at an 800 m radius
+        "joint_orientation",
+        {
+            "study": "joint_orientation",
+            "precalibration": {"study": "precalibration"},
+            "axis": "y",
+            "setup": {"phi_1": 0.0, "phi_2": 82.3, "phi_3": 33.9, "phi_5": 91.1, "R_p": 798452.2},
+            "positions": 5,
+            "estimator": "least_squares",
+            "monte_carlo": {},
+        },
+        id="joint-orientation-least-squares-monte-carlo",
+    ),
 ]
 
 
@@ -230,9 +243,10 @@ def test_an_oversized_request_is_bounded_in_time_and_memory(
     elapsed = time.monotonic() - t0
     assert elapsed <= TIME_LIMIT_S + 2.0, elapsed
     assert r.status_code in (200, 413, 422, 504), r.text
-    if r.status_code == 422:  # refused up front, naming the field and the server's limit
-        (error,) = r.json()["detail"]
-        assert error["loc"] and "CALDOE_MAX_WORK" in error["msg"]
+    if r.status_code == 422:  # refused up front, or stopped at the time limit, naming the
+        (error,) = r.json()["detail"]  # field that sized the work and the server's limit
+        assert error["loc"]
+        assert "CALDOE_MAX_WORK" in error["msg"] or "time limit" in error["msg"]
     elif r.status_code != 200:  # stopped at the time or memory limit, and says which
         assert "CALDOE_" in r.json()["detail"] or "time limit" in r.json()["detail"]
     assert peak[0] - before < 1024**3, (before, peak[0])

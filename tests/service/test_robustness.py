@@ -51,6 +51,18 @@ def test_an_untriangulable_measured_point_is_a_422_naming_it(client: TestClient)
     assert r.json()["detail"][0]["loc"] == ["measured", "6"]
 
 
+def test_a_vanishing_theodolite_resolution_is_a_422_naming_it(client: TestClient) -> None:
+    body = example("pose_design.json")
+    body["theodolites"]["instrument"]["elevation_resolution_arcsec"] = 1.5e-92
+    r = client.post("/v1/studies/pose_design/analyze", json=body)
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == [
+        "theodolites",
+        "instrument",
+        "elevation_resolution_arcsec",
+    ]
+
+
 def test_a_huge_offset_is_a_422(client: TestClient) -> None:
     r = client.get("/v1/jobs", params={"offset": 9223372036854775808})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "offset"]

@@ -22,7 +22,9 @@ def test_compiled_matches_interpreted_and_is_cached(
 ) -> None:
     monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
     plain = optimize(PRECALIBRATION, settings=DesignSettings(starts=4))
-    fast = optimize(PRECALIBRATION, settings=DesignSettings(starts=4, compiled=True))
+    fast = optimize(
+        PRECALIBRATION, settings=DesignSettings(starts=4, compiled=True, compile_wait=True)
+    )
     nlp = build_nlp(
         Structure(
             structure(PRECALIBRATION, Instrument()),
@@ -32,7 +34,7 @@ def test_compiled_matches_interpreted_and_is_cached(
             0,
         )
     )
-    assert get_solver(nlp, DesignSettings(starts=4, compiled=True)).compiled
+    assert get_solver(nlp, DesignSettings(starts=4, compiled=True, compile_wait=True)).compiled
     assert fast.status == "optimal"
     assert fast.objective_value == pytest.approx(plain.objective_value, rel=1e-9)
     for k, v in plain.setup.items():
@@ -45,3 +47,48 @@ def test_without_a_compiler_the_interpreted_nlp_answers(monkeypatch: pytest.Monk
     monkeypatch.delenv("CC", raising=False)
     r = optimize(PRECALIBRATION, settings=DesignSettings(starts=2, compiled=True, max_iter=299))
     assert r.status == "optimal"
+
+
+def test_a_background_build_serves_interpreted_then_compiled(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import time
+
+    monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
+    settings = DesignSettings(starts=4, compiled=True, max_iter=301)  # a solver of its own
+    nlp = build_nlp(
+        Structure(
+            structure(PRECALIBRATION, Instrument()),
+            "closed_form",
+            "worst_case",
+            "sum_of_squares",
+            0,
+            (True, True, True),
+        )
+    )
+    first = get_solver(nlp, settings)
+    assert not first.compiled and first.pending is not None  # answers at once, interpreted
+    plain = optimize(PRECALIBRATION, settings=settings)
+    t_end = time.monotonic() + 300
+    while not first.pending.exists() and time.monotonic() < t_end:
+        time.sleep(0.5)
+    later = get_solver(nlp, settings)
+    assert later.compiled and later.pending is None
+    fast = optimize(PRECALIBRATION, settings=settings)
+    assert fast.objective_value == pytest.approx(plain.objective_value, rel=1e-9)
+
+
+def test_large_nlps_are_not_compiled(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
+    settings = DesignSettings(compiled=True, compile_max_instructions=10, max_iter=302)
+    nlp = build_nlp(
+        Structure(
+            structure(PRECALIBRATION, Instrument()),
+            "closed_form",
+            "worst_case",
+            "sum_of_squares",
+            0,
+        )
+    )
+    solver = get_solver(nlp, settings)
+    assert not solver.compiled and solver.pending is None and not list(tmp_path.iterdir())
