@@ -254,6 +254,7 @@ def optimize(
     iterations = 0
     stop_reason = "every start ran"
     best: float | None = None
+    measure_at = 1 if len(starts) > 1 else 0
     for i, z0 in enumerate(starts):
         start_api = _api(study, z0 * nlp.scale)
         if time.perf_counter() - t_begin > settings.time_limit_s or (outcomes and budget.expired()):
@@ -265,7 +266,9 @@ def optimize(
             stop_reason = "the time limit was reached"
             continue
         x0 = _x0(nlp, z0, p)
-        if hessian is None:  # a new structure: measure both Hessians on its first start
+        if hessian is None and i == measure_at:
+            # a new structure: measure both Hessians on a space-filling start (the user's
+            # set-up, start 0, is often far off and slow for either)
             sol, hessian = _measure_hessians(nlp, settings, x0, p, bounds_)
             solver = get_solver(nlp, settings, hessian)
         else:
@@ -372,21 +375,27 @@ def _measure_hessians(
     p: FloatArray,
     bounds: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
 ) -> tuple[Any, str]:
-    """Solve one start with the exact and the limited-memory Hessian; keep (and record for
-    the structure) the faster of the two where both reach the same optimum, else the one
-    that reaches the lower objective.  Returns its solution and its name."""
-    sols = {
-        h: get_solver(nlp, settings, h).solve(x0, p, *bounds) for h in ("exact", "limited-memory")
-    }
+    """Solve one start with the exact and the limited-memory Hessian (each twice: the first
+    call of a solver pays its set-up, so the second is timed) and record, for the
+    structure, the limited-memory one where it converges in half the time, else the exact
+    one.  Returns the better of the two solutions (the start's outcome) and the choice."""
+    sols = {}
+    for h in ("exact", "limited-memory"):
+        solver = get_solver(nlp, settings, h)
+        solver.solve(x0, p, *bounds)  # a solver's first call pays its set-up: not timed
+        sols[h] = solver.solve(x0, p, *bounds)
     ok = {h: s for h, s in sols.items() if s.status.solved and math.isfinite(s.f)}
+    # L-BFGS only when clearly faster: one start's time is a noisy measure, and the exact
+    # Hessian's iteration count varies less from start to start.  The two may end in
+    # different local optima; the multistart, not this choice, looks for the global one.
     if len(ok) == 2:
-        fe, fl = ok["exact"].f, ok["limited-memory"].f
-        same = abs(fe - fl) <= 1e-6 * max(abs(fe), abs(fl), 1e-300)
-        pick = min(ok, key=lambda h: ok[h].time_s) if same else min(ok, key=lambda h: ok[h].f)
+        faster = ok["limited-memory"].time_s < 0.5 * ok["exact"].time_s
+        pick = "limited-memory" if faster else "exact"
+        best = min(ok, key=lambda h: ok[h].f)
     else:
-        pick = next(iter(ok), "exact")
+        pick = best = next(iter(ok), "exact")
     record_hessian(nlp, pick)
-    return sols[pick], pick
+    return sols[best], pick
 
 
 def design_problem(

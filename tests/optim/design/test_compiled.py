@@ -21,9 +21,10 @@ def test_compiled_matches_interpreted_and_is_cached(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
-    plain = optimize(PRECALIBRATION, settings=DesignSettings(starts=4))
+    plain = optimize(PRECALIBRATION, settings=DesignSettings(starts=4, hessian="exact"))
     fast = optimize(
-        PRECALIBRATION, settings=DesignSettings(starts=4, compiled=True, compile_wait=True)
+        PRECALIBRATION,
+        settings=DesignSettings(starts=4, hessian="exact", compiled=True, compile_wait=True),
     )
     nlp = build_nlp(
         Structure(
@@ -55,7 +56,8 @@ def test_a_background_build_serves_interpreted_then_compiled(
     import time
 
     monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
-    settings = DesignSettings(starts=4, compiled=True, max_iter=301)  # a solver of its own
+    # a solver of its own (max_iter), one Hessian for the comparison
+    settings = DesignSettings(starts=4, compiled=True, max_iter=301, hessian="exact")
     nlp = build_nlp(
         Structure(
             structure(PRECALIBRATION, Instrument()),
