@@ -13,6 +13,7 @@ from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, Solv
 from schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
 from schemas.jobs import (
     BATCH_ITEM_MODELS,
+    ItemProgress,
     JobCreate,
     JobPublic,
     JobsPublic,
@@ -73,6 +74,7 @@ __all__ = [
     "MisalignmentResponse",
     "PositioningAccuracyResponse",
     "RobotSpec",
+    "ItemProgress",
     "JobCreate",
     "JobPublic",
     "JobsPublic",

@@ -74,11 +74,25 @@ class ResultLine(BaseModel):
     )
 
 
+class ItemProgress(BaseModel):
+    """How far a running optimize item's multistart has got."""
+
+    index: int = Field(description="Position of the item in the submitted batch.")
+    id: str | None = Field(description="The item's client id.")
+    start: int = Field(description="Starts finished.")
+    starts: int = Field(description="Starts planned.")
+    best_objective: float | None = Field(description="Best objective so far (None: none yet).")
+    elapsed_s: float = Field(description="Seconds since the item started.")
+
+
 class JobPublic(BaseModel):
     id: str
     status: Literal["queued", "running", "done", "cancelled"]
     progress: Progress
     created: float = Field(description="Submission time, seconds since the epoch.")
+    running: list[ItemProgress] = Field(
+        default_factory=list, description="The running optimize items' progress."
+    )
 
 
 class JobsPublic(BaseModel):

@@ -12,7 +12,7 @@ import logging
 import threading
 from collections.abc import Callable
 
-from service.executors import Executor
+from service.executors import Executor, ProgressFn
 from service.store import DispatchLock, JobStore, StoreError
 
 log = logging.getLogger("caldoe.dispatcher")
@@ -77,6 +77,24 @@ class Dispatcher:
                 log.error("cannot purge old jobs: %s", exc)
             self._stop.wait(self._purge_interval_s)
 
+    def _progress_of(self, job_id: str, idx: int) -> ProgressFn:
+        def record(done: int, planned: int, best: float | None, elapsed: float) -> None:
+            try:
+                self.store.set_progress(
+                    job_id=job_id,
+                    idx=idx,
+                    progress={
+                        "start": done,
+                        "starts": planned,
+                        "best_objective": best,
+                        "elapsed_s": round(elapsed, 3),
+                    },
+                )
+            except StoreError as exc:  # progress is a courtesy: the item goes on
+                log.warning("cannot record the progress of %s/%d: %s", job_id, idx, exc)
+
+        return record
+
     def _slot(self, slot: int) -> None:
         assert self._executor is not None
         while not self._stop.is_set():
@@ -90,7 +108,9 @@ class Dispatcher:
                 self._stop.wait(self._poll)
                 continue
             item = claimed[0]
-            ok, payload = self._executor.run(slot, item.action, item.request)
+            ok, payload = self._executor.run(
+                slot, item.action, item.request, self._progress_of(item.job_id, item.idx)
+            )
             if self._stop.is_set():
                 return  # shutting down: the item stays running and is requeued next start
             try:

@@ -20,6 +20,7 @@ import logging
 import multiprocessing as mp
 import signal
 import threading
+import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
@@ -33,10 +34,18 @@ _READY = "ready"
 log = logging.getLogger("caldoe.executors")
 
 
+#: Progress of an item's multistart: (starts done, starts planned, best objective, seconds).
+ProgressFn = Callable[[int, int, float | None, float], None]
+_PROGRESS = "progress"
+_PROGRESS_EVERY_S = 0.25  # at most four progress messages a second per worker
+
+
 class Executor(Protocol):
     slots: int
 
-    def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]: ...
+    def run(
+        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+    ) -> tuple[bool, str]: ...
 
     def close(self) -> None: ...
 
@@ -86,6 +95,18 @@ def _serve(
         conn.send(_READY)
     except (BrokenPipeError, OSError):
         return
+    import time
+
+    last = [0.0]
+
+    def progress(done: int, planned: int, best: float | None, elapsed: float) -> None:
+        now = time.monotonic()
+        if done < planned and now - last[0] < _PROGRESS_EVERY_S:
+            return
+        last[0] = now
+        with contextlib.suppress(BrokenPipeError, OSError):
+            conn.send((_PROGRESS, (done, planned, best, elapsed)))
+
     while True:
         try:
             msg = conn.recv()
@@ -94,7 +115,7 @@ def _serve(
         if msg is None:
             return
         try:
-            conn.send(target(*msg))
+            conn.send(target(*msg, progress=progress))
         except (BrokenPipeError, OSError):
             return
 
@@ -144,7 +165,9 @@ class _Worker:
         if conn is not None:
             conn.close()
 
-    def call(self, msg: tuple[Any, ...], timeout: float) -> tuple[bool, str]:
+    def call(
+        self, msg: tuple[Any, ...], timeout: float, on_progress: ProgressFn | None = None
+    ) -> tuple[bool, str]:
         self.ensure_started()
         conn, proc = self._conn, self._proc  # close() may clear them from another thread
         assert conn is not None and proc is not None
@@ -157,9 +180,14 @@ class _Worker:
                     )
                 self._ready = conn.recv() == _READY
             conn.send(msg)
-            if conn.poll(timeout):
-                ok, payload = conn.recv()
-                return bool(ok), str(payload)
+            t_end = time.monotonic() + timeout
+            while conn.poll(max(t_end - time.monotonic(), 0.0)):
+                first, second = conn.recv()
+                if first == _PROGRESS:  # the item is still running: pass it on
+                    if on_progress is not None:
+                        on_progress(*second)
+                    continue
+                return bool(first), str(second)
         except (EOFError, OSError):
             if self._closing:
                 return False, error_json("cancelled", "the pool was closed under this item")
@@ -222,11 +250,14 @@ class LocalPool:
             with lock:
                 w.ensure_started()
 
-    def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
+    def run(
+        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+    ) -> tuple[bool, str]:
         with self._locks[slot]:
             return self._workers[slot].call(
                 (action, request_json, self.time_limit_s, self.compiled, self.max_work),
                 self.time_limit_s + self.grace_s,
+                on_progress,
             )
 
     def close(self) -> None:
@@ -275,8 +306,10 @@ class SolvePool:
         with self._guard:
             self._free.append(slot)
 
-    def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
-        return self._pool.run(slot, action, request_json)
+    def run(
+        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+    ) -> tuple[bool, str]:
+        return self._pool.run(slot, action, request_json, on_progress)
 
     def warm(self) -> None:
         self._pool.warm()
@@ -309,7 +342,10 @@ class DaskPool:
         self.compiled = compiled
         self.max_work = max_work
 
-    def run(self, slot: int, action: str, request_json: str) -> tuple[bool, str]:
+    def run(
+        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+    ) -> tuple[bool, str]:
+        """Run one item as a task (progress is not streamed back from a Dask worker)."""
         from distributed import TimeoutError as DaskTimeout
 
         fut = self.client.submit(

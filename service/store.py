@@ -56,6 +56,7 @@ CREATE TABLE IF NOT EXISTS items (
     error TEXT,
     attempts INTEGER NOT NULL DEFAULT 0,
     finished REAL,
+    progress TEXT,
     PRIMARY KEY (job_id, idx)
 );
 CREATE INDEX IF NOT EXISTS items_by_state ON items (state);
@@ -140,6 +141,9 @@ class JobStore:
                 columns = {r[1] for r in db.execute("PRAGMA table_info(jobs)")}
                 if "body_hash" not in columns:  # a store made before idempotency checks
                     db.execute("ALTER TABLE jobs ADD COLUMN body_hash TEXT")
+                item_columns = {r[1] for r in db.execute("PRAGMA table_info(items)")}
+                if "progress" not in item_columns:  # a store made before item progress
+                    db.execute("ALTER TABLE items ADD COLUMN progress TEXT")
         except (OSError, sqlite3.Error) as exc:
             raise StoreError(f"cannot open the job store {self.path}: {exc}") from exc
 
@@ -439,6 +443,24 @@ class JobStore:
                 ("done" if ok else "failed", payload, time.time(), job_id, idx),
             )
         return cur.rowcount == 1
+
+    def set_progress(self, *, job_id: str, idx: int, progress: dict[str, Any]) -> None:
+        """Record how far a running item has got (its multistart's starts)."""
+        with self._connect() as db:
+            db.execute(
+                "UPDATE items SET progress = ? WHERE job_id = ? AND idx = ? AND state = 'running'",
+                (json.dumps(progress), job_id, idx),
+            )
+
+    def running_progress(self, *, job_id: str) -> list[dict[str, Any]]:
+        """The progress of the job's running items, in item order."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT idx, client_id, progress FROM items WHERE job_id = ? "
+                "AND state = 'running' AND progress IS NOT NULL ORDER BY idx",
+                (job_id,),
+            ).fetchall()
+        return [{"index": i, "id": c, **json.loads(p)} for i, c, p in rows]
 
     def finished_at(self, *, job_id: str) -> dict[int, float]:
         """When each finished item was finished (for tests and diagnostics)."""

@@ -25,11 +25,15 @@ def run_item(
     time_limit_s: float | None,
     compiled: bool = False,
     max_work: float | None = None,
+    progress: actions.Progress | None = None,
 ) -> tuple[bool, str]:
-    """Run ``action`` on a request; returns ``(ok, JSON text)`` of the response or error."""
+    """Run ``action`` on a request; returns ``(ok, JSON text)`` of the response or error.
+    ``progress`` hears of each start of an optimize's multistart."""
     try:
         data: Any = json.loads(request_json)
-        response = actions.run(data, action, time_limit_s, compiled=compiled, max_work=max_work)
+        response = actions.run(
+            data, action, time_limit_s, compiled=compiled, max_work=max_work, on_start=progress
+        )
         return True, response.model_dump_json()
     except actions.RequestError as exc:
         return False, json.dumps(

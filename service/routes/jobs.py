@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Header, HTTPException, Query, status
 from fastapi.responses import StreamingResponse
 
-from schemas.jobs import JobCreate, JobPublic, JobsPublic, Progress, ResultLine
+from schemas.jobs import ItemProgress, JobCreate, JobPublic, JobsPublic, Progress, ResultLine
 from service.batch import request_of
 from service.deps import OwnerDep, SettingsDep, StoreDep
 from service.store import IdempotencyConflict, ItemIn, JobRow, QuotaExceeded
@@ -124,7 +124,12 @@ def get_job(job_id: str, owner: OwnerDep, store: StoreDep) -> JobPublic:
     row = store.get_job(owner=owner, job_id=job_id)
     if row is None:
         raise HTTPException(status_code=404, detail=_NOT_FOUND)
-    return _public(row)
+    public = _public(row)
+    if row.running:
+        public.running = [
+            ItemProgress.model_validate(p) for p in store.running_progress(job_id=job_id)
+        ]
+    return public
 
 
 @router.get(

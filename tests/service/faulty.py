@@ -15,6 +15,7 @@ def crash_or_hang(
     time_limit_s: float | None,
     compiled: bool = False,
     max_work: float | None = None,
+    progress: object = None,
 ) -> tuple[bool, str]:
     tag = json.loads(request_json).get("tag")
     if tag == "crash":

@@ -255,3 +255,39 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path) -> None:
     assert code == 0
     final = [json.loads(x) for x in out.read_text().splitlines()]
     assert sorted(x["index"] for x in final) == list(range(40))
+
+
+def test_optimize_prints_one_progress_line_per_start_on_a_terminal(tmp_path: Path) -> None:
+    import os
+    import pty
+    import sys
+
+    request = tmp_path / "r.json"
+    request.write_text(json.dumps({"study": "precalibration", "solver": {"starts": 4, "agree": 0}}))
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: standard error is the terminal, standard output a file
+        out = os.open(str(tmp_path / "out.json"), os.O_WRONLY | os.O_CREAT)
+        os.dup2(out, 1)
+        os.execv(sys.executable, [sys.executable, "-m", "service.cli", "optimize", str(request)])
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        seen += chunk
+    _, status = os.waitpid(pid, 0)
+    lines = [x for x in seen.decode().splitlines() if x.startswith("caldoe: start")]
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert [x.split(",")[0] for x in lines] == [f"caldoe: start {k} of 4" for k in (1, 2, 3, 4)]
+    assert "best objective" in lines[-1]
+    assert json.loads((tmp_path / "out.json").read_text())["status"] == "optimal"
+
+
+def test_optimize_prints_no_progress_when_standard_error_is_not_a_terminal(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code, _, err = run(capsys, "optimize", str(EXAMPLES / "precalibration.json"))
+    assert code == 0 and "caldoe: start" not in err

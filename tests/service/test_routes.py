@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 from fastapi.testclient import TestClient
@@ -330,3 +331,25 @@ def test_link_parameters_is_served(client: TestClient) -> None:
     bad = {**example("link_parameters.json"), "misalignments": {"q9": 1.0}}
     r = client.post("/v1/studies/link_parameters/analyze", json=bad)
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "q9"]
+
+
+def test_a_running_optimize_item_reports_its_starts(client: TestClient) -> None:
+    item = {
+        "id": "long",
+        "study": "precalibration",
+        "action": "optimize",
+        "solver": {"starts": 200, "agree": 0},
+    }
+    job = client.post("/v1/jobs", json={"requests": [item]}).json()
+    seen = []
+    for _ in range(600):  # bounded: at most about a minute
+        body = client.get(f"/v1/jobs/{job['id']}").json()
+        seen += body["running"]
+        if body["status"] == "done":
+            break
+        time.sleep(0.1)
+    assert seen, "no progress was reported while the item ran"
+    assert all(p["id"] == "long" and p["starts"] == 200 for p in seen)
+    starts = [p["start"] for p in seen]
+    assert starts == sorted(starts) and 1 <= starts[0] < 200
+    assert body["status"] == "done" and body["running"] == []
