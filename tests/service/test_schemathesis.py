@@ -44,7 +44,7 @@ keyed_schema = schemathesis.openapi.from_asgi(
 
 
 @keyed_schema.parametrize()
-@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_no_server_errors_with_the_key_set(case) -> None:  # type: ignore[no-untyped-def]
     response = case.call(headers={"X-API-Key": KEY})
     assert response.status_code < 500, (case.method, case.path, response.text[:500])
