@@ -79,9 +79,11 @@ def _residual_function(robot: Robot, full_pose: bool, family: str | None) -> ca.
     t = robot.symbolic(q, p)
     pos_err = t[:3, 3] - target[9:]
     if full_pose:
-        m = ca.reshape(target[:9], 3, 3).T @ t[:3, :3]
-        w = 0.5 * ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1])
-        res = ca.vertcat(pos_err, _reach(robot) * w)
+        # R - R* (all nine entries), not the skew part of R*^T R: that vanishes at a half
+        # turn too, so a pose 180 degrees off looked met.  |R - R*|_F = 2 sqrt(2) sin(a/2)
+        # for the angle a of R*^T R, zero only at R = R*.
+        d = t[:3, :3] - ca.reshape(target[:9], 3, 3)
+        res = ca.vertcat(pos_err, _reach(robot) / math.sqrt(2.0) * ca.reshape(d, 9, 1))
     else:
         res = pos_err
     flags = configuration_measures(family, robot, q, p) if family else ca.SX.ones(3)
@@ -284,10 +286,13 @@ def _limits(robot: Robot, limits: FloatArray | None) -> tuple[FloatArray, FloatA
 
 
 def _errors(res: FloatArray, reach: float, full_pose: bool) -> tuple[FloatArray, FloatArray]:
-    """Position error (mm) and orientation error angle (rad) from residual rows."""
+    """Position error (mm) and orientation error angle (rad) from residual rows: the angle
+    of ``R*^T R``, from ``|R - R*|_F = 2 sqrt(2) sin(angle / 2)``."""
     pos = np.linalg.norm(res[:, :3], axis=1)
-    ori = np.linalg.norm(res[:, 3:], axis=1) / reach if full_pose else np.zeros(res.shape[0])
-    return pos, ori
+    if not full_pose:
+        return pos, np.zeros(res.shape[0])
+    half_chord = np.linalg.norm(res[:, 3:], axis=1) / (2.0 * reach)  # sin(angle / 2)
+    return pos, 2.0 * np.arcsin(np.clip(half_chord, 0.0, 1.0))
 
 
 def _wrap_into(q: FloatArray, lo: FloatArray, hi: FloatArray, revolute: FloatArray) -> FloatArray:

@@ -88,3 +88,52 @@ def test_bad_requests_name_the_field(extra: dict, field: str) -> None:  # type: 
         RUN({"robot": "puma560_thesis", **extra})
     assert e.value.field == field
     assert e.value.rule
+
+
+# the outside check's robot: standard-DH links of a PUMA-like arm
+_DH_ARM = {
+    "links": [
+        {"convention": "dh", "d": 671.83},
+        {"convention": "dh", "a": 431.8},
+        {"convention": "dh", "d": 150.05, "a": 20.3, "alpha": -90},
+        {"convention": "dh", "d": 431.8, "alpha": 90},
+        {"convention": "dh", "alpha": -90},
+        {"convention": "dh"},
+    ]
+}
+
+
+def _rotation_angle_deg(r_target: np.ndarray, r: np.ndarray) -> float:
+    """The angle of R*^T R by scipy (its quaternion: accurate near zero, unlike arccos)."""
+    from scipy.spatial.transform import Rotation
+
+    return float(np.degrees(Rotation.from_matrix(r_target.T @ r).magnitude()))
+
+
+def test_an_answer_half_a_turn_off_is_never_called_met() -> None:
+    """Once, the orientation residual vee(R*^T R - R^T R*) let answers 180 degrees off pass
+    as met (872 of 1,000 targets of this robot).  Every answer with joints is checked here
+    by forward kinematics, the target's rotation angle included."""
+    from optim.studies import ANALYSIS_STUDIES
+    from optim.studies.robot_input import robot_from
+
+    robot = robot_from(_DH_ARM, None)
+    rng = np.random.default_rng(0)
+    target_joints = [[-60.0, -60.0, -30.0, 90.0, 60.0, 120.0]] + rng.uniform(
+        -170, 170, (60, 6)
+    ).round(3).tolist()
+    answer = ANALYSIS_STUDIES["inverse_kinematics"].run(
+        {"study": "inverse_kinematics", "robot": _DH_ARM, "target_joints": target_joints}
+    )
+    carried = 0
+    for q_target, sol in zip(target_joints, answer["solutions"], strict=True):
+        if sol["joints"] is None:
+            continue
+        carried += 1
+        want = robot.fk(np.radians(q_target))
+        got = robot.fk(np.radians(sol["joints"]))
+        assert np.linalg.norm(got[:3, 3] - want[:3, 3]) <= 1e-6
+        assert _rotation_angle_deg(want[:3, :3], got[:3, :3]) * 3600 <= 1e-3
+        assert sol["orientation_error_arcsec"] <= 1e-3
+    first = answer["solutions"][0]
+    assert first["joints"] is None or first["status"] in ("solved", "singular")
