@@ -17,6 +17,20 @@ from optim.studies import PRECALIBRATION
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine")
 
 
+def _precalibration_nlp():  # type: ignore[no-untyped-def]
+    """The NLP ``optimize`` builds for the default pre-calibration request."""
+    return build_nlp(
+        Structure(
+            structure(PRECALIBRATION, Instrument()),
+            "closed_form",
+            "worst_case",
+            "sum_of_squares",
+            0,
+            (True, True, True),
+        )
+    )
+
+
 def test_compiled_matches_interpreted_and_is_cached(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -26,15 +40,7 @@ def test_compiled_matches_interpreted_and_is_cached(
         PRECALIBRATION,
         settings=DesignSettings(starts=4, hessian="exact", compiled=True, compile_wait=True),
     )
-    nlp = build_nlp(
-        Structure(
-            structure(PRECALIBRATION, Instrument()),
-            "closed_form",
-            "worst_case",
-            "sum_of_squares",
-            0,
-        )
-    )
+    nlp = _precalibration_nlp()
     assert get_solver(nlp, DesignSettings(starts=4, compiled=True, compile_wait=True)).compiled
     assert fast.status == "optimal"
     assert fast.objective_value == pytest.approx(plain.objective_value, rel=1e-9)
@@ -58,16 +64,7 @@ def test_a_background_build_serves_interpreted_then_compiled(
     monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
     # a solver of its own (max_iter), one Hessian for the comparison
     settings = DesignSettings(starts=4, compiled=True, max_iter=301, hessian="exact")
-    nlp = build_nlp(
-        Structure(
-            structure(PRECALIBRATION, Instrument()),
-            "closed_form",
-            "worst_case",
-            "sum_of_squares",
-            0,
-            (True, True, True),
-        )
-    )
+    nlp = _precalibration_nlp()
     first = get_solver(nlp, settings)
     assert not first.compiled and first.pending is not None  # answers at once, interpreted
     plain = optimize(PRECALIBRATION, settings=settings)
@@ -83,14 +80,6 @@ def test_a_background_build_serves_interpreted_then_compiled(
 def test_large_nlps_are_not_compiled(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("CALDOE_CACHE_DIR", str(tmp_path))
     settings = DesignSettings(compiled=True, compile_max_instructions=10, max_iter=302)
-    nlp = build_nlp(
-        Structure(
-            structure(PRECALIBRATION, Instrument()),
-            "closed_form",
-            "worst_case",
-            "sum_of_squares",
-            0,
-        )
-    )
+    nlp = _precalibration_nlp()
     solver = get_solver(nlp, settings)
     assert not solver.compiled and solver.pending is None and not list(tmp_path.iterdir())
