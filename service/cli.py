@@ -336,6 +336,8 @@ def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int])
             )
 
     try:
+        if hasattr(executor, "warm"):  # start the workers from this (the main) thread
+            executor.warm()
         run_local(items, executor, on_line, skip=done, stop=stop)
     except KeyboardInterrupt:
         stop.set()

@@ -26,18 +26,16 @@ from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
 from service.worker import error_json, run_item
+from service.worker_process import PROGRESS, READY, serve
 
 _GRACE_S = 5.0
 _SYNC_GRACE_S = 1.5
 _START_S = 120.0  # a fresh worker imports numpy, CasADi and cvxpy: seconds on a busy machine
-_READY = "ready"
 log = logging.getLogger("caldoe.executors")
 
 
 #: Progress of an item's multistart: (starts done, starts planned, best objective, seconds).
 ProgressFn = Callable[[int, int, float | None, float], None]
-_PROGRESS = "progress"
-_PROGRESS_EVERY_S = 0.25  # at most four progress messages a second per worker
 
 
 class Executor(Protocol):
@@ -50,74 +48,10 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-def _data_segment_bytes() -> int | None:
-    """This process's data segment now (``VmData``), or ``None`` where /proc has none."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmData:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
-def _limit_memory(memory_mb: int | None) -> None:
-    """Give this process ``memory_mb`` of data segment above what the loaded engine takes.
-
-    The engine is imported first, so the cap measures what one request may add (numpy,
-    CasADi and the solvers reserve a few hundred MiB of address space on import).
-    """
-    if not memory_mb:
-        return
-    import resource
-
-    base = _data_segment_bytes()
-    if base is None:
-        return
-    cap = base + int(memory_mb) * 1024 * 1024
-    with contextlib.suppress(ValueError, OSError):  # a platform without RLIMIT_DATA
-        resource.setrlimit(resource.RLIMIT_DATA, (cap, cap))
-
-
-def _serve(
-    conn: Connection, target: Callable[..., tuple[bool, str]], memory_mb: int | None = None
-) -> None:
-    """Worker process loop: load the engine, say ready, then one item at a time until the
-    pipe closes (the item's clock starts only once the worker is ready)."""
-    import service.actions  # noqa: F401 - load the engine before measuring or serving
-
-    # Ctrl-C at a terminal reaches the whole process group: the parent decides what an
-    # interruption means, a worker dying under its item would be a false failure
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _limit_memory(memory_mb)
-    try:
-        conn.send(_READY)
-    except (BrokenPipeError, OSError):
-        return
-    import time
-
-    last = [0.0]
-
-    def progress(done: int, planned: int, best: float | None, elapsed: float) -> None:
-        now = time.monotonic()
-        if done < planned and now - last[0] < _PROGRESS_EVERY_S:
-            return
-        last[0] = now
-        with contextlib.suppress(BrokenPipeError, OSError):
-            conn.send((_PROGRESS, (done, planned, best, elapsed)))
-
-    while True:
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            return
-        if msg is None:
-            return
-        try:
-            conn.send(target(*msg, progress=progress))
-        except (BrokenPipeError, OSError):
-            return
+def _dotted(fn: Callable[..., Any]) -> str:
+    """``module:name`` of a worker target: the child imports it only once it ignores
+    Ctrl-C (unpickling a function would import its module, the engine, before that)."""
+    return f"{fn.__module__}:{fn.__qualname__}"
 
 
 def _exit_cause(code: int | None) -> str:
@@ -144,9 +78,27 @@ class _Worker:
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
         self._proc = self._ctx.Process(
-            target=_serve, args=(child, self._target, self._memory_mb), daemon=True
+            target=serve, args=(child, _dotted(self._target), self._memory_mb), daemon=True
         )
-        self._proc.start()
+        # A Ctrl-C while the child imports the engine must not kill it (service.worker_process):
+        # from the main thread, the child starts with SIGINT ignored (a disposition that
+        # survives exec, and that Python keeps); from another thread, where handlers cannot
+        # be set, with SIGINT blocked until serve() ignores it.
+        if threading.current_thread() is threading.main_thread():
+            # blocked meanwhile, so a Ctrl-C in this window still reaches this process
+            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                self._proc.start()
+            finally:
+                signal.signal(signal.SIGINT, previous)
+                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        else:
+            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                self._proc.start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         child.close()
         self._conn = parent
         self._ready = False
@@ -170,7 +122,8 @@ class _Worker:
     ) -> tuple[bool, str]:
         self.ensure_started()
         conn, proc = self._conn, self._proc  # close() may clear them from another thread
-        assert conn is not None and proc is not None
+        if conn is None or proc is None:
+            return False, error_json("cancelled", "the pool was closed under this item")
         try:
             if not self._ready:
                 if not conn.poll(_START_S):
@@ -178,12 +131,12 @@ class _Worker:
                     return False, error_json(
                         "worker_crash", f"a worker process did not start in {_START_S:.0f} s"
                     )
-                self._ready = conn.recv() == _READY
+                self._ready = conn.recv() == READY
             conn.send(msg)
             t_end = time.monotonic() + timeout
             while conn.poll(max(t_end - time.monotonic(), 0.0)):
                 first, second = conn.recv()
-                if first == _PROGRESS:  # the item is still running: pass it on
+                if first == PROGRESS:  # the item is still running: pass it on
                     if on_progress is not None:
                         on_progress(*second)
                     continue

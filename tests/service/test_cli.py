@@ -194,8 +194,10 @@ def test_resume_runs_only_the_missing_items(
     assert {x["id"] for x in again} == {"r0", "r1", "r2", "r3"}
 
 
-def test_ctrl_c_leaves_only_true_lines(tmp_path: Path) -> None:
-    """SIGINT to the whole process group, as a terminal sends it, mid-batch."""
+@pytest.mark.parametrize("when", ["while the workers load", "after the first line"])
+def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
+    """SIGINT to the whole process group, as a terminal sends it: while the worker
+    processes still import the engine (once, a traceback from each), or mid-batch."""
     import os
     import signal
     import subprocess
@@ -226,15 +228,21 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
+    import psutil
+
     t_end = time.monotonic() + 120
-    while time.monotonic() < t_end and (not out.exists() or not out.read_text()):
-        time.sleep(0.1)
+    if when == "while the workers load":  # both worker processes exist, neither is ready
+        while time.monotonic() < t_end and len(psutil.Process(proc.pid).children()) < 2:
+            time.sleep(0.02)
+    else:
+        while time.monotonic() < t_end and (not out.exists() or not out.read_text()):
+            time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "--resume" in err
     lines = [json.loads(x) for x in out.read_text().splitlines()]
-    assert 0 < len(lines) < 40
+    assert len(lines) < 40 and (lines or when == "while the workers load")
     assert all(x["status"] == "done" for x in lines)  # no false worker_crash line
     code = subprocess.run(
         [
