@@ -29,6 +29,25 @@ from service.store import JobStore, StoreError
 log = logging.getLogger("caldoe")
 
 
+async def _send_json(
+    send: Any, status: int, content: dict[str, Any], headers: tuple[tuple[bytes, bytes], ...] = ()
+) -> None:
+    """A whole JSON response over raw ASGI (for the middlewares below)."""
+    body = json.dumps(content).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                *headers,
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
 class RequireKey:
     """Pure ASGI middleware: with API keys set, a request without a valid one gets 401
     before anything reads its body (FastAPI parses a JSON body before any dependency)."""
@@ -50,19 +69,12 @@ class RequireKey:
             try:
                 authenticate(self.settings, headers.get("x-api-key"), headers.get("authorization"))
             except HTTPException as exc:
-                body = json.dumps({"detail": exc.detail}).encode()
-                await send(
-                    {
-                        "type": "http.response.start",
-                        "status": exc.status_code,
-                        "headers": [
-                            (b"content-type", b"application/json"),
-                            (b"content-length", str(len(body)).encode()),
-                            (b"www-authenticate", b"Bearer"),
-                        ],
-                    }
+                await _send_json(
+                    send,
+                    exc.status_code,
+                    {"detail": exc.detail},
+                    ((b"www-authenticate", b"Bearer"),),
                 )
-                await send({"type": "http.response.body", "body": body})
                 return
         await self.app(scope, receive, send)
 
@@ -104,24 +116,15 @@ class CatchAll:
             if started:  # too late for a status: end the body so the framing stays valid
                 await send({"type": "http.response.body", "body": b"", "more_body": False})
                 return
-            body = json.dumps(
+            await _send_json(
+                send,
+                500,
                 {
                     "detail": f"an internal error occurred (error id {error_id}); "
                     "the server's log has the details",
                     "error_id": error_id,
-                }
-            ).encode()
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 500,
-                    "headers": [
-                        (b"content-type", b"application/json"),
-                        (b"content-length", str(len(body)).encode()),
-                    ],
-                }
+                },
             )
-            await send({"type": "http.response.body", "body": body})
 
 
 class BodyLimit:
@@ -145,10 +148,10 @@ class BodyLimit:
             try:
                 too_big = int(length) > self.max_bytes
             except ValueError:
-                await self._reply(send, 400, "bad Content-Length header")
+                await _send_json(send, 400, {"detail": "bad Content-Length header"})
                 return
             if too_big:
-                await self._reply(send, 413, self._message())
+                await _send_json(send, 413, {"detail": self._message()})
                 return
             await self.app(scope, receive, send)
             return
@@ -163,7 +166,7 @@ class BodyLimit:
             body = message.get("body", b"")
             seen += len(body)
             if seen > self.max_bytes:
-                await self._reply(send, 413, self._message())
+                await _send_json(send, 413, {"detail": self._message()})
                 return
             chunks.append(body)
             if not message.get("more_body", False):
@@ -172,21 +175,6 @@ class BodyLimit:
 
     def _message(self) -> str:
         return f"the request body is larger than {self.max_bytes} bytes (CALDOE_MAX_BODY_BYTES)"
-
-    @staticmethod
-    async def _reply(send: Any, status: int, detail: str) -> None:
-        body = json.dumps({"detail": detail}).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": status,
-                "headers": [
-                    (b"content-type", b"application/json"),
-                    (b"content-length", str(len(body)).encode()),
-                ],
-            }
-        )
-        await send({"type": "http.response.body", "body": body})
 
 
 def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
@@ -256,29 +244,6 @@ def _docs_public(settings: Settings) -> bool:
     return settings.docs_public or not settings.auth_enabled
 
 
-def _private_docs(app: FastAPI) -> None:
-    """``/openapi.json``, ``/docs`` and ``/redoc`` behind the API key."""
-    from fastapi import Depends
-    from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
-    from fastapi.responses import HTMLResponse
-
-    from service.deps import owner_of_request
-
-    keyed = [Depends(owner_of_request)]
-
-    @app.get("/openapi.json", include_in_schema=False, dependencies=keyed)
-    def openapi_json() -> JSONResponse:
-        return JSONResponse(app.openapi())
-
-    @app.get("/docs", include_in_schema=False, dependencies=keyed)
-    def docs() -> HTMLResponse:
-        return get_swagger_ui_html(openapi_url="/openapi.json", title="caldoe - docs")
-
-    @app.get("/redoc", include_in_schema=False, dependencies=keyed)
-    def redoc() -> HTMLResponse:
-        return get_redoc_html(openapi_url="/openapi.json", title="caldoe - ReDoc")
-
-
 def app_from_env() -> FastAPI:
     """The app configured from ``CALDOE_*`` variables (uvicorn's factory for its workers)."""
     return create_app(Settings())
@@ -313,14 +278,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         description="Predict and minimise the estimation errors of a calibration set-up. "
         "Lengths in mm, angles in degrees, resolutions in arc-seconds.",
         lifespan=lifespan,
-        **(
-            {}
-            if _docs_public(settings)
-            else {"docs_url": None, "redoc_url": None, "openapi_url": None}
-        ),
     )
-    if not _docs_public(settings):
-        _private_docs(app)
     app.state.settings = settings
     app.state.store = store
     app.state.dispatcher = (

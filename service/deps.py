@@ -60,11 +60,4 @@ def get_owner(
     return authenticate(settings, x_api_key, authorization)
 
 
-def owner_of_request(request: Request) -> str:
-    """:func:`get_owner` without FastAPI's dependency machinery, for the hot study routes
-    (resolving two header parameters costs about as much as an analysis)."""
-    h = request.headers
-    return authenticate(request.app.state.settings, h.get("x-api-key"), h.get("authorization"))
-
-
 OwnerDep = Annotated[str, Depends(get_owner)]

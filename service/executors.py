@@ -81,24 +81,19 @@ class _Worker:
             target=serve, args=(child, _dotted(self._target), self._memory_mb), daemon=True
         )
         # A Ctrl-C while the child imports the engine must not kill it (service.worker_process):
-        # from the main thread, the child starts with SIGINT ignored (a disposition that
-        # survives exec, and that Python keeps); from another thread, where handlers cannot
-        # be set, with SIGINT blocked until serve() ignores it.
-        if threading.current_thread() is threading.main_thread():
-            # blocked meanwhile, so a Ctrl-C in this window still reaches this process
-            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                self._proc.start()
-            finally:
+        # the child starts with SIGINT blocked (a mask survives exec) and, when started from
+        # the main thread (the only one that may set handlers), ignored too (a disposition
+        # Python keeps).  The disposition is process-wide: a Ctrl-C that lands in those few
+        # milliseconds of Process.start() on another of the parent's threads is lost.
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            self._proc.start()
+        finally:
+            if main:
                 signal.signal(signal.SIGINT, previous)
-                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
-        else:
-            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-            try:
-                self._proc.start()
-            finally:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         child.close()
         self._conn = parent
         self._ready = False

@@ -28,6 +28,13 @@ TITLE = "Calibration pose design (A-, D-, E-optimal, instrument-aware)"
 REFERENCE = "Rajagopalan 1986, chapter 6; Borm & Menq 1991; Sun & Hollerbach 2008"
 
 
+def _time_limit(request: Mapping[str, Any]) -> float:
+    """The request's own limit, capped by what is left of the server's budget."""
+    own = float(request.get("time_limit_s", 120.0))
+    left = budget.remaining()
+    return own if left is None else min(own, left)
+
+
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     model = model_from(request)
     pair = pair_from(request)
@@ -72,7 +79,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         placement_bounds=bounds.get("placement_bounds"),
         tool_bounds=bounds.get("tool_bounds"),
         weighting=request.get("weighting", "triangulation"),
-        time_limit_s=min(float(request.get("time_limit_s", 120.0)), budget.remaining() or 1e300),
+        time_limit_s=_time_limit(request),
     )
     cov = pair.covariances(d.points)
     poses = [

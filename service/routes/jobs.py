@@ -183,8 +183,8 @@ def cancel(
     store: StoreDep,
     purge: Annotated[bool, Query(description="Delete the job and its results.")] = False,
 ) -> JobPublic:
-    row = store.get_job(owner=owner, job_id=job_id) if purge else None
     if purge:
+        row = store.get_job(owner=owner, job_id=job_id)
         if row is None or not store.delete_job(owner=owner, job_id=job_id):
             raise HTTPException(status_code=404, detail=_NOT_FOUND)
         return _public(row)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Request, status
+from fastapi import APIRouter, Body, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
@@ -19,18 +19,14 @@ from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
-from service.deps import OwnerDep, owner_of_request
+from service.deps import OwnerDep
 from service.executors import SolvePool
 
-#: HTTP status of each failure a worker reports (``service.worker``): a refused request is
-#: 422, and so is one whose work outgrew the time limit at a loop sized by a field (it names
-#: the field); one over the memory cap is 413, and one whose solver would not stop and had
-#: to be stopped 504.
-_WORKER_STATUS = {
-    "invalid_request": 422,
-    "time_limit": 504,
-    "memory_limit": 413,
-}
+#: HTTP status of the failures a worker reports (``service.worker``) other than a refused
+#: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming
+#: the field): one over the memory cap is 413, one whose solver would not stop and had to be
+#: stopped 504.
+_WORKER_STATUS = {"time_limit": 504, "memory_limit": 413}
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -126,10 +122,8 @@ def make_router() -> APIRouter:
     of this process that uses CasADi; everything heavier runs in the solve pool's worker
     processes (:func:`run_heavy`).
     """
-    # the key before the body: an unauthenticated caller learns nothing of the schema
-    router = APIRouter(
-        prefix="/v1/studies", tags=["studies"], dependencies=[Depends(owner_of_request)]
-    )
+    # the key is checked before the body by the app's RequireKey middleware
+    router = APIRouter(prefix="/v1/studies", tags=["studies"])
     infos = [study_info(s) for s in served_studies()] + [
         analysis_study_info(s) for s in served_analysis_studies()
     ]

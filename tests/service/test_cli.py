@@ -234,6 +234,10 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
     if when == "while the workers load":  # both worker processes exist, neither is ready
         while time.monotonic() < t_end and len(psutil.Process(proc.pid).children()) < 2:
             time.sleep(0.02)
+        # past the few milliseconds in which the parent starts a child with SIGINT ignored
+        # (a signal that lands exactly then is lost, as executors._Worker._start says); the
+        # children import the engine for seconds more
+        time.sleep(0.3)
     else:
         while time.monotonic() < t_end and (not out.exists() or not out.read_text()):
             time.sleep(0.1)
