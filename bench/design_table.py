@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -51,7 +52,7 @@ def _slsqp(
     box: dict[str, tuple[float, float]],
 ) -> tuple[float, float, list[float]]:
     """Best objective, total time and per-start times of SLSQP from ``planned``."""
-    nlp, p, _, _ = design_problem(
+    nlp, p, _, obj_scale = design_problem(
         study,
         analyze(study, inputs=inputs),
         instrument=Instrument(),
@@ -78,8 +79,8 @@ def _slsqp(
             s[idx] = z * scale
             return s
 
-        def f(z: np.ndarray) -> float:
-            return objective_value(nlp, full(z), p)
+        def f(z: np.ndarray) -> float:  # near one at the user's set-up, as Ipopt sees it
+            return obj_scale * objective_value(nlp, full(z), p)
 
         def g(z: np.ndarray) -> np.ndarray:
             return rule_values(nlp, full(z)[None, :], p)[0]
@@ -99,7 +100,7 @@ def _slsqp(
         total += dt
         times.append(dt)
         if ok and np.isfinite(r.fun):
-            best = min(best, float(r.fun))
+            best = min(best, float(r.fun) / obj_scale)
     return best, total, times
 
 
@@ -115,12 +116,13 @@ def main() -> None:
     for name in NAMES:
         study = STUDIES[name]
         inputs = None if name == "precalibration" else pre.source
-        settings = DesignSettings(starts=args.starts)
+        # as `caldoe serve` and the CLI run it: compiled NLPs (built before timing)
+        settings = DesignSettings(starts=args.starts, compiled=True, compile_wait=True)
         optimize(study, inputs=inputs, settings=settings)  # builds the NLP and the solver
         t0 = time.perf_counter()
         ours = optimize(study, inputs=inputs, settings=settings)
         t_ours = time.perf_counter() - t0
-        every = optimize(study, inputs=inputs, settings=DesignSettings(starts=args.starts, agree=0))
+        every = optimize(study, inputs=inputs, settings=replace(settings, agree=0))
         planned = [s.start for s in every.starts]
         ipopt_start = statistics.median(s.time_ms for s in every.starts) / 1000.0
         theirs, t_theirs, per = _slsqp(study, inputs, planned, ours.free, ours.bounds)

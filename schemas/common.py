@@ -113,7 +113,8 @@ class SolverOptions(Strict):
         ge=0,
         le=200,
         description="Stop once this many converged starts agree on the best objective "
-        "(within 1e-6 relative); 0 runs every start.",
+        "(within 1e-6 relative); 0 runs every start. Design NLPs under 100 variables "
+        "(a few milliseconds a start) always run every start.",
     )
     hessian: Literal["auto", "exact", "limited-memory"] = Field(
         "auto",

@@ -298,7 +298,7 @@ def optimize(
         best = min(good) if good else None
         if settings.on_start is not None:
             settings.on_start(i + 1, len(starts), best, time.perf_counter() - t_begin)
-        if settings.agree and best is not None:
+        if settings.agree and best is not None and nlp.x.numel() >= settings.agree_min_variables:
             agreeing = sum(
                 1 for v in good if v - best <= settings.agree_rtol * max(abs(best), 1e-300)
             )
@@ -378,7 +378,7 @@ def _measure_hessians(
     """Solve one start with the exact and the limited-memory Hessian (each twice: the first
     call of a solver pays its set-up, so the second is timed) and record, for the
     structure, the limited-memory one where it converges in half the time, else the exact
-    one.  Returns the better of the two solutions (the start's outcome) and the choice."""
+    one.  Returns the chosen Hessian's solution (the start's outcome) and the choice."""
     sols = {}
     for h in ("exact", "limited-memory"):
         solver = get_solver(nlp, settings, h)
@@ -391,11 +391,12 @@ def _measure_hessians(
     if len(ok) == 2:
         faster = ok["limited-memory"].time_s < 0.5 * ok["exact"].time_s
         pick = "limited-memory" if faster else "exact"
-        best = min(ok, key=lambda h: ok[h].f)
     else:
-        pick = best = next(iter(ok), "exact")
+        pick = next(iter(ok), "exact")
     record_hessian(nlp, pick)
-    return sols[best], pick
+    # the start's outcome is the chosen Hessian's, as on every later request: the first
+    # request of a structure must not get another answer than the ones after it
+    return sols[pick], pick
 
 
 def design_problem(

@@ -45,6 +45,14 @@ class DesignSettings:
     agree_rtol: float = 1e-6
     """Relative tolerance within which two starts' objectives agree."""
 
+    agree_min_variables: int = 100
+    """The early stop applies to NLPs with at least this many variables (set-up and
+    epigraph).  Smaller ones run every planned start: a start costs a few milliseconds
+    there, and their lab rules make several local optima (the point study's focus
+    spheres leave a worse one at Z = 0 that most starts reach), so the extra starts buy a
+    better design for little time.  The rule is by size, not by time, so that the same
+    request gets the same answer on a busy machine."""
+
     on_start: Callable[[int, int, float | None, float], None] | None = field(
         default=None, compare=False
     )

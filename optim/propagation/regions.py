@@ -15,6 +15,7 @@ Correlated inputs are whitened first (``Sigma = F F^T``) so the components are i
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -104,6 +105,15 @@ def confidence_ellipsoid(
     return Ellipsoid(np.sqrt(q * lam), axes, probability, q, None, "chi_square")
 
 
+@functools.lru_cache(maxsize=_MAX_BRUTE_FORCE_GENERATORS + 1)
+def _sign_patterns(m: int) -> FloatArray:
+    """Every vector of ``m`` signs, (2^m, m), in the order of ``itertools.product``."""
+    bits = (np.arange(2**m)[:, None] >> np.arange(m - 1, -1, -1)) & 1
+    signs = 2.0 * bits - 1.0
+    signs.setflags(write=False)
+    return signs
+
+
 def zonotope_vertices(
     generators: FloatArray, brute_force_limit: int = _MAX_BRUTE_FORCE_GENERATORS
 ) -> FloatArray:
@@ -117,8 +127,7 @@ def zonotope_vertices(
     g = np.asarray(generators, dtype=float)
     d, m = g.shape
     if m <= brute_force_limit:
-        signs = np.array(list(itertools.product((-1.0, 1.0), repeat=m)))
-        return np.asarray(signs @ g.T, dtype=float)
+        return np.asarray(_sign_patterns(m) @ g.T, dtype=float)
     scale = np.linalg.norm(g, axis=0)
     points = []
     for subset in itertools.combinations(range(m), d - 1):
@@ -155,14 +164,12 @@ def polytope_moments(vertices: FloatArray) -> tuple[float, FloatArray]:
         hull = spatial.ConvexHull(pts)
     except spatial.QhullError as exc:
         raise InvalidInput("jacobian", "the error polytope is degenerate") from exc
-    volume = 0.0
-    moment = np.zeros((d, d))
-    for simplex in hull.simplices:
-        v = pts[simplex]  # (d, d) facet vertices; apex at the origin
-        vol = abs(np.linalg.det(v)) / math.factorial(d)
-        s = v.sum(axis=0)
-        moment += vol / ((d + 1) * (d + 2)) * (v.T @ v + np.outer(s, s))
-        volume += vol
+    v = pts[hull.simplices]  # (facets, d, d) facet vertices; apex at the origin
+    vol = np.abs(np.linalg.det(v)) / math.factorial(d)
+    s = v.sum(axis=1)
+    w = vol / ((d + 1) * (d + 2))
+    moment = np.einsum("f,fki,fkj->ij", w, v, v) + np.einsum("f,fi,fj->ij", w, s, s)
+    volume = float(vol.sum())
     return volume, moment
 
 

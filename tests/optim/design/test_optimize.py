@@ -10,13 +10,13 @@ import pytest
 
 from optim.analysis import analyze, resolve_lab, structure
 from optim.chain import given
-from optim.design import DesignSettings, Objective, Status, optimize
+from optim.design import DesignSettings, Objective, Status, ipopt, optimize
 from optim.design.ipopt import get_solver
 from optim.design.optimize import design_problem
 from optim.design.problem import Structure, build_nlp, feasible_minimum
 from optim.errors import InvalidInput
 from optim.instruments import Instrument
-from optim.studies import POINT, PRECALIBRATION
+from optim.studies import JOINT_STIFFNESS, POINT, PRECALIBRATION
 from optim.units import to_internal
 
 INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
@@ -24,7 +24,8 @@ INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
 
 @pytest.fixture(scope="module")
 def best():  # type: ignore[no-untyped-def]
-    return optimize(PRECALIBRATION, setup=INITIAL)
+    # the early stop on (the pre-calibration's NLP is below the default size for it)
+    return optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(agree_min_variables=0))
 
 
 def _grid_best(points_per_axis: int) -> float:
@@ -63,6 +64,29 @@ def test_every_start_runs_without_agreement_and_the_early_stop_loses_nothing(bes
     every = optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(agree=0))
     assert len(every.starts) == 8 and every.stop_reason == "every start ran"
     assert best.objective_value <= every.objective_value * (1 + 1e-6)
+
+
+def test_a_small_nlp_runs_every_planned_start_by_default(best) -> None:  # type: ignore[no-untyped-def]
+    default = optimize(PRECALIBRATION, setup=INITIAL)
+    assert len(default.starts) == default.starts_planned == 8
+    assert default.stop_reason == "every start ran"
+    assert default.objective_value <= best.objective_value * (1 + 1e-6)
+
+
+def test_the_request_that_measures_the_hessians_gets_the_answer_of_the_later_ones(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # joint stiffness: from its second start the limited-memory Hessian lands in a better
+    # local optimum than the exact one that serves the structure; the first request, which
+    # measures both, must still answer as the later ones do
+    monkeypatch.setattr(ipopt, "_HESSIAN_CHOICE", type(ipopt._HESSIAN_CHOICE)())
+    source = analyze(PRECALIBRATION).source
+    settings = DesignSettings(starts=2, agree=0)
+    first = optimize(JOINT_STIFFNESS, inputs=source, settings=settings)
+    again = optimize(JOINT_STIFFNESS, inputs=source, settings=settings)
+    assert first.hessian == again.hessian
+    assert [s.objective_value for s in first.starts] == [s.objective_value for s in again.starts]
+    assert first.setup == again.setup
 
 
 def test_progress_is_reported_after_every_start() -> None:
