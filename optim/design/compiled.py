@@ -18,12 +18,14 @@ the interpreted NLP meanwhile and picks up the library once :func:`ready` finds 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -73,8 +75,27 @@ def library_path(oracle_text: str) -> Path:
     return cache_dir() / f"nlp-{digest}.so"
 
 
+#: A build's leftovers older than this are an ended build's (killed with its machine or
+#: session): the compiler's own limit is 20 minutes.
+_STALE_S = 3600.0
+
+
+def _sweep_stale(folder: Path) -> None:
+    """Remove the temporary folders and oracle files of builds that ended unfinished."""
+    now = time.time()
+    for entry in folder.glob(".build-*"):
+        with contextlib.suppress(OSError):
+            if now - entry.stat().st_mtime > _STALE_S:
+                shutil.rmtree(entry, ignore_errors=True)
+    for entry in folder.glob(".oracle-*"):
+        with contextlib.suppress(OSError):
+            if now - entry.stat().st_mtime > _STALE_S:
+                entry.unlink()
+
+
 def _write_oracle(oracle_text: str, target: Path) -> str:
     target.parent.mkdir(parents=True, exist_ok=True)
+    _sweep_stale(target.parent)
     fd, oracle = tempfile.mkstemp(dir=target.parent, prefix=".oracle-", suffix=".casadi")
     with os.fdopen(fd, "w") as fh:
         fh.write(oracle_text)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import pytest
 
 from optim.analysis import structure
 from optim.design import DesignSettings, optimize
-from optim.design.compiled import compiler
+from optim.design.compiled import _STALE_S, _sweep_stale, compiler
 from optim.design.ipopt import get_solver
 from optim.design.problem import Structure, build_nlp
 from optim.instruments import Instrument
@@ -83,3 +85,18 @@ def test_large_nlps_are_not_compiled(tmp_path: Path, monkeypatch: pytest.MonkeyP
     nlp = _precalibration_nlp()
     solver = get_solver(nlp, settings)
     assert not solver.compiled and solver.pending is None and not list(tmp_path.iterdir())
+
+
+def test_an_unfinished_builds_leftovers_are_swept_and_a_live_ones_kept(tmp_path: Path) -> None:
+    old_dir, old_oracle = tmp_path / ".build-dead", tmp_path / ".oracle-dead.casadi"
+    live_dir = tmp_path / ".build-live"
+    for d in (old_dir, live_dir):
+        d.mkdir()
+        (d / "caldoe_nlp.c").write_text("int x;")
+    old_oracle.write_text("{}")
+    long_ago = time.time() - 2 * _STALE_S
+    for path in (old_dir, old_oracle):
+        os.utime(path, (long_ago, long_ago))
+    _sweep_stale(tmp_path)
+    assert not old_dir.exists() and not old_oracle.exists()
+    assert (live_dir / "caldoe_nlp.c").exists()
