@@ -1,14 +1,15 @@
 """Robots and the ``positioning_accuracy`` study (seed 002): request and response.
 
-A robot is a preset name, or a list of links in the standard (``dh``) or modified
-(``modified``, with the skew ``gamma``) Denavit-Hartenberg convention; degrees and mm.
+A robot is a preset name, or a list of links, each in a convention it must name: ``dh``
+(standard Denavit-Hartenberg), ``craig`` (Craig's modified DH) or ``skew`` (seed 003's
+link: standard DH with a skew ``gamma`` about y); degrees and mm.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from schemas.common import MonteCarloSpec, Probability, Strict
 
@@ -18,17 +19,51 @@ Length = Annotated[float, Field(ge=-1e6, le=1e6)]
 
 
 class LinkSpec(Strict):
-    """One link: D = Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha) Rot(y, gamma)."""
+    """One link in the convention it names (required: the word "modified" means Craig's
+    convention to most readers and seed 003's skew link to others, so it is not accepted).
+
+    * ``dh``: ``A = Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha)`` (seed 003 II.A);
+    * ``craig``: ``A = Rot(x, alpha) Trans(x, a) Rot(z, theta) Trans(z, d)`` (Craig,
+      *Introduction to Robotics*, eq. 3.6): a row of Craig's table, ``alpha_{i-1}``,
+      ``a_{i-1}``, ``theta_i``, ``d_i``;
+    * ``skew``: ``D = A Rot(y, gamma)`` (seed 003 II.C), the standard link with a skew.
+
+    A skew misalignment (``gamma<i>`` in a study's misalignments) is ``Rot(y, gamma)`` after
+    the link's transform in every convention.
+    """
 
     type: Literal["revolute", "prismatic"] = Field("revolute", description="Joint type.")
-    convention: Literal["dh", "modified"] = Field(
-        "modified", description="'dh' (standard, no skew) or 'modified' (seed 003 II.C)."
+    convention: Literal["dh", "craig", "skew"] = Field(
+        description="Required. 'dh': standard DH, Rot(z, theta) Trans(z, d) Trans(x, a) "
+        "Rot(x, alpha); 'craig': Craig's modified DH, Rot(x, alpha) Trans(x, a) "
+        "Rot(z, theta) Trans(z, d); 'skew': seed 003's link, standard DH then Rot(y, gamma)."
     )
     theta: Angle = Field(0.0, description="Joint angle offset, degrees.")
     d: Length = Field(0.0, description="Offset along z, mm.")
     a: Length = Field(0.0, description="Length along x, mm.")
     alpha: Angle = Field(0.0, description="Twist about x, degrees.")
-    gamma: Angle = Field(0.0, description="Skew about y, degrees (modified links only).")
+    gamma: Angle = Field(0.0, description="Skew about y, degrees ('skew' links only).")
+
+    @field_validator("convention", mode="before")
+    @classmethod
+    def _not_modified(cls, v: object) -> object:
+        if v == "modified":
+            raise ValueError(
+                "'modified' is ambiguous: write 'craig' for Craig's modified DH or 'skew' "
+                "for seed 003's skew link (standard DH then Rot(y, gamma))"
+            )
+        return v
+
+    @field_validator("gamma")
+    @classmethod
+    def _skew_only_on_skew_links(cls, v: float, info: ValidationInfo) -> float:
+        convention = info.data.get("convention")
+        if v != 0.0 and convention is not None and convention != "skew":
+            raise ValueError(
+                f"only a 'skew' link has a nominal skew; a '{convention}' link has none "
+                "(give it as a misalignment, or write the link as 'skew')"
+            )
+        return v
 
 
 Matrix4 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]

@@ -2,11 +2,12 @@
 
 Thesis 6.2: the robot's world frame sits in R_f at ``T_w = Trans(X_c1, Y_c1, Z_c1)
 Rot(X, dtheta_x) Rot(Y, dtheta_y) Rot(Z, dtheta_z)`` (6.1 before linearisation), the chain is
-the robot's (modified) Denavit-Hartenberg links (6.3) and the tool point sits at
-``(X_t, Y_t, Z_t)`` along the tool frame's axes (6.4; for the thesis's tool E, whose axes are
-reversed, that is ``-(X_t, Y_t, Z_t)`` in the flange frame).  For known joint angles and
-twists the position is linear in the lengths and offsets, the placement and the tool (6.6):
-the Jacobian below is then exactly the thesis's coefficient table ``A_k, B_k, C_k``.
+the robot's Denavit-Hartenberg links (6.3, with seed 003's skew where it has one) and the
+tool point sits at ``(X_t, Y_t, Z_t)`` along the tool frame's axes (6.4; for the thesis's
+tool E, whose axes are reversed, that is ``-(X_t, Y_t, Z_t)`` in the flange frame).  For
+known joint angles and twists the position is linear in the lengths and offsets, the
+placement and the tool (6.6): the Jacobian below is then exactly the thesis's coefficient
+table ``A_k, B_k, C_k``.
 
 Parameters are named as the chain names them (``d2``, ``a3``, ``alpha3``, ...) plus
 ``X_c1, Y_c1, Z_c1, dtheta_x, dtheta_y, dtheta_z`` and ``X_t, Y_t, Z_t``.  Inside, mm and rad.

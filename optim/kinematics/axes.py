@@ -8,7 +8,7 @@ normal (the axis) and radius.  From the measured axes the link parameters follow
   Denavit-Hartenberg ``d`` (along the earlier axis), ``a`` (its length), ``theta`` and
   ``alpha``;
 * for nearly parallel axes, where that common normal runs off along the axes (its ``d``
-  grows as 1 / angle), the modified convention of seed 003 II.C keeps the frame on the
+  grows as 1 / angle), the skew link of seed 003 II.C keeps the frame on the
   physical link: ``d = 0``, the frame origin where the next axis meets the plane across the
   previous one, and the small skew ``gamma`` (``D = A Rot(y, gamma)``).
 
@@ -72,7 +72,7 @@ def _angle_about(axis: FloatArray, a: FloatArray, b: FloatArray) -> float:
 @dataclass(frozen=True)
 class MeasuredChain:
     robot: Robot
-    conventions: tuple[str, ...]  # per link: "dh" or "modified"
+    conventions: tuple[str, ...]  # per link: "dh" or "skew"
     angles_between_axes: FloatArray  # rad, between axis j and j + 1
 
 
@@ -92,7 +92,7 @@ def chain_from_axes(
 
     The base frame sits at ``centres[0]`` with z along the first axis and x as near
     ``base_x`` as the axis allows.  Consecutive axes within ``parallel_deg`` of parallel
-    get a modified link (``d = 0`` and a skew); the others standard ones.  ``tool`` (4x4,
+    get a skew link (seed 003 II.C: ``d = 0`` and a skew); the others standard ones.  ``tool`` (4x4,
     default identity) is appended after the flange.
     """
     c = np.asarray(centres, dtype=float)
@@ -123,16 +123,16 @@ def chain_from_axes(
                 d, a = cn.t1, cn.length
                 xn = (cn.foot2 - cn.foot1) / a if a > 1e-9 else _unit(np.cross(zj, v))
                 conventions.append("dh")
-            else:  # modified: stay in the plane across the previous axis
+            else:  # skew link: stay in the plane across the previous axis
                 s = float((o - p) @ zj) / float(v @ zj)
                 onext = p + s * v
                 d, a = 0.0, float(np.linalg.norm(onext - o))
                 xn = (onext - o) / a if a > 1e-9 else xj
-                conventions.append("modified")
+                conventions.append("skew")
             theta = _angle_about(zj, xj, xn)
             yn = np.cross(zj, xn)
             vx, vy, vz = float(v @ xn), float(v @ yn), float(v @ zj)
-            gamma = math.asin(max(-1.0, min(1.0, vx))) if conventions[-1] == "modified" else 0.0
+            gamma = math.asin(max(-1.0, min(1.0, vx))) if conventions[-1] == "skew" else 0.0
             alpha = math.atan2(-vy, vz)
         else:  # the last link: onto the flange frame (no skew assumed)
             fl = np.asarray(flange, dtype=float)

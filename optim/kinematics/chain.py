@@ -1,14 +1,24 @@
-"""Serial chains in the standard and the modified Denavit-Hartenberg conventions.
+"""Serial chains: standard DH, Craig's modified DH, and seed 003's skew link.
 
-Seed 003 (Kermack 1986) chapter II: the standard link transform is
-``A = Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha)``; the modified one adds a skew
-``D = A Rot(y, gamma)`` so that a link's frame can stay on the physical joint when
-consecutive axes are nearly parallel (where the standard offset ``d`` runs off to
-infinity).  With ``gamma = 0`` the two are the same transform.
+Three link conventions (``convention``), inside in mm and radians:
 
-A revolute joint adds its variable to ``theta``, a prismatic one to ``d``.  Inside, lengths
-are mm and angles radians.  Every link parameter is a symbol of the chain's parameter
-vector, so derivatives with respect to misalignments come by automatic differentiation.
+* ``"dh"`` — standard Denavit-Hartenberg (seed 003 II.A):
+  ``A = Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha)``;
+* ``"craig"`` — Craig's modified Denavit-Hartenberg (Craig, *Introduction to Robotics*,
+  eq. 3.6): ``A = Rot(x, alpha) Trans(x, a) Rot(z, theta) Trans(z, d)``, where a link row
+  holds ``alpha_{i-1}, a_{i-1}, theta_i, d_i`` as Craig's tables print them;
+* ``"skew"`` — seed 003 II.C: ``D = A Rot(y, gamma)``, the standard link with a skew
+  ``gamma`` about y, so that a frame can stay on the physical joint when consecutive axes
+  are nearly parallel (where the standard offset ``d`` runs off to infinity).  With
+  ``gamma = 0`` it is the standard link.
+
+Only a skew link has a nominal ``gamma``.  A skew *misalignment* (an error of ``gamma``) is
+the same rotation ``Rot(y, gamma)`` after the link's transform, whatever the convention:
+one rule for every study, so an error of ``gamma`` moves a standard or a Craig link too.
+
+A revolute joint adds its variable to ``theta``, a prismatic one to ``d``.  Every link
+parameter is a symbol of the chain's parameter vector, so derivatives with respect to
+misalignments come by automatic differentiation.
 """
 
 from __future__ import annotations
@@ -25,15 +35,25 @@ from optim.propagation.observations import FloatArray
 
 PARAMETERS = ("theta", "d", "a", "alpha", "gamma")
 JOINT_TYPES = ("revolute", "prismatic")
-CONVENTIONS = ("dh", "modified")
+CONVENTIONS = ("dh", "craig", "skew")
+#: What each convention is, for error messages and the schema.
+CONVENTION_TEXT = {
+    "dh": "standard DH: Rot(z, theta) Trans(z, d) Trans(x, a) Rot(x, alpha)",
+    "craig": "Craig's modified DH: Rot(x, alpha) Trans(x, a) Rot(z, theta) Trans(z, d)",
+    "skew": "seed 003's skew link: standard DH, then Rot(y, gamma)",
+}
 
 
 @dataclass(frozen=True)
 class Link:
-    """One link: its joint type, convention and five parameters (mm, rad)."""
+    """One link: its joint type, convention and five parameters (mm, rad).
+
+    ``gamma`` is the skew of a ``"skew"`` link, or, on the other conventions, a skew
+    misalignment (:meth:`Robot.with_parameters`); a robot's input refuses a nominal skew
+    on them (:func:`optim.studies.robot_input.robot_from`)."""
 
     type: str = "revolute"
-    convention: str = "modified"
+    convention: str = "skew"
     theta: float = 0.0
     d: float = 0.0
     a: float = 0.0
@@ -48,10 +68,6 @@ class Link:
         for name in PARAMETERS:
             if not np.isfinite(getattr(self, name)):
                 raise InvalidInput(f"robot.links.{name}", "must be a finite number")
-        if self.convention == "dh" and self.gamma != 0.0:
-            raise InvalidInput(
-                "robot.links.gamma", "standard DH links have no skew; use the modified convention"
-            )
 
     @property
     def values(self) -> tuple[float, ...]:
@@ -78,11 +94,15 @@ def trans(axis: str, dist: ca.SX) -> ca.SX:
 
 
 def link_transform(
-    theta: ca.SX, d: ca.SX, a: ca.SX, alpha: ca.SX, gamma: ca.SX, convention: str = "modified"
+    theta: ca.SX, d: ca.SX, a: ca.SX, alpha: ca.SX, gamma: ca.SX, convention: str = "skew"
 ) -> ca.SX:
-    """``A`` (standard, seed 003 II.A) or ``D = A Rot(y, gamma)`` (modified, II.C)."""
-    a_mat = rot("z", theta) @ trans("z", d) @ trans("x", a) @ rot("x", alpha)
-    return a_mat if convention == "dh" else a_mat @ rot("y", gamma)
+    """The link's transform in its convention, then ``Rot(y, gamma)``: seed 003 II.A
+    (``dh``), II.C (``skew``, ``D = A Rot(y, gamma)``), Craig eq. 3.6 (``craig``)."""
+    if convention == "craig":
+        a_mat = rot("x", alpha) @ trans("x", a) @ rot("z", theta) @ trans("z", d)
+    else:
+        a_mat = rot("z", theta) @ trans("z", d) @ trans("x", a) @ rot("x", alpha)
+    return a_mat @ rot("y", gamma)
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,19 +140,15 @@ class Robot:
         return np.array([v for link in self.links for v in link.values])
 
     def with_parameters(self, p: FloatArray, name: str | None = None) -> Robot:
-        """The same chain with the link parameters ``p`` (e.g. nominal + misalignments).
-
-        A link that gains a skew is written in the modified convention (with ``gamma = 0``
-        the two conventions are the same transform).
-        """
+        """The same chain with the link parameters ``p`` (e.g. nominal + misalignments),
+        each link in its own convention (a skew error is ``Rot(y, gamma)`` on any)."""
         p = np.asarray(p, dtype=float).ravel()
         if p.size != 5 * self.dof:
             raise InvalidInput("parameters", f"needs {5 * self.dof} values, got {p.size}")
         links = []
         for j, link in enumerate(self.links):
             vals = dict(zip(PARAMETERS, p[5 * j : 5 * j + 5], strict=True))
-            conv = "modified" if vals["gamma"] != 0.0 else link.convention
-            links.append(Link(type=link.type, convention=conv, **vals))
+            links.append(Link(type=link.type, convention=link.convention, **vals))
         return Robot(tuple(links), self.base, self.tool, name or self.name)
 
     def parameter_names(self) -> list[str]:

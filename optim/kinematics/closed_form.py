@@ -78,6 +78,8 @@ def family_of(robot: Robot, angle_tol: float = math.radians(2.0), length_tol: fl
     from; the numerical solver then needs initial joints."""
     if any(link.type != "revolute" for link in robot.links):
         return None
+    if any(link.convention == "craig" for link in robot.links):
+        return None  # the families are written in standard DH (with seed 003's skew)
     p = robot.nominal_parameters.copy()
     for name, fixed in _STRUCTURES.items():
         if robot.dof != _DOF[name]:

@@ -1,7 +1,7 @@
 """Lines in space: the common normal of two joint axes and the DH parameters it implies.
 
 For axes that are nearly parallel the common normal's feet run off along the axes (as
-1 / angle): the standard DH offset grows without bound while the modified convention
+1 / angle): the standard DH offset grows without bound while the skew link
 (seed 003 II.C) keeps its frame on a chosen physical point with a skew angle instead.
 """
 

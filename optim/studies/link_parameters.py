@@ -10,8 +10,8 @@ Per joint, the circle through its three points gives the axis (its normal) and t
 centre (A.3, B.5); the closed form needs no joint angles, so the encoder's error does not
 enter it (least squares weighs the encoder readings in).  The link parameters follow
 from the axes by their common normals (the circle point analysis; for the parallel axes
-2 and 3, whose common normal is not unique, the plane across axis 2, as the modified
-convention of seed 003 II.C does):
+2 and 3, whose common normal is not unique, the plane across axis 2, as the skew
+link of seed 003 II.C does):
 
 * ``a1`` — the distance between the parallel axes 2 and 3 (the upper arm, 432.0 mm);
 * ``d1`` — along axis 2, from the common normal of axes 1, 2 to that of axes 3, 4 (the

@@ -9,11 +9,17 @@ from typing import Any
 import numpy as np
 
 from optim.errors import InvalidInput
-from optim.kinematics.chain import Link, Robot
+from optim.kinematics.chain import CONVENTION_TEXT, CONVENTIONS, Link, Robot
 from optim.kinematics.presets import preset
 
 _DEG = math.pi / 180.0
 _ANGLES = ("theta", "alpha", "gamma")
+_CONVENTION_RULE = (
+    "is required, one of "
+    + "; ".join(f"'{k}' ({v})" for k, v in CONVENTION_TEXT.items())
+    + ". 'modified' is not accepted: it means Craig's convention to most readers and "
+    "seed 003's skew link to others; write 'craig' or 'skew'"
+)
 
 
 def robot_from(spec: Any, link_length_mm: float | None) -> Robot:
@@ -24,11 +30,20 @@ def robot_from(spec: Any, link_length_mm: float | None) -> Robot:
         raise InvalidInput("robot", "must be a preset name or an object with 'links'")
     links = []
     for i, ln in enumerate(spec["links"]):
+        convention = ln.get("convention")
+        if convention not in CONVENTIONS:
+            raise InvalidInput(f"robot.links.{i}.convention", _CONVENTION_RULE)
+        if convention != "skew" and float(ln.get("gamma", 0.0)) != 0.0:
+            raise InvalidInput(
+                f"robot.links.{i}.gamma",
+                f"only a 'skew' link has a nominal skew; a '{convention}' link has none "
+                "(give the skew as a misalignment, or write the link as 'skew')",
+            )
         try:
             links.append(
                 Link(
                     type=ln.get("type", "revolute"),
-                    convention=ln.get("convention", "modified"),
+                    convention=convention,
                     theta=float(ln.get("theta", 0.0)) * _DEG,
                     d=float(ln.get("d", 0.0)),
                     a=float(ln.get("a", 0.0)),

@@ -353,3 +353,31 @@ def test_a_running_optimize_item_reports_its_starts(client: TestClient) -> None:
     starts = [p["start"] for p in seen]
     assert starts == sorted(starts) and 1 <= starts[0] < 200
     assert body["status"] == "done" and body["running"] == []
+
+
+@pytest.mark.parametrize(
+    ("link", "loc", "words"),
+    [
+        ({"a": 300.0}, "convention", "Field required"),
+        ({"convention": "modified", "a": 300.0}, "convention", "'craig'"),
+        ({"convention": "dh", "a": 300.0, "gamma": 0.5}, "gamma", "only a 'skew' link"),
+    ],
+)
+def test_a_link_must_name_its_convention_and_only_a_skew_link_has_a_skew(
+    client: TestClient,
+    link: dict,
+    loc: str,
+    words: str,  # type: ignore[type-arg]
+) -> None:
+    body = {
+        "study": "positioning_accuracy",
+        "robot": {"links": [link]},
+        "joints": [0],
+        "joint_std": [1],
+    }
+    r = client.post("/v1/studies/positioning_accuracy/analyze", json=body)
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert any(d["loc"][-1] == loc and "links" in d["loc"] and words in d["msg"] for d in detail), (
+        detail
+    )

@@ -91,21 +91,21 @@ def test_circle_point_analysis_rebuilds_the_misaligned_puma() -> None:
         base_x=base[:3, 0],
         tool=robot.tool,
     )
-    assert measured.conventions[1] == "modified"  # axes 2 and 3 are parallel
-    assert measured.conventions.count("modified") == 1
+    assert measured.conventions[1] == "skew"  # axes 2 and 3 are parallel
+    assert measured.conventions.count("skew") == 1
     rng = np.random.default_rng(2)
     for q in rng.uniform(-np.pi, np.pi, (50, 6)):
         want, got = robot.fk(q), measured.robot.fk(q)
         assert np.abs(got[:3, 3] - want[:3, 3]).max() < 1e-9
         assert np.abs(got[:3, :3] - want[:3, :3]).max() < 1e-11
-    # The modified link stays on the physical link: a near the upper arm's 432 mm.
+    # The skew link stays on the physical link: a near the upper arm's 432 mm.
     link2 = measured.robot.links[1]
     assert abs(link2.a - robot.links[1].a) < 5.0 and link2.d == 0.0
 
 
 def test_plain_dh_would_run_off_along_the_parallel_axes() -> None:
     """Seed 003 II.C: for the PUMA's parallel axes 2 and 3 the standard offset of their
-    common normal is huge (it grows as 1/angle); the modified link keeps d = 0."""
+    common normal is huge (it grows as 1/angle); the skew link keeps d = 0."""
     robot, _ = misaligned_puma_in_the_lab()
     f = frames(robot, np.array(PUMA_READY) * DEG)
     d_std, _ = dh_offset_and_length(f[1][:3, 3], f[1][:3, 2], f[2][:3, 3], f[2][:3, 2])

@@ -36,23 +36,72 @@ def _random_links(convention: str, n: int = 6) -> tuple[Link, ...]:
     )
 
 
-def test_standard_and_modified_dh_agree_when_gamma_is_zero() -> None:
+def test_standard_and_skew_links_agree_when_gamma_is_zero() -> None:
     for _ in range(20):
         links = _random_links("dh")
         std = Robot(links)
-        mod = Robot(tuple(Link(**{**vars(k), "convention": "modified"}) for k in links))
+        mod = Robot(tuple(Link(**{**vars(k), "convention": "skew"}) for k in links))
         q = RNG.uniform(-3, 3, 6)
         np.testing.assert_allclose(mod.fk(q), std.fk(q), atol=1e-9)
 
 
-def test_nearly_parallel_axes_dh_offset_explodes_modified_stays_on_the_link() -> None:
+#: Franka Emika Panda, Craig's modified DH (alpha_{i-1} deg, a_{i-1} mm, d_i mm), as
+#: Franka's documentation prints it; the flange is 107 mm along z7.
+PANDA_CRAIG = [
+    (0, 0, 333),
+    (-90, 0, 0),
+    (90, 0, 316),
+    (90, 82.5, 0),
+    (-90, -82.5, 384),
+    (90, 0, 0),
+    (90, 88, 0),
+]
+
+
+def _panda(convention_rows: list[dict[str, float]], tool: np.ndarray) -> Robot:
+    from optim.studies.robot_input import robot_from
+
+    return robot_from({"links": convention_rows, "tool": tool.tolist()}, None)
+
+
+def test_a_craig_table_gives_the_fk_of_its_standard_dh_equivalent() -> None:
+    """Panda's Craig table, typed as a user would, against its standard-DH rewrite: each
+    standard link i carries Craig's theta_i, d_i and the next row's a_i, alpha_i (Tx(a)
+    and Rx(alpha) commute), the first row's alpha_0 = a_0 = 0 leaves no base offset, and
+    the last link none.  At zero joints the flange is at (88, 0, 926) mm, pointing down."""
+    flange = np.eye(4)
+    flange[2, 3] = 107.0
+    craig = _panda(
+        [{"convention": "craig", "alpha": al, "a": a, "d": d} for al, a, d in PANDA_CRAIG], flange
+    )
+    nxt = PANDA_CRAIG[1:] + [(0, 0, 0)]
+    std = _panda(
+        [
+            {"convention": "dh", "d": d, "a": nxt[i][1], "alpha": nxt[i][0]}
+            for i, (_, _, d) in enumerate(PANDA_CRAIG)
+        ],
+        flange,
+    )
+    zero = craig.fk(np.zeros(7))
+    np.testing.assert_allclose(zero[:3, 3], [88.0, 0.0, 926.0], atol=1e-9)
+    np.testing.assert_allclose(zero[:3, :3], np.diag([1.0, -1.0, -1.0]), atol=1e-12)
+    for q in RNG.uniform(-math.pi, math.pi, (50, 7)):
+        np.testing.assert_allclose(craig.fk(q), std.fk(q), atol=1e-9)
+    # the same table read as standard DH (what "modified" silently did) is far off
+    wrong = _panda(
+        [{"convention": "dh", "alpha": al, "a": a, "d": d} for al, a, d in PANDA_CRAIG], flange
+    )
+    assert np.linalg.norm(wrong.fk(np.zeros(7))[:3, 3] - zero[:3, 3]) > 100.0
+
+
+def test_nearly_parallel_axes_dh_offset_explodes_skew_link_stays_on_the_link() -> None:
     """Seed 003 II.A-II.C (after Mooring 1983): joint 2 sits on a 500 mm link, 100 mm up,
-    its axis tilted by eps towards joint 1's.  The modified link describes it with
+    its axis tilted by eps towards joint 1's.  The skew link describes it with
     d = 100, a = 500 and a skew gamma = -eps; the standard DH parameters of the same two
     axes put the frame where they meet, d = 100 + 500 cot(eps), unbounded as eps -> 0."""
     offsets = []
     for eps in (1e-2, 1e-3, 1e-4, 1e-5):
-        link = Robot((Link(convention="modified", d=100.0, a=500.0, gamma=-eps),))
+        link = Robot((Link(convention="skew", d=100.0, a=500.0, gamma=-eps),))
         t = link.fk([0.0])
         d_dh, a_dh = dh_offset_and_length(np.zeros(3), [0, 0, 1], t[:3, 3], t[:3, 2])
         offsets.append(d_dh)
@@ -73,8 +122,9 @@ def test_common_normal_of_skew_lines() -> None:
         common_normal([0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0])
 
 
-def test_error_matrix_matches_finite_differences() -> None:
-    robot = Robot(_random_links("modified"))
+@pytest.mark.parametrize("convention", ["dh", "craig", "skew"])
+def test_error_matrix_matches_finite_differences(convention: str) -> None:
+    robot = Robot(_random_links(convention))
     q = RNG.uniform(-3, 3, robot.dof)
     dp = RNG.normal(0, 1e-6, 5 * robot.dof) * np.tile([1, 1000, 1000, 1, 1], robot.dof)
     err = error_matrix(robot, q, dp)
@@ -158,7 +208,7 @@ def test_vectorized_positions_match_single_poses() -> None:
     ("build", "field"),
     [
         (lambda: Link(type="spherical"), "robot.links.type"),
-        (lambda: Link(convention="dh", gamma=0.1), "robot.links.gamma"),
+        (lambda: Link(convention="modified"), "robot.links.convention"),
         (lambda: Link(a=float("nan")), "robot.links.a"),
         (lambda: Robot(()), "robot.links"),
         (lambda: Robot((Link(),), base=np.ones((4, 4))), "robot.base"),

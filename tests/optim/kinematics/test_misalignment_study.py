@@ -40,6 +40,28 @@ def test_closed_form_through_the_study_and_the_ranking() -> None:
         assert values == sorted(values, reverse=True)
 
 
+@pytest.mark.parametrize("convention", ["dh", "skew"])
+def test_a_skew_error_moves_a_standard_link_as_it_moves_a_skew_link(convention: str) -> None:
+    """Issue 16 defect 2: a gamma error on a 'dh' link was dropped (E = 0).  Rot(y, gamma1)
+    after link 1 tilts link 2 (200 mm at theta2 = 20 deg) out of the plane: the hand drops
+    by a2 cos(theta2) gamma1."""
+    r = RUN(
+        {
+            "robot": {
+                "links": [
+                    {"convention": convention, "a": 300},
+                    {"convention": convention, "a": 200},
+                ]
+            },
+            "joints": [10, 20],
+            "misalignments": {"gamma1": 0.01},
+        }
+    )
+    dz = -200.0 * math.cos(math.radians(20.0)) * math.radians(0.01)
+    np.testing.assert_allclose(r["position_error"], [0.0, 0.0, dz], atol=1e-12)
+    assert dz == pytest.approx(-0.0328015, abs=1e-7)
+
+
 def test_path_follows_the_line_with_the_shifted_cosine_history() -> None:
     """Seed 003 Fig. III.5-III.6 and IV.A: along a straight line the closed forms hold at
     every sample, the commanded tool stays on the line, and s = (1 - cos(pi t)) / 2."""

@@ -102,11 +102,11 @@ def test_exact_quantiles_by_default_and_monte_carlo() -> None:
 
 def test_a_robot_given_by_links_and_many_joints() -> None:
     links = [
-        {"type": "revolute", "a": 300.0, "alpha": 90.0},
-        {"a": 400.0},
-        {"a": 300.0, "gamma": 0.1},
-        {"type": "prismatic", "alpha": -90.0},
-        {"a": 100.0},
+        {"type": "revolute", "convention": "dh", "a": 300.0, "alpha": 90.0},
+        {"convention": "craig", "a": 400.0},
+        {"convention": "skew", "a": 300.0, "gamma": 0.1},
+        {"type": "prismatic", "convention": "dh", "alpha": -90.0},
+        {"convention": "dh", "a": 100.0},
     ]
     r = RUN(
         {
@@ -127,8 +127,28 @@ def test_a_robot_given_by_links_and_many_joints() -> None:
         ({"robot": "planar_2r", "joints": [0, 0], "joint_std": [1]}, "joint_std"),
         ({"robot": "delta", "joints": [0, 0], "joint_std": [1, 1]}, "robot"),
         (
-            {"robot": {"links": [{"type": "ball"}]}, "joints": [0], "joint_std": [1]},
+            {
+                "robot": {"links": [{"type": "ball", "convention": "dh"}]},
+                "joints": [0],
+                "joint_std": [1],
+            },
             "robot.links.0.type",
+        ),
+        (
+            {"robot": {"links": [{"a": 100.0}]}, "joints": [0], "joint_std": [1]},
+            "robot.links.0.convention",
+        ),
+        (
+            {"robot": {"links": [{"convention": "modified"}]}, "joints": [0], "joint_std": [1]},
+            "robot.links.0.convention",
+        ),
+        (
+            {
+                "robot": {"links": [{"convention": "dh", "gamma": 0.5}]},
+                "joints": [0],
+                "joint_std": [1],
+            },
+            "robot.links.0.gamma",
         ),
     ],
 )
