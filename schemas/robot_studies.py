@@ -110,7 +110,11 @@ class JointStiffnessSetup(Strict):
     Z_t: Millimetres | None = Field(None, description="Tool midpoint height, mm (0).")
     R_d: Millimetres | None = Field(None, description="Distance A1 A2, mm (600).")
     K: float | None = Field(
-        None, gt=0, le=1e7, description="True stiffness, N*m/deg (2450: PUMA joint 4)."
+        None,
+        gt=0,
+        le=1e7,
+        description="True stiffness, N*m/deg (default 448.6: PUMA joint 4 below 45 lb*in, "
+        "thesis 5.5.2: 2.275e5 lb*in/rad).",
     )
 
 

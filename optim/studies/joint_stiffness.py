@@ -16,6 +16,7 @@ newtons, mm, degrees, N*m/deg.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import casadi as ca
@@ -39,6 +40,11 @@ from optim.studies.joint_angle import (
 from optim.studies.point import INPUTS, sight_readings, sight_rules
 from optim.studies.point import LAB as SIGHT_LAB
 
+_LBF_IN_IN_N_M = 0.0254 * 4.4482216152605  # 1 lbf*in in N*m
+#: The thesis's measured stiffness of PUMA joint 4 below 45 lb*in (5.5.2: 2.275e5 lb*in/rad),
+#: in N*m/deg: about 448.6.  Above 45 lb*in it measured 1.698e5 (334.8 N*m/deg).
+PUMA_JOINT4_STIFFNESS = 2.275e5 * _LBF_IN_IN_N_M * math.pi / 180.0
+
 SETUP = (
     SetupVariable("load_N", "N", "The load N", 100.0, (1.0, 2000.0), 100.0),
     SetupVariable("L_j", "mm", "Lever of the load about the joint centre", 500.0, (100.0, 1500.0)),
@@ -49,8 +55,9 @@ SETUP = (
     SetupVariable(
         "K",
         "N*m/deg",
-        "The joint's true stiffness (not chosen; PUMA joint 4: about 2450)",
-        2450.0,
+        "The joint's true stiffness (not chosen; default: PUMA joint 4 as the thesis measured "
+        "it below 45 lb*in, 2.275e5 lb*in/rad, 5.5.2)",
+        round(PUMA_JOINT4_STIFFNESS, 1),
         (1.0, 1e6),
         1000.0,
         False,

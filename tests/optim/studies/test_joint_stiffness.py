@@ -13,6 +13,7 @@ from optim.fastcall import evaluate_rows
 from optim.instruments import Instrument
 from optim.least_squares import solve_batch
 from optim.studies import JOINT_STIFFNESS, PRECALIBRATION
+from optim.studies.joint_stiffness import PUMA_JOINT4_STIFFNESS
 
 DEG = math.pi / 180
 B0 = np.array([1609.9, -1.489 * DEG, 1.356 * DEG])
@@ -67,7 +68,22 @@ def test_stiffness_sensitivity_matches_central_differences() -> None:
         cf.jacobian[0, -m0.size :], fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max()
     )
     # N and L enter K linearly: dK/dN = K / N
-    assert cf.jacobian[0, -2] == pytest.approx(2450 * K_UNIT / 200, rel=1e-9)
+    assert cf.jacobian[0, -2] == pytest.approx(PUMA_JOINT4_STIFFNESS * K_UNIT / 200, rel=1e-3)
+
+
+def test_the_default_stiffness_is_the_thesis_measurement_of_puma_joint_4() -> None:
+    """Issue 16 defect 7: thesis 5.5.2 measured joint 4 at 2.275e5 lb*in/rad below 45 lb*in
+    (1 lbf*in = 0.1129848 N*m): 448.6 N*m/deg, not 2450.  At 45 lb*in (load 10.17 N at
+    500 mm) the worst case is then 206 % of K, not 1102 %."""
+    default = next(v for v in JOINT_STIFFNESS.setup if v.name == "K").default
+    assert default == pytest.approx(2.275e5 * 0.1129848 * DEG, rel=1e-4)  # to 0.1 N*m/deg
+    assert default == pytest.approx(448.6, abs=0.05)
+    pre = analyze(PRECALIBRATION)
+    torque = 45 * 0.1129848  # N*m
+    for k, share in ((None, 2.06), (2450.0, 11.02)):
+        setup = {"load_N": torque / 0.5, "L_j": 500, **({"K": k} if k else {})}
+        est = analyze(JOINT_STIFFNESS, setup=setup, inputs=pre.source).estimates[0]
+        assert est.worst_case / est.value == pytest.approx(share, abs=0.01)
 
 
 @pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
