@@ -18,8 +18,10 @@ DEG = math.pi / 180
 
 
 def misaligned_puma() -> Robot:
-    """The thesis's PUMA with the Fig. 5.10 deviations (a1 431.0, a2 -29.7, d1 154.5,
-    d2 432.2, d3 56.4 mm; twists off by 0.01-0.32 deg) plus skews and small offsets."""
+    """The thesis's PUMA with the Fig. 5.10 deviations as printed (a1 431.0, a2 -29.7,
+    d1 154.5, d2 432.2, d3 56.4 mm; twists off by 0.01-0.32 deg) plus skews and small
+    offsets: a misaligned robot to invert (the printed a1 is a misprint for 432.0, see
+    tests/optim/studies/test_link_parameters.py, which does not matter here)."""
     r = preset("puma560_thesis")
     p = r.nominal_parameters.copy()
     for (link, key), value in {

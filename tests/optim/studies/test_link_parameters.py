@@ -20,10 +20,19 @@ from optim.studies.link_parameters import JOINTS, from_points
 
 DEG = math.pi / 180
 B0 = np.array([1609.9, -1.489 * DEG, 1.356 * DEG])
+#: Thesis 5.3's computed joint centres in R_f (mm), printed above Fig. 5.10 (Y_c2, Y_c3 are
+#: not printed).  Axes 2 and 3 are parallel (along Y at READY), so a1, the distance
+#: between them, is the X-Z distance of their centres.
+CENTRE_2 = {"X": 474.7, "Z": 184.9}
+CENTRE_3 = {"X": 474.0, "Z": -247.1}
+A1_FROM_CENTRES = math.hypot(CENTRE_2["X"] - CENTRE_3["X"], CENTRE_2["Z"] - CENTRE_3["Z"])
 #: Fig. 5.10's deviations, as errors of the chain (a1, a2, d1, d2, d3 are the chain's
-#: a2, a3, d2, d4, d6) and of three twists.
-FIG_5_10 = {"a2": -1.0, "a3": -9.4, "d2": 5.4, "d4": 0.2, "d6": -0.7, "alpha2": 0.143,
-            "alpha3": -0.107, "alpha4": -0.152}  # fmt: skip
+#: a2, a3, d2, d4, d6) and of three twists.  Fig. 5.10 prints a1 = 431.0 "estimated", but
+#: the thesis's own centres give 432.0 (A1_FROM_CENTRES): the printed 431.0 is a misprint
+#: (issue 16, defect 10), so a1's deviation is derived from the centres; the others have
+#: no printed centres and are the table's.
+FIG_5_10 = {"a2": A1_FROM_CENTRES - 432.0, "a3": -9.4, "d2": 5.4, "d4": 0.2, "d6": -0.7,
+            "alpha2": 0.143, "alpha3": -0.107, "alpha4": -0.152}  # fmt: skip
 LINKS = ("a1", "a2", "d1", "d2", "d3")
 
 
@@ -42,9 +51,11 @@ def test_the_thesis_values_nominal_and_as_measured(pre) -> None:  # type: ignore
     measured = _values(
         analyze(LINK_PARAMETERS, inputs=pre.source, options={"misalignments": FIG_5_10})
     )
-    # Fig. 5.10, "estimated": a1 431.0, a2 -29.7, d1 154.5, d2 432.2, d3 56.4
+    # Fig. 5.10, "estimated": a2 -29.7, d1 154.5, d2 432.2, d3 56.4; a1 from the centres
+    # (432.0), not the printed 431.0
+    assert abs(A1_FROM_CENTRES - 432.0) < 0.001
     assert [measured[k] for k in LINKS] == pytest.approx(
-        [431.0, 29.7, 154.5, 432.2, 56.4], abs=0.05
+        [A1_FROM_CENTRES, 29.7, 154.5, 432.2, 56.4], abs=0.05
     )
 
 
