@@ -221,7 +221,8 @@ class PathSample(_Out):
     status: str = Field(description="The inverse kinematics' status at this sample.")
     joints: list[float] | None = Field(description="Commanded joints, degrees (mm).")
     position_error_norm: float | None = Field(description="|E p| here, mm.")
-    orientation_error_deg: float | None = Field(description="xi here, degrees.")
+    rotation_error_deg: float | None = Field(description="|w| here, degrees.")
+    xi_deg: float | None = Field(description="Seed 003's xi here, degrees (see the pose's).")
 
 
 class PathMaximum(_Out):
@@ -253,7 +254,14 @@ class MisalignmentResponse(_Out):
     error_matrix: list[list[float]] = Field(description="E = sum dT/dp dp, 4x4 (mm).")
     position_error: list[float] = Field(description="Tool position error, mm.")
     position_error_norm: float
-    orientation_error_deg: float = Field(description="Tool rotation angle xi, degrees.")
+    rotation_error_deg: float = Field(
+        description="The tool's rotation angle |w| (R^T dR = [w]x), degrees."
+    )
+    xi_deg: float | None = Field(
+        description="Seed 003's orientation error xi (Fig. IV.3), degrees: the signed angle "
+        "by which the tool's x axis leaves the plane through the base z axis and its ideal "
+        "direction (E_21 at theta_1 = 0); null where that axis lies along the base z axis."
+    )
     shares: list[Share] = Field(description="Each misalignment's part, largest first.")
     path: PathOut | None = None
     workspace_maximum: WorkspaceMaximumOut | None = None

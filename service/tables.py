@@ -110,8 +110,8 @@ def misalignment_table(r: Any) -> str:
     """A misalignment answer as text."""
     parts = [
         f"{r.study}: robot {r.robot} at joints {', '.join(_g(x) for x in r.joints)}",
-        f"position error {_g(r.position_error_norm, 4)} mm, orientation error "
-        f"{_g(r.orientation_error_deg, 4)} deg",
+        f"position error {_g(r.position_error_norm, 4)} mm, rotation "
+        f"{_g(r.rotation_error_deg, 4)} deg, xi {_g(r.xi_deg, 4)} deg",
     ]
     parts += [f"  {s.parameter}: {_g(s.position_error, 4)} mm" for s in r.shares]
     if r.path is not None:
@@ -121,13 +121,14 @@ def misalignment_table(r: Any) -> str:
                 _g(x.s, 3),
                 x.status,
                 _g(x.position_error_norm, 4),
-                _g(x.orientation_error_deg, 4),
+                _g(x.rotation_error_deg, 4),
+                _g(x.xi_deg, 4),
             ]
             if x.joints is not None
-            else [_g(x.time, 3), _g(x.s, 3), x.status, "-", "-"]
+            else [_g(x.time, 3), _g(x.s, 3), x.status, "-", "-", "-"]
             for x in r.path.samples
         ]
-        parts.append(_table(["t", "s", "status", "|E p| mm", "xi deg"], rows))
+        parts.append(_table(["t", "s", "status", "|E p| mm", "|w| deg", "xi deg"], rows))
         if r.path.maximum is not None:
             parts.append(
                 f"path maximum {_g(r.path.maximum.position_error_norm, 4)} mm at t = "

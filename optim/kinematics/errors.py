@@ -2,8 +2,16 @@
 
 ``E = sum_m dT/dp_m Delta p_m`` is the first-order change of the base-to-tool transform
 caused by small misalignments ``Delta p`` of any link parameters.  Its last column gives
-the position error; its rotation part ``dR`` gives the orientation error through
-``R^T dR = [w]x``: the tool turns by the angle ``xi = |w|`` (seed 003 Fig. IV.3).
+the position error.  Its rotation part ``dR`` gives two orientation errors:
+
+* the rotation ``w`` of the tool, ``R^T dR = [w]x``, and its angle ``|w|``;
+* seed 003's ``xi`` (Fig. IV.3): the signed angle by which the tool's x axis (``x_3`` of the
+  three-link arm) leaves the plane it lies in on the ideal robot, the plane through the
+  base's z axis and the ideal x axis.  The actual axis is ``x + E[:3, 0]`` (the seed's
+  ``Delta l, Delta m, Delta n`` are ``E_11, E_21, E_31``); for an arm at ``theta_1 = 0``
+  the plane is the x-z plane and ``xi`` is ``E_21`` to first order.  It changes sign
+  where the axis passes through the plane (Fig. IV.4), and it is undefined (None) where
+  the ideal x axis lies along the base's z axis.
 """
 
 from __future__ import annotations
@@ -25,7 +33,8 @@ class PoseError:
     position: FloatArray  # (3,), mm
     position_norm: float  # |E p|, mm
     rotation: FloatArray  # w, (3,), rad, in the base frame
-    angle: float  # xi = |w|, rad
+    angle: float  # |w|, rad
+    xi: float | None  # seed 003's signed out-of-plane angle of the tool's x axis, rad
     shares: FloatArray  # each misalignment's position error alone, (n_p,), mm
 
 
@@ -49,5 +58,21 @@ def error_matrix(robot: Robot, q: Sequence[float], delta_p: FloatArray) -> PoseE
         position_norm=float(np.linalg.norm(e[:3, 3])),
         rotation=w,
         angle=float(np.linalg.norm(w)),
+        xi=out_of_plane_angle(robot, t, e),
         shares=np.linalg.norm(per, axis=0),
     )
+
+
+def out_of_plane_angle(robot: Robot, t: FloatArray, e: FloatArray) -> float | None:
+    """Seed 003 Fig. IV.3's ``xi`` (rad): the signed angle of the actual tool x axis
+    ``x + E[:3, 0]`` out of the plane through the base z axis and the ideal ``x`` (its
+    normal ``z_0 x x``, so that at ``theta_1 = 0`` ``xi`` is ``+E_21`` to first order).
+    ``None`` where ``x`` lies along ``z_0`` and the plane is undefined."""
+    x = t[:3, 0]
+    z0 = np.asarray(robot.base, dtype=float)[:3, 2]
+    normal = np.cross(z0, x)
+    size = float(np.linalg.norm(normal))
+    if size < 1e-9:
+        return None
+    actual = x + e[:3, 0]
+    return float(np.arcsin(np.clip(normal @ actual / (size * np.linalg.norm(actual)), -1, 1)))

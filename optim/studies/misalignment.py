@@ -1,12 +1,13 @@
 """``misalignment``: what small link misalignments do to the tool (seed 003, IV.A).
 
 Plain data in and out (degrees, mm).  At a pose: the error matrix E, the tool's position
-error and its size, the orientation error angle xi, and each misalignment's own position
-error ranked (which one matters most there).  On request, the same along a Cartesian
-straight line from the pose to ``path.end_joints`` with the shifted-cosine time history of
-seed 003 Fig. III.5-III.6 (the ideal robot's inverse kinematics gives the joints the
-controller commands; E says how far the misaligned robot strays from the line), and the
-largest position error over the joint space and where it occurs.
+error and its size, the tool's rotation angle and seed 003's out-of-plane angle xi
+(Fig. IV.3), and each misalignment's own position error ranked (which one matters most
+there).  On request, the same along a Cartesian straight line from the pose to
+``path.end_joints`` with the shifted-cosine time history of seed 003 Fig. III.5-III.6
+(the ideal robot's inverse kinematics gives the joints the controller commands; E says
+how far the misaligned robot strays from the line), and the largest position error over
+the joint space and where it occurs.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "error_matrix": [[float(x) for x in row] for row in err.matrix],
         "position_error": [float(x) for x in err.position],
         "position_error_norm": err.position_norm,
-        "orientation_error_deg": err.angle / _DEG,
+        "rotation_error_deg": err.angle / _DEG,
+        "xi_deg": _deg(err.xi),
         "shares": _shares(names, err.shares, dp),
         "path": None,
         "workspace_maximum": None,
@@ -95,7 +97,8 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
             "status": status,
             "joints": None,
             "position_error_norm": None,
-            "orientation_error_deg": None,
+            "rotation_error_deg": None,
+            "xi_deg": None,
         }
         if path.ik.found[i]:
             q = path.ik.joints[i]
@@ -104,7 +107,8 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
             row |= {
                 "joints": [float(x) for x in q / units],
                 "position_error_norm": err.position_norm,
-                "orientation_error_deg": err.angle / _DEG,
+                "rotation_error_deg": err.angle / _DEG,
+                "xi_deg": _deg(err.xi),
             }
             if worst is None or err.position_norm > worst["position_error_norm"]:
                 worst = {k: row[k] for k in ("time", "s", "joints", "position_error_norm")}
@@ -119,6 +123,10 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
         "shares": _shares(names, per, dp),
         "unsolved": sum(not f for f in path.ik.found),
     }
+
+
+def _deg(angle: float | None) -> float | None:
+    return None if angle is None else angle / _DEG
 
 
 def _shares(names: list[str], position_errors: np.ndarray, dp: np.ndarray) -> list[dict[str, Any]]:

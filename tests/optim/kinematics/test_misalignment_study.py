@@ -62,6 +62,41 @@ def test_a_skew_error_moves_a_standard_link_as_it_moves_a_skew_link(convention: 
     assert dz == pytest.approx(-0.0328015, abs=1e-7)
 
 
+def test_seed_003_xi_crosses_zero_where_x3_passes_through_the_arms_plane() -> None:
+    """Issue 16 defect 6, seed 003 Fig. IV.3-IV.4: with alpha2 = gamma2 = theta2 = 1 deg on
+    the Kermack arm, xi (x3 out of the arm's vertical plane, E_21 at theta1 = 0) is
+    (C3 - S3) * 1 deg, from the seed's E_21 = dgamma2 C3 - dalpha2 S3 (theta2's error turns
+    x3 within the plane).  Along a line in the x-z plane it changes sign once, where theta3
+    passes 45 deg; the tool's rotation |w| stays sqrt(3) * 1 deg, which is what was reported
+    as xi before."""
+    mis = {"alpha2": 1.0, "gamma2": 1.0, "theta2": 1.0}
+    r = RUN(
+        {
+            "robot": "kermack_3dof",
+            "joints": [0, 30, 20],
+            "misalignments": mis,
+            "path": {"end_joints": [0, 5, 80], "samples": 21},
+        }
+    )
+    xs, t3 = [], []
+    for smp in r["path"]["samples"]:
+        q3 = math.radians(smp["joints"][2])
+        assert smp["xi_deg"] == pytest.approx(math.cos(q3) - math.sin(q3), abs=1e-3)
+        assert smp["rotation_error_deg"] == pytest.approx(math.sqrt(3.0), rel=1e-9)
+        xs.append(smp["xi_deg"])
+        t3.append(smp["joints"][2])
+    signs = np.sign(xs)
+    (cross,) = np.flatnonzero(signs[1:] != signs[:-1])  # one crossing
+    assert t3[cross] < 45.0 < t3[cross + 1]
+    # at a single pose off the x-z plane it is the same angle, in the arm's own plane
+    at = RUN({"robot": "kermack_3dof", "joints": [35, 10, 30], "misalignments": mis})
+    c3, s3 = math.cos(math.radians(30)), math.sin(math.radians(30))
+    assert at["xi_deg"] == pytest.approx(c3 - s3, abs=1e-3)
+    # undefined where x3 lies along the base z axis (theta2 + theta3 = 90 deg)
+    up = RUN({"robot": "kermack_3dof", "joints": [0, 0, 90], "misalignments": mis})
+    assert up["xi_deg"] is None
+
+
 def test_path_follows_the_line_with_the_shifted_cosine_history() -> None:
     """Seed 003 Fig. III.5-III.6 and IV.A: along a straight line the closed forms hold at
     every sample, the commanded tool stays on the line, and s = (1 - cos(pi t)) / 2."""
