@@ -32,6 +32,7 @@ from optim.propagation import montecarlo as mc
 from optim.propagation.observations import (
     FloatArray,
     ObservationBlock,
+    bound_from_resolution,
     independent_readings,
     stack,
 )
@@ -75,6 +76,7 @@ class ObservationResult:
     value: float
     resolution: float
     resolution_unit: str
+    bound: float
     standard_uncertainty: float
     distribution: str
 
@@ -428,16 +430,24 @@ def analyze(
         )
     cov_api = cov_q * np.outer(fq, fq)
 
+    # an input carried in (a pre-calibration's estimate) is normal, and its bound is its
+    # own (the chained worst case), not 3 sigma; an own reading's bound follows its law
+    dists = [instrument.distribution if k != "input" else "normal" for k in allobs.kinds]
+    per_bound = [
+        bound_from_resolution(1.0, d) if k != "input" else 1.0
+        for d, k in zip(dists, allobs.kinds, strict=True)
+    ]
     observations = tuple(
         ObservationResult(
             name=name,
             unit=allobs.units[j],
             kind=allobs.kinds[j],
             value=float(allobs.values[j] / to_internal(allobs.units[j])),
-            resolution=float(allobs.half_widths[j] / fres[j]),
+            resolution=float(allobs.half_widths[j] / fres[j] / per_bound[j]),
             resolution_unit=res_units[j],
+            bound=float(allobs.half_widths[j] / fres[j]),
             standard_uncertainty=float(np.sqrt(allobs.covariance[j, j]) / fres[j]),
-            distribution=instrument.distribution if allobs.kinds[j] != "input" else "normal",
+            distribution=dists[j],
         )
         for j, name in enumerate(allobs.names)
     )

@@ -1,8 +1,9 @@
 """The instruments of a study: resolutions and how they are read.
 
-Resolutions are the bounds ``Delta`` of the thesis's worst-case measure.  Their standard
-uncertainty follows ``distribution`` (see
-:func:`optim.propagation.observations.standard_from_resolution`).
+Resolutions ``Delta`` are read by ``distribution``: it gives each its standard uncertainty
+and the bound of its error, which the thesis's worst-case measure sums (see
+:func:`optim.propagation.observations.standard_from_resolution` and
+:func:`~optim.propagation.observations.bound_from_resolution`).
 """
 
 from __future__ import annotations

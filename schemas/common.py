@@ -30,8 +30,9 @@ Probability = Annotated[float, Field(gt=0, lt=1)]
 class Instrument(Strict):
     """Theodolite resolutions and reference-length accuracy.
 
-    Resolutions are the bounds ``Delta`` of the thesis's worst-case measure; the standard
-    uncertainty follows ``distribution``.
+    Resolutions ``Delta`` are read by ``distribution``, which gives each its standard
+    uncertainty and the error bound of the thesis's worst-case measure (``Delta`` for the
+    thesis's rectangular reading).
     """
 
     azimuth_resolution_arcsec: ArcsecResolution = Field(
@@ -61,9 +62,12 @@ class Instrument(Strict):
     )
     distribution: Literal["rectangular", "quantization", "normal"] = Field(
         "rectangular",
-        description="How a resolution Delta is read: 'rectangular' (error within "
-        "+/- Delta, u = Delta/sqrt(3)), 'quantization' (reading step Delta, u = Delta/sqrt(12)) "
-        "or 'normal' (Delta is the standard deviation).",
+        description="How a resolution Delta is read, which sets the standard uncertainty "
+        "u and the bound b the worst case sums: 'rectangular' (error within +/- Delta: "
+        "u = Delta/sqrt(3), b = Delta, the thesis's worst case), 'quantization' (reading "
+        "step Delta, error within +/- Delta/2: u = Delta/sqrt(12), b = Delta/2) or "
+        "'normal' (Delta is the standard deviation: u = Delta; a normal error has no "
+        "bound, so b = 3 Delta, exceeded with probability 0.27 %).",
     )
 
     @field_validator("length_accuracy_mm")

@@ -49,8 +49,13 @@ class Observation(Out):
     unit: str
     kind: str = Field(description="'azimuth', 'elevation', 'length' or 'input'.")
     value: float = Field(description="Exact reading of the set-up.")
-    resolution: float = Field(description="Worst-case bound Delta.")
+    resolution: float = Field(description="The resolution Delta as given.")
     resolution_unit: str
+    bound: float = Field(
+        description="The error bound the worst case sums, in resolution_unit: Delta for a "
+        "rectangular reading, Delta/2 for a quantized one, 3 Delta (three standard "
+        "deviations) for a normal one; an input's own worst case."
+    )
     standard_uncertainty: float = Field(description="In resolution_unit.")
     distribution: str
 

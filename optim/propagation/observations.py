@@ -41,12 +41,33 @@ def standard_from_resolution(delta: float, distribution: str) -> float:
     raise InvalidInput("instrument.distribution", f"must be one of {DISTRIBUTIONS}")
 
 
-def _sample_errors(rng: np.random.Generator, delta: FloatArray, dist: str, n: int) -> FloatArray:
-    if dist == "rectangular":
-        return rng.uniform(-1.0, 1.0, size=(n, delta.size)) * delta
-    if dist == "quantization":
-        return rng.uniform(-0.5, 0.5, size=(n, delta.size)) * delta
-    return rng.standard_normal(size=(n, delta.size)) * delta
+#: A normal reading has no bound: its worst case is taken at this many standard deviations
+#: (a normal error exceeds 3 sigma with probability 0.27 %).
+NORMAL_BOUND_SIGMAS = 3.0
+
+
+def bound_from_resolution(delta: float, distribution: str) -> float:
+    """The bound of a reading's error, which the worst case sums (thesis eq. 5.2.5 uses the
+    resolution as the bound, which is the ``rectangular`` reading):
+
+    ``rectangular``: ``delta`` (the error lies in ``[-delta, +delta]``); ``quantization``:
+    ``delta / 2`` (a reading step ``delta`` rounds to within half a step); ``normal``: no
+    bound exists, so :data:`NORMAL_BOUND_SIGMAS` standard deviations, ``3 delta``.
+    """
+    if distribution == "rectangular":
+        return delta
+    if distribution == "quantization":
+        return delta / 2.0
+    if distribution == "normal":
+        return NORMAL_BOUND_SIGMAS * delta
+    raise InvalidInput("instrument.distribution", f"must be one of {DISTRIBUTIONS}")
+
+
+def _sample_errors(rng: np.random.Generator, bound: FloatArray, dist: str, n: int) -> FloatArray:
+    """Errors within their bounds (uniform) or, for ``normal``, with sigma = bound / 3."""
+    if dist == "normal":
+        return rng.standard_normal(size=(n, bound.size)) * (bound / NORMAL_BOUND_SIGMAS)
+    return rng.uniform(-1.0, 1.0, size=(n, bound.size)) * bound
 
 
 @dataclass(frozen=True)
@@ -61,7 +82,9 @@ class ObservationBlock:
     values : ndarray, shape (n,)
         Nominal (exact) values, internal units.
     half_widths : ndarray, shape (n,)
-        Worst-case bounds ``Delta_i`` of the thesis's linear error measure, internal units.
+        Bounds of the errors, which the thesis's linear worst-case measure sums (internal
+        units): the resolution for a rectangular reading, half of it for a quantized one,
+        three standard deviations for a normal one (:func:`bound_from_resolution`).
     covariance : ndarray, shape (n, n)
         Covariance of the observation errors, internal units.
     distributions : tuple of str or None
@@ -108,18 +131,20 @@ def independent_readings(
     units: Sequence[str],
     kinds: Sequence[str],
     values: Sequence[float],
-    half_widths: Sequence[float],
+    resolutions: Sequence[float],
     distributions: Sequence[str],
 ) -> ObservationBlock:
-    """A block of independent instrument readings with their resolutions."""
-    delta = np.asarray(half_widths, dtype=float)
+    """A block of independent instrument readings with their resolutions (the ``delta``
+    of each distribution; the block holds the bounds and the variances they imply)."""
+    delta = np.asarray(resolutions, dtype=float)
     std = np.array([standard_from_resolution(d, s) for d, s in zip(delta, distributions)])
+    bound = np.array([bound_from_resolution(d, s) for d, s in zip(delta, distributions)])
     return ObservationBlock(
         names=tuple(names),
         units=tuple(units),
         kinds=tuple(kinds),
         values=np.asarray(values, dtype=float),
-        half_widths=delta,
+        half_widths=bound.reshape(delta.shape),
         covariance=np.diag(std**2),
         distributions=tuple(distributions),
     )

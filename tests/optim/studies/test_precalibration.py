@@ -181,12 +181,35 @@ def test_errors_scale_with_the_resolutions() -> None:
         assert eb.standard_uncertainty == pytest.approx(2 * ea.standard_uncertainty, rel=1e-12)
 
 
-def test_distribution_changes_u_not_the_worst_case() -> None:
-    a = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(distribution="rectangular"))
-    b = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(distribution="quantization"))
-    for ea, eb in zip(a.estimates, b.estimates):
-        assert eb.worst_case == pytest.approx(ea.worst_case, rel=1e-12)
-        assert eb.standard_uncertainty == pytest.approx(ea.standard_uncertainty / 2, rel=1e-12)
+def test_each_distribution_has_its_own_bound() -> None:
+    """Issue 16 defect 8: a quantized reading (step Delta) errs by at most Delta/2, so its
+    worst case is half the rectangular one (alpha_C's part: |sensitivity| x 1.5", not 3");
+    a normal reading has no bound and its worst case is taken at 3 sigma (Delta is sigma);
+    the Monte Carlo draws each law within the bound the worst case sums."""
+    res = {
+        d: analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(distribution=d))
+        for d in ("rectangular", "quantization", "normal")
+    }
+    for er, eq, en in zip(*(res[d].estimates for d in res), strict=True):
+        assert eq.worst_case == pytest.approx(er.worst_case / 2, rel=1e-12)
+        assert eq.standard_uncertainty == pytest.approx(er.standard_uncertainty / 2, rel=1e-12)
+        assert en.worst_case == pytest.approx(3 * er.worst_case, rel=1e-12)
+        assert en.standard_uncertainty == pytest.approx(
+            np.sqrt(3) * er.standard_uncertainty, rel=1e-12
+        )
+        part = next(c for c in eq.contributions if c.observation == "alpha_C")
+        assert part.worst_case == pytest.approx(abs(part.sensitivity) * 1.5, rel=1e-12)
+    for d, bound in (("rectangular", 3.0), ("quantization", 1.5), ("normal", 9.0)):
+        obs = next(o for o in res[d].observations if o.name == "alpha_C")
+        assert (obs.resolution, obs.bound, obs.distribution) == (
+            pytest.approx(3.0),
+            pytest.approx(bound),
+            d,
+        )
+    own = res["quantization"].source.blocks[-1]
+    draws = own.sample(np.random.default_rng(0), 20_000) - own.values
+    assert np.all(np.abs(draws) <= own.half_widths)
+    assert np.all(np.abs(draws).max(axis=0) > 0.99 * own.half_widths)
 
 
 def test_budget_names_every_primitive_and_sums() -> None:
