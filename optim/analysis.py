@@ -66,6 +66,8 @@ class EstimateResult:
     coverage: float
     coverage_factor: float
     contributions: tuple[Contribution, ...]
+    degrees_of_freedom: float | None = None
+    """Welch-Satterthwaite's effective degrees of freedom (GUM G.4); None: infinite."""
 
 
 @dataclass(frozen=True)
@@ -240,6 +242,7 @@ def own_block(built: BuiltStudy, instrument: Instrument, m0: FloatArray) -> Obse
         m0,
         [instrument.resolution(o) for o in obs],
         [instrument.distribution] * len(obs),
+        [instrument.dof(o) for o in obs],
     )
 
 
@@ -394,8 +397,8 @@ def analyze(
             "the predicted errors overflow: the resolutions are "
             "far too coarse for a first-order analysis at this set-up",
         )
-    kp = measures.coverage_factor(coverage)
     bud = measures.budget(lin.jacobian, allobs.covariance, allobs.half_widths)
+    nu_eff = measures.welch_satterthwaite(u, bud.standard, allobs.degrees_of_freedom)
 
     q_units = [q.unit for q in study.estimates]
     fq = np.array([1.0 / to_internal(x) for x in q_units])  # internal -> API
@@ -415,6 +418,7 @@ def analyze(
             )
             for j, name in enumerate(allobs.names)
         )
+        kp = measures.coverage_factor(coverage, float(nu_eff[i]))
         estimates.append(
             EstimateResult(
                 name=q.name,
@@ -426,6 +430,7 @@ def analyze(
                 coverage=coverage,
                 coverage_factor=kp,
                 contributions=contribs,
+                degrees_of_freedom=float(nu_eff[i]) if math.isfinite(nu_eff[i]) else None,
             )
         )
     cov_api = cov_q * np.outer(fq, fq)

@@ -21,6 +21,10 @@ if TYPE_CHECKING:  # the studies package imports this module
     from optim.studies.base import ObservationSpec
 
 
+#: The kinds of reading an instrument makes (each with its resolution).
+READING_KINDS = ("azimuth", "elevation", "length", "encoder", "load", "lever")
+
+
 @dataclass(frozen=True)
 class Instrument:
     """Theodolite and reference-length accuracies (API units).
@@ -40,6 +44,12 @@ class Instrument:
     load_N, lever_mm : float
         Accuracy of a calibrated load (newtons) and of its lever arm about the joint (mm:
         the joint centre's error), for the joint-stiffness study.
+    degrees_of_freedom : mapping
+        Degrees of freedom ``nu`` of the standard uncertainty of each kind of reading
+        (``azimuth``, ``elevation``, ``length``, ``encoder``, ``load``, ``lever``); a kind
+        left out is type B with ``nu`` infinite.  A type-A uncertainty from the mean of
+        ``n`` repeated readings has ``nu = n - 1`` (GUM G.3).  The estimates' effective
+        degrees of freedom follow by Welch-Satterthwaite (GUM G.4).
     """
 
     azimuth_arcsec: float = 3.0
@@ -49,6 +59,7 @@ class Instrument:
     encoder_arcsec: float = 21.6
     load_N: float = 0.5
     lever_mm: float = 0.5
+    degrees_of_freedom: Mapping[str, float] = field(default_factory=dict)
     _lengths: tuple[tuple[str, float], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -62,6 +73,12 @@ class Instrument:
             _check_resolution("instrument.length_accuracy_mm", self.length_mm)
         if self.distribution not in DISTRIBUTIONS:
             raise InvalidInput("instrument.distribution", f"must be one of {list(DISTRIBUTIONS)}")
+        for kind, nu in dict(self.degrees_of_freedom).items():
+            where = f"instrument.degrees_of_freedom.{kind}"
+            if kind not in READING_KINDS:
+                raise InvalidInput(where, f"unknown kind of reading; one of {list(READING_KINDS)}")
+            if not isinstance(nu, int | float) or not math.isfinite(nu) or nu < 1:
+                raise InvalidInput(where, "must be a finite number >= 1 (leave it out for type B)")
 
     @property
     def named_lengths(self) -> frozenset[str]:
@@ -91,6 +108,10 @@ class Instrument:
                 )
             return float(lengths[spec.reference])
         raise InvalidInput("instrument", f"no resolution for observations of kind {spec.kind!r}")
+
+    def dof(self, spec: ObservationSpec) -> float:
+        """Degrees of freedom of an observation's standard uncertainty (inf: type B)."""
+        return float(dict(self.degrees_of_freedom).get(spec.kind, math.inf))
 
     def resolution_unit(self, spec: ObservationSpec) -> str:
         return "arcsec" if spec.kind in ("azimuth", "elevation", "encoder") else spec.unit

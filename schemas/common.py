@@ -60,6 +60,16 @@ class Instrument(Strict):
     lever_accuracy_mm: LengthAccuracy = Field(
         0.5, description="Accuracy of the load's lever arm about the joint, mm."
     )
+    degrees_of_freedom: dict[
+        Literal["azimuth", "elevation", "length", "encoder", "load", "lever"],
+        Annotated[float, Field(ge=1, le=1e9)],
+    ] = Field(
+        default_factory=dict,
+        description="Degrees of freedom nu of each kind of reading's standard uncertainty; a "
+        "kind left out is type B (nu infinite). A type-A uncertainty from the mean of n "
+        "repeated readings has nu = n - 1. The estimates then carry Welch-Satterthwaite's "
+        "nu_eff and a Student-t coverage factor (GUM G.4).",
+    )
     distribution: Literal["rectangular", "quantization", "normal"] = Field(
         "rectangular",
         description="How a resolution Delta is read, which sets the standard uncertainty "

@@ -34,8 +34,17 @@ class Estimate(Out):
     standard_uncertainty: float = Field(description="GUM standard uncertainty.")
     expanded_uncertainty: float = Field(description="k_p x standard uncertainty.")
     coverage: float = Field(description="Coverage probability p of the expanded uncertainty.")
-    coverage_factor: float = Field(description="k_p, the normal quantile (1 + p) / 2.")
+    coverage_factor: float = Field(
+        description="k_p: the normal quantile of (1 + p) / 2, or, with finite effective "
+        "degrees of freedom, Student's t quantile at nu_eff truncated to an integer (GUM G.4)."
+    )
     contributions: list[Contribution] = Field(description="The uncertainty budget.")
+    degrees_of_freedom: float | None = Field(
+        None,
+        description="Effective degrees of freedom nu_eff by Welch-Satterthwaite (GUM G.4.1) "
+        "from instrument.degrees_of_freedom; null when infinite (every input type B). "
+        "Carried-in inputs (a pre-calibration's estimates) count as type B.",
+    )
 
 
 class Covariance(Out):

@@ -9,6 +9,7 @@ from optim.propagation.measures import (
     coverage_factor,
     propagate_covariance,
     standard_uncertainty,
+    welch_satterthwaite,
     worst_case,
 )
 from optim.propagation.montecarlo import MonteCarloResult, numerical_tolerance
@@ -16,6 +17,7 @@ from optim.propagation.montecarlo import run as monte_carlo
 from optim.propagation.observations import (
     DISTRIBUTIONS,
     ObservationBlock,
+    bound_from_resolution,
     correlated_quantities,
     independent_readings,
     sample_blocks,
@@ -39,6 +41,7 @@ __all__ = [
     "Ellipsoid",
     "MonteCarloResult",
     "ObservationBlock",
+    "bound_from_resolution",
     "budget",
     "confidence_ellipsoid",
     "correlated_quantities",
@@ -57,6 +60,7 @@ __all__ = [
     "stack",
     "standard_from_resolution",
     "standard_uncertainty",
+    "welch_satterthwaite",
     "worst_case",
     "zonotope_ellipsoid",
     "zonotope_vertices",

@@ -4,12 +4,14 @@
   at the primitive observations, so correlated terms are not double counted);
 * :func:`propagate_covariance` — the GUM law of propagation ``J Sigma J^T`` (JCGM 100 eq.
   13, JCGM 102 eq. 3), with the full covariance;
-* :func:`coverage_factor` — normal quantile for a coverage probability (JCGM 100 G.1);
+* :func:`coverage_factor` — normal or Student-t quantile for a coverage probability
+  (JCGM 100 G.1, G.4), with :func:`welch_satterthwaite`'s effective degrees of freedom;
 * :func:`budget` — per-observation contributions (an uncertainty budget).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +47,30 @@ def correlation(covariance: FloatArray) -> FloatArray:
     return r
 
 
-def coverage_factor(probability: float) -> float:
-    """Coverage factor ``k_p`` of a normal output, ``Phi^-1((1 + p) / 2)`` (JCGM 100 G.1.3)."""
+def coverage_factor(probability: float, dof: float = math.inf) -> float:
+    """Coverage factor ``k_p``: ``Phi^-1((1 + p) / 2)`` of a normal output (JCGM 100
+    G.1.3), or, with finite effective degrees of freedom, Student's ``t_p(nu)`` with
+    ``nu`` truncated to the next lower integer (G.4.1, G.4.2)."""
     if not 0.0 < probability < 1.0:
         raise InvalidInput("coverage", "must lie strictly between 0 and 1")
+    if math.isfinite(dof):
+        return float(special.stdtrit(max(math.floor(dof), 1), 0.5 * (1.0 + probability)))
     return float(special.ndtri(0.5 * (1.0 + probability)))  # norm.ppf, without its overhead
+
+
+def welch_satterthwaite(u_c: FloatArray, parts: FloatArray, dof: FloatArray) -> FloatArray:
+    """Effective degrees of freedom ``nu_eff = u_c^4 / sum_i u_i^4 / nu_i`` (JCGM 100
+    G.4.1, eq. G.2b) per estimate, from its uncertainty ``u_c`` (k,) and the parts
+    ``u_i = |c_i| u(x_i)`` of independent inputs (k, n) with ``nu_i`` (n,; ``inf`` for type
+    B, which adds nothing).  ``inf`` when every part is type B."""
+    nu = np.asarray(dof, dtype=float)
+    finite = np.isfinite(nu)
+    if not finite.any():
+        return np.full(np.shape(u_c), np.inf)
+    denom = (np.asarray(parts)[:, finite] ** 4 / nu[finite]).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(denom > 0, np.asarray(u_c) ** 4 / denom, np.inf)
+    return np.asarray(out, dtype=float)
 
 
 @dataclass(frozen=True)

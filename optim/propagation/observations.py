@@ -90,6 +90,8 @@ class ObservationBlock:
     distributions : tuple of str or None
         Per-observation distribution for independent readings; ``None`` means the block is
         a multivariate normal with ``covariance``.
+    dof : ndarray, shape (n,), or None
+        Degrees of freedom of each standard uncertainty; ``None`` (or ``inf``) is type B.
     """
 
     names: tuple[str, ...]
@@ -99,10 +101,16 @@ class ObservationBlock:
     half_widths: FloatArray
     covariance: FloatArray
     distributions: tuple[str, ...] | None
+    dof: FloatArray | None = None
 
     @property
     def size(self) -> int:
         return len(self.names)
+
+    @property
+    def degrees_of_freedom(self) -> FloatArray:
+        """Per observation, ``inf`` where type B."""
+        return np.full(self.size, np.inf) if self.dof is None else np.asarray(self.dof)
 
     @property
     def standard_uncertainties(self) -> FloatArray:
@@ -133,6 +141,7 @@ def independent_readings(
     values: Sequence[float],
     resolutions: Sequence[float],
     distributions: Sequence[str],
+    dof: Sequence[float] | None = None,
 ) -> ObservationBlock:
     """A block of independent instrument readings with their resolutions (the ``delta``
     of each distribution; the block holds the bounds and the variances they imply)."""
@@ -147,6 +156,7 @@ def independent_readings(
         half_widths=bound.reshape(delta.shape),
         covariance=np.diag(std**2),
         distributions=tuple(distributions),
+        dof=None if dof is None else np.asarray(dof, dtype=float),
     )
 
 
@@ -203,6 +213,7 @@ def stack(blocks: Sequence[ObservationBlock]) -> ObservationBlock:
         half_widths=np.concatenate([b.half_widths for b in blocks]) if blocks else np.zeros(0),
         covariance=cov,
         distributions=None,
+        dof=np.concatenate([b.degrees_of_freedom for b in blocks]) if blocks else None,
     )
 
 

@@ -381,3 +381,17 @@ def test_a_link_must_name_its_convention_and_only_a_skew_link_has_a_skew(
     assert any(d["loc"][-1] == loc and "links" in d["loc"] and words in d["msg"] for d in detail), (
         detail
     )
+
+
+def test_type_a_degrees_of_freedom_reach_the_answer(client: TestClient) -> None:
+    body = {"study": "precalibration", "instrument": {"degrees_of_freedom": {"azimuth": 4}}}
+    r = client.post("/v1/studies/precalibration/analyze", json=body)
+    assert r.status_code == 200, r.text
+    for est in r.json()["estimates"].values():
+        assert est["degrees_of_freedom"] >= 4 and est["coverage_factor"] > 1.96
+    plain = client.post("/v1/studies/precalibration/analyze", json={"study": "precalibration"})
+    assert all(e["degrees_of_freedom"] is None for e in plain.json()["estimates"].values())
+    bad = {"study": "precalibration", "instrument": {"degrees_of_freedom": {"colour": 4}}}
+    r = client.post("/v1/studies/precalibration/analyze", json=bad)
+    assert r.status_code == 422
+    assert any("degrees_of_freedom" in d["loc"] for d in r.json()["detail"])

@@ -14,6 +14,7 @@ from optim.propagation import (
     numerical_tolerance,
     propagate_covariance,
     standard_from_resolution,
+    welch_satterthwaite,
     worst_case,
 )
 
@@ -87,3 +88,21 @@ def test_implicit_jacobian_redundant_is_weighted_least_squares() -> None:
     w = np.diag(rng.uniform(0.5, 5.0, 6))
     du_dm, _ = implicit_jacobian(h, np.zeros((6, 0)), w)
     np.testing.assert_allclose(du_dm, np.linalg.solve(h.T @ w @ h, h.T @ w), rtol=1e-9)
+
+
+def test_welch_satterthwaite_and_the_t_coverage_factor() -> None:
+    """GUM G.4: two equal parts, one from 5 readings (nu 4), one type B: u_c^2 = 2 and
+    nu_eff = 2^2 / (1 / 4) = 16, whose 95 % factor is t_0.975(16) = 2.120 (GUM Table G.2).
+    A fractional nu_eff is truncated; every part type B leaves the normal factor."""
+    nu = welch_satterthwaite(
+        np.array([np.sqrt(2.0)]), np.array([[1.0, 1.0]]), np.array([4, np.inf])
+    )
+    assert nu[0] == pytest.approx(16.0)
+    assert coverage_factor(0.95, nu[0]) == pytest.approx(2.120, abs=5e-4)
+    assert coverage_factor(0.95, 16.9) == coverage_factor(0.95, 16.0)
+    assert welch_satterthwaite(np.ones(2), np.ones((2, 3)), np.full(3, np.inf)).tolist() == [
+        np.inf,
+        np.inf,
+    ]
+    assert coverage_factor(0.95) == pytest.approx(1.959964, abs=1e-6)
+    assert coverage_factor(0.95, np.inf) == coverage_factor(0.95)

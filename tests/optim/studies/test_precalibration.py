@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -210,6 +212,36 @@ def test_each_distribution_has_its_own_bound() -> None:
     draws = own.sample(np.random.default_rng(0), 20_000) - own.values
     assert np.all(np.abs(draws) <= own.half_widths)
     assert np.all(np.abs(draws).max(axis=0) > 0.99 * own.half_widths)
+
+
+def test_type_a_readings_give_welch_satterthwaite_dof_and_a_t_factor() -> None:
+    """Issue 16 defect 9: theodolite readings that are means of 5 sightings (nu = 4) and
+    lengths from 10 (nu = 9): each estimate's nu_eff is GUM G.2b over its budget's parts,
+    its factor Student's t at the truncated nu_eff (scipy.stats.t, not the code's own
+    quantile); with every input type B nothing changes."""
+    from scipy import stats
+
+    dof = {"azimuth": 4, "elevation": 4, "length": 9}
+    typed = analyze(PRECALIBRATION, setup=FIG_5_4, instrument=Instrument(degrees_of_freedom=dof))
+    plain = analyze(PRECALIBRATION, setup=FIG_5_4)
+    kinds = {o.name: o.kind for o in typed.observations}
+    for et, ep in zip(typed.estimates, plain.estimates, strict=True):
+        denom = sum(c.standard_uncertainty**4 / dof[kinds[c.observation]] for c in et.contributions)
+        nu = et.standard_uncertainty**4 / denom
+        assert et.degrees_of_freedom == pytest.approx(nu, rel=1e-9)
+        assert 4 <= nu < 100
+        k = stats.t.ppf(0.975, math.floor(nu))
+        assert et.coverage_factor == pytest.approx(k, rel=1e-9)
+        assert et.expanded_uncertainty == pytest.approx(k * et.standard_uncertainty, rel=1e-9)
+        assert et.standard_uncertainty == ep.standard_uncertainty
+        assert ep.degrees_of_freedom is None
+        assert ep.coverage_factor == pytest.approx(stats.norm.ppf(0.975), rel=1e-12)
+    with pytest.raises(InvalidInput) as info:
+        Instrument(degrees_of_freedom={"azimuth": 0.5})
+    assert info.value.field == "instrument.degrees_of_freedom.azimuth"
+    with pytest.raises(InvalidInput) as info:
+        Instrument(degrees_of_freedom={"colour": 3})
+    assert info.value.field == "instrument.degrees_of_freedom.colour"
 
 
 def test_budget_names_every_primitive_and_sums() -> None:
