@@ -43,9 +43,77 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--poses", type=int, default=100_000)
     ap.add_argument("--ik-poses", type=int, default=2_000)
+    ap.add_argument("--free-targets", type=int, default=10_000)
     args = ap.parse_args()
     throughput(args.poses)
     inverse(args.ik_poses)
+    without_closed_form(args.free_targets)
+
+
+#: Robots outside the closed-form families, as users type them (standard DH, mm, deg): the
+#: outside check's 6R arm (the PUMA's lengths with no twist on link 1, so axes 1 and 2 are
+#: parallel and every pose is singular) and Corke's PUMA 560.
+FREE_ROBOTS = {
+    "outside check's 6R": [
+        {"convention": "dh", "d": 671.83},
+        {"convention": "dh", "a": 431.8},
+        {"convention": "dh", "d": 150.05, "a": 20.3, "alpha": -90},
+        {"convention": "dh", "d": 431.8, "alpha": 90},
+        {"convention": "dh", "alpha": -90},
+        {"convention": "dh"},
+    ],
+}
+FREE_ROBOTS["Corke's PUMA 560"] = [
+    {**FREE_ROBOTS["outside check's 6R"][0], "alpha": 90},
+    *FREE_ROBOTS["outside check's 6R"][1:],
+]
+
+
+def without_closed_form(n_targets: int) -> None:
+    """Random reachable targets of robots without a closed form, without and with initial
+    joints: the share met (by forward kinematics, to 1e-6 mm and 1e-3 arc-seconds), of all
+    and of the well-conditioned ones (scaled Jacobian at the target's joints >= 1e-3), and
+    the time per target."""
+    from optim.kinematics.inverse import _errors, _reach, _residual_function
+    from optim.studies.robot_input import robot_from
+
+    print(f"\ninverse kinematics without a closed form, {n_targets} random targets each")
+    rng = np.random.default_rng(7)
+    for name, links in FREE_ROBOTS.items():
+        robot = robot_from({"links": links}, None)
+        qs = rng.uniform(-math.pi, math.pi, (n_targets, 6))
+        poses = np.array([robot.fk(q) for q in qs])
+        fn = _residual_function(robot, True, None)
+        p = np.tile(robot.nominal_parameters, (n_targets, 1))
+        rows = np.zeros((n_targets, 12))
+        jac = np.swapaxes(evaluate_rows(fn, qs, p, rows)[1], 1, 2)
+        sv = np.linalg.svd(jac, compute_uv=False)
+        good = sv[:, -1] / sv[:, 0] >= 1e-3
+        inverse_kinematics(robot, poses[:10])  # build once
+        for label, initial in (("zero joints + multistart", None), ("initial joints", qs + 0.05)):
+            t0 = time.perf_counter()
+            ik = inverse_kinematics(robot, poses, initial=initial)
+            dt = time.perf_counter() - t0
+            got = np.array(
+                [robot.fk(q) if np.all(np.isfinite(q)) else np.eye(4) for q in ik.joints]
+            )
+            rows_t = np.concatenate(
+                [poses[:, :3, :3].transpose(0, 2, 1).reshape(-1, 9), poses[:, :3, 3]], 1
+            )
+            d = got[:, :3, :3] - poses[:, :3, :3]
+            res = np.concatenate(
+                [got[:, :3, 3] - rows_t[:, 9:], _reach(robot) / math.sqrt(2) * d.reshape(-1, 9)],
+                axis=1,
+            )
+            pos, ori = _errors(res, _reach(robot), True)
+            met = ik.found & (pos <= 1e-6) & (np.degrees(ori) * 3600 <= 1e-3)
+            wrong = int((ik.found & ~met).sum())
+            print(
+                f"  {name:20s} {label:26s} met {met.mean():7.2%} of all, "
+                f"{met[good].mean() if good.any() else float('nan'):7.2%} of "
+                f"{good.sum()} well-conditioned; answers off target {wrong}; "
+                f"{dt / n_targets * 1e3:6.3f} ms per target"
+            )
 
 
 def misaligned(robot: Robot, rng: np.random.Generator) -> Robot:

@@ -101,7 +101,14 @@ class InverseKinematicsResponse(_Out):
     study: str
     robot: str
     full_pose: bool = Field(description="Position and orientation (six or more joints).")
-    configuration: dict[str, str]
-    seeded_by: str
+    configuration: dict[str, str] | None = Field(
+        description="The arm, elbow and wrist configuration the answers are in; null for a "
+        "robot without a closed-form family, where no configuration is enforced."
+    )
+    seeded_by: str = Field(
+        description="Where the Newton iterations started: the closed form, the initial "
+        "joints, or zero joints, and whether a joint-space multistart followed for the "
+        "targets the seed missed."
+    )
     solutions: list[Solution]
     counts: dict[str, int] = Field(description="Targets per status.")

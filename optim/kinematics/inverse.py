@@ -17,7 +17,9 @@ Every target gets a status:
 * ``singular`` — the Jacobian has lost rank at the answer (relative singular value below
   ``singular_tol``: the z axis of seed 003 Fig. III.2, a stretched elbow, an aligned wrist),
   so nearby targets have far-apart joints; the joints are given only if the target was met;
-* ``unreachable`` — outside the ideal robot's reach and not met by the real one;
+* ``unreachable`` — not met, and either outside the ideal robot's reach or, from every
+  start of a joint-space multistart, ending where the residual's gradient vanishes at a
+  nonzero residual (the closest the robot gets);
 * ``outside_limits`` — not met inside the joint limits;
 * ``configuration_changed`` — met only in another configuration than the one asked for;
 * ``not_converged`` — none of the above explains it.
@@ -158,8 +160,10 @@ def inverse_kinematics(
     ``targets`` are world 4x4 poses (robots of six or more joints) or points (fewer).  The
     seed is the closed form of the robot's ideal in the configuration ``arm, elbow, wrist``
     (each +1 or -1, one for all targets or one per target; see
-    :mod:`optim.kinematics.closed_form`), or ``initial`` joints when given or when the robot
-    has no closed-form family.  ``limits`` is ``(dof, 2)`` [low, high] (rad or mm).
+    :mod:`optim.kinematics.closed_form`), ``initial`` joints when given, or zero joints for
+    a robot without a closed-form family.  Without ``initial``, targets the seed does not
+    lead to get a joint-space multistart (:data:`MULTISTART_ROUNDS`).  The configuration is
+    enforced only for a robot with a family.  ``limits`` is ``(dof, 2)`` [low, high].
     """
     full_pose = robot.dof >= 6
     rows, given = _targets(robot, targets, full_pose)
@@ -180,7 +184,7 @@ def inverse_kinematics(
         seeded_by = f"closed form ({fam.name})"
     else:
         q = np.zeros((n, robot.dof))
-        seeded_by = "initial joints"
+        seeded_by = "zero joints"
     q = np.clip(q, lo, hi)
     fn = _residual_function(robot, full_pose, fam.name if fam else None)
     p = np.tile(robot.nominal_parameters, (n, 1))
@@ -193,6 +197,16 @@ def inverse_kinematics(
     q, res, jac, meas, iters = _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter)
     pos, ori = _errors(res, reach, full_pose)
     met = (pos <= tol_mm) & (ori <= tol_rad)
+    if initial is None and not met.all():
+        # the seed did not lead there: a joint-space multistart for the targets it missed
+        miss = np.flatnonzero(~met)
+        ms = _multistart(fn, robot, rows[miss], lo, hi, unmet, max_iter, flags[miss], fam)
+        q[miss], res[miss], jac[miss], meas[miss] = ms.q, ms.res, ms.jac, ms.meas
+        iters[miss] += ms.iterations
+        reachable[miss] &= ~ms.stalled
+        seeded_by += f", then a joint-space multistart for {miss.size} target(s)"
+        pos, ori = _errors(res, reach, full_pose)
+        met = (pos <= tol_mm) & (ori <= tol_rad)
     sv = np.linalg.svd(jac, compute_uv=False)
     cond = sv[:, -1] / np.maximum(sv[:, 0], 1e-300)
     got = np.where(meas >= 0, 1.0, -1.0)
@@ -241,6 +255,119 @@ def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):
         iters[idx] += 1
         active = unmet(res) & (mu < 1e12)
     return q, res, jac, meas, iters
+
+
+@dataclass(frozen=True)
+class _Multistart:
+    q: FloatArray
+    res: FloatArray
+    jac: FloatArray
+    meas: FloatArray
+    iterations: FloatArray
+    stalled: FloatArray  # every start ended where the residual's gradient vanishes, unmet
+
+
+#: Starts per target in each round of the joint-space multistart (a target leaves once met).
+MULTISTART_ROUNDS = (8, 24)
+
+
+def _multistart(fn, robot, rows, lo, hi, unmet, max_iter, flags, fam) -> _Multistart:
+    """Damped Newton from Sobol points of the joint box (revolute joints over a turn where
+    unlimited, prismatic ones over the robot's reach) for targets no seed met.
+
+    A target takes the first met start in its requested configuration, else any met one,
+    else the start with the smallest residual.  A target no start met is ``stalled``
+    (unreachable) when :func:`_closest_approach` confirms, from its best three ends, that
+    the distance it stopped at is the residual's minimum.
+    """
+    from scipy.stats import qmc
+
+    n, dof = rows.shape[0], robot.dof
+    revolute = np.array([link.type == "revolute" for link in robot.links])
+    reach = _reach(robot)
+    box_lo = np.where(np.isfinite(lo), lo, np.where(revolute, -math.pi, -reach))
+    box_hi = np.where(np.isfinite(hi), hi, np.where(revolute, math.pi, reach))
+    unit = qmc.Sobol(d=dof, scramble=True, seed=0).random(sum(MULTISTART_ROUNDS))
+    seeds = box_lo + unit * (box_hi - box_lo)
+    q_out, res_out, jac_out, meas_out = None, None, None, None
+    score = np.full(n, np.inf)  # 0: met in its configuration, 1: met, 2 + |r|: unmet
+    stalled = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n)
+    todo = np.arange(n)
+    used = 0
+    last = None
+    for k in MULTISTART_ROUNDS:
+        if todo.size == 0:
+            break
+        idx = np.repeat(todo, k)
+        q0 = np.tile(seeds[used : used + k], (todo.size, 1))
+        used += k
+        p = np.tile(robot.nominal_parameters, (idx.size, 1))
+        q, res, jac, meas, its = _damped_newton(fn, q0, p, rows[idx], lo, hi, unmet, max_iter)
+        if q_out is None:
+            q_out, res_out = np.zeros((n, dof)), np.zeros((n, res.shape[1]))
+            jac_out, meas_out = np.zeros((n, *jac.shape[1:])), np.zeros((n, meas.shape[1]))
+        iterations[todo] += its.reshape(todo.size, k).sum(axis=1)
+        miss = unmet(res)
+        same = np.ones(idx.size, dtype=bool)
+        if fam is not None:
+            same = np.all(np.where(meas >= 0, 1.0, -1.0) == flags[idx], axis=1)
+        cand = np.where(miss, 2.0 + np.linalg.norm(res, axis=1), np.where(same, 0.0, 1.0))
+        pick = cand.reshape(todo.size, k).argmin(axis=1)
+        rows_of = np.arange(todo.size) * k + pick
+        better = cand[rows_of] < score[todo]
+        upd, src = todo[better], rows_of[better]
+        score[upd] = cand[src]
+        q_out[upd], res_out[upd], jac_out[upd], meas_out[upd] = (
+            q[src],
+            res[src],
+            jac[src],
+            meas[src],
+        )
+        last = (todo, q, cand.reshape(todo.size, k), k)
+        todo = todo[score[todo] > 0.0]
+    if last is not None:
+        # the targets no start met: is the least-squares distance at a minimum?
+        tried, q_end, cands, k = last
+        for row, t in enumerate(tried):
+            if score[t] >= 2.0:
+                ends = q_end[row * k + np.argsort(cands[row])[:3]]
+                stalled[t] = _closest_approach(fn, robot, rows[t], ends, lo, hi)
+    return _Multistart(q_out, res_out, jac_out, meas_out, iterations, stalled & (score >= 2.0))
+
+
+def _closest_approach(fn, robot, row, starts, lo, hi) -> bool:
+    """Whether the target is out of reach: from at least two of ``starts`` a trust-region
+    least squares (scipy's ``trf``, exact Jacobian) ends where the residual's gradient has
+    vanished (relative to ``|J| |r|``) at the same nonzero distance (within 1e-6): the
+    closest the robot gets.  An unreachable target was once called not converged."""
+    from scipy.optimize import least_squares
+
+    p = robot.nominal_parameters[None]
+
+    def fun(q: FloatArray) -> FloatArray:
+        return evaluate_rows(fn, q[None], p, row[None])[0][0]
+
+    def jac(q: FloatArray) -> FloatArray:
+        return evaluate_rows(fn, q[None], p, row[None])[1][0].T
+
+    bounds = (np.where(np.isfinite(lo), lo, -np.inf), np.where(np.isfinite(hi), hi, np.inf))
+    dists = []
+    for q0 in starts:
+        r = least_squares(
+            fun, np.clip(q0, *bounds), jac=jac, bounds=bounds, method="trf",
+            gtol=1e-12, xtol=1e-15, ftol=1e-15, max_nfev=300,
+        )  # fmt: skip
+        dist = float(np.linalg.norm(r.fun))
+        # the gradient J^T r against the size it would have with r along J's range:
+        # near a closest approach on a singular pose it shrinks slowly, so 1e-4 relative
+        scale = float(np.linalg.norm(r.jac)) * dist
+        if r.status == 1 or (scale > 0 and r.optimality <= 1e-4 * scale):
+            dists.append(dist)
+    if len(dists) < 2 or min(dists) <= 1e-6:
+        return False
+    d = np.sort(dists)
+    return bool(d[1] - d[0] <= 1e-6 * d[0])
 
 
 def _poses(robot: Robot, q: FloatArray) -> FloatArray:
@@ -304,10 +431,10 @@ def _wrap_into(q: FloatArray, lo: FloatArray, hi: FloatArray, revolute: FloatArr
 
 
 def _status(met, singular, same, reachable, at_limit) -> str:
-    if singular:
-        return "singular"
     if met:
-        return "solved" if same else "configuration_changed"
+        return "singular" if singular else ("solved" if same else "configuration_changed")
     if not reachable:
         return "unreachable"
+    if singular:
+        return "singular"
     return "outside_limits" if at_limit else "not_converged"

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from optim.errors import InvalidInput
+from optim.kinematics.closed_form import family_of
 from optim.kinematics.inverse import FLAGS, inverse_kinematics
 from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
 
@@ -71,7 +72,10 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "study": NAME,
         "robot": nominal.name if isinstance(request.get("robot"), str) else "custom",
         "full_pose": real.dof >= 6,
-        "configuration": {k: WORDS[k][0 if v > 0 else 1] for k, v in flags.items()},
+        # enforced only where a closed-form family defines the flags
+        "configuration": {k: WORDS[k][0 if v > 0 else 1] for k, v in flags.items()}
+        if family_of(real) is not None
+        else None,
         "seeded_by": ik.seeded_by,
         "solutions": solutions,
         "counts": {s: ik.status.count(s) for s in sorted(set(ik.status))},

@@ -154,9 +154,17 @@ def test_unreachable_and_joint_limits_are_statuses() -> None:
     assert ik.status == ["unreachable"] and not ik.found[0]
     q = np.array([0.2, 0.9, -1.2])
     target = arm3.fk(q)[:3, 3][None]
-    limits = np.array([[-1.0, 1.0], [-0.5, 0.5], [-2.0, 2.0]])  # joint 2's answer is 0.9
+    limits = np.array([[-1.0, 1.0], [-0.5, 0.5], [-2.0, 0.0]])  # joint 2's answer is 0.9
     ik = inverse_kinematics(arm3, target, elbow=1, limits=limits)
     assert ik.status == ["outside_limits"] and not ik.found[0]
+    # with joint 3 free to turn positive, the multistart finds the elbow-down answer inside
+    # the limits: the target is met, but not in the configuration asked for
+    limits[2, 1] = 2.0
+    ik = inverse_kinematics(arm3, target, elbow=1, limits=limits)
+    assert ik.status == ["configuration_changed"] and not ik.found[0]
+    down = inverse_kinematics(arm3, target, elbow=-1, limits=limits)
+    assert down.status == ["solved"]
+    np.testing.assert_allclose(arm3.fk(down.joints[0])[:3, 3], target[0], atol=1e-9)
     ok = inverse_kinematics(arm3, target, elbow=1, limits=np.array([[-1, 1], [0, 1.2], [-2, 0]]))
     assert ok.status == ["solved"] and ok.joints[0] == pytest.approx(q, abs=1e-10)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -137,3 +139,57 @@ def test_an_answer_half_a_turn_off_is_never_called_met() -> None:
         assert sol["orientation_error_arcsec"] <= 1e-3
     first = answer["solutions"][0]
     assert first["joints"] is None or first["status"] in ("solved", "singular")
+
+
+_CORKE_PUMA = {"links": [{**_DH_ARM["links"][0], "alpha": 90}, *_DH_ARM["links"][1:]]}
+
+
+@pytest.mark.parametrize("arm", [_DH_ARM, _CORKE_PUMA], ids=["issue-arm", "corke-puma560"])
+def test_robots_without_a_closed_form_are_solved_without_initial_joints(arm: dict) -> None:  # type: ignore[type-arg]
+    """Issue 16 defect 4: outside the closed-form families the zero seed alone solved 102
+    of 886 targets.  With the joint-space multistart, at least 99 % of 1,000 random targets
+    are met without initial joints, every answer with joints meets its target by forward
+    kinematics, and the answer claims no configuration it does not enforce."""
+    from optim.studies import ANALYSIS_STUDIES
+    from optim.studies.robot_input import robot_from
+
+    robot = robot_from(arm, None)
+    rng = np.random.default_rng(5)
+    target_joints = rng.uniform(-180, 180, (1000, 6)).round(4).tolist()
+    answer = ANALYSIS_STUDIES["inverse_kinematics"].run(
+        {"study": "inverse_kinematics", "robot": arm, "target_joints": target_joints}
+    )
+    assert answer["configuration"] is None
+    assert answer["seeded_by"].startswith("zero joints")
+    met = 0
+    for q_target, sol in zip(target_joints, answer["solutions"], strict=True):
+        if sol["joints"] is None:
+            continue
+        met += 1
+        want, got = robot.fk(np.radians(q_target)), robot.fk(np.radians(sol["joints"]))
+        assert np.linalg.norm(got[:3, 3] - want[:3, 3]) <= 1e-6
+        assert _rotation_angle_deg(want[:3, :3], got[:3, :3]) * 3600 <= 1e-3
+    assert met >= 990
+
+
+def test_targets_out_of_reach_are_called_unreachable() -> None:
+    """Issue 16 defect 5: a 10 mm offset d2 keeps the Kermack arm's plane 10 mm off its z
+    axis, so points nearer the axis are out of reach; they were called not_converged.  The
+    multistart's ends, polished by least squares, agree on the closest approach."""
+    from optim.studies import ANALYSIS_STUDIES
+
+    targets = [
+        {"position": [r * math.cos(a), r * math.sin(a), 500.0]}
+        for r in (0.5, 2.0, 5.0, 20.0)
+        for a in (0.3, 2.0)
+    ]
+    answer = ANALYSIS_STUDIES["inverse_kinematics"].run(
+        {"study": "inverse_kinematics", "robot": "kermack_3dof",
+         "misalignments": {"d2": 10.0}, "targets": targets}
+    )  # fmt: skip
+    statuses = [s["status"] for s in answer["solutions"]]
+    assert statuses[:6] == ["unreachable"] * 6
+    assert statuses[6:] == ["solved"] * 2
+    for target, sol in zip(targets[:6], answer["solutions"][:6], strict=True):
+        r = math.hypot(*target["position"][:2])
+        assert sol["position_error_mm"] == pytest.approx(10.0 - r, abs=1e-3)
