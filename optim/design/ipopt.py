@@ -59,6 +59,12 @@ class IpoptSolver:
         }
         if hessian == "limited-memory":
             opts["ipopt.hessian_approximation"] = "limited-memory"
+        if nlp.x.numel() < settings.agree_min_variables:
+            # a small NLP runs every start to find its best local optimum: a small initial
+            # barrier keeps each start in its own basin (Ipopt's 0.1 pulls them towards one
+            # central path, and joint_stiffness's 8 starts then reached only its two worse
+            # optima); its starts cost milliseconds either way
+            opts["ipopt.mu_init"] = settings.small_nlp_mu_init
         self.hessian = hessian
         opts.update(dict(settings.nlpsol_opts))
         self.nlp = nlp
@@ -155,6 +161,8 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact")
         settings.start_time_limit_s,
         hessian,
         settings.compiled,
+        settings.agree_min_variables,
+        settings.small_nlp_mu_init,
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)

@@ -53,6 +53,10 @@ class DesignSettings:
     better design for little time.  The rule is by size, not by time, so that the same
     request gets the same answer on a busy machine."""
 
+    small_nlp_mu_init: float = 1e-4
+    """Ipopt's initial barrier parameter for NLPs under ``agree_min_variables`` variables
+    (which run every start): small, so the starts explore their own basins."""
+
     on_start: Callable[[int, int, float | None, float], None] | None = field(
         default=None, compare=False
     )
