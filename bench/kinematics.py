@@ -16,8 +16,10 @@ Run: ``python bench/kinematics.py [--poses N] [--ik-poses M]``.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -50,23 +52,13 @@ def main() -> None:
     without_closed_form(args.free_targets)
 
 
-#: Robots outside the closed-form families, as users type them (standard DH, mm, deg): the
-#: outside check's 6R arm (the PUMA's lengths with no twist on link 1, so axes 1 and 2 are
-#: parallel and every pose is singular) and Corke's PUMA 560.
-FREE_ROBOTS = {
-    "outside check's 6R": [
-        {"convention": "dh", "d": 671.83},
-        {"convention": "dh", "a": 431.8},
-        {"convention": "dh", "d": 150.05, "a": 20.3, "alpha": -90},
-        {"convention": "dh", "d": 431.8, "alpha": 90},
-        {"convention": "dh", "alpha": -90},
-        {"convention": "dh"},
-    ],
-}
-FREE_ROBOTS["Corke's PUMA 560"] = [
-    {**FREE_ROBOTS["outside check's 6R"][0], "alpha": 90},
-    *FREE_ROBOTS["outside check's 6R"][1:],
-]
+def _free_robots() -> dict[str, list[dict[str, float]]]:
+    """Robots outside the closed-form families, as users type them (standard DH, mm, deg):
+    Corke's PUMA 560 (examples/inverse_kinematics_dh.json) and the outside check's 6R, the
+    same without link 1's twist (axes 1 and 2 parallel, so every pose is singular)."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "inverse_kinematics_dh.json"
+    corke = json.loads(path.read_text())["robot"]["links"]
+    return {"outside check's 6R": [{**corke[0], "alpha": 0}, *corke[1:]], "Corke's PUMA 560": corke}
 
 
 def without_closed_form(n_targets: int) -> None:
@@ -79,7 +71,7 @@ def without_closed_form(n_targets: int) -> None:
 
     print(f"\ninverse kinematics without a closed form, {n_targets} random targets each")
     rng = np.random.default_rng(7)
-    for name, links in FREE_ROBOTS.items():
+    for name, links in _free_robots().items():
         robot = robot_from({"links": links}, None)
         qs = rng.uniform(-math.pi, math.pi, (n_targets, 6))
         poses = np.array([robot.fk(q) for q in qs])

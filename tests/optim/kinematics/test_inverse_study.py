@@ -11,6 +11,7 @@ from optim.errors import InvalidInput
 from optim.kinematics import preset
 from optim.studies import ANALYSIS_STUDIES
 from optim.studies.robot_input import misalignment_vector
+from tests.service.conftest import example
 
 RUN = ANALYSIS_STUDIES["inverse_kinematics"].run
 MIS = {"a2": -1.0, "a3": -9.4, "d2": 5.4, "alpha2": 0.143, "alpha3": -0.107, "gamma2": 0.05}
@@ -92,17 +93,10 @@ def test_bad_requests_name_the_field(extra: dict, field: str) -> None:  # type: 
     assert e.value.rule
 
 
-# the outside check's robot: standard-DH links of a PUMA-like arm
-_DH_ARM = {
-    "links": [
-        {"convention": "dh", "d": 671.83},
-        {"convention": "dh", "a": 431.8},
-        {"convention": "dh", "d": 150.05, "a": 20.3, "alpha": -90},
-        {"convention": "dh", "d": 431.8, "alpha": 90},
-        {"convention": "dh", "alpha": -90},
-        {"convention": "dh"},
-    ]
-}
+#: Corke's PUMA 560 in standard DH, as examples/inverse_kinematics_dh.json types it (no
+#: closed-form family), and the outside check's robot: the same without link 1's twist.
+_CORKE_PUMA = example("inverse_kinematics_dh.json")["robot"]
+_DH_ARM = {"links": [{**_CORKE_PUMA["links"][0], "alpha": 0}, *_CORKE_PUMA["links"][1:]]}
 
 
 def _rotation_angle_deg(r_target: np.ndarray, r: np.ndarray) -> float:
@@ -139,9 +133,6 @@ def test_an_answer_half_a_turn_off_is_never_called_met() -> None:
         assert sol["orientation_error_arcsec"] <= 1e-3
     first = answer["solutions"][0]
     assert first["joints"] is None or first["status"] in ("solved", "singular")
-
-
-_CORKE_PUMA = {"links": [{**_DH_ARM["links"][0], "alpha": 90}, *_DH_ARM["links"][1:]]}
 
 
 @pytest.mark.parametrize("arm", [_DH_ARM, _CORKE_PUMA], ids=["issue-arm", "corke-puma560"])
