@@ -331,6 +331,7 @@ def _multistart(fn, robot, rows, lo, hi, unmet, max_iter, flags, fam) -> _Multis
         tried, q_end, cands, k = last
         for row, t in enumerate(tried):
             if score[t] >= 2.0:
+                budget.check("inverse kinematics", "targets")
                 ends = q_end[row * k + np.argsort(cands[row])[:3]]
                 stalled[t] = _closest_approach(fn, robot, rows[t], ends, lo, hi)
     return _Multistart(q_out, res_out, jac_out, meas_out, iterations, stalled & (score >= 2.0))
@@ -358,6 +359,8 @@ def _closest_approach(fn, robot, row, starts, lo, hi) -> bool:
             fun, np.clip(q0, *bounds), jac=jac, bounds=bounds, method="trf",
             gtol=1e-12, xtol=1e-15, ftol=1e-15, max_nfev=300,
         )  # fmt: skip
+        if np.any(np.isclose(r.x, bounds[0]) | np.isclose(r.x, bounds[1])):
+            continue  # stopped by a joint limit: outside the limits, not out of reach
         dist = float(np.linalg.norm(r.fun))
         # the gradient J^T r against the size it would have with r along J's range:
         # near a closest approach on a singular pose it shrinks slowly, so 1e-4 relative

@@ -26,7 +26,9 @@ from service.executors import SolvePool
 #: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming
 #: the field): one over the memory cap is 413, one whose solver would not stop and had to be
 #: stopped 504.
-_WORKER_STATUS = {"time_limit": 504, "memory_limit": 413}
+#: A worker's error type as an HTTP status; ``cancelled``: the solve pool was closed under
+#: the item (the service is stopping), so the client should retry, not report a fault.
+_WORKER_STATUS = {"time_limit": 504, "memory_limit": 413, "cancelled": 503}
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -90,7 +92,8 @@ def worker_answer(ok: bool, payload: str) -> Response:
     content: dict[str, Any] = {"detail": err.get("message", "the request failed")}
     if code == 500:
         content["error_id"] = err.get("error_id")
-    return JSONResponse(status_code=code, content=content)
+    headers = {"Retry-After": "1"} if code == 503 else None
+    return JSONResponse(status_code=code, content=content, headers=headers)
 
 
 async def run_heavy(http: Request, action: str, request: BaseModel) -> Response:

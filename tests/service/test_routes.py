@@ -281,8 +281,11 @@ def test_inverse_kinematics_is_served(client: TestClient) -> None:
     )
     assert r.status_code == 200
     body = r.json()
-    assert [s["status"] for s in body["solutions"]] == ["singular", "solved", "solved"]
-    assert body["solutions"][0]["joints"] is None  # READY is singular: no joints, a status
+    # READY stretches the arm: with a1 1 mm short the real robot cannot reach it (its
+    # closest approach, 3.6 mm, is the same from several starts): no joints, a status
+    assert [s["status"] for s in body["solutions"]] == ["unreachable", "solved", "solved"]
+    assert body["solutions"][0]["joints"] is None
+    assert body["solutions"][0]["position_error_mm"] > 1.0
     bad = {**example("inverse_kinematics.json"), "targets": [{"position": [1, 2, 3]}]}
     r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
     assert r.status_code == 422 and "not both" in r.json()["detail"][0]["msg"]
@@ -395,3 +398,14 @@ def test_type_a_degrees_of_freedom_reach_the_answer(client: TestClient) -> None:
     r = client.post("/v1/studies/precalibration/analyze", json=bad)
     assert r.status_code == 422
     assert any("degrees_of_freedom" in d["loc"] for d in r.json()["detail"])
+
+
+def test_an_item_cancelled_by_a_closing_pool_is_a_503_to_retry() -> None:
+    """The solve pool closed under a running item (the service stopping) is not a fault of
+    the service's code: 503 with Retry-After, never a 500 (the fuzz once met it)."""
+    from service.routes.studies import worker_answer
+    from service.worker import error_json
+
+    r = worker_answer(False, error_json("cancelled", "the pool was closed under this item"))
+    assert r.status_code == 503 and r.headers["retry-after"] == "1"
+    assert json.loads(r.body)["detail"] == "the pool was closed under this item"
