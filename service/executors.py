@@ -97,6 +97,7 @@ class _Worker:
         child.close()
         self._conn = parent
         self._ready = False
+        self._closing = False  # a pool closed and used again (an app's lifespan restarted)
 
     def ensure_started(self) -> None:
         if self._proc is None or not self._proc.is_alive():

@@ -36,6 +36,21 @@ def test_a_crash_or_a_hang_fails_only_that_item() -> None:
     assert lines[3]["error"]["type"] == "time_limit"
 
 
+def test_a_pool_used_again_after_close_reports_a_crash_as_a_crash() -> None:
+    """An app whose lifespan ends and starts again (schemathesis does so per operation)
+    reuses its closed solve pool: a worker dying in a later item was reported as
+    "the pool was closed under this item", a cancel, which the API answered as 5xx."""
+    pool = LocalPool(1, time_limit_s=5.0, target=crash_or_hang)
+    try:
+        assert pool.run(0, "analyze", json.dumps({"tag": "ok"}))[0]
+        pool.close()
+        ok, payload = pool.run(0, "analyze", json.dumps({"tag": "crash"}))
+        assert not ok and json.loads(payload)["type"] == "worker_crash"
+        assert pool.run(0, "analyze", json.dumps({"tag": "ok"}))[0]
+    finally:
+        pool.close()
+
+
 BATCH = [
     ("a", "analyze", json.dumps({"study": "precalibration"})),
     ("b", "optimize", json.dumps({"study": "precalibration", "solver": {"starts": 3}})),
