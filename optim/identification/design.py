@@ -170,6 +170,13 @@ def relax(
             prob.solve(solver=chosen, **opts)
     except cp.error.SolverError as exc:
         raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
+    except BaseException as exc:
+        # Clarabel is Rust: a panic inside it (an eigen-decomposition of a degenerate cone,
+        # e.g. an information matrix of NaNs) reaches Python as pyo3's PanicException, a
+        # BaseException that would end the process.  It is a solver failure like any other.
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
     if w.value is None or prob.status != "optimal":
         # "optimal_inaccurate" (a time limit, or poor conditioning) gives no valid bound.
         raise SolverError(f"the {criterion}-optimal relaxation ended {prob.status} in {chosen}")
@@ -390,6 +397,27 @@ class PoseDesign:
         return np.asarray(self.model.tool_point)
 
 
+def _check_identifiable(info: FloatArray, names: tuple[str, ...]) -> None:
+    """Refuse a design no subset of the candidates can make: the information of all of them
+    together (thesis 6.7's normal matrix) must be finite and of full rank, else some
+    parameter combination is invisible to every pose (a planar robot's tool on its joint
+    axis, say) and every criterion is infinite."""
+    total = info.sum(axis=0)
+    if not np.all(np.isfinite(total)):
+        raise InvalidInput("candidates", "the candidates' information is not finite")
+    scale = 1.0 / np.sqrt(np.maximum(np.diag(total), 1e-300))
+    w, v = np.linalg.eigh(total * np.outer(scale, scale))
+    if w.min() <= 1e-10 * max(float(w.max()), 1e-300):
+        worst = v[:, 0]
+        involved = [names[i] for i in np.argsort(-np.abs(worst)) if abs(worst[i]) > 0.1][:4]
+        raise InvalidInput(
+            "parameters",
+            f"no choice of these candidate poses identifies every parameter: the "
+            f"combination of {involved} is invisible to all of them; identify fewer "
+            "parameters, or move the tool point or the candidates",
+        )
+
+
 def design_poses(
     model: CalibrationModel,
     pair: TheodolitePair,
@@ -417,6 +445,7 @@ def design_poses(
         raise InvalidInput("poses", f"only {pl.joints.shape[0]} candidates are visible; asked {n}")
     if 3 * n < k:
         raise InvalidInput("poses", f"{k} parameters need at least {-(-k // 3)} poses")
+    _check_identifiable(pl.information, model.identify)
     deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
     status, message = "optimal", ""
     t0 = time.perf_counter()

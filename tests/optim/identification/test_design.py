@@ -77,3 +77,36 @@ def test_bad_designs_are_refused_with_the_field(pair) -> None:
     with pytest.raises(InvalidInput) as e:
         design_poses(model, pair, CANDIDATES[:50], 10, "E", refine_joints=True, weighting="odd")
     assert e.value.field == "weighting"
+
+
+def test_a_design_no_pose_can_make_is_refused_naming_the_parameters() -> None:
+    """The fuzz's request: planar_2r with its tool point on the last joint (Y_t = 0).  No
+    pose sees the combination of d2, Z_t, Z_c1 and d1, so every criterion is infinite; it
+    crashed the worker (Clarabel panicked on the degenerate cone) and later answered -inf."""
+    from optim.studies import ANALYSIS_STUDIES
+
+    with pytest.raises(InvalidInput) as info:
+        ANALYSIS_STUDIES["pose_design"].run(
+            {"study": "pose_design", "robot": "planar_2r", "criterion": "A", "tool": {"Y_t": 0.0}}
+        )
+    assert info.value.field == "parameters" and "invisible" in info.value.rule
+
+
+def test_a_panicking_conic_solver_is_a_solver_failure(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Clarabel's Rust panics reach Python as pyo3's PanicException, a BaseException that
+    would end a worker process: relax turns it into a SolverError (the design then answers
+    status no_bound)."""
+    import cvxpy as cp
+
+    from optim.errors import SolverError
+    from optim.identification.design import relax
+
+    PanicException = type("PanicException", (BaseException,), {})  # as pyo3 defines it
+
+    def panic(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        raise PanicException("Eigval error: Eigen(1)")
+
+    monkeypatch.setattr(cp.Problem, "solve", panic)
+    info = np.stack([np.eye(3)] * 6)
+    with pytest.raises(SolverError, match="Eigval"):
+        relax(info, 3, "A")
