@@ -6,11 +6,29 @@ uncertainties of angles in degrees.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
 class Out(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class Health(Out):
+    """``GET /v1/health``: liveness and what serves the requests."""
+
+    status: Literal["ok"] = Field(description="'ok' whenever the service answers.")
+    version: str = Field(description="The installed caldoe version.")
+    auth: bool = Field(description="Whether requests need an API key (X-API-Key).")
+    executor: Literal["local", "dask"] = Field(
+        description="Where batch items run: local worker processes or a Dask cluster."
+    )
+    dispatching: bool = Field(
+        description="Whether the HTTP process that answered runs the batch dispatcher. With "
+        "several HTTP processes only one of them does, so this is per process, not the "
+        "service's state."
+    )
 
 
 class Contribution(Out):

@@ -2,9 +2,10 @@ from __future__ import annotations
 
 from functools import cache
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any
 
 from fastapi import APIRouter, Request
+
+from schemas.responses import Health
 
 router = APIRouter(prefix="/v1", tags=["health"])
 
@@ -17,14 +18,19 @@ def _version() -> str:
         return "unknown"
 
 
-@router.get("/health", summary="Liveness and configuration summary (no key needed)", name="health")
-async def health(request: Request) -> dict[str, Any]:
+@router.get(
+    "/health",
+    summary="Liveness and configuration summary (no key needed)",
+    name="health",
+    response_model=Health,
+)
+async def health(request: Request) -> Health:
     settings = request.app.state.settings
     dispatcher = request.app.state.dispatcher
-    return {
-        "status": "ok",
-        "version": _version(),
-        "auth": settings.auth_enabled,
-        "executor": "dask" if settings.dask_scheduler else "local",
-        "dispatching": bool(dispatcher is not None and dispatcher.active),
-    }
+    return Health(
+        status="ok",
+        version=_version(),
+        auth=settings.auth_enabled,
+        executor="dask" if settings.dask_scheduler else "local",
+        dispatching=bool(dispatcher is not None and dispatcher.active),
+    )

@@ -8,12 +8,17 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 
+from schemas.responses import Health
 from tests.service.conftest import example, make_settings, results_of, wait_done
 
 
 def test_health(client: TestClient) -> None:
     body = client.get("/v1/health").json()
     assert body["status"] == "ok" and body["auth"] is False and body["executor"] == "local"
+    # documented by a response model, so a generated client can read it
+    ok = client.get("/openapi.json").json()["paths"]["/v1/health"]["get"]["responses"]["200"]
+    assert ok["content"]["application/json"]["schema"] == {"$ref": "#/components/schemas/Health"}
+    Health.model_validate(body)
 
 
 def test_catalogue_lists_every_study_with_units_bounds_and_schema(client: TestClient) -> None:
