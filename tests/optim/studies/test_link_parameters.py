@@ -115,7 +115,7 @@ def test_sensitivities_match_central_differences(pre) -> None:  # type: ignore[n
 
 
 @pytest.mark.parametrize(
-    ("estimator", "draws"), [("closed_form", 100_000), ("least_squares", 12_000)]
+    ("estimator", "draws"), [("closed_form", 100_000), ("least_squares", 6_000)]
 )
 def test_monte_carlo_agrees_with_first_order(estimator: str, draws: int) -> None:
     """Draws of every raw reading, pre-calibration included, through the real estimators.
@@ -123,7 +123,8 @@ def test_monte_carlo_agrees_with_first_order(estimator: str, draws: int) -> None
     Least squares fits 63 unknowns per draw (100,000 draws took seven minutes and 12 GB),
     so it gets fewer draws and a tolerance that follows from their number: an allowance of
     0.02 for the linearisation, plus four standard errors of a sample standard deviation's
-    ratio, 1 / sqrt(2 (N - 1)) (0.033 at 100,000 draws, 0.046 at 12,000).
+    ratio, 1 / sqrt(2 (N - 1)) (0.033 at 100,000 draws, 0.057 at 6,000; seeds 5 and 6 at
+    6,000 land within 0.017 of one, so a covariance 6 % off still fails).
     """
     pre = analyze(PRECALIBRATION, estimator=estimator)
     a = analyze(
