@@ -59,7 +59,7 @@ class IpoptSolver:
         }
         if hessian == "limited-memory":
             opts["ipopt.hessian_approximation"] = "limited-memory"
-        if nlp.x.numel() < settings.agree_min_variables:
+        if settings.runs_every_start(nlp.x.numel()):
             # a small NLP runs every start to find its best local optimum: a small initial
             # barrier keeps each start in its own basin (Ipopt's 0.1 pulls them towards one
             # central path, and joint_stiffness's 8 starts then reached only its two worse

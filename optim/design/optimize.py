@@ -298,7 +298,7 @@ def optimize(
         best = min(good) if good else None
         if settings.on_start is not None:
             settings.on_start(i + 1, len(starts), best, time.perf_counter() - t_begin)
-        if settings.agree and best is not None and nlp.x.numel() >= settings.agree_min_variables:
+        if settings.agree and best is not None and not settings.runs_every_start(nlp.x.numel()):
             agreeing = sum(
                 1 for v in good if v - best <= settings.agree_rtol * max(abs(best), 1e-300)
             )

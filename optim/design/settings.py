@@ -79,6 +79,11 @@ class DesignSettings:
     nlpsol_opts: Mapping[str, Any] = field(default_factory=dict)
     """Extra options passed through to ``casadi.nlpsol`` (e.g. ``{"ipopt.mu_init": 1e-2}``)."""
 
+    def runs_every_start(self, n_variables: int) -> bool:
+        """Whether an NLP of this many variables is small (``agree_min_variables``): it runs
+        every planned start, with Ipopt's barrier starting at ``small_nlp_mu_init``."""
+        return n_variables < self.agree_min_variables
+
     def __post_init__(self) -> None:
         if not 1 <= self.starts <= 1000:
             raise InvalidInput("solver.starts", "must be between 1 and 1000")
