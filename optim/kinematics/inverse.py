@@ -65,7 +65,8 @@ class InverseKinematics:
     orientation_error: FloatArray  # (N,) rad (0 for position-only robots)
     condition: FloatArray  # (N,) smallest / largest singular value of the scaled Jacobian
     configuration: FloatArray  # (N, 3) the (arm, elbow, wrist) flags of the answer
-    seeded_by: str  # "closed form (<family>)" or "initial joints"
+    seeded_by: str  # "closed form (<family>)", "initial joints" or "zero joints", + multistart
+    family: str | None = None  # the closed-form family whose configuration is enforced
 
     @property
     def found(self) -> FloatArray:
@@ -220,7 +221,9 @@ def inverse_kinematics(
     ]
     found = met & np.isin(status, ("solved", "singular"))
     joints = np.where(found[:, None], q, np.nan)
-    return InverseKinematics(joints, status, iters, pos, ori, cond, got, seeded_by)
+    return InverseKinematics(
+        joints, status, iters, pos, ori, cond, got, seeded_by, fam.name if fam else None
+    )
 
 
 def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):
@@ -289,7 +292,9 @@ def _multistart(fn, robot, rows, lo, hi, unmet, max_iter, flags, fam) -> _Multis
     box_hi = np.where(np.isfinite(hi), hi, np.where(revolute, math.pi, reach))
     unit = qmc.Sobol(d=dof, scramble=True, seed=0).random(sum(MULTISTART_ROUNDS))
     seeds = box_lo + unit * (box_hi - box_lo)
-    q_out, res_out, jac_out, meas_out = None, None, None, None
+    n_res = fn.size1_out(0)
+    q_out, res_out = np.zeros((n, dof)), np.zeros((n, n_res))
+    jac_out, meas_out = np.zeros((n, n_res, dof)), np.zeros((n, fn.size1_out(2)))
     score = np.full(n, np.inf)  # 0: met in its configuration, 1: met, 2 + |r|: unmet
     stalled = np.zeros(n, dtype=bool)
     iterations = np.zeros(n)
@@ -304,9 +309,6 @@ def _multistart(fn, robot, rows, lo, hi, unmet, max_iter, flags, fam) -> _Multis
         used += k
         p = np.tile(robot.nominal_parameters, (idx.size, 1))
         q, res, jac, meas, its = _damped_newton(fn, q0, p, rows[idx], lo, hi, unmet, max_iter)
-        if q_out is None:
-            q_out, res_out = np.zeros((n, dof)), np.zeros((n, res.shape[1]))
-            jac_out, meas_out = np.zeros((n, *jac.shape[1:])), np.zeros((n, meas.shape[1]))
         iterations[todo] += its.reshape(todo.size, k).sum(axis=1)
         miss = unmet(res)
         same = np.ones(idx.size, dtype=bool)

@@ -78,4 +78,5 @@ def _continued(robot: Robot, targets: FloatArray, start: FloatArray) -> InverseK
         condition=np.concatenate([p.condition for p in parts]),
         configuration=np.vstack([p.configuration for p in parts]),
         seeded_by="the previous sample's joints",
+        family=parts[0].family if parts else None,
     )

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from optim.errors import InvalidInput
-from optim.kinematics.closed_form import family_of
 from optim.kinematics.inverse import FLAGS, inverse_kinematics
 from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
 
@@ -74,7 +73,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "full_pose": real.dof >= 6,
         # enforced only where a closed-form family defines the flags
         "configuration": {k: WORDS[k][0 if v > 0 else 1] for k, v in flags.items()}
-        if family_of(real) is not None
+        if ik.family is not None
         else None,
         "seeded_by": ik.seeded_by,
         "solutions": solutions,
