@@ -211,14 +211,25 @@ class PoseDesignResponse(_Out):
     placement: dict[str, float]
     tool: dict[str, float]
     status: str = Field(
-        description="optimal, time_limit (best so far) or no_bound (the relaxation failed: "
-        "the design comes from the exchange alone)."
+        description="optimal, time_limit (best so far) or no_bound (every relaxation solver "
+        "failed, solver.relaxation_failures says why: the design comes from the greedy and "
+        "the exchange alone)."
     )
     message: str
-    relaxation_bound: float | None = Field(description="No N poses of the pool can do better.")
+    relaxation_bound: float | None = Field(
+        description="No N poses of the pool can do better: for D and A certified by the "
+        "first-order method's optimality condition, for E the conic solver's optimum."
+    )
     gap: float | None = Field(description="Bound minus the pool design's value (>= 0).")
-    steps: dict[str, float] = Field(description="Criterion after rounding, exchange, refinement.")
-    solver: dict[str, str | int | float]
+    steps: dict[str, float] = Field(
+        description="Criterion of the rounded relaxation, the greedy design, the better of "
+        "their exchanges, and the Ipopt refinement."
+    )
+    solver: dict[str, str | int | float] = Field(
+        description="relaxation (multiplicative+newton for D and A, else the conic solver), "
+        "relaxation_status, relaxation_iterations, relaxation_failures, refinement_status, "
+        "refinement_iterations."
+    )
     design: Assessment = Field(
         description="The chosen poses, judged with the joint covariance of their points."
     )

@@ -1,38 +1,43 @@
-"""Optimal calibration poses: convex relaxation, rounding, exchange, Ipopt refinement.
+"""Optimal calibration poses: relaxation with a certified bound, greedy, exchange, refinement.
 
 Each candidate pose ``i`` contributes the information ``M_i = J_i^T Sigma_i^-1 J_i`` of its
 tool point, with ``Sigma_i`` the theodolites' covariance *at that point* (distance and
 intersection angle matter, baseline errors included) and ``J_i`` the point's sensitivity to
-the parameters (columns in mm per unit, angles at a 1 m lever).  Choosing ``N`` poses to
-make ``M = sum M_i`` large is relaxed to weights ``0 <= w_i <= 1, sum w = N`` (a convex
-problem solved in cvxpy):
+the parameters (columns in mm per unit, angles at a 1 m lever).  ``M_i = L_i L_i^T`` with
+``L_i = J_i^T R_i`` (``R_i R_i^T = Sigma_i^-1``) has rank 3, which every step uses.
 
-* D: maximise ``log det M(w)``;  A: minimise ``trace M(w)^-1``;  E: maximise ``lambda_min``.
+1. The relaxation (:mod:`optim.identification.relaxation`): weights ``0 <= w_i <= 1,
+   sum w = N``; D (``log det M``) and A (``trace M^-1``) by a first-order method with a
+   certified bound, E (``lambda_min``) by a conic solver.  Every exact design is feasible
+   for it, so its bound bounds what any ``N`` poses from the pool can reach; the answer
+   reports the gap.
+2. Two starts: the ``N`` largest relaxed weights (rounding) and a greedy construction;
+   each improved by exchange until no single swap of a chosen pose for a candidate
+   improves it (:mod:`optim.identification.exchange`); the better one is kept.
+3. For D and A, Ipopt refines the joint angles as continuous variables from there (joint
+   limits and the theodolites' sight limits kept), optionally moving the robot's
+   placement and the tool, within the request's time limit.
 
-Every exact design is feasible for the relaxation, so its optimum bounds what any ``N``
-poses from the pool can reach; the answer reports the gap.  The ``N`` largest weights are
-rounded to a design, improved by exchanging single poses with pool candidates (Fedorov),
-and, for D and A, refined by Ipopt with the joint angles as continuous variables (joint
-limits and the theodolites' sight limits kept), optionally moving the robot's placement
-and the tool.  The per-pose covariance treats poses as independent; the shared baseline
-error is left to the prediction (:func:`optim.identification.predicted_covariance`).
+The per-pose covariance treats poses as independent; the shared baseline error is left to
+the prediction (:func:`optim.identification.predicted_covariance`).
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
-import cvxpy as cp
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from optim import budget
 from optim.errors import InvalidInput, SolverError
+from optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
 from optim.identification.identify import column_scales
 from optim.identification.measurement import TheodolitePair
 from optim.identification.model import CalibrationModel
+from optim.identification.relaxation import Relaxation, relax
 from optim.propagation.observations import FloatArray
 
 CRITERIA = ("D", "A", "E")
@@ -45,6 +50,7 @@ class Pool:
     joints: FloatArray  # (K, dof)
     points: FloatArray  # (K, 3) tool points in R_f
     information: FloatArray  # (K, k, k), scaled parameters
+    factors: FloatArray  # (K, k, 3): information = factors @ factors^T
     dropped: int  # candidates the theodolites cannot see
     mean_variance: float  # mm^2, the pool's mean per-axis variance
 
@@ -83,13 +89,14 @@ def pool(
     if weighting == "equal":
         cov = np.broadcast_to(mean_var * np.eye(3), cov.shape)
     try:
-        cinv = np.linalg.inv(cov)
+        root = np.linalg.cholesky(np.linalg.inv(cov))  # R R^T = Sigma^-1
     except np.linalg.LinAlgError as exc:
         raise InvalidInput(
             "theodolites.instrument", "the candidates' point covariances are singular"
         ) from exc
-    info = np.swapaxes(jac, 1, 2) @ cinv @ jac
-    return Pool(qs, points, 0.5 * (info + np.swapaxes(info, 1, 2)), int((~seen).sum()), mean_var)
+    factors = np.swapaxes(jac, 1, 2) @ root
+    info = factors @ np.swapaxes(factors, 1, 2)
+    return Pool(qs, points, info, factors, int((~seen).sum()), mean_var)
 
 
 def value(information: FloatArray, criterion: str) -> FloatArray:
@@ -109,119 +116,6 @@ def value(information: FloatArray, criterion: str) -> FloatArray:
         inv = np.linalg.solve(np.where(ok[..., None, None], info, eye), eye)
         tr = np.einsum("...ii->...", inv)
     return np.where(ok & (tr > 0), -tr, -np.inf)
-
-
-@dataclass(frozen=True)
-class Relaxation:
-    weights: FloatArray
-    bound: float  # the relaxed optimum, in :func:`value`'s sense (an upper bound)
-    solver: str
-    status: str
-
-
-def relax(
-    info: FloatArray,
-    n: int,
-    criterion: str,
-    solver: str | None = None,
-    time_limit_s: float | None = None,
-) -> Relaxation:
-    """The convex relaxation over weights ``0 <= w <= 1``, ``sum w = n``.
-
-    Raises :class:`SolverError` when the conic solver fails or runs out of time.
-    """
-    k = info.shape[1]
-    # Conic solvers want entries near one: each parameter is scaled to unit mean information
-    # (M' = S M S).  log det M = log det M' - 2 sum log s, and trace M^-1 = trace(S^2 M'^-1),
-    # so D and A are solved exactly in the scaled form; lambda_min is not invariant under it,
-    # so E gets one scalar factor instead.
-    if criterion in ("D", "A"):
-        d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->i", info) / info.shape[0], 1e-300))
-        c = 1.0
-        scaled = info * np.outer(d, d)
-    else:
-        d = np.ones(k)
-        c = float(np.abs(info).max()) or 1.0
-        scaled = info / c
-    w = cp.Variable(info.shape[0], nonneg=True)
-    flat = scaled.reshape(info.shape[0], k * k)
-    m = cp.reshape(flat.T @ w, (k, k), order="C")
-    m = 0.5 * (m + m.T)
-    if criterion == "D":
-        objective = cp.Maximize(cp.log_det(m))
-    constraints = [w <= 1, cp.sum(w) == n]
-    if criterion == "A":
-        # trace(M^-1) = min trace(Y) s.t. [[M, I], [I, Y]] >= 0 (Schur complement): one
-        # semidefinite block, some thirty times faster to solve than cvxpy's tr_inv atom.
-        y = cp.Variable((k, k), symmetric=True)
-        eye = np.eye(k)
-        constraints.append(cp.bmat([[m, eye], [eye, y]]) >> 0)
-        objective = cp.Minimize(cp.sum(cp.multiply(d**2, cp.diag(y))))
-    elif criterion == "E":
-        objective = cp.Maximize(cp.lambda_min(m))
-    prob = cp.Problem(objective, constraints)
-    chosen = solver or ("CLARABEL" if "CLARABEL" in cp.installed_solvers() else "SCS")
-    opts = {}
-    if time_limit_s is not None:
-        opts = {"time_limit": max(time_limit_s, 0.01)} if chosen == "CLARABEL" else {}
-    try:
-        with warnings.catch_warnings():  # an inaccurate end is reported below, as a status
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=chosen, **opts)
-    except cp.error.SolverError as exc:
-        raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
-    except BaseException as exc:
-        # Clarabel is Rust: a panic inside it (an eigen-decomposition of a degenerate cone,
-        # e.g. an information matrix of NaNs) reaches Python as pyo3's PanicException, a
-        # BaseException that would end the process.  It is a solver failure like any other.
-        if type(exc).__name__ != "PanicException":
-            raise
-        raise SolverError(f"the {criterion}-optimal relaxation failed in {chosen}: {exc}") from exc
-    if w.value is None or prob.status != "optimal":
-        # "optimal_inaccurate" (a time limit, or poor conditioning) gives no valid bound.
-        raise SolverError(f"the {criterion}-optimal relaxation ended {prob.status} in {chosen}")
-    weights = np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0)
-    if criterion == "D":
-        bound = float(prob.value) - 2.0 * float(np.sum(np.log(d)))
-    elif criterion == "A":
-        bound = -float(prob.value) / c
-    else:
-        bound = float(prob.value) * c
-    return Relaxation(weights, bound, chosen, str(prob.status))
-
-
-def exchange(
-    info: FloatArray,
-    start: FloatArray,
-    criterion: str,
-    max_sweeps: int = 50,
-    deadline: float | None = None,
-) -> tuple[FloatArray, bool]:
-    """Exchange: swap chosen poses for pool candidates while that improves the criterion.
-
-    Returns the design and whether it converged (no swap improves) before ``deadline``.
-    """
-    chosen = list(np.asarray(start, dtype=int))
-    m = info[chosen].sum(axis=0)
-    current = float(value(m, criterion))
-    for _ in range(max_sweeps):
-        swapped = False
-        # Modified Fedorov (Cook and Nachtsheim 1980): each position in turn takes the best
-        # candidate at once, instead of one swap per sweep over all positions.
-        for pos in range(len(chosen)):
-            if deadline is not None and time.monotonic() > deadline:
-                return np.array(chosen), False
-            trial = value(m - info[chosen[pos]] + info, criterion)
-            trial[chosen] = -np.inf
-            j = int(np.argmax(trial))
-            if trial[j] > current + 1e-12 * max(1.0, abs(current)):
-                m = m - info[chosen[pos]] + info[j]
-                chosen[pos] = j
-                current = float(trial[j])
-                swapped = True
-        if not swapped:
-            return np.array(chosen), True
-    return np.array(chosen), False
 
 
 @dataclass(frozen=True)
@@ -447,24 +341,15 @@ def design_poses(
         raise InvalidInput("poses", f"{k} parameters need at least {-(-k // 3)} poses")
     _check_identifiable(pl.information, model.identify)
     deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
-    status, message = "optimal", ""
-    t0 = time.perf_counter()
-    try:
-        rel = relax(pl.information, n, criterion, solver, _left(deadline))
-        rounded = np.argsort(-rel.weights, kind="stable")[:n]
-    except SolverError as exc:
-        # No bound: start the exchange from the n poses of largest information instead.
-        rel, status, message = None, "no_bound", str(exc)
-        rounded = np.argsort(-np.einsum("kii->k", pl.information), kind="stable")[:n]
-    clock["relaxation"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    steps = {"rounded": float(value(pl.information[rounded].sum(0), criterion))}
-    chosen, converged = exchange(pl.information, rounded, criterion, deadline=deadline)
+    # Every product below is small (k x k against k x 3K): OpenBLAS's threads cost more than
+    # they bring, three times on two cores.
+    with threadpool_limits(limits=1, user_api="blas"):
+        rel, status, message, chosen, converged, steps = _choose(
+            pl, n, criterion, solver, deadline, clock
+        )
     if not converged and status == "optimal":
         status, message = "time_limit", "the exchange stopped at the time limit"
-    exchanged = float(value(pl.information[chosen].sum(0), criterion))
-    steps["exchanged"] = exchanged
-    clock["exchange"] = time.perf_counter() - t0
+    exchanged = steps["exchanged"]
     joints, placement, tool = pl.joints[chosen], model.placement[:3], model.tool_point
     ref = None
     if refine_joints and criterion != "E":
@@ -508,6 +393,77 @@ def design_poses(
         message=message,
         timings_s=clock,
     )
+
+
+def _choose(
+    pl: Pool,
+    n: int,
+    criterion: str,
+    solver: str | None,
+    deadline: float | None,
+    clock: dict[str, float],
+) -> tuple[Relaxation | None, str, str, FloatArray, bool, dict[str, float]]:
+    """Relaxation, rounding, greedy and exchange (steps 1 and 2 of the module docstring)."""
+    status, message = "optimal", ""
+    t0 = time.perf_counter()
+    try:
+        rel = relax(pl.factors, n, criterion, solver=solver, deadline=deadline)
+        rounded = np.argsort(-rel.weights, kind="stable")[:n]
+        if rel.status == "time_limit":
+            status, message = "time_limit", "the relaxation stopped at the time limit"
+    except SolverError as exc:
+        # No bound: the exchange starts from the greedy design and the n poses of largest
+        # information instead.
+        rel, status, message = None, "no_bound", str(exc)
+        rounded = np.argsort(-np.einsum("kii->k", pl.information), kind="stable")[:n]
+    clock["relaxation"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    steps = {"rounded": float(value(pl.information[rounded].sum(0), criterion))}
+    chosen, converged, greedy_value = _exchange(pl, rounded, n, criterion, deadline)
+    if np.isfinite(greedy_value):
+        steps["greedy"] = greedy_value
+    steps["exchanged"] = float(value(pl.information[chosen].sum(0), criterion))
+    clock["exchange"] = time.perf_counter() - t0
+    return rel, status, message, chosen, converged, steps
+
+
+def _exchange(
+    pl: Pool, rounded: FloatArray, n: int, criterion: str, deadline: float | None
+) -> tuple[FloatArray, bool, float]:
+    """The better of the rounded and the greedy start, each exchanged to a local optimum.
+
+    Returns the design, whether every exchange converged, and the greedy design's value.
+    """
+
+    def crit(m: FloatArray) -> FloatArray:
+        return value(m, criterion)
+
+    if criterion == "E":
+        start, done = greedy_e(pl.information, n, crit, deadline)
+        ends = [fedorov_e(pl.information, s, crit, deadline=deadline) for s in (rounded, start)]
+    else:
+        # D and A in parameters scaled to unit mean information: log det shifts by a
+        # constant and trace(M^-1) = trace(S^2 M'^-1) exactly, and the updates keep their
+        # accuracy on a pool whose parameters differ by orders of magnitude.
+        scale = 1.0 / np.sqrt(
+            np.maximum(np.einsum("kii->i", pl.information) / len(pl.joints), 1e-300)
+        )
+        factors = pl.factors * scale[None, :, None]
+        weight = scale**2
+        start, done = greedy(factors, n, criterion, weight, deadline)
+        ends = []
+        for s in (rounded, start):
+            if len(s) == n:
+                chosen, _, ok = best_swap(factors, s, criterion, weight, deadline=deadline)
+                ends.append((chosen, ok))
+    greedy_value = (
+        float(value(pl.information[start].sum(0), criterion)) if len(start) == n else -np.inf
+    )
+    if not ends:  # the deadline passed before the greedy design was complete
+        return np.asarray(rounded), False, greedy_value
+    vals = [float(value(pl.information[c].sum(0), criterion)) for c, _ in ends]
+    best = int(np.argmax(vals))
+    return ends[best][0], bool(done and all(ok for _, ok in ends)), greedy_value
 
 
 def _left(deadline: float | None) -> float | None:

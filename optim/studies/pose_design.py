@@ -2,7 +2,7 @@
 
 Plain data in and out (degrees, mm).  A pool of candidate poses (given, or sampled in the
 joint limits), the theodolites' covariance at each pose's tool point, and the convex
-relaxation / exchange / Ipopt chain of :mod:`optim.identification.design`.  The answer
+relaxation / greedy / exchange / Ipopt chain of :mod:`optim.identification.design`.  The answer
 judges the chosen poses (and the user's own, when given) with the joint covariance of
 their points, baseline correlations included.
 """
@@ -108,6 +108,11 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "solver": {
             "relaxation": "none" if d.relaxation is None else d.relaxation.solver,
             "relaxation_status": "failed" if d.relaxation is None else d.relaxation.status,
+            "relaxation_iterations": 0 if d.relaxation is None else d.relaxation.iterations,
+            # what failed before the answer's solver, or why there is no bound at all
+            "relaxation_failures": (
+                d.message if d.relaxation is None else "; ".join(d.relaxation.failures)
+            ),
             "refinement_status": ref.status if ref else "not run",
             "refinement_iterations": ref.iterations if ref else 0,
         },

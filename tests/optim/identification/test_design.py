@@ -94,12 +94,12 @@ def test_a_design_no_pose_can_make_is_refused_naming_the_parameters() -> None:
 
 def test_a_panicking_conic_solver_is_a_solver_failure(monkeypatch: pytest.MonkeyPatch) -> None:
     """Clarabel's Rust panics reach Python as pyo3's PanicException, a BaseException that
-    would end a worker process: relax turns it into a SolverError (the design then answers
-    status no_bound)."""
+    would end a worker process: relax_conic turns it into a SolverError, after the next
+    solver failed too (the design then answers status no_bound)."""
     import cvxpy as cp
 
     from optim.errors import SolverError
-    from optim.identification.design import relax
+    from optim.identification.relaxation import relax_conic
 
     PanicException = type("PanicException", (BaseException,), {})  # as pyo3 defines it
 
@@ -109,4 +109,4 @@ def test_a_panicking_conic_solver_is_a_solver_failure(monkeypatch: pytest.Monkey
     monkeypatch.setattr(cp.Problem, "solve", panic)
     info = np.stack([np.eye(3)] * 6)
     with pytest.raises(SolverError, match="Eigval"):
-        relax(info, 3, "A")
+        relax_conic(info, 3, "A")

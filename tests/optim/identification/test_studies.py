@@ -98,3 +98,14 @@ def test_invisible_compare_poses_are_refused_before_the_design_runs(
     with pytest.raises(InvalidInput) as e:
         DESIGN(req)
     assert e.value.field == "compare_poses"
+
+
+def test_the_equal_weighting_example_answers_with_a_bound_and_a_gap() -> None:
+    """Clarabel stopped with InsufficientProgress on this request, which then answered
+    no_bound with a null bound and gap; the first-order relaxation certifies its bound."""
+    r = DESIGN({**example("pose_design.json"), "weighting": "equal"})
+    assert r["status"] == "optimal", r["message"]
+    assert r["solver"]["relaxation"] == "multiplicative+newton"
+    assert r["relaxation_bound"] is not None and r["gap"] is not None
+    assert 0 <= r["gap"] <= r["relaxation_bound"] - r["steps"]["rounded"]
+    assert r["relaxation_bound"] >= r["steps"]["exchanged"] >= r["steps"]["greedy"]

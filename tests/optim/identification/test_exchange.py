@@ -1,0 +1,80 @@
+"""Greedy and best-swap exchange on low-rank pose information, against direct evaluation."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from optim.identification.design import pool, value
+from optim.identification.exchange import _Design, _swap_values, best_swap, greedy
+from tests.optim.identification.conftest import thesis_model
+
+CANDIDATES = np.random.default_rng(11).uniform(-np.pi, np.pi, (90, 6))
+N = 8
+
+
+@pytest.fixture(scope="module")
+def scaled(pair):
+    pl = pool(thesis_model(), pair, CANDIDATES)
+    d = 1.0 / np.sqrt(np.einsum("kii->i", pl.information) / len(pl.joints))
+    factors = pl.factors * d[None, :, None]
+    return factors, factors @ np.swapaxes(factors, 1, 2), d**2
+
+
+def _direct(info: np.ndarray, chosen, criterion: str, weight: np.ndarray) -> float:
+    """The criterion recomputed from scratch (A with the diagonal weight)."""
+    m = info[list(chosen)].sum(0)
+    if criterion == "D":
+        return float(value(m, "D"))
+    return -float(np.trace(np.diag(weight) @ np.linalg.inv(m)))
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_swap_updates_equal_the_criterion_recomputed(scaled, criterion: str) -> None:
+    factors, info, weight = scaled
+    chosen = np.arange(N)
+    des = _Design(factors, info[chosen].sum(0), criterion, np.sqrt(weight))
+    sign = np.diag(np.r_[np.ones(3), -np.ones(3)])
+    change = _swap_values(des, chosen, slice(0, len(factors)), criterion, sign)
+    base = _direct(info, chosen, criterion, weight)
+    for i, j in [(0, 20), (3, 55), (7, 89), (5, 40)]:
+        swapped = chosen.copy()
+        swapped[i] = j
+        assert base + change[i, j] == pytest.approx(
+            _direct(info, swapped, criterion, weight), rel=1e-9
+        )
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_best_swap_ends_where_no_single_swap_improves(scaled, criterion: str) -> None:
+    factors, info, weight = scaled
+    start = np.arange(N)
+    chosen, reached, converged = best_swap(factors, start, criterion, weight)
+    assert converged and len(set(chosen.tolist())) == N
+    assert reached == pytest.approx(_direct(info, chosen, criterion, weight), rel=1e-10)
+    assert reached > _direct(info, start, criterion, weight)
+    others = [j for j in range(len(factors)) if j not in set(chosen.tolist())]
+    for i, j in itertools.product(range(N), others):
+        trial = chosen.copy()
+        trial[i] = j
+        assert _direct(info, trial, criterion, weight) <= reached + 1e-9 * abs(reached)
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_greedy_adds_the_best_pose_each_time(scaled, criterion: str) -> None:
+    factors, info, weight = scaled
+    picks, done = greedy(factors, N, criterion, weight)
+    assert done and len(set(picks.tolist())) == N
+    k = info.shape[1]
+    reg = 1e-8 * float(np.mean(np.einsum("kii->k", info))) / k * np.eye(k)
+    m = reg.copy()
+    for step, j in enumerate(picks):
+        if criterion == "D":
+            trial = np.linalg.slogdet(m + info)[1]
+        else:
+            trial = -np.einsum("kii->k", np.linalg.inv(m + info) * weight)
+        trial[picks[:step]] = -np.inf
+        assert trial[j] >= trial.max() - 1e-9 * abs(trial.max())
+        m = m + info[j]

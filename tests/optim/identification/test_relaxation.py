@@ -1,0 +1,137 @@
+"""The pose-design relaxation: a first-order method whose bound is certified, and the conic
+solvers behind it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optim.errors import SolverError
+from optim.identification import relaxation
+from optim.identification.design import pool
+from optim.identification.relaxation import (
+    _Criterion,
+    capped_scale,
+    certified_bound,
+    relax,
+    relax_conic,
+    relax_first_order,
+)
+from tests.optim.identification.conftest import thesis_model
+
+RNG = np.random.default_rng(3)
+CANDIDATES = RNG.uniform(-np.pi, np.pi, (250, 6))
+N = 12
+
+
+@pytest.fixture(scope="module")
+def small_pool(pair):
+    return pool(thesis_model(), pair, CANDIDATES)
+
+
+@pytest.mark.parametrize("n", [1, 5, 20])
+def test_the_water_level_keeps_the_weights_on_the_capped_simplex(n: int) -> None:
+    v = np.random.default_rng(n).exponential(size=40) ** 3
+    w = capped_scale(v, n)
+    assert w.sum() == pytest.approx(n, rel=1e-12)
+    assert np.all((w >= 0) & (w <= 1))
+    free = w < 1
+    # Below the cap the weights keep their proportions; every capped entry is larger.
+    ratio = w[free] / v[free]
+    assert np.allclose(ratio, ratio[0], rtol=1e-12)
+    if (~free).any():
+        assert v[~free].min() >= v[free].max()
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_gradient_and_hessian_match_finite_differences(small_pool, criterion: str) -> None:
+    factors = small_pool.factors[:40]
+    d = 1.0 / np.sqrt(np.einsum("kii->i", small_pool.information[:40]) / 40)
+    crit = _Criterion(factors * d[None, :, None], criterion, d**2)
+    w = np.random.default_rng(1).uniform(0.2, 0.8, 40)
+    f, g, h = crit(w, np.arange(40), hessian=True)
+    eye = np.eye(40)
+    step = 1e-6
+    fd_g = np.array([(crit(w + step * e)[0] - crit(w - step * e)[0]) / (2 * step) for e in eye])
+    fd_h = np.array([(crit(w + step * e)[1] - crit(w - step * e)[1]) / (2 * step) for e in eye])
+    assert np.allclose(g, fd_g, rtol=1e-6, atol=1e-9 * np.abs(g).max())
+    assert np.allclose(h, fd_h, rtol=1e-5, atol=1e-6 * np.abs(h).max())
+
+
+@pytest.fixture(scope="module")
+def clarabel_optimum(small_pool):
+    return {c: relax_conic(small_pool.information, N, c, ("CLARABEL",)) for c in ("D", "A")}
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_first_order_meets_the_conic_optimum_and_bounds_it(
+    small_pool, clarabel_optimum, criterion: str
+) -> None:
+    ours = relax(small_pool.factors, N, criterion)
+    exact = clarabel_optimum[criterion].bound
+    assert ours.status == "optimal" and ours.solver == relaxation.FIRST_ORDER
+    assert np.all((ours.weights >= 0) & (ours.weights <= 1))
+    assert ours.weights.sum() == pytest.approx(N)
+    # A valid bound: never below the true relaxed optimum; tight to the requested 1e-4.
+    assert ours.bound >= exact - 1e-7 * abs(exact)
+    assert ours.bound - exact <= 1e-4 * max(1.0, abs(exact))
+    assert ours.value <= exact + 1e-7 * abs(exact)
+
+
+@pytest.mark.parametrize("criterion", ["D", "A"])
+def test_the_certificate_bounds_the_optimum_from_any_feasible_weights(
+    small_pool, clarabel_optimum, criterion: str
+) -> None:
+    """Uniform and random weights are far from optimal, yet their certificate still bounds the
+    relaxed optimum from above (and their own value from below it)."""
+    factors = small_pool.factors
+    d = 1.0 / np.sqrt(np.einsum("kii->i", small_pool.information) / len(factors))
+    crit = _Criterion(factors * d[None, :, None], criterion, d**2)
+    shift = -2 * np.log(d).sum() if criterion == "D" else 0.0
+    exact = clarabel_optimum[criterion].bound
+    rng = np.random.default_rng(7)
+    for w in (
+        np.full(len(factors), N / len(factors)),
+        capped_scale(rng.exponential(size=len(factors)), N),
+    ):
+        f, g = crit(w)
+        assert f + shift <= exact + 1e-9 * abs(exact)
+        assert certified_bound(f, g, w, N, criterion) + shift >= exact - 1e-9 * abs(exact)
+
+
+def test_a_relaxation_stopped_at_its_deadline_still_bounds(small_pool, clarabel_optimum) -> None:
+    d = 1.0 / np.sqrt(np.einsum("kii->i", small_pool.information) / len(small_pool.factors))
+    rel = relax_first_order(small_pool.factors * d[None, :, None], N, "D", deadline=0.0)
+    assert rel.status == "time_limit"
+    assert rel.bound - 2 * np.log(d).sum() >= clarabel_optimum["D"].bound - 1e-9
+
+
+def test_a_failing_conic_solver_is_followed_by_the_next(small_pool, monkeypatch) -> None:
+    """Clarabel stopped with InsufficientProgress on the equal-weighting example; the
+    relaxation then answers from SCS and names what failed."""
+    real = relaxation._conic_once
+
+    def flaky(info, n, criterion, solver, time_limit_s):  # type: ignore[no-untyped-def]
+        if solver == "CLARABEL":
+            raise SolverError("ended insufficient_progress")
+        return real(info, n, criterion, solver, time_limit_s)
+
+    monkeypatch.setattr(relaxation, "_conic_once", flaky)
+    rel = relax(small_pool.factors, N, "E")
+    assert rel.solver == "SCS" and rel.bound > 0
+    assert rel.failures == ("CLARABEL: ended insufficient_progress",)
+    # The conic route for D is certified as well: SCS's moderate accuracy cannot overstate
+    # the bound.
+    exact = relax(small_pool.factors, N, "D")
+    by_scs = relax(small_pool.factors, N, "D", solver="SCS")
+    assert by_scs.bound >= exact.value - 1e-9
+
+
+def test_every_solver_failing_names_each(small_pool, monkeypatch) -> None:
+    def broken(info, n, criterion, solver, time_limit_s):  # type: ignore[no-untyped-def]
+        raise SolverError(f"{solver} broke")
+
+    monkeypatch.setattr(relaxation, "_conic_once", broken)
+    with pytest.raises(SolverError) as info:
+        relax(small_pool.factors, N, "E")
+    assert "CLARABEL: CLARABEL broke" in str(info.value) and "SCS: SCS broke" in str(info.value)
