@@ -135,7 +135,10 @@ def best_swap(
     for _ in range(max_swaps):
         if deadline is not None and time.monotonic() > deadline:
             return chosen, current, False
-        des = _Design(factors, m, criterion, root)
+        try:
+            des = _Design(factors, m, criterion, root)
+        except np.linalg.LinAlgError:  # round-off made the design singular: keep it
+            return chosen, current, True
         best, where = current, None
         for lo in range(0, K, SWAP_BLOCK):
             value = _swap_values(des, chosen, slice(lo, min(K, lo + SWAP_BLOCK)), criterion, sign)

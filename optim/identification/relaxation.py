@@ -226,7 +226,10 @@ def relax_first_order(
         if done() or late():
             break
         w = capped_scale(w * g**rho, n)
-        f, g = crit(w)
+        try:
+            f, g = crit(w)
+        except np.linalg.LinAlgError:  # weights underflowed to a singular design
+            break
         iterations += 1
         bound = certified_bound(f, g, w, n, criterion)
         best = (w, f, min(bound, best[2]))
