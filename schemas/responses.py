@@ -15,6 +15,20 @@ class Out(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class ExecutorState(Out):
+    """The batch executor as the service's dispatcher last saw it."""
+
+    status: Literal["connected", "disconnected", "stopped", "unknown"] = Field(
+        description="connected: items run; disconnected: the Dask scheduler is away (items "
+        "wait in the queue, and run once it is back); stopped: the dispatcher was stopped; "
+        "unknown: no dispatcher has reported in the last few seconds."
+    )
+    workers: int = Field(description="Worker processes (Dask: live workers).")
+    slots: int = Field(description="Items that may run at once (Dask: live threads).")
+    error: str = Field(default="", description="Why it is disconnected, if it is.")
+    age_s: float | None = Field(description="Seconds since the dispatcher's last report.")
+
+
 class Health(Out):
     """``GET /v1/health``: liveness and what serves the requests."""
 
@@ -25,10 +39,10 @@ class Health(Out):
         description="Where batch items run: local worker processes or a Dask cluster."
     )
     dispatching: bool = Field(
-        description="Whether the HTTP process that answered runs the batch dispatcher. With "
-        "several HTTP processes only one of them does, so this is per process, not the "
-        "service's state."
+        description="Whether some process of the service dispatches batch items now (its "
+        "report in the job store is fresh): the same answer from every HTTP process."
     )
+    executor_state: ExecutorState
 
 
 class Contribution(Out):

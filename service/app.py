@@ -23,6 +23,7 @@ from service import actions, warm
 from service.config import Settings
 from service.dispatcher import Dispatcher
 from service.executors import SolvePool, make_executor
+from service.orphan import watch_serve_parent
 from service.routes import health, jobs, studies
 from service.store import JobStore, StoreError
 
@@ -261,6 +262,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         gc.collect()
         gc.freeze()
         gc.set_threshold(20_000, 20, 20)
+        watch_serve_parent()  # an HTTP worker of a killed `caldoe serve` shuts down
         app.state.solve_pool.warm()
         warming = warm.start_in_background() if settings.warm and settings.compile_nlp else None
         if app.state.dispatcher is not None:

@@ -10,7 +10,8 @@
 
 Exit status: 0 on an answer (an infeasible lab is an answer, with its status), 2 when the
 request is refused (each offending field and rule on standard error), 1 when a batch ran
-but some items failed.
+but some items failed, 3 when a batch stopped with items left without a line (its Dask
+cluster was away too long: standard error names them, and ``--resume`` finishes them).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from service import actions, tables
 EXIT_OK = 0
 EXIT_ITEMS_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_UNFINISHED = 3
 
 
 #: The largest request or batch file read (a larger one is refused before it is read whole).
@@ -163,6 +165,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from service.app import create_app
     from service.config import Settings
+    from service.orphan import PARENT_ENV
 
     given = {
         "host": args.host,
@@ -206,6 +209,7 @@ def _serve(args: argparse.Namespace) -> int:
             "CALDOE_HOST": settings.host,
             "CALDOE_PORT": str(settings.port),
             "CALDOE_WARM": "true" if settings.warm else "false",
+            PARENT_ENV: str(os.getpid()),  # each HTTP worker ends if this process is killed
         }
     )
     uvicorn.run(
@@ -251,7 +255,7 @@ def _batch(args: argparse.Namespace) -> int:
         )
     done = _finished_indices(args.resume) if args.resume else set()
     out = _open_out(args.resume or args.out, append=bool(args.resume))
-    failed = 0
+    failed, unfinished = 0, False
     try:
         if args.server:
             from client import Client
@@ -263,10 +267,12 @@ def _batch(args: argparse.Namespace) -> int:
                     out.write(line.model_dump_json() + "\n")
                 failed = final.progress.failed
         else:
-            failed = _batch_locally(args, job, out, done)
+            failed, unfinished = _batch_locally(args, job, out, done)
     finally:
         if out is not sys.stdout:
             out.close()
+    if unfinished:
+        return EXIT_UNFINISHED
     return EXIT_ITEMS_FAILED if failed else EXIT_OK
 
 
@@ -306,13 +312,16 @@ def _finished_indices(path: str) -> set[int]:
     return done
 
 
-def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int]) -> int:
-    """Run the batch here; on Ctrl-C, write no line for the items cut short, say how to
-    finish, and exit 130."""
+def _batch_locally(
+    args: argparse.Namespace, job: Any, out: Any, done: set[int]
+) -> tuple[int, bool]:
+    """Run the batch here: the number of failed items, and whether some items were left
+    without a line (named on standard error, with how to finish them).  On Ctrl-C, write
+    no line for the items cut short, say how to finish, and exit 130."""
     import threading
 
     from client.progress import ProgressBar
-    from service.batch import items_of, run_local
+    from service.batch import PATIENCE_S, items_of, run_local
     from service.config import Settings
     from service.executors import make_executor
 
@@ -335,19 +344,19 @@ def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int])
                 counts["done"], counts["failed"], final=counts["done"] + counts["failed"] == todo
             )
 
+    where = args.resume or args.out
+    hint = (
+        f"; finish it with: caldoe batch {args.file} --resume {where}"
+        if where
+        else "; write to a file with --out to be able to resume"
+    )
     try:
         if hasattr(executor, "warm"):  # start the workers from this (the main) thread
             executor.warm()
-        run_local(items, executor, on_line, skip=done, stop=stop)
+        left = run_local(items, executor, on_line, skip=done, stop=stop)
     except KeyboardInterrupt:
         stop.set()
         written = len(done) + counts["done"] + counts["failed"]
-        where = args.resume or args.out
-        hint = (
-            f"; finish it with: caldoe batch {args.file} --resume {where}"
-            if where
-            else "; write to a file with --out to be able to resume"
-        )
         print(
             f"\ncaldoe: interrupted: {written} of {len(items)} items have a line{hint}",
             file=sys.stderr,
@@ -355,7 +364,16 @@ def _batch_locally(args: argparse.Namespace, job: Any, out: Any, done: set[int])
         raise SystemExit(130) from None
     finally:
         executor.close()
-    return counts["failed"]
+    if left.missing:
+        shown = ", ".join(map(str, left.missing[:20])) + (", ..." if len(left.missing) > 20 else "")
+        print(
+            f"caldoe: {len(left.missing)} of {len(items)} items have no line (items {shown}): "
+            f"the executor had no worker for {PATIENCE_S:.0f} s ({left.last_loss or 'no slots'})"
+            f"{hint}",
+            file=sys.stderr,
+        )
+        return counts["failed"], True
+    return counts["failed"], False
 
 
 def _schema(args: argparse.Namespace) -> int:

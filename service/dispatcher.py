@@ -4,18 +4,28 @@ Only the process that holds the store's dispatch lock dispatches (so several uvi
 workers may share one store); on taking the lock it requeues what a dead predecessor left
 running.  Each result is written back as soon as it is computed.  The lock holder also
 purges finished jobs past the retention, at start and then every ``purge_interval_s``.
+
+The executor's slots may change while it runs (a Dask cluster's live thread count, 0
+while its scheduler is away): a thread per slot is started as slots appear, and a slot
+beyond the current count claims nothing.  An item the executor lost (``ItemLost``) goes
+back to the queue.  Every ``heartbeat_s`` the lock holder records the executor's state in
+the store, so that any HTTP process answers health for the whole service.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from collections.abc import Callable
 
-from service.executors import Executor, ProgressFn
+from service.executors import Executor, ItemLost, ProgressFn
 from service.store import DispatchLock, JobStore, StoreError
 
 log = logging.getLogger("caldoe.dispatcher")
+
+#: The store key of the dispatcher's heartbeat.
+HEARTBEAT = "dispatcher"
 
 
 class Dispatcher:
@@ -26,12 +36,14 @@ class Dispatcher:
         poll_interval_s: float = 0.05,
         retention_s: float | None = None,
         purge_interval_s: float = 3600.0,
+        heartbeat_s: float = 1.0,
     ) -> None:
         self.store = store
         self._retention_s = retention_s
         self._purge_interval_s = purge_interval_s
         self._factory = executor_factory
         self._poll = poll_interval_s
+        self._heartbeat_s = heartbeat_s
         self._stop = threading.Event()
         self._lock = DispatchLock(store.path)
         self._threads: list[threading.Thread] = []
@@ -57,14 +69,37 @@ class Dispatcher:
             t = threading.Thread(target=self._purge, name="caldoe-purge", daemon=True)
             t.start()
             self._threads.append(t)
-        self._executor = self._factory()
+        delay = 1.0
+        while not self._stop.is_set():
+            try:
+                self._executor = self._factory()
+                break
+            except Exception as exc:  # noqa: BLE001 - a bad executor must not kill dispatching
+                log.error("cannot start the executor: %s; retrying in %.0f s", exc, delay)
+                self._stop.wait(delay)
+                delay = min(2 * delay, 30.0)
+        else:
+            return
         self.active = True
-        for slot in range(self._executor.slots):
-            t = threading.Thread(
-                target=self._slot, args=(slot,), name=f"caldoe-slot-{slot}", daemon=True
-            )
-            t.start()
-            self._threads.append(t)
+        self._supervise()
+
+    def _supervise(self) -> None:
+        """Start a thread per slot as slots appear, and beat the heart."""
+        assert self._executor is not None
+        slots: list[threading.Thread] = []
+        while not self._stop.is_set():
+            for slot in range(len(slots), self._executor.slots):
+                t = threading.Thread(
+                    target=self._slot, args=(slot,), name=f"caldoe-slot-{slot}", daemon=True
+                )
+                t.start()
+                slots.append(t)
+                self._threads.append(t)
+            try:
+                self.store.heartbeat(HEARTBEAT, {**self._executor.state(), "pid": os.getpid()})
+            except StoreError as exc:
+                log.warning("cannot record the dispatcher's heartbeat: %s", exc)
+            self._stop.wait(self._heartbeat_s)
 
     def _purge(self) -> None:
         assert self._retention_s is not None
@@ -98,6 +133,9 @@ class Dispatcher:
     def _slot(self, slot: int) -> None:
         assert self._executor is not None
         while not self._stop.is_set():
+            if slot >= self._executor.slots:  # the cluster shrank, or is away
+                self._stop.wait(max(self._poll, 0.2))
+                continue
             try:
                 claimed = self.store.claim(1)
             except StoreError as exc:
@@ -108,9 +146,18 @@ class Dispatcher:
                 self._stop.wait(self._poll)
                 continue
             item = claimed[0]
-            ok, payload = self._executor.run(
-                slot, item.action, item.request, self._progress_of(item.job_id, item.idx)
-            )
+            try:
+                ok, payload = self._executor.run(
+                    slot, item.action, item.request, self._progress_of(item.job_id, item.idx)
+                )
+            except ItemLost as exc:
+                log.warning("requeued %s/%d: %s", item.job_id, item.idx, exc)
+                try:
+                    self.store.requeue(job_id=item.job_id, idx=item.idx)
+                except StoreError as store_exc:  # recover() requeues it at the next start
+                    log.error("cannot requeue %s/%d: %s", item.job_id, item.idx, store_exc)
+                self._stop.wait(0.5)
+                continue
             if self._stop.is_set():
                 return  # shutting down: the item stays running and is requeued next start
             try:
@@ -124,5 +171,10 @@ class Dispatcher:
             t.join(timeout=10)
         if self._executor is not None:
             self._executor.close()
+        if self.active:  # health says at once that nothing dispatches any more
+            try:
+                self.store.heartbeat(HEARTBEAT, {"stopped": True, "pid": os.getpid()})
+            except StoreError as exc:
+                log.warning("cannot record the dispatcher's stop: %s", exc)
         self._lock.release()
         self.active = False

@@ -1,8 +1,10 @@
 """Where batch items run: a local process pool (default) or an existing Dask cluster.
 
-Both expose ``slots`` (how many items may run at once) and ``run(slot, action, request)``,
-a blocking call that returns ``(ok, JSON text)`` and never raises for an item's own
-failure.  The local pool gives each slot its own worker process: an item that outlives
+Both expose ``slots`` (how many items may run at once: for Dask the cluster's live thread
+count), ``state()`` (what health reports) and ``run(slot, action, request)``, a blocking
+call that returns ``(ok, JSON text)`` and never raises for an item's own failure; it
+raises :class:`ItemLost` when the executor lost the item (a Dask scheduler gone), which
+the caller requeues.  The local pool gives each slot its own worker process: an item that outlives
 the time limit, or that kills its worker, is failed with the reason and the worker is
 restarted, so the rest of the job goes on.  Each worker runs one item at a time on one
 thread, so no CasADi Function or Ipopt solver is ever used by two threads at once, and its
@@ -39,7 +41,10 @@ ProgressFn = Callable[[int, int, float | None, float], None]
 
 
 class Executor(Protocol):
-    slots: int
+    @property
+    def slots(self) -> int: ...
+
+    def state(self) -> dict[str, Any]: ...
 
     def run(
         self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
@@ -193,6 +198,9 @@ class LocalPool:
         self._workers = [_Worker(ctx, target, memory_mb) for _ in range(workers)]
         self._locks = [threading.Lock() for _ in range(workers)]
 
+    def state(self) -> dict[str, Any]:
+        return {"kind": "local", "connected": True, "workers": self.slots, "slots": self.slots}
+
     def warm(self) -> None:
         """Start every worker process now (they import the engine while the caller goes on)."""
         for lock, w in zip(self._locks, self._workers):
@@ -267,8 +275,25 @@ class SolvePool:
         self._pool.close()
 
 
+class ItemLost(Exception):
+    """The executor lost the item before it had an answer of its own (the Dask scheduler
+    went away with its future): the caller puts it back in the queue."""
+
+
+#: Dask connection backoff: first wait, longest wait (seconds).
+_BACKOFF_S = (0.5, 10.0)
+
+
 class DaskPool:
-    """Items as tasks on an existing Dask distributed cluster."""
+    """Items as tasks on an existing Dask distributed cluster, surviving the cluster.
+
+    A watcher thread keeps one client connected: it connects in the background (the
+    service starts and answers while the scheduler is down), reconnects with exponential
+    backoff when the scheduler is lost, and follows the cluster's live thread count, which
+    is :attr:`slots` (0 while disconnected, so nothing is claimed then).  An item whose
+    future is lost with the scheduler raises :class:`ItemLost` (it goes back to the queue);
+    an item's time limit counts from when a worker starts it, not from its submission.
+    """
 
     def __init__(
         self,
@@ -277,46 +302,182 @@ class DaskPool:
         slots: int | None = None,
         compiled: bool = False,
         max_work: float | None = None,
+        *,
+        connect_timeout_s: float = 5.0,
+        watch_interval_s: float = 1.0,
     ) -> None:
         try:
-            from distributed import Client
+            import distributed  # noqa: F401
         except ImportError as exc:  # pragma: no cover - depends on the install
             raise RuntimeError(
                 "Dask support needs the 'distributed' package: pip install 'caldoe[dask]'"
             ) from exc
-        self.client = Client(address, set_as_default=False)
-        threads = sum(self.client.nthreads().values()) or 1
-        self.slots = slots or threads
+        self.address = address
         self.time_limit_s = time_limit_s
         self.compiled = compiled
         self.max_work = max_work
+        self._fixed_slots = slots
+        self._connect_timeout_s = connect_timeout_s
+        self._interval = watch_interval_s
+        self._client: Any = None
+        self._workers = 0
+        self._threads = 0
+        self._error = f"connecting to the Dask scheduler at {address}"
+        self._closed = threading.Event()
+        self._connected = threading.Event()
+        self._watcher = threading.Thread(target=self._watch, name="caldoe-dask", daemon=True)
+        self._watcher.start()
+
+    # -- the connection ----------------------------------------------------------------------
+
+    def _watch(self) -> None:
+        delay = _BACKOFF_S[0]
+        while not self._closed.is_set():
+            client = self._client
+            if client is None:
+                try:
+                    client = self._connect()
+                except Exception as exc:  # noqa: BLE001 - unreachable, refused, timed out
+                    self._error = f"cannot reach the Dask scheduler at {self.address}: {exc}"
+                    log.warning("%s; retrying in %.1f s", self._error, delay)
+                    self._closed.wait(delay)
+                    delay = min(2.0 * delay, _BACKOFF_S[1])
+                    continue
+                delay = _BACKOFF_S[0]
+            self._observe(client)
+            self._closed.wait(self._interval)
+
+    def _connect(self) -> Any:
+        from distributed import Client
+
+        client = Client(self.address, timeout=self._connect_timeout_s, set_as_default=False)
+        if self._closed.is_set():
+            client.close()
+            raise RuntimeError("the pool was closed")
+        self._client = client
+        log.info("connected to the Dask scheduler at %s", self.address)
+        return client
+
+    def _observe(self, client: Any) -> None:
+        """Refresh the live worker and thread counts; drop a client that gave up."""
+        status = getattr(client, "status", "closed")
+        if status == "running":
+            try:
+                threads = client.nthreads()
+            except Exception as exc:  # noqa: BLE001 - lost between the check and the call
+                self._error = f"lost the Dask scheduler: {exc}"
+                self._connected.clear()
+                return
+            self._workers, self._threads = len(threads), sum(threads.values())
+            self._error = "" if threads else "the Dask cluster has no workers"
+            self._connected.set()
+            return
+        self._connected.clear()
+        self._error = f"lost the Dask scheduler at {self.address} (client {status})"
+        if status in ("closed", "closing", "failed"):
+            # distributed reconnects by itself for a while; once it has given up, start anew
+            self._client = None
+            with contextlib.suppress(Exception):
+                client.close(timeout=2)
+
+    @property
+    def connected(self) -> bool:
+        return self._connected.is_set()
+
+    @property
+    def slots(self) -> int:
+        """Items that may run at once: the cluster's live threads (0 while disconnected)."""
+        if not self.connected:
+            return 0
+        return self._fixed_slots or self._threads
+
+    def state(self) -> dict[str, Any]:
+        """What health reports: connected, workers, slots, and the last connection error."""
+        return {
+            "kind": "dask",
+            "address": self.address,
+            "connected": self.connected,
+            "workers": self._workers if self.connected else 0,
+            "slots": self.slots,
+            "error": self._error,
+        }
+
+    def wait_connected(self, timeout_s: float) -> bool:
+        return self._connected.wait(timeout_s)
+
+    # -- items -------------------------------------------------------------------------------
 
     def run(
         self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
     ) -> tuple[bool, str]:
-        """Run one item as a task (progress is not streamed back from a Dask worker)."""
+        """Run one item as a task (progress is not streamed back from a Dask worker).
+
+        Raises :class:`ItemLost` when the scheduler is not connected or loses the task.
+        """
+        from distributed import KilledWorker
         from distributed import TimeoutError as DaskTimeout
 
-        fut = self.client.submit(
-            run_item,
-            action,
-            request_json,
-            self.time_limit_s,
-            self.compiled,
-            self.max_work,
-            pure=False,
-        )
+        client = self._client
+        if client is None or not self.connected:
+            raise ItemLost(self._error or "the Dask scheduler is not connected")
         try:
-            ok, payload = fut.result(timeout=self.time_limit_s + _GRACE_S)
-            return bool(ok), str(payload)
-        except (DaskTimeout, TimeoutError):
-            fut.cancel()
-            return False, error_json("time_limit", "the item ran longer than the time limit")
-        except Exception as exc:  # noqa: BLE001 - a lost worker or task is the item's failure
-            return False, error_json("worker_crash", f"the Dask task failed: {exc!r}")
+            fut = client.submit(
+                run_item,
+                action,
+                request_json,
+                self.time_limit_s,
+                self.compiled,
+                self.max_work,
+                pure=False,
+            )
+        except Exception as exc:  # noqa: BLE001 - a client closed under us
+            raise ItemLost(f"cannot submit to the Dask scheduler: {exc!r}") from exc
+        started: float | None = None
+        limit = self.time_limit_s + _GRACE_S
+        while True:
+            try:
+                ok, payload = fut.result(timeout=0.5)
+                return bool(ok), str(payload)
+            except (DaskTimeout, TimeoutError):
+                pass
+            except KilledWorker as exc:
+                return False, error_json(
+                    "worker_crash", f"the item killed the Dask workers that ran it: {exc}"
+                )
+            except Exception as exc:  # noqa: BLE001 - cancelled with the scheduler, comm lost
+                raise ItemLost(f"the Dask scheduler lost the item: {exc!r}") from exc
+            if self._closed.is_set():
+                with contextlib.suppress(Exception):
+                    fut.cancel()
+                return False, error_json("cancelled", "the pool was closed under this item")
+            if client is not self._client or getattr(client, "status", "") != "running":
+                raise ItemLost(self._error or "lost the Dask scheduler")
+            now = time.monotonic()
+            if started is None and self._processing(client, fut.key):
+                started = now
+            if started is not None and now - started > limit:
+                with contextlib.suppress(Exception):  # the client may be closing: no matter
+                    fut.cancel()
+                return False, error_json(
+                    "time_limit",
+                    f"the item ran longer than {self.time_limit_s:.0f} s on its Dask worker",
+                )
+
+    @staticmethod
+    def _processing(client: Any, key: Any) -> bool:
+        """Whether a worker runs the task now (its time limit counts from then)."""
+        try:
+            return any(key in keys for keys in client.processing().values())
+        except Exception:  # noqa: BLE001 - asked again at the next poll
+            return False
 
     def close(self) -> None:
-        self.client.close()
+        self._closed.set()
+        self._connected.clear()
+        client, self._client = self._client, None
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close(timeout=5)
 
 
 def make_executor(

@@ -59,6 +59,11 @@ CREATE TABLE IF NOT EXISTS items (
     progress TEXT,
     PRIMARY KEY (job_id, idx)
 );
+CREATE TABLE IF NOT EXISTS service (
+    key TEXT PRIMARY KEY,
+    value TEXT NOT NULL,
+    updated REAL NOT NULL
+);
 CREATE INDEX IF NOT EXISTS items_by_state ON items (state);
 CREATE INDEX IF NOT EXISTS jobs_by_owner ON jobs (owner, created);
 """
@@ -432,6 +437,34 @@ class JobStore:
                 (n,),
             ).fetchall()
         return [Claimed(*r) for r in rows]
+
+    def requeue(self, *, job_id: str, idx: int) -> bool:
+        """Put a running item back in the queue (its executor lost it before it had an
+        answer); its ``attempts`` keep counting.  ``False`` if it was not running."""
+        with self._connect() as db:
+            cur = db.execute(
+                "UPDATE items SET state = 'queued', progress = NULL "
+                "WHERE job_id = ? AND idx = ? AND state = 'running'",
+                (job_id, idx),
+            )
+        return cur.rowcount == 1
+
+    def heartbeat(self, key: str, value: dict[str, Any]) -> None:
+        """Record a service-wide state (the dispatcher's, for health), stamped now."""
+        with self._connect() as db:
+            db.execute(
+                "INSERT INTO service (key, value, updated) VALUES (?, ?, ?) ON CONFLICT (key) "
+                "DO UPDATE SET value = excluded.value, updated = excluded.updated",
+                (key, json.dumps(value), time.time()),
+            )
+
+    def service_state(self, key: str) -> tuple[dict[str, Any], float] | None:
+        """The state recorded under ``key`` and its age in seconds (``None`` if never)."""
+        with self._connect() as db:
+            row = db.execute("SELECT value, updated FROM service WHERE key = ?", (key,)).fetchone()
+        if row is None:
+            return None
+        return json.loads(row[0]), max(time.time() - float(row[1]), 0.0)
 
     def finish(self, *, job_id: str, idx: int, ok: bool, payload: str) -> bool:
         """Record an item's result (JSON text) once; ``False`` if it was not running."""

@@ -71,6 +71,10 @@ def main() -> int:
     """Warm once per machine at a time: a second caller (another HTTP process) leaves."""
     import fcntl
 
+    from service.orphan import watch_parent
+
+    watch_parent()  # a warm-up whose service was killed stops
+
     from optim.design.compiled import cache_dir
 
     folder = cache_dir()

@@ -4,8 +4,14 @@ from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
 
-from schemas.responses import Health
+from schemas.responses import ExecutorState, Health
+from service.dispatcher import HEARTBEAT
+from service.store import JobStore, StoreError
+
+#: A dispatcher heartbeat older than this (seconds) says nothing about the service now.
+STALE_S = 5.0
 
 router = APIRouter(prefix="/v1", tags=["health"])
 
@@ -26,11 +32,36 @@ def _version() -> str:
 )
 async def health(request: Request) -> Health:
     settings = request.app.state.settings
-    dispatcher = request.app.state.dispatcher
+    seen = await run_in_threadpool(_dispatcher_report, request.app.state.store)
     return Health(
         status="ok",
         version=_version(),
         auth=settings.auth_enabled,
         executor="dask" if settings.dask_scheduler else "local",
-        dispatching=bool(dispatcher is not None and dispatcher.active),
+        dispatching=seen.status in ("connected", "disconnected"),
+        executor_state=seen,
+    )
+
+
+def _dispatcher_report(store: JobStore) -> ExecutorState:
+    """The dispatcher's last heartbeat in the store, whichever process holds the lock."""
+    try:
+        got = store.service_state(HEARTBEAT)
+    except StoreError:
+        got = None
+    if got is None:
+        return ExecutorState(status="unknown", workers=0, slots=0, age_s=None)
+    state, age = got
+    if state.get("stopped"):
+        status = "stopped"
+    elif age > STALE_S:
+        status = "unknown"
+    else:
+        status = "connected" if state.get("connected") else "disconnected"
+    return ExecutorState(
+        status=status,
+        workers=int(state.get("workers", 0)),
+        slots=int(state.get("slots", 0)),
+        error=str(state.get("error", "")),
+        age_s=round(age, 3),
     )
