@@ -73,7 +73,10 @@ def check(response: httpx.Response) -> httpx.Response:
     if response.status_code < 400:
         return response
     try:
-        detail = response.json().get("detail", response.text)
+        body = response.json()
+        # a refused request's fields are in "errors" (a server before that put them in
+        # "detail" as a list, which is read the same way)
+        detail = body.get("errors") or body.get("detail", response.text)
     except (ValueError, AttributeError):
         detail = response.text
     raise error_for(response.status_code, detail)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from schemas.common import Baseline, Instrument, Millimetres, Strict
 from schemas.requests import PrecalibrationRequest
@@ -184,9 +184,22 @@ class Observability(_Out):
 
 
 class DesignValues(_Out):
-    A: float | None = Field(description="trace of the covariance (scaled parameters).")
-    D: float | None = Field(description="log det of the information.")
-    E: float = Field(description="Smallest eigenvalue of the information.")
+    """The A-, D- and E-criteria of a design (named with what they measure: one-letter
+    names clash with the local variables of generated clients, openapi-python-client's
+    ``d`` among them)."""
+
+    A_trace_cov: float | None = Field(
+        validation_alias=AliasChoices("A_trace_cov", "A"),
+        description="A-criterion: trace of the covariance (scaled parameters).",
+    )
+    D_log_det: float | None = Field(
+        validation_alias=AliasChoices("D_log_det", "D"),
+        description="D-criterion: log det of the information.",
+    )
+    E_min_eig: float = Field(
+        validation_alias=AliasChoices("E_min_eig", "E"),
+        description="E-criterion: smallest eigenvalue of the information.",
+    )
 
 
 class PoseOut(_Out):

@@ -15,6 +15,28 @@ class Out(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class FieldError(BaseModel):
+    """One refused field: where it is, the rule it breaks."""
+
+    loc: list[str | int] = Field(description="Path of the field in the request body.")
+    msg: str = Field(description="The rule it breaks, in words.")
+    type: str = Field(description="Kind of error (pydantic's type, or 'invalid_input').")
+
+
+class ErrorBody(BaseModel):
+    """The body of every error answer (401, 404, 413, 422, 429, 500, 503)."""
+
+    detail: str = Field(description="What went wrong and, where there is one, what to do.")
+    errors: list[FieldError] = Field(
+        default_factory=list,
+        description="A refused request's (422) fields, each with its path and rule; "
+        "empty for the other statuses.",
+    )
+    error_id: str | None = Field(
+        default=None, description="A 500's id, to quote when reporting it (in the log)."
+    )
+
+
 class ExecutorState(Out):
     """The batch executor as the service's dispatcher last saw it."""
 

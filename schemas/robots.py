@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+)
 
 from schemas.common import MonteCarloSpec, Probability, Strict
 
@@ -39,8 +46,18 @@ class LinkSpec(Strict):
         "Rot(z, theta) Trans(z, d); 'skew': seed 003's link, standard DH then Rot(y, gamma)."
     )
     theta: Angle = Field(0.0, description="Joint angle offset, degrees.")
-    d: Length = Field(0.0, description="Offset along z, mm.")
-    a: Length = Field(0.0, description="Length along x, mm.")
+    # ``d_mm`` and ``a_mm`` on the wire (``d`` and ``a`` are accepted too): one-letter
+    # names clash with generated clients' locals (openapi-python-client's ``d``)
+    d: Length = Field(
+        0.0,
+        validation_alias=AliasChoices("d_mm", "d"),
+        description="DH offset d along z, mm ('d' is accepted too).",
+    )
+    a: Length = Field(
+        0.0,
+        validation_alias=AliasChoices("a_mm", "a"),
+        description="DH length a along x, mm ('a' is accepted too).",
+    )
     alpha: Angle = Field(0.0, description="Twist about x, degrees.")
     gamma: Angle = Field(0.0, description="Skew about y, degrees ('skew' links only).")
 

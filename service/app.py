@@ -1,8 +1,9 @@
 """The FastAPI application: ``create_app(settings)`` builds a fresh one (no globals).
 
-Errors: refused input is 422 with field paths (``detail`` as a list of ``{loc, msg, type}``),
-an unknown route 404, a missing or wrong API key 401, a body over the limit 413, too many
-concurrent optimize requests 429, a job store that cannot be written 503.
+Errors (one body, :mod:`service.refusal`): refused input is 422 with a sentence in
+``detail`` and the field paths in ``errors`` (``{loc, msg, type}``), an unknown route 404,
+a missing or wrong API key 401, a body over the limit 413, too many concurrent optimize
+requests 429, a job store that cannot be written 503.
 """
 
 from __future__ import annotations
@@ -18,12 +19,14 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service import actions, warm
 from service.config import Settings
 from service.dispatcher import Dispatcher
 from service.executors import SolvePool, make_executor
 from service.orphan import watch_serve_parent
+from service.refusal import error_body, refused
 from service.routes import health, jobs, studies
 from service.store import JobStore, StoreError
 
@@ -73,7 +76,7 @@ class RequireKey:
                 await _send_json(
                     send,
                     exc.status_code,
-                    {"detail": exc.detail},
+                    error_body(exc.detail),
                     ((b"www-authenticate", b"Bearer"),),
                 )
                 return
@@ -123,6 +126,7 @@ class CatchAll:
                 {
                     "detail": f"an internal error occurred (error id {error_id}); "
                     "the server's log has the details",
+                    "errors": [],
                     "error_id": error_id,
                 },
             )
@@ -149,10 +153,10 @@ class BodyLimit:
             try:
                 too_big = int(length) > self.max_bytes
             except ValueError:
-                await _send_json(send, 400, {"detail": "bad Content-Length header"})
+                await _send_json(send, 400, error_body("bad Content-Length header"))
                 return
             if too_big:
-                await _send_json(send, 413, {"detail": self._message()})
+                await _send_json(send, 413, error_body(self._message()))
                 return
             await self.app(scope, receive, send)
             return
@@ -167,7 +171,7 @@ class BodyLimit:
             body = message.get("body", b"")
             seen += len(body)
             if seen > self.max_bytes:
-                await _send_json(send, 413, {"detail": self._message()})
+                await _send_json(send, 413, error_body(self._message()))
                 return
             chunks.append(body)
             if not message.get("more_body", False):
@@ -216,10 +220,28 @@ def field_errors(errors: Any) -> list[dict[str, Any]]:
     return out
 
 
-def _openapi_with_keys(app: FastAPI) -> dict[str, Any]:
-    """The OpenAPI document, with the API-key schemes on every route but health."""
+#: Error answers declared on the operations they can come from: (status, description).
+_ERRORS = {
+    401: "No valid API key (X-API-Key or Authorization: Bearer)",
+    404: "No such job of this key",
+    413: "The body is larger than CALDOE_MAX_BODY_BYTES, or the job has too many items",
+    429: "Every solver slot is busy, or the key has too many jobs in flight (see Retry-After)",
+    500: "An internal error, with an error id to report",
+    503: "The job store or the solver pool is not available now (see Retry-After)",
+    504: "A synchronous request ran past the time limit with no partial answer to give",
+}
+
+
+def _openapi(app: FastAPI, settings: Settings) -> dict[str, Any]:
+    """The OpenAPI document: the one error body on every status an operation can answer
+    (a 422's field paths in its errors), the API-key schemes only when keys are configured (else no
+    operation needs a key), and the results stream's line schema."""
     if app.openapi_schema is None:
         from fastapi.openapi.utils import get_openapi
+        from pydantic.json_schema import models_json_schema
+
+        from schemas.jobs import ResultLine
+        from schemas.responses import ErrorBody
 
         schema = get_openapi(
             title=app.title,
@@ -228,16 +250,75 @@ def _openapi_with_keys(app: FastAPI) -> dict[str, Any]:
             description=app.description,
             routes=app.routes,
         )
-        schema.setdefault("components", {})["securitySchemes"] = {
-            "APIKey": {"type": "apiKey", "in": "header", "name": "X-API-Key"},
-            "Bearer": {"type": "http", "scheme": "bearer"},
-        }
+        components = schema.setdefault("components", {})
+        _, defs = models_json_schema(
+            [(m, "validation") for m in (ErrorBody, ResultLine)],
+            ref_template="#/components/schemas/{model}",
+        )
+        components.setdefault("schemas", {}).update(defs.get("$defs", {}))
+        components["schemas"].pop("HTTPValidationError", None)
+        components["schemas"].pop("ValidationError", None)
+        if settings.auth_enabled:
+            components["securitySchemes"] = {
+                "APIKey": {"type": "apiKey", "in": "header", "name": "X-API-Key"},
+                "Bearer": {"type": "http", "scheme": "bearer"},
+            }
         for path, ops in schema.get("paths", {}).items():
-            if path != "/v1/health":
-                for op in ops.values():
-                    op["security"] = [{"APIKey": []}, {"Bearer": []}]
+            for method, op in ops.items():
+                _declare_errors(path, method, op, settings.auth_enabled)
+        results = schema["paths"]["/v1/jobs/{job_id}/results"]["get"]["responses"]["200"]
+        # a line's result is one of the studies' answers (the pydantic model keeps a dict:
+        # the service stores answers already validated)
+        from schemas import RESPONSE_MODELS
+
+        answers = ["AnalyzeResponse", "OptimizeResponse"] + sorted(
+            {m.__name__ for m in RESPONSE_MODELS.values()}
+        )
+        known = components["schemas"]
+        line = known["ResultLine"]["properties"]
+        line["result"] = {
+            "anyOf": [{"$ref": f"#/components/schemas/{n}"} for n in answers if n in known]
+            + [{"type": "null"}],
+            "description": line["result"].get("description", ""),
+        }
+        # OpenAPI 3.1 has no per-line schema (3.2's itemSchema): the schema is a line's
+        results["content"] = {
+            "application/x-ndjson": {"schema": {"$ref": "#/components/schemas/ResultLine"}}
+        }
         app.openapi_schema = schema
     return app.openapi_schema
+
+
+def _declare_errors(path: str, method: str, op: dict[str, Any], keyed: bool) -> None:
+    """The error answers of one operation, each with its body's schema."""
+    responses = op.setdefault("responses", {})
+    statuses = [500]
+    if path != "/v1/health":
+        statuses += [422]
+        if keyed:
+            statuses.append(401)
+            op["security"] = [{"APIKey": []}, {"Bearer": []}]
+    if method in ("post", "put", "patch"):
+        statuses.append(413)
+    if path.startswith("/v1/jobs/{job_id}"):
+        statuses.append(404)
+    if path.startswith("/v1/studies/") and method == "post":
+        statuses += [429, 503, 504]
+    elif path == "/v1/jobs" and method == "post":
+        statuses += [429, 503]
+    for status in sorted(set(statuses)):
+        description = (
+            "Refused input: each field's path and the rule it breaks, in errors"
+            if status == 422
+            else _ERRORS[status]
+        )
+        entry = responses.setdefault(str(status), {})
+        entry["description"] = entry.get("description") or description
+        if status == 422 and "Validation Error" in entry["description"]:
+            entry["description"] = description
+        entry["content"] = {
+            "application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}
+        }
 
 
 def _docs_public(settings: Settings) -> bool:
@@ -300,7 +381,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         if dispatch
         else None
     )
-    app.openapi = lambda: _openapi_with_keys(app)  # type: ignore[method-assign]
+    app.openapi = lambda: _openapi(app, settings)  # type: ignore[method-assign]
 
     def operation_id(route: Any) -> str:  # reads well in a generated client
         return str(route.name)  # analyze_precalibration, submit_job, ...
@@ -318,18 +399,26 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": field_errors(exc.errors())})
+        return refused(field_errors(exc.errors()))
 
     @app.exception_handler(actions.RequestError)
     async def _refused(request: Request, exc: actions.RequestError) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": exc.errors})
+        return refused(exc.errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return JSONResponse(
+            status_code=exc.status_code,
+            content=error_body(exc.detail),
+            headers=getattr(exc, "headers", None),
+        )
 
     @app.exception_handler(StoreError)
     async def _store(request: Request, exc: StoreError) -> JSONResponse:
         log.error("%s", exc)
         return JSONResponse(
             status_code=503,
-            content={"detail": "the job store is not available; retry later"},
+            content=error_body("the job store is not available; retry later"),
             headers={"Retry-After": "2"},
         )
 

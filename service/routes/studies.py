@@ -21,6 +21,7 @@ from schemas.responses import AnalyzeResponse, OptimizeResponse
 from service import actions
 from service.deps import OwnerDep
 from service.executors import SolvePool
+from service.refusal import error_body, refused
 
 #: HTTP status of the failures a worker reports (``service.worker``) other than a refused
 #: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming
@@ -87,9 +88,9 @@ def worker_answer(ok: bool, payload: str) -> Response:
     err = json.loads(payload)
     kind = err.get("type")
     if kind == "invalid_request" or (kind == "time_limit" and err.get("errors")):
-        return JSONResponse(status_code=422, content={"detail": err.get("errors", [])})
+        return refused(err.get("errors", []))
     code = _WORKER_STATUS.get(kind, 500)
-    content: dict[str, Any] = {"detail": err.get("message", "the request failed")}
+    content: dict[str, Any] = error_body(err.get("message", "the request failed"))
     if code == 500:
         content["error_id"] = err.get("error_id")
     headers = {"Retry-After": "1"} if code == 503 else None

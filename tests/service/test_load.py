@@ -244,7 +244,7 @@ def test_an_oversized_request_is_bounded_in_time_and_memory(
     assert elapsed <= TIME_LIMIT_S + 2.0, elapsed
     assert r.status_code in (200, 413, 422, 504), r.text
     if r.status_code == 422:  # refused up front, or stopped at the time limit, naming the
-        (error,) = r.json()["detail"]  # field that sized the work and the server's limit
+        (error,) = r.json()["errors"]  # field that sized the work and the server's limit
         assert error["loc"]
         assert "CALDOE_MAX_WORK" in error["msg"] or "time limit" in error["msg"]
     elif r.status_code != 200:  # stopped at the time or memory limit, and says which

@@ -40,7 +40,7 @@ def test_a_bad_baseline_covariance_is_a_422_naming_it(
     body = {"study": study, "baseline": {"L": 1610, "covariance": covariance}}
     r = client.post(f"/v1/studies/{study}/{action}", json=body)
     assert r.status_code == 422, r.text
-    assert r.json()["detail"][0]["loc"] == ["baseline", "covariance"]
+    assert r.json()["errors"][0]["loc"] == ["baseline", "covariance"]
 
 
 def test_an_untriangulable_measured_point_is_a_422_naming_it(client: TestClient) -> None:
@@ -48,7 +48,7 @@ def test_an_untriangulable_measured_point_is_a_422_naming_it(client: TestClient)
     body["measured"][6] = [1597.879, 0, -767.445]
     r = client.post("/v1/studies/identification/analyze", json=body)
     assert r.status_code == 422, r.text
-    assert r.json()["detail"][0]["loc"] == ["measured", "6"]
+    assert r.json()["errors"][0]["loc"] == ["measured", "6"]
 
 
 def test_a_vanishing_theodolite_resolution_is_a_422_naming_it(client: TestClient) -> None:
@@ -56,7 +56,7 @@ def test_a_vanishing_theodolite_resolution_is_a_422_naming_it(client: TestClient
     body["theodolites"]["instrument"]["elevation_resolution_arcsec"] = 1.5e-92
     r = client.post("/v1/studies/pose_design/analyze", json=body)
     assert r.status_code == 422, r.text
-    assert r.json()["detail"][0]["loc"] == [
+    assert r.json()["errors"][0]["loc"] == [
         "theodolites",
         "instrument",
         "elevation_resolution_arcsec",
@@ -65,7 +65,7 @@ def test_a_vanishing_theodolite_resolution_is_a_422_naming_it(client: TestClient
 
 def test_a_huge_offset_is_a_422(client: TestClient) -> None:
     r = client.get("/v1/jobs", params={"offset": 9223372036854775808})
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "offset"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["query", "offset"]
 
 
 @pytest.mark.parametrize(
@@ -96,7 +96,7 @@ def test_the_key_is_checked_before_the_body(keyed: TestClient) -> None:
         json={"study": "precalibration", "x": 1},
         headers=KEY,
     )
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["x"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["x"]
 
 
 def test_docs_follow_docs_public_when_keys_are_set(tmp_path: Path, keyed: TestClient) -> None:
@@ -184,7 +184,7 @@ def test_an_idempotency_key_reused_for_another_batch_is_refused(
         "/v1/jobs", json={"requests": [{"study": "precalibration", "id": "z"}]}, headers=h
     )
     assert other.status_code == 422
-    assert other.json()["detail"][0]["loc"] == ["header", "Idempotency-Key"]
+    assert other.json()["errors"][0]["loc"] == ["header", "Idempotency-Key"]
     store = JobStore(tmp_path / "s.sqlite")
     store.create_job(owner="o", items=_items(), idempotency_key="k")
     with pytest.raises(IdempotencyConflict):

@@ -109,7 +109,7 @@ def test_bad_input_is_422_with_field_paths(client: TestClient) -> None:
                 headers={"content-type": "application/json"},
             )
             assert r.status_code == 422, body
-            detail = r.json()["detail"]
+            detail = r.json()["errors"]
             assert any(d["loc"] == loc and words in d["msg"] for d in detail), (body, detail)
 
 
@@ -181,7 +181,7 @@ def test_job_validation_names_the_item(client: TestClient) -> None:
         },
     )
     assert r.status_code == 422
-    assert r.json()["detail"][0]["loc"][:2] == ["requests", 1]
+    assert r.json()["errors"][0]["loc"][:2] == ["requests", 1]
     assert client.post("/v1/jobs", json={"requests": []}).status_code == 422
     assert (
         client.post(
@@ -251,7 +251,7 @@ def test_analysis_only_study_is_served_from_the_catalogue(client: TestClient) ->
             "joint_std": [1, 1],
         },
     )
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["joints"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["joints"]
     job = client.post(
         "/v1/jobs",
         json={
@@ -277,7 +277,7 @@ def test_misalignment_is_served(client: TestClient) -> None:
     assert body["workspace_maximum"]["status"] == "optimal"
     bad = {**example("misalignment.json"), "misalignments": {"zeta1": 1.0}}
     r = client.post("/v1/studies/misalignment/analyze", json=bad)
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "zeta1"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["misalignments", "zeta1"]
 
 
 def test_inverse_kinematics_is_served(client: TestClient) -> None:
@@ -293,7 +293,7 @@ def test_inverse_kinematics_is_served(client: TestClient) -> None:
     assert body["solutions"][0]["position_error_mm"] > 1.0
     bad = {**example("inverse_kinematics.json"), "targets": [{"position": [1, 2, 3]}]}
     r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
-    assert r.status_code == 422 and "not both" in r.json()["detail"][0]["msg"]
+    assert r.status_code == 422 and "not both" in r.json()["errors"][0]["msg"]
     bad = {
         "study": "inverse_kinematics",
         "robot": "puma560_thesis",
@@ -301,7 +301,7 @@ def test_inverse_kinematics_is_served(client: TestClient) -> None:
     }
     r = client.post("/v1/studies/inverse_kinematics/analyze", json=bad)
     assert r.status_code == 422
-    assert r.json()["detail"][0]["loc"] == ["targets", "0", "rotation"]
+    assert r.json()["errors"][0]["loc"] == ["targets", "0", "rotation"]
 
 
 def test_chapter_6_studies_are_served(client: TestClient) -> None:
@@ -338,7 +338,7 @@ def test_link_parameters_is_served(client: TestClient) -> None:
     assert est["d1"]["value"] == pytest.approx(154.5, abs=0.05)
     bad = {**example("link_parameters.json"), "misalignments": {"q9": 1.0}}
     r = client.post("/v1/studies/link_parameters/analyze", json=bad)
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["misalignments", "q9"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["misalignments", "q9"]
 
 
 def test_a_running_optimize_item_reports_its_starts(client: TestClient) -> None:
@@ -385,7 +385,7 @@ def test_a_link_must_name_its_convention_and_only_a_skew_link_has_a_skew(
     }
     r = client.post("/v1/studies/positioning_accuracy/analyze", json=body)
     assert r.status_code == 422, r.text
-    detail = r.json()["detail"]
+    detail = r.json()["errors"]
     assert any(d["loc"][-1] == loc and "links" in d["loc"] and words in d["msg"] for d in detail), (
         detail
     )
@@ -402,7 +402,7 @@ def test_type_a_degrees_of_freedom_reach_the_answer(client: TestClient) -> None:
     bad = {"study": "precalibration", "instrument": {"degrees_of_freedom": {"colour": 4}}}
     r = client.post("/v1/studies/precalibration/analyze", json=bad)
     assert r.status_code == 422
-    assert any("degrees_of_freedom" in d["loc"] for d in r.json()["detail"])
+    assert any("degrees_of_freedom" in d["loc"] for d in r.json()["errors"])
 
 
 def test_an_item_cancelled_by_a_closing_pool_is_a_503_to_retry() -> None:
