@@ -23,6 +23,7 @@ import multiprocessing as mp
 import signal
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
@@ -275,6 +276,19 @@ class SolvePool:
         self._pool.close()
 
 
+def _dask_task(
+    target: Callable[..., tuple[bool, str]], started: str, *args: Any
+) -> tuple[bool, str]:
+    """What a Dask worker runs: note that the item started (its time limit counts from
+    here, not from its submission: a task assigned to a busy worker waits in its queue),
+    then run it."""
+    from distributed import Variable
+
+    with contextlib.suppress(Exception):  # no note: the client counts from a later poll
+        Variable(started).set(time.time())
+    return target(*args)
+
+
 class ItemLost(Exception):
     """The executor lost the item before it had an answer of its own (the Dask scheduler
     went away with its future): the caller puts it back in the queue."""
@@ -305,6 +319,7 @@ class DaskPool:
         *,
         connect_timeout_s: float = 5.0,
         watch_interval_s: float = 1.0,
+        target: Callable[..., tuple[bool, str]] = run_item,
     ) -> None:
         try:
             import distributed  # noqa: F401
@@ -317,6 +332,7 @@ class DaskPool:
         self.compiled = compiled
         self.max_work = max_work
         self._fixed_slots = slots
+        self._target = target  # importable on the workers; tests misbehave on purpose
         self._connect_timeout_s = connect_timeout_s
         self._interval = watch_interval_s
         self._client: Any = None
@@ -414,15 +430,17 @@ class DaskPool:
 
         Raises :class:`ItemLost` when the scheduler is not connected or loses the task.
         """
-        from distributed import KilledWorker
-        from distributed import TimeoutError as DaskTimeout
-
         client = self._client
         if client is None or not self.connected:
             raise ItemLost(self._error or "the Dask scheduler is not connected")
+        from distributed import Variable
+
+        name = f"caldoe-started-{uuid.uuid4().hex}"
         try:
             fut = client.submit(
-                run_item,
+                _dask_task,
+                self._target,
+                name,
                 action,
                 request_json,
                 self.time_limit_s,
@@ -430,8 +448,19 @@ class DaskPool:
                 self.max_work,
                 pure=False,
             )
+            note = Variable(name, client=client)
         except Exception as exc:  # noqa: BLE001 - a client closed under us
             raise ItemLost(f"cannot submit to the Dask scheduler: {exc!r}") from exc
+        try:
+            return self._wait(client, fut, note)
+        finally:
+            with contextlib.suppress(Exception):
+                note.delete()
+
+    def _wait(self, client: Any, fut: Any, note: Any) -> tuple[bool, str]:
+        from distributed import KilledWorker
+        from distributed import TimeoutError as DaskTimeout
+
         started: float | None = None
         limit = self.time_limit_s + _GRACE_S
         while True:
@@ -453,7 +482,7 @@ class DaskPool:
             if client is not self._client or getattr(client, "status", "") != "running":
                 raise ItemLost(self._error or "lost the Dask scheduler")
             now = time.monotonic()
-            if started is None and self._processing(client, fut.key):
+            if started is None and self._started(note):
                 started = now
             if started is not None and now - started > limit:
                 with contextlib.suppress(Exception):  # the client may be closing: no matter
@@ -464,12 +493,13 @@ class DaskPool:
                 )
 
     @staticmethod
-    def _processing(client: Any, key: Any) -> bool:
-        """Whether a worker runs the task now (its time limit counts from then)."""
+    def _started(note: Any) -> bool:
+        """Whether the worker has noted the item's start."""
         try:
-            return any(key in keys for keys in client.processing().values())
-        except Exception:  # noqa: BLE001 - asked again at the next poll
+            note.get(timeout=0.05)
+        except Exception:  # noqa: BLE001 - not yet (a time-out), or asked again next poll
             return False
+        return True
 
     def close(self) -> None:
         self._closed.set()

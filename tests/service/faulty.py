@@ -22,4 +22,6 @@ def crash_or_hang(
         os._exit(3)
     if tag == "hang":
         time.sleep(3600)
+    if tag == "slow":  # a well-behaved item that takes its time
+        time.sleep(float(json.loads(request_json).get("seconds", 1.0)))
     return run_item(action, json.dumps({"study": "precalibration"}), time_limit_s, compiled)

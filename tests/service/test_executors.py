@@ -99,3 +99,29 @@ def test_dask_cluster_gives_the_local_pool_results() -> None:
             pool.close()
     assert [x["status"] for x in got] == ["done", "done", "done", "failed"]
     assert [_numbers(x) for x in got] == [_numbers(x) for x in expected]
+
+
+def test_a_dask_items_time_limit_counts_from_its_start_on_a_worker() -> None:
+    """Three 4 s items on one worker thread, submitted at once: the last waits 8 s in the
+    worker's queue, past the 1 s limit plus the 5 s grace, and must not fail for it."""
+    distributed = pytest.importorskip("distributed")
+    items = [(str(i), "analyze", json.dumps({"tag": "slow", "seconds": 4.0})) for i in range(3)]
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        pool = DaskPool(
+            cluster.scheduler_address,
+            time_limit_s=1.0,
+            slots=3,
+            target=crash_or_hang,
+            watch_interval_s=0.2,
+        )
+        try:
+            assert pool.wait_connected(30)
+            lines = _run(pool, items)
+            # a hung item still fails, at the limit (plus grace) from its start
+            (hung,) = _run(pool, [("h", "analyze", json.dumps({"tag": "hang"}))])
+        finally:
+            pool.close()
+    assert [x["status"] for x in lines] == ["done", "done", "done"], lines
+    assert hung["status"] == "failed" and hung["error"]["type"] == "time_limit"
