@@ -125,3 +125,25 @@ def test_a_dask_items_time_limit_counts_from_its_start_on_a_worker() -> None:
             pool.close()
     assert [x["status"] for x in lines] == ["done", "done", "done"], lines
     assert hung["status"] == "failed" and hung["error"]["type"] == "time_limit"
+
+
+class _Away:
+    """An executor whose cluster never comes: no slots, every run lost."""
+
+    slots = 0
+
+    def state(self) -> dict:  # type: ignore[type-arg]
+        return {"kind": "dask", "connected": False, "workers": 0, "slots": 0}
+
+    def run(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("nothing runs without a slot")
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_run_without_a_cluster_names_the_items_left() -> None:
+    items = [(str(i), "analyze", "{}") for i in range(4)]
+    lines: list[str] = []
+    left = run_local(items, _Away(), lambda line, ok: lines.append(line), skip={1}, patience_s=0.5)
+    assert lines == [] and left.missing == [0, 2, 3]
