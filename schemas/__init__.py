@@ -10,6 +10,7 @@ from schemas.calibration import (
 )
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
+from schemas.dynamics import DynamicsRequest, DynamicsResponse
 from schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
 from schemas.jobs import (
     BATCH_ITEM_MODELS,
@@ -53,6 +54,7 @@ RESPONSE_MODELS = {
     "transmission_error": TransmissionErrorResponse,
     "backlash": BacklashResponse,
     "joint_misalignment": JointMisalignmentResponse,
+    "dynamics": DynamicsResponse,
 }
 
 __all__ = [
@@ -62,6 +64,8 @@ __all__ = [
     "BacklashRequest",
     "BacklashResponse",
     "CrossCouplingRequest",
+    "DynamicsRequest",
+    "DynamicsResponse",
     "CrossCouplingResponse",
     "IdentificationRequest",
     "IdentificationResponse",

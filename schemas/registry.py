@@ -8,6 +8,7 @@ from typing import Annotated, Union
 from pydantic import BaseModel, Field
 
 from schemas.calibration import IdentificationRequest, PoseDesignRequest
+from schemas.dynamics import DynamicsRequest
 from schemas.inverse import InverseKinematicsRequest
 from schemas.joints import (
     BacklashRequest,
@@ -40,6 +41,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "transmission_error": TransmissionErrorRequest,
     "backlash": BacklashRequest,
     "joint_misalignment": JointMisalignmentRequest,
+    "dynamics": DynamicsRequest,
 }
 
 StudyRequest = Annotated[

@@ -287,6 +287,23 @@ def joint_misalignment_table(r: Any) -> str:
     )
 
 
+def dynamics_table(r: Any) -> str:
+    """A dynamics answer as text: peaks, deviations and each misalignment's share."""
+    n = len(r.peak_torque)
+    head = ["", *[f"joint {j + 1}" for j in range(n)]]
+    rows = [
+        ["peak torque", *[_g(x, 4) for x in r.peak_torque]],
+        ["max deviation", *[_g(x, 3) for x in r.max_deviation]],
+        ["max deviation %", *[_g(x, 3) for x in r.max_deviation_percent]],
+    ]
+    rows += [
+        [f"{s.parameter} alone %", *[_g(x, 3) for x in s.max_deviation_percent]] for s in r.shares
+    ]
+    return f"{r.study}: {r.robot}, {len(r.samples)} samples ({', '.join(r.units)})\n\n" + _table(
+        head, rows
+    )
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -298,4 +315,5 @@ STUDY_TABLES = {
     "transmission_error": transmission_table,
     "backlash": backlash_table,
     "joint_misalignment": joint_misalignment_table,
+    "dynamics": dynamics_table,
 }

@@ -169,7 +169,8 @@ class Dynamics:
 
     @cached_property
     def functions(self) -> dict[str, ca.Function]:
-        """``tau(q, qd, qdd, p)``, ``mass(q, p)``, ``bias(q, qd, p)`` (gravity, Coriolis,
+        """``tau(q, qd, qdd, p)``, its Jacobian ``dtau_dp`` (the misalignment sensitivities),
+        ``mass(q, p)``, ``bias(q, qd, p)`` (gravity, Coriolis,
         centrifugal and friction torques), ``gravity(q, p)``, ``energy(q, qd, p)`` (kinetic,
         potential: J) and ``qdd(q, qd, tau, p)`` (forward dynamics)."""
         n = self.robot.dof
@@ -186,6 +187,7 @@ class Dynamics:
         accel = ca.solve(ca.substitute(mass, qdd, zero), tau_in - bias)
         return {
             "tau": ca.Function("tau", [q, qd, qdd, p], [tau], ["q", "qd", "qdd", "p"], ["tau"]),
+            "dtau_dp": ca.Function("dtau_dp", [q, qd, qdd, p], [ca.densify(ca.jacobian(tau, p))]),
             "mass": ca.Function("mass", [q, p], [ca.densify(ca.substitute(mass, qdd, zero))]),
             "bias": ca.Function("bias", [q, qd, p], [bias]),
             "gravity": ca.Function("gravity", [q, p], [grav]),

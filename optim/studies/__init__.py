@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from optim.errors import InvalidInput as _InvalidInput
 from optim.studies import cross_coupling as _cross_coupling
+from optim.studies import dynamics as _dynamics
 from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
 from optim.studies import joint_curves as _joint_curves
@@ -57,6 +58,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _pose_design,
         _cross_coupling,
         _joint_misalignment,
+        _dynamics,
     )
 }
 ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}
