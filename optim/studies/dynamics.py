@@ -61,10 +61,14 @@ def _body(spec: Mapping[str, Any], field: str) -> Body:
         return Body(
             float(spec["mass_kg"]),
             tuple(float(x) for x in spec.get("com_mm", (0.0, 0.0, 0.0))),  # type: ignore[arg-type]
-            np.asarray(spec.get("inertia_kgm2", (0.0, 0.0, 0.0)), dtype=float),
+            _matrix(spec.get("inertia_kgm2", (0.0, 0.0, 0.0)), f"{field}.inertia_kgm2"),
         )
     except InvalidInput as exc:
-        raise InvalidInput(f"{field}.{exc.field.split('.')[-1]}", exc.rule) from exc
+        if exc.field.startswith(field):
+            raise
+        api = {"inertia": "inertia_kgm2", "mass": "mass_kg"}
+        name = exc.field.split(".")[-1]
+        raise InvalidInput(f"{field}.{api.get(name, name)}", exc.rule) from exc
 
 
 _MODEL_KEYS = ("robot", "link_length_mm", "inertia", "payload", "friction", "gravity")
@@ -106,7 +110,7 @@ def _motion(robot: Robot, start: np.ndarray, spec: Mapping[str, Any], units: np.
         raise InvalidInput("path.duration_s", "must be a duration in seconds, 0 < T <= 10000")
     dyn_units = np.where(units == 1.0, _MM, 1.0)  # the chain's prismatic mm -> m
     if spec.get("joint_samples") is not None:
-        qs = np.asarray(spec["joint_samples"], dtype=float)
+        qs = _matrix(spec["joint_samples"], "path.joint_samples")
         if qs.ndim != 2 or qs.shape[1] != robot.dof or qs.shape[0] < 3:
             raise InvalidInput(
                 "path.joint_samples", f"needs at least 3 rows of {robot.dof} joint values"
@@ -145,6 +149,14 @@ def _motion(robot: Robot, start: np.ndarray, spec: Mapping[str, Any], units: np.
         bias = np.asarray(jdot(q[i], qd[i] / dyn_units, p)).ravel() * _MM
         qdd[i] = np.linalg.solve(j, delta * sdd[i] - bias)
     return tau * duration, q, qd, qdd
+
+
+def _matrix(rows: Any, field: str) -> np.ndarray:
+    """Rows of numbers as a 2-D array; ragged rows are refused on ``field``."""
+    try:
+        return np.asarray(rows, dtype=float)
+    except ValueError as exc:
+        raise InvalidInput(field, "every row needs the same number of values") from exc
 
 
 def _jacobians(robot: Robot) -> tuple[ca.Function, ca.Function]:
@@ -227,7 +239,7 @@ def _torque_std(request, dyn, robot, q, qd, qdd, names):  # type: ignore[no-unty
     if not spec:
         return None
     which = list(spec.get("names") or [])
-    cov = np.asarray(spec.get("matrix") or [], dtype=float)
+    cov = _matrix(spec.get("matrix") or [], "misalignment_covariance.matrix")
     for n in which:
         if n not in names:
             raise InvalidInput("misalignment_covariance.names", f"unknown parameter {n!r}")

@@ -118,3 +118,24 @@ def test_joint_samples_give_the_same_torques_as_the_line_they_sample() -> None:
     b = np.array([s["torque_ideal"] for s in sampled["samples"]])[5:-5]
     # second-order differences of 41 samples: within a few percent of the peak
     assert np.max(np.abs(a - b)) < 0.05 * np.abs(a).max()
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (
+            {"inertia": [{"mass_kg": 1, "inertia_kgm2": [[1, 2], [3]]}] * 3},
+            "inertia.0.inertia_kgm2",
+        ),
+        ({"inertia": [{"mass_kg": 1, "inertia_kgm2": [1, 2, -3]}] * 3}, "inertia.0.inertia_kgm2"),
+        ({"path": {"joint_samples": [[1, 2, 3], [1, 2]]}}, "path.joint_samples"),
+        (
+            {"misalignment_covariance": {"names": ["alpha2"], "matrix": [[1], [1, 2]]}},
+            "misalignment_covariance.matrix",
+        ),
+    ],
+)
+def test_malformed_numbers_are_refused_on_their_field(change: dict, field: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(InvalidInput) as e:
+        RUN({**EXAMPLE, **change})
+    assert e.value.field == field
