@@ -10,7 +10,7 @@ the thesis's names (its d1, d2, d3, a1, a2 are the chain's d2, d4, d6, a2, a3).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
@@ -125,6 +125,9 @@ class PoseDesignRequest(_Calibration):
     )
 
 
+_Bound = Annotated[float, Field(ge=-1e9, le=1e9)]
+
+
 class IdentificationRequest(_Calibration):
     """Identify parameters from tool positions measured at known joint angles."""
 
@@ -137,6 +140,17 @@ class IdentificationRequest(_Calibration):
         True,
         description="Weight with the joint covariance of all points (the shared baseline "
         "error correlates them); false: each point's own covariance only.",
+    )
+    bounds: dict[str, tuple[_Bound, _Bound]] | None = Field(
+        None,
+        description="Tolerances: {name: [low, high]} (mm, degrees), each containing the "
+        "nominal value; each Gauss-Newton step is then a QP (OSQP) and the answer names the "
+        "parameters that end on a bound.",
+    )
+    prior_std: dict[str, Annotated[float, Field(gt=0, le=1e6)]] | None = Field(
+        None,
+        description="A prior N(nominal, sigma^2) per parameter (mm, degrees): regularizes "
+        "the parameters the poses cannot separate.",
     )
 
     @model_validator(mode="after")
@@ -262,4 +276,7 @@ class IdentificationResponse(_Out):
     chi2: float = Field(description="Weighted residual sum of squares (about 3N - rank).")
     degrees_of_freedom: int
     iterations: int
+    active_bounds: list[str] = Field(
+        default_factory=list, description="Parameters held at a bound (std 0: not estimated)."
+    )
     invisible_points: int = Field(description="Measured points outside the sight limits.")

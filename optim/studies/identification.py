@@ -8,6 +8,7 @@ base set is identified with the others at their nominal values.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 from optim import budget
 from optim.errors import InvalidInput
 from optim.identification import identify, whitener
+from optim.identification.model import is_angle
 from optim.studies.calibration_input import joint_rows, model_from, pair_from
 from optim.studies.calibration_report import identifiability_out, observability_out, parameters_out
 
@@ -49,7 +51,8 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             "A and B (Y = 0), where the sight lines are parallel",
         )
     cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
-    r = identify(model, joints, measured, cov)
+    bounds, prior = _tolerances(request, model)
+    r = identify(model, joints, measured, cov, bounds=bounds, prior_covariance=prior)
     jw = whitener(own, n) @ model.jacobians(joints, r.estimates).reshape(3 * n, -1)
     return {
         "study": NAME,
@@ -62,5 +65,43 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "chi2": r.chi2,
         "degrees_of_freedom": 3 * n - r.identifiability.rank,
         "iterations": r.iterations,
+        "active_bounds": list(r.active_bounds),
         "invisible_points": int((~pair.visibility(measured)).sum()),
     }
+
+
+def _tolerances(
+    request: Mapping[str, Any], model: Any
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``bounds`` ({name: [low, high]}) and ``prior_std`` ({name: sigma}) in API units
+    (mm, degrees) as internal arrays over the identified parameters (None when not given)."""
+    names = list(model.identify)
+    given_bounds = dict(request.get("bounds") or {})
+    given_prior = dict(request.get("prior_std") or {})
+    for field, given in (("bounds", given_bounds), ("prior_std", given_prior)):
+        for name in given:
+            if name not in names:
+                raise InvalidInput(
+                    f"{field}.{name}", f"not an identified parameter; they are {names}"
+                )
+    unit = np.array([math.pi / 180.0 if is_angle(n) else 1.0 for n in names])
+    bounds = None
+    if given_bounds:
+        bounds = np.tile([-np.inf, np.inf], (len(names), 1))
+        for name, (low, high) in given_bounds.items():
+            i = names.index(name)
+            if not low <= high:
+                raise InvalidInput(f"bounds.{name}", "needs low <= high")
+            if not low <= model.nominal[i] / unit[i] <= high:
+                raise InvalidInput(f"bounds.{name}", "must contain the nominal value")
+            bounds[i] = (low * unit[i], high * unit[i])
+    prior = None
+    if given_prior:
+        var = np.full(len(names), 1e12)  # parameters without a prior: practically free
+        for name, sigma in given_prior.items():
+            if not sigma > 0:
+                raise InvalidInput(f"prior_std.{name}", "must be > 0")
+            i = names.index(name)
+            var[i] = (sigma * unit[i]) ** 2
+        prior = np.diag(var)
+    return bounds, prior

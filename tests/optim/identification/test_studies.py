@@ -109,3 +109,20 @@ def test_the_equal_weighting_example_answers_with_a_bound_and_a_gap() -> None:
     assert r["relaxation_bound"] is not None and r["gap"] is not None
     assert 0 <= r["gap"] <= r["relaxation_bound"] - r["steps"]["rounded"]
     assert r["relaxation_bound"] >= r["steps"]["exchanged"] >= r["steps"]["greedy"]
+
+
+def test_identification_with_tolerances_names_the_bound_it_holds() -> None:
+    req = example("identification.json")
+    free = IDENTIFY(req)
+    moved = max(free["parameters"], key=lambda p: abs(p["value"] - p["nominal"]))
+    name, nominal = moved["name"], moved["nominal"]
+    held = IDENTIFY({**req, "bounds": {name: [nominal - 1e-3, nominal + 1e-3]}})
+    assert held["active_bounds"] == [name]
+    value = {p["name"]: p for p in held["parameters"]}[name]
+    assert abs(value["value"] - nominal) == pytest.approx(1e-3, rel=1e-9) and value["std"] == 0
+    with pytest.raises(InvalidInput) as e:
+        IDENTIFY({**req, "bounds": {name: [nominal + 1.0, nominal + 2.0]}})
+    assert e.value.field == f"bounds.{name}"
+    with pytest.raises(InvalidInput) as e:
+        IDENTIFY({**req, "prior_std": {"q7": 1.0}})
+    assert e.value.field == "prior_std.q7"
