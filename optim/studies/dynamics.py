@@ -32,7 +32,12 @@ from optim.errors import InvalidInput
 from optim.kinematics.chain import Robot
 from optim.kinematics.path import straight_line
 from optim.kinematics.presets import KERMACK_INERTIA
-from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
+from optim.studies.robot_input import (
+    joint_units,
+    joints_of,
+    required_misalignments,
+    robot_from,
+)
 
 NAME = "dynamics"
 TITLE = "Joint torques of a misaligned robot along a path (Newton-Euler)"
@@ -173,12 +178,7 @@ def _jacobians(robot: Robot) -> tuple[ca.Function, ca.Function]:
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     robot = robot_from(request.get("robot"), request.get("link_length_mm"))
     names = robot.parameter_names()
-    given = dict(request.get("misalignments") or {})
-    if not given:
-        raise InvalidInput(
-            "misalignments", f"give at least one, e.g. {{'alpha2': 1.0}}; names: {names}"
-        )
-    dp = misalignment_vector(robot, given, "misalignments")
+    dp = required_misalignments(robot, request, "{'alpha2': 1.0}")
     dyn = _dynamics(request, robot)
     units = joint_units(robot)
     start = joints_of(robot, request.get("joints"))

@@ -23,7 +23,12 @@ from optim.kinematics.errors import error_matrix
 from optim.kinematics.inverse import FLAGS, configuration_of
 from optim.kinematics.path import straight_line
 from optim.kinematics.worst import workspace_maximum
-from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
+from optim.studies.robot_input import (
+    joint_units,
+    joints_of,
+    required_misalignments,
+    robot_from,
+)
 
 NAME = "misalignment"
 TITLE = "Tool errors caused by link misalignments (error matrix)"
@@ -34,12 +39,7 @@ _DEG = math.pi / 180.0
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     robot = robot_from(request.get("robot"), request.get("link_length_mm"))
     names = robot.parameter_names()
-    given = dict(request.get("misalignments") or {})
-    if not given:
-        raise InvalidInput(
-            "misalignments", f"give at least one, e.g. {{'theta2': 0.01}}; names: {names}"
-        )
-    dp = misalignment_vector(robot, given, "misalignments")
+    dp = required_misalignments(robot, request, "{'theta2': 0.01}")
     units = joint_units(robot)
     joints = joints_of(robot, request.get("joints")) / units
     err = error_matrix(robot, joints * units, dp)

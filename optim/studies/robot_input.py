@@ -78,6 +78,18 @@ def misalignment_vector(robot: Robot, given: Mapping[str, float], field: str) ->
     return dp
 
 
+def required_misalignments(robot: Robot, request: Mapping[str, Any], example: str) -> np.ndarray:
+    """The request's ``misalignments`` (at least one) as the internal vector; ``example``
+    shows one in the refusal, e.g. ``"{'theta2': 0.01}"``."""
+    given = dict(request.get("misalignments") or {})
+    if not given:
+        raise InvalidInput(
+            "misalignments",
+            f"give at least one, e.g. {example}; names: {robot.parameter_names()}",
+        )
+    return misalignment_vector(robot, given, "misalignments")
+
+
 def joints_of(robot: Robot, values: Any, field: str = "joints") -> np.ndarray:
     """One pose in API units as internal joint values."""
     q = np.asarray(values if values is not None else (), dtype=float).ravel()

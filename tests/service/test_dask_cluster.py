@@ -105,14 +105,16 @@ def _items(store: JobStore, job_id: str) -> list[tuple[int, str]]:
     return [(int(i), str(s)) for i, s in rows]
 
 
-def test_a_job_survives_its_scheduler_killed_and_restarted(
-    cluster: Cluster, tmp_path: Path
-) -> None:
+def _dispatching(
+    cluster: Cluster, tmp_path: Path, items: int
+) -> tuple[JobStore, str, list[DaskPool], Dispatcher]:
+    """A running cluster, a store with a job of ``items`` analyze items, and a dispatcher
+    on a DaskPool (the pools it made are listed as they are made)."""
     cluster.start_scheduler()
     cluster.add_worker()
     store = JobStore(tmp_path / "jobs.sqlite")
     job_id, _ = store.create_job(
-        owner="lab", items=[ItemIn(str(i), "analyze", ITEM) for i in range(20)]
+        owner="lab", items=[ItemIn(str(i), "analyze", ITEM) for i in range(items)]
     )
     pools: list[DaskPool] = []
 
@@ -122,6 +124,13 @@ def test_a_job_survives_its_scheduler_killed_and_restarted(
 
     disp = Dispatcher(store, factory, heartbeat_s=0.2)
     disp.start()
+    return store, job_id, pools, disp
+
+
+def test_a_job_survives_its_scheduler_killed_and_restarted(
+    cluster: Cluster, tmp_path: Path
+) -> None:
+    store, job_id, pools, disp = _dispatching(cluster, tmp_path, 20)
     try:
         _wait(
             lambda: sum(s == "done" for _, s in _items(store, job_id)) >= 3,
@@ -154,20 +163,7 @@ def test_a_job_survives_its_scheduler_killed_and_restarted(
 def test_a_worker_added_mid_job_raises_the_live_slot_count(
     cluster: Cluster, tmp_path: Path
 ) -> None:
-    cluster.start_scheduler()
-    cluster.add_worker()
-    store = JobStore(tmp_path / "jobs.sqlite")
-    job_id, _ = store.create_job(
-        owner="lab", items=[ItemIn(str(i), "analyze", ITEM) for i in range(30)]
-    )
-    pools: list[DaskPool] = []
-
-    def factory() -> DaskPool:
-        pools.append(DaskPool(cluster.address, time_limit_s=60.0, watch_interval_s=0.2))
-        return pools[-1]
-
-    disp = Dispatcher(store, factory, heartbeat_s=0.2)
-    disp.start()
+    store, job_id, pools, disp = _dispatching(cluster, tmp_path, 30)
     try:
         _wait(lambda: bool(pools) and pools[0].slots == 1, 60, "one slot")
         cluster.add_worker()
