@@ -26,6 +26,8 @@ from schemas.joints import (
     BacklashResponse,
     CrossCouplingRequest,
     CrossCouplingResponse,
+    JointCorrectionRequest,
+    JointCorrectionResponse,
     JointMisalignmentRequest,
     JointMisalignmentResponse,
     TransmissionErrorRequest,
@@ -55,6 +57,7 @@ RESPONSE_MODELS = {
     "backlash": BacklashResponse,
     "joint_misalignment": JointMisalignmentResponse,
     "dynamics": DynamicsResponse,
+    "joint_correction": JointCorrectionResponse,
 }
 
 __all__ = [
@@ -65,6 +68,8 @@ __all__ = [
     "BacklashResponse",
     "CrossCouplingRequest",
     "DynamicsRequest",
+    "JointCorrectionRequest",
+    "JointCorrectionResponse",
     "DynamicsResponse",
     "CrossCouplingResponse",
     "IdentificationRequest",

@@ -15,6 +15,7 @@ from typing import Annotated, Literal
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from schemas.common import Baseline, Instrument, Millimetres, Strict
+from schemas.joints import RunningErrorsSpec
 from schemas.requests import PrecalibrationRequest
 from schemas.robots import Angle, JointValues, Preset, RobotSpec
 
@@ -146,6 +147,11 @@ class IdentificationRequest(_Calibration):
         description="Tolerances: {name: [low, high]} (mm, degrees), each containing the "
         "nominal value; each Gauss-Newton step is then a QP (OSQP) and the answer names the "
         "parameters that end on a bound.",
+    )
+    running_errors: RunningErrorsSpec | None = Field(
+        None,
+        description="Correct the poses for the running errors first (eq. 6.1, as the "
+        "joint_correction study does).",
     )
     prior_std: dict[str, Annotated[float, Field(gt=0, le=1e6)]] | None = Field(
         None,

@@ -176,3 +176,44 @@ class JointMisalignmentResponse(_Out):
     delta_alpha_std_deg: float
     delta_theta_deg: float
     delta_theta_std_deg: float
+
+
+class CorrectionFactors(Strict):
+    """One joint's running-error factors of eq. 6.1 (dimensionless)."""
+
+    K_t: float = Field(0.0, ge=-0.5, le=0.5, description="Transmission error factor.")
+    K_jc: float = Field(0.0, ge=-0.5, le=0.5, description="Joint compliance factor.")
+    K_lc: float = Field(0.0, ge=-0.5, le=0.5, description="Link compliance factor.")
+    K_b: float = Field(0.0, ge=-0.5, le=0.5, description="Backlash factor.")
+    K_sigma: float = Field(
+        0.0, ge=-0.5, le=0.5, description="Cross coupling with the next joint (0 on the last)."
+    )
+
+
+class RunningErrorsSpec(Strict):
+    """Eq. 6.1's factors per joint and, optionally, their standard uncertainties."""
+
+    factors: list[CorrectionFactors] = Field(min_length=1, max_length=50)
+    std: list[CorrectionFactors] | None = Field(
+        None, description="Standard uncertainty of each factor (same layout)."
+    )
+
+
+class JointCorrectionRequest(Strict):
+    """Correct joint readings for the running errors (thesis eq. 6.1)."""
+
+    study: Literal["joint_correction"] = Field(description="The study.")
+    readings: list[list[Annotated[float, Field(ge=-1e4, le=1e4)]]] = Field(
+        min_length=1, max_length=100_000, description="Joint readings, degrees, one row a pose."
+    )
+    running_errors: RunningErrorsSpec
+    reading_std_deg: list[Annotated[float, Field(ge=0, le=360)]] | None = Field(
+        None, description="Standard uncertainty of each joint's reading, degrees."
+    )
+
+
+class JointCorrectionResponse(_Out):
+    study: str
+    corrected: list[list[float]] = Field(description="The true joint angles, degrees.")
+    std: list[list[float]] = Field(description="Their standard uncertainty, degrees.")
+    matrix: list[list[float]] = Field(description="A in theta = A theta_read.")

@@ -13,6 +13,7 @@ from schemas.inverse import InverseKinematicsRequest
 from schemas.joints import (
     BacklashRequest,
     CrossCouplingRequest,
+    JointCorrectionRequest,
     JointMisalignmentRequest,
     TransmissionErrorRequest,
 )
@@ -42,6 +43,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "backlash": BacklashRequest,
     "joint_misalignment": JointMisalignmentRequest,
     "dynamics": DynamicsRequest,
+    "joint_correction": JointCorrectionRequest,
 }
 
 StudyRequest = Annotated[

@@ -304,6 +304,18 @@ def dynamics_table(r: Any) -> str:
     )
 
 
+def joint_correction_table(r: Any) -> str:
+    """Corrected joint angles with their standard uncertainty."""
+    n = len(r.corrected[0]) if r.corrected else 0
+    rows = [
+        [str(i), *[f"{_g(v, 7)} +- {_g(s, 2)}" for v, s in zip(row, std, strict=True)]]
+        for i, (row, std) in enumerate(zip(r.corrected, r.std, strict=True))
+    ]
+    return f"{r.study} (degrees)\n\n" + _table(
+        ["pose", *[f"joint {j + 1}" for j in range(n)]], rows
+    )
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -316,4 +328,5 @@ STUDY_TABLES = {
     "backlash": backlash_table,
     "joint_misalignment": joint_misalignment_table,
     "dynamics": dynamics_table,
+    "joint_correction": joint_correction_table,
 }

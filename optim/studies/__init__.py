@@ -10,6 +10,7 @@ from optim.studies import cross_coupling as _cross_coupling
 from optim.studies import dynamics as _dynamics
 from optim.studies import identification as _identification
 from optim.studies import inverse_kinematics as _inverse_kinematics
+from optim.studies import joint_correction as _joint_correction
 from optim.studies import joint_curves as _joint_curves
 from optim.studies import joint_misalignment as _joint_misalignment
 from optim.studies import misalignment as _misalignment
@@ -59,6 +60,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _cross_coupling,
         _joint_misalignment,
         _dynamics,
+        _joint_correction,
     )
 }
 ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}

@@ -17,9 +17,11 @@ import numpy as np
 from optim import budget
 from optim.errors import InvalidInput
 from optim.identification import identify, whitener
+from optim.identification.correction import correct
 from optim.identification.model import is_angle
 from optim.studies.calibration_input import joint_rows, model_from, pair_from
 from optim.studies.calibration_report import identifiability_out, observability_out, parameters_out
+from optim.studies.joint_correction import errors_from
 
 NAME = "identification"
 TITLE = "Identification of robot parameters from triangulated tool positions"
@@ -30,6 +32,13 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     model = model_from(request)
     pair = pair_from(request)
     joints = joint_rows(model.robot, request.get("poses"), "poses")
+    if request.get("running_errors"):  # eq. 6.1: the controller's readings made true
+        errors = errors_from(request["running_errors"])
+        if errors.gain.size != model.robot.dof:
+            raise InvalidInput(
+                "running_errors.factors", f"needs the factors of {model.robot.dof} joints"
+            )
+        joints, _ = correct(joints, errors)
     measured = np.asarray(request.get("measured"), dtype=float)
     if measured.shape != (joints.shape[0], 3):
         raise InvalidInput("measured", "give one (X, Y, Z) point per pose")

@@ -68,6 +68,7 @@ def test_optimize_time_limit_is_an_answer(tmp_path) -> None:  # type: ignore[no-
         ("positioning_accuracy/analyze", example("positioning_accuracy.json")),
         ("pose_design/analyze", example("pose_design.json")),
         ("dynamics/analyze", example("dynamics.json")),
+        ("joint_correction/analyze", example("joint_correction.json")),
     ],
 )
 def test_every_heavy_action_shares_the_concurrency_limit(
