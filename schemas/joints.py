@@ -31,11 +31,29 @@ class CouplingMeasurement(Strict):
     )
 
 
+class CompensationCheck(Strict):
+    """Thesis 4.7.2: joints j and k turned together; the k encoder read."""
+
+    joint_rotated: int = Field(ge=1, le=24, description="j.")
+    joint_read: int = Field(ge=1, le=24, description="k.")
+    rotation_deg: Degrees = Field(description="theta_j, degrees.")
+    rotation_read_deg: Degrees = Field(description="theta_k, k's own commanded turn, degrees.")
+    reading_deg: Degrees = Field(description="What k's encoder read, degrees.")
+    sigma: float | None = Field(
+        None, ge=-10, le=10, description="sigma_jk (default: from this request's couplings)."
+    )
+    sigma_std: float | None = Field(None, ge=0, le=10, description="Its standard uncertainty.")
+    resolution_read_deg: Resolution | None = Field(None, description="S_k, degrees per count.")
+
+
 class CrossCouplingRequest(Strict):
-    """Coupling factors sigma_jk from encoder readings."""
+    """Coupling factors sigma_jk from encoder readings, and checks of their compensation."""
 
     study: Literal["cross_coupling"] = Field(description="The study.")
-    couplings: list[CouplingMeasurement] = Field(min_length=1, max_length=100)
+    couplings: list[CouplingMeasurement] = Field([], max_length=100)
+    compensation_checks: list[CompensationCheck] = Field(
+        [], max_length=100, description="Checks of the manufacturer's compensation (4.7.2)."
+    )
     coverage: Probability = Field(0.95, description="Coverage of the expanded uncertainty.")
 
 
@@ -54,11 +72,23 @@ class CouplingOut(_Out):
     per_revolution_deg: float = Field(description="k's encoder turn per 360 deg of j.")
 
 
+class CheckOut(_Out):
+    joints: str
+    sigma: float
+    predicted_reading_deg: float = Field(description="theta_k + sigma_jk theta_j.")
+    reading_deg: float
+    correction_deg: float = Field(description="Reading minus prediction: still to correct.")
+    standard_uncertainty: float | None
+    expanded_uncertainty: float | None
+    significant: bool | None = Field(description="Beyond its expanded uncertainty?")
+
+
 class CrossCouplingResponse(_Out):
     study: str
     coverage: float
     coverage_factor: float
     couplings: list[CouplingOut]
+    compensation_checks: list[CheckOut] = Field(default_factory=list)
 
 
 Series = list[Annotated[float, Field(ge=-1e6, le=1e6)]]

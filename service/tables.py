@@ -256,7 +256,21 @@ def cross_coupling_table(r: Any) -> str:
         ]
         for c in r.couplings
     ]
-    return _table(["jk", "delta deg", "sigma_jk", "u", "per 360 deg"], rows)
+    text = _table(["jk", "delta deg", "sigma_jk", "u", "per 360 deg"], rows) if rows else ""
+    if r.compensation_checks:
+        checks = [
+            [
+                c.joints,
+                _g(c.predicted_reading_deg, 6),
+                _g(c.reading_deg, 6),
+                _g(c.correction_deg, 3),
+                _g(c.expanded_uncertainty, 2),
+            ]
+            for c in r.compensation_checks
+        ]
+        heads = ["jk", "predicted deg", "read deg", "to correct deg", "U"]
+        text += ("\n\n" if text else "") + "compensation (4.7.2)\n" + _table(heads, checks)
+    return text
 
 
 def transmission_table(r: Any) -> str:

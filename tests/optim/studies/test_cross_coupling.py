@@ -114,3 +114,39 @@ def test_bad_items_name_the_field(item: dict, field: str) -> None:  # type: igno
     with pytest.raises(InvalidInput) as e:
         RUN({"couplings": [item]})
     assert e.value.field == field
+
+
+def test_the_compensation_check_of_4_7_2_against_a_hand_computation() -> None:
+    """sigma_56 = 0.1802 from 5.6.3's readings; joints 5 and 6 then turn together by 20 and
+    15 degrees: the 6 encoder should read 15 + 0.1802 x 20 = 18.604 degrees."""
+    from optim.studies import ANALYSIS_STUDIES
+
+    run = ANALYSIS_STUDIES["cross_coupling"].run
+    measured = {
+        "joint_rotated": 5,
+        "joint_read": 6,
+        "rotation_deg": 10,
+        "reading_with_deg": 11.711,
+        "reading_without_deg": 9.909,
+        "resolution_read_deg": 0.002,
+        "resolution_rotated_deg": 0.002,
+    }
+    check = {
+        "joint_rotated": 5,
+        "joint_read": 6,
+        "rotation_deg": 20,
+        "rotation_read_deg": 15,
+        "reading_deg": 18.650,
+        "resolution_read_deg": 0.002,
+    }
+    r = run({"study": "cross_coupling", "couplings": [measured], "compensation_checks": [check]})
+    (c,) = r["compensation_checks"]
+    assert c["predicted_reading_deg"] == pytest.approx(18.604, abs=1e-12)
+    assert c["correction_deg"] == pytest.approx(0.046, abs=1e-12)
+    q = 0.002 / 12**0.5
+    u_sigma = (2 * q**2 + (0.1802 * q) ** 2) ** 0.5 / 10
+    assert c["standard_uncertainty"] == pytest.approx((q**2 + (u_sigma * 20) ** 2) ** 0.5, rel=1e-9)
+    assert c["significant"] is True  # 0.046 deg is far beyond the encoders' resolution
+    with pytest.raises(InvalidInput) as e:
+        run({"study": "cross_coupling", "compensation_checks": [{**check, "joint_read": 4}]})
+    assert e.value.field == "compensation_checks.0.sigma"
