@@ -131,6 +131,11 @@ class BacklashRequest(Strict):
     theta_i_deg: float = Field(0.0, ge=-89, le=89, description="Joint angle, degrees.")
     loading: Branch
     unloading: Branch | None = None
+    two_slope: bool = Field(
+        False,
+        description="Also fit each branch with two stiffnesses and the torque threshold "
+        "between them (thesis 5.5.2: the PUMA's joint 3 stiffens above 100 lb in).",
+    )
 
 
 class TransmissionErrorResponse(_Out):
@@ -154,12 +159,23 @@ class BranchOut(_Out):
     residual_rms_deg: float
 
 
+class TwoSlopeOut(_Out):
+    below: BranchOut = Field(description="The line below the threshold.")
+    above: BranchOut = Field(description="The line above it.")
+    threshold_Nm: float = Field(description="The torque where the stiffness changes, N m.")
+    threshold_interval_Nm: list[float] = Field(description="The two loads it lies between.")
+    offset_deg: float = Field(description="The step between the two lines at the threshold.")
+    residual_rms_deg: float
+
+
 class BacklashResponse(_Out):
     study: str
     loading: BranchOut
     unloading: BranchOut | None
     dead_zone_deg: float | None = Field(description="Unloading minus loading intercept.")
     slope_change: float | None = Field(description="Unloading slope over loading slope.")
+    loading_two_slope: TwoSlopeOut | None = Field(None, description="With two_slope.")
+    unloading_two_slope: TwoSlopeOut | None = Field(None, description="With two_slope.")
 
 
 Cov3 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]

@@ -291,6 +291,13 @@ def backlash_table(r: Any) -> str:
     text = _table(["branch", "K N*m/deg", "u", "intercept deg"], rows)
     if r.dead_zone_deg is not None:
         text += f"\n\ndead zone {_g(r.dead_zone_deg, 4)} deg"
+    for name, fit in (("loading", r.loading_two_slope), ("unloading", r.unloading_two_slope)):
+        if fit is not None:
+            text += (
+                f"\n\n{name}, two slopes: K {_g(fit.below.stiffness_Nm_per_deg, 5)} N*m/deg "
+                f"below {_g(fit.threshold_Nm, 4)} N*m, {_g(fit.above.stiffness_Nm_per_deg, 5)} "
+                f"above (offset {_g(fit.offset_deg, 3)} deg)"
+            )
     return text
 
 

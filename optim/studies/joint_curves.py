@@ -194,6 +194,55 @@ def _branch(
     return out
 
 
+def two_slope(
+    load: np.ndarray, angle: np.ndarray, lever_m: float, cos_t: float, name: str
+) -> dict[str, Any]:
+    """Thesis 5.5.2: a stiffness that changes at a torque threshold, with an offset.
+
+    The branch is split between two consecutive torques (at least two points on each
+    side); each side gets its own straight line (:func:`_branch`), and the split with the
+    smallest residual sum of squares wins.  The threshold is where the two lines meet when
+    that lies between the split's torques, else (an offset at the threshold) the middle
+    of that interval; the answer gives the interval either way.
+    """
+    torque = load * lever_m * cos_t
+    order = np.argsort(torque, kind="stable")
+    t, a = torque[order], angle[order]
+    if t.size < 4:
+        raise InvalidInput(f"{name}.load_N", "a two-slope fit needs at least 4 loads")
+    best: tuple[float, int, dict[str, float], dict[str, float]] | None = None
+    for m in range(2, t.size - 1):
+        if t[m - 1] == t[m] or np.ptp(t[:m]) == 0 or np.ptp(t[m:]) == 0:
+            continue
+        try:
+            low = _branch(t[:m], a[:m], 1.0, 1.0, name)
+            high = _branch(t[m:], a[m:], 1.0, 1.0, name)
+        except InvalidInput:
+            continue
+        sse = m * low["residual_rms_deg"] ** 2 + (t.size - m) * high["residual_rms_deg"] ** 2
+        if best is None or sse < best[0]:
+            best = (sse, m, low, high)
+    if best is None:
+        raise InvalidInput(f"{name}.load_N", "no split leaves two distinct torques on each side")
+    sse, m, low, high = best
+    interval = (float(t[m - 1]), float(t[m]))
+    s1, s2 = low["slope_deg_per_Nm"], high["slope_deg_per_Nm"]
+    meet = None
+    if s1 != s2:
+        meet = (high["intercept_deg"] - low["intercept_deg"]) / (s1 - s2)
+    inside = meet is not None and interval[0] <= meet <= interval[1]
+    threshold = meet if inside else 0.5 * (interval[0] + interval[1])
+    offset = (high["intercept_deg"] + s2 * threshold) - (low["intercept_deg"] + s1 * threshold)
+    return {
+        "below": low,
+        "above": high,
+        "threshold_Nm": float(threshold),
+        "threshold_interval_Nm": list(interval),
+        "offset_deg": float(offset),
+        "residual_rms_deg": float(math.sqrt(sse / t.size)),
+    }
+
+
 def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
     lever = float(request.get("lever_mm", 0.0))
     if not 1e-3 <= lever <= 1e5:
@@ -209,6 +258,8 @@ def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
         if load.size < 2 or np.ptp(load) == 0:
             raise InvalidInput(f"{name}.load_N", "needs at least two different loads")
         branches[name] = _branch(load, angle, lever / 1000.0, cos_t, name)
+        if request.get("two_slope"):
+            branches[f"{name}_two_slope"] = two_slope(load, angle, lever / 1000.0, cos_t, name)
     if "loading" not in branches:
         raise InvalidInput("loading", "give the loading branch")
     both = "unloading" in branches
@@ -226,6 +277,8 @@ def run_backlash(request: Mapping[str, Any]) -> dict[str, Any]:
             if both
             else None
         ),
+        "loading_two_slope": branches.get("loading_two_slope"),
+        "unloading_two_slope": branches.get("unloading_two_slope"),
     }
 
 

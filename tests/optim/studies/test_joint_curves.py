@@ -122,3 +122,43 @@ def test_backlash_stiffness_uncertainty_matches_numpy_polyfit() -> None:
     assert r["slope_deg_per_Nm"] == pytest.approx(slope, rel=1e-10)
     assert r["intercept_deg"] == pytest.approx(intercept, rel=1e-8)
     assert r["stiffness_std"] == pytest.approx(np.sqrt(cov[0, 0]) / slope**2, rel=1e-8)
+
+
+LB_IN = 0.1129848290276167  # N m per lb in
+
+
+@pytest.mark.parametrize("offset_deg", [0.0, 0.004])
+def test_two_slopes_and_the_threshold_of_5_5_2_come_back_from_exact_deflections(
+    offset_deg: float,
+) -> None:
+    """Thesis 5.5.2, joint 3: 1.156e5 lb in/rad below 100 lb in, 1.223e5 above."""
+    k1 = 1.156e5 * LB_IN * np.pi / 180  # N m per degree
+    k2 = 1.223e5 * LB_IN * np.pi / 180
+    tau0 = 100 * LB_IN
+    lever_mm = 500.0
+    loads = np.linspace(0.0, 45.0, 19)  # up to about 200 lb in at the 500 mm lever
+    torque = loads * lever_mm / 1000
+    theta = np.where(torque <= tau0, torque / k1, tau0 / k1 + offset_deg + (torque - tau0) / k2)
+    r = ANALYSIS_STUDIES["backlash"].run(
+        {
+            "study": "backlash",
+            "lever_mm": lever_mm,
+            "loading": {"load_N": loads.tolist(), "deflection_deg": theta.tolist()},
+            "two_slope": True,
+        }
+    )
+    fit = r["loading_two_slope"]
+    assert fit["below"]["stiffness_Nm_per_deg"] == pytest.approx(k1, rel=1e-9)
+    assert fit["above"]["stiffness_Nm_per_deg"] == pytest.approx(k2, rel=1e-9)
+    lo, hi = fit["threshold_interval_Nm"]
+    assert lo <= tau0 <= hi
+    if offset_deg == 0.0:  # continuous: the two lines meet at the threshold itself
+        assert fit["threshold_Nm"] == pytest.approx(tau0, rel=1e-9)
+        assert abs(fit["offset_deg"]) < 1e-12
+    else:
+        assert fit["offset_deg"] == pytest.approx(
+            offset_deg + (fit["threshold_Nm"] - tau0) * (1 / k2 - 1 / k1), rel=1e-9
+        )
+    assert fit["residual_rms_deg"] < 1e-12
+    # one straight line through a bent curve fits worse
+    assert r["loading"]["residual_rms_deg"] > 1e-6
