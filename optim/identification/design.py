@@ -37,7 +37,7 @@ from optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
 from optim.identification.identify import column_scales
 from optim.identification.measurement import TheodolitePair
 from optim.identification.model import CalibrationModel
-from optim.identification.relaxation import Relaxation, relax
+from optim.identification.relaxation import Relaxation, relax, unit_scales
 from optim.propagation.observations import FloatArray
 
 CRITERIA = ("D", "A", "E")
@@ -445,9 +445,7 @@ def _exchange(
         # D and A in parameters scaled to unit mean information: log det shifts by a
         # constant and trace(M^-1) = trace(S^2 M'^-1) exactly, and the updates keep their
         # accuracy on a pool whose parameters differ by orders of magnitude.
-        scale = 1.0 / np.sqrt(
-            np.maximum(np.einsum("kii->i", pl.information) / len(pl.joints), 1e-300)
-        )
+        scale = unit_scales(np.sum(pl.factors**2, axis=2))
         factors = pl.factors * scale[None, :, None]
         weight = scale**2
         start, done = greedy(factors, n, criterion, weight, deadline)

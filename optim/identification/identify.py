@@ -149,7 +149,7 @@ def identify(
     ident = identifiability(winv @ jac, names)
     constrained = bounds is not None or prior_covariance is not None
     lo, hi, prior_info = _constraints(k, bounds, prior_covariance)
-    if constrained and bounds is not None:
+    if bounds is not None:
         theta = np.clip(theta, lo, hi)
     base = list(range(k)) if prior_covariance is not None else [names.index(b) for b in ident.base]
     mean = model.nominal

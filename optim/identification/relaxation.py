@@ -286,31 +286,30 @@ def relax(
     which changes neither criterion.  A conic solver's D or A weights are certified by
     :func:`certified_bound` too, so an inaccurate end cannot overstate the bound.
     """
-    info = factors @ np.swapaxes(factors, 1, 2)
+    d = unit_scales(np.sum(factors**2, axis=2))
+    shift = -2.0 * float(np.sum(np.log(d))) if criterion == "D" else 0.0
     if criterion == "E" or (solver is not None and solver != FIRST_ORDER):
         left = None if deadline is None else deadline - time.monotonic()
+        info = factors @ np.swapaxes(factors, 1, 2)
         rel = relax_conic(info, n, criterion, None if solver is None else (solver,), left)
         if criterion == "E":
             return rel
-        d = _unit_scales(info)
         f, bound = certify(factors * d[None, :, None], rel.weights, n, criterion, d**2)
-        shift = -2.0 * float(np.sum(np.log(d))) if criterion == "D" else 0.0
         return Relaxation(
             rel.weights, bound + shift, rel.solver, rel.status, f + shift, 0, rel.failures
         )
-    d = _unit_scales(info)
     rel = relax_first_order(
         factors * d[None, :, None], n, criterion, weight=d**2, deadline=deadline
     )
-    shift = -2.0 * float(np.sum(np.log(d))) if criterion == "D" else 0.0
     return Relaxation(
         rel.weights, rel.bound + shift, rel.solver, rel.status, rel.value + shift, rel.iterations
     )
 
 
-def _unit_scales(info: FloatArray) -> FloatArray:
-    """``s_j = 1 / sqrt(mean_i M_i[j, j])``: the parameters scaled to unit mean information."""
-    return 1.0 / np.sqrt(np.maximum(np.einsum("kii->i", info) / info.shape[0], 1e-300))
+def unit_scales(diagonals: FloatArray) -> FloatArray:
+    """``s_j = 1 / sqrt(mean_i M_i[j, j])`` from the poses' information diagonals (K, k):
+    the parameters scaled to unit mean information."""
+    return 1.0 / np.sqrt(np.maximum(np.mean(diagonals, axis=0), 1e-300))
 
 
 def certify(
@@ -369,7 +368,7 @@ def _conic_once(
     # so D and A are solved exactly in the scaled form; lambda_min is not invariant under it,
     # so E gets one scalar factor instead.
     if criterion in ("D", "A"):
-        d = _unit_scales(info)
+        d = unit_scales(np.einsum("kii->ki", info))
         c = 1.0
         scaled = info * np.outer(d, d)
     else:
