@@ -124,9 +124,10 @@ class CatchAll:
                 send,
                 500,
                 {
-                    "detail": f"an internal error occurred (error id {error_id}); "
-                    "the server's log has the details",
-                    "errors": [],
+                    **error_body(
+                        f"an internal error occurred (error id {error_id}); "
+                        "the server's log has the details"
+                    ),
                     "error_id": error_id,
                 },
             )
@@ -313,8 +314,8 @@ def _declare_errors(path: str, method: str, op: dict[str, Any], keyed: bool) -> 
             else _ERRORS[status]
         )
         entry = responses.setdefault(str(status), {})
-        entry["description"] = entry.get("description") or description
-        if status == 422 and "Validation Error" in entry["description"]:
+        # a route's own description stays; FastAPI's generic 422 one is replaced
+        if entry.get("description", "Validation Error") == "Validation Error":
             entry["description"] = description
         entry["content"] = {
             "application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}

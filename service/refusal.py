@@ -28,12 +28,9 @@ def summary(errors: Sequence[Mapping[str, Any]]) -> str:
     return "refused: " + "; ".join(parts) + more
 
 
-def refused(
-    errors: Sequence[Mapping[str, Any]], headers: Mapping[str, str] | None = None
-) -> JSONResponse:
+def refused(errors: Sequence[Mapping[str, Any]]) -> JSONResponse:
     """A 422 answer naming every refused field."""
-    body = {"detail": summary(errors), "errors": [dict(e) for e in errors]}
-    return JSONResponse(status_code=422, content=body, headers=dict(headers or {}) or None)
+    return JSONResponse(status_code=422, content=error_body([dict(e) for e in errors]))
 
 
 def error_body(detail: Any) -> dict[str, Any]:
