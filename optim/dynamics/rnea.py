@@ -89,6 +89,12 @@ class Dynamics:
             if len(self.friction.viscous) != n or len(self.friction.coulomb) != n:
                 raise InvalidInput("friction", f"needs {n} viscous and {n} Coulomb values")
 
+    @property
+    def chain_to_si(self) -> FloatArray:
+        """Per joint, the dynamics' unit per the chain's: 1 for a revolute joint (rad), 1e-3
+        for a prismatic one (the chain's mm, the dynamics' m)."""
+        return np.array([1.0 if link.type == "revolute" else MM for link in self.robot.links])
+
     def with_payload(self, payload: Body) -> Dynamics:
         """The same robot carrying ``payload`` (in the last link's frame)."""
         bodies = (*self.bodies[:-1], (*self.bodies[-1], payload))

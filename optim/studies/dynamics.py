@@ -35,6 +35,7 @@ from optim.kinematics.presets import KERMACK_INERTIA
 from optim.studies.robot_input import (
     joint_units,
     joints_of,
+    misalignment_vector,
     required_misalignments,
     robot_from,
 )
@@ -42,7 +43,6 @@ from optim.studies.robot_input import (
 NAME = "dynamics"
 TITLE = "Joint torques of a misaligned robot along a path (Newton-Euler)"
 REFERENCE = "Kermack 1986, sections III and IV.B"
-_DEG = math.pi / 180.0
 _MM = 1e-3
 
 
@@ -108,12 +108,14 @@ def _build_dynamics(request: Mapping[str, Any], robot: Robot) -> Dynamics:
     return Dynamics(robot, bodies, gravity, friction)
 
 
-def _motion(robot: Robot, start: np.ndarray, spec: Mapping[str, Any], units: np.ndarray):  # type: ignore[no-untyped-def]
-    """Times (s) and joint positions, rates, accelerations (rad or m) along the path."""
+def _motion(  # type: ignore[no-untyped-def]
+    robot: Robot, start: np.ndarray, spec: Mapping[str, Any], units: np.ndarray, si: np.ndarray
+):
+    """Times (s), joint positions (chain units) and rates, accelerations (rad or m; ``si``
+    converts the chain's units to them) along the path."""
     duration = float(spec.get("duration_s", 2.0))
     if not (math.isfinite(duration) and 0 < duration <= 1e4):
         raise InvalidInput("path.duration_s", "must be a duration in seconds, 0 < T <= 10000")
-    dyn_units = np.where(units == 1.0, _MM, 1.0)  # the chain's prismatic mm -> m
     if spec.get("joint_samples") is not None:
         qs = _matrix(spec["joint_samples"], "path.joint_samples")
         if qs.ndim != 2 or qs.shape[1] != robot.dof or qs.shape[0] < 3:
@@ -147,11 +149,11 @@ def _motion(robot: Robot, start: np.ndarray, spec: Mapping[str, Any], units: np.
     qd, qdd = np.zeros_like(q), np.zeros_like(q)
     p = robot.nominal_parameters
     for i in range(q.shape[0]):
-        j = np.asarray(jac(q[i], p)) * _MM / dyn_units[None, :]  # m per (rad or m)
+        j = np.asarray(jac(q[i], p)) * _MM / si[None, :]  # m per (rad or m)
         if abs(np.linalg.det(j)) < 1e-12 * max(np.abs(j).max() ** 3, 1e-300):
             raise InvalidInput("path.end_joints", f"the line passes a singular pose at sample {i}")
         qd[i] = np.linalg.solve(j, delta * sd[i])
-        bias = np.asarray(jdot(q[i], qd[i] / dyn_units, p)).ravel() * _MM
+        bias = np.asarray(jdot(q[i], qd[i] / si, p)).ravel() * _MM
         qdd[i] = np.linalg.solve(j, delta * sdd[i] - bias)
     return tau * duration, q, qd, qdd
 
@@ -184,10 +186,8 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     start = joints_of(robot, request.get("joints"))
     if not request.get("path"):
         raise InvalidInput("path", "give the path: end_joints (a straight line) or joint_samples")
-    times, q, qd, qdd = _motion(robot, start, request["path"], units)
-    # the dynamics' prismatic joints are in m (the chain's in mm)
-    to_dyn = np.where(units == 1.0, _MM, 1.0)
-    q_dyn = q * to_dyn
+    times, q, qd, qdd = _motion(robot, start, request["path"], units, dyn.chain_to_si)
+    q_dyn = q * dyn.chain_to_si
     p0 = robot.nominal_parameters
     ideal = dyn.torques(q_dyn, qd, qdd, p0)
     bent = dyn.torques(q_dyn, qd, qdd, p0 + dp)
@@ -230,7 +230,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "max_deviation_percent": [float(x) for x in 100 * np.max(np.abs(dev), axis=0) / scale],
         "shares": shares,
         "samples": samples,
-        "units": ["N m" if u != 1.0 else "N" for u in units],
+        "units": ["N m" if link.type == "revolute" else "N" for link in robot.links],
     }
 
 
@@ -249,9 +249,9 @@ def _torque_std(request, dyn, robot, q, qd, qdd, names):  # type: ignore[no-unty
         )
     if len(which) and np.linalg.eigvalsh(cov)[0] < -1e-12 * max(np.abs(cov).max(), 1e-300):
         raise InvalidInput("misalignment_covariance.matrix", "must be positive semidefinite")
-    angular = ("theta", "alpha", "gamma")
-    unit = np.array([_DEG if n.rstrip("0123456789") in angular else 1.0 for n in which])
     idx = [names.index(n) for n in which]
+    # API units (degrees, mm) to internal ones, as the misalignments themselves
+    unit = misalignment_vector(robot, dict.fromkeys(which, 1.0), "misalignment_covariance")[idx]
     jp = dyn.functions["dtau_dp"]
     sigma = cov * np.outer(unit, unit)
     out = np.zeros((q.shape[0], robot.dof))
