@@ -65,6 +65,11 @@ def to_api(name: str, value: float) -> float:
     return value / _DEG if is_angle(name) else value
 
 
+def from_api(name: str, value: float) -> float:
+    """A parameter value (or its uncertainty) from degrees or mm to internal units."""
+    return value * _DEG if is_angle(name) else value
+
+
 #: The finest theodolite resolution a calibration study accepts, arc-seconds: each point is
 #: weighted by its covariance, which a zero (or a denormal) resolution makes singular.
 MIN_WEIGHTING_ARCSEC = 1e-3

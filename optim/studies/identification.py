@@ -8,7 +8,6 @@ base set is identified with the others at their nominal values.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -18,8 +17,7 @@ from optim import budget
 from optim.errors import InvalidInput
 from optim.identification import identify, whitener
 from optim.identification.correction import correct
-from optim.identification.model import is_angle
-from optim.studies.calibration_input import joint_rows, model_from, pair_from
+from optim.studies.calibration_input import from_api, joint_rows, model_from, pair_from
 from optim.studies.calibration_report import identifiability_out, observability_out, parameters_out
 from optim.studies.joint_correction import errors_from
 
@@ -93,7 +91,7 @@ def _tolerances(
                 raise InvalidInput(
                     f"{field}.{name}", f"not an identified parameter; they are {names}"
                 )
-    unit = np.array([math.pi / 180.0 if is_angle(n) else 1.0 for n in names])
+    unit = np.array([from_api(n, 1.0) for n in names])
     bounds = None
     if given_bounds:
         bounds = np.tile([-np.inf, np.inf], (len(names), 1))
