@@ -13,7 +13,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from schemas.jobs import JobCreate
-from service.executors import Executor, ItemLost
+from service.executors import Executor, ItemLost, start_slot_threads
 from service.lines import result_line
 
 
@@ -114,10 +114,7 @@ def run_local(
             with lock:
                 if not left:
                     break
-            for k in range(len(threads), executor.slots):
-                t = threading.Thread(target=slot, args=(k,), daemon=True)
-                t.start()
-                threads.append(t)
+            start_slot_threads(threads, executor.slots, slot, "caldoe-batch-slot")
             if executor.slots == 0:
                 idle_since = idle_since if idle_since is not None else time.monotonic()
                 if time.monotonic() - idle_since > patience_s:

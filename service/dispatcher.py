@@ -19,7 +19,7 @@ import os
 import threading
 from collections.abc import Callable
 
-from service.executors import Executor, ItemLost, ProgressFn
+from service.executors import Executor, ItemLost, ProgressFn, start_slot_threads
 from service.store import DispatchLock, JobStore, StoreError
 
 log = logging.getLogger("caldoe.dispatcher")
@@ -88,13 +88,9 @@ class Dispatcher:
         assert self._executor is not None
         slots: list[threading.Thread] = []
         while not self._stop.is_set():
-            for slot in range(len(slots), self._executor.slots):
-                t = threading.Thread(
-                    target=self._slot, args=(slot,), name=f"caldoe-slot-{slot}", daemon=True
-                )
-                t.start()
-                slots.append(t)
-                self._threads.append(t)
+            self._threads += start_slot_threads(
+                slots, self._executor.slots, self._slot, "caldoe-slot"
+            )
             try:
                 self.store.heartbeat(HEARTBEAT, {**self._executor.state(), "pid": os.getpid()})
             except StoreError as exc:

@@ -54,6 +54,21 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
+def start_slot_threads(
+    threads: list[threading.Thread], slots: int, target: Callable[[int], None], name: str
+) -> list[threading.Thread]:
+    """Start ``target(k)`` in a daemon thread for each slot ``k < slots`` that ``threads``
+    has none for yet (a Dask cluster's slots grow as workers join); appends them to
+    ``threads`` and returns the new ones."""
+    new = []
+    for k in range(len(threads), slots):
+        t = threading.Thread(target=target, args=(k,), name=f"{name}-{k}", daemon=True)
+        t.start()
+        new.append(t)
+    threads.extend(new)
+    return new
+
+
 def _dotted(fn: Callable[..., Any]) -> str:
     """``module:name`` of a worker target: the child imports it only once it ignores
     Ctrl-C (unpickling a function would import its module, the engine, before that)."""
