@@ -171,7 +171,7 @@ class _Worker:
         log.warning("a %s item ran past %.0f s: its worker was stopped", msg[0], timeout)
         self._restart()
         return False, error_json(
-            "time_limit", f"the item ran longer than {timeout:.0f} s and was stopped"
+            "time_limit", f"the item ran past its time limit and was stopped after {timeout:.0f} s"
         )
 
     def _restart(self) -> None:
@@ -504,7 +504,8 @@ class DaskPool:
                     fut.cancel()
                 return False, error_json(
                     "time_limit",
-                    f"the item ran longer than {self.time_limit_s:.0f} s on its Dask worker",
+                    f"the item ran past its time limit of {self.time_limit_s:.0f} s on its "
+                    "Dask worker",
                 )
 
     @staticmethod
