@@ -10,7 +10,8 @@ pre-calibration as their input) the table gives:
   CasADi function), in the same scaling and under the same lab and domain rules; a start
   that ends outside the rules by more than 1e-6 is discarded;
 * the ratios: objective SLSQP / caldoe (>= 1: caldoe is no worse), the time of the whole
-  multistart SLSQP / caldoe (goal >= 3), and the median time of one start (SLSQP / Ipopt).
+  multistart SLSQP / caldoe (goal >= 3), and the median time of one start (SLSQP /
+  caldoe's method, which the last column names).
 
 Run: ``python bench/design_table.py [--starts N]``.
 """
@@ -130,7 +131,7 @@ def main() -> None:
             f"{name:18s} {ours.objective_value:12.6g} {theirs:12.6g} "
             f"{theirs / ours.objective_value:8.4f} {len(ours.starts):3d}/{len(planned):<3d} "
             f"{t_ours:8.3f}s {t_theirs:8.3f}s {t_theirs / t_ours:9.2f} "
-            f"{statistics.median(per) / ipopt_start:11.2f}  {ours.hessian}"
+            f"{statistics.median(per) / ipopt_start:11.2f}  {ours.method}, {ours.hessian}"
         )
     print(
         "goals: objective SLSQP / caldoe >= 1 on every row; time of the multistart "

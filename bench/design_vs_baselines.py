@@ -18,6 +18,7 @@ import argparse
 import itertools
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import minimize
@@ -53,12 +54,15 @@ def main() -> None:
         weights=np.ones(3),
     )
 
-    settings = DesignSettings(starts=args.starts, seed=0)
+    # every planned start runs (agree=0), so that the median start is over all of them and
+    # SLSQP starts from each; the whole design is timed with the default early stop
+    settings = DesignSettings(starts=args.starts, seed=0, agree=0)
     t0 = time.perf_counter()
     optimize(STUDY, setup=INITIAL, instrument=inst, settings=settings)
     first = time.perf_counter() - t0
-    t0 = time.perf_counter()
     res = optimize(STUDY, setup=INITIAL, instrument=inst, settings=settings)
+    t0 = time.perf_counter()
+    optimize(STUDY, setup=INITIAL, instrument=inst, settings=replace(settings, agree=3))
     total = time.perf_counter() - t0
     start_ms = [s.time_ms for s in res.starts if s.status == "optimal"]
     ours = float(res.objective_value)
@@ -102,7 +106,7 @@ def main() -> None:
     slsqp_time = statistics.median(x[1] for x in slsqp)
 
     timings = {"interpreted": single}
-    cset = DesignSettings(starts=args.starts, seed=0, compiled=True)
+    cset = DesignSettings(starts=args.starts, seed=0, agree=0, compiled=True)
     t0 = time.perf_counter()
     optimize(STUDY, setup=INITIAL, instrument=inst, settings=cset)
     build = time.perf_counter() - t0
@@ -113,7 +117,7 @@ def main() -> None:
     print(
         f"pre-calibration design, {args.starts} starts (interpreted solver built in "
         f"{first:.2f} s with the first design, compiled one in {build:.1f} s incl. cache; a "
-        f"whole design {1000 * total:.0f} ms)"
+        f"whole design with the default early stop {1000 * total:.0f} ms)"
     )
     print(
         f"  caldoe multistart optimum      {ours:.6f}  ({res.successful_starts}/"

@@ -127,13 +127,22 @@ class SolverOptions(Strict):
         ge=0,
         le=200,
         description="Stop once this many converged starts agree on the best objective "
-        "(within 1e-6 relative); 0 runs every start. Design NLPs under 100 variables "
-        "(a few milliseconds a start) always run every start.",
+        "(within 1e-6 relative) and they are at least 70 % of the converged starts (where "
+        "starts scatter over several local optima the multistart goes on); 0 runs every "
+        "start.",
+    )
+    method: Literal["auto", "ipopt", "sqp"] = Field(
+        "auto",
+        description="ipopt (interior point), sqp (SQP with BFGS and an active-set QP "
+        "solver; design NLPs of at most 100 variables), or auto: Ipopt for larger NLPs, and "
+        "for a small one the better of the two (lower best objective, else fewer iterations), "
+        "measured once per study structure.",
     )
     hessian: Literal["auto", "exact", "limited-memory"] = Field(
         "auto",
         description="Ipopt's Hessian: exact (by AD), limited-memory (L-BFGS), or auto (the "
-        "faster of the two at the same optimum, measured once per study structure).",
+        "faster of the two at the same optimum, measured once per study structure). Only "
+        "auto goes with method sqp, which uses BFGS.",
     )
 
 

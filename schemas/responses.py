@@ -198,7 +198,12 @@ class SolverReport(Out):
     successful_starts: int
     starts_planned: int = Field(description="Starts the multistart would run at most.")
     stop_reason: str = Field(description="Why the multistart stopped where it did.")
-    hessian: str = Field(description="'exact' or 'limited-memory': the Hessian Ipopt used.")
+    method: str = Field(
+        "ipopt", description="'ipopt' or 'sqp': the method that solved the design NLP."
+    )
+    hessian: str = Field(
+        description="'exact' or 'limited-memory': the Hessian Ipopt used; 'bfgs' for the SQP."
+    )
     iterations: int
     time_ms: float
     message: str

@@ -72,7 +72,7 @@ def optimize_table(r: OptimizeResponse) -> str:
     parts = [
         f"{r.study}: design status {r.status} ({r.solver.successful_starts}/"
         f"{len(r.solver.starts)} starts converged, {r.solver.time_ms:.0f} ms, "
-        f"{r.solver.hessian} Hessian)",
+        f"{r.solver.method}, {r.solver.hessian} Hessian)",
         f"multistart: {len(r.solver.starts)} of {r.solver.starts_planned} starts run; "
         f"{r.solver.stop_reason}",
     ]

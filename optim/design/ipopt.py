@@ -1,5 +1,14 @@
 """The only module that calls ``casadi.nlpsol``: build once, re-solve with new parameters.
 
+Two methods solve the design NLP:
+
+* Ipopt (interior point, exact or L-BFGS Hessian): every structure;
+* CasADi's ``sqpmethod`` with a damped BFGS Hessian and the DAQP dual active-set QP
+  solver, on the NLP whose epigraph is held in rows (``Structure.epigraph == "rows"``):
+  small NLPs (at most :data:`SQP_MAX_VARIABLES` variables).  Their worst-case optima lie on
+  kinks of ``sum |v|``, where an active-set method lands in a few iterations and the
+  interior point needs 20-40 barrier steps (point, joint_angle: 3-8 times faster a start).
+
 CasADi's ``RuntimeError`` is translated here into an answer with status ``error``; a solve
 never raises for a numerical failure.
 """
@@ -24,6 +33,10 @@ from optim.errors import SolverError
 from optim.propagation.observations import FloatArray
 
 _INF = 1e20
+#: The SQP's dense BFGS and QP grow with the square and cube of the NLP's size: above this
+#: many variables only Ipopt serves (joint_orientation's 149 took 4 times Ipopt's time a
+#: start and link_parameters' 330 ten times).
+SQP_MAX_VARIABLES = 100
 log = logging.getLogger("caldoe.design")
 
 
@@ -59,11 +72,8 @@ class IpoptSolver:
         }
         if hessian == "limited-memory":
             opts["ipopt.hessian_approximation"] = "limited-memory"
-        if settings.runs_every_start(nlp.x.numel()):
-            # a small NLP runs every start to find its best local optimum: a small initial
-            # barrier keeps each start in its own basin (Ipopt's 0.1 pulls them towards one
-            # central path, and joint_stiffness's 8 starts then reached only its two worse
-            # optima); its starts cost milliseconds either way
+        if settings.is_small(nlp.x.numel()):
+            # a small initial barrier keeps each start in its own basin (see the setting)
             opts["ipopt.mu_init"] = settings.small_nlp_mu_init
         self.hessian = hessian
         opts.update(dict(settings.nlpsol_opts))
@@ -102,18 +112,7 @@ class IpoptSolver:
         try:
             r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         except RuntimeError as exc:  # CasADi's own failure: an answer, not a crash
-            n = x0.size
-            return Solution(
-                Status.ERROR,
-                f"casadi: {exc}",
-                x0,
-                float("nan"),
-                np.full(self.nlp.g.numel(), np.nan),
-                np.zeros(n),
-                np.zeros(self.nlp.g.numel()),
-                0,
-                time.perf_counter() - t0,
-            )
+            return _failed(self.nlp, x0, exc, t0)
         stats = self._solver.stats()
         return Solution(
             status=from_ipopt(str(stats.get("return_status", ""))),
@@ -128,14 +127,120 @@ class IpoptSolver:
         )
 
 
+class SqpSolver:
+    """SQP (CasADi ``sqpmethod``: damped BFGS, DAQP QPs, line search) on a small
+    :class:`DesignNLP` whose epigraph is held in rows.  Same interface as
+    :class:`IpoptSolver`; interpreted (its function evaluations are a tenth of a start,
+    the QPs the rest)."""
+
+    hessian = "bfgs"
+    compiled = False
+    pending: Path | None = None
+
+    def __init__(self, nlp: DesignNLP, settings: DesignSettings) -> None:
+        opts: dict[str, Any] = {
+            "print_time": False,
+            "error_on_fail": False,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "max_iter": settings.max_iter,
+            "tol_du": settings.tol,
+            "tol_pr": 1e-10,  # rows in metres and epigraph units, as Ipopt's constr_viol_tol
+            "hessian_approximation": "limited-memory",  # sqpmethod's dense damped BFGS
+            "qpsol": "daqp",
+            "qpsol_options": {"error_on_fail": False},
+        }
+        opts.update(dict(settings.nlpsol_opts))
+        self.nlp = nlp
+        self._solver = ca.nlpsol(
+            "design_sqp", "sqpmethod", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts
+        )
+
+    def solve(
+        self,
+        x0: FloatArray,
+        p: FloatArray,
+        lbx: FloatArray,
+        ubx: FloatArray,
+        lbg: FloatArray,
+        ubg: FloatArray,
+    ) -> Solution:
+        t0 = time.perf_counter()
+        try:
+            r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:
+            return _failed(self.nlp, x0, exc, t0)
+        stats = self._solver.stats()
+        x = np.asarray(r["x"].full(), dtype=float).ravel()
+        # sqpmethod's statuses are not Ipopt's: success is its own flag, anything else did
+        # not converge (a non-finite iterate is an error)
+        if not np.all(np.isfinite(x)):
+            status = Status.ERROR
+        else:
+            status = Status.OPTIMAL if stats.get("success") else Status.NOT_CONVERGED
+        return Solution(
+            status=status,
+            solver_status=f"sqpmethod: {stats.get('return_status', '')}",
+            x=x,
+            f=float(r["f"]),
+            g=np.asarray(r["g"].full(), dtype=float).ravel(),
+            lam_x=np.asarray(r["lam_x"].full(), dtype=float).ravel(),
+            lam_g=np.asarray(r["lam_g"].full(), dtype=float).ravel(),
+            iterations=int(stats.get("iter_count", 0)),
+            time_s=time.perf_counter() - t0,
+        )
+
+
+def _failed(nlp: DesignNLP, x0: FloatArray, exc: Exception, t0: float) -> Solution:
+    """CasADi's own failure: an answer with status ``error``, not a crash."""
+    n_g = nlp.g.numel()
+    return Solution(
+        Status.ERROR,
+        f"casadi: {exc}",
+        x0,
+        float("nan"),
+        np.full(n_g, np.nan),
+        np.zeros(x0.size),
+        np.zeros(n_g),
+        0,
+        time.perf_counter() - t0,
+    )
+
+
 #: Built solvers, least recently used last out: a request can name a new structure (a
 #: robot's misalignments), so the cache is bounded.
-_SOLVERS: OrderedDict[tuple[Any, ...], IpoptSolver] = OrderedDict()
+_SOLVERS: OrderedDict[tuple[Any, ...], IpoptSolver | SqpSolver] = OrderedDict()
 _MAX_SOLVERS = 64
 
 
 #: The Hessian that measured faster, per structure (``hessian="auto"``).
 _HESSIAN_CHOICE: OrderedDict[Any, str] = OrderedDict()
+
+#: The method that measured better, per small structure (``method="auto"``).
+_METHOD_CHOICE: OrderedDict[Any, str] = OrderedDict()
+
+
+def sqp_serves(nlp: DesignNLP) -> bool:
+    """Whether the SQP may solve this NLP (small enough: :data:`SQP_MAX_VARIABLES`)."""
+    return int(nlp.x.numel()) <= SQP_MAX_VARIABLES
+
+
+def method_choice(nlp: DesignNLP, settings: DesignSettings) -> str | None:
+    """The method to use: the settings' own, Ipopt where the SQP does not serve or a request
+    names an Ipopt Hessian, or the one measured better for this structure (``None``:
+    ``auto`` and not measured yet)."""
+    if settings.method != "auto":
+        return settings.method
+    if settings.hessian != "auto" or not sqp_serves(nlp):
+        return "ipopt"
+    return _METHOD_CHOICE.get(nlp.structure)
+
+
+def record_method(nlp: DesignNLP, method: str) -> None:
+    _METHOD_CHOICE[nlp.structure] = method
+    while len(_METHOD_CHOICE) > 4 * _MAX_SOLVERS:
+        _METHOD_CHOICE.popitem(last=False)
 
 
 def hessian_choice(nlp: DesignNLP, settings: DesignSettings) -> str | None:
@@ -152,6 +257,25 @@ def record_hessian(nlp: DesignNLP, hessian: str) -> None:
         _HESSIAN_CHOICE.popitem(last=False)
 
 
+def get_sqp_solver(nlp: DesignNLP, settings: DesignSettings) -> SqpSolver:
+    """The cached SQP solver of this (rows-epigraph) NLP and solver options."""
+    key = (
+        nlp.structure,
+        "sqp",
+        settings.max_iter,
+        settings.tol,
+        repr(sorted(dict(settings.nlpsol_opts).items())),
+    )
+    solver = _SOLVERS.get(key)
+    if not isinstance(solver, SqpSolver):
+        solver = _SOLVERS[key] = SqpSolver(nlp, settings)
+        while len(_SOLVERS) > _MAX_SOLVERS:
+            _SOLVERS.popitem(last=False)
+    else:
+        _SOLVERS.move_to_end(key)
+    return solver
+
+
 def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact") -> IpoptSolver:
     """The cached solver of this NLP, Hessian and solver options (built on first use)."""
     key = (
@@ -161,14 +285,14 @@ def get_solver(nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact")
         settings.start_time_limit_s,
         hessian,
         settings.compiled,
-        settings.agree_min_variables,
+        settings.small_nlp_variables,
         settings.small_nlp_mu_init,
         repr(sorted(dict(settings.nlpsol_opts).items())),
     )
     solver = _SOLVERS.get(key)
-    if solver is not None and solver.pending is not None and ready(solver.pending):
+    if isinstance(solver, IpoptSolver) and solver.pending is not None and ready(solver.pending):
         solver = None  # its compiled library has landed: swap the interpreted one out
-    if solver is None:
+    if not isinstance(solver, IpoptSolver):
         solver = _SOLVERS[key] = IpoptSolver(nlp, settings, hessian)
         while len(_SOLVERS) > _MAX_SOLVERS:
             _SOLVERS.popitem(last=False)

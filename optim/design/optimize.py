@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,17 @@ from optim.analysis import (
     structure,
 )
 from optim.chain import InputSource
-from optim.design.ipopt import get_solver, hessian_choice, infinity, record_hessian
+from optim.design.ipopt import (
+    SQP_MAX_VARIABLES,
+    get_solver,
+    get_sqp_solver,
+    hessian_choice,
+    infinity,
+    method_choice,
+    record_hessian,
+    record_method,
+    sqp_serves,
+)
 from optim.design.multistart import sobol_points
 from optim.design.problem import (
     DesignNLP,
@@ -120,6 +130,7 @@ class DesignResult:
     violated_constraints: tuple[ViolatedConstraint, ...]
     message: str
     hessian: str = "exact"
+    method: str = "ipopt"
     starts_planned: int = 0
     stop_reason: str = ""
     extra: dict[str, float] = field(default_factory=dict)
@@ -231,8 +242,6 @@ def optimize(
         weights=wvec,
         options=options,
     )
-    hessian = hessian_choice(nlp, settings)
-    solver = get_solver(nlp, settings, hessian or "exact")
     s_init = setup_vector(study, full_setup)
 
     units = np.array([to_internal(v.unit) for v in study.setup])
@@ -244,16 +253,163 @@ def optimize(
     lbz[fixed] = ubz[fixed] = z_init[fixed]
 
     starts = _starts(nlp, p, z_init, lbz, ubz, settings)
+    box_z = (lbz, ubz)
+    method = method_choice(nlp, settings)
+    if method == "sqp" and not sqp_serves(nlp):
+        raise InvalidInput(
+            "solver.method",
+            f"'sqp' serves design NLPs of at most {SQP_MAX_VARIABLES} variables; this one "
+            f"has {nlp.x.numel()}: use 'ipopt' or 'auto'",
+        )
+    if method is None:
+        # a small structure's first request: both methods run the multistart, and the
+        # better serves the structure from then on (this request gets its answer too)
+        # (progress is reported for the first of the two)
+        by_ipopt = _multistart(study, nlp, "ipopt", settings, starts, p, box_z, t_begin)
+        quiet = replace(settings, on_start=None)
+        by_sqp = _multistart(study, _rows(nlp), "sqp", quiet, starts, p, box_z, t_begin)
+        run = _better(by_ipopt, by_sqp, settings)
+        if _comparable(by_ipopt, by_sqp):
+            record_method(nlp, run.method)
+    else:
+        run_nlp = _rows(nlp) if method == "sqp" else nlp
+        run = _multistart(study, run_nlp, method, settings, starts, p, box_z, t_begin)
+    nlp, outcomes, solutions, stop_reason = run.nlp, run.outcomes, run.solutions, run.stop_reason
+
+    solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
+    elapsed = 1000.0 * (time.perf_counter() - t_begin)
+    shared = dict(
+        initial=initial,
+        initial_objective_value=f_init,
+        objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit) for q in study.estimates},
+        measure=objective.measure,
+        form=objective.form,
+        weights=weights,
+        free=free_names,
+        bounds=box,
+        starts=tuple(outcomes),
+        successful_starts=len(solved),
+        iterations=run.iterations,
+        time_ms=elapsed,
+        hessian=run.hessian,
+        method=run.method,
+        starts_planned=len(starts),
+        stop_reason=stop_reason,
+    )
+    if not solved:
+        status = _failure_status([x[0] for x in solutions], len(starts))
+        violated: tuple[ViolatedConstraint, ...] = ()
+        if status is Status.INFEASIBLE and solutions:
+            least = min(solutions, key=lambda x: _violation(nlp, x[2]))
+            violated = _violated(nlp, least[2])
+        msg = {
+            Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
+            "the constraints listed in violated_constraints",
+            Status.TIME_LIMIT: "the time limit was reached before any start converged",
+        }.get(status, "no start converged; try more starts or other bounds")
+        return DesignResult(
+            status=status.value,
+            setup=full_setup,
+            analysis=None,
+            objective_value=None,
+            active_constraints=(),
+            violated_constraints=violated,
+            message=msg,
+            **shared,
+        )
+    best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
+    s_best = best.x[: nlp.n_z] * nlp.scale
+    best_setup = _api(study, s_best)
+    analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
+    status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
+    active = _active(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
+    return DesignResult(
+        status=status.value,
+        setup=best_setup,
+        analysis=analysis,
+        objective_value=best_value,
+        active_constraints=active,
+        violated_constraints=(),
+        message=f"best of {len(solved)} converged starts; {len(outcomes)} of {len(starts)} "
+        f"run ({stop_reason})",
+        **shared,
+    )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One multistart by one method: its NLP (the layout its solutions are in), every
+    start's outcome and solution, and why it stopped."""
+
+    method: str
+    hessian: str
+    nlp: DesignNLP
+    outcomes: list[StartOutcome]
+    solutions: list[tuple[Status, float, Any, int]]
+    iterations: int
+    stop_reason: str
+
+    @property
+    def best(self) -> float | None:
+        good = [v for st, v, _, _ in self.solutions if st.solved and math.isfinite(v)]
+        return min(good) if good else None
+
+
+def _rows(nlp: DesignNLP) -> DesignNLP:
+    """The same design NLP with its epigraph in rows, for the SQP."""
+    return build_nlp(replace(nlp.structure, epigraph="rows"))
+
+
+def _better(a: _Run, b: _Run, settings: DesignSettings) -> _Run:
+    """The run with the lower best objective, or, where the two agree within
+    ``agree_rtol``, the one that took fewer iterations in all (an SQP iteration costs no
+    more than an interior-point one).  Iterations, not seconds: the choice must not depend
+    on how busy the machine was, so that every worker of a service makes the same one and
+    answers a request alike."""
+    if a.best is None or b.best is None:
+        return a if b.best is None else b
+    tol = settings.agree_rtol * max(abs(a.best), abs(b.best), 1e-300)
+    if abs(a.best - b.best) > tol:
+        return a if a.best < b.best else b
+    return a if a.iterations <= b.iterations else b
+
+
+def _comparable(a: _Run, b: _Run) -> bool:
+    """Whether two runs say which method serves a structure: both ran to their own end
+    (not the time limit) and one converged (an infeasible lab says nothing of it)."""
+    cut = "the time limit was reached"
+    return a.stop_reason != cut and b.stop_reason != cut and (a.best, b.best) != (None, None)
+
+
+def _multistart(
+    study: Study,
+    nlp: DesignNLP,
+    method: str,
+    settings: DesignSettings,
+    starts: list[FloatArray],
+    p: FloatArray,
+    box_z: tuple[FloatArray, FloatArray],
+    t_begin: float,
+) -> _Run:
+    """Run the planned starts with one method until they agree (``settings.agree`` and
+    ``agree_share``), the time limit passes, or every start has run."""
+    lbz, ubz = box_z
     lbx = np.concatenate([lbz, np.zeros(nlp.n_t + nlp.n_zeta)])
     ubx = np.concatenate([ubz, np.full(nlp.n_t + nlp.n_zeta, infinity())])
     lbg, ubg = nlp.g_lower, np.minimum(nlp.g_upper, infinity())
     bounds_ = (lbx, ubx, lbg, ubg)
+    hessian: str | None = "bfgs"
+    solver: Any
+    if method == "sqp":
+        solver = get_sqp_solver(nlp, settings)
+    else:
+        hessian = hessian_choice(nlp, settings)
+        solver = get_solver(nlp, settings, hessian or "exact")
 
     outcomes: list[StartOutcome] = []
-    solutions = []
+    solutions: list[tuple[Status, float, Any, int]] = []
     iterations = 0
     stop_reason = "every start ran"
-    best: float | None = None
     measure_at = 1 if len(starts) > 1 else 0
     for i, z0 in enumerate(starts):
         start_api = _api(study, z0 * nlp.scale)
@@ -298,73 +454,25 @@ def optimize(
         best = min(good) if good else None
         if settings.on_start is not None:
             settings.on_start(i + 1, len(starts), best, time.perf_counter() - t_begin)
-        if settings.agree and best is not None and not settings.runs_every_start(nlp.x.numel()):
+        if settings.agree and best is not None:
             agreeing = sum(
                 1 for v in good if v - best <= settings.agree_rtol * max(abs(best), 1e-300)
             )
-            if agreeing >= settings.agree and i + 1 < len(starts):
+            share = agreeing / len(good)
+            if agreeing >= settings.agree and share >= settings.agree_share and i + 1 < len(starts):
                 stop_reason = (
-                    f"{agreeing} converged starts agree on the best objective within "
-                    f"{settings.agree_rtol:g} (relative)"
+                    f"{agreeing} of {len(good)} converged starts agree on the best objective "
+                    f"within {settings.agree_rtol:g} (relative)"
                 )
                 break
-
-    solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
-    elapsed = 1000.0 * (time.perf_counter() - t_begin)
-    shared = dict(
-        initial=initial,
-        initial_objective_value=f_init,
-        objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit) for q in study.estimates},
-        measure=objective.measure,
-        form=objective.form,
-        weights=weights,
-        free=free_names,
-        bounds=box,
-        starts=tuple(outcomes),
-        successful_starts=len(solved),
-        iterations=iterations,
-        time_ms=elapsed,
-        hessian=hessian or "exact",
-        starts_planned=len(starts),
-        stop_reason=stop_reason,
-    )
-    if not solved:
-        status = _failure_status([x[0] for x in solutions], len(starts))
-        violated: tuple[ViolatedConstraint, ...] = ()
-        if status is Status.INFEASIBLE and solutions:
-            least = min(solutions, key=lambda x: _violation(nlp, x[2]))
-            violated = _violated(nlp, least[2])
-        msg = {
-            Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
-            "the constraints listed in violated_constraints",
-            Status.TIME_LIMIT: "the time limit was reached before any start converged",
-        }.get(status, "no start converged; try more starts or other bounds")
-        return DesignResult(
-            status=status.value,
-            setup=full_setup,
-            analysis=None,
-            objective_value=None,
-            active_constraints=(),
-            violated_constraints=violated,
-            message=msg,
-            **shared,
-        )
-    best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
-    s_best = best.x[: nlp.n_z] * nlp.scale
-    best_setup = _api(study, s_best)
-    analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
-    status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
-    active = _active(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
-    return DesignResult(
-        status=status.value,
-        setup=best_setup,
-        analysis=analysis,
-        objective_value=best_value,
-        active_constraints=active,
-        violated_constraints=(),
-        message=f"best of {len(solved)} converged starts; {len(outcomes)} of {len(starts)} "
-        f"run ({stop_reason})",
-        **shared,
+    return _Run(
+        method,
+        hessian or "exact",
+        nlp,
+        outcomes,
+        solutions,
+        iterations,
+        stop_reason,
     )
 
 
@@ -477,7 +585,10 @@ def _x0(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> FloatArray:
     parts = [z0]
     if nlp.n_t:
         v = np.asarray(nlp.epigraph_init(s0, p).full()).ravel()
-        parts += [np.maximum(v, 0.0) + 1e-3, np.maximum(-v, 0.0) + 1e-3]
+        if nlp.structure.epigraph == "split":
+            parts += [np.maximum(v, 0.0) + 1e-3, np.maximum(-v, 0.0) + 1e-3]
+        else:
+            parts.append(np.abs(v) + 1e-3)
     if nlp.n_zeta:
         e = np.asarray(nlp.errors(s0, p).full()).ravel()
         w = p[nlp.param_layout["weights"]]

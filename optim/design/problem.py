@@ -5,7 +5,8 @@ Decision variables ``x = [z, t, zeta]``:
 * ``z`` — the set-up, scaled (``s = z * scale``: metres for lengths);
 * ``t`` — epigraph variables of the worst-case bound, ``t_qi >= |c_q J_qi Delta_i|`` so
   that ``sum_i t_qi`` is the bound without absolute values; held in split form
-  ``t = p + n``, ``p - n = c_q J_qi Delta_i``, ``p, n >= 0``.  Only for the pairs that can
+  ``t = p + n``, ``p - n = c_q J_qi Delta_i``, ``p, n >= 0`` for Ipopt, or as two rows
+  ``t -+ c_q J_qi Delta_i >= 0`` for the active-set SQP.  Only for the pairs that can
   move the objective: estimates with a nonzero weight (:attr:`Structure.active`) and, of
   their primitives, those whose sensitivity is not structurally zero.  The others'
   errors are computed for the answer only;
@@ -40,6 +41,7 @@ from optim.units import objective_factor, to_internal
 
 MEASURES = ("worst_case", "standard")
 FORMS = ("sum_of_squares", "max")
+EPIGRAPHS = ("split", "rows")
 _RULE_SCALE = 1e-3  # domain and lab rows in metres
 
 
@@ -54,6 +56,10 @@ class Structure:
     n_src: int
     active: tuple[bool, ...] = ()
     """Per estimate: does its weight count (nonzero)?  ``()`` means every estimate."""
+    epigraph: str = "split"
+    """How ``t >= |v|`` is held: ``"split"`` (``t = p + n``, ``p - n = v``, ``p, n >= 0``:
+    bounds, which cost an interior-point method less than rows) or ``"rows"`` (``t - v >= 0``
+    and ``t + v >= 0``: half the variables, which an active-set QP pays for)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,6 +123,8 @@ def build_nlp(st: Structure) -> DesignNLP:
         raise InvalidInput("objective.measure", f"must be one of {list(MEASURES)}")
     if st.form not in FORMS:
         raise InvalidInput("objective.form", f"must be one of {list(FORMS)}")
+    if st.epigraph not in EPIGRAPHS:
+        raise ValueError(f"epigraph must be one of {list(EPIGRAPHS)}")
     n_s = len(study.setup)
     n_b = len(study.inputs)
     n_tot = st.n_src + built.n_obs
@@ -173,33 +181,45 @@ def build_nlp(st: Structure) -> DesignNLP:
     n_t = n_zeta = 0
     pairs: list[tuple[int, int]] = []
     if st.measure == "worst_case":
-        # The epigraph t_qi >= |v_qi| in split form: t = p + n with p - n = v, p, n >= 0.
-        # At a minimum p n = 0, so p + n = |v|; the bounds on p, n cost Ipopt less than two
-        # inequality rows per term (a third smaller KKT system, ~20 % faster a start).
+        # The epigraph t_qi >= |v_qi|, in split form (t = p + n with p - n = v, p, n >= 0:
+        # at a minimum p n = 0, so p + n = |v|; the bounds on p, n cost Ipopt less than two
+        # inequality rows per term, a third smaller KKT system, ~20 % faster a start) or as
+        # rows (t - v >= 0, t + v >= 0: half the variables, for the active-set SQP).
         # Terms only where v_qi is not structurally zero, for the weighted estimates.
         pairs = [
             (act[r], j) for r in range(n_a) for j in range(n_tot) if not signed_z[r, j].is_zero()
         ]
         n_v = len(pairs)
-        pos, neg = ca.SX.sym("pos", n_v), ca.SX.sym("neg", n_v)
-        parts += [pos, neg]
-        n_t = 2 * n_v
         row_of = {q: r for r, q in enumerate(act)}
         flat_signed = ca.vertcat(
             *[signed_z[row_of[q], j] / err_scale[q] for q, j in pairs]
         )  # in units of err_scale: all near one
-        g_rows.append(flat_signed - (pos - neg))
-        names += ["epigraph"] * n_v
-        kinds += ["epigraph"] * n_v
-        fields += [""] * n_v
-        texts += [""] * n_v
-        lower += [0.0] * n_v
-        upper += [0.0] * n_v
+        if st.epigraph == "split":
+            pos, neg = ca.SX.sym("pos", n_v), ca.SX.sym("neg", n_v)
+            parts += [pos, neg]
+            n_t = 2 * n_v
+            terms = pos + neg
+            g_rows.append(flat_signed - (pos - neg))
+            lower += [0.0] * n_v
+            upper += [0.0] * n_v
+            n_rows = n_v
+        else:
+            terms = ca.SX.sym("t", n_v)
+            parts.append(terms)
+            n_t = n_v
+            g_rows += [terms - flat_signed, terms + flat_signed]
+            n_rows = 2 * n_v
+            lower += [0.0] * n_rows
+            upper += [np.inf] * n_rows
+        names += ["epigraph"] * n_rows
+        kinds += ["epigraph"] * n_rows
+        fields += [""] * n_rows
+        texts += [""] * n_rows
         summing = ca.DM.zeros(n_a, n_v)  # e_q = sum of its terms
         for t, (q, _) in enumerate(pairs):
             summing[row_of[q], t] = 1.0
         err_a = ca.vertcat(*[err_scale[i] for i in act])
-        e_z = (summing @ (pos + neg)) * err_a
+        e_z = (summing @ terms) * err_a
         e_sq = e_z**2
     else:
         e_sq = ca.diag(jac_z @ cov @ jac_z.T)

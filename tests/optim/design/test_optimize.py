@@ -24,8 +24,7 @@ INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
 
 @pytest.fixture(scope="module")
 def best():  # type: ignore[no-untyped-def]
-    # the early stop on (the pre-calibration's NLP is below the default size for it)
-    return optimize(PRECALIBRATION, setup=INITIAL, settings=DesignSettings(agree_min_variables=0))
+    return optimize(PRECALIBRATION, setup=INITIAL)
 
 
 def _grid_best(points_per_axis: int) -> float:
@@ -66,11 +65,19 @@ def test_every_start_runs_without_agreement_and_the_early_stop_loses_nothing(bes
     assert best.objective_value <= every.objective_value * (1 + 1e-6)
 
 
-def test_a_small_nlp_runs_every_planned_start_by_default(best) -> None:  # type: ignore[no-untyped-def]
-    default = optimize(PRECALIBRATION, setup=INITIAL)
-    assert len(default.starts) == default.starts_planned == 8
-    assert default.stop_reason == "every start ran"
-    assert default.objective_value <= best.objective_value * (1 + 1e-6)
+def test_the_multistart_goes_on_while_its_starts_scatter_over_local_optima() -> None:
+    # joint stiffness: its starts reach four local optima, and three of the first six agree
+    # on the best so far (59.33) before the seventh finds 57.88; the share rule (70 % of the
+    # converged starts must agree) keeps the multistart going, a bare count would not
+    pre = analyze(PRECALIBRATION).source
+    every = optimize(JOINT_STIFFNESS, inputs=pre, settings=DesignSettings(agree=0))
+    default = optimize(JOINT_STIFFNESS, inputs=pre)
+    count_only = optimize(JOINT_STIFFNESS, inputs=pre, settings=DesignSettings(agree_share=1e-3))
+    values = sorted({round(s.objective_value, 4) for s in every.starts if s.objective_value})
+    assert len(values) >= 3  # the premise: the starts scatter
+    assert default.objective_value == pytest.approx(every.objective_value, rel=1e-9)
+    assert count_only.objective_value > every.objective_value * (1 + 1e-3)
+    assert "agree" in count_only.stop_reason and len(count_only.starts) < 8
 
 
 def test_the_request_that_measures_the_hessians_gets_the_answer_of_the_later_ones(
