@@ -55,7 +55,46 @@ class Solution:
     time_s: float
 
 
-class IpoptSolver:
+class _NlpSolver:
+    """A built ``casadi.nlpsol`` re-solved with new parameters; subclasses name its status."""
+
+    nlp: DesignNLP
+    _solver: ca.Function
+
+    def _status(self, stats: dict[str, Any], x: FloatArray) -> tuple[Status, str]:
+        raise NotImplementedError
+
+    def solve(
+        self,
+        x0: FloatArray,
+        p: FloatArray,
+        lbx: FloatArray,
+        ubx: FloatArray,
+        lbg: FloatArray,
+        ubg: FloatArray,
+    ) -> Solution:
+        t0 = time.perf_counter()
+        try:
+            r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:  # CasADi's own failure: an answer, not a crash
+            return _failed(self.nlp, x0, exc, t0)
+        stats = self._solver.stats()
+        x = np.asarray(r["x"].full(), dtype=float).ravel()
+        status, solver_status = self._status(stats, x)
+        return Solution(
+            status=status,
+            solver_status=solver_status,
+            x=x,
+            f=float(r["f"]),
+            g=np.asarray(r["g"].full(), dtype=float).ravel(),
+            lam_x=np.asarray(r["lam_x"].full(), dtype=float).ravel(),
+            lam_g=np.asarray(r["lam_g"].full(), dtype=float).ravel(),
+            iterations=int(stats.get("iter_count", 0)),
+            time_s=time.perf_counter() - t0,
+        )
+
+
+class IpoptSolver(_NlpSolver):
     """Ipopt on a :class:`DesignNLP` with exact derivatives from CasADi."""
 
     def __init__(self, nlp: DesignNLP, settings: DesignSettings, hessian: str = "exact") -> None:
@@ -99,35 +138,12 @@ class IpoptSolver:
             "design", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts
         )
 
-    def solve(
-        self,
-        x0: FloatArray,
-        p: FloatArray,
-        lbx: FloatArray,
-        ubx: FloatArray,
-        lbg: FloatArray,
-        ubg: FloatArray,
-    ) -> Solution:
-        t0 = time.perf_counter()
-        try:
-            r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        except RuntimeError as exc:  # CasADi's own failure: an answer, not a crash
-            return _failed(self.nlp, x0, exc, t0)
-        stats = self._solver.stats()
-        return Solution(
-            status=from_ipopt(str(stats.get("return_status", ""))),
-            solver_status=str(stats.get("return_status", "")),
-            x=np.asarray(r["x"].full(), dtype=float).ravel(),
-            f=float(r["f"]),
-            g=np.asarray(r["g"].full(), dtype=float).ravel(),
-            lam_x=np.asarray(r["lam_x"].full(), dtype=float).ravel(),
-            lam_g=np.asarray(r["lam_g"].full(), dtype=float).ravel(),
-            iterations=int(stats.get("iter_count", 0)),
-            time_s=time.perf_counter() - t0,
-        )
+    def _status(self, stats: dict[str, Any], x: FloatArray) -> tuple[Status, str]:
+        name = str(stats.get("return_status", ""))
+        return from_ipopt(name), name
 
 
-class SqpSolver:
+class SqpSolver(_NlpSolver):
     """SQP (CasADi ``sqpmethod``: damped BFGS, DAQP QPs, line search) on a small
     :class:`DesignNLP` whose epigraph is held in rows.  Same interface as
     :class:`IpoptSolver`; interpreted (its function evaluations are a tenth of a start,
@@ -157,39 +173,14 @@ class SqpSolver:
             "design_sqp", "sqpmethod", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts
         )
 
-    def solve(
-        self,
-        x0: FloatArray,
-        p: FloatArray,
-        lbx: FloatArray,
-        ubx: FloatArray,
-        lbg: FloatArray,
-        ubg: FloatArray,
-    ) -> Solution:
-        t0 = time.perf_counter()
-        try:
-            r = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        except RuntimeError as exc:
-            return _failed(self.nlp, x0, exc, t0)
-        stats = self._solver.stats()
-        x = np.asarray(r["x"].full(), dtype=float).ravel()
+    def _status(self, stats: dict[str, Any], x: FloatArray) -> tuple[Status, str]:
         # sqpmethod's statuses are not Ipopt's: success is its own flag, anything else did
         # not converge (a non-finite iterate is an error)
         if not np.all(np.isfinite(x)):
             status = Status.ERROR
         else:
             status = Status.OPTIMAL if stats.get("success") else Status.NOT_CONVERGED
-        return Solution(
-            status=status,
-            solver_status=f"sqpmethod: {stats.get('return_status', '')}",
-            x=x,
-            f=float(r["f"]),
-            g=np.asarray(r["g"].full(), dtype=float).ravel(),
-            lam_x=np.asarray(r["lam_x"].full(), dtype=float).ravel(),
-            lam_g=np.asarray(r["lam_g"].full(), dtype=float).ravel(),
-            iterations=int(stats.get("iter_count", 0)),
-            time_s=time.perf_counter() - t0,
-        )
+        return status, f"sqpmethod: {stats.get('return_status', '')}"
 
 
 def _failed(nlp: DesignNLP, x0: FloatArray, exc: Exception, t0: float) -> Solution:
