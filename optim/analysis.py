@@ -183,8 +183,9 @@ def resolve_lab(study: Study, lab: Mapping[str, float] | None) -> dict[str, floa
 
 
 def setup_vector(study: Study, setup: Mapping[str, float]) -> FloatArray:
-    """Internal set-up vector (mm, rad) from API values."""
-    return np.array([setup[v.name] * to_internal(v.unit) for v in study.setup])
+    """Internal set-up vector (mm, rad) from API values; a variable the set-up leaves out
+    (one the structure does not read) takes its default."""
+    return np.array([setup.get(v.name, v.default) * to_internal(v.unit) for v in study.setup])
 
 
 def lab_vector(study: Study, lab: Mapping[str, float]) -> FloatArray:
@@ -508,10 +509,11 @@ def analyze(
         estimator=batch_estimator(built, s, instrument, inputs, estimator, lin.own),
         origin=study.name,
     )
+    used = set(study.used_setup(built.options))
     return Analysis(
         study=study.name,
         estimator=estimator,
-        setup=full_setup,
+        setup={k: v for k, v in full_setup.items() if k in used},  # what the model reads
         lab=full_lab,
         estimates=tuple(estimates),
         covariance_names=study.estimate_names,

@@ -309,7 +309,7 @@ def optimize(
         }.get(status, "no start converged; try more starts or other bounds")
         return DesignResult(
             status=status.value,
-            setup=full_setup,
+            setup=dict(initial.setup),
             analysis=None,
             objective_value=None,
             active_constraints=(),
@@ -319,7 +319,7 @@ def optimize(
         )
     best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
     s_best = best.x[: nlp.n_z] * nlp.scale
-    best_setup = _api(study, s_best)
+    best_setup = {k: v for k, v in _api(study, s_best).items() if k in initial.setup}
     analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
     status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
     active = _active(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
