@@ -42,6 +42,7 @@ NAMES = (
     "link_parameters",
     "joint_angle",
     "joint_stiffness",
+    "link_compliance",
 )
 
 
@@ -116,7 +117,7 @@ def main() -> None:
     )
     for name in NAMES:
         study = STUDIES[name]
-        inputs = None if name == "precalibration" else pre.source
+        inputs = pre.source if study.inputs else None
         # as `caldoe serve` and the CLI run it: compiled NLPs (built before timing)
         settings = DesignSettings(starts=args.starts, compiled=True, compile_wait=True)
         optimize(study, inputs=inputs, settings=settings)  # builds the NLP and the solver

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # the studies package imports this module
 
 
 #: The kinds of reading an instrument makes (each with its resolution).
-READING_KINDS = ("azimuth", "elevation", "length", "encoder", "load", "lever")
+READING_KINDS = ("azimuth", "elevation", "length", "encoder", "load", "lever", "deflection")
 
 
 @dataclass(frozen=True)
@@ -42,11 +42,16 @@ class Instrument:
         Resolution of the robot's joint encoders, arc-seconds (a PUMA 560 count is about
         0.006 deg = 21.6"); it applies to joint positions read from the robot.
     load_N, lever_mm : float
-        Accuracy of a calibrated load (newtons) and of its lever arm about the joint (mm:
-        the joint centre's error), for the joint-stiffness study.
+        Accuracy of a calibrated load (newtons) and of a distance from the joint centre
+        (mm: the joint centre's error; a load's lever, a dial gauge's place), for the
+        joint-stiffness and link-compliance studies.
+    dial_gauge_mm : float
+        Resolution of the dial gauges that read a link's deflection (mm), for the
+        link-compliance study.
     degrees_of_freedom : mapping
         Degrees of freedom ``nu`` of the standard uncertainty of each kind of reading
-        (``azimuth``, ``elevation``, ``length``, ``encoder``, ``load``, ``lever``); a kind
+        (``azimuth``, ``elevation``, ``length``, ``encoder``, ``load``, ``lever``,
+        ``deflection``); a kind
         left out is type B with ``nu`` infinite.  A type-A uncertainty from the mean of
         ``n`` repeated readings has ``nu = n - 1`` (GUM G.3).  The estimates' effective
         degrees of freedom follow by Welch-Satterthwaite (GUM G.4).
@@ -59,11 +64,19 @@ class Instrument:
     encoder_arcsec: float = 21.6
     load_N: float = 0.5
     lever_mm: float = 0.5
+    dial_gauge_mm: float = 0.01
     degrees_of_freedom: Mapping[str, float] = field(default_factory=dict)
     _lengths: tuple[tuple[str, float], ...] = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("azimuth_arcsec", "elevation_arcsec", "encoder_arcsec", "load_N", "lever_mm"):
+        for name in (
+            "azimuth_arcsec",
+            "elevation_arcsec",
+            "encoder_arcsec",
+            "load_N",
+            "lever_mm",
+            "dial_gauge_mm",
+        ):
             _check_resolution(f"instrument.{name}", getattr(self, name))
         if isinstance(self.length_mm, Mapping):
             for key, value in self.length_mm.items():
@@ -97,6 +110,8 @@ class Instrument:
             return float(self.load_N)
         if spec.kind == "lever":
             return float(self.lever_mm)
+        if spec.kind == "deflection":
+            return float(self.dial_gauge_mm)
         if spec.kind == "length":
             if not isinstance(self.length_mm, Mapping):
                 return float(self.length_mm)

@@ -20,6 +20,7 @@ _TO_INTERNAL = {
     "N": 1.0,
     "N*mm/rad": 1.0,
     "N*m/deg": 1000.0 * 180.0 / math.pi,
+    "N*m^2": 1e6,  # flexural rigidity E I, internally N*mm^2
 }
 
 #: Units in which the design objective measures an error of a quantity of the given unit:

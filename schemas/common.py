@@ -55,13 +55,21 @@ class Instrument(Strict):
         "0.006 deg = 21.6); applies to joint positions read from the robot.",
     )
     load_accuracy_N: Annotated[float, Field(ge=0, le=1e5)] = Field(
-        0.5, description="Accuracy of a calibrated load, newtons (joint stiffness)."
+        0.5,
+        description="Accuracy of a calibrated load, newtons (joint stiffness, link compliance).",
     )
     lever_accuracy_mm: LengthAccuracy = Field(
-        0.5, description="Accuracy of the load's lever arm about the joint, mm."
+        0.5,
+        description="Accuracy of a distance from the joint centre, mm: a load's lever arm, a "
+        "dial gauge's place along the link.",
+    )
+    dial_gauge_resolution_mm: LengthAccuracy = Field(
+        0.01,
+        description="Resolution of the dial gauges that read a link's deflection, mm "
+        "(link compliance; a common dial indicator: 0.01).",
     )
     degrees_of_freedom: dict[
-        Literal["azimuth", "elevation", "length", "encoder", "load", "lever"],
+        Literal["azimuth", "elevation", "length", "encoder", "load", "lever", "deflection"],
         Annotated[float, Field(ge=1, le=1e9)],
     ] = Field(
         default_factory=dict,

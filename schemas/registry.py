@@ -17,7 +17,7 @@ from schemas.joints import (
     JointMisalignmentRequest,
     TransmissionErrorRequest,
 )
-from schemas.requests import PointRequest, PrecalibrationRequest
+from schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
 from schemas.robot_studies import (
     JointAngleRequest,
     JointOrientationRequest,
@@ -33,6 +33,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "joint_angle": JointAngleRequest,
     "joint_stiffness": JointStiffnessRequest,
     "link_parameters": LinkParametersRequest,
+    "link_compliance": LinkComplianceRequest,
     "positioning_accuracy": PositioningAccuracyRequest,
     "misalignment": MisalignmentRequest,
     "inverse_kinematics": InverseKinematicsRequest,

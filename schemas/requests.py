@@ -7,7 +7,7 @@ defaults; default bounds are the thesis lab's (``GET /v1/studies`` lists them).
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -186,3 +186,76 @@ def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:
         if key not in names:
             raise ValueError(f"weights: unknown estimate {key!r}; expected one of {list(names)}")
     return v
+
+
+# --- link compliance ------------------------------------------------------------------------
+
+LinkComplianceVar = Literal[
+    "L", "x_1", "x_2", "x_3", "x_4", "x_5", "x_6", "P_1", "P_2", "P_3", "P_4", "EI", "K",
+]  # fmt: skip
+
+_Load = Annotated[float, Field(gt=0, le=1e5)]
+
+
+class LinkComplianceSetup(Strict):
+    """Where the load hangs and the dial gauges stand (mm from the joint centre), the loads
+    (N), and the link's and joint's true stiffness (not chosen)."""
+
+    L: Millimetres | None = Field(None, description="Distance of the load, mm (800).")
+    x_1: Millimetres | None = Field(None, description="Dial gauge 1, mm (150); x_i <= L.")
+    x_2: Millimetres | None = Field(None, description="Dial gauge 2, mm (300).")
+    x_3: Millimetres | None = Field(None, description="Dial gauge 3, mm (450).")
+    x_4: Millimetres | None = Field(None, description="Dial gauge 4, mm (600).")
+    x_5: Millimetres | None = Field(None, description="Dial gauge 5, mm (700).")
+    x_6: Millimetres | None = Field(None, description="Dial gauge 6, mm (800).")
+    P_1: _Load | None = Field(None, description="Load 1, N (50).")
+    P_2: _Load | None = Field(None, description="Load 2, N (100).")
+    P_3: _Load | None = Field(None, description="Load 3, N (75).")
+    P_4: _Load | None = Field(None, description="Load 4, N (25).")
+    EI: float | None = Field(
+        None,
+        gt=0,
+        le=1e9,
+        description="True flexural rigidity, N*m^2 (default 2.03e5: an aluminium tube of "
+        "100/80 mm diameter).",
+    )
+    K: float | None = Field(
+        None,
+        gt=0,
+        le=1e7,
+        description="True stiffness of the joint the link turns about, N*m/deg (default "
+        "448.6: PUMA joint 4, thesis 5.5.2).",
+    )
+
+
+class LinkComplianceLab(Strict):
+    link_length_mm: Millimetres | None = Field(
+        None, gt=0, description="Length of the link: L <= it (default 900)."
+    )
+    min_gauge_spacing_mm: Millimetres | None = Field(
+        None, ge=0, description="Smallest distance between two dial gauges, mm (50)."
+    )
+    max_torque_Nm: float | None = Field(
+        None, gt=0, le=1e6, description="The joint's maximum static torque, N*m (100)."
+    )
+
+
+class LinkComplianceRequest(_Common):
+    """A link's flexural rigidity E I from dial-gauge deflections under known loads (4.6,
+    eq. 4.6.1), with the joint's own turn under the load fitted beside it."""
+
+    estimate_names: ClassVar[tuple[str, ...]] = ("EI", "K")
+
+    study: Literal["link_compliance"] = Field(description="The study.")
+    gauges: int = Field(
+        3, ge=2, le=6, description="Dial gauges used, x_1 .. x_n (two at least: two unknowns)."
+    )
+    loads: int = Field(2, ge=1, le=4, description="Loads used, P_1 .. P_m.")
+    setup: LinkComplianceSetup = Field(default_factory=LinkComplianceSetup)
+    lab: LinkComplianceLab = Field(default_factory=LinkComplianceLab)
+    free: list[LinkComplianceVar] | None = Field(
+        None, description="Set-up variables to optimize (default L and the used x_i, P_k)."
+    )
+    bounds: dict[LinkComplianceVar, tuple[float, float]] | None = Field(
+        None, description="[low, high] per variable (mm, N)."
+    )

@@ -26,6 +26,7 @@ def instrument(spec: wire.Instrument) -> Instrument:
         encoder_arcsec=spec.encoder_resolution_arcsec,
         load_N=spec.load_accuracy_N,
         lever_mm=spec.lever_accuracy_mm,
+        dial_gauge_mm=spec.dial_gauge_resolution_mm,
         degrees_of_freedom=dict(spec.degrees_of_freedom),
     )
 

@@ -28,15 +28,23 @@ def warm_catalogue() -> list[tuple[str, str]]:
     for name in _designable():
         t0 = time.perf_counter()
         try:
-            body: dict[str, object] = {"study": name, "solver": {"starts": 1}}
-            if name != "precalibration":  # the chained studies' default input
-                body["precalibration"] = {"study": "precalibration"}
-            req = actions.parse(body)
+            req = actions.parse(default_request(name))
             actions.optimize(req, None, compiled=True, compile_wait=True)
             out.append((name, f"ready in {time.perf_counter() - t0:.1f} s"))
         except actions.RequestError as exc:  # a default that needs more input: skip it
             out.append((name, f"skipped: {exc}"))
     return out
+
+
+def default_request(name: str) -> dict[str, object]:
+    """The default design request of a study: one start, and the chained studies'
+    baseline from the default pre-calibration."""
+    from optim.studies import STUDIES
+
+    body: dict[str, object] = {"study": name, "solver": {"starts": 1}}
+    if STUDIES[name].inputs:
+        body["precalibration"] = {"study": "precalibration"}
+    return body
 
 
 def _designable() -> list[str]:

@@ -30,6 +30,7 @@ from optim.studies.base import (
 from optim.studies.joint_angle import JOINT_ANGLE
 from optim.studies.joint_orientation import JOINT_ORIENTATION
 from optim.studies.joint_stiffness import JOINT_STIFFNESS
+from optim.studies.link_compliance import LINK_COMPLIANCE
 from optim.studies.link_parameters import LINK_PARAMETERS
 from optim.studies.point import POINT
 from optim.studies.precalibration import PRECALIBRATION
@@ -44,6 +45,7 @@ STUDIES: dict[str, Study] = {
         LINK_PARAMETERS,
         JOINT_ANGLE,
         JOINT_STIFFNESS,
+        LINK_COMPLIANCE,
     )
 }
 
@@ -79,6 +81,7 @@ __all__ = [
     "JOINT_ANGLE",
     "JOINT_ORIENTATION",
     "JOINT_STIFFNESS",
+    "LINK_COMPLIANCE",
     "LINK_PARAMETERS",
     "POINT",
     "PRECALIBRATION",

@@ -416,3 +416,33 @@ def test_an_item_cancelled_by_a_closing_pool_is_a_503_to_retry() -> None:
     r = worker_answer(False, error_json("cancelled", "the pool was closed under this item"))
     assert r.status_code == 503 and r.headers["retry-after"] == "1"
     assert json.loads(r.body)["detail"] == "the pool was closed under this item"
+
+
+def test_link_compliance_is_served(client: TestClient) -> None:
+    body = example("link_compliance.json")
+    r = client.post("/v1/studies/link_compliance/analyze", json=body)
+    assert r.status_code == 200, r.text
+    est = r.json()["estimates"]
+    assert est["EI"]["value"] == pytest.approx(202867.0, rel=1e-9)
+    assert est["EI"]["unit"] == "N*m^2"
+    names = [o["name"] for o in r.json()["observations"]]
+    assert names[:6] == ["Y_1_1", "Y_2_1", "Y_3_1", "Y_1_2", "Y_2_2", "Y_3_2"]
+    r = client.post(
+        "/v1/studies/link_compliance/optimize",
+        json={**body, "monte_carlo": None, "solver": {"starts": 4}},
+    )
+    assert r.status_code == 200 and r.json()["status"] == "optimal", r.text
+    assert r.json()["estimates"]["EI"]["worst_case"] < est["EI"]["worst_case"]
+    bad = {**body, "gauges": 1}
+    r = client.post("/v1/studies/link_compliance/analyze", json=bad)
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["gauges"]
+
+
+def test_the_warm_up_builds_every_designable_studys_default_request() -> None:
+    from service import actions
+    from service.warm import _designable, default_request
+
+    names = _designable()
+    assert "link_compliance" in names and "precalibration" in names
+    for name in names:  # a request that parses: none is skipped for its own body
+        actions.parse(default_request(name))
