@@ -62,6 +62,19 @@ class MisalignmentCovariance(Strict):
     matrix: list[list[float]] = Field(description="Covariance in deg^2 and mm^2 (and products).")
 
 
+class DriveSpec(Strict):
+    """The ideal torques drive the misaligned robot: open loop, or with a joint PD law."""
+
+    kp: list[Annotated[float, Field(ge=0, le=1e9)]] | None = Field(
+        None,
+        description="Proportional gain per joint on the planned joints, N m/deg (N/mm for a "
+        "prismatic joint); none or zeros: open loop.",
+    )
+    kd: list[Annotated[float, Field(ge=0, le=1e9)]] | None = Field(
+        None, description="Derivative gain per joint, N m s/deg (N s/mm)."
+    )
+
+
 class DynamicsRequest(RobotAtPose):
     """Torques of the ideal and the misaligned robot making the same joint motion."""
 
@@ -79,6 +92,13 @@ class DynamicsRequest(RobotAtPose):
     path: DynamicsPath = Field(description="The motion.")
     misalignment_covariance: MisalignmentCovariance | None = Field(
         None, description="Uncertainty of the misalignments: the torques' uncertainty follows."
+    )
+    drive: DriveSpec | None = Field(
+        None,
+        description="Also drive the misaligned robot with the ideal robot's torques (forward "
+        "dynamics) and report the path deviation that follows. The torques are interpolated "
+        "linearly between the samples: more path.samples, a lower floor "
+        "(drive.max_ideal_tracking_error).",
     )
 
 
@@ -106,6 +126,30 @@ class TorqueSample(_Out):
     )
 
 
+class DriveSample(_Out):
+    time_s: float
+    joint_deviation: list[float] = Field(
+        description="Misaligned minus ideal robot, both driven alike, degrees (mm)."
+    )
+    tool_deviation_mm: float = Field(description="|tool - planned tool position|, mm.")
+    kinematic_tool_deviation_mm: float = Field(
+        description="The same had the misaligned robot followed the planned joints exactly."
+    )
+
+
+class DriveResult(_Out):
+    kp: list[float] = Field(description="The gains used, N m/deg (N/mm).")
+    kd: list[float] = Field(description="N m s/deg (N s/mm).")
+    max_joint_deviation: list[float] = Field(description="Per joint, degrees (mm).")
+    max_tool_deviation_mm: float
+    max_kinematic_tool_deviation_mm: float
+    max_ideal_tracking_error: list[float] = Field(
+        description="How far the ideal robot under the same drive strays from its own plan, "
+        "degrees (mm): the floor of the comparison (open loop it grows with the time step)."
+    )
+    samples: list[DriveSample]
+
+
 class DynamicsResponse(_Out):
     study: str
     robot: str
@@ -115,3 +159,6 @@ class DynamicsResponse(_Out):
     shares: list[TorqueShare] = Field(description="Each misalignment alone, largest first.")
     samples: list[TorqueSample]
     units: list[str] = Field(description="Each joint's torque unit.")
+    drive: DriveResult | None = Field(
+        None, description="With drive: the misaligned robot driven by the ideal torques."
+    )

@@ -26,7 +26,7 @@ driving the misaligned one).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -246,20 +246,74 @@ class Dynamics:
         ps = ca.SX.sym("p", 5 * n)
         ode = ca.vertcat(x[n:], self.functions["qdd"](x[:n], x[n:], u, ps))
         taus = np.zeros((times.size - 1, n)) if tau is None else np.asarray(tau, dtype=float)
-        states = [np.concatenate([q0, qd0]).astype(float)]
-        steps: dict[float, ca.Function] = {}  # one integrator per interval length
-        for k in range(times.size - 1):
-            dt = float(times[k + 1] - times[k])
-            if dt not in steps:
-                steps[dt] = ca.integrator(
-                    "fd",
-                    "cvodes",
-                    {"x": x, "p": ca.vertcat(u, ps), "ode": ode},
-                    0.0,
-                    dt,
-                    {"abstol": tol, "reltol": tol},
-                )
-            r = steps[dt](x0=states[-1], p=np.concatenate([taus[k], params]))
-            states.append(np.asarray(r["xf"]).ravel())
-        out = np.array(states)
+        dae = {"x": x, "p": ca.vertcat(u, ps), "ode": ode}
+        x0 = np.concatenate([q0, qd0]).astype(float)
+        out = _march(dae, x0, times, lambda k, _: np.concatenate([taus[k], params]), tol)
         return out[:, :n], out[:, n:]
+
+    def drive(
+        self,
+        times: FloatArray,
+        tau_ff: FloatArray,
+        q_ref: FloatArray,
+        qd_ref: FloatArray,
+        kp: FloatArray,
+        kd: FloatArray,
+        p: FloatArray | None = None,
+        tol: float = 1e-9,
+    ) -> tuple[FloatArray, FloatArray]:
+        """The robot driven along a planned motion: joint positions and rates at ``times``.
+
+        The torque is the feedforward ``tau_ff`` plus a joint PD law,
+        ``tau = tau_ff + Kp (q_ref - q) + Kd (qd_ref - qd)``, with ``tau_ff``, ``q_ref`` and
+        ``qd_ref`` (one row per sample, SI) interpolated linearly between the samples
+        (first-order hold) and ``Kp, Kd`` per joint (N m/rad, N m s/rad; N/m, N s/m); zero
+        gains drive open loop.  The motion starts on the plan (``q_ref[0], qd_ref[0]``) and
+        is integrated by CVODES interval by interval.
+        """
+        n = self.robot.dof
+        times = np.asarray(times, dtype=float)
+        params = self.robot.nominal_parameters if p is None else np.asarray(p, dtype=float)
+        x = ca.SX.sym("x", 2 * n)
+        t = ca.SX.sym("t")
+        dt = ca.SX.sym("dt")
+        ends = [ca.SX.sym(name, n, 2) for name in ("u", "qr", "qdr")]  # (start, end) columns
+        gains = ca.SX.sym("k", 2 * n)
+        ps = ca.SX.sym("p", 5 * n)
+        w = t / dt
+        u, qr, qdr = ((1 - w) * e[:, 0] + w * e[:, 1] for e in ends)
+        tau = u + gains[:n] * (qr - x[:n]) + gains[n:] * (qdr - x[n:])
+        ode = ca.vertcat(x[n:], self.functions["qdd"](x[:n], x[n:], tau, ps))
+        pvec = ca.vertcat(dt, *(ca.vec(e) for e in ends), gains, ps)
+        k_all = np.concatenate([np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)])
+        tau_ff, q_ref, qd_ref = (np.asarray(a, dtype=float) for a in (tau_ff, q_ref, qd_ref))
+
+        def interval(k: int, h: float) -> FloatArray:
+            ends_k = [np.column_stack([a[k], a[k + 1]]).ravel(order="F") for a in plan]
+            return np.concatenate([[h], *ends_k, k_all, params])
+
+        plan = (tau_ff, q_ref, qd_ref)
+        dae = {"x": x, "t": t, "p": pvec, "ode": ode}
+        out = _march(dae, np.concatenate([q_ref[0], qd_ref[0]]), times, interval, tol)
+        return out[:, :n], out[:, n:]
+
+
+def _march(
+    dae: dict[str, ca.SX],
+    x0: FloatArray,
+    times: FloatArray,
+    params: Callable[[int, float], FloatArray],
+    tol: float,
+) -> FloatArray:
+    """Integrate ``dae`` by CVODES from ``x0`` interval by interval over ``times``, with the
+    parameters ``params(k, h)`` on interval ``k`` of length ``h``: the states at ``times``."""
+    states = [np.asarray(x0, dtype=float)]
+    steps: dict[float, ca.Function] = {}  # one integrator per interval length
+    for k in range(times.size - 1):
+        # equal steps differ in their last bits (linspace): one integrator serves them all
+        h = round(float(times[k + 1] - times[k]), 12)
+        if h not in steps:
+            steps[h] = ca.integrator("march", "cvodes", dae, 0.0, h, {"abstol": tol, "reltol": tol})
+        r = steps[h](x0=states[-1], p=params(k, h))
+        states.append(np.asarray(r["xf"]).ravel())
+    return np.array(states)

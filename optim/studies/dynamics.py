@@ -13,7 +13,14 @@ ideal joints), and the answer compares the torques each needs at every sample:
   torque on the path (seed 003's measure, Fig. IV.6 and Table IV.1);
 * each misalignment alone: its largest deviation per joint, the rows of Table IV.1;
 * with ``misalignment_covariance`` (e.g. from an identification), the torque's standard
-  uncertainty at each sample, to first order (``J_p Sigma J_p^T``, ``J_p`` by AD).
+  uncertainty at each sample, to first order (``J_p Sigma J_p^T``, ``J_p`` by AD);
+* with ``drive``, the other way round: the ideal robot's torques drive the misaligned robot
+  (forward dynamics ``M(q) q'' = tau - h(q, q')``, CVODES), open loop or with a joint PD
+  law on the planned motion, and the answer gives the path deviation that follows: the
+  joints' deviation from the ideal robot driven alike, and the tool's from the planned
+  path, with the part the misaligned kinematics alone would cause.  The ideal robot's own
+  deviation from its plan under the same drive is the floor of the comparison (the torques
+  are interpolated linearly between the samples).
 """
 
 from __future__ import annotations
@@ -210,6 +217,9 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         )
     shares.sort(key=lambda s: -max(s["max_deviation_percent"]))
     std = _torque_std(request, dyn, robot, q_dyn, qd, qdd, names)
+    drive = None
+    if request.get("drive") is not None:
+        drive = _drive(request["drive"], dyn, robot, times, q, q_dyn, qd, ideal, dp, units)
     samples = [
         {
             "time_s": float(times[k]),
@@ -230,6 +240,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "max_deviation_percent": [float(x) for x in 100 * np.max(np.abs(dev), axis=0) / scale],
         "shares": shares,
         "samples": samples,
+        "drive": drive,
         "units": ["N m" if link.type == "revolute" else "N" for link in robot.links],
     }
 
@@ -260,3 +271,54 @@ def _torque_std(request, dyn, robot, q, qd, qdd, names):  # type: ignore[no-unty
         j = np.asarray(jp(q[k], qd[k], qdd[k], p0))[:, idx]
         out[k] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", j, sigma, j), 0.0))
     return out
+
+
+def _gains(spec: Mapping[str, Any], key: str, n: int) -> np.ndarray:
+    values = spec.get(key)
+    if values is None:
+        return np.zeros(n)
+    arr = _matrix(values, f"drive.{key}").ravel()
+    if arr.size != n or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise InvalidInput(f"drive.{key}", f"needs {n} finite gains >= 0, one per joint")
+    return arr
+
+
+def _drive(  # type: ignore[no-untyped-def]
+    spec: Mapping[str, Any], dyn: Dynamics, robot: Robot, times, q, q_dyn, qd, ideal, dp, units
+) -> dict[str, Any]:
+    """The ideal torques driving the misaligned robot (and the ideal one, for the floor)."""
+    n = robot.dof
+    per_api = units * dyn.chain_to_si  # SI joint units per API unit (rad/deg, m/mm)
+    kp = _gains(spec, "kp", n) / per_api  # N m/deg -> N m/rad, N/mm -> N/m
+    kd = _gains(spec, "kd", n) / per_api
+    p0 = robot.nominal_parameters
+    q_ideal, _ = dyn.drive(times, ideal, q_dyn, qd, kp, kd, p0)
+    q_bent, _ = dyn.drive(times, ideal, q_dyn, qd, kp, kd, p0 + dp)
+    to_api = 1.0 / per_api
+    joint_dev = (q_bent - q_ideal) * to_api
+    floor = (q_ideal - q_dyn) * to_api
+    si_to_chain = 1.0 / dyn.chain_to_si
+    planned = robot.fk_many(q, p0)
+    tool = robot.fk_many(q_bent * si_to_chain, p0 + dp)
+    kinematic = robot.fk_many(q, p0 + dp)
+    tool_dev = np.linalg.norm(tool - planned, axis=1)
+    kin_dev = np.linalg.norm(kinematic - planned, axis=1)
+    if not (np.all(np.isfinite(joint_dev)) and np.all(np.isfinite(tool_dev))):
+        raise InvalidInput("drive", "the driven motion did not stay finite: add feedback gains")
+    return {
+        "kp": [float(x) for x in _gains(spec, "kp", n)],
+        "kd": [float(x) for x in _gains(spec, "kd", n)],
+        "max_joint_deviation": [float(x) for x in np.max(np.abs(joint_dev), axis=0)],
+        "max_tool_deviation_mm": float(tool_dev.max()),
+        "max_kinematic_tool_deviation_mm": float(kin_dev.max()),
+        "max_ideal_tracking_error": [float(x) for x in np.max(np.abs(floor), axis=0)],
+        "samples": [
+            {
+                "time_s": float(times[k]),
+                "joint_deviation": [float(x) for x in joint_dev[k]],
+                "tool_deviation_mm": float(tool_dev[k]),
+                "kinematic_tool_deviation_mm": float(kin_dev[k]),
+            }
+            for k in range(times.size)
+        ],
+    }

@@ -139,3 +139,45 @@ def test_malformed_numbers_are_refused_on_their_field(change: dict, field: str) 
     with pytest.raises(InvalidInput) as e:
         RUN({**EXAMPLE, **change})
     assert e.value.field == field
+
+
+def _driven(samples: int, drive: dict) -> dict:  # type: ignore[type-arg]
+    base = {"robot": "kermack_3dof", "joints": [0, 20, -40], "misalignments": ERRORS}
+    return RUN({**base, "path": {**PATH, "samples": samples}, "drive": drive})["drive"]
+
+
+def test_the_driven_comparison_converges_with_the_time_step() -> None:
+    """Open loop: the ideal robot's own drift from its plan (the torques held linear between
+    samples) falls with the square of the step, while the misaligned robot's deviation from
+    it settles: it is the misalignments' effect, not the integration's."""
+    coarse, fine = _driven(201, {}), _driven(801, {})
+    ratio = np.array(coarse["max_ideal_tracking_error"]) / np.array(
+        fine["max_ideal_tracking_error"]
+    )
+    assert np.all(ratio > 10)  # (800 / 200)^2 = 16 for a second-order hold error
+    np.testing.assert_allclose(fine["max_joint_deviation"], coarse["max_joint_deviation"], rtol=0.1)
+    # open loop the arm falls away: a 1-degree twist error moves the joints by degrees
+    assert max(fine["max_joint_deviation"]) > 1.0
+
+
+def test_with_feedback_the_tool_deviation_is_the_kinematic_one() -> None:
+    """A stiff joint PD law keeps the misaligned robot on the planned joints: what is left
+    of the tool's deviation is the misaligned kinematics' (seed 003: the dynamic effect of
+    misalignments is small), and ten times the gain leaves a tenth of the dynamic part (a
+    PD law's error under a torque error: Delta tau / Kp)."""
+    soft = _driven(41, {"kp": [500, 500, 500], "kd": [20, 20, 20]})
+    stiff = _driven(41, {"kp": [5000, 5000, 5000], "kd": [100, 100, 100]})
+    ratio = max(stiff["max_joint_deviation"]) / max(soft["max_joint_deviation"])
+    assert 0.05 < ratio < 0.2
+    assert max(soft["max_joint_deviation"]) < 1e-2  # degrees
+    for d in (soft, stiff):
+        assert d["max_tool_deviation_mm"] == pytest.approx(
+            d["max_kinematic_tool_deviation_mm"], rel=0.05
+        )
+    assert soft["kp"] == [500, 500, 500] and len(soft["samples"]) == 41
+
+
+def test_drive_gains_are_checked() -> None:
+    with pytest.raises(InvalidInput) as err:
+        _driven(41, {"kp": [1, 2]})
+    assert err.value.field == "drive.kp"
