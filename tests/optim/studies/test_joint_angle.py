@@ -84,7 +84,7 @@ def test_sensitivities_match_central_differences(pre) -> None:  # type: ignore[n
 @pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
 def test_monte_carlo_agrees_with_first_order(estimator: str) -> None:
     pre = analyze(PRECALIBRATION, estimator=estimator)
-    a = analyze(JOINT_ANGLE, inputs=pre.source, estimator=estimator, monte_carlo=(100_000, 7))
+    a = analyze(JOINT_ANGLE, inputs=pre.source, estimator=estimator, monte_carlo=(25_000, 7))
     assert a.monte_carlo is not None
     for name, ratio in a.monte_carlo.std_ratio.items():
         assert ratio == pytest.approx(1.0, abs=0.03), name

@@ -136,15 +136,16 @@ def test_sensitivities_match_central_differences() -> None:
 
 @pytest.mark.parametrize("estimator", ["closed_form", "least_squares"])
 def test_monte_carlo_agrees_with_first_order(estimator: str) -> None:
-    """100,000 draws of every raw reading (ruler marks, baseline, circle, encoder) through
-    the real estimators, pre-calibration included."""
+    """25,000 draws of every raw reading (ruler marks, baseline, circle, encoder) through
+    the real estimators, pre-calibration included: four standard errors of the ratio of
+    standard deviations, 4 / sqrt(2 N) = 0.018, leave 0.012 of the 0.03 for first order."""
     pre = analyze(PRECALIBRATION, estimator=estimator)
     a = analyze(
         JOINT_ORIENTATION,
         setup={"theta_x": 0.3, "theta_y": -0.2},
         inputs=pre.source,
         estimator=estimator,
-        monte_carlo=(100_000, 4),
+        monte_carlo=(25_000, 4),
     )
     assert a.monte_carlo is not None
     for name, ratio in a.monte_carlo.std_ratio.items():

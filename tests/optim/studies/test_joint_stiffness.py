@@ -96,7 +96,7 @@ def test_monte_carlo_agrees_with_first_order(estimator: str) -> None:
         lab={"max_torque_Nm": 1000},
         inputs=pre.source,
         estimator=estimator,
-        monte_carlo=(100_000, 9),
+        monte_carlo=(25_000, 9),
     )
     assert a.monte_carlo is not None
     assert a.monte_carlo.std_ratio["K"] == pytest.approx(1.0, abs=0.03)
