@@ -38,9 +38,33 @@ _KEYED_APP = create_app(
     ),
     dispatch=False,
 )
-keyed_schema = schemathesis.openapi.from_asgi(
-    "/openapi.json", _KEYED_APP, headers={"X-API-Key": KEY}
+#: With a key set, the job routes are fuzzed (a key scopes the jobs it sees); the study
+#: routes and POST /v1/jobs are the same code with the key or without, which the fuzz above
+#: covers, and building the strategy of POST /v1/jobs's union of every study's request takes
+#: 50 s: their refusal of a wrong key is checked route by route below.
+keyed_schema = (
+    schemathesis.openapi.from_asgi("/openapi.json", _KEYED_APP, headers={"X-API-Key": KEY})
+    .include(path_regex="^/v1/(jobs|health)")
+    .exclude(method="POST", path="/v1/jobs")
 )
+
+
+def test_every_route_refuses_a_wrong_key() -> None:
+    from fastapi.testclient import TestClient
+
+    routes = [
+        (method.upper(), path)
+        for path, item in _KEYED_APP.openapi()["paths"].items()
+        for method in item
+        if path != "/v1/health"
+    ]
+    assert len(routes) > 25  # every study's routes and the jobs'
+    with TestClient(_KEYED_APP) as client:
+        for method, path in routes:
+            url = path.replace("{job_id}", "some-job")
+            for headers in ({}, {"X-API-Key": "not-the-key"}):
+                r = client.request(method, url, json={}, headers=headers)
+                assert r.status_code == 401, (method, path, r.status_code)
 
 
 @keyed_schema.parametrize()
