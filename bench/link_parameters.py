@@ -47,13 +47,13 @@ def main() -> None:
     opts = {"misalignments": MIS}
     weights = {n: (1.0 if n in LINKS else 0.0) for n in STUDY.estimate_names}
 
-    def design():  # noqa: ANN202 - a DesignResult
+    def design(agree: int = 3):  # noqa: ANN202 - a DesignResult
         return optimize(
             STUDY,
             inputs=pre.source,
             free=FREE,
             objective=Objective(weights=weights),
-            settings=DesignSettings(starts=args.starts, seed=0),
+            settings=DesignSettings(starts=args.starts, seed=0, agree=agree),
             options=opts,
         )
 
@@ -110,8 +110,11 @@ def main() -> None:
     def g(z: np.ndarray) -> np.ndarray:
         return rule_values(nlp, full(z)[None, :], p)[0]
 
+    # SLSQP from every planned start (caldoe's multistart may stop before the last), as in
+    # bench/design_table.py
+    planned = design(agree=0).starts
     runs = []
-    for start in res.starts:
+    for start in planned:
         z0 = setup_vector(STUDY, resolve_setup(STUDY, start.start))[free_idx] / scale
         t0 = time.perf_counter()
         r = minimize(
@@ -136,12 +139,41 @@ def main() -> None:
         f"  grid {args.grid}^3 (one R)   {grid_best:.6f} mm^2  "
         f"({feasible} feasible, {t_grid:.1f} s)"
     )
-    print(f"  SLSQP (FD)          {slsqp_best:.6f} mm^2  ({t_slsqp:.1f} s for all starts)")
+    print(
+        f"  SLSQP (FD)          {slsqp_best:.6f} mm^2  ({t_slsqp:.1f} s for the "
+        f"{len(planned)} planned starts)"
+    )
     print("ratios")
     print(f"  objective grid / caldoe    {grid_best / ours:8.4f}")
     print(f"  objective SLSQP / caldoe   {slsqp_best / ours:8.4f}")
     print(f"  time SLSQP / caldoe        {t_slsqp / t_ours:8.2f}")
     print(f"  time grid / caldoe         {t_grid / t_ours:8.2f}")
+    _example()
+
+
+def _example() -> None:
+    """examples/link_parameters.json as `caldoe optimize` runs it, its free variables the
+    default (all ten designable): the whole default multistart and the median single start
+    (every start run), with the solver built."""
+    import json
+    import statistics
+    from pathlib import Path
+
+    from service import actions
+
+    body = json.loads((Path(__file__).parents[1] / "examples" / "link_parameters.json").read_text())
+    body["solver"] = {}  # the default multistart (8 starts), not the example's 4
+    actions.run(body, "optimize", compiled=True)  # builds the NLP and the solver
+    t0 = time.perf_counter()
+    r = actions.run(body, "optimize", compiled=True)
+    whole = time.perf_counter() - t0
+    every = actions.run({**body, "solver": {"agree": 0}}, "optimize", compiled=True)
+    median = statistics.median(s.time_ms for s in every.solver.starts)
+    print(
+        f"examples/link_parameters.json ({len(r.free)} free): whole multistart {whole:.2f} s "
+        f"({len(r.solver.starts)} of {r.solver.starts_planned} starts, {r.solver.method}; goal "
+        f"<= 1 s), median start {median:.0f} ms (goal <= 100 ms)"
+    )
 
 
 if __name__ == "__main__":
