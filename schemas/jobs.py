@@ -2,7 +2,8 @@
 
 A batch is ``{"requests": [...]}``; each item is a study request (as for ``analyze`` or
 ``optimize``) plus an optional client ``"id"``, repeated on its result line, and an
-``"action"``: ``"analyze"`` (default) or ``"optimize"``.
+``"action"``: ``"analyze"`` (default), ``"optimize"`` or ``"sweep"`` (a request with a
+``sweep`` block).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from schemas.registry import REQUEST_MODELS
 
-Action = Literal["analyze", "optimize"]
+Action = Literal["analyze", "optimize", "sweep"]
 
 
 def _item_model(name: str, base: type[BaseModel]) -> type[BaseModel]:
@@ -29,7 +30,10 @@ def _item_model(name: str, base: type[BaseModel]) -> type[BaseModel]:
                 description="Client's id of the item, repeated on its result line.",
             ),
         ),
-        action=(Action, Field("analyze", description="'analyze' (default) or 'optimize'.")),
+        action=(
+            Action,
+            Field("analyze", description="'analyze' (default), 'optimize' or 'sweep'."),
+        ),
     )
 
 
@@ -68,7 +72,7 @@ class ResultLine(BaseModel):
     index: int = Field(description="Position of the item in the submitted batch.")
     action: Action
     status: Literal["done", "failed", "cancelled"]
-    result: dict[str, Any] | None = Field(description="The analyze or optimize response.")
+    result: dict[str, Any] | None = Field(description="The analyze, optimize or sweep response.")
     error: dict[str, Any] | None = Field(
         description="Why the item failed: type, message and, for refused requests, field errors."
     )

@@ -21,6 +21,7 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
+from schemas.sweep import SweepSpec
 
 Estimator = Literal["closed_form", "least_squares"]
 
@@ -49,6 +50,9 @@ class _Common(Strict):
     monte_carlo: MonteCarloSpec | None = Field(None, description="Run a Monte Carlo check.")
     objective: Objective = Field(default_factory=Objective, description="optimize only.")
     solver: SolverOptions = Field(default_factory=SolverOptions, description="optimize only.")
+    sweep: SweepSpec | None = Field(
+        None, description="sweep only: the variable(s) to vary and over which values."
+    )
 
     #: The study's estimates: the names ``objective.weights`` may use.
     estimate_names: ClassVar[tuple[str, ...]] = ()

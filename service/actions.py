@@ -27,8 +27,10 @@ from optim.chain import InputSource
 from optim.design import optimize as core_optimize
 from optim.errors import InvalidInput
 from optim.studies import ANALYSIS_STUDIES, get_study
+from optim.sweep import sweep as core_sweep
 from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
 from service import convert
 
 ENGINE = threading.RLock()
@@ -192,7 +194,40 @@ def optimize(
     return convert.design_response(result, precal)
 
 
-ACTIONS = ("analyze", "optimize")
+@_engine
+def sweep(
+    req: BaseModel, time_limit_s: float | None = None, *, compiled: bool = False
+) -> SweepResponse:
+    """Sweep the request's ``sweep.axes``; with ``optimize_rest`` each point is a design,
+    and the sweep stops at ``time_limit_s`` (the answer then says it is not complete)."""
+    r: Any = req
+    if getattr(r, "sweep", None) is None:
+        raise RequestError(
+            [{"loc": ["sweep"], "msg": "give sweep.axes: what to vary", "type": "missing"}]
+        )
+    try:
+        inputs, _ = _inputs(r)
+        kw = _kwargs(r)
+        kw.pop("coverage", None)
+        kw.pop("monte_carlo", None)
+        result = core_sweep(
+            get_study(r.study),
+            [(a.name, a.points()) for a in r.sweep.axes],
+            inputs=inputs,
+            optimize_rest=r.sweep.optimize_rest,
+            free=r.free,
+            bounds=r.bounds,
+            objective=convert.objective(r.objective),
+            settings=convert.settings(r.solver, time_limit_s, compiled=compiled),
+            deadline=_deadline(time_limit_s),
+            **kw,
+        )
+    except InvalidInput as exc:
+        raise RequestError.from_invalid(exc) from exc
+    return convert.sweep_response(result)
+
+
+ACTIONS = ("analyze", "optimize", "sweep")
 
 
 def run(
@@ -204,10 +239,17 @@ def run(
     max_work: float | None = None,
     on_start: Progress | None = None,
 ) -> BaseModel:
-    """Parse and run ``action`` (``"analyze"`` or ``"optimize"``) on a decoded request."""
+    """Parse and run ``action`` (``"analyze"``, ``"optimize"`` or ``"sweep"``) on a
+    decoded request."""
     if action not in ACTIONS:
         raise RequestError(
-            [{"loc": ["action"], "msg": "must be 'analyze' or 'optimize'", "type": "value_error"}]
+            [
+                {
+                    "loc": ["action"],
+                    "msg": "must be 'analyze', 'optimize' or 'sweep'",
+                    "type": "value_error",
+                }
+            ]
         )
     req = parse(data)
     study = getattr(req, "study", None)
@@ -219,6 +261,8 @@ def run(
         return run_analysis_study(req, time_limit_s, max_work=max_work)
     if action == "analyze":
         return analyze(req, time_limit_s, max_work=max_work)
+    if action == "sweep":
+        return sweep(req, time_limit_s, compiled=compiled, max_work=max_work)
     return optimize(req, time_limit_s, compiled=compiled, max_work=max_work, on_start=on_start)
 
 

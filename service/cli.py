@@ -27,6 +27,7 @@ from typing import Any
 from pydantic import TypeAdapter, ValidationError
 
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
 from service import actions, tables
 
 EXIT_OK = 0
@@ -91,6 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     for name, text in (
         ("analyze", "predict the estimation errors of a set-up"),
         ("optimize", "find the set-up with the smallest estimation errors"),
+        ("sweep", "the estimation errors over one set-up variable, or two on a grid"),
     ):
         c = sub.add_parser(name, help=text, description=text)
         c.add_argument("file", help="request JSON file, or - for standard input")
@@ -155,6 +157,8 @@ def _single(args: argparse.Namespace) -> int:
         print(tables.optimize_table(response))
     elif isinstance(response, AnalyzeResponse):
         print(tables.analysis_table(response))
+    elif isinstance(response, SweepResponse):
+        print(tables.sweep_table(response))
     else:
         print(tables.STUDY_TABLES[response.study](response))
     return EXIT_OK
@@ -393,6 +397,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handlers = {
         "analyze": _single,
         "optimize": _single,
+        "sweep": _single,
         "serve": _serve,
         "batch": _batch,
         "schema": _schema,

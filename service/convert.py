@@ -11,8 +11,10 @@ from optim.chain import InputSource, given
 from optim.design import DesignResult, DesignSettings, Objective
 from optim.instruments import Instrument
 from optim.studies import Study
+from optim.sweep import SweepResult
 from schemas import common as wire
 from schemas import responses as out
+from schemas import sweep as sweep_out
 
 
 def instrument(spec: wire.Instrument) -> Instrument:
@@ -172,4 +174,30 @@ def design_response(
         bounds=r.bounds,
         active_constraints=[out.ActiveConstraint(**asdict(c)) for c in r.active_constraints],
         violated_constraints=[out.ViolatedConstraint(**asdict(c)) for c in r.violated_constraints],
+    )
+
+
+def sweep_response(r: SweepResult) -> sweep_out.SweepResponse:
+    return sweep_out.SweepResponse(
+        study=r.study,
+        estimator=r.estimator,
+        axes=[sweep_out.SweepAxisOut(name=a.name, values=list(a.values)) for a in r.axes],
+        units=r.units,
+        optimize_rest=r.optimize_rest,
+        points=[
+            sweep_out.SweepPointOut(
+                values=p.values,
+                status=p.status,
+                rules=list(p.rules),
+                estimates=None
+                if p.estimates is None
+                else {k: sweep_out.SweepEstimate(**asdict(v)) for k, v in p.estimates.items()},
+                setup=p.setup,
+                objective_value=p.objective_value,
+            )
+            for p in r.points
+        ],
+        time_ms=r.time_ms,
+        complete=r.complete,
+        message=r.message,
     )

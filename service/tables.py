@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -23,6 +24,33 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _g(x: float | None, digits: int = 6) -> str:
     return "-" if x is None else f"{x:.{digits}g}"
+
+
+def sweep_table(r: SweepResponse) -> str:
+    """One row per point: the swept values, each estimate's worst case and standard
+    uncertainty, and the status (with the rules a point breaks)."""
+    names = list(r.units)
+    swept = [a.name for a in r.axes]
+    headers = [*swept]
+    for n in names:
+        headers += [f"{n} worst", f"{n} std"]
+    headers.append("status")
+    rows = []
+    for p in r.points:
+        row = [_g(p.values[a]) for a in swept]
+        for n in names:
+            e = p.estimates[n] if p.estimates else None
+            row += [
+                _g(e.worst_case if e else None, 4),
+                _g(e.standard_uncertainty if e else None, 4),
+            ]
+        row.append(p.status + (f" ({', '.join(p.rules)})" if p.rules else ""))
+        rows.append(row)
+    units = ", ".join(f"{k} in {v}" for k, v in r.units.items())
+    title = (
+        f"{r.study} sweep ({r.estimator}{', other variables optimized' if r.optimize_rest else ''})"
+    )
+    return "\n".join([title, f"errors: {units}; {r.message}", _table(headers, rows)])
 
 
 def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:

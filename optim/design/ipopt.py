@@ -166,6 +166,9 @@ class SqpSolver(_NlpSolver):
             "hessian_approximation": "limited-memory",  # sqpmethod's dense damped BFGS
             "qpsol": "daqp",
             "qpsol_options": {"error_on_fail": False},
+            # a trial step outside the model's domain (a NaN row) is the line search's to
+            # reject, as Ipopt does: not a warning on the service's standard error
+            "show_eval_warnings": False,
         }
         opts.update(dict(settings.nlpsol_opts))
         self.nlp = nlp

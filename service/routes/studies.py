@@ -1,4 +1,4 @@
-"""The study catalogue and the synchronous analyze/optimize routes.
+"""The study catalogue and the synchronous analyze/optimize/sweep routes.
 
 Routes are made for every study that both the core's catalogue and the schemas know, so a
 new study appears here without touching this file.
@@ -18,6 +18,7 @@ from optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
 from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
 from service import actions
 from service.deps import OwnerDep
 from service.executors import SolvePool
@@ -35,7 +36,7 @@ _WORKER_STATUS = {"time_limit": 504, "memory_limit": 413, "cancelled": 503}
 def study_info(study: Study) -> StudyInfo:
     return StudyInfo(
         name=study.name,
-        actions=["analyze", "optimize"],
+        actions=["analyze", "optimize", "sweep"],
         title=study.title,
         reference=study.reference,
         setup=[
@@ -173,11 +174,22 @@ def make_router() -> APIRouter:
         async def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             return await run_heavy(http, "optimize", request)
 
+        async def sweep(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+            spec = request.sweep  # type: ignore[attr-defined]
+            if spec is not None and spec.optimize_rest:  # a design per point
+                return await run_heavy(http, "sweep", request)
+            settings = http.app.state.settings  # one batched evaluation: milliseconds
+            return _json(
+                actions.sweep(request, settings.request_time_limit_s, max_work=settings.max_work)
+            )
+
         # the annotations are strings (PEP 563); the body model is local, so set it here
-        analyze.__annotations__["request"] = optimize.__annotations__["request"] = model
+        for fn in (analyze, optimize, sweep):
+            fn.__annotations__["request"] = model
         for fn, action, model_out in (
             (analyze, "analyze", AnalyzeResponse),
             (optimize, "optimize", OptimizeResponse),
+            (sweep, "sweep", SweepResponse),
         ):
             register(study.name, action, fn, study.title, study.reference, model_out)
 

@@ -303,3 +303,30 @@ def test_optimize_prints_no_progress_when_standard_error_is_not_a_terminal(
 ) -> None:
     code, _, err = run(capsys, "optimize", str(EXAMPLES / "precalibration.json"))
     assert code == 0 and "caldoe: start" not in err
+
+
+def test_sweep_prints_a_table_and_runs_as_a_batch_item(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    body = {
+        "study": "precalibration",
+        "sweep": {"axes": [{"name": "L", "start": 1000, "stop": 2000, "num": 3}]},
+    }
+    request = tmp_path / "s.json"
+    request.write_text(json.dumps(body))
+    code, out, _ = run(capsys, "sweep", str(request), "--format", "table")
+    assert code == 0 and "precalibration sweep" in out and "L worst" in out
+    assert out.count(" ok") == 3
+    code, out, _ = run(capsys, "sweep", str(request))
+    assert code == 0 and len(json.loads(out)["points"]) == 3
+    batch = tmp_path / "b.json"
+    batch.write_text(json.dumps({"requests": [{**body, "id": "s", "action": "sweep"}]}))
+    lines = tmp_path / "out.jsonl"
+    code, _, _ = run(capsys, "batch", str(batch), "--out", str(lines), "--no-progress")
+    (line,) = [json.loads(x) for x in lines.read_text().splitlines()]
+    assert code == 0 and line["status"] == "done" and line["action"] == "sweep"
+    assert [p["values"]["L"] for p in line["result"]["points"]] == [1000, 1500, 2000]
+    # without a sweep block, a sweep is refused on that field
+    request.write_text(json.dumps({"study": "precalibration"}))
+    code, _, err = run(capsys, "sweep", str(request))
+    assert code != 0 and "sweep" in err and "Traceback" not in err

@@ -446,3 +446,39 @@ def test_the_warm_up_builds_every_designable_studys_default_request() -> None:
     assert "link_compliance" in names and "precalibration" in names
     for name in names:  # a request that parses: none is skipped for its own body
         actions.parse(default_request(name))
+
+
+def test_a_sweep_is_served_and_equals_the_analyses(client: TestClient) -> None:
+    body = {
+        "study": "precalibration",
+        "sweep": {"axes": [{"name": "Y1", "values": [1200, 1500, 2500]}]},
+    }
+    r = client.post("/v1/studies/precalibration/sweep", json=body)
+    assert r.status_code == 200, r.text
+    points = r.json()["points"]
+    assert [p["status"] for p in points] == ["lab", "ok", "ok"]  # Y1 >= 1400: focus
+    for p in points:
+        a = client.post(
+            "/v1/studies/precalibration/analyze",
+            json={"study": "precalibration", "setup": p["values"]},
+        ).json()
+        for name, e in a["estimates"].items():
+            assert p["estimates"][name]["worst_case"] == pytest.approx(e["worst_case"], rel=1e-12)
+    designed = client.post(
+        "/v1/studies/precalibration/sweep",
+        json={
+            **body,
+            "sweep": {**body["sweep"], "optimize_rest": True},
+            "solver": {"starts": 2},
+        },
+    )
+    assert designed.status_code == 200, designed.text
+    first, *rest = designed.json()["points"]
+    assert first["status"] == "infeasible" and first["estimates"] is None  # Y1 below focus
+    assert all(p["status"] == "ok" and p["objective_value"] is not None for p in rest)
+    bad = client.post(
+        "/v1/studies/precalibration/sweep",
+        json={**body, "sweep": {"axes": [{"name": "L", "start": 1}]}},
+    )
+    assert bad.status_code == 422 and bad.json()["errors"][0]["loc"][:3] == ["sweep", "axes", 0]
+    assert "sweep" in client.get("/v1/studies").json()["data"][0]["actions"]

@@ -1,0 +1,100 @@
+"""Sweeps: a study request's errors over one set-up variable, or two on a grid.
+
+The request is the study's own (``analyze``/``optimize``) with a ``sweep`` block; the
+answer gives every point's estimates (value, worst case, standard uncertainty) and marks
+the points outside the model's domain or the lab.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.common import Strict
+
+_Value = Annotated[float, Field(ge=-1e7, le=1e7)]
+
+
+class SweepAxis(Strict):
+    """A swept set-up variable: explicit ``values``, or ``start``, ``stop`` and ``num``
+    evenly spaced (API units: mm, degrees, N)."""
+
+    name: str = Field(max_length=40, description="The set-up variable, e.g. 'L' or 'R_p'.")
+    values: list[_Value] | None = Field(None, min_length=1, max_length=10_000)
+    start: _Value | None = None
+    stop: _Value | None = None
+    num: int | None = Field(None, ge=1, le=10_000, description="Points from start to stop.")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> SweepAxis:
+        ranged = (self.start, self.stop, self.num)
+        if self.values is None and None in ranged:
+            raise ValueError("give values, or start, stop and num")
+        if self.values is not None and any(x is not None for x in ranged):
+            raise ValueError("give values or a range, not both")
+        return self
+
+    def points(self) -> list[float]:
+        if self.values is not None:
+            return list(self.values)
+        assert self.start is not None and self.stop is not None and self.num is not None
+        if self.num == 1:
+            return [self.start]
+        step = (self.stop - self.start) / (self.num - 1)
+        return [self.start + i * step for i in range(self.num)]
+
+
+class SweepSpec(Strict):
+    """What ``sweep`` varies; the rest of the request stays as given."""
+
+    axes: list[SweepAxis] = Field(
+        min_length=1, max_length=2, description="One variable, or two on a grid."
+    )
+    optimize_rest: bool = Field(
+        False,
+        description="Re-optimize the other free variables at each point (warm-started from "
+        "the neighbour): the best error reachable for each swept value.",
+    )
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SweepEstimate(_Out):
+    value: float
+    worst_case: float
+    standard_uncertainty: float
+
+
+class SweepPointOut(_Out):
+    values: dict[str, float] = Field(description="The swept variables' values at the point.")
+    status: str = Field(
+        description="'ok'; 'lab' (computed, a lab rule breaks); 'domain' (outside the model's "
+        "domain: no errors); 'singular'; 'not_run' (the time limit came first); with "
+        "optimize_rest a design status such as 'infeasible'."
+    )
+    rules: list[str] = Field(description="The rules the point breaks.")
+    estimates: dict[str, SweepEstimate] | None
+    setup: dict[str, float] = Field(description="The whole set-up at the point.")
+    objective_value: float | None = Field(None, description="With optimize_rest.")
+
+
+class SweepAxisOut(_Out):
+    name: str
+    values: list[float]
+
+
+class SweepResponse(_Out):
+    study: str
+    estimator: str
+    axes: list[SweepAxisOut]
+    units: dict[str, str] = Field(description="Each estimate's unit.")
+    optimize_rest: bool
+    points: list[SweepPointOut] = Field(
+        description="Row-major over the axes: the last axis varies fastest."
+    )
+    time_ms: float
+    complete: bool = Field(description="False: the time limit stopped the sweep.")
+    message: str
