@@ -38,7 +38,7 @@ from optim.errors import InvalidInput
 from optim.fastcall import evaluate_rows
 from optim.instruments import Instrument
 from optim.propagation.observations import stack
-from optim.propagation.sensitivity import implicit_jacobian
+from optim.propagation.sensitivity import implicit_jacobians
 from optim.studies.base import Study
 from optim.units import to_internal
 
@@ -229,16 +229,12 @@ def _batched(  # type: ignore[no-untyped-def]
         q[inside] = q0[inside]
         jm_in, jb_in = jm[inside], jb[inside]
     else:
-        jm_in = np.zeros((int(inside.sum()), k, m0.shape[1]))
-        jb_in = np.zeros((int(inside.sum()), k, b0.size))
-        for j, i in enumerate(np.flatnonzero(inside)):  # small solves: one per point
-            try:
-                du_dm, du_db = implicit_jacobian(hu[i], hb[i], _weight(own))
-            except InvalidInput:
-                singular[i] = True
-                continue
-            qi, gu, gb = _from_unknowns(built, u0[i], b0)
-            q[i], jm_in[j], jb_in[j] = qi, gu @ du_dm, gu @ du_db + gb
+        du_dm, du_db, ok = implicit_jacobians(hu[inside], hb[inside], _weight(own))
+        qi, gu_t, gb_t = evaluate_rows(built.from_unknowns, u0[inside], b[inside])
+        gu, gb = np.swapaxes(gu_t, 1, 2), np.swapaxes(gb_t, 1, 2)
+        q[inside] = qi
+        jm_in, jb_in = gu @ du_dm, gu @ du_db + gb
+        singular[np.flatnonzero(inside)[~ok]] = True
     jac[inside] = np.concatenate([jb_in @ inputs.jacobian, jm_in], axis=2) if inputs else jm_in
     with np.errstate(all="ignore"):
         singular |= inside & ~np.all(np.isfinite(jac) & np.isfinite(q[:, :, None]), axis=(1, 2))
@@ -272,12 +268,6 @@ def _batched(  # type: ignore[no-untyped-def]
             lab_broken = tuple(r.name for r, ok in zip(built.lab_rules, lab_ok[i]) if not ok)
         points.append(SweepPoint(rows[i], "lab" if lab_broken else "ok", lab_broken, est, shown))
     return points
-
-
-def _from_unknowns(built, u, b):  # type: ignore[no-untyped-def]
-    out = built.from_unknowns(u, b)
-    q = np.asarray(out[0]).ravel()
-    return q, np.asarray(out[1]), np.asarray(out[2])
 
 
 def _optimized(  # type: ignore[no-untyped-def]

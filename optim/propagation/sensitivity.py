@@ -45,13 +45,27 @@ def implicit_jacobian(
     du_dm : ndarray, shape (k, n)
     du_db : ndarray, shape (k, p)
     """
+    gain, du_db, ok = implicit_jacobians(h_u[None], h_b[None], weight)
+    if not ok[0]:
+        raise InvalidInput("setup", "the unknowns are not identifiable at this geometry")
+    return gain[0], du_db[0]
+
+
+def implicit_jacobians(
+    h_u: FloatArray, h_b: FloatArray, weight: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`implicit_jacobian` at N points at once: ``h_u`` (N, n, k), ``h_b`` (N, n, p),
+    one weight.  Returns ``du_dm`` (N, k, n), ``du_db`` (N, k, p) and, per point, whether
+    the unknowns are identifiable there (where not, the rows are NaN)."""
     root = np.linalg.cholesky(0.5 * (weight + weight.T)).T  # W = root^T root
     a = root @ h_u
-    norms = np.linalg.norm(a, axis=0)
-    if not np.all(np.isfinite(a)) or np.any(norms == 0):
-        raise InvalidInput("setup", "the unknowns are not identifiable at this geometry")
-    a = a / norms  # unit columns: the same estimate, a well-conditioned system
-    if np.linalg.cond(a) > 1e12:
-        raise InvalidInput("setup", "the unknowns are not identifiable at this geometry")
-    gain = (np.linalg.pinv(a) @ root) / norms[:, None]
-    return gain, -gain @ h_b
+    norms = np.linalg.norm(a, axis=1)  # (N, k)
+    ok = np.all(np.isfinite(a), axis=(1, 2)) & np.all(norms > 0, axis=1)
+    safe = np.where(norms > 0, norms, 1.0)
+    a = np.where(ok[:, None, None], a / safe[:, None, :], 0.0)  # unit columns: well conditioned
+    with np.errstate(all="ignore"):
+        ok &= np.linalg.cond(a) <= 1e12
+    gain = np.full((h_u.shape[0], h_u.shape[2], h_u.shape[1]), np.nan)
+    if ok.any():
+        gain[ok] = (np.linalg.pinv(a[ok]) @ root) / safe[ok][:, :, None]
+    return gain, -gain @ h_b, ok
