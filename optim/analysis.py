@@ -29,6 +29,7 @@ from optim.instruments import Instrument
 from optim.least_squares import solve_batch
 from optim.propagation import measures, regions
 from optim.propagation import montecarlo as mc
+from optim.propagation.intermediate import thesis_worst_case
 from optim.propagation.observations import (
     FloatArray,
     ObservationBlock,
@@ -68,6 +69,9 @@ class EstimateResult:
     contributions: tuple[Contribution, ...]
     degrees_of_freedom: float | None = None
     """Welch-Satterthwaite's effective degrees of freedom (GUM G.4); None: infinite."""
+    thesis_intermediate: float | None = None
+    """The thesis's worst case (Appendix B): intermediates' bounds summed as independent
+    (:mod:`optim.propagation.intermediate`); closed form only, else None."""
 
 
 @dataclass(frozen=True)
@@ -406,6 +410,12 @@ def analyze(
     res_units = _resolution_units(built, instrument, inputs)
     fres = np.array([to_internal(x) for x in res_units])  # resolution unit -> internal
 
+    thesis = None
+    if estimator == "closed_form":
+        wc_in = np.zeros(0)
+        if inputs is not None:
+            wc_in = np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
+        thesis = thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in)
     estimates = []
     for i, q in enumerate(study.estimates):
         contribs = tuple(
@@ -432,6 +442,7 @@ def analyze(
                 coverage_factor=kp,
                 contributions=contribs,
                 degrees_of_freedom=float(nu_eff[i]) if math.isfinite(nu_eff[i]) else None,
+                thesis_intermediate=None if thesis is None else float(thesis[i] * fq[i]),
             )
         )
     cov_api = cov_q * np.outer(fq, fq)

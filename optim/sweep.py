@@ -37,6 +37,7 @@ from optim.design import DesignSettings, Objective, optimize
 from optim.errors import InvalidInput
 from optim.fastcall import evaluate_rows
 from optim.instruments import Instrument
+from optim.propagation.intermediate import thesis_worst_cases
 from optim.propagation.observations import stack
 from optim.propagation.sensitivity import implicit_jacobians
 from optim.studies.base import Study
@@ -59,6 +60,8 @@ class PointEstimate:
     value: float
     worst_case: float
     standard_uncertainty: float
+    thesis_intermediate: float | None = None
+    """Appendix B's worst case (:mod:`optim.propagation.intermediate`), closed form only."""
 
 
 @dataclass(frozen=True)
@@ -242,7 +245,13 @@ def _batched(  # type: ignore[no-untyped-def]
         var = np.einsum("nkj,jl,nkl->nk", jac, allobs.covariance, jac)
     u = np.sqrt(np.clip(var, 0.0, None))
     fq = np.array([1.0 / to_internal(x.unit) for x in study.estimates])
-    q, wc, u = q * fq, wc * fq, u * fq
+    thesis = np.full((n, k), np.nan)
+    if estimator == "closed_form" and inside.any():
+        wc_in = np.zeros(0)
+        if inputs is not None:
+            wc_in = np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
+        thesis[inside] = thesis_worst_cases(built, m0[inside], b[inside], own.half_widths, wc_in)
+    q, wc, u, thesis = q * fq, wc * fq, u * fq, thesis * fq
     names = [x.name for x in study.estimates]
     lab_ok = lab_vals >= -1e-6
     points = []
@@ -260,7 +269,12 @@ def _batched(  # type: ignore[no-untyped-def]
             points.append(SweepPoint(rows[i], "singular", (), None, shown))
             continue
         est = {
-            name: PointEstimate(float(q[i, c]), float(wc[i, c]), float(u[i, c]))
+            name: PointEstimate(
+                float(q[i, c]),
+                float(wc[i, c]),
+                float(u[i, c]),
+                float(thesis[i, c]) if estimator == "closed_form" else None,
+            )
             for c, name in enumerate(names)
         }
         lab_broken = ()
@@ -322,7 +336,9 @@ def _optimized(  # type: ignore[no-untyped-def]
             points.append(SweepPoint(row, r.status, (), None, dict(r.setup)))
             continue
         est = {
-            e.name: PointEstimate(e.value, e.worst_case, e.standard_uncertainty)
+            e.name: PointEstimate(
+                e.value, e.worst_case, e.standard_uncertainty, e.thesis_intermediate
+            )
             for e in r.analysis.estimates
         }
         status = "ok" if r.status == "optimal" else r.status

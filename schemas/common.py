@@ -111,8 +111,11 @@ class Objective(Strict):
     Errors enter in objective units: mm for lengths, arc-seconds for angles.
     """
 
-    measure: Literal["worst_case", "standard"] = Field(
-        "worst_case", description="The thesis's worst-case bound, or the GUM standard uncertainty."
+    measure: Literal["worst_case", "standard", "thesis_intermediate"] = Field(
+        "worst_case",
+        description="The worst-case bound propagated exactly from the primitive readings, the "
+        "GUM standard uncertainty, or the worst case as the thesis's Appendix B sums it "
+        "(intermediates' bounds added as independent; closed-form estimator only).",
     )
     form: Literal["sum_of_squares", "max"] = Field(
         "sum_of_squares",

@@ -84,7 +84,17 @@ class Contribution(Out):
 class Estimate(Out):
     value: float = Field(description="Estimate at the exact readings of the set-up.")
     unit: str
-    worst_case: float = Field(description="The thesis's worst-case linear bound.")
+    worst_case: float = Field(
+        description="The thesis's worst-case linear bound, propagated exactly from every "
+        "primitive reading (eq. 5.2.2 over the primitives, correlations kept)."
+    )
+    thesis_intermediate: float | None = Field(
+        None,
+        description="The worst case as the thesis's Appendix B computes it: the "
+        "intermediates' own bounds (L, gamma1, gamma2; each triangulated point's X, Y, Z; the "
+        "direct readings) summed as independent. An upper bound of worst_case, equal to it "
+        "for the pre-calibration; what the thesis's printed figures follow. Closed form only.",
+    )
     standard_uncertainty: float = Field(description="GUM standard uncertainty.")
     expanded_uncertainty: float = Field(description="k_p x standard uncertainty.")
     coverage: float = Field(description="Coverage probability p of the expanded uncertainty.")

@@ -66,6 +66,9 @@ class SweepEstimate(_Out):
     value: float
     worst_case: float
     standard_uncertainty: float
+    thesis_intermediate: float | None = Field(
+        None, description="The thesis's Appendix B worst case (closed form only)."
+    )
 
 
 class SweepPointOut(_Out):

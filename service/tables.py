@@ -63,16 +63,14 @@ def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
             _g(e.value, 8),
             e.unit,
             _g(e.worst_case, 4),
+            _g(e.thesis_intermediate, 4),
             _g(e.standard_uncertainty, 4),
             _g(e.expanded_uncertainty, 4),
         ]
         for name, e in r.estimates.items()
     ]
-    parts.append(
-        _table(
-            ["estimate", "value", "unit", "worst-case", "std. u", f"U ({any_e.coverage:g})"], rows
-        )
-    )
+    headers = ["estimate", "value", "unit", "worst-case", "thesis (B)", "std. u"]
+    parts.append(_table([*headers, f"U ({any_e.coverage:g})"], rows))
     top = []
     for name, e in r.estimates.items():
         main = max(e.contributions, key=lambda c: abs(c.variance_share))

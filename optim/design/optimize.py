@@ -537,6 +537,11 @@ def design_problem(
         cov=allobs.covariance,
         weights=weights,
         lab=lab_vector(study, lab),
+        wc_inputs=(
+            np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
+            if inputs is not None
+            else np.zeros(0)
+        ),
     )
     s_init = setup_vector(study, initial.setup)
     unscaled = pack_parameters(nlp, **params)

@@ -35,11 +35,12 @@ import numpy as np
 
 from optim.errors import InvalidInput
 from optim.fastcall import evaluate, evaluate_rows
+from optim.propagation.intermediate import intermediate_function
 from optim.propagation.observations import FloatArray
 from optim.studies.base import BuiltStudy
 from optim.units import objective_factor, to_internal
 
-MEASURES = ("worst_case", "standard")
+MEASURES = ("worst_case", "standard", "thesis_intermediate")
 FORMS = ("sum_of_squares", "max")
 EPIGRAPHS = ("split", "rows")
 _RULE_SCALE = 1e-3  # domain and lab rows in metres
@@ -114,6 +115,31 @@ def _jacobian_total(st: Structure, s: ca.SX, b0: ca.SX, jsrc: ca.SX, cov: ca.SX)
     return ca.horzcat(jb @ jsrc, jm) if n_own else jb @ jsrc
 
 
+def _thesis_terms(st: Structure, s: ca.SX, b0: ca.SX, delta: ca.SX, wc_inputs: ca.SX) -> ca.SX:
+    """The terms of Appendix B's worst case (:mod:`optim.propagation.intermediate`), one
+    column each, so that ``sum |terms|`` is the measure: a product of two magnitudes is the
+    magnitude of the product, ``|dG/dP| |dP/dm| = |dG/dP dP/dm|``, so the thesis's nested
+    sums are one sum of absolute values, which the worst case's epigraph takes as it is."""
+    if st.estimator != "closed_form":
+        raise InvalidInput(
+            "objective.measure", "thesis_intermediate goes with the closed_form estimator"
+        )
+    built = st.built
+    own = delta[st.n_src :]
+    m0 = built.readings(s, b0)
+    jp, jd, jb, dp_dm, dp_db = intermediate_function(built)(m0, b0)
+    cols = []
+    for v in range(jp.shape[1]):  # every point coordinate, through each of its sources
+        for i in range(dp_dm.shape[1]):
+            if not dp_dm[v, i].is_zero():
+                cols.append(jp[:, v] * dp_dm[v, i] * own[i])
+        for j in range(dp_db.shape[1]):
+            cols.append(jp[:, v] * dp_db[v, j] * wc_inputs[j])
+    cols += [jd[:, i] * own[i] for i in range(jd.shape[1])]
+    cols += [jb[:, j] * wc_inputs[j] for j in range(jb.shape[1])]
+    return ca.horzcat(*cols)
+
+
 @lru_cache(maxsize=64)  # structures come from requests: bounded
 def build_nlp(st: Structure) -> DesignNLP:
     """Build the symbolic NLP of a structure (cached)."""
@@ -141,6 +167,7 @@ def build_nlp(st: Structure) -> DesignNLP:
         "obj_scale": 1,
         "err_scale": k,
         "zeta_scale": 1,
+        "wc_inputs": n_b,
     }
     layout, i = {}, 0
     for name, size in groups.items():
@@ -156,16 +183,21 @@ def build_nlp(st: Structure) -> DesignNLP:
     obj_scale = p[layout["obj_scale"]]
     err_scale = p[layout["err_scale"]]  # typical error of each estimate (objective units)
     zeta_scale = p[layout["zeta_scale"]]
+    wc_inputs = p[layout["wc_inputs"]]  # the inputs' own worst cases (thesis measure)
 
     scale = np.array([v.scale * to_internal(v.unit) for v in study.setup])
     c = np.array([objective_factor(q.unit) for q in study.estimates])
 
     s_sym = ca.SX.sym("s", n_s)
     jac = ca.diag(ca.DM(c)) @ _jacobian_total(st, s_sym, b0, jsrc, cov)  # objective units
-    signed = jac * ca.repmat(delta.T, k, 1)  # c_q J_qi Delta_i
+    if st.measure == "thesis_intermediate":
+        signed = ca.diag(ca.DM(c)) @ _thesis_terms(st, s_sym, b0, delta, wc_inputs)
+    else:
+        signed = jac * ca.repmat(delta.T, k, 1)  # c_q J_qi Delta_i
     wc = ca.sum2(ca.fabs(signed))
     var = ca.diag(jac @ cov @ jac.T)
-    err = wc if st.measure == "worst_case" else ca.sqrt(var)
+    bounded = st.measure in ("worst_case", "thesis_intermediate")
+    err = wc if bounded else ca.sqrt(var)
     true_obj = ca.sum1(w * err**2) if st.form == "sum_of_squares" else ca.mmax(w * err)
 
     act = [i for i, a in enumerate(st.active) if a] or list(range(k))
@@ -180,14 +212,17 @@ def build_nlp(st: Structure) -> DesignNLP:
     parts = [z]
     n_t = n_zeta = 0
     pairs: list[tuple[int, int]] = []
-    if st.measure == "worst_case":
+    if bounded:
         # The epigraph t_qi >= |v_qi|, in split form (t = p + n with p - n = v, p, n >= 0:
         # at a minimum p n = 0, so p + n = |v|; the bounds on p, n cost Ipopt less than two
         # inequality rows per term, a third smaller KKT system, ~20 % faster a start) or as
         # rows (t - v >= 0, t + v >= 0: half the variables, for the active-set SQP).
         # Terms only where v_qi is not structurally zero, for the weighted estimates.
         pairs = [
-            (act[r], j) for r in range(n_a) for j in range(n_tot) if not signed_z[r, j].is_zero()
+            (act[r], j)
+            for r in range(n_a)
+            for j in range(signed_z.shape[1])
+            if not signed_z[r, j].is_zero()
         ]
         n_v = len(pairs)
         row_of = {q: r for r, q in enumerate(act)}
@@ -229,7 +264,7 @@ def build_nlp(st: Structure) -> DesignNLP:
         zeta = ca.SX.sym("zeta")
         parts.append(zeta)
         n_zeta = 1
-        if st.measure == "worst_case":
+        if bounded:
             g_rows.append(zeta - w_a * e_z / zeta_scale)
         else:
             g_rows.append(zeta**2 - w_a**2 * e_sq / zeta_scale**2)
@@ -308,6 +343,7 @@ def pack_parameters(
     obj_scale: float = 1.0,
     err_scale: FloatArray | None = None,
     zeta_scale: float = 1.0,
+    wc_inputs: FloatArray | None = None,
 ) -> FloatArray:
     """The numeric parameter vector (column-major matrices, as CasADi reshapes)."""
     values = {
@@ -320,6 +356,7 @@ def pack_parameters(
         "obj_scale": [obj_scale],
         "err_scale": np.ones(len(weights)) if err_scale is None else err_scale,
         "zeta_scale": [zeta_scale],
+        "wc_inputs": np.zeros(len(b0)) if wc_inputs is None else wc_inputs,
     }
     out = np.zeros(nlp.p.numel())
     for name, sl in nlp.param_layout.items():

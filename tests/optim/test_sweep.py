@@ -24,7 +24,11 @@ def _assert_points_equal_analyses(result, study, **kw) -> int:  # type: ignore[n
                 (got.value, e.value),
                 (got.worst_case, e.worst_case),
                 (got.standard_uncertainty, e.standard_uncertainty),
+                (got.thesis_intermediate, e.thesis_intermediate),
             ):
+                if theirs is None:  # the thesis measure: closed form only
+                    assert mine is None
+                    continue
                 assert mine == pytest.approx(theirs, rel=1e-12, abs=1e-300)
         checked += 1
     return checked

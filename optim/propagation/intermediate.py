@@ -1,0 +1,133 @@
+"""The thesis's own error measure (Appendix B): worst cases summed over intermediates.
+
+Appendix B does not propagate the primitive readings to an estimate in one step.  It
+differentiates the estimate's formula with respect to intermediate quantities and adds
+their own worst-case bounds as if they were independent:
+
+* the pre-calibration's outputs L, gamma1, gamma2 (B.1-B.2), each with its worst case;
+* every triangulated point's X, Y, Z (B.3), each with its worst case from its three
+  readings and the baseline;
+* the study's own direct readings (an encoder, a load, a lever) with their resolutions.
+
+So for an estimate ``q = G(P_1 .. P_n, d, b)`` of the points ``P``, direct readings ``d``
+and carried-in ``b``::
+
+    Delta q = sum |dG/dP| Delta P + sum |dG/dd| Delta d + sum |dG/db| Delta b,
+    Delta P = sum |dP/dm| Delta m + sum |dP/db| Delta b            (B.3.3)
+
+(B.4-B.7 for the joint studies).  A quantity that reaches ``q`` along two paths (the
+baseline: through every point and directly) is counted on each, and terms that cancel
+in the exact propagation do not: the measure bounds the exact worst case from above,
+which is why the thesis's printed errors are larger than caldoe's (issue 12).  The
+pre-calibration has no intermediates: there it equals the exact worst case.
+
+``G`` comes without re-deriving any formula: the study's own closed form, with each point's
+three readings replaced by the readings of a free point ``P`` (the inverse of the
+triangulation, :func:`optim.studies.point.sight_readings`).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from optim.propagation.observations import FloatArray
+from optim.studies.base import BuiltStudy, ObservationSpec
+
+
+def sight_groups(observations: tuple[ObservationSpec, ...]) -> list[tuple[int, int, int]]:
+    """The readings that triangulate a point: ``alpha<tag>``, ``beta<tag>`` (azimuths at A
+    and B) and ``phi<tag>`` (elevation at A), by index."""
+    index = {o.name: i for i, o in enumerate(observations)}
+    groups = []
+    for o in observations:
+        if o.kind != "azimuth" or not o.name.startswith("alpha"):
+            continue
+        tag = o.name[len("alpha") :]
+        beta, phi = index.get(f"beta{tag}"), index.get(f"phi{tag}")
+        if beta is not None and phi is not None and observations[phi].kind == "elevation":
+            groups.append((index[o.name], beta, phi))
+    return groups
+
+
+@lru_cache(maxsize=64)  # built studies are per structure: bounded
+def intermediate_function(built: BuiltStudy) -> ca.Function:
+    """``(m, b) -> (dG/dP, dG/dd, dG/db, dP/dm, dP/db)`` at the readings ``m``.
+
+    ``dP/dm`` is (3n, n_obs): each point's sensitivity to the readings (zero outside its
+    own three); ``dG/dd`` covers every reading that triangulates no point (zero columns
+    for the others), so that the caller can weigh all readings alike.
+    """
+    from optim.studies.point import sight_readings, triangulate
+
+    study, opts = built.study, built.options
+    n_obs, n_b = built.n_obs, len(study.inputs)
+    m = ca.SX.sym("m", n_obs)
+    b = ca.SX.sym("b", n_b)
+    groups = sight_groups(built.observations) if n_b == 3 else []
+    points = [ca.SX.sym(f"P{k}", 3) for k in range(len(groups))]
+    readings = [m[i] for i in range(n_obs)]
+    for (ia, ib, ip), p in zip(groups, points, strict=True):
+        sight = sight_readings(p, b)
+        readings[ia], readings[ib], readings[ip] = sight[0], sight[1], sight[2]
+    grouped = {i for g in groups for i in g}
+    direct_mask = ca.DM([0.0 if i in grouped else 1.0 for i in range(n_obs)])
+    q = study.closed_form(ca.vertcat(*readings), b, opts)
+    p_all = ca.vertcat(*points) if points else ca.SX(0, 1)
+    jp = ca.jacobian(q, p_all)
+    jd = ca.jacobian(q, m) @ ca.diag(direct_mask)
+    jb = ca.jacobian(q, b) if n_b else ca.SX(q.numel(), 0)
+    tri = ca.vertcat(*[triangulate(m[list(g)], b) for g in groups]) if groups else ca.SX(0, 1)
+    at = [ca.substitute(x, p_all, tri) if groups else x for x in (jp, jd, jb)]
+    dp_dm = ca.jacobian(tri, m) if groups else ca.SX(0, n_obs)
+    dp_db = ca.jacobian(tri, b) if groups and n_b else ca.SX(tri.numel(), n_b)
+    return ca.Function("intermediate", [m, b], [ca.densify(x) for x in (*at, dp_dm, dp_db)])
+
+
+def thesis_worst_case(
+    built: BuiltStudy,
+    m0: FloatArray,
+    b0: FloatArray,
+    own_half_widths: FloatArray,
+    input_worst_case: FloatArray,
+) -> FloatArray:
+    """Appendix B's worst case of each estimate (internal units) at the readings ``m0``.
+
+    ``input_worst_case``: the carried-in quantities' own worst-case bounds (L, gamma1,
+    gamma2 from their pre-calibration), empty for a study without inputs."""
+    rows = thesis_worst_cases(built, m0[None, :], b0[None, :], own_half_widths, input_worst_case)
+    return rows[0]
+
+
+def thesis_worst_cases(
+    built: BuiltStudy,
+    m0: FloatArray,
+    b0: FloatArray,
+    own_half_widths: FloatArray,
+    input_worst_case: FloatArray,
+) -> FloatArray:
+    """:func:`thesis_worst_case` at N points: readings ``m0`` (N, n_obs), inputs ``b0``
+    (N, p); one mapped evaluation.  Returns (N, k)."""
+    from optim.fastcall import evaluate_rows
+
+    fn = intermediate_function(built)
+    with np.errstate(all="ignore"):
+        outs = evaluate_rows(fn, m0, b0)
+    # evaluate_rows gives each matrix transposed per row: (N, cols, rows)
+    jp, jd, jb, dp_dm, dp_db = (
+        np.swapaxes(x.reshape(m0.shape[0], fn.size_out(i)[1], fn.size_out(i)[0]), 1, 2)
+        for i, x in enumerate(outs)
+    )
+    hw = np.asarray(own_half_widths, dtype=float)
+    wc_b = np.asarray(input_worst_case, dtype=float)
+    total = np.abs(jd) @ hw
+    if jp.shape[2]:
+        wc_points = np.abs(dp_dm) @ hw
+        if wc_b.size:
+            wc_points = wc_points + np.abs(dp_db) @ wc_b
+        total = total + np.einsum("nkv,nv->nk", np.abs(jp), wc_points)
+    if wc_b.size:
+        total = total + np.abs(jb) @ wc_b
+    return total

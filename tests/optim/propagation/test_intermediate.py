@@ -1,0 +1,153 @@
+"""The thesis's Appendix B measure: intermediates' worst cases summed as independent."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from optim.analysis import analyze, resolve_setup, setup_vector, structure
+from optim.chain import given
+from optim.instruments import Instrument
+from optim.propagation.intermediate import sight_groups
+from optim.studies import JOINT_ANGLE, POINT, PRECALIBRATION, STUDIES
+
+DEG = math.pi / 180
+ARCSEC = DEG / 3600
+
+
+def test_the_precalibration_has_no_intermediates_and_equals_the_exact_worst_case() -> None:
+    a = analyze(PRECALIBRATION, setup={"L": 2000, "R": 2400, "r1": 1000, "Y1": 1800})
+    for e in a.estimates:
+        assert e.thesis_intermediate == pytest.approx(e.worst_case, rel=1e-12)
+
+
+def _baseline() -> tuple:  # type: ignore[type-arg]
+    wc = np.array([0.4, 0.02 * DEG, 0.03 * DEG])  # L mm, gamma1, gamma2 rad
+    src = given(
+        ["L", "gamma1", "gamma2"],
+        ["mm", "deg", "deg"],
+        [1610.0, 0.2, -0.3],
+        np.diag([0.04, 1e-4, 2e-4]).tolist(),
+        [0.4, 0.02, 0.03],
+        field="baseline",
+    )
+    return src, wc
+
+
+def test_a_point_by_hand_b_3_3() -> None:
+    """B.3.3 at one level: each reading's and each baseline quantity's own bound times the
+    magnitude of its partial derivative, the derivatives by central differences of the
+    triangulation A.2.1-A.2.3."""
+    src, wc_b = _baseline()
+    inst = Instrument(azimuth_arcsec=3, elevation_arcsec=3)
+    a = analyze(POINT, setup={"X": 700, "Y": 1900, "Z": 250}, inputs=src, instrument=inst)
+    built = structure(POINT, inst)
+    b0 = src.values
+    m0 = np.asarray(built.readings(np.array([700.0, 1900.0, 250.0]), b0).full()).ravel()
+
+    def tri(m: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.asarray(built.closed_form(m, b).full()).ravel()
+
+    expected = np.zeros(3)
+    for j, delta in enumerate([3 * ARCSEC, 3 * ARCSEC, 3 * ARCSEC]):
+        h = np.zeros(3)
+        h[j] = 1e-7
+        expected += np.abs((tri(m0 + h, b0) - tri(m0 - h, b0)) / 2e-7) * delta
+    for j in range(3):
+        h = np.zeros(3)
+        h[j] = 1e-6 * max(abs(b0[j]), 1.0)
+        expected += np.abs((tri(m0, b0 + h) - tri(m0, b0 - h)) / (2 * h[j])) * wc_b[j]
+    got = np.array([e.thesis_intermediate for e in a.estimates])
+    np.testing.assert_allclose(got, expected, rtol=1e-6)
+    exact = np.array([e.worst_case for e in a.estimates])
+    assert np.all(got >= exact * (1 - 1e-12))
+
+
+def test_a_joint_angle_by_hand_b_7_3() -> None:
+    """B.7.3: the angle's partials with respect to the two tool points' coordinates (central
+    differences through their sight readings) times each point's own B.3 bound, which the
+    point study gives at those points."""
+    src, _ = _baseline()
+    inst = Instrument()
+    setup = {"X_t": 900, "Y_t": 1700, "Z_t": 100, "R_d": 600}
+    a = analyze(JOINT_ANGLE, setup=setup, inputs=src, instrument=inst)
+    built = structure(JOINT_ANGLE, inst, {"axis": "z"})
+    point = structure(POINT, inst)
+    b0 = src.values
+    s = setup_vector(JOINT_ANGLE, resolve_setup(JOINT_ANGLE, setup))
+    m0 = np.asarray(built.readings(s, b0).full()).ravel()
+    pts = [np.asarray(point.closed_form(m0[3 * k : 3 * k + 3], b0).full()).ravel() for k in (0, 1)]
+
+    def angle(p1: np.ndarray, p2: np.ndarray) -> float:
+        m = np.concatenate([np.asarray(point.readings(p, b0).full()).ravel() for p in (p1, p2)])
+        return float(np.asarray(built.closed_form(m, b0).full()).ravel()[0])
+
+    expected = 0.0
+    for k, p in enumerate(pts):
+        own = analyze(POINT, setup=dict(zip("XYZ", p, strict=True)), inputs=src, instrument=inst)
+        for c in range(3):
+            h = np.zeros(3)
+            h[c] = 1e-4
+            plus = [q + (h if i == k else 0) for i, q in enumerate(pts)]
+            minus = [q - (h if i == k else 0) for i, q in enumerate(pts)]
+            slope = (angle(*plus) - angle(*minus)) / 2e-4
+            expected += abs(slope) * own.estimates[c].thesis_intermediate
+    theta = a.estimate("theta")
+    assert theta.thesis_intermediate == pytest.approx(expected / DEG, rel=1e-5)
+    assert theta.thesis_intermediate > 2 * theta.worst_case  # the baseline counted twice
+
+
+@pytest.mark.parametrize("name", sorted(STUDIES))
+def test_the_thesis_measure_bounds_the_exact_worst_case(name: str) -> None:
+    study = STUDIES[name]
+    pre = analyze(PRECALIBRATION)
+    a = analyze(study, inputs=pre.source if study.inputs else None)
+    for e in a.estimates:
+        assert e.thesis_intermediate >= e.worst_case * (1 - 1e-9), e.name
+    ls = analyze(study, inputs=pre.source if study.inputs else None, estimator="least_squares")
+    assert all(e.thesis_intermediate is None for e in ls.estimates)
+
+
+def test_the_sight_groups_are_the_triangulated_points() -> None:
+    built = structure(JOINT_ANGLE, Instrument(), {"axis": "z"})
+    assert [
+        tuple(built.observations[i].name for i in g) for g in sight_groups(built.observations)
+    ] == [
+        ("alpha_A1", "beta_A1", "phi_A1"),
+        ("alpha_A2", "beta_A2", "phi_A2"),
+    ]
+    assert sight_groups(structure(PRECALIBRATION, Instrument()).observations) == []
+
+
+def test_a_design_for_the_thesis_measure_minimises_it() -> None:
+    """objective.measure thesis_intermediate: the objective is the weighted sum of the
+    analysis's thesis_intermediate squared (objective units: mm, arc-seconds), and no design
+    for the exact measure does better in it."""
+    from optim.design import Objective, optimize
+
+    pre = analyze(PRECALIBRATION)
+    thesis = optimize(POINT, inputs=pre.source, objective=Objective(measure="thesis_intermediate"))
+    exact = optimize(POINT, inputs=pre.source)
+    assert thesis.status == "optimal" and thesis.measure == "thesis_intermediate"
+    total = sum(e.thesis_intermediate**2 for e in thesis.analysis.estimates)  # mm^2
+    assert thesis.objective_value == pytest.approx(total, rel=1e-9)
+    assert thesis.objective_value <= sum(e.thesis_intermediate**2 for e in exact.analysis.estimates)
+    # the pre-calibration has no intermediates: the same design either way
+    a = optimize(PRECALIBRATION, objective=Objective(measure="thesis_intermediate"))
+    b = optimize(PRECALIBRATION)
+    assert a.objective_value == pytest.approx(b.objective_value, rel=1e-6)
+
+
+def test_the_thesis_measure_needs_the_closed_form() -> None:
+    from optim.design import Objective, optimize
+    from optim.errors import InvalidInput
+
+    with pytest.raises(InvalidInput) as err:
+        optimize(
+            PRECALIBRATION,
+            estimator="least_squares",
+            objective=Objective(measure="thesis_intermediate"),
+        )
+    assert err.value.field == "objective.measure"
