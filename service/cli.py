@@ -123,6 +123,18 @@ def _parser() -> argparse.ArgumentParser:
         help="finish an interrupted batch: keep the lines already in OUT, run only the "
         "items missing there, and append their lines to OUT",
     )
+    pl = sub.add_parser(
+        "plot",
+        help="draw a request's or a saved answer's figure (plan, budget, ellipses, sweep)",
+    )
+    pl.add_argument("file", help="request or answer JSON file, or - for standard input")
+    pl.add_argument("--kind", choices=("plan", "budget", "ellipses", "sweep"), default="plan")
+    pl.add_argument("--out", required=True, help="the figure's file: .svg or .png")
+    pl.add_argument(
+        "--action",
+        choices=("analyze", "optimize", "sweep"),
+        help="what a request runs (default: sweep for --kind sweep, else analyze)",
+    )
     sc = sub.add_parser("schema", help="print the JSON Schema of a request or a batch file")
     sc.add_argument("what", choices=("request", "batch"))
     return p
@@ -161,6 +173,25 @@ def _single(args: argparse.Namespace) -> int:
         print(tables.sweep_table(response))
     else:
         print(tables.STUDY_TABLES[response.study](response))
+    return EXIT_OK
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from service import figures
+
+    fmt = args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
+    if fmt not in ("svg", "png"):
+        print("caldoe: --out: name an .svg or a .png file", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    answer = figures.answer_for(_read(args.file), args.kind, args.action)
+    data = figures.draw(answer, args.kind, fmt)
+    try:
+        with open(args.out, "wb") as fh:
+            fh.write(data)
+    except OSError as exc:
+        print(f"caldoe: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"caldoe: wrote {args.out} ({args.kind}, {len(data)} bytes)", file=sys.stderr)
     return EXIT_OK
 
 
@@ -398,6 +429,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "analyze": _single,
         "optimize": _single,
         "sweep": _single,
+        "plot": _plot,
         "serve": _serve,
         "batch": _batch,
         "schema": _schema,

@@ -7,7 +7,7 @@ new study appears here without touching this file.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
@@ -19,7 +19,7 @@ from schemas import REQUEST_MODELS, RESPONSE_MODELS
 from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from schemas.responses import AnalyzeResponse, OptimizeResponse
 from schemas.sweep import SweepResponse
-from service import actions
+from service import actions, figures
 from service.deps import OwnerDep
 from service.executors import SolvePool
 from service.refusal import error_body, refused
@@ -183,8 +183,36 @@ def make_router() -> APIRouter:
                 actions.sweep(request, settings.request_time_limit_s, max_work=settings.max_work)
             )
 
+        async def figure(  # type: ignore[valid-type]
+            request: model,
+            http: Request,
+            kind: Literal["plan", "budget", "ellipses", "sweep"] = "plan",
+            action: Literal["analyze", "optimize", "sweep"] | None = None,
+            format: Literal["svg", "png"] = "svg",  # noqa: A002 - the query's name
+        ) -> Response:
+            chosen = action or figures.DEFAULT_ACTION[kind]
+            spec = getattr(request, "sweep", None)
+            heavy = chosen == "optimize" or (chosen == "sweep" and spec and spec.optimize_rest)
+            if heavy:
+                answer = await run_heavy(http, chosen, request)
+                if answer.status_code != 200:
+                    return answer
+                data = json.loads(answer.body)
+            else:
+                settings = http.app.state.settings
+                data = actions.run(
+                    request.model_dump(mode="json"),  # type: ignore[attr-defined]
+                    chosen,
+                    settings.request_time_limit_s,
+                    max_work=settings.max_work,
+                ).model_dump(mode="json")
+            picture = figures.answer_for(data, kind)
+            body = await run_in_threadpool(figures.draw, picture, kind, format)
+            media = "image/svg+xml" if format == "svg" else "image/png"
+            return Response(content=body, media_type=media)
+
         # the annotations are strings (PEP 563); the body model is local, so set it here
-        for fn in (analyze, optimize, sweep):
+        for fn in (analyze, optimize, sweep, figure):
             fn.__annotations__["request"] = model
         for fn, action, model_out in (
             (analyze, "analyze", AnalyzeResponse),
@@ -192,6 +220,24 @@ def make_router() -> APIRouter:
             (sweep, "sweep", SweepResponse),
         ):
             register(study.name, action, fn, study.title, study.reference, model_out)
+        router.add_api_route(
+            f"/{study.name}/figure",
+            figure,
+            methods=["POST"],
+            summary=f"A figure of a {study.name} request",
+            description="The lab plan, the uncertainty budget, the confidence ellipses or a "
+            "sweep's curves, as SVG (or PNG): the request runs ``action`` (analyze, or sweep "
+            "for kind=sweep) and the answer is drawn.",
+            responses={
+                200: {
+                    "content": {"image/svg+xml": {}, "image/png": {}},
+                    "description": "The figure",
+                },
+                422: {"description": "Refused input, with the field paths and rules"},
+            },
+            response_class=Response,
+            name=f"figure_{study.name}",
+        )
 
     def add_analysis(study: AnalysisStudy) -> None:
         model = REQUEST_MODELS[study.name]

@@ -235,7 +235,7 @@ def test_openapi_and_docs(client: TestClient) -> None:
 def test_analysis_only_study_is_served_from_the_catalogue(client: TestClient) -> None:
     cat = {s["name"]: s for s in client.get("/v1/studies").json()["data"]}
     assert cat["positioning_accuracy"]["actions"] == ["analyze"]
-    assert cat["precalibration"]["actions"] == ["analyze", "optimize"]
+    assert cat["precalibration"]["actions"] == ["analyze", "optimize", "sweep"]
     r = client.post(
         "/v1/studies/positioning_accuracy/analyze", json=example("positioning_accuracy.json")
     )
@@ -482,3 +482,31 @@ def test_a_sweep_is_served_and_equals_the_analyses(client: TestClient) -> None:
     )
     assert bad.status_code == 422 and bad.json()["errors"][0]["loc"][:3] == ["sweep", "axes", 0]
     assert "sweep" in client.get("/v1/studies").json()["data"][0]["actions"]
+
+
+def test_figures_are_served_as_svg_and_png(client: TestClient) -> None:
+    body = example("point.json")
+    for kind in ("plan", "budget", "ellipses"):
+        r = client.post(f"/v1/studies/point/figure?kind={kind}", json=body)
+        assert r.status_code == 200, r.text
+        assert r.headers["content-type"].startswith("image/svg+xml")
+        assert r.text.lstrip().startswith("<?xml") and "<svg" in r.text
+    r = client.post(
+        "/v1/studies/precalibration/figure?kind=plan&action=optimize&format=png",
+        json={"study": "precalibration", "solver": {"starts": 2}},
+    )
+    assert r.status_code == 200 and r.content[:8] == b"\x89PNG\r\n\x1a\n"
+    swept = {
+        "study": "precalibration",
+        "sweep": {"axes": [{"name": "L", "start": 800, "stop": 2800, "num": 5}]},
+    }
+    r = client.post("/v1/studies/precalibration/figure?kind=sweep", json=swept)
+    assert r.status_code == 200 and "<svg" in r.text
+    bad = client.post(
+        "/v1/studies/precalibration/figure?kind=sweep", json={"study": "precalibration"}
+    )
+    assert bad.status_code == 422 and bad.json()["errors"][0]["loc"] == ["sweep"]
+    none = client.post(
+        "/v1/studies/link_compliance/figure?kind=ellipses", json={"study": "link_compliance"}
+    )
+    assert none.status_code == 422 and "no confidence region" in none.text

@@ -1,0 +1,62 @@
+"""A figure of a request or of a saved answer: what ``caldoe plot`` and
+``POST /v1/studies/{study}/figure`` share (the drawing itself is :mod:`service.plots`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
+from service import actions, plots
+
+#: The action a request runs for a figure of each kind when none is named.
+DEFAULT_ACTION = {"plan": "analyze", "budget": "analyze", "ellipses": "analyze", "sweep": "sweep"}
+
+
+def _refused(loc: str, msg: str) -> actions.RequestError:
+    return actions.RequestError([{"loc": [loc], "msg": msg, "type": "value_error"}])
+
+
+def saved_answer(data: Any) -> BaseModel | None:
+    """The answer ``data`` is, if it is one (a sweep's, an optimize's or an analyze's)."""
+    if not isinstance(data, dict) or not ({"estimates", "points"} & data.keys()):
+        return None
+    model = (
+        SweepResponse
+        if "points" in data
+        else OptimizeResponse
+        if "solver" in data
+        else AnalyzeResponse
+    )
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise actions.RequestError(
+            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
+        ) from exc
+
+
+def answer_for(
+    data: Any, kind: str, action: str | None = None, time_limit_s: float | None = None
+) -> BaseModel:
+    """The answer to draw: ``data`` itself when it is a saved answer, else the answer of
+    running the request (``action``, by default the kind's own: analyze, or sweep)."""
+    if kind not in plots.KINDS:
+        raise _refused("kind", f"must be one of {list(plots.KINDS)}")
+    saved = saved_answer(data)
+    if saved is not None:
+        return saved
+    return actions.run(data, action or DEFAULT_ACTION[kind], time_limit_s, compiled=True)
+
+
+def draw(answer: BaseModel, kind: str, fmt: str = "svg") -> bytes:
+    """SVG or PNG bytes of the figure; a figure the answer cannot give is refused."""
+    if fmt not in plots.FORMATS:
+        raise _refused("format", f"must be one of {list(plots.FORMATS)}")
+    try:
+        fig = plots.figure(answer, kind)
+    except ValueError as exc:
+        raise _refused("kind", str(exc)) from exc
+    return plots.render(fig, fmt)

@@ -1,0 +1,304 @@
+"""Figures of answers, drawn with matplotlib (SVG or PNG): what ``caldoe plot`` writes and
+``POST /v1/studies/{study}/figure`` serves.
+
+Every figure is drawn from a wire answer (:mod:`schemas`), so a saved answer draws as
+well as a fresh one:
+
+* ``plan``: the lab to scale, seen from above in R_f (X along AB, Y in front): the
+  theodolites A and B, the pre-calibration's ruler marks C, D, E, every triangulated target
+  (from its readings and the baseline, A.2.1-A.2.3), the sight lines and the focusing limit;
+  for an optimize answer the initial set-up beside the optimum.  link_compliance draws
+  its link from the side: joint, dial gauges, load;
+* ``budget``: each estimate's uncertainty budget, one bar per reading (its share of the
+  variance);
+* ``ellipses``: the confidence ellipse in each coordinate plane of the region's estimates
+  (the projection of the ellipsoid), with the polyhedron method's beside it;
+* ``sweep``: a sweep's curves (worst case exact and as the thesis sums it, standard
+  uncertainty) against the swept variable, points outside the domain or lab marked; for
+  two variables, contours of each estimate's worst case.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Ellipse
+
+from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.sweep import SweepResponse
+
+KINDS = ("plan", "budget", "ellipses", "sweep")
+FORMATS = ("svg", "png")
+
+
+def figure(answer: Any, kind: str) -> Figure:
+    """The figure ``kind`` of an answer; ``ValueError`` naming what the answer lacks."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {list(KINDS)}")
+    if kind == "sweep":
+        if not isinstance(answer, SweepResponse):
+            raise ValueError("a sweep figure needs a sweep answer (a request with 'sweep')")
+        return sweep_figure(answer)
+    if not isinstance(answer, AnalyzeResponse):
+        raise ValueError(f"a {kind} figure needs an analyze or optimize answer")
+    if kind == "plan":
+        return plan_figure(answer)
+    if kind == "budget":
+        return budget_figure(answer)
+    return ellipse_figure(answer)
+
+
+def render(fig: Figure, fmt: str = "svg") -> bytes:
+    """The figure as SVG or PNG bytes."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {list(FORMATS)}")
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, bbox_inches="tight", dpi=120)
+    return buf.getvalue()
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Figure, Any]:
+    """A figure of its own (no pyplot: no global state, so threads may draw at once)."""
+    fig = Figure(figsize=kw.pop("figsize", (7, 5)))
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+# -- the lab plan ----------------------------------------------------------------------------
+
+
+def _baseline(a: AnalyzeResponse) -> tuple[float, float, float] | None:
+    """L (mm), gamma1, gamma2 (deg) of a chained answer: its given baseline or the nested
+    pre-calibration's estimates; a pre-calibration's own estimates."""
+    obs = {o.name: o.value for o in a.observations}
+    if "baseline.L" in obs:
+        return obs["baseline.L"], obs["baseline.gamma1"], obs["baseline.gamma2"]
+    source = a.precalibration or (a if a.study == "precalibration" else None)
+    if source is None:
+        return None
+    e = source.estimates
+    return e["L"].value, e["gamma1"].value, e["gamma2"].value
+
+
+def targets(a: AnalyzeResponse) -> list[tuple[str, np.ndarray]]:
+    """Every triangulated target of the answer (mm, R_f): each reading triple
+    ``alpha<tag>, beta<tag>, phi<tag>`` through A.2.1-A.2.3 with the baseline."""
+    base = _baseline(a)
+    if base is None or a.study == "precalibration":
+        return []
+    L, g1, g2 = base
+    obs = {o.name: o.value for o in a.observations}
+    out = []
+    for name, alpha in obs.items():
+        if not name.startswith("alpha"):
+            continue
+        tag = name[len("alpha") :]
+        if f"beta{tag}" not in obs or f"phi{tag}" not in obs:
+            continue
+        ar = math.radians(alpha - g1)
+        br = math.radians(obs[f"beta{tag}"] - g2)
+        x = L * math.sin(br) * math.cos(ar) / math.sin(ar + br)
+        y = L * math.sin(ar) * math.sin(br) / math.sin(ar + br)
+        z = math.hypot(x, y) * math.tan(math.radians(obs[f"phi{tag}"]))
+        out.append((tag.strip("_") or "P", np.array([x, y, z])))
+    return out
+
+
+def precalibration_marks(setup: dict[str, float]) -> dict[str, np.ndarray]:
+    """A, B, C, D, E of a pre-calibration set-up in R_f (mm): the ruler frame of
+    :mod:`optim.studies.precalibration` (A at the origin, y towards the ruler) turned so
+    that X runs along AB."""
+    L, R, r1 = setup["L"], setup["R"], setup["r1"]
+    X1, Y1, Y2 = setup["X1"], setup["Y1"], setup["Y2"]
+    ruler = {
+        "A": np.array([0.0, 0.0]),
+        "B": np.array([math.sqrt(max(L**2 - (Y1 - Y2) ** 2, 0.0)), Y1 - Y2]),
+        "C": np.array([-X1, Y1]),
+        "D": np.array([r1 - X1, Y1]),
+        "E": np.array([R - X1, Y1]),
+    }
+    ab = ruler["B"] / np.linalg.norm(ruler["B"])
+    turn = np.array([[ab[0], ab[1]], [-ab[1], ab[0]]])  # AB onto +X
+    return {k: turn @ v for k, v in ruler.items()}
+
+
+def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any], label: str) -> None:
+    if a.study == "precalibration":
+        pts = precalibration_marks(a.setup)
+        for k in ("C", "D", "E"):
+            for t in ("A", "B"):
+                ax.plot(*zip(pts[t], pts[k], strict=True), lw=0.6, alpha=0.5, **style)
+        ax.plot(*zip(pts["C"], pts["E"], strict=True), lw=3, solid_capstyle="butt", **style)
+        for k, p in pts.items():
+            ax.plot(*p, "o", ms=6, **style)
+            ax.annotate(f"{k}{label}", p, textcoords="offset points", xytext=(4, 4), **style)
+        return
+    base = _baseline(a)
+    if base is None:
+        return
+    A, B = np.array([0.0, 0.0]), np.array([base[0], 0.0])
+    for k, p in (("A", A), ("B", B)):
+        ax.plot(*p, "^", ms=8, **style)
+        ax.annotate(k, p, textcoords="offset points", xytext=(4, -12), **style)
+    focus = a.lab.get("min_focus_distance_mm")
+    if focus:
+        for p in (A, B):
+            ax.add_patch(Circle(p, focus, fill=False, ls=":", lw=0.8, **style))
+    for tag, p in targets(a):
+        for t in (A, B):
+            ax.plot(*zip(t, p[:2], strict=True), lw=0.5, alpha=0.4, **style)
+        ax.plot(*p[:2], "o", ms=4, **style)
+        ax.annotate(
+            f"{tag}{label}", p[:2], textcoords="offset points", xytext=(3, 3), fontsize=7, **style
+        )
+
+
+def _link_plan(a: AnalyzeResponse) -> Figure:
+    fig, ax = _subplots(figsize=(7, 2.6))
+    s = a.setup
+    gauges = sorted(v for k, v in s.items() if k.startswith("x_"))
+    length = a.lab.get("link_length_mm", s["L"])
+    ax.plot([0, length], [0, 0], lw=6, color="0.6", solid_capstyle="butt")
+    ax.plot(0, 0, "s", ms=12, color="k")
+    ax.annotate("joint", (0, 0), textcoords="offset points", xytext=(-10, 10))
+    for i, x in enumerate(gauges, 1):
+        ax.annotate("", (x, 0), (x, -60), arrowprops={"arrowstyle": "->"})
+        ax.annotate(f"gauge {i}", (x, -60), ha="center", va="top", fontsize=8)
+    ax.annotate("", (s["L"], -5), (s["L"], 80), arrowprops={"arrowstyle": "->", "color": "C3"})
+    ax.annotate("load", (s["L"], 80), ha="center", va="bottom", color="C3")
+    ax.set(xlabel="distance from the joint centre, mm", yticks=[], ylim=(-120, 130))
+    ax.set_title(f"{a.study}: the link from the side")
+    return fig
+
+
+def plan_figure(a: AnalyzeResponse) -> Figure:
+    """The lab to scale (mm), the optimum over the initial set-up for an optimize answer."""
+    if a.study == "link_compliance":
+        return _link_plan(a)
+    fig, ax = _subplots(figsize=(7, 6))
+    if isinstance(a, OptimizeResponse):
+        _plan_layer(ax, a.initial, {"color": "0.65"}, "")
+        _plan_layer(ax, a, {"color": "C0"}, "")
+        ax.set_title(f"{a.study}: initial (grey) and optimal (blue) set-up")
+    else:
+        _plan_layer(ax, a, {"color": "C0"}, "")
+        ax.set_title(f"{a.study}: the lab seen from above")
+    if not ax.lines:
+        ax.text(
+            0.5, 0.5, "no theodolite geometry in this answer", ha="center", transform=ax.transAxes
+        )
+    ax.set(xlabel="X along AB, mm", ylabel="Y in front of AB, mm", aspect="equal")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+# -- budget, ellipses, sweeps ----------------------------------------------------------------
+
+
+def budget_figure(a: AnalyzeResponse) -> Figure:
+    """One panel per estimate: each reading's share of the variance (a bar per reading)."""
+    names = list(a.estimates)
+    height = 1.2 + 0.28 * len(a.observations) * len(names)
+    fig, axes = _subplots(len(names), 1, figsize=(7, min(height, 60)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        e = a.estimates[name]
+        labels = [c.observation for c in e.contributions]
+        shares = [100.0 * c.variance_share for c in e.contributions]
+        ax.barh(labels, shares, color="C0")
+        ax.invert_yaxis()
+        ax.set_title(
+            f"{name}: worst case {e.worst_case:.3g} {e.unit}, "
+            f"u = {e.standard_uncertainty:.3g} {e.unit}",
+            fontsize=9,
+        )
+        ax.set_xlabel("share of the variance, %")
+        ax.tick_params(axis="y", labelsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def _plane(region: Any, i: int, j: int) -> tuple[float, float, float]:
+    """Width, height and angle (deg) of the region's projection onto coordinates i, j."""
+    axes = np.asarray(region.axes, dtype=float)
+    shape = axes.T @ np.diag(np.asarray(region.radii, dtype=float) ** 2) @ axes
+    sub = shape[np.ix_([i, j], [i, j])]
+    vals, vecs = np.linalg.eigh(sub)
+    vals = np.clip(vals, 0.0, None)
+    angle = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
+    return 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle
+
+
+def ellipse_figure(a: AnalyzeResponse) -> Figure:
+    """The confidence ellipse in every coordinate plane of the region, about the estimate,
+    with the polyhedron (zonotope) method's ellipse beside it."""
+    region = a.ellipsoid
+    if region is None:
+        raise ValueError(f"the {a.study} answer has no confidence region to draw")
+    names = region.names
+    planes = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))] or [(0, 0)]
+    fig, axes = _subplots(1, len(planes), figsize=(4.2 * len(planes), 4), squeeze=False)
+    for ax, (i, j) in zip(axes[0], planes, strict=True):
+        for reg, color, text in (
+            (region, "C0", f"{100 * region.coverage:g} % ellipse"),
+            (a.zonotope_ellipsoid, "C3", "polyhedron method"),
+        ):
+            if reg is None:
+                continue
+            w, h, ang = _plane(reg, i, j)
+            ax.add_patch(Ellipse((0, 0), w, h, angle=ang, fill=False, color=color, label=text))
+            lim = max(w, h) * 0.6
+            ax.set_xlim(-lim, lim)
+            ax.set_ylim(-lim, lim)
+        ax.set(
+            xlabel=f"{names[i]} - estimate, {region.unit}",
+            ylabel=f"{names[j]} - estimate, {region.unit}",
+            aspect="equal",
+        )
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"{a.study}: confidence regions")
+    fig.tight_layout()
+    return fig
+
+
+def _value(point: Any, name: str, key: str) -> float:
+    value = getattr(point.estimates[name], key) if point.estimates else None
+    return math.nan if value is None else float(value)
+
+
+def sweep_figure(s: SweepResponse) -> Figure:
+    """Curves (one variable) or contours (two) of each estimate's errors over the sweep."""
+    names = list(s.units)
+    fig, axes = _subplots(len(names), 1, figsize=(7, 2.6 * len(names)), squeeze=False)
+    if len(s.axes) == 1:
+        x = np.array(s.axes[0].values)
+        for ax, name in zip(axes[:, 0], names, strict=True):
+            for key, style, text in (
+                ("worst_case", "-", "worst case (exact)"),
+                ("thesis_intermediate", "--", "worst case (thesis, App. B)"),
+                ("standard_uncertainty", ":", "standard uncertainty"),
+            ):
+                y = np.array([_value(p, name, key) for p in s.points], dtype=float)
+                if np.isfinite(y).any():
+                    ax.plot(x, y, style, label=text)
+            for p in s.points:  # outside the domain or the lab
+                if p.status != "ok":
+                    ax.axvline(p.values[s.axes[0].name], color="C3", alpha=0.25, lw=1)
+            ax.set(xlabel=s.axes[0].name, ylabel=f"{name}, {s.units[name]}")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+    else:
+        xa, ya = np.array(s.axes[0].values), np.array(s.axes[1].values)
+        for ax, name in zip(axes[:, 0], names, strict=True):
+            z = np.array(
+                [p.estimates[name].worst_case if p.estimates else np.nan for p in s.points]
+            ).reshape(xa.size, ya.size)
+            cs = ax.contourf(xa, ya, z.T, levels=12)
+            fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
+            ax.set(xlabel=s.axes[0].name, ylabel=s.axes[1].name)
+    fig.suptitle(f"{s.study} sweep" + (" (other variables optimized)" if s.optimize_rest else ""))
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,54 @@
+"""Figures: the lab plan's geometry is the studies' own, and every kind draws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from service import actions, figures, plots
+
+
+def test_the_precalibration_marks_are_the_studys_geometry() -> None:
+    setup = {"L": 1700, "R": 2100, "r1": 800, "X1": 150, "Y1": 1500, "Y2": 1650}
+    p = plots.precalibration_marks(setup)
+    assert np.linalg.norm(p["B"] - p["A"]) == pytest.approx(1700)
+    assert p["B"][1] == pytest.approx(0, abs=1e-9)  # X along AB
+    assert np.linalg.norm(p["E"] - p["C"]) == pytest.approx(2100)
+    assert np.linalg.norm(p["D"] - p["C"]) == pytest.approx(800)
+    ruler = (p["E"] - p["C"]) / 2100
+    normal = np.array([-ruler[1], ruler[0]])
+    assert abs(np.dot(p["A"] - p["C"], normal)) == pytest.approx(1500)  # Y1
+    assert abs(np.dot(p["B"] - p["C"], normal)) == pytest.approx(1650)  # Y2
+
+
+def test_the_plans_targets_are_the_triangulated_points() -> None:
+    body = {
+        "study": "point",
+        "setup": {"X": 640, "Y": 2100, "Z": -250},
+        "precalibration": {"study": "precalibration"},
+    }
+    answer = actions.run(body, "analyze")
+    ((tag, point),) = plots.targets(answer)
+    assert tag == "P"
+    np.testing.assert_allclose(point, [640, 2100, -250], atol=1e-6)
+    joint = actions.run(
+        {"study": "joint_angle", "precalibration": {"study": "precalibration"}}, "analyze"
+    )
+    a1, a2 = (p for _, p in plots.targets(joint))
+    assert np.linalg.norm(a1 - a2) == pytest.approx(joint.setup["R_d"], rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["plan", "budget", "ellipses"])
+def test_every_kind_draws_an_svg(kind: str) -> None:
+    answer = figures.answer_for(
+        {"study": "point", "precalibration": {"study": "precalibration"}}, kind
+    )
+    svg = figures.draw(answer, kind, "svg").decode()
+    assert "<svg" in svg and svg.count("<path") > 3
+
+
+def test_a_saved_answer_draws_without_running_again() -> None:
+    answer = actions.run({"study": "precalibration"}, "analyze")
+    again = figures.answer_for(answer.model_dump(mode="json"), "plan")
+    assert again == answer
+    assert figures.draw(again, "plan", "png")[:8] == b"\x89PNG\r\n\x1a\n"
