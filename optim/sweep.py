@@ -49,10 +49,15 @@ MAX_POINTS = 10_000
 
 @dataclass(frozen=True)
 class Axis:
-    """A swept set-up variable and its values (API units)."""
+    """A swept set-up variable and its values (API units); ``tied`` variables take the
+    same values (Y2 with Y1: both theodolites' distance from the ruler, as Fig. 5.2 varies
+    "the Y distance")."""
 
     name: str
     values: tuple[float, ...]
+    tied: tuple[str, ...] = ()
+    ratios: tuple[float, ...] = ()
+    """Each tied variable's value over the axis's (1 each by default)."""
 
 
 @dataclass(frozen=True)
@@ -95,26 +100,35 @@ class SweepResult:
     message: str
 
 
-def resolve_axes(study: Study, axes: Sequence[tuple[str, Sequence[float]]]) -> tuple[Axis, ...]:
-    """The request's axes, checked: one or two known, distinct variables, finite values."""
+def resolve_axes(study: Study, axes: Sequence[tuple[Any, ...]]) -> tuple[Axis, ...]:
+    """The request's axes ``(name, values[, tied[, ratios]])``, checked: one or two known,
+    distinct variables, finite values."""
     if not 1 <= len(axes) <= 2:
         raise InvalidInput("sweep.axes", "sweep one set-up variable, or two on a grid")
     out = []
-    for i, (name, values) in enumerate(axes):
+    seen: set[str] = set()
+    for i, (name, values, *rest) in enumerate(axes):
         where = f"sweep.axes.{i}"
-        if name not in study.setup_names:
-            raise InvalidInput(
-                f"{where}.name",
-                f"unknown setup variable {name!r}; {study.name} takes {list(study.setup_names)}",
-            )
+        tied = tuple(rest[0]) if rest else ()
+        ratios = tuple(float(r) for r in rest[1]) if len(rest) > 1 and rest[1] else ()
+        ratios = ratios or (1.0,) * len(tied)
+        if len(ratios) != len(tied) or not all(math.isfinite(r) for r in ratios):
+            raise InvalidInput(f"{where}.tied_ratio", "give one finite ratio per tied variable")
+        for field, n in ((f"{where}.name", name), *((f"{where}.tied", t) for t in tied)):
+            if n not in study.setup_names:
+                raise InvalidInput(
+                    field,
+                    f"unknown setup variable {n!r}; {study.name} takes {list(study.setup_names)}",
+                )
+            if n in seen:
+                raise InvalidInput(field, f"{n} is swept twice: the axes must be distinct")
+            seen.add(n)
         vals = tuple(float(v) for v in values)
         if not vals:
             raise InvalidInput(f"{where}.values", "give at least one value")
         if not all(math.isfinite(v) for v in vals):
             raise InvalidInput(f"{where}.values", "must be finite numbers")
-        out.append(Axis(name, vals))
-    if len(out) == 2 and out[0].name == out[1].name:
-        raise InvalidInput("sweep.axes.1.name", "the two axes must sweep different variables")
+        out.append(Axis(name, vals, tied, ratios))
     n = math.prod(len(a.values) for a in out)
     if n > MAX_POINTS:
         raise InvalidInput("sweep.axes", f"at most {MAX_POINTS} points in one sweep; got {n}")
@@ -122,14 +136,19 @@ def resolve_axes(study: Study, axes: Sequence[tuple[str, Sequence[float]]]) -> t
 
 
 def _grid(axes: tuple[Axis, ...]) -> list[dict[str, float]]:
+    """The points, row-major (the last axis fastest), tied variables set alike."""
+
+    def at(axis: Axis, v: float) -> dict[str, float]:
+        return {axis.name: v, **{t: r * v for t, r in zip(axis.tied, axis.ratios, strict=True)}}
+
     if len(axes) == 1:
-        return [{axes[0].name: v} for v in axes[0].values]
-    return [{axes[0].name: a, axes[1].name: b} for a in axes[0].values for b in axes[1].values]
+        return [at(axes[0], v) for v in axes[0].values]
+    return [at(axes[0], a) | at(axes[1], b) for a in axes[0].values for b in axes[1].values]
 
 
 def sweep(
     study: Study,
-    axes: Sequence[tuple[str, Sequence[float]]],
+    axes: Sequence[tuple[Any, ...]],
     *,
     setup: Mapping[str, float] | None = None,
     instrument: Instrument | None = None,

@@ -25,6 +25,23 @@ class SweepAxis(Strict):
     start: _Value | None = None
     stop: _Value | None = None
     num: int | None = Field(None, ge=1, le=10_000, description="Points from start to stop.")
+    tied: list[str] = Field(
+        default_factory=list,
+        max_length=12,
+        description="Set-up variables that take the same values (e.g. Y2 with Y1: both "
+        "theodolites' distance from the ruler; R_2..R_6 with R_1).",
+    )
+    tied_ratio: list[Annotated[float, Field(gt=-1e3, lt=1e3)]] | None = Field(
+        None,
+        description="Per tied variable, its value over the axis's (default 1 each): r1 at "
+        "half of R is tied ['r1'] with tied_ratio [0.5].",
+    )
+
+    @model_validator(mode="after")
+    def _ratios_match(self) -> SweepAxis:
+        if self.tied_ratio is not None and len(self.tied_ratio) != len(self.tied):
+            raise ValueError("give one tied_ratio per tied variable")
+        return self
 
     @model_validator(mode="after")
     def _one_form(self) -> SweepAxis:
@@ -87,6 +104,8 @@ class SweepPointOut(_Out):
 class SweepAxisOut(_Out):
     name: str
     values: list[float]
+    tied: list[str] = Field(default_factory=list)
+    tied_ratio: list[float] = Field(default_factory=list)
 
 
 class SweepResponse(_Out):

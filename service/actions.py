@@ -212,7 +212,7 @@ def sweep(
         kw.pop("monte_carlo", None)
         result = core_sweep(
             get_study(r.study),
-            [(a.name, a.points()) for a in r.sweep.axes],
+            [(a.name, a.points(), a.tied, a.tied_ratio) for a in r.sweep.axes],
             inputs=inputs,
             optimize_rest=r.sweep.optimize_rest,
             free=r.free,

@@ -135,6 +135,10 @@ def _parser() -> argparse.ArgumentParser:
         choices=("analyze", "optimize", "sweep"),
         help="what a request runs (default: sweep for --kind sweep, else analyze)",
     )
+    fg = sub.add_parser(
+        "figures", help="draw the thesis's chapter-5 figures (both measures) into a folder"
+    )
+    fg.add_argument("--out", required=True, help="folder for the SVG files and their requests")
     sc = sub.add_parser("schema", help="print the JSON Schema of a request or a batch file")
     sc.add_argument("what", choices=("request", "batch"))
     return p
@@ -192,6 +196,24 @@ def _plot(args: argparse.Namespace) -> int:
         print(f"caldoe: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print(f"caldoe: wrote {args.out} ({args.kind}, {len(data)} bytes)", file=sys.stderr)
+    return EXIT_OK
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from service import thesis_figures
+
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"caldoe: --out: cannot make {out}: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for fig in thesis_figures.FIGURES:
+        (out / f"{fig.name}.json").write_text(json.dumps(fig.request, indent=2) + "\n")
+        (out / f"{fig.name}.svg").write_bytes(thesis_figures.draw(fig))
+        print(f"{fig.name}.svg  {fig.title}", flush=True)
     return EXIT_OK
 
 
@@ -430,6 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "optimize": _single,
         "sweep": _single,
         "plot": _plot,
+        "figures": _figures,
         "serve": _serve,
         "batch": _batch,
         "schema": _schema,

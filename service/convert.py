@@ -181,7 +181,12 @@ def sweep_response(r: SweepResult) -> sweep_out.SweepResponse:
     return sweep_out.SweepResponse(
         study=r.study,
         estimator=r.estimator,
-        axes=[sweep_out.SweepAxisOut(name=a.name, values=list(a.values)) for a in r.axes],
+        axes=[
+            sweep_out.SweepAxisOut(
+                name=a.name, values=list(a.values), tied=list(a.tied), tied_ratio=list(a.ratios)
+            )
+            for a in r.axes
+        ],
         units=r.units,
         optimize_rest=r.optimize_rest,
         points=[

@@ -269,36 +269,68 @@ def _value(point: Any, name: str, key: str) -> float:
     return math.nan if value is None else float(value)
 
 
-def sweep_figure(s: SweepResponse) -> Figure:
-    """Curves (one variable) or contours (two) of each estimate's errors over the sweep."""
+#: A printed value from the thesis's text to mark on a sweep's figure: the swept values at
+#: the point, the estimate and the value (the estimate's unit).
+Printed = tuple[dict[str, float], str, float]
+
+#: A second axis of at most this many values draws as a family of curves (as the thesis
+#: draws its Figs. 5.1-5.11), a longer one as contours.
+FAMILY_MAX = 8
+
+
+def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
+    """Curves of each estimate's errors over the sweep: one variable, or a family of curves
+    for a short second axis; contours for two long axes.  The exact worst case is solid,
+    the thesis's (Appendix B) dashed, the standard uncertainty dotted; ``printed`` values
+    are marked with crosses."""
     names = list(s.units)
-    fig, axes = _subplots(len(names), 1, figsize=(7, 2.6 * len(names)), squeeze=False)
-    if len(s.axes) == 1:
-        x = np.array(s.axes[0].values)
-        for ax, name in zip(axes[:, 0], names, strict=True):
+    fig, axes = _subplots(len(names), 1, figsize=(7, 2.8 * len(names)), squeeze=False)
+    x_axis = s.axes[0]
+    family = s.axes[1] if len(s.axes) == 2 else None
+    if family is not None and len(family.values) > FAMILY_MAX:
+        return _contours(s, fig, axes, names)
+    groups = [(None, list(s.points))]
+    if family is not None:
+        groups = [(v, [p for p in s.points if p.values[family.name] == v]) for v in family.values]
+    x = np.array(x_axis.values)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        for g, (value, pts) in enumerate(groups):
+            color = f"C{g % 10}"
+            tag = "" if value is None else f"{family.name} = {value:g}: "  # type: ignore[union-attr]
             for key, style, text in (
-                ("worst_case", "-", "worst case (exact)"),
-                ("thesis_intermediate", "--", "worst case (thesis, App. B)"),
-                ("standard_uncertainty", ":", "standard uncertainty"),
+                ("worst_case", "-", "exact"),
+                ("thesis_intermediate", "--", "thesis (App. B)"),
+                ("standard_uncertainty", ":", "std. uncertainty"),
             ):
-                y = np.array([_value(p, name, key) for p in s.points], dtype=float)
-                if np.isfinite(y).any():
-                    ax.plot(x, y, style, label=text)
-            for p in s.points:  # outside the domain or the lab
+                y = np.array([_value(p, name, key) for p in pts], dtype=float)
+                if np.isfinite(y).any() and not (key == "standard_uncertainty" and family):
+                    ax.plot(x, y, style, color=color, label=f"{tag}{text}")
+            for p in pts:  # outside the domain or the lab
                 if p.status != "ok":
-                    ax.axvline(p.values[s.axes[0].name], color="C3", alpha=0.25, lw=1)
-            ax.set(xlabel=s.axes[0].name, ylabel=f"{name}, {s.units[name]}")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-    else:
-        xa, ya = np.array(s.axes[0].values), np.array(s.axes[1].values)
-        for ax, name in zip(axes[:, 0], names, strict=True):
-            z = np.array(
-                [p.estimates[name].worst_case if p.estimates else np.nan for p in s.points]
-            ).reshape(xa.size, ya.size)
-            cs = ax.contourf(xa, ya, z.T, levels=12)
-            fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
-            ax.set(xlabel=s.axes[0].name, ylabel=s.axes[1].name)
-    fig.suptitle(f"{s.study} sweep" + (" (other variables optimized)" if s.optimize_rest else ""))
+                    ax.plot(p.values[x_axis.name], 0, "|", color="C3", ms=6)
+        for where, est, val in printed:
+            if est == name:
+                ax.plot(where[x_axis.name], val, "kx", ms=8, mew=2)
+        ax.set(xlabel=x_axis.name, ylabel=f"\u0394{name}, {s.units[name]}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=2)
+    title = f"{s.study} sweep" + (" (other variables optimized)" if s.optimize_rest else "")
+    if printed:
+        title += "; x: the thesis's printed values"
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _contours(s: SweepResponse, fig: Figure, axes: Any, names: list[str]) -> Figure:
+    xa, ya = np.array(s.axes[0].values), np.array(s.axes[1].values)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        z = np.array(
+            [p.estimates[name].worst_case if p.estimates else np.nan for p in s.points]
+        ).reshape(xa.size, ya.size)
+        cs = ax.contourf(xa, ya, z.T, levels=12)
+        fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
+        ax.set(xlabel=s.axes[0].name, ylabel=s.axes[1].name)
+    fig.suptitle(f"{s.study} sweep")
     fig.tight_layout()
     return fig

@@ -97,8 +97,24 @@ def test_bad_axes_are_refused_by_field() -> None:
         sweep(PRECALIBRATION, [("L", [1.0]), ("L", [2.0])])
     assert err.value.field == "sweep.axes.1.name"
     with pytest.raises(InvalidInput) as err:
+        sweep(PRECALIBRATION, [("Y1", [1.0], ["Q"])])
+    assert err.value.field == "sweep.axes.0.tied"
+    with pytest.raises(InvalidInput) as err:
         sweep(PRECALIBRATION, [("L", range(200)), ("R", range(MAX_POINTS // 100))])
     assert err.value.field == "sweep.axes"
     with pytest.raises(InvalidInput) as err:
         sweep(PRECALIBRATION, [("L", [1000.0])], optimize_rest=True, free=["L"])
     assert err.value.field == "free"
+
+
+def test_tied_variables_move_together() -> None:
+    """Fig. 5.2 varies "the Y distance": both theodolites' Y1 and Y2 at once."""
+    r = sweep(PRECALIBRATION, [("Y1", [1400, 2500, 4000], ["Y2"])])
+    assert [(p.values["Y1"], p.values["Y2"]) for p in r.points] == [
+        (1400, 1400),
+        (2500, 2500),
+        (4000, 4000),
+    ]
+    _assert_points_equal_analyses(r, PRECALIBRATION)
+    errors = [p.estimates["L"].worst_case for p in r.points]
+    assert errors == sorted(errors)  # the thesis: all errors fall as Y shrinks

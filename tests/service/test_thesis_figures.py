@@ -1,0 +1,100 @@
+"""The thesis's chapter-5 figures: the requests run, show the stated trends, and draw."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service import thesis_figures as tf
+
+FIGURES = {f.name: f for f in tf.FIGURES}
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "figures"
+
+
+@pytest.fixture(scope="module")
+def answers() -> dict:  # type: ignore[type-arg]
+    return {name: tf.run(f) for name, f in FIGURES.items()}
+
+
+def _curve(answer, estimate: str, key: str = "worst_case", **fixed: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    pts = [p for p in answer.points if all(p.values[k] == v for k, v in fixed.items())]
+    return np.array([getattr(p.estimates[estimate], key) if p.estimates else np.nan for p in pts])
+
+
+def test_the_example_files_are_the_catalogues_requests() -> None:
+    files = {p.stem: json.loads(p.read_text()) for p in EXAMPLES.glob("fig_*.json")}
+    assert files == {name: f.request for name, f in FIGURES.items()}
+
+
+def test_every_point_is_computed_and_the_thesis_measure_bounds_the_exact(answers) -> None:  # type: ignore[no-untyped-def]
+    for answer in answers.values():
+        for p in answer.points:
+            assert p.status in ("ok", "lab")
+            for e in p.estimates.values():
+                assert e.thesis_intermediate >= e.worst_case * (1 - 1e-9)
+
+
+def test_fig_5_1_gamma_errors_fall_with_r_and_have_a_minimum_in_l(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["fig_5_1"]
+    at_1600 = [_curve(a, "gamma1", R=r)[a.axes[0].values.index(1600)] for r in (800, 1800, 2800)]
+    assert at_1600[0] > at_1600[1] > at_1600[2]
+    for r in (1800, 2800):
+        y = _curve(a, "gamma1", R=r)
+        assert 0 < int(np.argmin(y)) < y.size - 1  # falls to a minimum, rises again
+
+
+def test_fig_5_2_every_error_falls_as_y_shrinks(answers) -> None:  # type: ignore[no-untyped-def]
+    for r in (800, 1800):
+        for name in ("L", "gamma1", "gamma2"):
+            assert np.all(np.diff(_curve(answers["fig_5_2"], name, R=r)) > 0)
+
+
+def test_fig_5_3_gamma_errors_have_a_minimum_near_x1_of_100(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["fig_5_3"]
+    x = np.array(a.axes[0].values)
+    for r in (800, 1600, 2500):
+        for name in ("gamma1", "gamma2"):
+            y = _curve(a, name, R=r)
+            assert -800 <= x[int(np.argmin(y))] <= 800
+            assert y[0] > 1.5 * y.min() and y[-1] > 1.5 * y.min()  # falls, then rises
+
+
+@pytest.mark.parametrize(("name", "family"), [("fig_5_5", "X_c"), ("fig_5_7", "Z_c")])
+def test_orientation_error_falls_fast_then_slowly(answers, name: str, family: str) -> None:  # type: ignore[no-untyped-def]
+    a = answers[name]
+    for v in a.axes[1].values:
+        y = _curve(a, "theta_z", **{family: v})
+        assert y[0] - y[6] > 5 * (y[14] - y[20]) > 0
+
+
+def test_fig_5_6_orientation_errors_grow_with_y_c(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["fig_5_6"]
+    for name in ("theta_y", "theta_z"):
+        near, far = (_curve(a, name, Y_c=v)[8] for v in (1800, 3200))
+        assert far > near
+
+
+def test_fig_5_8_d1_falls_and_flattens_in_the_thesis_measure(answers) -> None:  # type: ignore[no-untyped-def]
+    y = _curve(answers["fig_5_8"], "d1", "thesis_intermediate")
+    assert y[0] > 2 * y[8] and abs(y[22] / y[14] - 1) < 0.1
+
+
+def test_fig_5_11_falls_with_r_d_and_grows_with_y(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["fig_5_11"]
+    curves = [_curve(a, "theta", Y_t=v) for v in (1600, 2500, 3400)]
+    for y in curves:
+        assert y[0] - y[4] > 5 * (y[14] - y[28]) > 0
+    assert np.all(curves[0] < curves[1]) and np.all(curves[1] < curves[2])
+
+
+def test_caldoe_figures_writes_every_figure(tmp_path: Path) -> None:
+    from service.cli import main
+
+    assert main(["figures", "--out", str(tmp_path)]) == 0
+    for name in FIGURES:
+        svg = (tmp_path / f"{name}.svg").read_text()
+        assert "<svg" in svg and svg.count("<path") > 20
+        assert json.loads((tmp_path / f"{name}.json").read_text()) == FIGURES[name].request
