@@ -125,10 +125,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     pl = sub.add_parser(
         "plot",
-        help="draw a request's or a saved answer's figure (plan, budget, ellipses, sweep)",
+        help="draw a request's or a saved answer's figure (plan, budget, ellipses, sweep, path)",
     )
     pl.add_argument("file", help="request or answer JSON file, or - for standard input")
-    pl.add_argument("--kind", choices=("plan", "budget", "ellipses", "sweep"), default="plan")
+    pl.add_argument(
+        "--kind", choices=("plan", "budget", "ellipses", "sweep", "path"), default="plan"
+    )
     pl.add_argument("--out", required=True, help="the figure's file: .svg or .png")
     pl.add_argument(
         "--action",

@@ -8,11 +8,18 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from schemas.sweep import SweepResponse
 from service import actions, plots
 
 #: The action a request runs for a figure of each kind when none is named.
-DEFAULT_ACTION = {"plan": "analyze", "budget": "analyze", "ellipses": "analyze", "sweep": "sweep"}
+DEFAULT_ACTION = {
+    "plan": "analyze",
+    "budget": "analyze",
+    "ellipses": "analyze",
+    "sweep": "sweep",
+    "path": "analyze",
+}
 
 
 def _refused(loc: str, msg: str) -> actions.RequestError:
@@ -21,15 +28,20 @@ def _refused(loc: str, msg: str) -> actions.RequestError:
 
 def saved_answer(data: Any) -> BaseModel | None:
     """The answer ``data`` is, if it is one (a sweep's, an optimize's or an analyze's)."""
-    if not isinstance(data, dict) or not ({"estimates", "points"} & data.keys()):
+    if not isinstance(data, dict):
         return None
-    model = (
-        SweepResponse
-        if "points" in data
-        else OptimizeResponse
-        if "solver" in data
-        else AnalyzeResponse
-    )
+    if "points" in data:
+        model: type[BaseModel] = SweepResponse
+    elif "solver" in data and "estimates" in data:
+        model = OptimizeResponse
+    elif "estimates" in data:
+        model = AnalyzeResponse
+    elif "error_matrix" in data:
+        model = MisalignmentResponse
+    elif "zonotope_ellipsoid" in data and "position" in data:
+        model = PositioningAccuracyResponse
+    else:
+        return None
     try:
         return model.model_validate(data)
     except ValidationError as exc:

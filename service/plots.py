@@ -15,7 +15,11 @@ well as a fresh one:
   (the projection of the ellipsoid), with the polyhedron method's beside it;
 * ``sweep``: a sweep's curves (worst case exact and as the thesis sums it, standard
   uncertainty) against the swept variable, points outside the domain or lab marked; for
-  two variables, contours of each estimate's worst case.
+  two variables, contours of each estimate's worst case;
+* for the robot studies: ``ellipses`` of a ``positioning_accuracy`` answer (seed 002's
+  ellipse of probability concentration beside the polygon method's, about the hand), and
+  ``path`` of a ``misalignment`` answer with a path (seed 003's position and orientation
+  errors along the line).
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse
 
 from schemas.responses import AnalyzeResponse, OptimizeResponse
+from schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from schemas.sweep import SweepResponse
 
-KINDS = ("plan", "budget", "ellipses", "sweep")
+KINDS = ("plan", "budget", "ellipses", "sweep", "path")
 FORMATS = ("svg", "png")
 
 
@@ -43,6 +48,12 @@ def figure(answer: Any, kind: str) -> Figure:
         if not isinstance(answer, SweepResponse):
             raise ValueError("a sweep figure needs a sweep answer (a request with 'sweep')")
         return sweep_figure(answer)
+    if isinstance(answer, PositioningAccuracyResponse) and kind == "ellipses":
+        return accuracy_figure(answer)
+    if kind == "path":
+        if not isinstance(answer, MisalignmentResponse) or answer.path is None:
+            raise ValueError("a path figure needs a misalignment answer with a path")
+        return path_figure(answer)
     if not isinstance(answer, AnalyzeResponse):
         raise ValueError(f"a {kind} figure needs an analyze or optimize answer")
     if kind == "plan":
@@ -332,5 +343,71 @@ def _contours(s: SweepResponse, fig: Figure, axes: Any, names: list[str]) -> Fig
         fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
         ax.set(xlabel=s.axes[0].name, ylabel=s.axes[1].name)
     fig.suptitle(f"{s.study} sweep")
+    fig.tight_layout()
+    return fig
+
+
+def _ellipse_2d(radii: list[float], axes: list[list[float]], i: int = 0, j: int = 1) -> tuple:  # type: ignore[type-arg]
+    a = np.asarray(axes, dtype=float)
+    shape = a.T @ np.diag(np.asarray(radii, dtype=float) ** 2) @ a
+    vals, vecs = np.linalg.eigh(shape[np.ix_([i, j], [i, j])])
+    vals = np.clip(vals, 0.0, None)
+    return (
+        2 * math.sqrt(vals[1]),
+        2 * math.sqrt(vals[0]),
+        math.degrees(math.atan2(vecs[1, 1], vecs[0, 1])),
+    )
+
+
+def accuracy_figure(r: PositioningAccuracyResponse) -> Figure:
+    """Seed 002: the hand's ellipse of probability concentration and the polygon method's,
+    about the nominal position, in each coordinate plane of the space the hand moves in."""
+    names = r.covariance.names
+    planes = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
+    fig, axes = _subplots(1, len(planes), figsize=(4.4 * len(planes), 4.2), squeeze=False)
+    for ax, (i, j) in zip(axes[0], planes, strict=True):
+        lim = 0.0
+        for reg, color, text in (
+            (r.ellipsoid, "C0", f"ellipse, p = {r.ellipsoid.probability:g}"),
+            (r.zonotope_ellipsoid, "C3", "polygon method"),
+        ):
+            w, h, ang = _ellipse_2d(reg.radii, reg.axes, i, j)
+            ax.add_patch(Ellipse((0, 0), w, h, angle=ang, fill=False, color=color, label=text))
+            lim = max(lim, 0.6 * max(w, h))
+        ax.set(
+            xlim=(-lim, lim),
+            ylim=(-lim, lim),
+            aspect="equal",
+            xlabel=f"{names[i]} error, mm",
+            ylabel=f"{names[j]} error, mm",
+        )
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    joints = ", ".join(f"{q:g}" for q in r.joints)
+    fig.suptitle(f"{r.robot} at ({joints}): the hand's confidence regions (seed 002)")
+    fig.tight_layout()
+    return fig
+
+
+def path_figure(r: MisalignmentResponse) -> Figure:
+    """Seed 003: the tool's position and orientation errors along the straight line."""
+    assert r.path is not None
+    s = np.array([x.s for x in r.path.samples])
+    fig, axes = _subplots(2, 1, figsize=(7, 5.2), squeeze=False)
+    for ax, key, label in (
+        (axes[0, 0], "position_error_norm", "position error |E p|, mm"),
+        (axes[1, 0], "rotation_error_deg", "orientation error, deg"),
+    ):
+        y = np.array(
+            [math.nan if getattr(x, key) is None else getattr(x, key) for x in r.path.samples]
+        )
+        ax.plot(s, y, "-o", ms=3)
+        if key == "rotation_error_deg":
+            xi = [math.nan if x.xi_deg is None else abs(x.xi_deg) for x in r.path.samples]
+            ax.plot(s, xi, "--", label="|xi| (Fig. IV.3)")
+            ax.legend(fontsize=7)
+        ax.set(xlabel="fraction of the line covered, s", ylabel=label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{r.robot}: errors along the path (seed 003)")
     fig.tight_layout()
     return fig

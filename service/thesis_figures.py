@@ -29,6 +29,9 @@ class ThesisFigure:
     request: dict[str, Any]
     trend: str
     printed: tuple[plots.Printed, ...] = field(default=())
+    kind: str = "sweep"
+    """The figure's kind (:data:`service.plots.KINDS`): a sweep's curves, or the robot
+    studies' ellipses and path errors."""
 
 
 def _axis(name: str, start: float, stop: float, num: int, **kw: Any) -> dict[str, Any]:
@@ -123,6 +126,21 @@ FIGURES: tuple[ThesisFigure, ...] = (
         "the errors fall fast with the radii and flatten beyond 500 mm (5.3.2)",
     ),
     ThesisFigure(
+        "fig_5_9",
+        "Fig. 5.9: effect of X_c1 and the radii on the link parameters",
+        {
+            "study": "link_parameters",
+            **_PRE,
+            "sweep": {
+                "axes": [
+                    _axis("X_c1", -1000, 1000, 21),
+                    _family("R_1", [300, 600, 1000], tied=["R_2", "R_3", "R_4", "R_5", "R_6"]),
+                ]
+            },
+        },
+        "d1 and d2 are least near X_c1 = 0, a1 near -100 mm; a2 grows as X_c1 grows (5.3.2)",
+    ),
+    ThesisFigure(
         "fig_5_11",
         "Fig. 5.11: effect of R_d and Y on the joint angle's error",
         {
@@ -132,15 +150,60 @@ FIGURES: tuple[ThesisFigure, ...] = (
         },
         "the error falls fast with R_d, then slowly; it grows with Y (5.4.1)",
     ),
+    ThesisFigure(
+        "seed_002_2r",
+        "Seed 002: the planar 2R arm's ellipse and polygon (l = 1000 mm, 0.01 rad)",
+        {
+            "study": "positioning_accuracy",
+            "robot": "planar_2r",
+            "joints": [0, 90],
+            "joint_std": [0.5729578, 0.5729578],
+            "probability": 0.683,
+            "chi2_quantile": 2.26,
+            "kappa": 1.43,
+        },
+        "at theta2 = 90 deg: ellipse semi-axes 24.32 and 9.29 mm, polygon 26.41 and 10.09 mm",
+        kind="ellipses",
+    ),
+    ThesisFigure(
+        "seed_002_3r",
+        "Seed 002: the spatial 3R arm's ellipsoid and polyhedron, by plane",
+        {
+            "study": "positioning_accuracy",
+            "robot": "spatial_3r",
+            "joints": [0, 45, 90],
+            "joint_std": [0.5729578, 0.5729578, 0.5729578],
+            "probability": 0.683,
+        },
+        "the polyhedron method's region encloses the ellipsoid's",
+        kind="ellipses",
+    ),
+    ThesisFigure(
+        "seed_003_path",
+        "Seed 003: the misaligned Kermack arm's errors along a straight line",
+        {
+            "study": "misalignment",
+            "robot": "kermack_3dof",
+            "joints": [10, 20, 30],
+            "misalignments": {"theta2": 0.01, "a2": 0.1, "alpha2": 0.01, "gamma3": 0.02},
+            "path": {"end_joints": [60, 10, 60], "samples": 21},
+        },
+        "the position error changes smoothly along the line (Figs. IV.1-IV.4)",
+        kind="path",
+    ),
 )
 
 
 def run(fig: ThesisFigure) -> Any:
-    """The figure's sweep answer."""
-    return actions.run(fig.request, "sweep")
+    """The figure's answer: its sweep, or the robot study's analysis."""
+    return actions.run(fig.request, "sweep" if fig.kind == "sweep" else "analyze")
 
 
 def draw(fig: ThesisFigure, fmt: str = "svg") -> bytes:
+    if fig.kind != "sweep":
+        figure = plots.figure(run(fig), fig.kind)
+        figure.suptitle(fig.title, fontsize=9)
+        return plots.render(figure, fmt)
     figure = plots.sweep_figure(run(fig), fig.printed)
     figure.suptitle(f"{fig.title}\n(solid: exact; dashed: Appendix B; x: printed)", fontsize=9)
     return plots.render(figure, fmt)

@@ -120,6 +120,13 @@ async def run_heavy(http: Request, action: str, request: BaseModel) -> Response:
     return worker_answer(ok, payload)
 
 
+async def _picture(data: Any, kind: str, fmt: str) -> Response:
+    """An answer drawn as SVG or PNG (in a thread: matplotlib holds no global state here)."""
+    picture = figures.answer_for(data, kind)
+    body = await run_in_threadpool(figures.draw, picture, kind, fmt)
+    return Response(content=body, media_type="image/svg+xml" if fmt == "svg" else "image/png")
+
+
 def make_router() -> APIRouter:
     """The catalogue and one analyze (and optimize) route per study.
 
@@ -155,6 +162,26 @@ def make_router() -> APIRouter:
             },
             response_class=Response,
             name=f"{action}_{name}",
+        )
+
+    def register_figure(name: str, fn: Any) -> None:
+        router.add_api_route(
+            f"/{name}/figure",
+            fn,
+            methods=["POST"],
+            summary=f"A figure of a {name} request",
+            description="The lab plan, the uncertainty budget, the confidence ellipses, a "
+            "sweep's curves or a path's errors, as SVG (or PNG): the request runs ``action`` "
+            "(analyze, or sweep for kind=sweep) and the answer is drawn.",
+            responses={
+                200: {
+                    "content": {"image/svg+xml": {}, "image/png": {}},
+                    "description": "The figure",
+                },
+                422: {"description": "Refused input, with the field paths and rules"},
+            },
+            response_class=Response,
+            name=f"figure_{name}",
         )
 
     def _json(resp: BaseModel) -> Response:
@@ -206,10 +233,7 @@ def make_router() -> APIRouter:
                     settings.request_time_limit_s,
                     max_work=settings.max_work,
                 ).model_dump(mode="json")
-            picture = figures.answer_for(data, kind)
-            body = await run_in_threadpool(figures.draw, picture, kind, format)
-            media = "image/svg+xml" if format == "svg" else "image/png"
-            return Response(content=body, media_type=media)
+            return await _picture(data, kind, format)
 
         # the annotations are strings (PEP 563); the body model is local, so set it here
         for fn in (analyze, optimize, sweep, figure):
@@ -220,24 +244,7 @@ def make_router() -> APIRouter:
             (sweep, "sweep", SweepResponse),
         ):
             register(study.name, action, fn, study.title, study.reference, model_out)
-        router.add_api_route(
-            f"/{study.name}/figure",
-            figure,
-            methods=["POST"],
-            summary=f"A figure of a {study.name} request",
-            description="The lab plan, the uncertainty budget, the confidence ellipses or a "
-            "sweep's curves, as SVG (or PNG): the request runs ``action`` (analyze, or sweep "
-            "for kind=sweep) and the answer is drawn.",
-            responses={
-                200: {
-                    "content": {"image/svg+xml": {}, "image/png": {}},
-                    "description": "The figure",
-                },
-                422: {"description": "Refused input, with the field paths and rules"},
-            },
-            response_class=Response,
-            name=f"figure_{study.name}",
-        )
+        register_figure(study.name, figure)
 
     def add_analysis(study: AnalysisStudy) -> None:
         model = REQUEST_MODELS[study.name]
@@ -246,7 +253,18 @@ def make_router() -> APIRouter:
             # may search or sample at length (workspace maximum, Monte Carlo)
             return await run_heavy(http, "analyze", request)
 
-        analyze.__annotations__["request"] = model
+        async def figure(  # type: ignore[valid-type]
+            request: model,
+            http: Request,
+            kind: Literal["ellipses", "path"] = "ellipses",
+            format: Literal["svg", "png"] = "svg",  # noqa: A002 - the query's name
+        ) -> Response:
+            answer = await run_heavy(http, "analyze", request)
+            if answer.status_code != 200:
+                return answer
+            return await _picture(json.loads(answer.body), kind, format)
+
+        analyze.__annotations__["request"] = figure.__annotations__["request"] = model
         register(
             study.name,
             "analyze",
@@ -255,6 +273,8 @@ def make_router() -> APIRouter:
             study.reference,
             RESPONSE_MODELS[study.name],
         )
+        if study.name in ("positioning_accuracy", "misalignment"):  # seed 002's, seed 003's
+            register_figure(study.name, figure)
 
     for s in served_studies():
         add(s)

@@ -510,3 +510,17 @@ def test_figures_are_served_as_svg_and_png(client: TestClient) -> None:
         "/v1/studies/link_compliance/figure?kind=ellipses", json={"study": "link_compliance"}
     )
     assert none.status_code == 422 and "no confidence region" in none.text
+
+
+def test_the_robot_studies_figures_are_served(client: TestClient) -> None:
+    r = client.post(
+        "/v1/studies/positioning_accuracy/figure",
+        json={**example("positioning_accuracy.json"), "monte_carlo": None},
+    )
+    assert r.status_code == 200 and "<svg" in r.text
+    body = {k: v for k, v in example("misalignment.json").items() if k != "workspace_maximum"}
+    r = client.post("/v1/studies/misalignment/figure?kind=path", json=body)
+    assert r.status_code == 200 and "<svg" in r.text
+    no_path = {k: v for k, v in body.items() if k != "path"}
+    r = client.post("/v1/studies/misalignment/figure?kind=path", json=no_path)
+    assert r.status_code == 422 and "with a path" in r.text

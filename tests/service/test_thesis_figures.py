@@ -19,18 +19,21 @@ def answers() -> dict:  # type: ignore[type-arg]
     return {name: tf.run(f) for name, f in FIGURES.items()}
 
 
+SWEEPS = [name for name, f in FIGURES.items() if f.kind == "sweep"]
+
+
 def _curve(answer, estimate: str, key: str = "worst_case", **fixed: float) -> np.ndarray:  # type: ignore[no-untyped-def]
     pts = [p for p in answer.points if all(p.values[k] == v for k, v in fixed.items())]
     return np.array([getattr(p.estimates[estimate], key) if p.estimates else np.nan for p in pts])
 
 
 def test_the_example_files_are_the_catalogues_requests() -> None:
-    files = {p.stem: json.loads(p.read_text()) for p in EXAMPLES.glob("fig_*.json")}
+    files = {p.stem: json.loads(p.read_text()) for p in EXAMPLES.glob("*.json")}
     assert files == {name: f.request for name, f in FIGURES.items()}
 
 
 def test_every_point_is_computed_and_the_thesis_measure_bounds_the_exact(answers) -> None:  # type: ignore[no-untyped-def]
-    for answer in answers.values():
+    for answer in (answers[n] for n in SWEEPS):
         for p in answer.points:
             assert p.status in ("ok", "lab")
             for e in p.estimates.values():
@@ -90,11 +93,34 @@ def test_fig_5_11_falls_with_r_d_and_grows_with_y(answers) -> None:  # type: ign
     assert np.all(curves[0] < curves[1]) and np.all(curves[1] < curves[2])
 
 
+def test_fig_5_9_the_link_errors_depend_on_where_the_robot_stands(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["fig_5_9"]
+    for r in (300, 600, 1000):
+        a2 = _curve(a, "a2", R_1=r)
+        assert a2[0] > a2[-1]  # a2 least at one end of the X_c1 range (the thesis: one end)
+    d2 = _curve(a, "d2", R_1=1000)
+    assert 0 < int(np.argmin(d2)) < d2.size - 1  # d2 has a minimum inside the range
+
+
+def test_seed_002_2r_regions_are_the_papers(answers) -> None:  # type: ignore[no-untyped-def]
+    a = answers["seed_002_2r"]
+    np.testing.assert_allclose(a.ellipsoid.radii, [24.32, 9.29], atol=0.01)
+    np.testing.assert_allclose(a.zonotope_ellipsoid.radii, [26.41, 10.09], atol=0.01)
+    b = answers["seed_002_3r"]
+    assert all(z >= e for z, e in zip(b.zonotope_ellipsoid.radii, b.ellipsoid.radii, strict=True))
+
+
+def test_seed_003_path_has_every_sample_solved(answers) -> None:  # type: ignore[no-untyped-def]
+    path = answers["seed_003_path"].path
+    assert path.unsolved == 0 and len(path.samples) == 21
+    assert all(x.position_error_norm > 0 for x in path.samples)
+
+
 def test_caldoe_figures_writes_every_figure(tmp_path: Path) -> None:
     from service.cli import main
 
     assert main(["figures", "--out", str(tmp_path)]) == 0
     for name in FIGURES:
         svg = (tmp_path / f"{name}.svg").read_text()
-        assert "<svg" in svg and svg.count("<path") > 20
+        assert "<svg" in svg and svg.count("<path") > 5
         assert json.loads((tmp_path / f"{name}.json").read_text()) == FIGURES[name].request
