@@ -71,4 +71,7 @@ def draw(answer: BaseModel, kind: str, fmt: str = "svg") -> bytes:
         fig = plots.figure(answer, kind)
     except ValueError as exc:
         raise _refused("kind", str(exc)) from exc
-    return plots.render(fig, fmt)
+    try:
+        return plots.render(fig, fmt)
+    except (ValueError, OverflowError) as exc:  # e.g. a PNG of more pixels than Agg draws
+        raise _refused("format", f"the figure cannot be drawn as {fmt}: {exc}") from exc

@@ -296,10 +296,11 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
     are marked with crosses."""
     names = list(s.units)
     fig, axes = _subplots(len(names), 1, figsize=(7, 2.8 * len(names)), squeeze=False)
-    x_axis = s.axes[0]
-    family = s.axes[1] if len(s.axes) == 2 else None
+    x_axis, family = s.axes[0], s.axes[1] if len(s.axes) == 2 else None
     if family is not None and len(family.values) > FAMILY_MAX:
-        return _contours(s, fig, axes, names)
+        if len(x_axis.values) > FAMILY_MAX:
+            return _contours(s, fig, axes, names)
+        x_axis, family = family, x_axis  # the long axis along x, the short one as curves
     groups = [(None, list(s.points))]
     if family is not None:
         groups = [(v, [p for p in s.points if p.values[family.name] == v]) for v in family.values]
@@ -324,7 +325,12 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
                 ax.plot(where[x_axis.name], val, "kx", ms=8, mew=2)
         ax.set(xlabel=x_axis.name, ylabel=f"\u0394{name}, {s.units[name]}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
+        if any(line.get_label()[:1] != "_" for line in ax.get_lines()):
+            ax.legend(fontsize=6, ncol=2)
+        else:
+            ax.text(
+                0.5, 0.5, "no point of the sweep is defined", ha="center", transform=ax.transAxes
+            )
     title = f"{s.study} sweep" + (" (other variables optimized)" if s.optimize_rest else "")
     if printed:
         title += "; x: the thesis's printed values"

@@ -52,3 +52,20 @@ def test_a_saved_answer_draws_without_running_again() -> None:
     again = figures.answer_for(answer.model_dump(mode="json"), "plan")
     assert again == answer
     assert figures.draw(again, "plan", "png")[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_sweep_figure_draws_whatever_the_axes_shapes_and_holes() -> None:
+    """The fuzzer's cases: one value on the first axis and many on the second (contours
+    would need two each way: the long axis goes along x), and no defined point at all."""
+    long_second = {
+        "study": "link_compliance",
+        "sweep": {"axes": [{"name": "x_1", "values": [100]}, _axis("L", 100, 2000, 10)]},
+    }
+    nothing = {"study": "link_compliance", "sweep": {"axes": [{"name": "x_1", "values": [-5]}]}}
+    for body in (long_second, nothing):
+        answer = figures.answer_for(body, "sweep")
+        assert "<svg" in figures.draw(answer, "sweep", "svg").decode()
+
+
+def _axis(name: str, start: float, stop: float, num: int) -> dict:  # type: ignore[type-arg]
+    return {"name": name, "start": start, "stop": stop, "num": num}
