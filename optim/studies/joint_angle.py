@@ -15,6 +15,9 @@ horizontal axis: ``tan^-1(dZ / sqrt(dX^2 + dY^2))``):
 The least-squares estimator fits the rigid tool (angle, midpoint, R_d) to the six readings.
 Thesis 5.4.1: the error falls as ``R_d`` grows (then flattens) and grows with ``Y``; its
 optimum is 0.015 deg.
+
+Appendix B's measure (``thesis_intermediate``, B.7.3): the intermediates are the two
+tool points' X, Y, Z (B.3.3, with the baseline's own worst cases).
 """
 
 from __future__ import annotations

@@ -24,6 +24,9 @@ Estimators:
 The positions are read from the joint's encoder (an observation with the instrument's
 ``encoder`` resolution).  The misalignment terms of 4.3.10-4.3.11 between two joints follow
 from two such estimates: :func:`misalignment_terms`.
+
+Appendix B's measure (``thesis_intermediate``, B.4): the intermediates are each swept
+position's X, Y, Z (B.3.3, with the baseline's own worst cases) and the encoder readings.
 """
 
 from __future__ import annotations

@@ -12,6 +12,9 @@ the twelve theodolite readings, the load's calibration (``instrument.load_accura
 and the lever (``instrument.lever_accuracy_mm``: the joint centre's error).  The lab
 bounds the torque ``N L_j cos(theta_i)`` by the joint's maximum static torque.  API units:
 newtons, mm, degrees, N*m/deg.
+
+Appendix B's measure (``thesis_intermediate``): the intermediates are the four tool
+points' X, Y, Z (B.3.3, B.7.3), the load and the lever.
 """
 
 from __future__ import annotations

@@ -24,6 +24,9 @@ Errors come from the gauges' resolution (``instrument.dial_gauge_resolution_mm``
 loads' calibration (``instrument.load_accuracy_N``) and the distances from the joint centre
 (``instrument.lever_accuracy_mm``).  ``E`` of a section of second moment ``I`` (exact) is
 ``E I / I`` with the same relative uncertainty.  API units: mm, newtons, N*m^2, N*m/deg.
+
+Appendix B's measure (``thesis_intermediate``) has no intermediates here (no
+triangulated point, no carried-in input): it equals the exact worst case.
 """
 
 from __future__ import annotations

@@ -31,6 +31,10 @@ thesis measured (Fig. 5.10).
 Thesis 5.3.2 finds the errors flatten beyond R = 500 mm.  Here that holds with an accurate
 baseline; with the thesis lab's pre-calibration errors the baseline's distortion of space
 grows with the points' spread, and the errors rise again past R = 300-500 mm.
+
+Appendix B's measure (``thesis_intermediate``, B.5-B.6): the intermediates are the
+triangulated points' X, Y, Z (B.3.3) and the encoder readings; the thesis's further level,
+the joint centres' own bounds (B.5), is not taken separately.
 """
 
 from __future__ import annotations

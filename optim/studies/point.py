@@ -11,6 +11,10 @@ stays regular at ``a = 90 deg``::
 
 The baseline ``L`` and the offsets ``gamma1``, ``gamma2`` are carried in with their
 covariance, from a pre-calibration or given directly.
+
+Appendix B's measure (``thesis_intermediate``, B.3.3): the intermediates are the
+baseline L, gamma1, gamma2 with their pre-calibration's own worst cases, and the three
+readings.
 """
 
 from __future__ import annotations

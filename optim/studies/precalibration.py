@@ -28,6 +28,10 @@ Reference lengths: by default the ruler's certificate gives R and r1 and ``r2 = 
 (the thesis's "two reference distances R and r1"), so the set-up is exactly determined;
 when ``r2`` has its own accuracy it is a third, independent observation and least squares
 uses the redundancy.
+
+Appendix B's measure (``thesis_intermediate``, B.1-B.2): caldoe takes the readings and
+the reference lengths as the pre-calibration's inputs, so it equals the exact worst case
+(the thesis's own intermediate angles theta1, phi1 are not taken separately).
 """
 
 from __future__ import annotations
