@@ -58,8 +58,9 @@ def implicit_jacobians(
     one weight.  Returns ``du_dm`` (N, k, n), ``du_db`` (N, k, p) and, per point, whether
     the unknowns are identifiable there (where not, the rows are NaN)."""
     root = np.linalg.cholesky(0.5 * (weight + weight.T)).T  # W = root^T root
-    a = root @ h_u
-    norms = np.linalg.norm(a, axis=1)  # (N, k)
+    with np.errstate(all="ignore"):  # a non-finite sensitivity is refused just below
+        a = root @ h_u
+        norms = np.linalg.norm(a, axis=1)  # (N, k)
     ok = np.all(np.isfinite(a), axis=(1, 2)) & np.all(norms > 0, axis=1)
     safe = np.where(norms > 0, norms, 1.0)
     a = np.where(ok[:, None, None], a / safe[:, None, :], 0.0)  # unit columns: well conditioned
@@ -68,4 +69,6 @@ def implicit_jacobians(
     gain = np.full((h_u.shape[0], h_u.shape[2], h_u.shape[1]), np.nan)
     if ok.any():
         gain[ok] = (np.linalg.pinv(a[ok]) @ root) / safe[ok][:, :, None]
-    return gain, -gain @ h_b, ok
+    with np.errstate(all="ignore"):  # NaN rows where not identifiable, by design
+        du_db = -gain @ h_b
+    return gain, du_db, ok
