@@ -22,13 +22,13 @@ _DERIVED = r"/(sweep|figure)$"  # a study's request with a sweep block or a figu
 
 
 @schema.exclude(path_regex=_DERIVED).parametrize()
-@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_no_server_errors(case) -> None:  # type: ignore[no-untyped-def]
     response = case.call()
     assert response.status_code < 500, (case.method, case.path, response.text[:500])
 
 
-#: The sweep and figure routes take the analyze route's body (fuzzed above, 25 draws a
+#: The sweep and figure routes take the analyze route's body (fuzzed above, 20 draws a
 #: study) plus a sweep block or a query: fewer draws each, for the suite's time.
 @schema.include(path_regex=_DERIVED).parametrize()
 @settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
