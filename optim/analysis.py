@@ -412,9 +412,7 @@ def analyze(
 
     thesis = None
     if estimator == "closed_form":
-        wc_in = np.zeros(0)
-        if inputs is not None:
-            wc_in = np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
+        wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
         thesis = thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in)
     estimates = []
     for i, q in enumerate(study.estimates):

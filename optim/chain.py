@@ -15,7 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray, ObservationBlock, correlated_quantities
+from optim.propagation.observations import (
+    FloatArray,
+    ObservationBlock,
+    correlated_quantities,
+    stack,
+)
 from optim.units import to_internal
 
 
@@ -48,6 +53,12 @@ class InputSource:
     @property
     def n_primitives(self) -> int:
         return sum(b.size for b in self.blocks)
+
+    @property
+    def worst_case(self) -> FloatArray:
+        """Each quantity's own worst-case bound, ``|J| Delta`` over its primitives (the
+        intermediates' bounds of the thesis's Appendix B measure)."""
+        return np.abs(self.jacobian) @ stack(self.blocks).half_widths
 
 
 def given(

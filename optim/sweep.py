@@ -266,9 +266,7 @@ def _batched(  # type: ignore[no-untyped-def]
     fq = np.array([1.0 / to_internal(x.unit) for x in study.estimates])
     thesis = np.full((n, k), np.nan)
     if estimator == "closed_form" and inside.any():
-        wc_in = np.zeros(0)
-        if inputs is not None:
-            wc_in = np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
+        wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
         thesis[inside] = thesis_worst_cases(built, m0[inside], b[inside], own.half_widths, wc_in)
     q, wc, u, thesis = q * fq, wc * fq, u * fq, thesis * fq
     names = [x.name for x in study.estimates]

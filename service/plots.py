@@ -233,13 +233,7 @@ def budget_figure(a: AnalyzeResponse) -> Figure:
 
 def _plane(region: Any, i: int, j: int) -> tuple[float, float, float]:
     """Width, height and angle (deg) of the region's projection onto coordinates i, j."""
-    axes = np.asarray(region.axes, dtype=float)
-    shape = axes.T @ np.diag(np.asarray(region.radii, dtype=float) ** 2) @ axes
-    sub = shape[np.ix_([i, j], [i, j])]
-    vals, vecs = np.linalg.eigh(sub)
-    vals = np.clip(vals, 0.0, None)
-    angle = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
-    return 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle
+    return _ellipse_2d(region.radii, region.axes, i, j)
 
 
 def ellipse_figure(a: AnalyzeResponse) -> Figure:

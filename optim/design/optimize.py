@@ -537,11 +537,7 @@ def design_problem(
         cov=allobs.covariance,
         weights=weights,
         lab=lab_vector(study, lab),
-        wc_inputs=(
-            np.abs(inputs.jacobian) @ stack(inputs.blocks).half_widths
-            if inputs is not None
-            else np.zeros(0)
-        ),
+        wc_inputs=inputs.worst_case if inputs is not None else np.zeros(0),
     )
     s_init = setup_vector(study, initial.setup)
     unscaled = pack_parameters(nlp, **params)
