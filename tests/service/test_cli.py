@@ -206,7 +206,12 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
 
     batch = tmp_path / "b.json"
     items = [
-        {"id": f"r{i}", "study": "precalibration", "action": "optimize", "solver": {"starts": 40}}
+        {  # every start run, by Ipopt: about a second an item, so SIGINT finds work left
+            "id": f"r{i}",
+            "study": "precalibration",
+            "action": "optimize",
+            "solver": {"starts": 200, "agree": 0, "method": "ipopt"},
+        }
         for i in range(40)
     ]
     batch.write_text(json.dumps({"requests": items}))
