@@ -27,13 +27,13 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from optim.analysis import analyze, resolve_lab, resolve_setup, setup_vector
-from optim.design import DesignSettings, optimize
-from optim.design.optimize import design_problem, resolve_weights
-from optim.design.problem import objective_value, rule_values
-from optim.instruments import Instrument
-from optim.studies import STUDIES
-from optim.units import to_internal
+from caldoe.optim.analysis import analyze, resolve_lab, resolve_setup, setup_vector
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.design.optimize import design_problem, resolve_weights
+from caldoe.optim.design.problem import objective_value, rule_values
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import STUDIES
+from caldoe.optim.units import to_internal
 
 NAMES = (
     "precalibration",

@@ -23,13 +23,13 @@ from dataclasses import replace
 import numpy as np
 from scipy.optimize import minimize
 
-from optim.analysis import analyze, resolve_lab, setup_vector
-from optim.design import DesignSettings, optimize
-from optim.design.ipopt import get_solver
-from optim.design.optimize import design_problem
-from optim.design.problem import feasible_minimum, objective_value, rule_values
-from optim.instruments import Instrument
-from optim.studies import PRECALIBRATION as STUDY
+from caldoe.optim.analysis import analyze, resolve_lab, setup_vector
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.design.ipopt import get_solver
+from caldoe.optim.design.optimize import design_problem
+from caldoe.optim.design.problem import feasible_minimum, objective_value, rule_values
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import PRECALIBRATION as STUDY
 
 INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
 

@@ -26,11 +26,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from optim.dynamics import Body, Dynamics
-from optim.dynamics.codegen import generate_c, operation_counts, torque_function
-from optim.kinematics import preset
-from optim.kinematics.chain import Link, Robot
-from optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.dynamics import Body, Dynamics
+from caldoe.optim.dynamics.codegen import generate_c, operation_counts, torque_function
+from caldoe.optim.kinematics import preset
+from caldoe.optim.kinematics.chain import Link, Robot
+from caldoe.optim.kinematics.presets import KERMACK_INERTIA
 
 SEED_003 = {
     "unsimplified": (798, 399),

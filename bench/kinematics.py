@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from optim.fastcall import evaluate_rows
-from optim.kinematics import Robot, inverse_kinematics, preset
-from optim.kinematics.closed_form import family_of, solve
-from optim.kinematics.inverse import configuration_of
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.kinematics import Robot, inverse_kinematics, preset
+from caldoe.optim.kinematics.closed_form import family_of, solve
+from caldoe.optim.kinematics.inverse import configuration_of
 
 
 def _dh(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
@@ -66,8 +66,8 @@ def without_closed_form(n_targets: int) -> None:
     joints: the share met (by forward kinematics, to 1e-6 mm and 1e-3 arc-seconds), of all
     and of the well-conditioned ones (scaled Jacobian at the target's joints >= 1e-3), and
     the time per target."""
-    from optim.kinematics.inverse import _errors, _reach, _residual_function
-    from optim.studies.robot_input import robot_from
+    from caldoe.optim.kinematics.inverse import _errors, _reach, _residual_function
+    from caldoe.optim.studies.robot_input import robot_from
 
     print(f"\ninverse kinematics without a closed form, {n_targets} random targets each")
     rng = np.random.default_rng(7)

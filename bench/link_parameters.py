@@ -24,13 +24,13 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from optim.analysis import analyze, resolve_lab, resolve_setup, setup_vector
-from optim.design import DesignSettings, Objective, optimize
-from optim.design.optimize import design_problem
-from optim.design.problem import feasible_minimum, objective_value, rule_values
-from optim.instruments import Instrument
-from optim.studies import LINK_PARAMETERS as STUDY
-from optim.studies import PRECALIBRATION
+from caldoe.optim.analysis import analyze, resolve_lab, resolve_setup, setup_vector
+from caldoe.optim.design import DesignSettings, Objective, optimize
+from caldoe.optim.design.optimize import design_problem
+from caldoe.optim.design.problem import feasible_minimum, objective_value, rule_values
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import LINK_PARAMETERS as STUDY
+from caldoe.optim.studies import PRECALIBRATION
 
 MIS = {"a2": -1.0, "a3": -9.4, "d2": 5.4, "d4": 0.2, "d6": -0.7, "alpha2": 0.143}
 LINKS = ("a1", "a2", "d1", "d2", "d3")
@@ -159,7 +159,7 @@ def _example() -> None:
     import statistics
     from pathlib import Path
 
-    from service import actions
+    from caldoe.service import actions
 
     body = json.loads((Path(__file__).parents[1] / "examples" / "link_parameters.json").read_text())
     body["solver"] = {}  # the default multistart (8 starts), not the example's 4

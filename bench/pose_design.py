@@ -26,13 +26,13 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from optim.chain import given
-from optim.identification import CalibrationModel, TheodolitePair, identifiability
-from optim.identification.design import design_poses, pool, value
-from optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
-from optim.identification.relaxation import relax_conic
-from optim.instruments import Instrument
-from optim.kinematics import preset
+from caldoe.optim.chain import given
+from caldoe.optim.identification import CalibrationModel, TheodolitePair, identifiability
+from caldoe.optim.identification.design import design_poses, pool, value
+from caldoe.optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
+from caldoe.optim.identification.relaxation import relax_conic
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.kinematics import preset
 
 PLACEMENT = (800.0, 2500.0, -300.0, 0.0, 0.0, 0.0)
 TOOL = (700.0, 50.0, 0.0)

@@ -31,9 +31,9 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from service.batch import run_local
-from service.executors import LocalPool
-from service.worker import run_item
+from caldoe.service.batch import run_local
+from caldoe.service.executors import LocalPool
+from caldoe.service.worker import run_item
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUEST = json.loads((ROOT / "examples" / "precalibration.json").read_text())
@@ -48,7 +48,7 @@ def _port() -> int:
 def _start(port: int, db: Path) -> subprocess.Popen[bytes]:
     env = dict(os.environ, CALDOE_DB_PATH=str(db))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+        [sys.executable, "-m", "caldoe.service.cli", "serve", "--port", str(port)],
         env=env,
         start_new_session=True,
         stderr=subprocess.DEVNULL,

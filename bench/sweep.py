@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 from fastapi.testclient import TestClient
 
-from optim.analysis import analyze
-from optim.studies import POINT, PRECALIBRATION
-from optim.sweep import sweep
-from service.app import create_app
-from service.config import Settings
+from caldoe.optim.analysis import analyze
+from caldoe.optim.studies import POINT, PRECALIBRATION
+from caldoe.optim.sweep import sweep
+from caldoe.service.app import create_app
+from caldoe.service.config import Settings
 
 
 def _best_of(fn, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from client.aio import AsyncClient, AsyncJob
-from client.errors import (
+from caldoe.client.aio import AsyncClient, AsyncJob
+from caldoe.client.errors import (
     APIError,
     ClientError,
     InvalidRequest,
@@ -14,7 +14,7 @@ from client.errors import (
     TransportError,
     Unauthorized,
 )
-from client.sync import Client, Job
+from caldoe.client.sync import Client, Job
 
 __all__ = [
     "APIError",

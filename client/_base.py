@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 import httpx
 from pydantic import BaseModel
 
-from client.errors import TransportError, error_for
+from caldoe.client.errors import TransportError, error_for
 
 M = TypeVar("M", bound=BaseModel)
 

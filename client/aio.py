@@ -10,11 +10,11 @@ from typing import Any
 import httpx
 from pydantic import BaseModel
 
-from client import _base
-from client.progress import ProgressBar
-from schemas.catalogue import StudiesPublic
-from schemas.jobs import JobPublic, JobsPublic, ResultLine
-from schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.client import _base
+from caldoe.client.progress import ProgressBar
+from caldoe.schemas.catalogue import StudiesPublic
+from caldoe.schemas.jobs import JobPublic, JobsPublic, ResultLine
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 
 
 class AsyncClient:

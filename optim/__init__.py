@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from optim.errors import CaldoeError, InvalidInput, SolverError
+from caldoe.optim.errors import CaldoeError, InvalidInput, SolverError
 
 __all__ = ["CaldoeError", "InvalidInput", "SolverError"]

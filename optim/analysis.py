@@ -22,24 +22,24 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from optim.chain import InputSource
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate, evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.propagation import measures, regions
-from optim.propagation import montecarlo as mc
-from optim.propagation.intermediate import thesis_worst_case
-from optim.propagation.observations import (
+from caldoe.optim.chain import InputSource
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate, evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.propagation import measures, regions
+from caldoe.optim.propagation import montecarlo as mc
+from caldoe.optim.propagation.intermediate import thesis_worst_case
+from caldoe.optim.propagation.observations import (
     FloatArray,
     ObservationBlock,
     bound_from_resolution,
     independent_readings,
     stack,
 )
-from optim.propagation.sensitivity import implicit_jacobian
-from optim.studies.base import BuiltStudy, Study, build
-from optim.units import to_internal
+from caldoe.optim.propagation.sensitivity import implicit_jacobian
+from caldoe.optim.studies.base import BuiltStudy, Study, build
+from caldoe.optim.units import to_internal
 
 ESTIMATORS = ("closed_form", "least_squares")
 
@@ -122,6 +122,7 @@ class MonteCarloSummary:
     region_coverage: float | None
     linearization_adequate: bool
     message: str
+    histogram: dict[str, tuple[tuple[float, ...], tuple[int, ...]]]
 
 
 @dataclass(frozen=True)
@@ -603,4 +604,13 @@ def _mc_summary(
         region_coverage=r.region_coverage,
         linearization_adequate=not bad,
         message=message + note,
+        histogram={
+            n: (
+                tuple(float(x * fq[i]) for x in r.histogram_edges[i]),
+                tuple(int(c) for c in r.histogram_counts[i]),
+            )
+            for i, n in enumerate(names)
+        }
+        if r.histogram_edges is not None and r.histogram_counts is not None
+        else {},
     )

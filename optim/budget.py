@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
-from optim.errors import InvalidInput, TimeLimitReached
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
 
 _DEADLINE: ContextVar[float | None] = ContextVar("caldoe_deadline", default=None)
 _WORK: ContextVar[float | None] = ContextVar("caldoe_work_limit", default=None)

@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import (
     FloatArray,
     ObservationBlock,
     correlated_quantities,
     stack,
 )
-from optim.units import to_internal
+from caldoe.optim.units import to_internal
 
 
 @dataclass(frozen=True)

@@ -13,12 +13,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import DISTRIBUTIONS
-from optim.units import to_internal
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import DISTRIBUTIONS
+from caldoe.optim.units import to_internal
 
 if TYPE_CHECKING:  # the studies package imports this module
-    from optim.studies.base import ObservationSpec
+    from caldoe.optim.studies.base import ObservationSpec
 
 
 #: The kinds of reading an instrument makes (each with its resolution).

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from optim.fastcall import evaluate_rows
-from optim.propagation.observations import FloatArray
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.propagation.observations import FloatArray
 
 
 @dataclass(frozen=True)

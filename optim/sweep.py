@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from optim.analysis import (
+from caldoe.optim.analysis import (
     _weight,
     lab_vector,
     own_block,
@@ -32,16 +32,16 @@ from optim.analysis import (
     setup_vector,
     structure,
 )
-from optim.chain import InputSource
-from optim.design import DesignSettings, Objective, optimize
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.propagation.intermediate import thesis_worst_cases
-from optim.propagation.observations import stack
-from optim.propagation.sensitivity import implicit_jacobians
-from optim.studies.base import Study
-from optim.units import to_internal
+from caldoe.optim.chain import InputSource
+from caldoe.optim.design import DesignSettings, Objective, optimize
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.propagation.intermediate import thesis_worst_cases
+from caldoe.optim.propagation.observations import stack
+from caldoe.optim.propagation.sensitivity import implicit_jacobians
+from caldoe.optim.studies.base import Study
+from caldoe.optim.units import to_internal
 
 #: At most this many points in one sweep (a 2-D grid of 100 x 100).
 MAX_POINTS = 10_000

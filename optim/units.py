@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput
 
 _TO_INTERNAL = {
     "mm": 1.0,

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-from schemas.calibration import (
+from caldoe.schemas.calibration import (
     IdentificationRequest,
     IdentificationResponse,
     PoseDesignRequest,
     PoseDesignResponse,
 )
-from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
-from schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
-from schemas.dynamics import DynamicsRequest, DynamicsResponse
-from schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
-from schemas.jobs import (
+from caldoe.schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from caldoe.schemas.common import Baseline, Instrument, MonteCarloSpec, Objective, SolverOptions
+from caldoe.schemas.dynamics import DynamicsRequest, DynamicsResponse
+from caldoe.schemas.inverse import InverseKinematicsRequest, InverseKinematicsResponse
+from caldoe.schemas.jobs import (
     BATCH_ITEM_MODELS,
     ItemProgress,
     JobCreate,
@@ -21,7 +21,7 @@ from schemas.jobs import (
     Progress,
     ResultLine,
 )
-from schemas.joints import (
+from caldoe.schemas.joints import (
     BacklashRequest,
     BacklashResponse,
     CrossCouplingRequest,
@@ -33,10 +33,10 @@ from schemas.joints import (
     TransmissionErrorRequest,
     TransmissionErrorResponse,
 )
-from schemas.registry import REQUEST_MODELS, StudyRequest
-from schemas.requests import PointRequest, PrecalibrationRequest
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.robots import (
+from caldoe.schemas.registry import REQUEST_MODELS, StudyRequest
+from caldoe.schemas.requests import PointRequest, PrecalibrationRequest
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robots import (
     LinkSpec,
     MisalignmentRequest,
     MisalignmentResponse,

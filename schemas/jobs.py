@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from schemas.registry import REQUEST_MODELS
+from caldoe.schemas.registry import REQUEST_MODELS
 
 Action = Literal["analyze", "optimize", "sweep"]
 

@@ -7,24 +7,24 @@ from typing import Annotated, Union
 
 from pydantic import BaseModel, Field
 
-from schemas.calibration import IdentificationRequest, PoseDesignRequest
-from schemas.dynamics import DynamicsRequest
-from schemas.inverse import InverseKinematicsRequest
-from schemas.joints import (
+from caldoe.schemas.calibration import IdentificationRequest, PoseDesignRequest
+from caldoe.schemas.dynamics import DynamicsRequest
+from caldoe.schemas.inverse import InverseKinematicsRequest
+from caldoe.schemas.joints import (
     BacklashRequest,
     CrossCouplingRequest,
     JointCorrectionRequest,
     JointMisalignmentRequest,
     TransmissionErrorRequest,
 )
-from schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
-from schemas.robot_studies import (
+from caldoe.schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
+from caldoe.schemas.robot_studies import (
     JointAngleRequest,
     JointOrientationRequest,
     JointStiffnessRequest,
     LinkParametersRequest,
 )
-from schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
+from caldoe.schemas.robots import MisalignmentRequest, PositioningAccuracyRequest
 
 REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "precalibration": PrecalibrationRequest,

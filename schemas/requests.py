@@ -11,7 +11,7 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from schemas.common import (
+from caldoe.schemas.common import (
     Baseline,
     Instrument,
     Millimetres,
@@ -21,7 +21,7 @@ from schemas.common import (
     SolverOptions,
     Strict,
 )
-from schemas.sweep import SweepSpec
+from caldoe.schemas.sweep import SweepSpec
 
 Estimator = Literal["closed_form", "least_squares"]
 
@@ -115,7 +115,9 @@ class PrecalibrationRequest(_Common):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("L", "gamma1", "gamma2")
 
-    study: Literal["precalibration"] = Field(description="The study: 'precalibration'.")
+    study: Literal["precalibration"] = Field(
+        "precalibration", description="The study: 'precalibration'."
+    )
     setup: PrecalibrationSetup = Field(default_factory=PrecalibrationSetup)
     lab: PrecalibrationLab = Field(default_factory=PrecalibrationLab)
     free: list[PrecalibrationVar] | None = Field(
@@ -172,7 +174,7 @@ class PointRequest(Chained):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("X", "Y", "Z")
 
-    study: Literal["point"] = Field(description="The study: 'point'.")
+    study: Literal["point"] = Field("point", description="The study: 'point'.")
     setup: PointSetup = Field(default_factory=PointSetup)
     lab: PointLab = Field(default_factory=PointLab)
     chi2_quantile: float | None = Field(None, gt=0, le=1000, description="Override of chi2_p(3).")
@@ -250,7 +252,7 @@ class LinkComplianceRequest(_Common):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("EI", "K")
 
-    study: Literal["link_compliance"] = Field(description="The study.")
+    study: Literal["link_compliance"] = Field("link_compliance", description="The study.")
     gauges: int = Field(
         3, ge=2, le=6, description="Dial gauges used, x_1 .. x_n (two at least: two unknowns)."
     )

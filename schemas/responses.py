@@ -146,6 +146,17 @@ class Ellipsoid(Out):
     method: str = Field(description="'chi_square' or 'zonotope'.")
 
 
+class Histogram(Out):
+    """The draws of one estimate, binned: what a page draws against the first-order
+    normal N(value, u^2)."""
+
+    edges: list[float] = Field(
+        description="Bin edges, in the estimate's unit: the estimate +/- 5 first-order "
+        "standard uncertainties in 40 bins."
+    )
+    counts: list[int] = Field(description="Draws in each bin (draws beyond the edges: none).")
+
+
 class MonteCarlo(Out):
     samples: int
     seed: int
@@ -166,6 +177,9 @@ class MonteCarlo(Out):
     region_coverage: float | None = Field(None, description="Fraction inside the ellipsoid.")
     linearization_adequate: bool
     message: str
+    histogram: dict[str, Histogram] = Field(
+        default_factory=dict, description="Each estimate's draws, binned."
+    )
 
 
 class AnalyzeResponse(Out):

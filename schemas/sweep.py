@@ -11,7 +11,7 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from schemas.common import Strict
+from caldoe.schemas.common import Strict
 
 _Value = Annotated[float, Field(ge=-1e7, le=1e7)]
 

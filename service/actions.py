@@ -21,17 +21,18 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
-from optim import analysis as core_analysis
-from optim import budget
-from optim.chain import InputSource
-from optim.design import optimize as core_optimize
-from optim.errors import InvalidInput
-from optim.studies import ANALYSIS_STUDIES, get_study
-from optim.sweep import sweep as core_sweep
-from schemas import REQUEST_MODELS, RESPONSE_MODELS
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.sweep import SweepResponse
-from service import convert
+from caldoe.optim import analysis as core_analysis
+from caldoe.optim import budget
+from caldoe.optim.chain import InputSource
+from caldoe.optim.design import optimize as core_optimize
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies import ANALYSIS_STUDIES, get_study
+from caldoe.optim.sweep import sweep as core_sweep
+from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
+from caldoe.service import convert
+from caldoe.service.refusal import from_pydantic
 
 ENGINE = threading.RLock()
 
@@ -94,9 +95,7 @@ def parse(data: Any) -> BaseModel:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise RequestError(
-            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
-        ) from exc
+        raise RequestError(from_pydantic(exc.errors())) from exc
 
 
 def _inputs(req: Any) -> tuple[InputSource | None, AnalyzeResponse | None]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import gc
 import json
 import logging
+import os
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -21,14 +22,16 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service import actions, warm
-from service.config import Settings
-from service.dispatcher import Dispatcher
-from service.executors import SolvePool, make_executor
-from service.orphan import watch_serve_parent
-from service.refusal import error_body, refused
-from service.routes import health, jobs, studies
-from service.store import JobStore, StoreError
+import caldoe
+from caldoe.service import actions, logs, pages, warm
+from caldoe.service.config import Settings
+from caldoe.service.dispatcher import Dispatcher
+from caldoe.service.executors import SolvePool, make_executor
+from caldoe.service.logs import AccessLog
+from caldoe.service.orphan import watch_serve_parent
+from caldoe.service.refusal import error_body, from_pydantic, refused
+from caldoe.service.routes import figures, health, jobs, studies
+from caldoe.service.store import JobStore, StoreError
 
 log = logging.getLogger("caldoe")
 
@@ -56,16 +59,28 @@ class RequireKey:
     """Pure ASGI middleware: with API keys set, a request without a valid one gets 401
     before anything reads its body (FastAPI parses a JSON body before any dependency)."""
 
-    def __init__(self, app: Any, settings: Settings, public: frozenset[str]) -> None:
+    def __init__(
+        self,
+        app: Any,
+        settings: Settings,
+        public: frozenset[str],
+        public_prefixes: tuple[str, ...] = (),
+    ) -> None:
         self.app = app
         self.settings = settings
         self.public = public
+        self.public_prefixes = public_prefixes
 
     async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
-        if scope["type"] == "http" and scope.get("path") not in self.public:
+        path = scope.get("path", "")
+        if (
+            scope["type"] == "http"
+            and path not in self.public
+            and not path.startswith(self.public_prefixes)
+        ):
             from fastapi import HTTPException
 
-            from service.deps import authenticate
+            from caldoe.service.deps import authenticate
 
             headers = {
                 k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]
@@ -200,25 +215,50 @@ def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
 
 
 def field_errors(errors: Any) -> list[dict[str, Any]]:
-    """pydantic/FastAPI errors as ``{loc, msg, type}`` with body field paths.
-
-    The offending input is not echoed: it may be a NaN, which JSON cannot carry.
-    """
+    """pydantic/FastAPI errors as ``{loc, msg, type}`` with body field paths."""
     out = []
     for e in errors:
         loc = list(e.get("loc", ()))
-        kind = str(e.get("type", ""))
-        msg = str(e.get("msg", ""))
-        if kind == "json_invalid":
+        if e.get("type") == "json_invalid":
             at = loc[-1] if loc else "?"
-            loc, msg = (
-                ["body"],
-                f"malformed JSON ({e.get('ctx', {}).get('error', msg)}) at character {at}",
+            error = e.get("ctx", {}).get("error", e.get("msg", ""))
+            out.append(
+                {
+                    "loc": ["body"],
+                    "msg": f"malformed JSON ({error}) at character {at}",
+                    "type": "json_invalid",
+                }
             )
-        elif loc and loc[0] == "body":
+            continue
+        if loc and loc[0] == "body":
             loc = loc[1:]
-        out.append({"loc": loc, "msg": msg, "type": kind})
+        out += from_pydantic([{**e, "loc": loc}])
     return out
+
+
+#: pydantic's types of an error about the whole body (not a JSON object at all).
+_WHOLE_BODY = {"model_attributes_type", "model_type", "dict_type", "missing"}
+
+
+def whole_body_message(request: Request, body: Any) -> str:
+    """What is wrong with a body that is not a JSON object, in the user's terms."""
+    ctype = request.headers.get("content-type", "")
+    if body in (None, b"", ""):
+        return "the request body is empty: send the request as a JSON object"
+    if not ctype.split(";")[0].strip().lower().endswith("json"):
+        given = f"it is {ctype!r}" if ctype else "it is missing"
+        return f"send the body as JSON with the header 'Content-Type: application/json' ({given})"
+    if isinstance(body, list):
+        if request.url.path.rstrip("/").endswith("/jobs"):
+            return 'the body is a JSON array; a batch is an object: {"requests": [...]}'
+        return (
+            "the request body is a JSON array; send one request as a JSON object "
+            '(several requests go to POST /v1/jobs as {"requests": [...]})'
+        )
+    kind = {str: "a string", bool: "a boolean", int: "a number", float: "a number"}.get(
+        type(body), "not an object"
+    )
+    return f"the request body must be a JSON object ({{...}}), not {kind}"
 
 
 #: Error answers declared on the operations they can come from: (status, description).
@@ -241,8 +281,8 @@ def _openapi(app: FastAPI, settings: Settings) -> dict[str, Any]:
         from fastapi.openapi.utils import get_openapi
         from pydantic.json_schema import models_json_schema
 
-        from schemas.jobs import ResultLine
-        from schemas.responses import ErrorBody
+        from caldoe.schemas.jobs import ResultLine
+        from caldoe.schemas.responses import ErrorBody
 
         schema = get_openapi(
             title=app.title,
@@ -270,7 +310,7 @@ def _openapi(app: FastAPI, settings: Settings) -> dict[str, Any]:
         results = schema["paths"]["/v1/jobs/{job_id}/results"]["get"]["responses"]["200"]
         # a line's result is one of the studies' answers (the pydantic model keeps a dict:
         # the service stores answers already validated)
-        from schemas import RESPONSE_MODELS
+        from caldoe.schemas import RESPONSE_MODELS
 
         answers = ["AnalyzeResponse", "OptimizeResponse"] + sorted(
             {m.__name__ for m in RESPONSE_MODELS.values()}
@@ -329,6 +369,7 @@ def _docs_public(settings: Settings) -> bool:
 
 def app_from_env() -> FastAPI:
     """The app configured from ``CALDOE_*`` variables (uvicorn's factory for its workers)."""
+    logs.configure()
     return create_app(Settings())
 
 
@@ -349,20 +390,33 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         warming = warm.start_in_background() if settings.warm and settings.compile_nlp else None
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
+        log.info(
+            "started caldoe %s (pid %d): job store %s, %s executor, %d solver slots",
+            caldoe.__version__,
+            os.getpid(),
+            settings.db_path,
+            "dask" if settings.dask_scheduler else "local",
+            settings.max_concurrent_solves,
+        )
         yield
+        log.info("stopping (pid %d)", os.getpid())
         if app.state.dispatcher is not None:
             app.state.dispatcher.stop()
         app.state.solve_pool.close()
         warm.stop(warming)
+        log.info("stopped (pid %d)", os.getpid())
 
     app = FastAPI(
         title="caldoe",
-        version="0.1.0",
+        version=caldoe.__version__,
         summary="Experiment design for robot-calibration metrology",
         description="Predict and minimise the estimation errors of a calibration set-up. "
         "Lengths in mm, angles in degrees, resolutions in arc-seconds.",
         lifespan=lifespan,
+        docs_url=None,  # served offline by caldoe.service.pages
+        redoc_url=None,
     )
+    pages.mount(app)
     app.state.settings = settings
     app.state.store = store
     app.state.dispatcher = (
@@ -397,10 +451,22 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
     )
     app.include_router(studies.make_router(), generate_unique_id_function=operation_id)
     app.include_router(jobs.router, generate_unique_id_function=operation_id)
+    app.include_router(figures.router, generate_unique_id_function=operation_id)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return refused(field_errors(exc.errors()))
+        errors = field_errors(exc.errors())
+        path = request.url.path.split("/")  # "", "v1", "studies", study, action
+        for e in errors:
+            if e["loc"] == ["body"] and e["type"] in _WHOLE_BODY:
+                e["msg"] = whole_body_message(request, exc.body)
+                e["type"] = "body_not_an_object"
+            elif e["loc"] == ["study"] and e["type"] == "literal_error" and len(path) > 3:
+                e["msg"] = (
+                    f"this is the {path[3]} study's route: leave 'study' out of the body, "
+                    f"or make it '{path[3]}'"
+                )
+        return refused(errors)
 
     @app.exception_handler(actions.RequestError)
     async def _refused(request: Request, exc: actions.RequestError) -> JSONResponse:
@@ -425,9 +491,14 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
 
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     if settings.auth_enabled:
-        public = {"/v1/health"}
+        public = {"/v1/health"} | pages.PAGE_PATHS
+        prefixes = pages.PAGE_PREFIXES
         if _docs_public(settings):
-            public |= {"/docs", "/docs/oauth2-redirect", "/redoc", "/openapi.json"}
-        app.add_middleware(RequireKey, settings=settings, public=frozenset(public))
+            public |= pages.DOCS_PATHS
+            prefixes += pages.DOCS_PREFIXES
+        app.add_middleware(
+            RequireKey, settings=settings, public=frozenset(public), public_prefixes=prefixes
+        )
     app.add_middleware(CatchAll)
+    app.add_middleware(AccessLog)  # outermost: it logs every answer, a 500 and a 401 too
     return app

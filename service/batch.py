@@ -12,9 +12,9 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from schemas.jobs import JobCreate
-from service.executors import Executor, ItemLost, start_slot_threads
-from service.lines import result_line
+from caldoe.schemas.jobs import JobCreate
+from caldoe.service.executors import Executor, ItemLost, start_slot_threads
+from caldoe.service.lines import result_line
 
 
 def request_of(item: BaseModel) -> dict[str, Any]:

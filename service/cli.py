@@ -11,7 +11,9 @@
 Exit status: 0 on an answer (an infeasible lab is an answer, with its status), 2 when the
 request is refused (each offending field and rule on standard error), 1 when a batch ran
 but some items failed, 3 when a batch stopped with items left without a line (its Dask
-cluster was away too long: standard error names them, and ``--resume`` finishes them).
+cluster was away too long: standard error names them, and ``--resume`` finishes them),
+141 when the reader of standard output went away (``caldoe schema request | head``), as a
+shell reports SIGPIPE.  ``caldoe --version`` prints the version.
 """
 
 from __future__ import annotations
@@ -26,14 +28,18 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.sweep import SweepResponse
-from service import actions, tables
+import caldoe
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
+from caldoe.service import actions, tables
+from caldoe.service.executors import ExtraMissing, require_dask
+from caldoe.service.refusal import from_pydantic
 
 EXIT_OK = 0
 EXIT_ITEMS_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_UNFINISHED = 3
+EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE (128 + 13)
 
 
 #: The largest request or batch file read (a larger one is refused before it is read whole).
@@ -88,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="caldoe", description="Experiment-design optimizer for robot-calibration metrology."
     )
+    p.add_argument("--version", action="version", version=f"caldoe {caldoe.__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     for name, text in (
         ("analyze", "predict the estimation errors of a set-up"),
@@ -168,7 +175,14 @@ def _single(args: argparse.Namespace) -> int:
 
     # compiled C for the small NLPs: the first run starts the build in the background (it
     # outlives this process) and answers interpreted; later runs use the library
-    response = actions.run(_read(args.file), args.command, on_start=on_start, compiled=True)
+    data = _read(args.file)
+    if isinstance(data, dict) and "requests" in data and "study" not in data:
+        raise _file_error(
+            f"{args.file} is a batch file (its requests are under 'requests'): run "
+            f"caldoe batch {args.file}",
+            "wrong_command",
+        )
+    response = actions.run(data, args.command, on_start=on_start, compiled=True)
     if args.format == "json":
         print(response.model_dump_json(indent=2))
     elif isinstance(response, OptimizeResponse):
@@ -183,7 +197,7 @@ def _single(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from service import figures
+    from caldoe.service import figures
 
     fmt = args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
     if fmt not in ("svg", "png"):
@@ -204,7 +218,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _figures(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from service import thesis_figures
+    from caldoe.service import thesis_figures
 
     out = Path(args.out)
     try:
@@ -222,9 +236,10 @@ def _figures(args: argparse.Namespace) -> int:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from service.app import create_app
-    from service.config import Settings
-    from service.orphan import PARENT_ENV
+    from caldoe.service import logs
+    from caldoe.service.app import create_app
+    from caldoe.service.config import Settings
+    from caldoe.service.orphan import PARENT_ENV
 
     given = {
         "host": args.host,
@@ -235,6 +250,9 @@ def _serve(args: argparse.Namespace) -> int:
         "warm": False if args.no_warm else None,
     }
     settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    if settings.dask_scheduler:
+        require_dask()
+    logs.configure()
     if not settings.auth_enabled and not _is_loopback(settings.host):
         print(
             f"caldoe: no API keys configured (CALDOE_API_KEYS): binding to 127.0.0.1 "
@@ -272,7 +290,7 @@ def _serve(args: argparse.Namespace) -> int:
         }
     )
     uvicorn.run(
-        "service.app:app_from_env",
+        "caldoe.service.app:app_from_env",
         factory=True,
         host=settings.host,
         port=settings.port,
@@ -293,15 +311,21 @@ def _is_loopback(host: str) -> bool:
 
 
 def _batch(args: argparse.Namespace) -> int:
-    from schemas.jobs import JobCreate
+    from caldoe.schemas.jobs import JobCreate
 
     data = _read(args.file)
+    if isinstance(data, dict) and "study" in data and "requests" not in data:
+        raise _file_error(
+            f"{args.file} is a single request, not a batch file ({{'requests': [...]}}): "
+            f"run caldoe analyze {args.file} (or caldoe optimize {args.file})",
+            "wrong_command",
+        )
+    if args.dask:
+        require_dask()
     try:
         job = JobCreate.model_validate(data)
     except ValidationError as exc:
-        raise actions.RequestError(
-            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
-        ) from exc
+        raise actions.RequestError(from_pydantic(exc.errors())) from exc
     if args.resume and (args.out or args.server):
         raise actions.RequestError(
             [
@@ -317,7 +341,7 @@ def _batch(args: argparse.Namespace) -> int:
     failed, unfinished = 0, False
     try:
         if args.server:
-            from client import Client
+            from caldoe.client import Client
 
             with Client(args.server, api_key=args.api_key) as client:
                 remote = client.submit(job.requests)
@@ -379,10 +403,10 @@ def _batch_locally(
     no line for the items cut short, say how to finish, and exit 130."""
     import threading
 
-    from client.progress import ProgressBar
-    from service.batch import PATIENCE_S, items_of, run_local
-    from service.config import Settings
-    from service.executors import make_executor
+    from caldoe.client.progress import ProgressBar
+    from caldoe.service.batch import PATIENCE_S, items_of, run_local
+    from caldoe.service.config import Settings
+    from caldoe.service.executors import make_executor
 
     items = items_of(job)
     workers = args.workers or Settings().workers
@@ -436,7 +460,7 @@ def _batch_locally(
 
 
 def _schema(args: argparse.Namespace) -> int:
-    from schemas import JobCreate, StudyRequest
+    from caldoe.schemas import JobCreate, StudyRequest
 
     schema = (
         JobCreate.model_json_schema()
@@ -460,9 +484,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         "schema": _schema,
     }
     try:
-        return handlers[args.command](args)
+        code = handlers[args.command](args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not at the exit
+        return code
     except actions.RequestError as exc:
         return _refuse(exc)
+    except ExtraMissing as exc:
+        print(f"caldoe: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # the reader went away (``caldoe schema request | head``): no traceback; point
+        # standard output at /dev/null so the interpreter's final flush cannot fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

@@ -6,15 +6,15 @@ from collections.abc import Callable
 from dataclasses import asdict
 from typing import Any
 
-from optim.analysis import Analysis, Region
-from optim.chain import InputSource, given
-from optim.design import DesignResult, DesignSettings, Objective
-from optim.instruments import Instrument
-from optim.studies import Study
-from optim.sweep import SweepResult
-from schemas import common as wire
-from schemas import responses as out
-from schemas import sweep as sweep_out
+from caldoe.optim.analysis import Analysis, Region
+from caldoe.optim.chain import InputSource, given
+from caldoe.optim.design import DesignResult, DesignSettings, Objective
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import Study
+from caldoe.optim.sweep import SweepResult
+from caldoe.schemas import common as wire
+from caldoe.schemas import responses as out
+from caldoe.schemas import sweep as sweep_out
 
 
 def instrument(spec: wire.Instrument) -> Instrument:
@@ -103,6 +103,15 @@ def _fields(obj: Any) -> dict[str, Any]:
     return dict(vars(obj))
 
 
+def _monte_carlo(mc: Any) -> out.MonteCarlo:
+    fields = _fields(mc)
+    fields["histogram"] = {
+        name: out.Histogram.model_construct(edges=list(edges), counts=list(counts))
+        for name, (edges, counts) in mc.histogram.items()
+    }
+    return out.MonteCarlo.model_construct(**fields)
+
+
 def analysis_fields(a: Analysis) -> dict[str, Any]:
     """The fields of an :class:`~schemas.responses.AnalyzeResponse` for an analysis.
 
@@ -131,7 +140,7 @@ def analysis_fields(a: Analysis) -> dict[str, Any]:
         observations=[out.Observation.model_construct(**_fields(o)) for o in a.observations],
         ellipsoid=_region(a.ellipsoid),
         zonotope_ellipsoid=_region(a.zonotope_ellipsoid),
-        monte_carlo=out.MonteCarlo.model_construct(**_fields(mc)) if mc else None,
+        monte_carlo=_monte_carlo(mc) if mc else None,
         inputs_origin=a.inputs_origin,
         warnings=list(a.warnings),
     )

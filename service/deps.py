@@ -8,8 +8,8 @@ from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request, status
 
-from service.config import Settings
-from service.store import JobStore
+from caldoe.service.config import Settings
+from caldoe.service.store import JobStore
 
 
 def get_settings(request: Request) -> Settings:

@@ -21,6 +21,7 @@ import contextlib
 import logging
 import multiprocessing as mp
 import signal
+import sys
 import threading
 import time
 import uuid
@@ -28,8 +29,8 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
-from service.worker import error_json, run_item
-from service.worker_process import PROGRESS, READY, serve
+from caldoe.service.worker import error_json, run_item
+from caldoe.service.worker_process import PROGRESS, READY, serve
 
 _GRACE_S = 5.0
 _SYNC_GRACE_S = 1.5
@@ -336,12 +337,7 @@ class DaskPool:
         watch_interval_s: float = 1.0,
         target: Callable[..., tuple[bool, str]] = run_item,
     ) -> None:
-        try:
-            import distributed  # noqa: F401
-        except ImportError as exc:  # pragma: no cover - depends on the install
-            raise RuntimeError(
-                "Dask support needs the 'distributed' package: pip install 'caldoe[dask]'"
-            ) from exc
+        require_dask()
         self.address = address
         self.time_limit_s = time_limit_s
         self.compiled = compiled
@@ -524,6 +520,22 @@ class DaskPool:
         if client is not None:
             with contextlib.suppress(Exception):
                 client.close(timeout=5)
+
+
+class ExtraMissing(RuntimeError):
+    """An optional part was asked for whose extra is not installed; the message says the
+    one command that installs it, into this interpreter's environment."""
+
+
+def require_dask() -> None:
+    """``ExtraMissing`` unless the Dask extra (the ``distributed`` package) is installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError as exc:
+        raise ExtraMissing(
+            "Dask needs the dask extra, which is not installed: "
+            f"{sys.executable} -m pip install 'caldoe[dask]'"
+        ) from exc
 
 
 def make_executor(

@@ -7,10 +7,11 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
-from schemas.sweep import SweepResponse
-from service import actions, plots
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
+from caldoe.schemas.sweep import SweepResponse
+from caldoe.service import actions, plots
+from caldoe.service.refusal import from_pydantic
 
 #: The action a request runs for a figure of each kind when none is named.
 DEFAULT_ACTION = {
@@ -45,9 +46,7 @@ def saved_answer(data: Any) -> BaseModel | None:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise actions.RequestError(
-            [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
-        ) from exc
+        raise actions.RequestError(from_pydantic(exc.errors())) from exc
 
 
 def answer_for(

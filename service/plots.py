@@ -32,9 +32,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse
 
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
-from schemas.sweep import SweepResponse
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
+from caldoe.schemas.sweep import SweepResponse
 
 KINDS = ("plan", "budget", "ellipses", "sweep", "path")
 FORMATS = ("svg", "png")
@@ -136,34 +136,91 @@ def precalibration_marks(setup: dict[str, float]) -> dict[str, np.ndarray]:
     return {k: turn @ v for k, v in ruler.items()}
 
 
-def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any], label: str) -> None:
+def plan_layer(a: AnalyzeResponse) -> dict[str, Any] | None:
+    """The lab plan of one answer as geometry (mm, R_f seen from above: X along AB, Y in
+    front of it): ``points`` (name, kind, x, y), ``segments`` (kind, the two ends) and
+    ``circles`` (kind, centre, radius).  Kinds: theodolite (A, B), mark (C, D, E), target;
+    segments ruler and sight; circles focus (the minimum focusing distance about each
+    theodolite).  ``None`` when the answer has no theodolite geometry."""
+    points: list[dict[str, Any]] = []
+    segments: list[dict[str, Any]] = []
+    circles: list[dict[str, Any]] = []
+
+    def point(name: str, kind: str, p: np.ndarray) -> None:
+        points.append({"name": name, "kind": kind, "x": float(p[0]), "y": float(p[1])})
+
+    def segment(kind: str, p: np.ndarray, q: np.ndarray) -> None:
+        segments.append(
+            {"kind": kind, "from": [float(p[0]), float(p[1])], "to": [float(q[0]), float(q[1])]}
+        )
+
     if a.study == "precalibration":
         pts = precalibration_marks(a.setup)
         for k in ("C", "D", "E"):
             for t in ("A", "B"):
-                ax.plot(*zip(pts[t], pts[k], strict=True), lw=0.6, alpha=0.5, **style)
-        ax.plot(*zip(pts["C"], pts["E"], strict=True), lw=3, solid_capstyle="butt", **style)
+                segment("sight", pts[t], pts[k])
+        segment("ruler", pts["C"], pts["E"])
+        stations = (pts["A"], pts["B"])
         for k, p in pts.items():
-            ax.plot(*p, "o", ms=6, **style)
-            ax.annotate(f"{k}{label}", p, textcoords="offset points", xytext=(4, 4), **style)
-        return
-    base = _baseline(a)
-    if base is None:
-        return
-    A, B = np.array([0.0, 0.0]), np.array([base[0], 0.0])
-    for k, p in (("A", A), ("B", B)):
-        ax.plot(*p, "^", ms=8, **style)
-        ax.annotate(k, p, textcoords="offset points", xytext=(4, -12), **style)
+            point(k, "theodolite" if k in "AB" else "mark", p)
+    else:
+        base = _baseline(a)
+        if base is None:
+            return None
+        stations = (np.array([0.0, 0.0]), np.array([base[0], 0.0]))
+        point("A", "theodolite", stations[0])
+        point("B", "theodolite", stations[1])
+        for tag, p in targets(a):
+            for t in stations:
+                segment("sight", t, p[:2])
+            point(tag, "target", p[:2])
     focus = a.lab.get("min_focus_distance_mm")
     if focus:
-        for p in (A, B):
-            ax.add_patch(Circle(p, focus, fill=False, ls=":", lw=0.8, **style))
-    for tag, p in targets(a):
-        for t in (A, B):
-            ax.plot(*zip(t, p[:2], strict=True), lw=0.5, alpha=0.4, **style)
-        ax.plot(*p[:2], "o", ms=4, **style)
+        for name, c in zip("AB", stations, strict=True):
+            circles.append(
+                {"kind": "focus", "about": name, "x": float(c[0]), "y": float(c[1]), "r": focus}
+            )
+    return {"points": points, "segments": segments, "circles": circles}
+
+
+def plan_geometry(a: AnalyzeResponse) -> dict[str, Any]:
+    """The lab plan as geometry, what the lab designer page draws to scale: one layer
+    (``setup``) for an analysis, two (``initial``, ``optimal``) for an optimize answer."""
+    pairs = (
+        [("initial", a.initial), ("optimal", a)]
+        if isinstance(a, OptimizeResponse)
+        else [("setup", a)]
+    )
+    layers = []
+    for name, answer in pairs:
+        layer = plan_layer(answer)
+        if layer is not None:
+            layers.append({"name": name, **layer})
+    return {"study": a.study, "unit": "mm", "frame": "R_f from above", "layers": layers}
+
+
+def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any], label: str) -> None:
+    layer = plan_layer(a)
+    if layer is None:
+        return
+    for seg in layer["segments"]:
+        (x0, y0), (x1, y1) = seg["from"], seg["to"]
+        if seg["kind"] == "ruler":
+            ax.plot([x0, x1], [y0, y1], lw=3, solid_capstyle="butt", **style)
+        else:
+            ax.plot([x0, x1], [y0, y1], lw=0.5, alpha=0.45, **style)
+    for c in layer["circles"]:
+        ax.add_patch(Circle((c["x"], c["y"]), c["r"], fill=False, ls=":", lw=0.8, **style))
+    for p in layer["points"]:
+        marker, size = {"theodolite": ("^", 8), "mark": ("o", 6)}.get(p["kind"], ("o", 4))
+        ax.plot(p["x"], p["y"], marker, ms=size, **style)
         ax.annotate(
-            f"{tag}{label}", p[:2], textcoords="offset points", xytext=(3, 3), fontsize=7, **style
+            f"{p['name']}{label}",
+            (p["x"], p["y"]),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=7 if p["kind"] == "target" else 9,
+            **style,
         )
 
 

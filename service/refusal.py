@@ -7,7 +7,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from fastapi.responses import JSONResponse
@@ -26,6 +27,39 @@ def summary(errors: Sequence[Mapping[str, Any]]) -> str:
     ]
     more = f" (and {len(errors) - _NAMED} more)" if len(errors) > _NAMED else ""
     return "refused: " + "; ".join(parts) + more
+
+
+#: A field name quoted in a rule: 'baseline' in "give exactly one of 'baseline' or ...".
+_QUOTED = re.compile(r"'([A-Za-z_][A-Za-z0-9_]*)'")
+
+
+def from_pydantic(errors: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """pydantic's errors as ``{loc, msg, type}`` in the user's terms.
+
+    pydantic's "Value error, " prefix is dropped.  A rule of the whole request (a model
+    validator, whose ``loc`` is empty) is given once for every field its message quotes,
+    so that a form can show it beside each of them ("give exactly one of 'baseline' or
+    'precalibration'" names both); a rule that quotes none is at ``["body"]``.  The
+    offending input is not echoed: it may be a NaN, which JSON cannot carry.
+    """
+    out: list[dict[str, Any]] = []
+    for e in errors:
+        loc = list(e.get("loc", ()))
+        kind = str(e.get("type", ""))
+        msg = str(e.get("msg", ""))
+        if kind == "value_error" and msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        elif kind == "union_tag_not_found":  # a batch item without its study
+            msg = "name the item's study in 'study' (GET /v1/studies lists them)"
+            loc = [*loc, "study"]
+        if not loc:
+            named = list(dict.fromkeys(_QUOTED.findall(msg))) if kind == "value_error" else []
+            out += [{"loc": [n], "msg": msg, "type": kind} for n in named]
+            if named:
+                continue
+            loc = ["body"]
+        out.append({"loc": loc, "msg": msg, "type": kind})
+    return out
 
 
 def refused(errors: Sequence[Mapping[str, Any]]) -> JSONResponse:

@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.sweep import SweepResponse
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
+from caldoe.service import display
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -60,17 +61,23 @@ def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
     rows = [
         [
             name,
-            _g(e.value, 8),
+            display.value_with_uncertainty(e.value, e.standard_uncertainty),
             e.unit,
-            _g(e.worst_case, 4),
-            _g(e.thesis_intermediate, 4),
-            _g(e.standard_uncertainty, 4),
-            _g(e.expanded_uncertainty, 4),
+            display.uncertainty(e.worst_case, e.unit),
+            "-"
+            if e.thesis_intermediate is None
+            else display.uncertainty(e.thesis_intermediate, e.unit),
+            display.uncertainty(e.standard_uncertainty, e.unit),
+            display.uncertainty(e.expanded_uncertainty, e.unit),
         ]
         for name, e in r.estimates.items()
     ]
     headers = ["estimate", "value", "unit", "worst-case", "thesis (B)", "std. u"]
     parts.append(_table([*headers, f"U ({any_e.coverage:g})"], rows))
+    parts.append(
+        "values rounded to their standard uncertainty, uncertainties to two digits "
+        "(GUM 7.2.6); angles' uncertainties in arc-seconds (--format json: full precision)"
+    )
     top = []
     for name, e in r.estimates.items():
         main = max(e.contributions, key=lambda c: abs(c.variance_share))

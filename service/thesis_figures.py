@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from service import actions, plots
+from caldoe.service import actions, plots
 
 _PRE = {"precalibration": {"study": "precalibration"}}
 

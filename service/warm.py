@@ -22,7 +22,7 @@ log = logging.getLogger("caldoe.warm")
 def warm_catalogue() -> list[tuple[str, str]]:
     """Optimize every Study-based study's default request once (one start, compiled where
     the NLP is small, waiting for each build); returns ``(study, outcome)`` pairs."""
-    from service import actions
+    from caldoe.service import actions
 
     out = []
     for name in _designable():
@@ -39,7 +39,7 @@ def warm_catalogue() -> list[tuple[str, str]]:
 def default_request(name: str) -> dict[str, object]:
     """The default design request of a study: one start, and the chained studies'
     baseline from the default pre-calibration."""
-    from optim.studies import STUDIES
+    from caldoe.optim.studies import STUDIES
 
     body: dict[str, object] = {"study": name, "solver": {"starts": 1}}
     if STUDIES[name].inputs:
@@ -48,8 +48,8 @@ def default_request(name: str) -> dict[str, object]:
 
 
 def _designable() -> list[str]:
-    from optim.studies import STUDIES
-    from schemas import REQUEST_MODELS
+    from caldoe.optim.studies import STUDIES
+    from caldoe.schemas import REQUEST_MODELS
 
     return [name for name in STUDIES if name in REQUEST_MODELS]
 
@@ -58,7 +58,7 @@ def start_in_background() -> subprocess.Popen[bytes] | None:
     """``python -m service.warm`` as a child at the lowest CPU priority (None on failure)."""
     try:
         return subprocess.Popen(
-            [sys.executable, "-m", "service.warm"],
+            [sys.executable, "-m", "caldoe.service.warm"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             preexec_fn=lambda: os.nice(19),  # noqa: PLW1509 - no threads yet in the child
@@ -79,11 +79,11 @@ def main() -> int:
     """Warm once per machine at a time: a second caller (another HTTP process) leaves."""
     import fcntl
 
-    from service.orphan import watch_parent
+    from caldoe.service.orphan import watch_parent
 
     watch_parent()  # a warm-up whose service was killed stops
 
-    from optim.design.compiled import cache_dir
+    from caldoe.optim.design.compiled import cache_dir
 
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)

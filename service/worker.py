@@ -13,8 +13,8 @@ import logging
 import uuid
 from typing import Any
 
-from optim.errors import TimeLimitReached
-from service import actions
+from caldoe.optim.errors import TimeLimitReached
+from caldoe.service import actions
 
 log = logging.getLogger("caldoe.worker")
 

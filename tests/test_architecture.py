@@ -32,10 +32,17 @@ def _imports(path: Path) -> set[str]:
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            names |= {a.name.split(".")[0] for a in node.names}
+            names |= {_layer(a.name) for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
+            names.add(_layer(node.module))
     return names
+
+
+def _layer(module: str) -> str:
+    """The layer (or the outside package) a module belongs to: ``caldoe.optim.x`` is
+    optim's; a bare ``optim`` (the folder's name, not installed) counts as optim too."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "caldoe" and len(parts) > 1 else parts[0]
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
@@ -48,13 +55,13 @@ def test_layers_import_only_downwards(package: str) -> None:
 @pytest.mark.parametrize(
     "name",
     [
-        "optim",
-        "optim.propagation",
-        "optim.design",
-        "optim.studies",
-        "optim.kinematics",
-        "client",
-        "schemas",
+        "caldoe.optim",
+        "caldoe.optim.propagation",
+        "caldoe.optim.design",
+        "caldoe.optim.studies",
+        "caldoe.optim.kinematics",
+        "caldoe.client",
+        "caldoe.schemas",
     ],
 )
 def test_all_is_the_public_surface(name: str) -> None:
@@ -67,3 +74,20 @@ def test_all_is_the_public_surface(name: str) -> None:
         and n not in {"annotations"}
     }
     assert set(mod.__all__) == public
+
+
+def test_every_subpackage_is_installed() -> None:
+    """pyproject.toml lists the packages of the caldoe namespace by hand (the folders are
+    mapped under it): a new folder with an ``__init__.py`` must be listed there too."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {
+        "caldoe." + ".".join(p.parent.relative_to(ROOT).parts)
+        for layer in ("optim", "schemas", "service", "client")
+        for p in (ROOT / layer).rglob("__init__.py")
+    }
+    assert folders | {"caldoe"} == set(config["packages"])
+    assert config["package-dir"] == {"caldoe": "caldoe"} | {
+        f"caldoe.{layer}": layer for layer in ("optim", "schemas", "service", "client")
+    }

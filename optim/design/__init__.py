@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from optim.design.optimize import (
+from caldoe.optim.design.optimize import (
     ActiveConstraint,
     DesignResult,
     Objective,
@@ -10,9 +10,9 @@ from optim.design.optimize import (
     ViolatedConstraint,
     optimize,
 )
-from optim.design.problem import build_nlp, objective_values, pack_parameters, rule_values
-from optim.design.settings import DesignSettings
-from optim.design.status import IPOPT_STATUS_MAP, Status, from_ipopt
+from caldoe.optim.design.problem import build_nlp, objective_values, pack_parameters, rule_values
+from caldoe.optim.design.settings import DesignSettings
+from caldoe.optim.design.status import IPOPT_STATUS_MAP, Status, from_ipopt
 
 __all__ = [
     "IPOPT_STATUS_MAP",

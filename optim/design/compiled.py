@@ -30,7 +30,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from optim.errors import SolverError
+from caldoe.optim.errors import SolverError
 
 #: The child: oracle file, C compiler, target path.  Generates the C code, compiles it in a
 #: temporary folder beside the target and moves it into place atomically.

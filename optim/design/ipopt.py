@@ -25,12 +25,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from optim.design.compiled import compiled_nlp, ready, start_build
-from optim.design.problem import DesignNLP
-from optim.design.settings import DesignSettings
-from optim.design.status import Status, from_ipopt
-from optim.errors import SolverError
-from optim.propagation.observations import FloatArray
+from caldoe.optim.design.compiled import compiled_nlp, ready, start_build
+from caldoe.optim.design.problem import DesignNLP
+from caldoe.optim.design.settings import DesignSettings
+from caldoe.optim.design.status import Status, from_ipopt
+from caldoe.optim.errors import SolverError
+from caldoe.optim.propagation.observations import FloatArray
 
 _INF = 1e20
 #: The SQP's dense BFGS and QP grow with the square and cube of the NLP's size: above this

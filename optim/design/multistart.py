@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import qmc
 
-from optim.propagation.observations import FloatArray
+from caldoe.optim.propagation.observations import FloatArray
 
 
 @lru_cache(maxsize=64)

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from optim import budget
-from optim.analysis import (
+from caldoe.optim import budget
+from caldoe.optim.analysis import (
     Analysis,
     analyze,
     lab_vector,
@@ -26,8 +26,8 @@ from optim.analysis import (
     setup_vector,
     structure,
 )
-from optim.chain import InputSource
-from optim.design.ipopt import (
+from caldoe.optim.chain import InputSource
+from caldoe.optim.design.ipopt import (
     SQP_MAX_VARIABLES,
     get_solver,
     get_sqp_solver,
@@ -38,8 +38,8 @@ from optim.design.ipopt import (
     record_method,
     sqp_serves,
 )
-from optim.design.multistart import sobol_points
-from optim.design.problem import (
+from caldoe.optim.design.multistart import sobol_points
+from caldoe.optim.design.problem import (
     DesignNLP,
     Structure,
     build_nlp,
@@ -47,13 +47,13 @@ from optim.design.problem import (
     pack_parameters,
     rule_values,
 )
-from optim.design.settings import DesignSettings
-from optim.design.status import Status
-from optim.errors import InvalidInput
-from optim.instruments import Instrument
-from optim.propagation.observations import FloatArray, stack
-from optim.studies.base import Study
-from optim.units import OBJECTIVE_UNIT, to_internal
+from caldoe.optim.design.settings import DesignSettings
+from caldoe.optim.design.status import Status
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.propagation.observations import FloatArray, stack
+from caldoe.optim.studies.base import Study
+from caldoe.optim.units import OBJECTIVE_UNIT, to_internal
 
 _ACTIVE_TOL = 1e-6
 _FEAS_TOL = 1e-6

@@ -33,12 +33,12 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate, evaluate_rows
-from optim.propagation.intermediate import intermediate_function
-from optim.propagation.observations import FloatArray
-from optim.studies.base import BuiltStudy
-from optim.units import objective_factor, to_internal
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate, evaluate_rows
+from caldoe.optim.propagation.intermediate import intermediate_function
+from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.studies.base import BuiltStudy
+from caldoe.optim.units import objective_factor, to_internal
 
 MEASURES = ("worst_case", "standard", "thesis_intermediate")
 FORMS = ("sum_of_squares", "max")

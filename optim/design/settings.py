@@ -6,7 +6,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput
 
 HESSIANS = ("auto", "exact", "limited-memory")
 METHODS = ("auto", "ipopt", "sqp")

@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from optim.dynamics.rnea import GRAVITY, Body, Dynamics, Friction
+from caldoe.optim.dynamics.rnea import GRAVITY, Body, Dynamics, Friction
 
 __all__ = ["GRAVITY", "Body", "Dynamics", "Friction"]

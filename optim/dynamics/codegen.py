@@ -15,7 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from optim.dynamics.rnea import Dynamics
+from caldoe.optim.dynamics.rnea import Dynamics
 
 _KINDS = {
     "multiplications": (ca.OP_MUL, ca.OP_SQ),

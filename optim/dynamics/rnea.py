@@ -33,9 +33,9 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Robot, rot, trans
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Robot, rot, trans
+from caldoe.optim.propagation.observations import FloatArray
 
 MM = 1e-3  # m per mm
 GRAVITY = (0.0, 0.0, -9.80665)  # m/s^2, in the base's world frame

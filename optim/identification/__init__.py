@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from optim.identification.identify import (
+from caldoe.optim.identification.identify import (
     Combination,
     Identifiability,
     Identification,
@@ -12,9 +12,9 @@ from optim.identification.identify import (
     predicted_covariance,
     whitener,
 )
-from optim.identification.measurement import TheodolitePair
-from optim.identification.model import PLACEMENT, TOOL, CalibrationModel
-from optim.identification.observability import criteria, observability
+from caldoe.optim.identification.measurement import TheodolitePair
+from caldoe.optim.identification.model import PLACEMENT, TOOL, CalibrationModel
+from caldoe.optim.identification.observability import criteria, observability
 
 __all__ = [
     "PLACEMENT",

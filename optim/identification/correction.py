@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import FloatArray
 
 FACTORS = ("K_t", "K_jc", "K_lc", "K_b")
 

@@ -31,14 +31,14 @@ import casadi as ca
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from optim import budget
-from optim.errors import InvalidInput, SolverError
-from optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
-from optim.identification.identify import column_scales
-from optim.identification.measurement import TheodolitePair
-from optim.identification.model import CalibrationModel
-from optim.identification.relaxation import Relaxation, relax, unit_scales
-from optim.propagation.observations import FloatArray
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput, SolverError
+from caldoe.optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
+from caldoe.optim.identification.identify import column_scales
+from caldoe.optim.identification.measurement import TheodolitePair
+from caldoe.optim.identification.model import CalibrationModel
+from caldoe.optim.identification.relaxation import Relaxation, relax, unit_scales
+from caldoe.optim.propagation.observations import FloatArray
 
 CRITERIA = ("D", "A", "E")
 

@@ -23,7 +23,7 @@ import time
 import numpy as np
 import scipy.linalg as sl
 
-from optim.propagation.observations import FloatArray
+from caldoe.optim.propagation.observations import FloatArray
 
 #: Pool columns per block of the swap evaluation (bounds its memory: N x block x 36 doubles).
 SWAP_BLOCK = 2048

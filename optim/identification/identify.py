@@ -19,10 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from optim import budget
-from optim.errors import InvalidInput, SolverError
-from optim.identification.model import CalibrationModel, is_angle
-from optim.propagation.observations import FloatArray
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput, SolverError
+from caldoe.optim.identification.model import CalibrationModel, is_angle
+from caldoe.optim.propagation.observations import FloatArray
 
 #: Column scale of angular parameters: a radian counts like this many mm (1 m lever).
 ANGLE_SCALE_MM = 1000.0

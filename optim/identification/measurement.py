@@ -21,10 +21,10 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from optim.chain import InputSource
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.propagation.observations import (
+from caldoe.optim.chain import InputSource
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.propagation.observations import (
     FloatArray,
     independent_readings,
     standard_from_resolution,
@@ -45,8 +45,8 @@ class TheodolitePair:
     def _built(self):  # noqa: ANN202 - a BuiltStudy
         # Imported here: the studies package imports this module through its plain-data
         # studies, so a module-level import would be circular.
-        from optim.studies.base import build
-        from optim.studies.point import POINT
+        from caldoe.optim.studies.base import build
+        from caldoe.optim.studies.point import POINT
 
         return build(POINT)
 

@@ -22,10 +22,10 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.kinematics.chain import Robot, rot, trans
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.kinematics.chain import Robot, rot, trans
+from caldoe.optim.propagation.observations import FloatArray
 
 PLACEMENT = ("X_c1", "Y_c1", "Z_c1", "dtheta_x", "dtheta_y", "dtheta_z")
 TOOL = ("X_t", "Y_t", "Z_t")

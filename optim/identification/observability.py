@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from optim.identification.identify import column_scales
-from optim.propagation.observations import FloatArray
+from caldoe.optim.identification.identify import column_scales
+from caldoe.optim.propagation.observations import FloatArray
 
 
 def observability(

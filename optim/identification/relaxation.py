@@ -37,8 +37,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sl
 
-from optim.errors import SolverError
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import SolverError
+from caldoe.optim.propagation.observations import FloatArray
 
 FIRST_ORDER = "multiplicative+newton"
 #: Conic solvers tried in turn for the E-criterion (and when the first-order method fails).

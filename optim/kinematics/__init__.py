@@ -3,13 +3,13 @@ axes, presets."""
 
 from __future__ import annotations
 
-from optim.kinematics.axes import Circle, MeasuredChain, chain_from_axes, fit_circle
-from optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
-from optim.kinematics.errors import PoseError, error_matrix
-from optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
-from optim.kinematics.inverse import STATUSES as IK_STATUSES
-from optim.kinematics.inverse import InverseKinematics, inverse_kinematics
-from optim.kinematics.presets import (
+from caldoe.optim.kinematics.axes import Circle, MeasuredChain, chain_from_axes, fit_circle
+from caldoe.optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
+from caldoe.optim.kinematics.errors import PoseError, error_matrix
+from caldoe.optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
+from caldoe.optim.kinematics.inverse import STATUSES as IK_STATUSES
+from caldoe.optim.kinematics.inverse import InverseKinematics, inverse_kinematics
+from caldoe.optim.kinematics.presets import (
     KERMACK_INERTIA,
     PRESETS,
     PUMA_CONTROLLER_OFFSETS,

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optim import budget
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Robot
-from optim.propagation.observations import FloatArray
-from optim.propagation.regions import Ellipsoid, confidence_ellipsoid, zonotope_ellipsoid
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.propagation.regions import Ellipsoid, confidence_ellipsoid, zonotope_ellipsoid
 
 _MC_CHUNK = 20_000  # draws per batch of the Monte Carlo
 

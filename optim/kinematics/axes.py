@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Link, Robot, link_transform
-from optim.kinematics.geometry import common_normal
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Link, Robot, link_transform
+from caldoe.optim.kinematics.geometry import common_normal
+from caldoe.optim.propagation.observations import FloatArray
 
 
 @dataclass(frozen=True)

@@ -30,8 +30,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import FloatArray
 
 PARAMETERS = ("theta", "d", "a", "alpha", "gamma")
 JOINT_TYPES = ("revolute", "prismatic")
@@ -200,7 +200,7 @@ class Robot:
 
     def fk_many(self, qs: FloatArray, p: FloatArray | None = None) -> FloatArray:
         """Tool positions at many poses at once, (N, dof) -> (N, 3)."""
-        from optim.fastcall import evaluate_rows
+        from caldoe.optim.fastcall import evaluate_rows
 
         p = self.nominal_parameters if p is None else p
         qs = np.atleast_2d(np.asarray(qs, dtype=float))

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optim.kinematics.chain import Robot
-from optim.propagation.observations import FloatArray
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.propagation.observations import FloatArray
 
 
 @dataclass(frozen=True)

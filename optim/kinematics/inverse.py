@@ -36,12 +36,12 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from optim import budget
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.kinematics.chain import Robot
-from optim.kinematics.closed_form import Family, configuration_measures, family_of, solve
-from optim.propagation.observations import FloatArray
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.kinematics.closed_form import Family, configuration_measures, family_of, solve
+from caldoe.optim.propagation.observations import FloatArray
 
 STATUSES = (
     "solved",

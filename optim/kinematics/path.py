@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Robot
-from optim.kinematics.inverse import InverseKinematics, configuration_of, inverse_kinematics
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.kinematics.inverse import InverseKinematics, configuration_of, inverse_kinematics
+from caldoe.optim.propagation.observations import FloatArray
 
 
 def shifted_cosine(t: FloatArray) -> FloatArray:

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Link, Robot
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Link, Robot
 
 PRESETS = ("planar_2r", "spatial_3r", "kermack_3dof", "puma560_thesis")
 

@@ -13,9 +13,9 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
-from optim import budget
-from optim.kinematics.chain import Robot
-from optim.propagation.observations import FloatArray
+from caldoe.optim import budget
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.propagation.observations import FloatArray
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from optim.propagation.measures import (
+from caldoe.optim.propagation.measures import (
     Budget,
     budget,
     correlation,
@@ -12,9 +12,9 @@ from optim.propagation.measures import (
     welch_satterthwaite,
     worst_case,
 )
-from optim.propagation.montecarlo import MonteCarloResult, numerical_tolerance
-from optim.propagation.montecarlo import run as monte_carlo
-from optim.propagation.observations import (
+from caldoe.optim.propagation.montecarlo import MonteCarloResult, numerical_tolerance
+from caldoe.optim.propagation.montecarlo import run as monte_carlo
+from caldoe.optim.propagation.observations import (
     DISTRIBUTIONS,
     ObservationBlock,
     bound_from_resolution,
@@ -24,7 +24,7 @@ from optim.propagation.observations import (
     stack,
     standard_from_resolution,
 )
-from optim.propagation.regions import (
+from caldoe.optim.propagation.regions import (
     Ellipsoid,
     confidence_ellipsoid,
     moment_matched_radii,
@@ -33,7 +33,7 @@ from optim.propagation.regions import (
     zonotope_ellipsoid,
     zonotope_vertices,
 )
-from optim.propagation.sensitivity import estimator_jacobian, implicit_jacobian
+from caldoe.optim.propagation.sensitivity import estimator_jacobian, implicit_jacobian
 
 __all__ = [
     "DISTRIBUTIONS",

@@ -33,8 +33,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from optim.propagation.observations import FloatArray
-from optim.studies.base import BuiltStudy, ObservationSpec
+from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.studies.base import BuiltStudy, ObservationSpec
 
 
 def sight_groups(observations: tuple[ObservationSpec, ...]) -> list[tuple[int, int, int]]:
@@ -60,7 +60,7 @@ def intermediate_function(built: BuiltStudy) -> ca.Function:
     own three); ``dG/dd`` covers every reading that triangulates no point (zero columns
     for the others), so that the caller can weigh all readings alike.
     """
-    from optim.studies.point import sight_readings, triangulate
+    from caldoe.optim.studies.point import sight_readings, triangulate
 
     study, opts = built.study, built.options
     n_obs, n_b = built.n_obs, len(study.inputs)
@@ -110,7 +110,7 @@ def thesis_worst_cases(
 ) -> FloatArray:
     """:func:`thesis_worst_case` at N points: readings ``m0`` (N, n_obs), inputs ``b0``
     (N, p); one mapped evaluation.  Returns (N, k)."""
-    from optim.fastcall import evaluate_rows
+    from caldoe.optim.fastcall import evaluate_rows
 
     fn = intermediate_function(built)
     with np.errstate(all="ignore"):

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import FloatArray
 
 
 def worst_case(jacobian: FloatArray, half_widths: FloatArray) -> FloatArray:

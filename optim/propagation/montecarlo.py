@@ -22,15 +22,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from optim import budget
-from optim.errors import InvalidInput
-from optim.propagation.measures import coverage_factor
-from optim.propagation.observations import FloatArray, ObservationBlock, sample_blocks
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.measures import coverage_factor
+from caldoe.optim.propagation.observations import FloatArray, ObservationBlock, sample_blocks
 
 #: Largest number of draws a request may ask for.
 MAX_SAMPLES = 2_000_000
 _CHUNK = 50_000
 _FIRST_CHUNK = 256
+#: Bins of the histogram of each estimate's draws, and its half-width in standard
+#: uncertainties.
+HISTOGRAM_BINS = 40
+HISTOGRAM_SPAN = 5.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,12 @@ class MonteCarloResult:
         Whether the first-order interval ``y +/- k_p u`` is validated (JCGM 101 8.2).
     adequate : ndarray of bool, shape (k,)
         Whether the linearisation is adequate (standard deviation and mean agree).
+    histogram_edges : ndarray, shape (k, HISTOGRAM_BINS + 1)
+        Bin edges of each estimate's draws: the estimate +/- ``HISTOGRAM_SPAN`` first-order
+        standard uncertainties (of the draws' own deviation where that is 0), so the
+        histogram sits on the first-order normal it is drawn against.
+    histogram_counts : ndarray of int, shape (k, HISTOGRAM_BINS)
+        Draws in each bin; draws outside the edges are not counted.
     """
 
     samples: int
@@ -79,6 +89,8 @@ class MonteCarloResult:
     interval_validated: np.ndarray
     adequate: np.ndarray
     stopped_early: bool = False
+    histogram_edges: FloatArray | None = None
+    histogram_counts: np.ndarray | None = None
 
 
 def _column_std(dev: FloatArray) -> FloatArray:
@@ -183,6 +195,7 @@ def run(
         ratio = np.where(u1 > 0, std / u1, np.where(std > 0, np.inf, 1.0))
     bias = np.abs(mean_dev)
     adequate = (np.abs(ratio - 1.0) <= rel_tol) & (bias <= bias_tol * np.maximum(u1, 1e-300))
+    edges, counts = _histograms(dev, u1)
     return MonteCarloResult(
         samples=samples,
         seed=seed,
@@ -200,4 +213,20 @@ def run(
         interval_validated=validated,
         adequate=adequate,
         stopped_early=stopped,
+        histogram_edges=estimate[:, None] + edges,
+        histogram_counts=counts,
     )
+
+
+def _histograms(dev: FloatArray, u1: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """Edges (deviations) and counts of each column's histogram, on +/- HISTOGRAM_SPAN u."""
+    k = dev.shape[1]
+    edges = np.empty((k, HISTOGRAM_BINS + 1))
+    counts = np.zeros((k, HISTOGRAM_BINS), dtype=np.int64)
+    for i in range(k):
+        half = HISTOGRAM_SPAN * (u1[i] if u1[i] > 0 else float(np.max(np.abs(dev[:, i]))))
+        if not half > 0:  # every draw gave the estimate exactly: one bin about it
+            half = 1.0
+        edges[i] = np.linspace(-half, half, HISTOGRAM_BINS + 1)
+        counts[i] = np.histogram(dev[:, i], bins=edges[i])[0]
+    return edges, counts

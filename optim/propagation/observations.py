@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput
 
 FloatArray = NDArray[np.float64]
 

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import spatial, special
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray, _psd_factor
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import FloatArray, _psd_factor
 
 _MAX_BRUTE_FORCE_GENERATORS = 12
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.propagation.observations import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.observations import FloatArray
 
 
 def estimator_jacobian(

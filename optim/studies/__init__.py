@@ -5,18 +5,18 @@ The service reads :data:`STUDIES` to serve every study without special cases.
 
 from __future__ import annotations
 
-from optim.errors import InvalidInput as _InvalidInput
-from optim.studies import cross_coupling as _cross_coupling
-from optim.studies import dynamics as _dynamics
-from optim.studies import identification as _identification
-from optim.studies import inverse_kinematics as _inverse_kinematics
-from optim.studies import joint_correction as _joint_correction
-from optim.studies import joint_curves as _joint_curves
-from optim.studies import joint_misalignment as _joint_misalignment
-from optim.studies import misalignment as _misalignment
-from optim.studies import pose_design as _pose_design
-from optim.studies import positioning_accuracy as _positioning_accuracy
-from optim.studies.base import (
+from caldoe.optim.errors import InvalidInput as _InvalidInput
+from caldoe.optim.studies import cross_coupling as _cross_coupling
+from caldoe.optim.studies import dynamics as _dynamics
+from caldoe.optim.studies import identification as _identification
+from caldoe.optim.studies import inverse_kinematics as _inverse_kinematics
+from caldoe.optim.studies import joint_correction as _joint_correction
+from caldoe.optim.studies import joint_curves as _joint_curves
+from caldoe.optim.studies import joint_misalignment as _joint_misalignment
+from caldoe.optim.studies import misalignment as _misalignment
+from caldoe.optim.studies import pose_design as _pose_design
+from caldoe.optim.studies import positioning_accuracy as _positioning_accuracy
+from caldoe.optim.studies.base import (
     AnalysisStudy,
     BuiltStudy,
     LabParameter,
@@ -27,13 +27,13 @@ from optim.studies.base import (
     Study,
     build,
 )
-from optim.studies.joint_angle import JOINT_ANGLE
-from optim.studies.joint_orientation import JOINT_ORIENTATION
-from optim.studies.joint_stiffness import JOINT_STIFFNESS
-from optim.studies.link_compliance import LINK_COMPLIANCE
-from optim.studies.link_parameters import LINK_PARAMETERS
-from optim.studies.point import POINT
-from optim.studies.precalibration import PRECALIBRATION
+from caldoe.optim.studies.joint_angle import JOINT_ANGLE
+from caldoe.optim.studies.joint_orientation import JOINT_ORIENTATION
+from caldoe.optim.studies.joint_stiffness import JOINT_STIFFNESS
+from caldoe.optim.studies.link_compliance import LINK_COMPLIANCE
+from caldoe.optim.studies.link_parameters import LINK_PARAMETERS
+from caldoe.optim.studies.point import POINT
+from caldoe.optim.studies.precalibration import PRECALIBRATION
 
 #: Every set-up study (analyze and optimize) by name.
 STUDIES: dict[str, Study] = {

@@ -25,7 +25,7 @@ from typing import Any
 
 import casadi as ca
 
-from optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput
 
 #: Frozen, hashable study options (e.g. which reference lengths are observed).
 Options = tuple[tuple[str, Any], ...]

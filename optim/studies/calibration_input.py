@@ -9,14 +9,14 @@ from typing import Any
 
 import numpy as np
 
-from optim.chain import InputSource, given
-from optim.errors import InvalidInput
-from optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
-from optim.identification.model import is_angle
-from optim.instruments import Instrument
-from optim.kinematics.chain import Robot
-from optim.studies.precalibration import PRECALIBRATION
-from optim.studies.robot_input import joint_units, robot_from
+from caldoe.optim.chain import InputSource, given
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
+from caldoe.optim.identification.model import is_angle
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.studies.precalibration import PRECALIBRATION
+from caldoe.optim.studies.robot_input import joint_units, robot_from
 
 _DEG = math.pi / 180.0
 _PLACEMENT_DEFAULT = {"X_c1": 800.0, "Y_c1": 2500.0, "Z_c1": -300.0}
@@ -109,7 +109,7 @@ def baseline_from(spec: Mapping[str, Any], instrument: Instrument) -> InputSourc
             b.get("worst_case"),
             field="theodolites.baseline",
         )
-    from optim.analysis import analyze  # optim.analysis imports this package
+    from caldoe.optim.analysis import analyze  # optim.analysis imports this package
 
     pre = dict(spec.get("precalibration") or {})
     inst = instrument_from(pre["instrument"]) if pre.get("instrument") else instrument

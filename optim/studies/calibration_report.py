@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from optim.identification import (
+from caldoe.optim.identification import (
     CalibrationModel,
     Identifiability,
     TheodolitePair,
@@ -17,8 +17,8 @@ from optim.identification import (
     predicted_covariance,
     whitener,
 )
-from optim.identification.identify import column_scales
-from optim.studies.calibration_input import thesis_name, to_api, unit_of
+from caldoe.optim.identification.identify import column_scales
+from caldoe.optim.studies.calibration_input import thesis_name, to_api, unit_of
 
 
 def finite(x: float) -> float | None:

@@ -25,8 +25,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from optim.errors import InvalidInput
-from optim.propagation.measures import coverage_factor
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.measures import coverage_factor
 
 NAME = "cross_coupling"
 TITLE = "Cross coupling factors between joints from encoder readings"

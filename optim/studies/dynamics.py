@@ -34,12 +34,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from optim.dynamics import GRAVITY, Body, Dynamics, Friction
-from optim.errors import InvalidInput
-from optim.kinematics.chain import Robot
-from optim.kinematics.path import straight_line
-from optim.kinematics.presets import KERMACK_INERTIA
-from optim.studies.robot_input import (
+from caldoe.optim.dynamics import GRAVITY, Body, Dynamics, Friction
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.kinematics.path import straight_line
+from caldoe.optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.studies.robot_input import (
     joint_units,
     joints_of,
     misalignment_vector,

@@ -13,13 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from optim import budget
-from optim.errors import InvalidInput
-from optim.identification import identify, whitener
-from optim.identification.correction import correct
-from optim.studies.calibration_input import from_api, joint_rows, model_from, pair_from
-from optim.studies.calibration_report import identifiability_out, observability_out, parameters_out
-from optim.studies.joint_correction import errors_from
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification import identify, whitener
+from caldoe.optim.identification.correction import correct
+from caldoe.optim.studies.calibration_input import from_api, joint_rows, model_from, pair_from
+from caldoe.optim.studies.calibration_report import (
+    identifiability_out,
+    observability_out,
+    parameters_out,
+)
+from caldoe.optim.studies.joint_correction import errors_from
 
 NAME = "identification"
 TITLE = "Identification of robot parameters from triangulated tool positions"

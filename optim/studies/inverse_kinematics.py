@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.inverse import FLAGS, inverse_kinematics
-from optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.inverse import FLAGS, inverse_kinematics
+from caldoe.optim.studies.robot_input import joint_units, joints_of, misalignment_vector, robot_from
 
 NAME = "inverse_kinematics"
 TITLE = "Inverse kinematics of a misaligned robot"

@@ -27,8 +27,8 @@ from typing import Any
 
 import casadi as ca
 
-from optim.errors import InvalidInput
-from optim.studies.base import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies.base import (
     ObservationSpec,
     Options,
     Quantity,
@@ -36,9 +36,9 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.joint_orientation import AXES, nominal_frame
-from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
-from optim.studies.point import LAB as SIGHT_LAB
+from caldoe.optim.studies.joint_orientation import AXES, nominal_frame
+from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 #: The extended tool of 4.4: shared with the joint-stiffness study.
 TOOL_SETUP = (

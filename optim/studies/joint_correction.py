@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.identification.correction import correct, running_errors
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification.correction import correct, running_errors
 
 NAME = "joint_correction"
 TITLE = "Joint readings corrected for the running errors (eq. 6.1)"

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from optim import budget
-from optim.errors import InvalidInput
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
 
 _DEG = math.pi / 180.0
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput
 
 NAME = "joint_misalignment"
 TITLE = "Misalignment terms between successive joints"

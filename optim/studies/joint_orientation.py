@@ -37,9 +37,9 @@ from typing import Any
 
 import casadi as ca
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import rot
-from optim.studies.base import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import rot
+from caldoe.optim.studies.base import (
     ObservationSpec,
     Options,
     Quantity,
@@ -47,8 +47,8 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
-from optim.studies.point import LAB as SIGHT_LAB
+from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 MAX_POSITIONS = 6
 AXES = ("z", "x", "y")

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 
 import casadi as ca
 
-from optim.studies.base import (
+from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
     Options,
@@ -33,15 +33,15 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.joint_angle import (
+from caldoe.optim.studies.joint_angle import (
     TOOL_SETUP,
     TOOL_UNKNOWNS,
     options_from_request,
     points,
     tool_line,
 )
-from optim.studies.point import INPUTS, sight_readings, sight_rules
-from optim.studies.point import LAB as SIGHT_LAB
+from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules
+from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 _LBF_IN_IN_N_M = 0.0254 * 4.4482216152605  # 1 lbf*in in N*m
 #: The thesis's measured stiffness of PUMA joint 4 below 45 lb*in (5.5.2: 2.275e5 lb*in/rad),

@@ -36,8 +36,8 @@ from typing import Any
 
 import casadi as ca
 
-from optim.errors import InvalidInput
-from optim.studies.base import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
     Options,
@@ -46,7 +46,7 @@ from optim.studies.base import (
     SetupVariable,
     Study,
 )
-from optim.studies.joint_stiffness import PUMA_JOINT4_STIFFNESS
+from caldoe.optim.studies.joint_stiffness import PUMA_JOINT4_STIFFNESS
 
 MAX_GAUGES = 6
 MAX_LOADS = 4

@@ -46,12 +46,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.presets import PUMA_READY, preset
-from optim.studies.base import ObservationSpec, Options, Quantity, Rule, SetupVariable, Study
-from optim.studies.joint_orientation import tilted_frame
-from optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
-from optim.studies.point import LAB as SIGHT_LAB
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.presets import PUMA_READY, preset
+from caldoe.optim.studies.base import ObservationSpec, Options, Quantity, Rule, SetupVariable, Study
+from caldoe.optim.studies.joint_orientation import tilted_frame
+from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 JOINTS = 6
 _DEG = math.pi / 180.0

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.errors import error_matrix
-from optim.kinematics.inverse import FLAGS, configuration_of
-from optim.kinematics.path import straight_line
-from optim.kinematics.worst import workspace_maximum
-from optim.studies.robot_input import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.errors import error_matrix
+from caldoe.optim.kinematics.inverse import FLAGS, configuration_of
+from caldoe.optim.kinematics.path import straight_line
+from caldoe.optim.kinematics.worst import workspace_maximum
+from caldoe.optim.studies.robot_input import (
     joint_units,
     joints_of,
     required_misalignments,

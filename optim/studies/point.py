@@ -23,7 +23,7 @@ from collections.abc import Mapping
 
 import casadi as ca
 
-from optim.studies.base import (
+from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
     Options,

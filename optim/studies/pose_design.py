@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 from scipy.stats import qmc
 
-from optim import budget
-from optim.errors import InvalidInput
-from optim.identification.design import design_poses
-from optim.studies.calibration_input import joint_rows, model_from, pair_from
-from optim.studies.calibration_report import assess
-from optim.studies.robot_input import joint_units
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification.design import design_poses
+from caldoe.optim.studies.calibration_input import joint_rows, model_from, pair_from
+from caldoe.optim.studies.calibration_report import assess
+from caldoe.optim.studies.robot_input import joint_units
 
 NAME = "pose_design"
 TITLE = "Calibration pose design (A-, D-, E-optimal, instrument-aware)"

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.accuracy import positioning_accuracy
-from optim.propagation.regions import Ellipsoid
-from optim.studies.robot_input import joint_units, robot_from
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.accuracy import positioning_accuracy
+from caldoe.optim.propagation.regions import Ellipsoid
+from caldoe.optim.studies.robot_input import joint_units, robot_from
 
 NAME = "positioning_accuracy"
 TITLE = "Positioning accuracy of the hand from the joints' errors"

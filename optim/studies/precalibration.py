@@ -41,7 +41,7 @@ from typing import Any
 
 import casadi as ca
 
-from optim.studies.base import (
+from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
     Options,

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from optim.errors import InvalidInput
-from optim.kinematics.chain import CONVENTION_TEXT, CONVENTIONS, Link, Robot
-from optim.kinematics.presets import preset
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics.chain import CONVENTION_TEXT, CONVENTIONS, Link, Robot
+from caldoe.optim.kinematics.presets import preset
 
 _DEG = math.pi / 180.0
 _ANGLES = ("theta", "alpha", "gamma")

@@ -6,9 +6,9 @@ from importlib.metadata import PackageNotFoundError, version
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 
-from schemas.responses import ExecutorState, Health
-from service.dispatcher import HEARTBEAT
-from service.store import JobStore, StoreError
+from caldoe.schemas.responses import ExecutorState, Health
+from caldoe.service.dispatcher import HEARTBEAT
+from caldoe.service.store import JobStore, StoreError
 
 #: A dispatcher heartbeat older than this (seconds) says nothing about the service now.
 STALE_S = 5.0

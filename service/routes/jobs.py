@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, HTTPException, Query, status
+from fastapi import APIRouter, Header, HTTPException, Query, Response, status
 from fastapi.responses import StreamingResponse
 
-from schemas.jobs import ItemProgress, JobCreate, JobPublic, JobsPublic, Progress, ResultLine
-from service.batch import request_of
-from service.deps import OwnerDep, SettingsDep, StoreDep
-from service.store import IdempotencyConflict, ItemIn, JobRow, QuotaExceeded
+from caldoe.schemas.jobs import ItemProgress, JobCreate, JobPublic, JobsPublic, Progress, ResultLine
+from caldoe.service.batch import request_of
+from caldoe.service.deps import OwnerDep, SettingsDep, StoreDep
+from caldoe.service.store import IdempotencyConflict, ItemIn, JobRow, QuotaExceeded
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -60,6 +60,7 @@ def _public(row: JobRow) -> JobPublic:
 )
 def submit(
     job: JobCreate,
+    response: Response,
     owner: OwnerDep,
     store: StoreDep,
     settings: SettingsDep,
@@ -98,6 +99,7 @@ def submit(
         ) from exc
     row = store.get_job(owner=owner, job_id=job_id)
     assert row is not None
+    response.headers["Location"] = f"/v1/jobs/{job_id}"
     return _public(row)
 
 

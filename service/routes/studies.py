@@ -14,15 +14,15 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 
-from optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
-from schemas import REQUEST_MODELS, RESPONSE_MODELS
-from schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
-from schemas.responses import AnalyzeResponse, OptimizeResponse
-from schemas.sweep import SweepResponse
-from service import actions, figures
-from service.deps import OwnerDep
-from service.executors import SolvePool
-from service.refusal import error_body, refused
+from caldoe.optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
+from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
+from caldoe.schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
+from caldoe.service import actions, figures
+from caldoe.service.deps import OwnerDep
+from caldoe.service.executors import SolvePool
+from caldoe.service.refusal import error_body, refused
 
 #: HTTP status of the failures a worker reports (``service.worker``) other than a refused
 #: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming

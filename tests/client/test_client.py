@@ -8,8 +8,8 @@ import json
 import httpx
 import pytest
 
-from client import AsyncClient, Client, InvalidRequest, NotFound, RateLimited, TransportError
-from schemas import PrecalibrationRequest
+from caldoe.client import AsyncClient, Client, InvalidRequest, NotFound, RateLimited, TransportError
+from caldoe.schemas import PrecalibrationRequest
 
 
 def _client(handler, **kw) -> Client:  # type: ignore[no-untyped-def]

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.analysis import analyze
-from optim.design import DesignSettings, optimize
-from optim.errors import InvalidInput
-from optim.studies import JOINT_ORIENTATION, LINK_COMPLIANCE, POINT, PRECALIBRATION
-from optim.sweep import MAX_POINTS, sweep
+from caldoe.optim.analysis import analyze
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies import JOINT_ORIENTATION, LINK_COMPLIANCE, POINT, PRECALIBRATION
+from caldoe.optim.sweep import MAX_POINTS, sweep
 
 
 def _assert_points_equal_analyses(result, study, **kw) -> int:  # type: ignore[no-untyped-def]

@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.config import Settings
+from caldoe.service.app import create_app
+from caldoe.service.config import Settings
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

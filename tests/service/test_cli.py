@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from service.cli import main
+from caldoe.service.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -64,6 +64,14 @@ def test_table_format(capsys: pytest.CaptureFixture[str]) -> None:
     )
     assert code == 0
     assert "design status optimal" in out and "gamma1" in out and "active constraint" in out
+    # rounded to the uncertainty, angles' uncertainties in arc-seconds, zero as 0
+    answer = json.loads(run(capsys, "optimize", str(EXAMPLES / "precalibration.json"))[1])
+    g1 = answer["estimates"]["gamma1"]
+    assert abs(g1["value"]) < 1e-9  # zero by geometry: A's offset is the frame's origin
+    row = next(x.split() for x in out.splitlines() if x.startswith("gamma1 "))
+    worst_arcsec = float(f"{g1['worst_case'] * 3600:.2g}")
+    assert row[1:5] == ["0", "deg", f"{worst_arcsec:g}", "arcsec"]
+    assert "e-1" not in out.split("best set-up")[1].split("active constraint")[0]
     code, out, _ = run(capsys, "analyze", str(EXAMPLES / "point.json"), "--format", "table")
     assert code == 0 and "ellipsoid" in out
 
@@ -159,7 +167,7 @@ def test_a_binary_file_is_refused_without_a_traceback(
 def test_an_oversized_file_is_refused_before_it_is_read_whole(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr("service.cli.MAX_FILE_BYTES", 100)
+    monkeypatch.setattr("caldoe.service.cli.MAX_FILE_BYTES", 100)
     f = tmp_path / "big.json"
     f.write_text(json.dumps({"study": "precalibration", "pad": "x" * 500}))
     code, _, err = run(capsys, "analyze", str(f))
@@ -220,7 +228,7 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
         [
             sys.executable,
             "-m",
-            "service.cli",
+            "caldoe.service.cli",
             "batch",
             str(batch),
             "--out",
@@ -257,7 +265,7 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
         [
             sys.executable,
             "-m",
-            "service.cli",
+            "caldoe.service.cli",
             "batch",
             str(batch),
             "--resume",
@@ -285,7 +293,9 @@ def test_optimize_prints_one_progress_line_per_start_on_a_terminal(tmp_path: Pat
     if pid == 0:  # the child: standard error is the terminal, standard output a file
         out = os.open(str(tmp_path / "out.json"), os.O_WRONLY | os.O_CREAT)
         os.dup2(out, 1)
-        os.execv(sys.executable, [sys.executable, "-m", "service.cli", "optimize", str(request)])
+        os.execv(
+            sys.executable, [sys.executable, "-m", "caldoe.service.cli", "optimize", str(request)]
+        )
     seen = b""
     while True:
         try:

@@ -19,10 +19,10 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from service.batch import run_local  # noqa: E402
-from service.dispatcher import Dispatcher  # noqa: E402
-from service.executors import DaskPool  # noqa: E402
-from service.store import ItemIn, JobStore  # noqa: E402
+from caldoe.service.batch import run_local  # noqa: E402
+from caldoe.service.dispatcher import Dispatcher  # noqa: E402
+from caldoe.service.executors import DaskPool  # noqa: E402
+from caldoe.service.store import ItemIn, JobStore  # noqa: E402
 
 BIN = Path(sys.executable).parent
 #: An analyze item of about 0.2 s (a 200,000-draw Monte Carlo check).

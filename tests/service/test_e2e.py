@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from client import AsyncClient, Client, InvalidRequest
-from schemas import PrecalibrationRequest
-from service.store import JobStore
+from caldoe.client import AsyncClient, Client, InvalidRequest
+from caldoe.schemas import PrecalibrationRequest
+from caldoe.service.store import JobStore
 from tests.service.conftest import example
 
 
@@ -44,7 +44,7 @@ class Server:
             **self.env,
         )
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port)],
+            [sys.executable, "-m", "caldoe.service.cli", "serve", "--port", str(self.port)],
             env=env,
             start_new_session=True,
             stdout=subprocess.DEVNULL,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service import actions, figures, plots
+from caldoe.service import actions, figures, plots
 
 
 def test_the_precalibration_marks_are_the_studys_geometry() -> None:

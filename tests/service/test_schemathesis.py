@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, settings
 
 schemathesis = pytest.importorskip("schemathesis")
 
-from service.app import create_app  # noqa: E402
+from caldoe.service.app import create_app  # noqa: E402
 from tests.service.conftest import make_settings  # noqa: E402
 
 _APP = create_app(

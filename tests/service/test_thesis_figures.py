@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service import thesis_figures as tf
+from caldoe.service import thesis_figures as tf
 
 FIGURES = {f.name: f for f in tf.FIGURES}
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "figures"
@@ -117,7 +117,7 @@ def test_seed_003_path_has_every_sample_solved(answers) -> None:  # type: ignore
 
 
 def test_caldoe_figures_writes_every_figure(tmp_path: Path) -> None:
-    from service.cli import main
+    from caldoe.service.cli import main
 
     assert main(["figures", "--out", str(tmp_path)]) == 0
     for name in FIGURES:

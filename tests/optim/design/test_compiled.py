@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from optim.analysis import structure
-from optim.design import DesignSettings, optimize
-from optim.design.compiled import _STALE_S, _sweep_stale, compiler
-from optim.design.ipopt import get_solver
-from optim.design.problem import Structure, build_nlp
-from optim.instruments import Instrument
-from optim.studies import PRECALIBRATION
+from caldoe.optim.analysis import structure
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.design.compiled import _STALE_S, _sweep_stale, compiler
+from caldoe.optim.design.ipopt import get_solver
+from caldoe.optim.design.problem import Structure, build_nlp
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import PRECALIBRATION
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine")
 

@@ -8,16 +8,16 @@ import itertools
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, resolve_lab, structure
-from optim.chain import given
-from optim.design import DesignSettings, Objective, Status, ipopt, optimize
-from optim.design.ipopt import get_solver
-from optim.design.optimize import design_problem
-from optim.design.problem import Structure, build_nlp, feasible_minimum
-from optim.errors import InvalidInput
-from optim.instruments import Instrument
-from optim.studies import JOINT_STIFFNESS, POINT, PRECALIBRATION
-from optim.units import to_internal
+from caldoe.optim.analysis import analyze, resolve_lab, structure
+from caldoe.optim.chain import given
+from caldoe.optim.design import DesignSettings, Objective, Status, ipopt, optimize
+from caldoe.optim.design.ipopt import get_solver
+from caldoe.optim.design.optimize import design_problem
+from caldoe.optim.design.problem import Structure, build_nlp, feasible_minimum
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import JOINT_STIFFNESS, POINT, PRECALIBRATION
+from caldoe.optim.units import to_internal
 
 INITIAL = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
 

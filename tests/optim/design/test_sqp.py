@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from optim.analysis import analyze
-from optim.design import DesignSettings, ipopt, optimize
-from optim.errors import InvalidInput
-from optim.studies import JOINT_ANGLE, LINK_PARAMETERS, POINT, PRECALIBRATION
+from caldoe.optim.analysis import analyze
+from caldoe.optim.design import DesignSettings, ipopt, optimize
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies import JOINT_ANGLE, LINK_PARAMETERS, POINT, PRECALIBRATION
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from optim.design import IPOPT_STATUS_MAP, Status, from_ipopt
+from caldoe.optim.design import IPOPT_STATUS_MAP, Status, from_ipopt
 
 # Ipopt's ApplicationReturnStatus (IpReturnCodes_inc.h), as CasADi names them.
 IPOPT_RETURN_STATUSES = [

@@ -10,9 +10,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.dynamics import Body, Dynamics
-from optim.dynamics.codegen import generate_c, operation_counts, torque_function
-from optim.kinematics import preset
+from caldoe.optim.dynamics import Body, Dynamics
+from caldoe.optim.dynamics.codegen import generate_c, operation_counts, torque_function
+from caldoe.optim.kinematics import preset
 
 
 def two_link() -> Dynamics:

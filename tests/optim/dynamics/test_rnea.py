@@ -6,10 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.dynamics import Body, Dynamics, Friction
-from optim.kinematics import preset
-from optim.kinematics.chain import Link, Robot
-from optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.dynamics import Body, Dynamics, Friction
+from caldoe.optim.kinematics import preset
+from caldoe.optim.kinematics.chain import Link, Robot
+from caldoe.optim.kinematics.presets import KERMACK_INERTIA
 
 pin = pytest.importorskip("pinocchio")
 

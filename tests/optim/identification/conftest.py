@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.chain import given
-from optim.identification import CalibrationModel, TheodolitePair
-from optim.instruments import Instrument
-from optim.kinematics import preset, puma_joints_from_controller
+from caldoe.optim.chain import given
+from caldoe.optim.identification import CalibrationModel, TheodolitePair
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.kinematics import preset, puma_joints_from_controller
 
 #: Seed 001 Fig. 6.4: the eight joint-angle sets read from the controller (degrees).
 FIG_6_4 = np.array(

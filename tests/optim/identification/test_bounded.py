@@ -6,8 +6,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from optim.identification import identify
-from optim.identification.identify import bounded_step, column_scales
+from caldoe.optim.identification import identify
+from caldoe.optim.identification.identify import bounded_step, column_scales
 from tests.optim.identification.conftest import thesis_model
 
 RNG = np.random.default_rng(0)
@@ -51,7 +51,7 @@ def test_an_active_bound_holds_the_parameter_and_kkt_holds(measured) -> None:  #
     )
     # KKT at the answer: the gradient of the weighted residual sum of squares vanishes in
     # the free parameters and pushes the held one outwards, against its bound
-    from optim.identification.identify import whitener
+    from caldoe.optim.identification.identify import whitener
 
     winv = whitener(cov, len(JOINTS))
     res = winv @ (model.positions(JOINTS, r.estimates).reshape(-1) - pts.reshape(-1))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.errors import InvalidInput
-from optim.identification.design import design_poses, pool, value
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification.design import design_poses, pool, value
 from tests.optim.identification.conftest import thesis_model
 
 RNG = np.random.default_rng(21)
@@ -83,7 +83,7 @@ def test_a_design_no_pose_can_make_is_refused_naming_the_parameters() -> None:
     """The fuzz's request: planar_2r with its tool point on the last joint (Y_t = 0).  No
     pose sees the combination of d2, Z_t, Z_c1 and d1, so every criterion is infinite; it
     crashed the worker (Clarabel panicked on the degenerate cone) and later answered -inf."""
-    from optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.studies import ANALYSIS_STUDIES
 
     with pytest.raises(InvalidInput) as info:
         ANALYSIS_STUDIES["pose_design"].run(
@@ -98,8 +98,8 @@ def test_a_panicking_conic_solver_is_a_solver_failure(monkeypatch: pytest.Monkey
     solver failed too (the design then answers status no_bound)."""
     import cvxpy as cp
 
-    from optim.errors import SolverError
-    from optim.identification.relaxation import relax_conic
+    from caldoe.optim.errors import SolverError
+    from caldoe.optim.identification.relaxation import relax_conic
 
     PanicException = type("PanicException", (BaseException,), {})  # as pyo3 defines it
 

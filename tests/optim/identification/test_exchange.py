@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from optim.identification.design import pool, value
-from optim.identification.exchange import _Design, _swap_values, best_swap, greedy
+from caldoe.optim.identification.design import pool, value
+from caldoe.optim.identification.exchange import _Design, _swap_values, best_swap, greedy
 from tests.optim.identification.conftest import thesis_model
 
 CANDIDATES = np.random.default_rng(11).uniform(-np.pi, np.pi, (90, 6))

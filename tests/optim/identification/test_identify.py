@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.identification import identify, observability, predicted_covariance, whitener
+from caldoe.optim.identification import identify, observability, predicted_covariance, whitener
 from tests.optim.identification.conftest import FIG_6_4, fig_6_4_joints, thesis_model
 
 #: Fig. 6.4's X_e equations: coefficients of d3, d2, a2, d1, a1, X_c1, Y_t, X_t, and X_e.

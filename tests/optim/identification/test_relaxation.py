@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.errors import SolverError
-from optim.identification import relaxation
-from optim.identification.design import pool
-from optim.identification.relaxation import (
+from caldoe.optim.errors import SolverError
+from caldoe.optim.identification import relaxation
+from caldoe.optim.identification.design import pool
+from caldoe.optim.identification.relaxation import (
     _Criterion,
     capped_scale,
     certified_bound,

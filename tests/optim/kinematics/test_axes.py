@@ -9,9 +9,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.errors import InvalidInput
-from optim.kinematics import PUMA_READY, Robot, dh_offset_and_length, preset
-from optim.kinematics.axes import chain_from_axes, fit_circle
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics import PUMA_READY, Robot, dh_offset_and_length, preset
+from caldoe.optim.kinematics.axes import chain_from_axes, fit_circle
 
 DEG = math.pi / 180
 

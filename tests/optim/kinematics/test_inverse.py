@@ -8,11 +8,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.kinematics import Link, Robot, inverse_kinematics, preset
-from optim.kinematics.closed_form import configuration_measures, family_of, solve
-from optim.kinematics.presets import PUMA_READY
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.kinematics import Link, Robot, inverse_kinematics, preset
+from caldoe.optim.kinematics.closed_form import configuration_measures, family_of, solve
+from caldoe.optim.kinematics.presets import PUMA_READY
 
 DEG = math.pi / 180
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from optim.errors import InvalidInput
-from optim.kinematics import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.kinematics import (
     KERMACK_INERTIA,
     Link,
     Robot,
@@ -17,7 +17,7 @@ from optim.kinematics import (
     error_matrix,
     preset,
 )
-from optim.propagation import confidence_ellipsoid, zonotope_ellipsoid
+from caldoe.optim.propagation import confidence_ellipsoid, zonotope_ellipsoid
 
 RNG = np.random.default_rng(0)
 
@@ -59,7 +59,7 @@ PANDA_CRAIG = [
 
 
 def _panda(convention_rows: list[dict[str, float]], tool: np.ndarray) -> Robot:
-    from optim.studies.robot_input import robot_from
+    from caldoe.optim.studies.robot_input import robot_from
 
     return robot_from({"links": convention_rows, "tool": tool.tolist()}, None)
 
@@ -238,7 +238,7 @@ def _printed_a(j: int, t: float) -> np.ndarray:
 
 
 def test_puma560_thesis_matches_the_printed_a_matrices_and_ready_position() -> None:
-    from optim.kinematics import PUMA_READY, puma_tool
+    from caldoe.optim.kinematics import PUMA_READY, puma_tool
 
     puma = preset("puma560_thesis")
     for _ in range(20):

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, resolve_setup, setup_vector, structure
-from optim.chain import given
-from optim.instruments import Instrument
-from optim.propagation.intermediate import sight_groups
-from optim.studies import JOINT_ANGLE, POINT, PRECALIBRATION, STUDIES
+from caldoe.optim.analysis import analyze, resolve_setup, setup_vector, structure
+from caldoe.optim.chain import given
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.propagation.intermediate import sight_groups
+from caldoe.optim.studies import JOINT_ANGLE, POINT, PRECALIBRATION, STUDIES
 
 DEG = math.pi / 180
 ARCSEC = DEG / 3600
@@ -125,7 +125,7 @@ def test_a_design_for_the_thesis_measure_minimises_it() -> None:
     """objective.measure thesis_intermediate: the objective is the weighted sum of the
     analysis's thesis_intermediate squared (objective units: mm, arc-seconds), and no design
     for the exact measure does better in it."""
-    from optim.design import Objective, optimize
+    from caldoe.optim.design import Objective, optimize
 
     pre = analyze(PRECALIBRATION)
     thesis = optimize(POINT, inputs=pre.source, objective=Objective(measure="thesis_intermediate"))
@@ -141,8 +141,8 @@ def test_a_design_for_the_thesis_measure_minimises_it() -> None:
 
 
 def test_the_thesis_measure_needs_the_closed_form() -> None:
-    from optim.design import Objective, optimize
-    from optim.errors import InvalidInput
+    from caldoe.optim.design import Objective, optimize
+    from caldoe.optim.errors import InvalidInput
 
     with pytest.raises(InvalidInput) as err:
         optimize(

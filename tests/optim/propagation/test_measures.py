@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from optim.errors import InvalidInput
-from optim.propagation import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation import (
     budget,
     coverage_factor,
     implicit_jacobian,

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.propagation import (
+from caldoe.optim.propagation import (
     correlated_quantities,
     correlation,
     estimator_jacobian,

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from optim.errors import InvalidInput
-from optim.propagation.regions import (
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.propagation.regions import (
     confidence_ellipsoid,
     moment_matched_radii,
     polytope_moments,

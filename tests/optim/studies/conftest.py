@@ -3,10 +3,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.analysis import structure
-from optim.instruments import Instrument
-from optim.studies import PRECALIBRATION
-from optim.studies.base import BuiltStudy
+from caldoe.optim.analysis import structure
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.studies import PRECALIBRATION
+from caldoe.optim.studies.base import BuiltStudy
 
 
 @pytest.fixture(scope="session")

@@ -9,14 +9,21 @@ import math
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, linearize, resolve_lab, resolve_setup, setup_vector, structure
-from optim.design import DesignSettings, optimize
-from optim.design.optimize import design_problem
-from optim.design.problem import feasible_minimum
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.studies import JOINT_ANGLE, PRECALIBRATION
+from caldoe.optim.analysis import (
+    analyze,
+    linearize,
+    resolve_lab,
+    resolve_setup,
+    setup_vector,
+    structure,
+)
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.design.optimize import design_problem
+from caldoe.optim.design.problem import feasible_minimum
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.studies import JOINT_ANGLE, PRECALIBRATION
 
 DEG = math.pi / 180
 B0 = np.array([1609.9, -1.489 * DEG, 1.356 * DEG])

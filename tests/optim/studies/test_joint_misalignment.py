@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from optim.analysis import analyze
-from optim.errors import InvalidInput
-from optim.studies import ANALYSIS_STUDIES, JOINT_ORIENTATION, PRECALIBRATION
+from caldoe.optim.analysis import analyze
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.studies import ANALYSIS_STUDIES, JOINT_ORIENTATION, PRECALIBRATION
 
 RUN = ANALYSIS_STUDIES["joint_misalignment"].run
 

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, linearize, resolve_setup, setup_vector, structure
-from optim.design import DesignSettings, optimize
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.studies import LINK_COMPLIANCE
+from caldoe.optim.analysis import analyze, linearize, resolve_setup, setup_vector, structure
+from caldoe.optim.design import DesignSettings, optimize
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.studies import LINK_COMPLIANCE
 
 DEG = math.pi / 180
 EI_UNIT = 1e6  # N*mm^2 per N*m^2

@@ -8,15 +8,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, linearize, resolve_setup, setup_vector, structure
-from optim.chain import given
-from optim.design import DesignSettings, Objective, optimize
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.studies import LINK_PARAMETERS, POINT, PRECALIBRATION
-from optim.studies.base import build
-from optim.studies.link_parameters import JOINTS, from_points
+from caldoe.optim.analysis import analyze, linearize, resolve_setup, setup_vector, structure
+from caldoe.optim.chain import given
+from caldoe.optim.design import DesignSettings, Objective, optimize
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.studies import LINK_PARAMETERS, POINT, PRECALIBRATION
+from caldoe.optim.studies.base import build
+from caldoe.optim.studies.link_parameters import JOINTS, from_points
 
 DEG = math.pi / 180
 B0 = np.array([1609.9, -1.489 * DEG, 1.356 * DEG])

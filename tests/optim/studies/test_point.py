@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, linearize, setup_vector, structure
-from optim.chain import given
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.propagation import stack
-from optim.studies import POINT, PRECALIBRATION
+from caldoe.optim.analysis import analyze, linearize, setup_vector, structure
+from caldoe.optim.chain import given
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.propagation import stack
+from caldoe.optim.studies import POINT, PRECALIBRATION
 
 PRE = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}
 TARGET = {"X": 800, "Y": 1500, "Z": 300}

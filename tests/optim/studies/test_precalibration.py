@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from optim.analysis import analyze, linearize, setup_vector, structure
-from optim.errors import InvalidInput
-from optim.fastcall import evaluate_rows
-from optim.instruments import Instrument
-from optim.least_squares import solve_batch
-from optim.studies import PRECALIBRATION
+from caldoe.optim.analysis import analyze, linearize, setup_vector, structure
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.least_squares import solve_batch
+from caldoe.optim.studies import PRECALIBRATION
 from tests.optim.studies.conftest import random_precal_unknowns
 
 FIG_5_4 = {"L": 1610, "R": 1850, "r1": 900, "X1": 100, "Y1": 1500, "Y2": 1500}

@@ -1,0 +1,7 @@
+"""``python -m caldoe``: the ``caldoe`` command line."""
+
+import sys
+
+from caldoe.service.cli import main
+
+sys.exit(main())

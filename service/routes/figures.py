@@ -1,0 +1,55 @@
+"""``POST /v1/figures/{kind}``: a figure of a saved answer (what ``caldoe plot ANSWER``
+draws), and the lab plan as geometry for the lab designer page (``format=json``)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, Body
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse, Response
+
+from caldoe.schemas.responses import AnalyzeResponse
+from caldoe.service import actions, figures, plots
+from caldoe.service.deps import OwnerDep
+
+router = APIRouter(prefix="/v1/figures", tags=["figures"])
+
+
+def _refused(loc: str, msg: str) -> actions.RequestError:
+    return actions.RequestError([{"loc": [loc], "msg": msg, "type": "value_error"}])
+
+
+@router.post(
+    "/{kind}",
+    summary="A figure of a saved answer",
+    description="The body is an answer as a study route gave it (analyze, optimize or "
+    "sweep). kind plan, budget, ellipses, sweep or path; format svg or png, or json for "
+    "the plan: its points, segments and circles in mm (R_f seen from above), one layer "
+    "for an analysis and two (initial, optimal) for an optimize answer.",
+    responses={
+        200: {
+            "content": {"image/svg+xml": {}, "image/png": {}, "application/json": {}},
+            "description": "The figure, or the plan's geometry",
+        },
+    },
+    response_class=Response,
+    name="figure_of_answer",
+)
+async def figure_of_answer(
+    owner: OwnerDep,
+    kind: Literal["plan", "budget", "ellipses", "sweep", "path"],
+    answer: dict[str, Any] = Body(  # noqa: B008 - FastAPI's way to declare a body
+        description="An answer of a study route, as it came."
+    ),
+    format: Literal["svg", "png", "json"] = "svg",  # noqa: A002 - the query's name
+) -> Response:
+    saved = figures.saved_answer(answer)
+    if saved is None:
+        raise _refused("body", "not a caldoe answer: post what a study route answered")
+    if format == "json":
+        if kind != "plan" or not isinstance(saved, AnalyzeResponse):
+            raise _refused("format", "json is the plan of an analyze or optimize answer")
+        return JSONResponse(plots.plan_geometry(saved))
+    data = await run_in_threadpool(figures.draw, saved, kind, format)
+    return Response(content=data, media_type="image/svg+xml" if format == "svg" else "image/png")

@@ -1,0 +1,668 @@
+// caldoe lab designer: a form generated from the catalogue's JSON Schema, the three
+// actions, and the answer drawn for a metrologist.  Plain browser JavaScript, no library
+// and nothing fetched from outside the app.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const SVG_NS = "http://www.w3.org/2000/svg";
+const state = { catalogue: [], study: null, schema: null, fields: [], answer: null, defaults: {}, units: {}, bounds: {} };
+
+// -- numbers as a metrologist reads them (the rules of caldoe.service.display) -------------
+
+/** u to two significant digits, and the decimal places that leaves (GUM 7.2.6). */
+function significant(u, digits = 2) {
+  if (!(u > 0) || !isFinite(u)) return { text: "0", places: 0 };
+  let places = digits - 1 - Math.floor(Math.log10(u));
+  let r = roundTo(u, places);
+  if (r >= Math.pow(10, digits - places)) { places -= 1; r = roundTo(u, places); }
+  return { text: fixed(r, places), places };
+}
+function roundTo(x, places) {
+  const f = Math.pow(10, places);
+  return Math.round(x * f) / f;
+}
+function fixed(x, places) { return places > 0 ? x.toFixed(places) : String(Math.round(x)); }
+/** A value to `places` decimals; one that rounds to zero is "0" (zero by geometry). */
+function rounded(value, places) {
+  if (!isFinite(value)) return String(value);
+  const r = roundTo(value, places);
+  return r === 0 ? "0" : fixed(r, places);
+}
+function valueWithUncertainty(value, u) { return rounded(value, significant(u).places); }
+/** An uncertainty as it is read: angles in arc-seconds beside degrees, lengths under 1 mm
+ *  in µm. Returns {text, title} (title: the same in the answer's own unit). */
+function formatUncertainty(u, unit) {
+  const own = `${significant(u).text} ${unit}`;
+  if (unit === "deg") return { text: `${significant(u * 3600).text}″ (${significant(u).text}°)`, arcsec: significant(u * 3600).text, title: own };
+  if (unit === "mm" && u > 0 && u < 1) return { text: `${significant(u * 1000).text} µm`, title: own };
+  return { text: own, title: own };
+}
+function g(x, digits = 4) { return x === null || x === undefined ? "–" : Number(x.toPrecision(digits)).toString(); }
+
+// -- talking to the service ------------------------------------------------------------------
+
+async function api(path, options = {}) {
+  const headers = Object.assign({}, options.headers || {});
+  const key = $("api-key").value.trim();
+  if (key) headers["X-API-Key"] = key;
+  if (options.json !== undefined) {
+    headers["Content-Type"] = "application/json";
+    options.body = JSON.stringify(options.json);
+  }
+  const response = await fetch(path, { method: options.method || "GET", headers, body: options.body });
+  const type = response.headers.get("content-type") || "";
+  const body = type.startsWith("application/json") ? await response.json() : await response.text();
+  if (!response.ok) {
+    const err = new Error(typeof body === "object" && body.detail ? body.detail : `HTTP ${response.status}`);
+    err.status = response.status;
+    err.errors = (body && body.errors) || [];
+    throw err;
+  }
+  return body;
+}
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+// -- the form, from the JSON Schema ------------------------------------------------------------
+
+function resolve(schema) {
+  let s = schema || {};
+  if (!s.$ref) return s;
+  const { description, default: dflt } = s;
+  while (s.$ref) s = state.schema.$defs[s.$ref.split("/").pop()];
+  const out = Object.assign({}, s);
+  if (description) out.description = description;
+  if (dflt !== undefined) out.default = dflt;
+  return out;
+}
+/** The non-null branch of an Optional, and whether null is allowed. */
+function unwrap(schema) {
+  const s = resolve(schema);
+  if (!s.anyOf) return { schema: s, nullable: false };
+  const branches = s.anyOf.map(resolve).filter((b) => b.type !== "null");
+  const nullable = branches.length < s.anyOf.length;
+  const merged = (b) => Object.assign({}, b, { description: s.description || b.description, default: s.default });
+  if (branches.length === 1) return { schema: merged(branches[0]), nullable };
+  const simple = branches.find((b) => ["number", "integer", "string", "boolean"].includes(b.type));
+  if (simple && (s.default === undefined || typeof s.default !== "object")) return { schema: merged(simple), nullable, json: false };
+  return { schema: Object.assign({}, s, { anyOf: undefined }), nullable, json: true };
+}
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k === "text") e.textContent = v; else e.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children) if (c) e.append(c);
+  return e;
+}
+function errorSlot(path) { return el("div", { class: "field-error", "data-error-for": path }); }
+function unitOf(path, schema) {
+  const info = state.units[path];
+  if (info) return info;
+  const m = /_(mm|arcsec|deg|N|s|percent)$/.exec(path.split(".").pop());
+  return m ? m[1] : "";
+}
+
+/** A widget for `schema` at `path`: {node, get()} where get() gives the value or undefined. */
+function widget(name, schema, path, fallback, depth) {
+  const { schema: s, nullable, json } = unwrap(schema);
+  const def = s.default ?? fallback ?? state.defaults[path];
+  const help = s.description || "";
+  const label = el("label", { for: `f-${path}`, title: help, text: name });
+  const unit = unitOf(path, s);
+  if (!json && s.type === "object" && s.properties && depth < 4) {
+    const box = el("fieldset", { "data-path": path });
+    const legend = el("legend", {});
+    let toggle = null;
+    if (nullable && (def === null || def === undefined)) {
+      toggle = el("input", { type: "checkbox", id: `f-${path}`, "data-include": path });
+      legend.append(el("label", {}, toggle, ` ${name}`));
+      box.classList.add("off");
+      toggle.addEventListener("change", () => box.classList.toggle("off", !toggle.checked));
+    } else legend.textContent = name;
+    box.append(legend);
+    if (help) box.append(el("div", { class: "note", text: help.split("\n")[0] }));
+    box.append(errorSlot(path));
+    const parts = [];
+    const defaults = def && typeof def === "object" ? def : {};
+    for (const [key, sub] of Object.entries(s.properties)) {
+      if (key === "study") continue;
+      const w = widget(key, sub, `${path}.${key}`, defaults[key], depth + 1);
+      parts.push([key, w]);
+      box.append(w.node);
+    }
+    return {
+      node: box,
+      get() {
+        if (toggle && !toggle.checked) return undefined;
+        const out = {};
+        for (const [key, w] of parts) { const v = w.get(); if (v !== undefined) out[key] = v; }
+        return out;
+      },
+    };
+  }
+  const row = el("div", { class: "field" });
+  const slot = errorSlot(path);
+  row.append(label);
+  let get;
+  // a map's keys: its schema's names, or the study's estimates for objective weights
+  const names = (s.propertyNames && s.propertyNames.enum) || (path.endsWith("weights") ? state.study.estimates.map((q) => q.name) : null);
+  const ap = s.additionalProperties && resolve(s.additionalProperties);
+  if (!json && s.type === "array" && s.items && resolve(s.items).enum) {
+    // a list of names: one checkbox each (free variables: all ticked is the default)
+    const options = resolve(s.items).enum;
+    const chosen = Array.isArray(def) ? def : options;
+    const box = el("div", { class: "checks", id: `f-${path}`, "data-path": path });
+    const boxes = options.map((o) => {
+      const c = el("input", { type: "checkbox", value: o, "data-path": `${path}.${o}` });
+      c.checked = chosen.includes(o);
+      box.append(el("label", {}, c, ` ${o}`));
+      return c;
+    });
+    row.append(box);
+    get = () => {
+      const v = boxes.filter((c) => c.checked).map((c) => c.value);
+      return nullable && v.length === options.length ? undefined : v; // all: the default
+    };
+  } else if (!json && s.type === "object" && names && ap && (ap.type === "number" || (ap.type === "array" && ap.prefixItems))) {
+    // a map of names to a number or a [low, high] pair (per-variable bounds)
+    const box = el("div", { id: `f-${path}`, "data-path": path });
+    const inputs = [];
+    const defaults = def && typeof def === "object" ? def : {};
+    for (const n of names) {
+      const hint = state.bounds[`${path}.${n}`] || defaults[n];
+      const pair = el("div", { class: "pair" }, el("span", { class: "unit", text: `${n}` }));
+      const cells = (ap.type === "number" ? [0] : [0, 1]).map((i) => {
+        const input = el("input", { type: "number", step: "any", "data-path": `${path}.${n}`, placeholder: hint !== undefined ? String(Array.isArray(hint) ? hint[i] : hint) : "" });
+        if (defaults[n] !== undefined) input.value = Array.isArray(defaults[n]) ? defaults[n][i] : defaults[n];
+        pair.append(input);
+        return input;
+      });
+      box.append(pair, errorSlot(`${path}.${n}`));
+      inputs.push([n, cells]);
+    }
+    row.append(box);
+    get = () => {
+      const out = {};
+      for (const [n, cells] of inputs) {
+        const vals = cells.map((c) => c.value.trim());
+        if (vals.every((v) => v === "")) continue;
+        const filled = cells.map((c, i) => (vals[i] === "" ? Number(c.placeholder) : Number(vals[i])));
+        out[n] = ap.type === "number" ? filled[0] : filled;
+      }
+      return Object.keys(out).length ? out : undefined;
+    };
+  } else if (!json && (s.enum || s.const !== undefined)) {
+    const options = s.enum || [s.const];
+    const select = el("select", { id: `f-${path}`, "data-path": path });
+    if (nullable) select.append(el("option", { value: "", text: "(none)" }));
+    for (const o of options) select.append(el("option", { value: JSON.stringify(o), text: String(o) }));
+    if (def !== undefined && def !== null) select.value = JSON.stringify(def);
+    row.append(select);
+    get = () => (select.value === "" ? undefined : JSON.parse(select.value));
+  } else if (!json && s.type === "boolean") {
+    const c = el("input", { type: "checkbox", id: `f-${path}`, "data-path": path });
+    c.checked = Boolean(def);
+    row.append(c);
+    get = () => c.checked;
+  } else if (!json && (s.type === "number" || s.type === "integer")) {
+    const input = el("input", {
+      type: "number", id: `f-${path}`, "data-path": path, step: s.type === "integer" ? "1" : "any",
+      min: s.minimum ?? s.exclusiveMinimum, max: s.maximum ?? s.exclusiveMaximum, title: help,
+    });
+    if (def !== undefined && def !== null) input.value = def;
+    const wrap = el("div", { class: "pair" }, input, unit ? el("span", { class: "unit", text: unit }) : null);
+    row.append(wrap);
+    get = () => (input.value.trim() === "" ? undefined : Number(input.value));
+  } else if (!json && s.type === "string") {
+    const input = el("input", { type: "text", id: `f-${path}`, "data-path": path });
+    if (def !== undefined && def !== null) input.value = def;
+    row.append(input);
+    get = () => (input.value === "" ? undefined : input.value);
+  } else {
+    // anything richer (lists of objects, matrices): JSON, checked as it is read
+    const area = el("textarea", { id: `f-${path}`, "data-path": path, placeholder: "JSON" });
+    if (def !== undefined && def !== null) area.value = JSON.stringify(def);
+    row.append(area);
+    get = () => {
+      const text = area.value.trim();
+      if (text === "") return undefined;
+      try { return JSON.parse(text); } catch (e) {
+        throw Object.assign(new Error("not JSON"), { errors: [{ loc: path.split("."), msg: `not valid JSON: ${e.message}` }] });
+      }
+    };
+  }
+  row.append(slot);
+  return { node: row, get };
+}
+
+function buildForm() {
+  const info = state.study;
+  state.schema = info.request_schema;
+  state.units = {};
+  state.bounds = {};
+  state.defaults = {}; // the catalogue's defaults, where the schema says null ("default")
+  for (const v of info.setup) {
+    state.units[`setup.${v.name}`] = v.unit;
+    state.defaults[`setup.${v.name}`] = v.default;
+    if (v.bounds) state.bounds[`bounds.${v.name}`] = v.bounds;
+  }
+  for (const p of info.lab) {
+    state.units[`lab.${p.name}`] = p.unit;
+    state.defaults[`lab.${p.name}`] = p.default;
+  }
+  const form = $("request-form");
+  form.replaceChildren();
+  const order = ["setup", "lab", "instrument", "free", "bounds", "objective", "coverage", "estimator", "monte_carlo", "sweep", "baseline", "precalibration", "solver"];
+  const props = Object.keys(state.schema.properties).filter((k) => k !== "study");
+  props.sort((a, b) => (order.indexOf(a) + 100 * (order.indexOf(a) < 0)) - (order.indexOf(b) + 100 * (order.indexOf(b) < 0)));
+  state.fields = props.map((key) => {
+    const w = widget(key, state.schema.properties[key], key, undefined, 0);
+    form.append(w.node);
+    return [key, w];
+  });
+  $("study-title").textContent = `${info.title} (${info.reference})`;
+  for (const [action, button] of [["optimize", $("optimize")], ["sweep", $("sweep")]]) {
+    button.hidden = !info.actions.includes(action);
+  }
+  form.addEventListener("input", showRequest);
+  form.addEventListener("change", showRequest);
+  showRequest();
+}
+
+function collect() {
+  const out = {};
+  for (const [key, w] of state.fields) {
+    const v = w.get();
+    if (v !== undefined) out[key] = v;
+  }
+  return out;
+}
+function showRequest() {
+  try { $("request-json").textContent = JSON.stringify({ study: state.study.name, ...collect() }, null, 2); } catch (e) { /* shown on submit */ }
+}
+
+// -- field errors next to their fields ------------------------------------------------------
+
+function clearErrors() {
+  for (const e of document.querySelectorAll(".field-error")) e.textContent = "";
+  for (const e of document.querySelectorAll(".invalid")) e.classList.remove("invalid");
+}
+/** Each error beside the field its loc names (or the nearest enclosing one). */
+function showErrors(err, general = $("form-error"), prefix = 0) {
+  const errors = err.errors && err.errors.length ? err.errors : [];
+  if (!errors.length) { general.textContent = err.message; return; }
+  const unplaced = [];
+  for (const e of errors) {
+    const loc = e.loc.slice(prefix).map(String);
+    let placed = false;
+    for (let n = loc.length; n > 0 && !placed; n--) {
+      const path = loc.slice(0, n).join(".");
+      const slot = document.querySelector(`[data-error-for="${CSS.escape(path)}"]`);
+      if (slot) {
+        slot.textContent = (slot.textContent ? slot.textContent + "; " : "") + (n < loc.length ? `${loc.slice(n).join(".")}: ` : "") + e.msg;
+        const input = document.querySelector(`[data-path="${CSS.escape(loc.join("."))}"]`) || document.querySelector(`[data-path="${CSS.escape(path)}"]`);
+        if (input) input.classList.add("invalid");
+        placed = true;
+      }
+    }
+    if (!placed) unplaced.push(`${loc.join(".") || "request"}: ${e.msg}`);
+  }
+  general.textContent = unplaced.length ? unplaced.join("; ") : "The request was refused: see the marked fields.";
+}
+
+// -- the actions ---------------------------------------------------------------------------
+
+function busy(on) { for (const b of document.querySelectorAll(".actions button")) b.disabled = on; }
+
+async function run(action) {
+  clearErrors();
+  let body;
+  try { body = collect(); } catch (e) { showErrors(e); return; }
+  busy(true);
+  try {
+    let answer;
+    if (action === "optimize") answer = await optimizeAsJob(body);
+    else answer = await api(`/v1/studies/${state.study.name}/${action}`, { method: "POST", json: body });
+    await showAnswer(answer, action);
+  } catch (e) {
+    showErrors(e, $("form-error"), e.fromJob ? 2 : 0);
+  } finally { busy(false); }
+}
+
+/** optimize as a one-item job, so its progress can be watched start by start. */
+async function optimizeAsJob(body) {
+  const item = { ...body, study: state.study.name, action: "optimize", id: "lab-designer" };
+  let job;
+  try { job = await api("/v1/jobs", { method: "POST", json: { requests: [item] } }); } catch (e) { e.fromJob = true; throw e; }
+  $("job-progress").hidden = false;
+  $("job-status").textContent = "queued";
+  try {
+    for (;;) {
+      job = await api(`/v1/jobs/${job.id}`);
+      const running = job.running && job.running[0];
+      if (running) {
+        $("job-bar").max = running.starts;
+        $("job-bar").value = running.start;
+        const best = running.best_objective === null ? "none converged yet" : `best objective ${g(running.best_objective, 6)}`;
+        $("job-status").textContent = `start ${running.start} of ${running.starts}, ${best}, ${running.elapsed_s.toFixed(1)} s`;
+      } else $("job-status").textContent = job.status;
+      if (job.status === "done" || job.status === "cancelled") break;
+      await sleep(250);
+    }
+    const text = await api(`/v1/jobs/${job.id}/results`);
+    const line = JSON.parse(String(text).trim().split("\n")[0]);
+    if (line.status !== "done") {
+      const error = line.error || {};
+      throw Object.assign(new Error(error.message || line.status), { errors: error.errors || [] });
+    }
+    $("job-bar").value = $("job-bar").max;
+    $("job-status").textContent = `done: ${line.result.status}`;
+    return line.result;
+  } finally { setTimeout(() => { $("job-progress").hidden = true; }, 1500); }
+}
+
+// -- the answer ---------------------------------------------------------------------------------
+
+async function showAnswer(a, action) {
+  state.answer = a;
+  $("answer").hidden = false;
+  $("raw").textContent = JSON.stringify(a, null, 2);
+  const blob = new Blob([JSON.stringify(a, null, 2)], { type: "application/json" });
+  $("answer-download").href = URL.createObjectURL(blob);
+  $("answer-download").download = `${a.study}-${action}.json`;
+  $("warnings").replaceChildren(...(a.warnings || []).map((w) => el("p", { class: "warning", text: `⚠ ${w}` })));
+  const isDesign = a.solver !== undefined;
+  $("summary").textContent = isDesign
+    ? `${a.study}: ${a.status}; objective ${g(a.initial_objective_value, 6)} at the request's set-up, ${g(a.objective_value, 6)} at the optimum (${a.solver.method}, ${a.solver.starts.length} of ${a.solver.starts_planned} starts: ${a.solver.stop_reason})`
+    : action === "sweep" ? `${a.study} sweep: ${a.message || ""}` : `${a.study}: analysis of the set-up (${a.estimator || ""})`;
+  for (const id of ["setup-block", "budget-block", "plan-block", "ellipses-block", "mc-block", "constraints-block", "sweep-block"]) $(id).hidden = true;
+  $("estimates").replaceChildren();
+  if (action === "sweep") { await showSweep(a); return; }
+  if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
+  showEstimates(a);
+  showSetup(a);
+  showBudget(a);
+  showConstraints(a);
+  showEllipses(a);
+  showMonteCarlo(a);
+  await showPlan(a);
+}
+
+function showEstimates(a) {
+  const coverage = Object.values(a.estimates)[0].coverage;
+  const head = el("tr", {}, ...["estimate", "value", "unit", "worst case", "standard u", `expanded U (p = ${coverage})`].map((h) => el("th", { text: h })));
+  const rows = Object.entries(a.estimates).map(([name, e]) => {
+    const cell = (x, measure) => {
+      const f = formatUncertainty(x, e.unit);
+      return el("td", { text: f.text, title: f.title, "data-measure": measure, "data-arcsec": f.arcsec });
+    };
+    return el("tr", { "data-estimate": name },
+      el("td", { text: name }),
+      el("td", { text: valueWithUncertainty(e.value, e.standard_uncertainty), title: String(e.value), "data-measure": "value" }),
+      el("td", { text: e.unit }),
+      cell(e.worst_case, "worst_case"), cell(e.standard_uncertainty, "standard_uncertainty"), cell(e.expanded_uncertainty, "expanded_uncertainty"));
+  });
+  $("estimates").replaceChildren(head, ...rows);
+}
+
+function setupText(x, unit) { return rounded(x, unit === "deg" ? 5 : 3); }
+function showSetup(a) {
+  $("setup-block").hidden = false;
+  const units = Object.fromEntries(state.study.setup.map((v) => [v.name, v.unit]));
+  const design = a.solver !== undefined;
+  const head = el("tr", {}, ...(design ? ["variable", "initial", "optimal", "unit", ""] : ["variable", "value", "unit"]).map((h) => el("th", { text: h })));
+  const rows = Object.entries(a.setup).map(([k, v]) => el("tr", { "data-variable": k },
+    el("td", { text: k }),
+    design ? el("td", { text: setupText(a.initial.setup[k], units[k]) }) : null,
+    el("td", { text: setupText(v, units[k]), title: String(v) }),
+    el("td", { text: units[k] || "" }),
+    design ? el("td", { text: a.free.includes(k) ? "free" : "fixed" }) : null));
+  $("setup").replaceChildren(head, ...rows);
+}
+
+function showBudget(a) {
+  $("budget-block").hidden = false;
+  const blocks = Object.entries(a.estimates).map(([name, e]) => {
+    const box = el("div", { class: "budget-estimate", "data-estimate": name }, el("strong", { text: name }));
+    for (const c of e.contributions) {
+      const share = c.variance_share;
+      const bar = el("div", { class: `bar${share < 0 ? " negative" : ""}`, "data-observation": c.observation });
+      bar.style.width = `${Math.min(100, Math.abs(share) * 100)}%`;
+      box.append(el("div", { class: "budget-row" },
+        el("span", { text: c.observation }),
+        el("div", { class: "budget-track", title: `sensitivity ${g(c.sensitivity)} ${c.sensitivity_unit}` }, bar),
+        el("span", { text: `${(100 * share).toFixed(1)} %` })));
+    }
+    return box;
+  });
+  $("budget").replaceChildren(...blocks);
+}
+
+function showConstraints(a) {
+  const list = a.active_constraints || [];
+  if (!a.solver) return;
+  $("constraints-block").hidden = false;
+  const obj = g(a.objective_value, 5);
+  const items = list.map((c) => {
+    const m = c.multiplier;
+    const step = m > 0 ? -1 : 1; // the way the limit moves to lower the objective
+    const newLimit = g(c.limit + step, 6);
+    const what = c.field === "lab.min_focus_distance_mm"
+      ? (step < 0 ? `1 ${c.unit} closer focus` : `1 ${c.unit} more focusing distance`)
+      : `${step > 0 ? "raising" : "lowering"} ${c.field} by 1 ${c.unit} (${g(c.limit, 6)} → ${newLimit})`;
+    const text = Math.abs(m) > 0
+      ? `${c.text}: ${what} lowers the objective by ${g(Math.abs(m), 3)} (of ${obj})`
+      : `${c.text}: active, but moving it would not change the objective`;
+    return el("li", { "data-constraint": c.name, text });
+  });
+  if (!items.length) items.push(el("li", { text: "No constraint is active: the optimum lies inside the lab's limits." }));
+  for (const v of a.violated_constraints || []) items.push(el("li", { class: "warning", text: `violated: ${v.text} (by ${g(v.violation)} ${v.unit})` }));
+  $("constraints").replaceChildren(...items);
+}
+
+// -- the lab plan, to scale -----------------------------------------------------------------------
+
+function svg(tag, attrs = {}) {
+  const e = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs)) if (v !== undefined) e.setAttribute(k, v);
+  return e;
+}
+
+async function showPlan(a) {
+  let plan;
+  try { plan = await api("/v1/figures/plan?format=json", { method: "POST", json: a }); } catch (e) { return; }
+  if (!plan.layers.length) return;
+  $("plan-block").hidden = false;
+  const W = 620, H = 480, M = 34;
+  const xs = [], ys = [];
+  for (const layer of plan.layers) for (const p of layer.points) { xs.push(p.x); ys.push(p.y); }
+  const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
+  const scale = Math.min((W - 2 * M) / Math.max(x1 - x0, 1e-9), (H - 2 * M) / Math.max(y1 - y0, 1e-9));
+  const ox = M + ((W - 2 * M) - (x1 - x0) * scale) / 2, oy = M + ((H - 2 * M) - (y1 - y0) * scale) / 2;
+  const px = (x) => ox + (x - x0) * scale;
+  const py = (y) => H - oy - (y - y0) * scale; // Y up, as in the thesis's figures
+  const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "plan", "data-px-per-mm": scale });
+  root.append(svg("rect", { x: 0, y: 0, width: W, height: H, fill: "#fff", stroke: "none" }));
+  for (const layer of plan.layers) {
+    const gl = svg("g", { class: layer.name, "data-layer": layer.name });
+    for (const c of layer.circles) gl.append(svg("circle", { class: c.kind, cx: px(c.x), cy: py(c.y), r: c.r * scale, "data-about": c.about }));
+    for (const s of layer.segments) gl.append(svg("line", { class: s.kind, x1: px(s.from[0]), y1: py(s.from[1]), x2: px(s.to[0]), y2: py(s.to[1]) }));
+    for (const p of layer.points) {
+      const cx = px(p.x), cy = py(p.y);
+      if (p.kind === "theodolite") {
+        gl.append(svg("polygon", { points: `${cx},${cy - 7} ${cx - 6},${cy + 5} ${cx + 6},${cy + 5}`, opacity: 0.35 }));
+      }
+      gl.append(svg("circle", { class: `point ${p.kind}`, cx, cy, r: p.kind === "target" ? 2.5 : 3.5, "data-name": p.name, "data-kind": p.kind }));
+      const t = svg("text", { x: cx + 6, y: cy - 6 });
+      t.textContent = p.name;
+      gl.append(t);
+    }
+    root.append(gl);
+  }
+  // a scale bar: a round length near a fifth of the width
+  const target = (W / 5) / scale;
+  const bar = Math.pow(10, Math.floor(Math.log10(target))) * [1, 2, 5].reduce((b, m) => (m * Math.pow(10, Math.floor(Math.log10(target))) <= target ? m : b), 1);
+  root.append(svg("line", { x1: 12, y1: H - 12, x2: 12 + bar * scale, y2: H - 12, stroke: "#000", "stroke-width": 2 }));
+  const label = svg("text", { x: 12, y: H - 17 });
+  label.textContent = `${bar} mm`;
+  root.append(label);
+  $("plan").replaceChildren(root);
+  const two = plan.layers.length > 1;
+  $("plan-legend").textContent = `${plan.frame}, ${g(1 / scale, 3)} mm per pixel. ${two ? "Grey: the request's set-up; blue: the optimum. " : ""}Triangles: theodolites; dashed: the minimum focusing distance; thin lines: sight lines.`;
+}
+
+// -- ellipses and Monte Carlo -------------------------------------------------------------------
+
+/** The 2x2 block (i, j) of the ellipsoid's shape matrix sum r_k^2 a_k a_k^T: the projection
+ *  of the confidence ellipsoid onto that coordinate plane; its semi-axes and angle. */
+function projected(ell, i, j) {
+  let a = 0, b = 0, c = 0;
+  ell.radii.forEach((r, k) => {
+    const v = ell.axes[k];
+    a += r * r * v[i] * v[i]; b += r * r * v[i] * v[j]; c += r * r * v[j] * v[j];
+  });
+  const mean = (a + c) / 2, diff = Math.sqrt(((a - c) / 2) ** 2 + b * b);
+  const l1 = mean + diff, l2 = Math.max(mean - diff, 0);
+  const angle = Math.atan2(l1 - a, b || 1e-300);
+  return { rx: Math.sqrt(l1), ry: Math.sqrt(l2), angle: b === 0 && a >= c ? 0 : b === 0 ? Math.PI / 2 : angle };
+}
+
+function showEllipses(a) {
+  const ell = a.ellipsoid;
+  if (!ell || ell.names.length < 2) return;
+  $("ellipses-block").hidden = false;
+  const micro = ell.unit === "mm" && Math.max(...ell.radii) < 1;
+  $("ellipses-note").textContent = `Each plane's projection of the ${100 * ell.coverage}% confidence ellipsoid (${ell.method})` +
+    (a.zonotope_ellipsoid ? ", with the polyhedron method's dashed" : "") + `; ${micro ? "µm" : ell.unit} about the estimate.`;
+  const pairs = [];
+  for (let i = 0; i < ell.names.length; i++) for (let j = i + 1; j < ell.names.length; j++) pairs.push([i, j]);
+  const S = 220;
+  const figures = pairs.map(([i, j]) => {
+    const main = projected(ell, i, j);
+    const extra = a.zonotope_ellipsoid ? projected(a.zonotope_ellipsoid, i, j) : null;
+    const reach = Math.max(main.rx, extra ? extra.rx : 0) * 1.15 || 1;
+    const scale = (S / 2 - 12) / reach;
+    const plane = `${ell.names[i]}-${ell.names[j]}`;
+    const root = svg("svg", { width: S, height: S, viewBox: `0 0 ${S} ${S}`, "data-plane": plane, "data-px-per-unit": scale });
+    root.append(svg("line", { x1: 6, y1: S / 2, x2: S - 6, y2: S / 2, stroke: "#ccc" }));
+    root.append(svg("line", { x1: S / 2, y1: 6, x2: S / 2, y2: S - 6, stroke: "#ccc" }));
+    const draw = (p, dashed) => svg("ellipse", {
+      cx: S / 2, cy: S / 2, rx: p.rx * scale, ry: p.ry * scale, fill: "none", stroke: dashed ? "#c77700" : "#1f5fae",
+      "stroke-width": 1.6, "stroke-dasharray": dashed ? "4 3" : undefined, "data-method": dashed ? "zonotope" : ell.method,
+      transform: `rotate(${(-p.angle * 180) / Math.PI} ${S / 2} ${S / 2})`,
+    });
+    root.append(draw(main, false));
+    if (extra) root.append(draw(extra, true));
+    const caption = el("figcaption", { text: `${plane}: semi-axes ${g(main.rx * (micro ? 1000 : 1), 2)} and ${g(main.ry * (micro ? 1000 : 1), 2)} ${micro ? "µm" : ell.unit}` });
+    const fig = el("figure", {}, root, caption);
+    return fig;
+  });
+  $("ellipses").replaceChildren(el("div", { class: "figure-row" }, ...figures));
+}
+
+function showMonteCarlo(a) {
+  const mc = a.monte_carlo;
+  if (!mc) return;
+  $("mc-block").hidden = false;
+  $("mc-note").textContent = `${mc.valid_samples} of ${mc.samples} draws (seed ${mc.seed}): ${mc.message}. Bars: the draws; line: the first-order normal N(value, u²).`;
+  const W = 260, H = 150, M = 14;
+  const figures = Object.entries(mc.histogram || {}).map(([name, h]) => {
+    const e = a.estimates[name];
+    const n = h.counts.reduce((s, c) => s + c, 0) || 1;
+    const width = h.edges[1] - h.edges[0];
+    const u = e.standard_uncertainty;
+    const normal = (x) => (u > 0 ? Math.exp(-0.5 * ((x - e.value) / u) ** 2) / (u * Math.sqrt(2 * Math.PI)) : 0);
+    const peak = Math.max(...h.counts.map((c) => c / (n * width)), normal(e.value)) || 1;
+    const lo = h.edges[0], hi = h.edges[h.edges.length - 1];
+    const px = (x) => M + ((x - lo) / (hi - lo)) * (W - 2 * M);
+    const py = (d) => H - M - (d / peak) * (H - 2 * M);
+    const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, "data-histogram": name });
+    h.counts.forEach((c, k) => {
+      const d = c / (n * width);
+      root.append(svg("rect", { x: px(h.edges[k]), y: py(d), width: Math.max(px(h.edges[k + 1]) - px(h.edges[k]) - 0.5, 0.5), height: H - M - py(d), fill: "#a9c4e6", "data-count": c }));
+    });
+    const pts = [];
+    for (let k = 0; k <= 80; k++) { const x = lo + ((hi - lo) * k) / 80; pts.push(`${px(x)},${py(normal(x))}`); }
+    root.append(svg("polyline", { points: pts.join(" "), fill: "none", stroke: "#b3261e", "stroke-width": 1.5, class: "normal" }));
+    root.append(svg("line", { x1: M, y1: H - M, x2: W - M, y2: H - M, stroke: "#555" }));
+    const f = formatUncertainty(mc.standard_deviation[name], e.unit);
+    return el("figure", {}, root, el("figcaption", { text: `${name}: Monte Carlo s = ${f.text}, ratio to first-order u ${mc.std_ratio[name].toFixed(3)}` }));
+  });
+  $("histograms").replaceChildren(el("div", { class: "figure-row" }, ...figures));
+}
+
+async function showSweep(a) {
+  $("sweep-block").hidden = false;
+  try {
+    const picture = await api("/v1/figures/sweep", { method: "POST", json: a });
+    const holder = el("div");
+    holder.innerHTML = picture; // the service's own SVG
+    $("sweep-figure").replaceChildren(holder);
+  } catch (e) { $("sweep-figure").textContent = e.message; }
+}
+
+// -- batch files ----------------------------------------------------------------------------------
+
+async function runBatch(file) {
+  $("batch-error").textContent = "";
+  $("batch-download").hidden = true;
+  const text = await file.text();
+  let job;
+  try {
+    job = await api("/v1/jobs", { method: "POST", body: text, headers: { "Content-Type": "application/json" } });
+  } catch (e) {
+    $("batch-error").textContent = e.errors.length ? e.errors.map((x) => `${x.loc.join(".") || "body"}: ${x.msg}`).join("; ") : e.message;
+    return;
+  }
+  $("batch-progress").hidden = false;
+  for (;;) {
+    job = await api(`/v1/jobs/${job.id}`);
+    const p = job.progress;
+    $("batch-bar").max = p.total;
+    $("batch-bar").value = p.done + p.failed;
+    $("batch-status").textContent = `${job.status}: ${p.done} done, ${p.failed} failed of ${p.total}`;
+    $("batch-progress").dataset.status = job.status;
+    if (job.status === "done" || job.status === "cancelled") break;
+    await sleep(300);
+  }
+  const results = await api(`/v1/jobs/${job.id}/results`);
+  const link = $("batch-download");
+  link.href = URL.createObjectURL(new Blob([results], { type: "application/x-ndjson" }));
+  link.download = `${file.name.replace(/\.json$/, "")}-results.jsonl`;
+  link.hidden = false;
+}
+
+// -- start ----------------------------------------------------------------------------------------
+
+async function start() {
+  $("api-key").value = sessionStorage.getItem("caldoe-key") || "";
+  $("api-key").addEventListener("change", () => { sessionStorage.setItem("caldoe-key", $("api-key").value); load(); });
+  $("analyze").addEventListener("click", () => run("analyze"));
+  $("optimize").addEventListener("click", () => run("optimize"));
+  $("sweep").addEventListener("click", () => run("sweep"));
+  $("batch-file").addEventListener("change", (e) => { if (e.target.files[0]) runBatch(e.target.files[0]); });
+  $("study").addEventListener("change", () => pick($("study").value));
+  await load();
+}
+async function load() {
+  try {
+    const health = await api("/v1/health");
+    $("version").textContent = `caldoe ${health.version}`;
+    const catalogue = await api("/v1/studies");
+    state.catalogue = catalogue.data;
+  } catch (e) { $("form-error").textContent = `cannot read the catalogue: ${e.message}`; return; }
+  const select = $("study");
+  select.replaceChildren(...state.catalogue.map((s) => el("option", { value: s.name, text: `${s.name}: ${s.title}` })));
+  const wanted = new URLSearchParams(location.search).get("study") || "precalibration";
+  select.value = state.catalogue.some((s) => s.name === wanted) ? wanted : state.catalogue[0].name;
+  pick(select.value);
+  document.body.dataset.ready = "true";
+}
+function pick(name) {
+  state.study = state.catalogue.find((s) => s.name === name);
+  clearErrors();
+  $("answer").hidden = true;
+  buildForm();
+}
+document.addEventListener("DOMContentLoaded", start);

@@ -1,0 +1,229 @@
+"""What a new user met on the way (issue 13's rough edges), tried as they met it: the
+CLI as a command, REST over HTTP, the README as written, the install as pip makes it."""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from caldoe.service.cli import main
+
+from .conftest import EXAMPLES
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def caldoe(*args: str, **kw: Any) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "caldoe", *args], capture_output=True, text=True, timeout=120, **kw
+    )
+
+
+# -- the command line --------------------------------------------------------------------
+
+
+def test_version() -> None:
+    from importlib.metadata import version
+
+    done = caldoe("--version")
+    assert done.returncode == 0 and done.stdout.strip() == f"caldoe {version('caldoe')}"
+
+
+def test_a_closed_pipe_ends_quietly() -> None:
+    """``caldoe schema request | head``: the reader goes after a few bytes."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "caldoe", "schema", "request"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.read(200)
+    proc.stdout.close()
+    with proc.stderr:
+        err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err and err == ""
+
+
+def test_dask_without_the_extra_says_how_to_install_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    code = main(["batch", str(EXAMPLES / "batch.json"), "--dask", "tcp://127.0.0.1:1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("caldoe: Dask needs the dask extra")
+    assert err[0].endswith(f"{sys.executable} -m pip install 'caldoe[dask]'")
+
+
+def test_serve_with_a_dask_scheduler_but_no_extra_says_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    monkeypatch.setenv("CALDOE_DASK_SCHEDULER", "tcp://127.0.0.1:1")
+    assert main(["serve", "--no-warm"]) == 2
+    assert "pip install 'caldoe[dask]'" in capsys.readouterr().err
+
+
+def test_analyze_given_a_batch_file_says_run_batch(capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(EXAMPLES / "batch.json")
+    assert main(["analyze", path]) == 2
+    assert f"run caldoe batch {path}" in capsys.readouterr().err
+
+
+def test_batch_given_a_request_says_run_analyze(capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(EXAMPLES / "precalibration.json")
+    assert main(["batch", path]) == 2
+    err = capsys.readouterr().err
+    assert f"run caldoe analyze {path}" in err and f"caldoe optimize {path}" in err
+
+
+def test_a_batch_item_without_its_study_is_named(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import io
+
+    monkeypatch.setattr("sys.stdin", io.StringIO('{"requests": [{"study": "point"}, {}]}'))
+    assert main(["batch", "-"]) == 2
+    err = capsys.readouterr().err
+    assert "requests.1.study: name the item's study" in err
+    assert "discriminator" not in err and "tag" not in err
+
+
+# -- REST ---------------------------------------------------------------------------------
+
+URL = "/v1/studies/precalibration/analyze"
+
+
+def _only_error(r: Any) -> dict[str, Any]:
+    assert r.status_code == 422, r.text
+    body = r.json()
+    assert len(body["errors"]) == 1, body
+    e = body["errors"][0]
+    assert e["loc"], "no empty loc"
+    for internal in ("dictionary", "model_attributes", "Field required", "Input should"):
+        assert internal not in e["msg"]
+    return e  # type: ignore[no-any-return]
+
+
+def test_a_top_level_array_is_explained(client: TestClient) -> None:
+    e = _only_error(client.post(URL, content="[{}]", headers={"content-type": "application/json"}))
+    assert e["loc"] == ["body"] and "JSON array" in e["msg"] and "POST /v1/jobs" in e["msg"]
+    e = _only_error(
+        client.post("/v1/jobs", content="[]", headers={"content-type": "application/json"})
+    )
+    assert '{"requests": [...]}' in e["msg"]
+
+
+def test_an_empty_body_is_explained(client: TestClient) -> None:
+    e = _only_error(client.post(URL, content="", headers={"content-type": "application/json"}))
+    assert e["loc"] == ["body"] and "empty" in e["msg"]
+
+
+@pytest.mark.parametrize("ctype", [None, "text/plain"])
+def test_a_missing_content_type_is_explained(client: TestClient, ctype: str | None) -> None:
+    headers = {"content-type": ctype} if ctype else {}
+    r = client.post(URL, content=json.dumps({"study": "precalibration"}), headers=headers)
+    e = _only_error(r)
+    assert "Content-Type: application/json" in e["msg"]
+    assert ("missing" if ctype is None else "text/plain") in e["msg"]
+
+
+def test_the_study_in_the_url_is_enough(client: TestClient) -> None:
+    r = client.post(URL, json={"setup": {"L": 1700}})
+    assert r.status_code == 200, r.text
+    assert r.json()["study"] == "precalibration" and r.json()["setup"]["L"] == 1700
+
+
+def test_a_study_that_contradicts_the_url_is_refused(client: TestClient) -> None:
+    e = _only_error(client.post(URL, json={"study": "point"}))
+    assert e["loc"] == ["study"] and "precalibration study's route" in e["msg"]
+
+
+def test_a_point_request_without_its_baseline_names_both_fields(client: TestClient) -> None:
+    r = client.post("/v1/studies/point/analyze", json={})
+    assert r.status_code == 422
+    locs = [e["loc"] for e in r.json()["errors"]]
+    assert locs == [["baseline"], ["precalibration"]]
+    assert all(not e["msg"].startswith("Value error") for e in r.json()["errors"])
+
+
+def test_every_request_is_logged(client: TestClient, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.INFO, logger="caldoe.access"):
+        client.get("/v1/health")
+        job = client.post("/v1/jobs", json={"requests": [{"study": "precalibration"}]})
+        client.get(f"/v1/jobs/{job.json()['id']}")
+        client.post(URL, json=[])
+    lines = [r.getMessage() for r in caplog.records if r.name == "caldoe.access"]
+    pattern = r"^(GET|POST) (\S+) (\d{3}) \d+\.\d ms( job=[0-9a-f]+)?$"
+    assert all(re.match(pattern, x) for x in lines), lines
+    assert lines[0].startswith("GET /v1/health 200 ")
+    assert lines[1].startswith("POST /v1/jobs 202 ") and f"job={job.json()['id']}" in lines[1]
+    assert lines[2].endswith(f"job={job.json()['id']}")
+    assert lines[3].startswith(f"POST {URL} 422 ")
+    assert job.headers["location"] == f"/v1/jobs/{job.json()['id']}"
+
+
+# -- the README and the install -------------------------------------------------------------
+
+
+def test_the_readme_says_how_to_reach_caldoe_before_its_first_bare_command() -> None:
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+    first_bare = next(
+        i for i, b in enumerate(blocks) if re.search(r"^(echo .*\| )?caldoe ", b, flags=re.M)
+    )
+    before = "".join(blocks[: first_bare + 1])
+    assert "source .venv/bin/activate" in before
+    assert ".venv/bin/caldoe" in text
+
+
+def test_the_install_claims_only_the_caldoe_name(tmp_path: Path) -> None:
+    """``pip install .`` as a user runs it (a wheel built from the tree, installed into a
+    folder of its own): caldoe is its only top-level package."""
+    pip = [sys.executable, "-m", "pip"]
+    build = subprocess.run(
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert build.returncode == 0, build.stderr
+    (wheel,) = tmp_path.glob("caldoe-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        tops = {n.split("/")[0] for n in z.namelist()}
+        assert "caldoe/service/static/index.html" in z.namelist()
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"caldoe"}
+    target = tmp_path / "site"
+    done = subprocess.run(
+        [*pip, "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    # bin/ holds the caldoe command; every importable name is a folder or module here
+    installed = {
+        p.name for p in target.iterdir() if not p.name.endswith(".dist-info") and p.name != "bin"
+    }
+    assert installed == {"caldoe"}
+    assert [p.name for p in (target / "bin").iterdir()] == ["caldoe"]
+    assert not {"client", "service", "schemas", "optim"} & installed
+    assert (target / "caldoe" / "optim" / "studies" / "precalibration.py").is_file()
+
+
+def test_ci_runs_the_readmes_test_command() -> None:
+    """The README's second command is what CI runs, the browser install included."""
+    blocks = re.findall(r"```bash\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)
+    tests = [b for b in blocks if "python -m pytest" in b]
+    assert len(tests) == 1 and "apt-get install" in tests[0] and "chromium" in tests[0]
+    assert tests[0].strip() in (ROOT / ".ci" / "run").read_text()
