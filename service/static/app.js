@@ -223,6 +223,7 @@ function widget(name, schema, path, fallback, depth) {
     // anything richer (lists of objects, matrices): JSON, checked as it is read
     const area = el("textarea", { id: `f-${path}`, "data-path": path, placeholder: "JSON" });
     if (def !== undefined && def !== null) area.value = JSON.stringify(def);
+    else if (path === "sweep.axes") area.value = JSON.stringify(exampleAxis());
     row.append(area);
     get = () => {
       const text = area.value.trim();
@@ -234,6 +235,14 @@ function widget(name, schema, path, fallback, depth) {
   }
   row.append(slot);
   return { node: row, get };
+}
+
+/** A first sweep to edit: the first set-up variable over its bounds, 21 points. */
+function exampleAxis() {
+  const v = state.study.setup.find((x) => x.bounds) || state.study.setup[0];
+  if (!v) return [];
+  const [lo, hi] = v.bounds || [v.default * 0.5, v.default * 1.5];
+  return [{ name: v.name, start: lo, stop: hi, num: 21 }];
 }
 
 function buildForm() {

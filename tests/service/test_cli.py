@@ -127,7 +127,7 @@ BAD = [
     ('{"study": "triangulate"}', "study", "unknown study"),
     ('{"study": "precalibration", "setup": {"L": "long"}}', "setup.L", "number"),
     ('{"study": "precalibration", "objective": {"weights": {"X": 1}}}', "objective", "unknown"),
-    ('{"study": "point"}', "request", "exactly one"),
+    ('{"study": "point"}', "baseline", "exactly one of 'baseline' or 'precalibration'"),
     ("[1, 2]", "request", "JSON object"),
     ('{"study": ', "body", "malformed JSON"),
 ]
@@ -202,6 +202,15 @@ def test_resume_runs_only_the_missing_items(
     assert {x["id"] for x in again} == {"r0", "r1", "r2", "r3"}
 
 
+def _as_from_a_terminal() -> None:
+    """SIGINT as a shell leaves it for the command it starts: default and unblocked,
+    whatever the test process (or the pytest worker running it) had."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 @pytest.mark.parametrize("when", ["while the workers load", "after the first line"])
 def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
     """SIGINT to the whole process group, as a terminal sends it: while the worker
@@ -214,11 +223,11 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
 
     batch = tmp_path / "b.json"
     items = [
-        {  # every start run, by Ipopt: about a second an item, so SIGINT finds work left
+        {  # every start run, by Ipopt, so SIGINT finds work left
             "id": f"r{i}",
             "study": "precalibration",
             "action": "optimize",
-            "solver": {"starts": 200, "agree": 0, "method": "ipopt"},
+            "solver": {"starts": 60, "agree": 0, "method": "ipopt"},
         }
         for i in range(40)
     ]
@@ -240,6 +249,7 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
         start_new_session=True,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_as_from_a_terminal,
     )
     import psutil
 

@@ -90,7 +90,7 @@ def test_dask_cluster_gives_the_local_pool_results() -> None:
     finally:
         local.close()
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         pool = DaskPool(cluster.scheduler_address, time_limit_s=60.0)
         try:
@@ -107,7 +107,7 @@ def test_a_dask_items_time_limit_counts_from_its_start_on_a_worker() -> None:
     distributed = pytest.importorskip("distributed")
     items = [(str(i), "analyze", json.dumps({"tag": "slow", "seconds": 4.0})) for i in range(3)]
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         pool = DaskPool(
             cluster.scheduler_address,

@@ -78,6 +78,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     log.close()
     text = (tmp / "serve.log").read_text()
     assert "GET / 200" in text and "Traceback" not in text  # the page's requests, logged
+    assert "caldoe INFO started caldoe" in text and "caldoe INFO stopped (pid" in text
 
 
 @pytest.fixture(scope="module")
@@ -268,6 +269,17 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
         slot.wait_for(state="visible", timeout=20_000)
         assert "exactly one of 'baseline' or 'precalibration'" in slot.text_content()
     shot(page, "point-without-baseline")
+
+
+def test_a_sweep_draws_its_curves(page: Any) -> None:
+    open_study(page, "precalibration")
+    page.check("[data-include=sweep]")
+    page.fill("[data-path='sweep.axes']", '[{"name": "L", "start": 1000, "stop": 2500, "num": 7}]')
+    page.click("#sweep")
+    page.wait_for_selector("#sweep-figure svg", timeout=30_000)
+    a = answer_of(page)
+    assert [p["values"]["L"] for p in a["points"]] == [1000, 1250, 1500, 1750, 2000, 2250, 2500]
+    shot(page, "sweep")
 
 
 def test_the_docs_work_offline(page: Any, server: str) -> None:

@@ -190,9 +190,28 @@ def test_the_readme_says_how_to_reach_caldoe_before_its_first_bare_command() -> 
 def test_the_install_claims_only_the_caldoe_name(tmp_path: Path) -> None:
     """``pip install .`` as a user runs it (a wheel built from the tree, installed into a
     folder of its own): caldoe is its only top-level package."""
+    import shutil
+
     pip = [sys.executable, "-m", "pip"]
+    tree = tmp_path / "tree"  # a copy: the build leaves build/ and *.egg-info where it runs
+    shutil.copytree(
+        ROOT,
+        tree,
+        ignore=shutil.ignore_patterns(
+            ".venv",
+            ".git",
+            "build",
+            "dist",
+            "*.egg-info",
+            "test-artifacts",
+            "caldoe-data",
+            "__pycache__",
+            ".ruff_cache",
+            ".hypothesis",
+        ),
+    )
     build = subprocess.run(
-        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(ROOT)],
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(tree)],
         capture_output=True,
         text=True,
         timeout=300,

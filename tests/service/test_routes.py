@@ -98,7 +98,7 @@ BAD = [
     ),
     (b'{"study": "precalibration", "setup": {"L": "far"}}', ["setup", "L"], "number"),
     (b'{"study": ', ["body"], "malformed JSON"),
-    (b"[1, 2]", [], "object"),
+    (b"[1, 2]", ["body"], "JSON object"),
 ]
 
 

@@ -19,6 +19,17 @@ from caldoe.optim.studies import PRECALIBRATION
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine")
 
 
+@pytest.fixture(autouse=True)
+def _no_solver_built_before(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fresh in-process solver cache: a test before this one in the same process (a
+    pytest worker runs several files) may have built these solvers from another cache."""
+    from collections import OrderedDict
+
+    from caldoe.optim.design import ipopt
+
+    monkeypatch.setattr(ipopt, "_SOLVERS", OrderedDict())
+
+
 def _precalibration_nlp():  # type: ignore[no-untyped-def]
     """The NLP ``optimize`` builds for the default pre-calibration request."""
     return build_nlp(
