@@ -230,6 +230,7 @@ def test_a_point_analysis_draws_its_ellipse_and_histogram(page: Any) -> None:
 
 def test_an_uploaded_batch_reaches_done_and_its_results_download(page: Any, tmp_path: Path) -> None:
     open_study(page, "precalibration")
+    assert not page.locator("#batch-progress").is_visible()  # no bar before a batch
     page.set_input_files("#batch-file", str(EXAMPLES / "batch.json"))
     page.wait_for_selector("#batch-download:not([hidden])", timeout=120_000)
     assert page.locator("#batch-progress").get_attribute("data-status") == "done"

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 schemathesis = pytest.importorskip("schemathesis")
+from schemathesis import GenerationMode  # noqa: E402
 
 from caldoe.service.app import create_app  # noqa: E402
 from tests.service.conftest import make_settings  # noqa: E402
@@ -21,20 +25,64 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", _APP)
 _DERIVED = r"/(sweep|figure)$"  # a study's request with a sweep block or a figure's query
 
 
-@schema.exclude(path_regex=_DERIVED).parametrize()
-@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
-def test_no_server_errors(case) -> None:  # type: ignore[no-untyped-def]
+def _operations(chosen: Any) -> list[Any]:
+    return [r.ok() for r in chosen.get_all_operations()]
+
+
+def fuzz(operation: Any, examples: int, check: Callable[[Any], None]) -> None:
+    """``examples`` cases of one operation, valid and invalid ones, through ``check``.
+
+    Each operation is its own pytest item (schemathesis's ``parametrize`` runs them as
+    sub-tests, which the pytest-xdist workers the suite runs on do not run).
+    """
+    cases = st.one_of(
+        operation.as_strategy(generation_mode=GenerationMode.POSITIVE),
+        operation.as_strategy(generation_mode=GenerationMode.NEGATIVE),
+    )
+
+    @given(case=cases)
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    def run(case: Any) -> None:
+        check(case)
+
+    run()
+
+
+def _no_server_error(case: Any) -> None:
     response = case.call()
-    assert response.status_code < 500, (case.method, case.path, response.text[:500])
+    assert response.status_code < 500 or _timed_out(response), (
+        case.method,
+        case.path,
+        response.text[:500],
+    )
+
+
+def _timed_out(response: Any) -> bool:
+    """The documented 504: a synchronous request ran past the time limit (1 s here, where a
+    large study's solver is still being built) with no partial answer to give."""
+    return response.status_code == 504 and "time limit" in response.text
+
+
+@pytest.mark.parametrize(
+    "operation", _operations(schema.exclude(path_regex=_DERIVED)), ids=lambda o: o.label
+)
+def test_no_server_errors(operation: Any) -> None:
+    fuzz(operation, 20, _no_server_error)
 
 
 #: The sweep and figure routes take the analyze route's body (fuzzed above, 20 draws a
 #: study) plus a sweep block or a query: fewer draws each, for the suite's time.
-@schema.include(path_regex=_DERIVED).parametrize()
-@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
-def test_no_server_errors_on_sweeps_and_figures(case) -> None:  # type: ignore[no-untyped-def]
-    response = case.call()
-    assert response.status_code < 500, (case.method, case.path, response.text[:500])
+@pytest.mark.parametrize(
+    "operation", _operations(schema.include(path_regex=_DERIVED)), ids=lambda o: o.label
+)
+def test_no_server_errors_on_sweeps_and_figures(operation: Any) -> None:
+    fuzz(operation, 8, _no_server_error)
 
 
 # -- with the API key set, and statefully along the jobs' links --------------------------------
@@ -77,14 +125,21 @@ def test_every_route_refuses_a_wrong_key() -> None:
                 assert r.status_code == 401, (method, path, r.status_code)
 
 
-@keyed_schema.parametrize()
-@settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
-def test_no_server_errors_with_the_key_set(case) -> None:  # type: ignore[no-untyped-def]
+def _keyed_check(case: Any) -> None:
     response = case.call(headers={"X-API-Key": KEY})
-    assert response.status_code < 500, (case.method, case.path, response.text[:500])
+    assert response.status_code < 500 or _timed_out(response), (
+        case.method,
+        case.path,
+        response.text[:500],
+    )
     unauthenticated = case.call(headers={"X-API-Key": "not-the-key"})
     if case.path != "/v1/health" and response.status_code != 405:  # a method it does not serve
         assert unauthenticated.status_code == 401, (case.method, case.path)
+
+
+@pytest.mark.parametrize("operation", _operations(keyed_schema), ids=lambda o: o.label)
+def test_no_server_errors_with_the_key_set(operation: Any) -> None:
+    fuzz(operation, 5, _keyed_check)
 
 
 _STATEFUL_APP = create_app(
