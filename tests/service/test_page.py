@@ -122,9 +122,12 @@ def page(browser: Any, server: str) -> Iterator[Any]:
     assert not blocked, f"the page reached outside loopback: {blocked}"
 
 
-def shot(page: Any, name: str) -> None:
+def shot(page: Any, name: str, *, full_page: bool = True) -> None:
+    """A screenshot into the artifacts folder.  The docs pages are shot as the window shows
+    them: ReDoc's whole page is tens of thousands of pixels tall, and rasterizing it took
+    Chromium's GPU process 2 GB."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=full_page)
 
 
 def open_study(page: Any, study: str) -> None:
@@ -292,11 +295,11 @@ def test_the_docs_work_offline(page: Any, server: str) -> None:
     page.goto(f"{server}/docs")
     page.wait_for_selector(".opblock", timeout=30_000)
     assert page.locator(".opblock").count() == len(operations)
-    shot(page, "docs")
+    shot(page, "docs", full_page=False)
     page.goto(f"{server}/redoc")
     page.wait_for_selector("[data-section-id^='operation/']", state="attached", timeout=30_000)
     assert page.locator("[data-section-id^='operation/']").count() == len(operations)
-    shot(page, "redoc")
+    shot(page, "redoc", full_page=False)
 
 
 def test_the_page_and_docs_name_no_outside_asset(server: str) -> None:
