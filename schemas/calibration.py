@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
-from caldoe.schemas.common import Baseline, Instrument, Millimetres, Strict
+from caldoe.schemas.common import STUDY_DOC, Baseline, Instrument, Millimetres, Strict
 from caldoe.schemas.joints import RunningErrorsSpec
 from caldoe.schemas.requests import PrecalibrationRequest
 from caldoe.schemas.robots import Angle, JointValues, Preset, RobotSpec
@@ -95,7 +95,7 @@ class CandidateSpec(Strict):
 class PoseDesignRequest(_Calibration):
     """Choose calibration poses that make the identified parameters most precise."""
 
-    study: Literal["pose_design"] = Field("pose_design", description="The study.")
+    study: Literal["pose_design"] = Field("pose_design", description=STUDY_DOC)
     poses: int = Field(20, ge=1, le=200, description="How many poses to choose (N).")
     criterion: Literal["D", "A", "E"] = Field(
         "D",
@@ -132,7 +132,7 @@ _Bound = Annotated[float, Field(ge=-1e9, le=1e9)]
 class IdentificationRequest(_Calibration):
     """Identify parameters from tool positions measured at known joint angles."""
 
-    study: Literal["identification"] = Field("identification", description="The study.")
+    study: Literal["identification"] = Field("identification", description=STUDY_DOC)
     poses: list[JointValues] = Field(min_length=1, max_length=2_000)
     measured: list[tuple[Millimetres, Millimetres, Millimetres]] = Field(
         min_length=1, max_length=2_000, description="Measured tool points in R_f, mm."

@@ -10,6 +10,12 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+#: How every request names its study.
+STUDY_DOC = (
+    "The study. Optional in the body of a study's own route (/v1/studies/{study}/...), "
+    "which names it; a batch item or a request file must give it."
+)
+
 
 class Strict(BaseModel):
     """Base of every wire model: unknown fields and NaN/infinite numbers are refused."""

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from caldoe.schemas.common import Strict
+from caldoe.schemas.common import STUDY_DOC, Strict
 from caldoe.schemas.robots import JointValues, RobotAtPose
 
 _Mass = Annotated[float, Field(ge=0, le=1e5)]
@@ -78,7 +78,7 @@ class DriveSpec(Strict):
 class DynamicsRequest(RobotAtPose):
     """Torques of the ideal and the misaligned robot making the same joint motion."""
 
-    study: Literal["dynamics"] = Field("dynamics", description="The study.")
+    study: Literal["dynamics"] = Field("dynamics", description=STUDY_DOC)
     misalignments: dict[str, Annotated[float, Field(ge=-1e3, le=1e3)]] = Field(
         description="Parameter name and error, e.g. {'alpha2': 1.0, 'a2': 0.25}: degrees for "
         "theta, alpha, gamma; mm for d, a."

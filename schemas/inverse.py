@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from caldoe.schemas.common import Strict
+from caldoe.schemas.common import STUDY_DOC, Strict
 from caldoe.schemas.robots import Angle, JointValues, Preset, RobotSpec
 
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
@@ -40,7 +40,7 @@ class PoseTarget(Strict):
 class InverseKinematicsRequest(Strict):
     """Joints that put the misaligned robot's tool at each target."""
 
-    study: Literal["inverse_kinematics"] = Field("inverse_kinematics", description="The study.")
+    study: Literal["inverse_kinematics"] = Field("inverse_kinematics", description=STUDY_DOC)
     robot: Preset | RobotSpec = Field(description="The nominal robot: a preset or links.")
     link_length_mm: float | None = Field(
         None, gt=0, le=1e6, description="Link length of planar_2r and spatial_3r (default 1000)."

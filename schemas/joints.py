@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from caldoe.schemas.common import Probability, Strict
+from caldoe.schemas.common import STUDY_DOC, Probability, Strict
 
 Degrees = Annotated[float, Field(ge=-1e5, le=1e5)]
 Counts = Annotated[float, Field(ge=-1e12, le=1e12)]
@@ -49,7 +49,7 @@ class CompensationCheck(Strict):
 class CrossCouplingRequest(Strict):
     """Coupling factors sigma_jk from encoder readings, and checks of their compensation."""
 
-    study: Literal["cross_coupling"] = Field("cross_coupling", description="The study.")
+    study: Literal["cross_coupling"] = Field("cross_coupling", description=STUDY_DOC)
     couplings: list[CouplingMeasurement] = Field([], max_length=100)
     compensation_checks: list[CompensationCheck] = Field(
         [], max_length=100, description="Checks of the manufacturer's compensation (4.7.2)."
@@ -98,7 +98,7 @@ StdDeg = Annotated[float, Field(ge=1e-9, le=1e3)]
 class TransmissionErrorRequest(Strict):
     """Joint angles measured against the controller's readings (5.4.2)."""
 
-    study: Literal["transmission_error"] = Field("transmission_error", description="The study.")
+    study: Literal["transmission_error"] = Field("transmission_error", description=STUDY_DOC)
     controller_deg: Series = Field(min_length=1, max_length=100_000)
     measured_deg: Series | None = Field(None, description="The measured angles, degrees.")
     error_deg: Series | None = Field(None, description="Or directly measured - controller.")
@@ -124,7 +124,7 @@ class Branch(Strict):
 class BacklashRequest(Strict):
     """Deflections under loads applied and removed (4.5)."""
 
-    study: Literal["backlash"] = Field("backlash", description="The study.")
+    study: Literal["backlash"] = Field("backlash", description=STUDY_DOC)
     lever_mm: float = Field(
         ge=1e-3, le=1e5, description="Lever of the load, mm (at least 1 micrometre)."
     )
@@ -204,7 +204,7 @@ class JointOrientationIn(Strict):
 class JointMisalignmentRequest(Strict):
     """Delta alpha_j and Delta theta_j from two joints' orientations (4.3.10-4.3.11)."""
 
-    study: Literal["joint_misalignment"] = Field("joint_misalignment", description="The study.")
+    study: Literal["joint_misalignment"] = Field("joint_misalignment", description=STUDY_DOC)
     joint: JointOrientationIn = Field(description="Joint j.")
     previous: JointOrientationIn = Field(description="Joint j - 1.")
     cross_covariance: Cov3 | None = Field(
@@ -248,7 +248,7 @@ class RunningErrorsSpec(Strict):
 class JointCorrectionRequest(Strict):
     """Correct joint readings for the running errors (thesis eq. 6.1)."""
 
-    study: Literal["joint_correction"] = Field("joint_correction", description="The study.")
+    study: Literal["joint_correction"] = Field("joint_correction", description=STUDY_DOC)
     readings: list[list[Annotated[float, Field(ge=-1e4, le=1e4)]]] = Field(
         min_length=1, max_length=100_000, description="Joint readings, degrees, one row a pose."
     )

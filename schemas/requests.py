@@ -12,6 +12,7 @@ from typing import Annotated, ClassVar, Literal
 from pydantic import Field, field_validator, model_validator
 
 from caldoe.schemas.common import (
+    STUDY_DOC,
     Baseline,
     Instrument,
     Millimetres,
@@ -115,9 +116,7 @@ class PrecalibrationRequest(_Common):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("L", "gamma1", "gamma2")
 
-    study: Literal["precalibration"] = Field(
-        "precalibration", description="The study: 'precalibration'."
-    )
+    study: Literal["precalibration"] = Field("precalibration", description=STUDY_DOC)
     setup: PrecalibrationSetup = Field(default_factory=PrecalibrationSetup)
     lab: PrecalibrationLab = Field(default_factory=PrecalibrationLab)
     free: list[PrecalibrationVar] | None = Field(
@@ -174,7 +173,7 @@ class PointRequest(Chained):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("X", "Y", "Z")
 
-    study: Literal["point"] = Field("point", description="The study: 'point'.")
+    study: Literal["point"] = Field("point", description=STUDY_DOC)
     setup: PointSetup = Field(default_factory=PointSetup)
     lab: PointLab = Field(default_factory=PointLab)
     chi2_quantile: float | None = Field(None, gt=0, le=1000, description="Override of chi2_p(3).")
@@ -252,7 +251,7 @@ class LinkComplianceRequest(_Common):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("EI", "K")
 
-    study: Literal["link_compliance"] = Field("link_compliance", description="The study.")
+    study: Literal["link_compliance"] = Field("link_compliance", description=STUDY_DOC)
     gauges: int = Field(
         3, ge=2, le=6, description="Dial gauges used, x_1 .. x_n (two at least: two unknowns)."
     )

@@ -6,7 +6,7 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field
 
-from caldoe.schemas.common import Millimetres, Strict
+from caldoe.schemas.common import STUDY_DOC, Millimetres, Strict
 from caldoe.schemas.requests import Chained
 
 JointOrientationVar = Literal[
@@ -45,7 +45,7 @@ class JointOrientationRequest(Chained):
         "theta_x", "theta_y", "theta_z", "X_c", "Y_c", "Z_c", "R_p",
     )  # fmt: skip
 
-    study: Literal["joint_orientation"] = Field("joint_orientation", description="The study.")
+    study: Literal["joint_orientation"] = Field("joint_orientation", description=STUDY_DOC)
     positions: int = Field(4, ge=3, le=6, description="Joint positions used (phi_1..phi_n).")
     axis: Literal["z", "x", "y"] = Field(
         "z",
@@ -82,7 +82,7 @@ class JointAngleRequest(Chained):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("theta", "R_d")
 
-    study: Literal["joint_angle"] = Field("joint_angle", description="The study.")
+    study: Literal["joint_angle"] = Field("joint_angle", description=STUDY_DOC)
     axis: Literal["z", "x", "y"] = Field("z", description="The R_f axis the joint is along.")
     setup: JointAngleSetup = Field(default_factory=JointAngleSetup)
     lab: JointOrientationLab = Field(default_factory=JointOrientationLab)
@@ -129,7 +129,7 @@ class JointStiffnessRequest(Chained):
 
     estimate_names: ClassVar[tuple[str, ...]] = ("K",)
 
-    study: Literal["joint_stiffness"] = Field("joint_stiffness", description="The study.")
+    study: Literal["joint_stiffness"] = Field("joint_stiffness", description=STUDY_DOC)
     axis: Literal["z", "x", "y"] = Field("y", description="The R_f axis the joint is along.")
     setup: JointStiffnessSetup = Field(default_factory=JointStiffnessSetup)
     lab: JointStiffnessLab = Field(default_factory=JointStiffnessLab)
@@ -169,7 +169,7 @@ class LinkParametersRequest(Chained):
         *(f"{c}_c{j}" for j in range(1, 7) for c in "XYZ"),
     )  # fmt: skip
 
-    study: Literal["link_parameters"] = Field("link_parameters", description="The study.")
+    study: Literal["link_parameters"] = Field("link_parameters", description=STUDY_DOC)
     misalignments: dict[str, Annotated[float, Field(ge=-50, le=50)]] | None = Field(
         None,
         description="Errors of the PUMA's chain parameters (theta2, a3, alpha4, gamma2, ...: "

@@ -18,7 +18,7 @@ from pydantic import (
     field_validator,
 )
 
-from caldoe.schemas.common import MonteCarloSpec, Probability, Strict
+from caldoe.schemas.common import STUDY_DOC, MonteCarloSpec, Probability, Strict
 
 Preset = Literal["planar_2r", "spatial_3r", "kermack_3dof", "puma560_thesis"]
 Angle = Annotated[float, Field(ge=-3600, le=3600)]
@@ -117,7 +117,7 @@ class RobotAtPose(Strict):
 class PositioningAccuracyRequest(RobotAtPose):
     """The hand's error ellipsoids at a pose, from the joints' standard deviations."""
 
-    study: Literal["positioning_accuracy"] = Field("positioning_accuracy", description="The study.")
+    study: Literal["positioning_accuracy"] = Field("positioning_accuracy", description=STUDY_DOC)
     joint_std: list[Annotated[float, Field(ge=0, le=3600)]] = Field(
         description="Standard deviation of each joint, degrees (mm for prismatic joints)."
     )
@@ -204,7 +204,7 @@ class PathSpec(Strict):
 class MisalignmentRequest(RobotAtPose):
     """The error matrix of small link misalignments at a pose (seed 003 IV.A)."""
 
-    study: Literal["misalignment"] = Field("misalignment", description="The study.")
+    study: Literal["misalignment"] = Field("misalignment", description=STUDY_DOC)
     misalignments: dict[str, Annotated[float, Field(ge=-1e3, le=1e3)]] = Field(
         description="Parameter name and error, e.g. {'theta2': 0.01, 'a2': 0.1}: degrees "
         "for theta, alpha, gamma; mm for d, a."
