@@ -71,7 +71,12 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         except httpx.TransportError:
             time.sleep(0.2)
     else:
-        raise AssertionError("caldoe serve did not answer in 60 s")
+        os.killpg(proc.pid, signal.SIGKILL)  # leave no server behind the failure
+        proc.wait(timeout=60)
+        log.close()
+        raise AssertionError(
+            f"caldoe serve did not answer in 60 s: {(tmp / 'serve.log').read_text()}"
+        )
     yield url
     os.killpg(proc.pid, signal.SIGINT)
     proc.wait(timeout=60)
