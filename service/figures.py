@@ -23,8 +23,14 @@ DEFAULT_ACTION = {
 }
 
 
-def _refused(loc: str, msg: str) -> actions.RequestError:
+def refused(loc: str, msg: str) -> actions.RequestError:
+    """A refusal of one field of a figure's request (422 over REST, exit 2 in the CLI)."""
     return actions.RequestError([{"loc": [loc], "msg": msg, "type": "value_error"}])
+
+
+def media_type(fmt: str) -> str:
+    """The HTTP media type of a figure drawn as ``fmt`` (svg or png)."""
+    return "image/svg+xml" if fmt == "svg" else "image/png"
 
 
 def saved_answer(data: Any) -> BaseModel | None:
@@ -55,7 +61,7 @@ def answer_for(
     """The answer to draw: ``data`` itself when it is a saved answer, else the answer of
     running the request (``action``, by default the kind's own: analyze, or sweep)."""
     if kind not in plots.KINDS:
-        raise _refused("kind", f"must be one of {list(plots.KINDS)}")
+        raise refused("kind", f"must be one of {list(plots.KINDS)}")
     saved = saved_answer(data)
     if saved is not None:
         return saved
@@ -65,12 +71,12 @@ def answer_for(
 def draw(answer: BaseModel, kind: str, fmt: str = "svg") -> bytes:
     """SVG or PNG bytes of the figure; a figure the answer cannot give is refused."""
     if fmt not in plots.FORMATS:
-        raise _refused("format", f"must be one of {list(plots.FORMATS)}")
+        raise refused("format", f"must be one of {list(plots.FORMATS)}")
     try:
         fig = plots.figure(answer, kind)
     except ValueError as exc:
-        raise _refused("kind", str(exc)) from exc
+        raise refused("kind", str(exc)) from exc
     try:
         return plots.render(fig, fmt)
     except (ValueError, OverflowError) as exc:  # e.g. a PNG of more pixels than Agg draws
-        raise _refused("format", f"the figure cannot be drawn as {fmt}: {exc}") from exc
+        raise refused("format", f"the figure cannot be drawn as {fmt}: {exc}") from exc

@@ -199,7 +199,7 @@ def plan_geometry(a: AnalyzeResponse) -> dict[str, Any]:
     return {"study": a.study, "unit": "mm", "frame": "R_f from above", "layers": layers}
 
 
-def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any], label: str) -> None:
+def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any]) -> None:
     layer = plan_layer(a)
     if layer is None:
         return
@@ -215,7 +215,7 @@ def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any], label: str) 
         marker, size = {"theodolite": ("^", 8), "mark": ("o", 6)}.get(p["kind"], ("o", 4))
         ax.plot(p["x"], p["y"], marker, ms=size, **style)
         ax.annotate(
-            f"{p['name']}{label}",
+            p["name"],
             (p["x"], p["y"]),
             textcoords="offset points",
             xytext=(4, 4),
@@ -248,11 +248,11 @@ def plan_figure(a: AnalyzeResponse) -> Figure:
         return _link_plan(a)
     fig, ax = _subplots(figsize=(7, 6))
     if isinstance(a, OptimizeResponse):
-        _plan_layer(ax, a.initial, {"color": "0.65"}, "")
-        _plan_layer(ax, a, {"color": "C0"}, "")
+        _plan_layer(ax, a.initial, {"color": "0.65"})
+        _plan_layer(ax, a, {"color": "C0"})
         ax.set_title(f"{a.study}: initial (grey) and optimal (blue) set-up")
     else:
-        _plan_layer(ax, a, {"color": "C0"}, "")
+        _plan_layer(ax, a, {"color": "C0"})
         ax.set_title(f"{a.study}: the lab seen from above")
     if not ax.lines:
         ax.text(

@@ -10,14 +10,10 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 
 from caldoe.schemas.responses import AnalyzeResponse
-from caldoe.service import actions, figures, plots
+from caldoe.service import figures, plots
 from caldoe.service.deps import OwnerDep
 
 router = APIRouter(prefix="/v1/figures", tags=["figures"])
-
-
-def _refused(loc: str, msg: str) -> actions.RequestError:
-    return actions.RequestError([{"loc": [loc], "msg": msg, "type": "value_error"}])
 
 
 @router.post(
@@ -46,10 +42,10 @@ async def figure_of_answer(
 ) -> Response:
     saved = figures.saved_answer(answer)
     if saved is None:
-        raise _refused("body", "not a caldoe answer: post what a study route answered")
+        raise figures.refused("body", "not a caldoe answer: post what a study route answered")
     if format == "json":
         if kind != "plan" or not isinstance(saved, AnalyzeResponse):
-            raise _refused("format", "json is the plan of an analyze or optimize answer")
+            raise figures.refused("format", "json is the plan of an analyze or optimize answer")
         return JSONResponse(plots.plan_geometry(saved))
     data = await run_in_threadpool(figures.draw, saved, kind, format)
-    return Response(content=data, media_type="image/svg+xml" if format == "svg" else "image/png")
+    return Response(content=data, media_type=figures.media_type(format))

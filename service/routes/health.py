@@ -1,11 +1,9 @@
 from __future__ import annotations
 
-from functools import cache
-from importlib.metadata import PackageNotFoundError, version
-
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 
+import caldoe
 from caldoe.schemas.responses import ExecutorState, Health
 from caldoe.service.dispatcher import HEARTBEAT
 from caldoe.service.store import JobStore, StoreError
@@ -14,14 +12,6 @@ from caldoe.service.store import JobStore, StoreError
 STALE_S = 5.0
 
 router = APIRouter(prefix="/v1", tags=["health"])
-
-
-@cache
-def _version() -> str:
-    try:
-        return version("caldoe")
-    except PackageNotFoundError:  # pragma: no cover - running from a plain checkout
-        return "unknown"
 
 
 @router.get(
@@ -35,7 +25,7 @@ async def health(request: Request) -> Health:
     seen = await run_in_threadpool(_dispatcher_report, request.app.state.store)
     return Health(
         status="ok",
-        version=_version(),
+        version=caldoe.__version__,
         auth=settings.auth_enabled,
         executor="dask" if settings.dask_scheduler else "local",
         dispatching=seen.status in ("connected", "disconnected"),

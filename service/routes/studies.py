@@ -124,7 +124,7 @@ async def _picture(data: Any, kind: str, fmt: str) -> Response:
     """An answer drawn as SVG or PNG (in a thread: matplotlib holds no global state here)."""
     picture = figures.answer_for(data, kind)
     body = await run_in_threadpool(figures.draw, picture, kind, fmt)
-    return Response(content=body, media_type="image/svg+xml" if fmt == "svg" else "image/png")
+    return Response(content=body, media_type=figures.media_type(fmt))
 
 
 def make_router() -> APIRouter:
