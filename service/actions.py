@@ -32,6 +32,7 @@ from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service import convert
+from caldoe.service.problems import RequestError
 from caldoe.service.refusal import from_pydantic
 
 ENGINE = threading.RLock()
@@ -58,20 +59,6 @@ def _engine(fn: _F) -> _F:
             return fn(req, time_limit_s, **kwargs)
 
     return locked  # type: ignore[return-value]
-
-
-class RequestError(ValueError):
-    """A request was refused; ``errors`` lists ``{"loc": [...], "msg": ...}`` per field."""
-
-    def __init__(self, errors: list[dict[str, Any]]) -> None:
-        self.errors = errors
-        super().__init__("; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in errors))
-
-    @classmethod
-    def from_invalid(cls, exc: InvalidInput, prefix: tuple[str, ...] = ()) -> RequestError:
-        return cls(
-            [{"loc": [*prefix, *exc.field.split(".")], "msg": exc.rule, "type": "invalid_input"}]
-        )
 
 
 def parse(data: Any) -> BaseModel:

@@ -26,14 +26,13 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from pydantic import TypeAdapter, ValidationError
-
 import caldoe
-from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
-from caldoe.schemas.sweep import SweepResponse
-from caldoe.service import actions, tables
-from caldoe.service.executors import ExtraMissing, require_dask
-from caldoe.service.refusal import from_pydantic
+from caldoe.service.problems import ExtraMissing, RequestError, require_dask
+
+# Only the standard library and the light modules above load here: ``caldoe --help``,
+# ``--version`` and an argument error must answer at once (tests/service/test_cli_cost.py).
+# The engine (numpy, CasADi, scipy, cvxpy), pydantic's models, matplotlib and uvicorn are
+# imported by the commands that use them.
 
 EXIT_OK = 0
 EXIT_ITEMS_FAILED = 1
@@ -46,8 +45,8 @@ EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE (128 + 1
 MAX_FILE_BYTES = 200_000_000
 
 
-def _file_error(msg: str, kind: str) -> actions.RequestError:
-    return actions.RequestError([{"loc": ["file"], "msg": msg, "type": kind}])
+def _file_error(msg: str, kind: str) -> RequestError:
+    return RequestError([{"loc": ["file"], "msg": msg, "type": kind}])
 
 
 def _read_text(path: str) -> str:
@@ -79,7 +78,7 @@ def _read(path: str) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise actions.RequestError(
+        raise RequestError(
             [
                 {
                     "loc": ["body"],
@@ -153,7 +152,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _refuse(exc: actions.RequestError) -> int:
+def _refuse(exc: RequestError) -> int:
     for e in exc.errors:
         loc = ".".join(str(x) for x in e["loc"]) or "request"
         print(f"caldoe: {loc}: {e['msg']}", file=sys.stderr)
@@ -167,6 +166,10 @@ def progress_line(done: int, planned: int, best: float | None, elapsed_s: float)
 
 
 def _single(args: argparse.Namespace) -> int:
+    from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+    from caldoe.schemas.sweep import SweepResponse
+    from caldoe.service import actions, tables
+
     on_start = None
     if args.command == "optimize" and sys.stderr.isatty():
 
@@ -311,7 +314,10 @@ def _is_loopback(host: str) -> bool:
 
 
 def _batch(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
     from caldoe.schemas.jobs import JobCreate
+    from caldoe.service.refusal import from_pydantic
 
     data = _read(args.file)
     if isinstance(data, dict) and "study" in data and "requests" not in data:
@@ -325,9 +331,9 @@ def _batch(args: argparse.Namespace) -> int:
     try:
         job = JobCreate.model_validate(data)
     except ValidationError as exc:
-        raise actions.RequestError(from_pydantic(exc.errors())) from exc
+        raise RequestError(from_pydantic(exc.errors())) from exc
     if args.resume and (args.out or args.server):
-        raise actions.RequestError(
+        raise RequestError(
             [
                 {
                     "loc": ["--resume"],
@@ -365,7 +371,7 @@ def _open_out(path: str | None, *, append: bool) -> Any:
     try:
         return open(path, "a" if append else "w", encoding="utf-8")  # noqa: SIM115
     except OSError as exc:
-        raise actions.RequestError(
+        raise RequestError(
             [{"loc": ["--out"], "msg": f"cannot write {path}: {exc.strerror}", "type": "os_error"}]
         ) from exc
 
@@ -379,7 +385,7 @@ def _finished_indices(path: str) -> set[int]:
     except FileNotFoundError:
         return set()
     except (OSError, UnicodeDecodeError) as exc:
-        raise actions.RequestError(
+        raise RequestError(
             [{"loc": ["--resume"], "msg": f"cannot read {path}: {exc}", "type": "os_error"}]
         ) from exc
     kept, done = [], set()
@@ -460,6 +466,8 @@ def _batch_locally(
 
 
 def _schema(args: argparse.Namespace) -> int:
+    from pydantic import TypeAdapter
+
     from caldoe.schemas import JobCreate, StudyRequest
 
     schema = (
@@ -487,7 +495,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = handlers[args.command](args)
         sys.stdout.flush()  # here, where a closed pipe is caught, not at the exit
         return code
-    except actions.RequestError as exc:
+    except RequestError as exc:
         return _refuse(exc)
     except ExtraMissing as exc:
         print(f"caldoe: {exc}", file=sys.stderr)

@@ -21,7 +21,6 @@ import contextlib
 import logging
 import multiprocessing as mp
 import signal
-import sys
 import threading
 import time
 import uuid
@@ -29,6 +28,7 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
+from caldoe.service.problems import require_dask
 from caldoe.service.worker import error_json, run_item
 from caldoe.service.worker_process import PROGRESS, READY, serve
 
@@ -520,22 +520,6 @@ class DaskPool:
         if client is not None:
             with contextlib.suppress(Exception):
                 client.close(timeout=5)
-
-
-class ExtraMissing(RuntimeError):
-    """An optional part was asked for whose extra is not installed; the message says the
-    one command that installs it, into this interpreter's environment."""
-
-
-def require_dask() -> None:
-    """``ExtraMissing`` unless the Dask extra (the ``distributed`` package) is installed."""
-    try:
-        import distributed  # noqa: F401
-    except ImportError as exc:
-        raise ExtraMissing(
-            "Dask needs the dask extra, which is not installed: "
-            f"{sys.executable} -m pip install 'caldoe[dask]'"
-        ) from exc
 
 
 def make_executor(
