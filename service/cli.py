@@ -237,10 +237,7 @@ def _figures(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
-    from caldoe.service import logs
-    from caldoe.service.app import create_app
+    from caldoe.service import logs, serving
     from caldoe.service.config import Settings
     from caldoe.service.orphan import PARENT_ENV
 
@@ -267,41 +264,49 @@ def _serve(args: argparse.Namespace) -> int:
         print("caldoe: no API keys configured: serving on localhost only", file=sys.stderr)
     dask = f", Dask {settings.dask_scheduler}" if settings.dask_scheduler else ""
     print(
-        f"caldoe: http://{settings.host}:{settings.port}  (docs at /docs, job store "
+        f"caldoe: starting http://{settings.host}:{settings.port}  (docs at /docs, job store "
         f"{settings.db_path}, {settings.http_workers} HTTP and {settings.workers} local "
-        f"worker processes{dask})",
+        f"worker processes{dask}); a 'ready' line follows once it serves",
         file=sys.stderr,
     )
+    # every process this one starts (HTTP workers, local workers, the warm-up, NLP builds)
+    # ends once this one is gone, however it ended
+    os.environ[PARENT_ENV] = str(os.getpid())
+    _own_builds()
+    from caldoe.service.store import JobStore, StoreError
+
+    try:  # what every HTTP process would fail on, said once, before any starts
+        JobStore(settings.db_path)
+    except StoreError as exc:
+        print(f"caldoe: cannot serve: {exc}", file=sys.stderr)
+        return serving.START_FAILED
     if settings.http_workers == 1:
-        uvicorn.run(
-            create_app(settings),
-            host=settings.host,
-            port=settings.port,
-            log_level="warning",
-            access_log=False,
+        from caldoe.service.app import create_app
+
+        app: Any = create_app(settings)
+    else:  # several processes: each builds its own app from the environment
+        os.environ.update(
+            {
+                "CALDOE_DB_PATH": str(settings.db_path),
+                "CALDOE_WORKERS": str(settings.workers),
+                "CALDOE_HOST": settings.host,
+                "CALDOE_PORT": str(settings.port),
+                "CALDOE_WARM": "true" if settings.warm else "false",
+            }
         )
-        return EXIT_OK
-    # several processes: each builds its own app from the environment
-    os.environ.update(
-        {
-            "CALDOE_DB_PATH": str(settings.db_path),
-            "CALDOE_WORKERS": str(settings.workers),
-            "CALDOE_HOST": settings.host,
-            "CALDOE_PORT": str(settings.port),
-            "CALDOE_WARM": "true" if settings.warm else "false",
-            PARENT_ENV: str(os.getpid()),  # each HTTP worker ends if this process is killed
-        }
+        app = "caldoe.service.app:app_from_env"
+    return serving.run(
+        app, host=settings.host, port=settings.port, http_workers=settings.http_workers
     )
-    uvicorn.run(
-        "caldoe.service.app:app_from_env",
-        factory=True,
-        host=settings.host,
-        port=settings.port,
-        workers=settings.http_workers,
-        log_level="warning",
-        access_log=False,
-    )
-    return EXIT_OK
+
+
+def _own_builds() -> None:
+    """The NLP builds that this process's workers start end when this process does
+    (``caldoe serve``, ``caldoe batch``); a plain ``caldoe optimize`` leaves its build to
+    finish for the next run."""
+    from caldoe.optim.design.compiled import OWNER_ENV
+
+    os.environ[OWNER_ENV] = str(os.getpid())
 
 
 def _is_loopback(host: str) -> bool:
@@ -414,6 +419,7 @@ def _batch_locally(
     from caldoe.service.config import Settings
     from caldoe.service.executors import make_executor
 
+    _own_builds()
     items = items_of(job)
     workers = args.workers or Settings().workers
     executor = make_executor(

@@ -43,11 +43,12 @@ class Settings(BaseSettings):
         description="Worker processes of the local pool (default: the CPUs).",
     )
     http_workers: int = Field(
-        default_factory=_default_workers,
+        1,
         ge=1,
         le=64,
-        description="uvicorn processes serving HTTP (default: the CPUs); one of them runs "
-        "the batch queue.",
+        description="uvicorn processes serving HTTP (default 1: the heavy work runs in "
+        "worker processes, and one process starts on a busy machine, where several may miss "
+        "uvicorn's start-up health check).  Each runs its own dispatcher and solver slots.",
     )
     dask_scheduler: str | None = Field(
         None,

@@ -58,5 +58,5 @@ def watch_parent(parent_pid: int | None = None, on_orphan: Callable[[], None] = 
 def watch_serve_parent() -> None:
     """In an HTTP worker of a multi-process ``caldoe serve``: shut down once it is gone."""
     given = os.environ.get(PARENT_ENV)
-    if given and given.isdigit():
+    if given and given.isdigit() and int(given) != os.getpid():  # not the one-process serve
         watch_parent(int(given), terminate_gracefully())

@@ -9,7 +9,8 @@ The library is cached under ``$CALDOE_CACHE_DIR`` (default ``~/.cache/caldoe``),
 hash of the serialized NLP and the CasADi version, so the compiler runs once per NLP
 structure and machine (about 10 s for the pre-calibration).  The C code is generated and
 compiled by a child process (:data:`_BUILD`), in a directory of its own: CasADi writes into
-the current directory, which a threaded service must not change.
+the current directory, which a threaded service must not change.  One build of a library
+runs at a time (a lock beside it), and it ends with the service or batch that owns it.
 
 :func:`compiled_nlp` waits for the build; :func:`start_build` starts it detached (its own
 session: it outlives a CLI run that started it) and returns at once, so the caller serves
@@ -22,6 +23,7 @@ import contextlib
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,24 +34,95 @@ import casadi as ca
 
 from caldoe.optim.errors import SolverError
 
-#: The child: oracle file, C compiler, target path.  Generates the C code, compiles it in a
-#: temporary folder beside the target and moves it into place atomically.
+#: The environment variable naming the pid of the process that owns this process's builds
+#: (``caldoe serve``, ``caldoe batch``): a build ends, compiler and all, once that process
+#: is gone.  Without it (``caldoe optimize``) a build outlives its starter, and the next
+#: start of the same library adopts it through its lock rather than building it twice.
+OWNER_ENV = "CALDOE_BUILD_OWNER"
+#: Exit status of a build that found another build of the same library running.
+BUSY = 75
+#: The compiler's own time limit (seconds); the whole process group goes at it.
+COMPILE_LIMIT_S = 1200
+
+#: The child: oracle file, C compiler, target path, owner pid (0: none), compile limit.
+#: Holding ``<target>.lock`` (a second build of the same library exits with BUSY), it
+#: removes what dead builds of this library left, generates the C code, compiles it in a
+#: temporary folder beside the target (the compiler in a process group of its own, killed
+#: whole at the limit, on SIGTERM or once the owner is gone) and moves the library into
+#: place atomically.  Everything it prints goes to its log, the only descriptor it has.
 _BUILD = r"""
-import os, subprocess, sys, tempfile
-import casadi as ca
-oracle, cc, target = sys.argv[1], sys.argv[2], sys.argv[3]
-fn = ca.Function.deserialize(open(oracle).read())
-x = ca.SX.sym("x", fn.size1_in(0)); p = ca.SX.sym("p", fn.size1_in(1))
-f, g = fn(x, p)
-folder = os.path.dirname(target)
-with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-    os.chdir(tmp)
-    ca.nlpsol("caldoe_nlp", "ipopt", {"x": x, "p": p, "f": f, "g": g}).generate_dependencies(
-        "caldoe_nlp.c")
-    subprocess.run([cc, "-O2", "-fPIC", "-shared", "caldoe_nlp.c", "-o", "nlp.so", "-lm"],
-                   check=True, capture_output=True, timeout=1200)
-    os.replace("nlp.so", target)
-os.unlink(oracle)
+import fcntl, glob, os, shutil, signal, subprocess, sys, tempfile, threading, time
+oracle, cc, target, owner, limit = sys.argv[1:6]
+owner, limit = int(owner), float(limit)
+compiler = []
+
+def stop(*_):
+    raise SystemExit(1)
+
+def kill_compiler():
+    for proc in compiler:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            proc.wait()
+
+def watch_owner():
+    while True:
+        try:
+            os.kill(owner, 0)
+        except ProcessLookupError:
+            kill_compiler()
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        except PermissionError:
+            pass
+        time.sleep(0.5)
+
+signal.signal(signal.SIGTERM, stop)
+signal.signal(signal.SIGHUP, stop)
+if owner:
+    threading.Thread(target=watch_owner, daemon=True).start()
+lock = open(target[:-3] + ".lock", "a+")
+try:
+    fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+except OSError:
+    os.unlink(oracle)
+    sys.exit(75)
+os.ftruncate(1, 0)  # the log is this build's alone now (opened for appending)
+folder, stem = os.path.dirname(target), os.path.basename(target)[:-3]
+try:
+    if os.path.exists(target):
+        sys.exit(0)
+    for dead in glob.glob(os.path.join(folder, ".build-" + stem + "-*")):
+        shutil.rmtree(dead, ignore_errors=True)
+    import casadi as ca
+    fn = ca.Function.deserialize(open(oracle).read())
+    x = ca.SX.sym("x", fn.size1_in(0)); p = ca.SX.sym("p", fn.size1_in(1))
+    f, g = fn(x, p)
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-" + stem + "-") as tmp:
+        os.chdir(tmp)
+        ca.nlpsol("caldoe_nlp", "ipopt", {"x": x, "p": p, "f": f, "g": g}
+                  ).generate_dependencies("caldoe_nlp.c")
+        proc = subprocess.Popen([cc, "-O2", "-fPIC", "-shared", "caldoe_nlp.c", "-o", "nlp.so",
+                                 "-lm"], start_new_session=True)
+        compiler.append(proc)
+        try:
+            code = proc.wait(timeout=limit)
+        except subprocess.TimeoutExpired:
+            print(f"the compiler ran past {limit:.0f} s: stopped", file=sys.stderr)
+            code = 1
+        finally:
+            kill_compiler()
+        os.chdir(folder)
+        if code != 0:
+            sys.exit(f"the compiler failed (exit code {code})")
+        os.replace(os.path.join(tmp, "nlp.so"), target)
+finally:
+    kill_compiler()
+    if os.path.exists(oracle):
+        os.unlink(oracle)
 """
 
 
@@ -76,7 +149,8 @@ def library_path(oracle_text: str) -> Path:
 
 
 #: A build's leftovers older than this are an ended build's (killed with its machine or
-#: session): the compiler's own limit is 20 minutes.
+#: session): the compiler's own limit is 20 minutes.  A build also removes, under its
+#: lock, whatever an earlier build of the same library left.
 _STALE_S = 3600.0
 
 
@@ -109,8 +183,67 @@ def _compiler_or_fail() -> str:
     return cc
 
 
+def _owner() -> int:
+    given = os.environ.get(OWNER_ENV, "")
+    return int(given) if given.isdigit() else 0
+
+
+def _spawn_build(text: str, target: Path, cc: str) -> subprocess.Popen[bytes]:
+    """Start the build child (:data:`_BUILD`) at the lowest CPU priority, in a session of
+    its own, with no descriptor of ours: standard input from /dev/null, standard output
+    and error to its log beside the library (``nlp-<hash>.log``), every other descriptor
+    closed (an inherited pipe would hold, say, a batch's standard output open)."""
+    argv = [sys.executable, "-c", _BUILD, _write_oracle(text, target), cc, str(target)]
+    argv += [str(_owner()), str(COMPILE_LIMIT_S)]
+    nice = shutil.which("nice")
+    if nice:
+        argv = [nice, "-n", "19", *argv]
+    try:
+        with open(log_path(target), "ab") as log:  # a build that proves busy appends
+            return subprocess.Popen(
+                argv,
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=log,
+                close_fds=True,
+                start_new_session=True,
+            )
+    except OSError as exc:
+        raise SolverError(f"cannot start the NLP build: {exc}") from exc
+
+
+def log_path(target: Path) -> Path:
+    """The build log of the library at ``target``."""
+    return target.with_suffix(".log")
+
+
+def _lock_held(target: Path) -> bool:
+    """Whether a build of ``target`` holds its lock now (in any process)."""
+    import fcntl
+
+    try:
+        with open(target.with_suffix(".lock"), "a+") as fh:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                return True
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+            return False
+    except OSError:
+        return False
+
+
+def _failure(target: Path) -> str:
+    try:
+        tail = log_path(target).read_text(errors="replace").strip().splitlines()[-1:]
+    except OSError:
+        tail = []
+    return " ".join(tail)
+
+
 def compiled_nlp(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
-    """Path of the shared library of this NLP, compiling it first if it is not cached.
+    """Path of the shared library of this NLP, compiling it first if it is not cached
+    (waiting for a build of it that another process runs, rather than starting another).
 
     Raises :class:`~optim.errors.SolverError` when no compiler is available or it fails.
     """
@@ -119,70 +252,49 @@ def compiled_nlp(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
     if target.exists():
         return target
     cc = _compiler_or_fail()
-    try:
-        proc = subprocess.Popen(
-            [sys.executable, "-c", _BUILD, _write_oracle(text, target), cc, str(target)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-        )
-    except OSError as exc:
-        raise SolverError(f"cannot start the NLP build: {exc}") from exc
-    try:
-        _, err = proc.communicate(timeout=1800)
-    except subprocess.TimeoutExpired as exc:
-        proc.kill()
-        raise SolverError("building the design NLP took longer than 30 minutes") from exc
-    if proc.returncode != 0 or not target.exists():
-        tail = (err or b"").decode(errors="replace").strip().splitlines()[-1:]
-        raise SolverError(f"building the design NLP failed: {' '.join(tail)}")
-    return target
+    t_end = time.monotonic() + 1800
+    while True:
+        proc = _spawn_build(text, target, cc)
+        try:
+            code = proc.wait(timeout=max(t_end - time.monotonic(), 1.0))
+        except subprocess.TimeoutExpired as exc:
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise SolverError("building the design NLP took longer than 30 minutes") from exc
+        if target.exists():
+            return target
+        if code != BUSY:
+            raise SolverError(f"building the design NLP failed: {_failure(target)}")
+        while _lock_held(target) and time.monotonic() < t_end:  # another process builds it
+            time.sleep(0.5)
+        if target.exists():
+            return target
+        if time.monotonic() >= t_end:
+            raise SolverError("building the design NLP took longer than 30 minutes")
 
 
-_STARTED: dict[Path, int] = {}  # target -> pid of its detached build
-
-
-def _running(pid: int) -> bool:
-    """Whether a build started here still runs (reaping it if it has ended)."""
-    try:
-        done, _ = os.waitpid(pid, os.WNOHANG)
-    except ChildProcessError:
-        return False
-    return done == 0
+_STARTED: dict[Path, subprocess.Popen[bytes]] = {}  # target -> its build started here
 
 
 def start_build(x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> Path:
-    """Start building this NLP's library in the background (once per process and target);
-    returns where it will appear.  Without a compiler, nothing starts.
+    """Start building this NLP's library in the background (once per process and target,
+    and not at all while another process builds it); returns where it will appear.
+    Without a compiler, nothing starts.
 
-    The build runs detached (a session of its own, at the lowest CPU priority), so it
-    outlives a short-lived caller such as ``caldoe optimize`` and yields the cores to the
-    requests being served.
+    The build runs at the lowest CPU priority, so it yields the cores to the requests
+    being served.  It ends with its owner (:data:`OWNER_ENV`) or, without one, outlives a
+    short-lived caller such as ``caldoe optimize``.
     """
     text = _oracle_text(x, p, f, g)
     target = library_path(text)
-    pid = _STARTED.get(target)
-    if target.exists() or (pid is not None and _running(pid)):
+    proc = _STARTED.get(target)
+    if target.exists() or (proc is not None and proc.poll() is None) or _lock_held(target):
         return target
     cc = compiler()
     if cc is None:
         return target
-    argv = [sys.executable, "-c", _BUILD, _write_oracle(text, target), cc, str(target)]
-    nice = shutil.which("nice")
-    if nice:
-        argv = [nice, "-n", "19", *argv]
-    try:
-        _STARTED[target] = os.posix_spawn(
-            argv[0],
-            argv,
-            os.environ,
-            setsid=True,
-            file_actions=[
-                (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0),
-                (os.POSIX_SPAWN_OPEN, 2, os.devnull, os.O_WRONLY, 0),
-            ],
-        )
-    except OSError as exc:
-        raise SolverError(f"cannot start the NLP build: {exc}") from exc
+    _STARTED[target] = _spawn_build(text, target, cc)
     return target
 
 

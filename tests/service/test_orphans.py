@@ -4,16 +4,20 @@ the same port."""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import httpx
 import psutil
+
+from tests.procs import marked, slow_compiler, wait_until
 
 BIN = Path(sys.executable).parent
 
@@ -77,3 +81,52 @@ def test_killing_serve_ends_its_children_and_the_port_can_be_served_again(
         for p in children:  # nothing of ours left behind by a failure
             with contextlib.suppress(psutil.Error):
                 p.kill()
+
+
+def test_a_batch_piped_on_closes_its_pipe_when_it_exits_while_a_build_runs(
+    tmp_path: Path,
+) -> None:
+    """``caldoe batch ... | cat`` ends with the batch (issue 28: a detached NLP build held
+    the pipe for 83 s after the batch had exited)."""
+    cc, marker = slow_compiler(tmp_path)
+    batch = tmp_path / "one.json"
+    batch.write_text(
+        json.dumps(
+            {
+                "requests": [
+                    {"action": "optimize", "study": "precalibration", "solver": {"starts": 1}}
+                ]
+            }
+        )
+    )
+    env = {**os.environ, "CC": str(cc), "CALDOE_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.Popen(
+        [str(BIN / "caldoe"), "batch", str(batch), "--workers", "1", "--no-progress"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
+    eof: list[float] = []
+
+    def read() -> None:
+        assert proc.stdout is not None
+        lines.extend(proc.stdout.read().splitlines())
+        eof.append(time.monotonic())
+
+    lines: list[bytes] = []
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert proc.wait(300) == 0
+        exited = time.monotonic()
+        reader.join(30)
+        assert eof, "the batch's standard output was still open 30 s after it exited"
+        assert eof[0] - exited < 5.0
+        assert json.loads(lines[0])["status"] == "done"
+        assert list((tmp_path / "cache").glob("nlp-*.log")), "no build was started"
+        assert wait_until(lambda: not marked(marker), 10), "the build outlived its batch"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for p in marked(marker):
+            p.kill()
