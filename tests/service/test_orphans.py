@@ -128,5 +128,8 @@ def test_a_batch_piped_on_closes_its_pipe_when_it_exits_while_a_build_runs(
     finally:
         if proc.poll() is None:
             proc.kill()
+        reader.join(10)
+        if proc.stdout is not None:
+            proc.stdout.close()
         for p in marked(marker):
             p.kill()
