@@ -198,6 +198,63 @@ class BodyLimit:
         return f"the request body is larger than {self.max_bytes} bytes (CALDOE_MAX_BODY_BYTES)"
 
 
+#: Most fields one JSON object of a body may have: no request's object has a hundred (the
+#: largest maps name a robot's parameters); a body of thousands of keys is refused before
+#: pydantic lists an error for each.
+MAX_OBJECT_KEYS = 1000
+
+
+class _TooManyKeys(Exception):
+    def __init__(self, count: int) -> None:
+        self.count = count
+
+
+def _count_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    if len(pairs) > MAX_OBJECT_KEYS:
+        raise _TooManyKeys(len(pairs))
+    return dict(pairs)
+
+
+class KeyLimit:
+    """Pure ASGI middleware: a JSON body with an object of more than
+    :data:`MAX_OBJECT_KEYS` fields is refused (422) as it is parsed, in a fraction of a
+    second and with a small answer, instead of one error per unknown field.  Inside
+    :class:`BodyLimit`, so the body read here is bounded."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http" or scope.get("method") not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        chunks: list[bytes] = []
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":
+                await self.app(scope, _replay([], message, receive), send)
+                return
+            chunks.append(message.get("body", b""))
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        if body.count(b":") > MAX_OBJECT_KEYS:  # only then can an object be that large
+            try:
+                json.loads(body, object_pairs_hook=_count_keys)
+            except _TooManyKeys as exc:
+                msg = (
+                    f"an object in the body has {exc.count} fields; a request's objects have "
+                    f"at most {MAX_OBJECT_KEYS} (unknown fields are refused)"
+                )
+                await _send_json(
+                    send, 422, error_body([{"loc": ["body"], "msg": msg, "type": "too_many_keys"}])
+                )
+                return
+            except ValueError:  # not JSON: the route's parser says so in its own words
+                pass
+        await self.app(scope, _replay([body], None, receive), send)
+
+
 def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
     """An ASGI ``receive`` that gives the body read so far as one message, then defers."""
     pending = (
@@ -216,7 +273,7 @@ def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
 
 def field_errors(errors: Any) -> list[dict[str, Any]]:
     """pydantic/FastAPI errors as ``{loc, msg, type}`` with body field paths."""
-    out = []
+    out, fields = [], []
     for e in errors:
         loc = list(e.get("loc", ()))
         if e.get("type") == "json_invalid":
@@ -232,8 +289,8 @@ def field_errors(errors: Any) -> list[dict[str, Any]]:
             continue
         if loc and loc[0] == "body":
             loc = loc[1:]
-        out += from_pydantic([{**e, "loc": loc}])
-    return out
+        fields.append({**e, "loc": loc})
+    return out + from_pydantic(fields)  # at once: a union's members merge, the list is capped
 
 
 #: pydantic's types of an error about the whole body (not a JSON object at all).
@@ -343,7 +400,7 @@ def _declare_errors(path: str, method: str, op: dict[str, Any], keyed: bool) -> 
         statuses.append(413)
     if path.startswith("/v1/jobs/{job_id}"):
         statuses.append(404)
-    if path.startswith("/v1/studies/") and method == "post":
+    if path.startswith(("/v1/studies/", "/v1/figures/")) and method == "post":
         statuses += [429, 503, 504]
     elif path == "/v1/jobs" and method == "post":
         statuses += [429, 503]
@@ -387,6 +444,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         gc.set_threshold(20_000, 20, 20)
         watch_serve_parent()  # an HTTP worker of a killed `caldoe serve` shuts down
         app.state.solve_pool.warm()
+        app.state.light_pool.warm()
         warming = warm.start_in_background() if settings.warm and settings.compile_nlp else None
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
@@ -403,6 +461,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         if app.state.dispatcher is not None:
             app.state.dispatcher.stop()
         app.state.solve_pool.close()
+        app.state.light_pool.close()
         warm.stop(warming)
         log.info("stopped (pid %d)", os.getpid())
 
@@ -442,12 +501,15 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         return str(route.name)  # analyze_precalibration, submit_job, ...
 
     app.include_router(health.router, generate_unique_id_function=operation_id)
-    app.state.solve_pool = SolvePool(
-        settings.max_concurrent_solves,
-        settings.request_time_limit_s,
-        compiled=settings.compile_nlp,
-        memory_mb=settings.worker_memory_mb,
-        max_work=settings.max_work,
+    app.state.solve_pool, app.state.light_pool = (
+        SolvePool(
+            slots,
+            settings.request_time_limit_s,
+            compiled=settings.compile_nlp,
+            memory_mb=settings.worker_memory_mb,
+            max_work=settings.max_work,
+        )
+        for slots in (settings.max_concurrent_solves, settings.max_concurrent_light)
     )
     app.include_router(studies.make_router(), generate_unique_id_function=operation_id)
     app.include_router(jobs.router, generate_unique_id_function=operation_id)
@@ -489,6 +551,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             headers={"Retry-After": "2"},
         )
 
+    app.add_middleware(KeyLimit)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     if settings.auth_enabled:
         public = {"/v1/health"} | pages.PAGE_PATHS

@@ -76,6 +76,15 @@ class Settings(BaseSettings):
         "served at once per HTTP process, each in a worker process of its own; more get 429 "
         "(default: the CPUs).",
     )
+    max_concurrent_light: int = Field(
+        default_factory=_default_workers,
+        ge=1,
+        le=64,
+        description="Light synchronous requests (plain analyses, batched sweeps, figures) "
+        "served at once per HTTP process, each in a worker process of its own with the same "
+        "time limit and memory cap as a heavy one; more wait up to 2 s, then get 429 "
+        "(default: the CPUs).",
+    )
     worker_memory_mb: int = Field(
         1024,
         ge=64,

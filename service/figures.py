@@ -56,7 +56,11 @@ def saved_answer(data: Any) -> BaseModel | None:
 
 
 def answer_for(
-    data: Any, kind: str, action: str | None = None, time_limit_s: float | None = None
+    data: Any,
+    kind: str,
+    action: str | None = None,
+    time_limit_s: float | None = None,
+    max_work: float | None = None,
 ) -> BaseModel:
     """The answer to draw: ``data`` itself when it is a saved answer, else the answer of
     running the request (``action``, by default the kind's own: analyze, or sweep)."""
@@ -65,7 +69,9 @@ def answer_for(
     saved = saved_answer(data)
     if saved is not None:
         return saved
-    return actions.run(data, action or DEFAULT_ACTION[kind], time_limit_s, compiled=True)
+    return actions.run(
+        data, action or DEFAULT_ACTION[kind], time_limit_s, compiled=True, max_work=max_work
+    )
 
 
 def draw(answer: BaseModel, kind: str, fmt: str = "svg") -> bytes:

@@ -8,6 +8,7 @@ server path reaches a client or a batch line.
 
 from __future__ import annotations
 
+import base64
 import json
 import logging
 import uuid
@@ -31,6 +32,8 @@ def run_item(
     ``progress`` hears of each start of an optimize's multistart."""
     try:
         data: Any = json.loads(request_json)
+        if action == FIGURE:
+            return True, _figure(data, time_limit_s, max_work)
         response = actions.run(
             data, action, time_limit_s, compiled=compiled, max_work=max_work, on_start=progress
         )
@@ -74,6 +77,31 @@ def run_item(
                 "error_id": error_id,
             }
         )
+
+
+#: The action of a figure item: ``{"body", "kind", "format", "action"}``, where ``body`` is a
+#: request (run with ``action``, or the kind's default) or a saved answer, drawn as
+#: ``format`` (svg, png, or json: the plan's geometry).
+FIGURE = "figure"
+
+
+def _figure(item: dict[str, Any], time_limit_s: float | None, max_work: float | None) -> str:
+    """A figure item's ``{"media_type", "body"}`` (the body base64-encoded)."""
+    from caldoe.service import figures, plots
+
+    kind, fmt = item["kind"], item["format"]
+    answer = figures.answer_for(item["body"], kind, item.get("action"), time_limit_s, max_work)
+    if fmt == "json":
+        content, media = json.dumps(plots.plan_geometry(answer)).encode(), "application/json"
+    else:
+        content, media = figures.draw(answer, kind, fmt), figures.media_type(fmt)
+    return json.dumps({"media_type": media, "body": base64.b64encode(content).decode("ascii")})
+
+
+def figure_content(payload: str) -> tuple[bytes, str]:
+    """A figure item's answer as ``(content, media type)``."""
+    doc = json.loads(payload)
+    return base64.b64decode(doc["body"]), str(doc["media_type"])
 
 
 def error_json(kind: str, message: str) -> str:

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from fastapi import APIRouter, Body
-from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse, Response
+from fastapi import APIRouter, Body, Request
+from fastapi.responses import Response
 
 from caldoe.schemas.responses import AnalyzeResponse
-from caldoe.service import figures, plots
+from caldoe.service import figures
 from caldoe.service.deps import OwnerDep
+from caldoe.service.routes.pooled import run_figure
 
 router = APIRouter(prefix="/v1/figures", tags=["figures"])
 
@@ -33,6 +33,7 @@ router = APIRouter(prefix="/v1/figures", tags=["figures"])
     name="figure_of_answer",
 )
 async def figure_of_answer(
+    http: Request,
     owner: OwnerDep,
     kind: Literal["plan", "budget", "ellipses", "sweep", "path"],
     answer: dict[str, Any] = Body(  # noqa: B008 - FastAPI's way to declare a body
@@ -43,9 +44,6 @@ async def figure_of_answer(
     saved = figures.saved_answer(answer)
     if saved is None:
         raise figures.refused("body", "not a caldoe answer: post what a study route answered")
-    if format == "json":
-        if kind != "plan" or not isinstance(saved, AnalyzeResponse):
-            raise figures.refused("format", "json is the plan of an analyze or optimize answer")
-        return JSONResponse(plots.plan_geometry(saved))
-    data = await run_in_threadpool(figures.draw, saved, kind, format)
-    return Response(content=data, media_type=figures.media_type(format))
+    if format == "json" and (kind != "plan" or not isinstance(saved, AnalyzeResponse)):
+        raise figures.refused("format", "json is the plan of an analyze or optimize answer")
+    return await run_figure(http, answer, kind, format)  # drawn in a light worker

@@ -9,9 +9,8 @@ from __future__ import annotations
 import json
 from typing import Any, Literal
 
-from fastapi import APIRouter, Body, HTTPException, Request, status
-from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse, Response
+from fastapi import APIRouter, Body, HTTPException, Request
+from fastapi.responses import Response
 from pydantic import BaseModel
 
 from caldoe.optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
@@ -21,16 +20,7 @@ from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service import actions, figures
 from caldoe.service.deps import OwnerDep
-from caldoe.service.executors import SolvePool
-from caldoe.service.refusal import error_body, refused
-
-#: HTTP status of the failures a worker reports (``service.worker``) other than a refused
-#: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming
-#: the field): one over the memory cap is 413, one whose solver would not stop and had to be
-#: stopped 504.
-#: A worker's error type as an HTTP status; ``cancelled``: the solve pool was closed under
-#: the item (the service is stopping), so the client should retry, not report a fault.
-_WORKER_STATUS = {"time_limit": 504, "memory_limit": 413, "cancelled": 503}
+from caldoe.service.routes.pooled import run_figure, run_heavy, run_light
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -82,57 +72,12 @@ def analysis_study_info(study: AnalysisStudy) -> StudyInfo:
     )
 
 
-def worker_answer(ok: bool, payload: str) -> Response:
-    """A worker's ``(ok, JSON text)`` as an HTTP answer (errors in the API's error shape)."""
-    if ok:
-        return Response(content=payload, media_type="application/json")
-    err = json.loads(payload)
-    kind = err.get("type")
-    if kind == "invalid_request" or (kind == "time_limit" and err.get("errors")):
-        return refused(err.get("errors", []))
-    code = _WORKER_STATUS.get(kind, 500)
-    content: dict[str, Any] = error_body(err.get("message", "the request failed"))
-    if code == 500:
-        content["error_id"] = err.get("error_id")
-    headers = {"Retry-After": "1"} if code == 503 else None
-    return JSONResponse(status_code=code, content=content, headers=headers)
-
-
-async def run_heavy(http: Request, action: str, request: BaseModel) -> Response:
-    """Run ``action`` in a worker process of the solve pool, or answer 429 when all are busy.
-
-    The worker stops the work at the time limit (the answer then says ``time_limit``) and
-    is itself stopped a few seconds later if a solver call does not return.
-    """
-    pool: SolvePool = http.app.state.solve_pool
-    slot = pool.try_acquire()
-    if slot is None:
-        raise HTTPException(
-            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
-            detail=f"{pool.slots} heavy requests are being served "
-            "(CALDOE_MAX_CONCURRENT_SOLVES); retry shortly or submit a batch job",
-            headers={"Retry-After": "1"},
-        )
-    try:
-        ok, payload = await run_in_threadpool(pool.run, slot, action, request.model_dump_json())
-    finally:
-        pool.release(slot)
-    return worker_answer(ok, payload)
-
-
-async def _picture(data: Any, kind: str, fmt: str) -> Response:
-    """An answer drawn as SVG or PNG (in a thread: matplotlib holds no global state here)."""
-    picture = figures.answer_for(data, kind)
-    body = await run_in_threadpool(figures.draw, picture, kind, fmt)
-    return Response(content=body, media_type=figures.media_type(fmt))
-
-
 def make_router() -> APIRouter:
     """The catalogue and one analyze (and optimize) route per study.
 
-    A plain analysis costs about a millisecond and runs on the event loop, the one thread
-    of this process that uses CasADi; everything heavier runs in the solve pool's worker
-    processes (:func:`run_heavy`).
+    Nothing runs in this process: plain analyses, batched sweeps and figures go to the
+    light pool, designs and the searching or sampling work to the solve pool
+    (:mod:`service.routes.pooled`).
     """
     # the key is checked before the body by the app's RequireKey middleware
     router = APIRouter(prefix="/v1/studies", tags=["studies"])
@@ -184,19 +129,13 @@ def make_router() -> APIRouter:
             name=f"figure_{name}",
         )
 
-    def _json(resp: BaseModel) -> Response:
-        return Response(content=resp.model_dump_json(), media_type="application/json")
-
     def add(study: Study) -> None:
         model = REQUEST_MODELS[study.name]
 
         async def analyze(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             if request.monte_carlo is not None:  # type: ignore[attr-defined]
                 return await run_heavy(http, "analyze", request)
-            settings = http.app.state.settings
-            return _json(
-                actions.analyze(request, settings.request_time_limit_s, max_work=settings.max_work)
-            )
+            return await run_light(http, "analyze", request)
 
         async def optimize(request: model, http: Request) -> Response:  # type: ignore[valid-type]
             return await run_heavy(http, "optimize", request)
@@ -205,10 +144,7 @@ def make_router() -> APIRouter:
             spec = request.sweep  # type: ignore[attr-defined]
             if spec is not None and spec.optimize_rest:  # a design per point
                 return await run_heavy(http, "sweep", request)
-            settings = http.app.state.settings  # one batched evaluation: milliseconds
-            return _json(
-                actions.sweep(request, settings.request_time_limit_s, max_work=settings.max_work)
-            )
+            return await run_light(http, "sweep", request)  # one batched evaluation
 
         async def figure(  # type: ignore[valid-type]
             request: model,
@@ -220,20 +156,13 @@ def make_router() -> APIRouter:
             chosen = action or figures.DEFAULT_ACTION[kind]
             spec = getattr(request, "sweep", None)
             heavy = chosen == "optimize" or (chosen == "sweep" and spec and spec.optimize_rest)
-            if heavy:
-                answer = await run_heavy(http, chosen, request)
-                if answer.status_code != 200:
-                    return answer
-                data = json.loads(answer.body)
-            else:
-                settings = http.app.state.settings
-                data = actions.run(
-                    request.model_dump(mode="json"),  # type: ignore[attr-defined]
-                    chosen,
-                    settings.request_time_limit_s,
-                    max_work=settings.max_work,
-                ).model_dump(mode="json")
-            return await _picture(data, kind, format)
+            if not heavy:  # run and drawn in one light item
+                body = request.model_dump(mode="json")  # type: ignore[attr-defined]
+                return await run_figure(http, body, kind, format, chosen)
+            answer = await run_heavy(http, chosen, request)
+            if answer.status_code != 200:
+                return answer
+            return await run_figure(http, json.loads(answer.body), kind, format)
 
         # the annotations are strings (PEP 563); the body model is local, so set it here
         for fn in (analyze, optimize, sweep, figure):
@@ -262,7 +191,7 @@ def make_router() -> APIRouter:
             answer = await run_heavy(http, "analyze", request)
             if answer.status_code != 200:
                 return answer
-            return await _picture(json.loads(answer.body), kind, format)
+            return await run_figure(http, json.loads(answer.body), kind, format)
 
         analyze.__annotations__["request"] = figure.__annotations__["request"] = model
         register(

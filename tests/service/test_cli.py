@@ -103,7 +103,7 @@ BAD = [
     (
         '{"study": "precalibration", "instrument": {"azimuth_resolution_arcsec": -3}}',
         "instrument.azimuth_resolution_arcsec",
-        "greater than or equal to 0",
+        "must be >= 0, got -3",
     ),
     ('{"study": "precalibration", "bounds": {"L": [3000, 500]}}', "bounds", "exceeds"),
     ('{"study": "precalibration", "setup": {"r1": 2000}}', "setup.r1", "smaller than R"),
@@ -123,7 +123,7 @@ BAD = [
         "precalibration.setup.r1",
         "smaller than R",
     ),
-    ('{"study": "precalibration", "colour": "red"}', "colour", "Extra inputs"),
+    ('{"study": "precalibration", "colour": "red"}', "colour", "is not a field here"),
     ('{"study": "triangulate"}', "study", "unknown study"),
     ('{"study": "precalibration", "setup": {"L": "long"}}', "setup.L", "number"),
     ('{"study": "precalibration", "objective": {"weights": {"X": 1}}}', "objective", "unknown"),

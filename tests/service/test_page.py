@@ -259,7 +259,7 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     page.click("#analyze")
     slot = page.locator("[data-error-for=coverage]")
     slot.wait_for(state="visible", timeout=20_000)
-    assert "less than 1" in slot.text_content()
+    assert "must be < 1, got 1.5" in slot.text_content()
     assert "invalid" in (page.locator("[data-path=coverage]").get_attribute("class") or "")
     shot(page, "bad-value")
     # a rule between fields, beside the field it names

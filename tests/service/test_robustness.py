@@ -133,12 +133,13 @@ def test_a_chunked_body_over_the_limit_is_413(keyed: TestClient) -> None:
 def test_an_unexpected_error_is_a_json_500_with_an_id_and_no_server_path(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from caldoe.service import actions
+    from caldoe.service.routes import pooled
 
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError(f"boom in {__file__}")
 
-    monkeypatch.setattr(actions, "analyze", broken)
+    # the HTTP process's own part of a request (the work itself runs in a worker)
+    monkeypatch.setattr(pooled, "worker_answer", broken)
     # raise_server_exceptions: the error must end in the app, not reach the server (which
     # would then drop the connection)
     c = TestClient(create_app(make_settings(tmp_path), dispatch=False))

@@ -246,3 +246,75 @@ def test_ci_runs_the_readmes_test_command() -> None:
     tests = [b for b in blocks if "python -m pytest" in b]
     assert len(tests) == 1 and "apt-get install" in tests[0] and "chromium" in tests[0]
     assert tests[0].strip() in (ROOT / ".ci" / "run").read_text()
+
+
+# -- every bad field at once, in the user's words (issue 24) ------------------------------
+
+#: pydantic's own words and type names, which never reach a user.
+_PYDANTIC = ("constrained-float", "dict[", "Input should", "literal[", "Value error", "model_")
+
+
+def test_three_bad_fields_get_three_errors_each_naming_its_field(client: TestClient) -> None:
+    body = {
+        "study": "precalibration",
+        "instrument": {"length_accuracy_mm": -0.1, "azimuth_resolution_arcsec": "three"},
+        "coverage": 1.5,
+    }
+    r = client.post(URL, json=body)
+    assert r.status_code == 422, r.text
+    errors = {".".join(map(str, e["loc"])): e["msg"] for e in r.json()["errors"]}
+    assert errors == {
+        "instrument.length_accuracy_mm": "must be >= 0, got -0.1",
+        "instrument.azimuth_resolution_arcsec": "must be a number, got 'three'",
+        "coverage": "must be < 1, got 1.5",
+    }
+    detail = r.json()["detail"]
+    assert "instrument.length_accuracy_mm must be >= 0, got -0.1" in detail
+    for word in _PYDANTIC:
+        assert word not in r.text
+
+
+@pytest.mark.parametrize(
+    ("value", "loc", "msg"),
+    [
+        ("abc", ["instrument", "length_accuracy_mm"], "must be a number or an object, got 'abc'"),
+        ({"R": -1}, ["instrument", "length_accuracy_mm", "R"], "must be >= 0, got -1"),
+        ({"Q": 1}, ["instrument", "length_accuracy_mm", "Q"], "must be one of 'R', 'r1' or"),
+    ],
+)
+def test_a_field_of_two_forms_gets_one_error_in_the_form_given(
+    client: TestClient, value: Any, loc: list[str], msg: str
+) -> None:
+    """``length_accuracy_mm`` is a number or a map of them: pydantic's error for the form
+    that was not given is dropped, and its type names are not the user's."""
+    r = client.post(
+        URL, json={"study": "precalibration", "instrument": {"length_accuracy_mm": value}}
+    )
+    assert r.status_code == 422, r.text
+    (e,) = r.json()["errors"]
+    assert e["loc"] == loc and e["msg"].startswith(msg), e
+    for word in _PYDANTIC:
+        assert word not in r.text
+
+
+def test_a_body_of_many_unknown_keys_is_refused_small_and_at_once(client: TestClient) -> None:
+    import time
+
+    body = json.dumps({"study": "precalibration", **{f"k{i}": i for i in range(200_000)}})
+    t0 = time.perf_counter()
+    r = client.post(URL, content=body, headers={"content-type": "application/json"})
+    took = time.perf_counter() - t0
+    assert r.status_code == 422
+    assert len(r.content) < 2_000
+    assert r.json()["errors"][0]["type"] == "too_many_keys" and "200001 fields" in r.text
+    assert took < 1.0, f"{took:.2f} s"
+
+
+def test_many_bad_fields_are_listed_up_to_the_cap_and_counted(client: TestClient) -> None:
+    from caldoe.service.refusal import MAX_LISTED
+
+    body = {"study": "precalibration", **{f"k{i}": i for i in range(300)}}
+    r = client.post(URL, json=body)
+    errors = r.json()["errors"]
+    assert len(errors) == MAX_LISTED + 1
+    assert errors[-1]["msg"] == f"and {300 - MAX_LISTED} more errors not listed"

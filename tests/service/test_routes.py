@@ -90,11 +90,11 @@ def test_every_heavy_action_shares_the_concurrency_limit(
 BAD = [
     (b'{"study": "precalibration", "setup": {"L": NaN}}', ["setup", "L"], "finite"),
     (b'{"study": "precalibration", "setup": {"r1": 2000}}', ["setup", "r1"], "smaller than R"),
-    (b'{"study": "precalibration", "colour": 1}', ["colour"], "Extra inputs"),
+    (b'{"study": "precalibration", "colour": 1}', ["colour"], "is not a field here"),
     (
         b'{"study": "precalibration", "instrument": {"azimuth_resolution_arcsec": -1}}',
         ["instrument", "azimuth_resolution_arcsec"],
-        "greater than or equal",
+        "must be >= 0, got -1",
     ),
     (b'{"study": "precalibration", "setup": {"L": "far"}}', ["setup", "L"], "number"),
     (b'{"study": ', ["body"], "malformed JSON"),
@@ -368,7 +368,7 @@ def test_a_running_optimize_item_reports_its_starts(client: TestClient) -> None:
 @pytest.mark.parametrize(
     ("link", "loc", "words"),
     [
-        ({"a": 300.0}, "convention", "Field required"),
+        ({"a": 300.0}, "convention", "is required"),
         ({"convention": "modified", "a": 300.0}, "convention", "'craig'"),
         ({"convention": "dh", "a": 300.0, "gamma": 0.5}, "gamma", "only a 'skew' link"),
     ],
@@ -410,7 +410,7 @@ def test_type_a_degrees_of_freedom_reach_the_answer(client: TestClient) -> None:
 def test_an_item_cancelled_by_a_closing_pool_is_a_503_to_retry() -> None:
     """The solve pool closed under a running item (the service stopping) is not a fault of
     the service's code: 503 with Retry-After, never a 500 (the fuzz once met it)."""
-    from caldoe.service.routes.studies import worker_answer
+    from caldoe.service.routes.pooled import worker_answer
     from caldoe.service.worker import error_json
 
     r = worker_answer(False, error_json("cancelled", "the pool was closed under this item"))
