@@ -193,9 +193,8 @@ def sweep(
             deadline=deadline,
         )
     else:
-        points, complete = (
-            _batched(study, rows, base, instrument, inputs, estimator, full_lab, options),
-            True,
+        points, complete = _batched(
+            study, rows, base, instrument, inputs, estimator, full_lab, options, deadline
         )
     done = sum(1 for p in points if p.status != "not_run")
     message = (
@@ -216,10 +215,34 @@ def sweep(
     )
 
 
+#: Points evaluated in one mapped call of a batched sweep: the Jacobians of a chunk of a
+#: large study (link_parameters: 23 estimates over about 150 readings) stay a few tens of
+#: MB, and the deadline is checked between chunks.
+CHUNK = 256
+
+
 def _batched(  # type: ignore[no-untyped-def]
+    study: Study, rows, base, instrument, inputs, estimator, full_lab, options, deadline
+) -> tuple[list[SweepPoint], bool]:
+    """Every point, :data:`CHUNK` at a time in mapped evaluations of the study's at-set-up
+    function, until ``deadline`` (``time.monotonic()``): the points not reached by then are
+    ``not_run`` and the sweep is incomplete."""
+    points: list[SweepPoint] = []
+    for k in range(0, len(rows), CHUNK):
+        if deadline is not None and time.monotonic() > deadline:
+            points += [SweepPoint(row, "not_run", (), None, {}) for row in rows[k:]]
+            return points, False
+        chunk = rows[k : k + CHUNK]
+        points += _batched_chunk(
+            study, chunk, base, instrument, inputs, estimator, full_lab, options
+        )
+    return points, True
+
+
+def _batched_chunk(  # type: ignore[no-untyped-def]
     study: Study, rows, base, instrument, inputs, estimator, full_lab, options
 ) -> list[SweepPoint]:
-    """Every point in one mapped evaluation of the study's at-set-up function."""
+    """The points of ``rows`` in one mapped evaluation of the study's at-set-up function."""
     if estimator not in ("closed_form", "least_squares"):
         raise InvalidInput("estimator", "must be one of ['closed_form', 'least_squares']")
     built = structure(study, instrument, options)

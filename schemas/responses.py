@@ -65,6 +65,13 @@ class Health(Out):
         "report in the job store is fresh): the same answer from every HTTP process."
     )
     executor_state: ExecutorState
+    workers_ready: int = Field(
+        0,
+        description="Worker processes of the answering HTTP process (its solve and light "
+        "pools) that have loaded the engine; a synchronous request's time limit counts its "
+        "worker's start, so a client that needs fast first answers waits for all of them.",
+    )
+    workers_total: int = Field(0, description="Worker processes of its solve and light pools.")
 
 
 class Contribution(Out):

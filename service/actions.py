@@ -115,6 +115,10 @@ def _kwargs(req: Any) -> dict[str, Any]:
     return kw
 
 
+#: The share of a sweep's time limit that its points may take.
+SWEEP_SHARE = 0.85
+
+
 def _deadline(time_limit_s: float | None) -> float | None:
     return None if time_limit_s is None else time.monotonic() + time_limit_s
 
@@ -205,7 +209,9 @@ def sweep(
             bounds=r.bounds,
             objective=convert.objective(r.objective),
             settings=convert.settings(r.solver, time_limit_s, compiled=compiled),
-            deadline=_deadline(time_limit_s),
+            # the points get 85% of the limit, the answer's building the rest (a 100 x 100
+            # grid of link_parameters: 8.5 s of points, then 1.5 s to convert and encode)
+            deadline=_deadline(None if time_limit_s is None else SWEEP_SHARE * time_limit_s),
             **kw,
         )
     except InvalidInput as exc:

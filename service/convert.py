@@ -187,7 +187,35 @@ def design_response(
 
 
 def sweep_response(r: SweepResult) -> sweep_out.SweepResponse:
-    return sweep_out.SweepResponse(
+    """The wire answer of a sweep.  Its points are built unvalidated (``model_construct``:
+    the core's own floats and statuses), since validating a 100 x 100 grid of 23 estimates
+    took 2 s of a request's time limit; the response as a whole keeps its schema."""
+    estimate, point = (
+        sweep_out.SweepEstimate.model_construct,
+        sweep_out.SweepPointOut.model_construct,
+    )
+    points = [
+        point(
+            values=p.values,
+            status=p.status,
+            rules=list(p.rules),
+            estimates=None
+            if p.estimates is None
+            else {
+                k: estimate(
+                    value=v.value,
+                    worst_case=v.worst_case,
+                    standard_uncertainty=v.standard_uncertainty,
+                    thesis_intermediate=v.thesis_intermediate,
+                )
+                for k, v in p.estimates.items()
+            },
+            setup=p.setup,
+            objective_value=p.objective_value,
+        )
+        for p in r.points
+    ]
+    return sweep_out.SweepResponse.model_construct(
         study=r.study,
         estimator=r.estimator,
         axes=[
@@ -198,19 +226,7 @@ def sweep_response(r: SweepResult) -> sweep_out.SweepResponse:
         ],
         units=r.units,
         optimize_rest=r.optimize_rest,
-        points=[
-            sweep_out.SweepPointOut(
-                values=p.values,
-                status=p.status,
-                rules=list(p.rules),
-                estimates=None
-                if p.estimates is None
-                else {k: sweep_out.SweepEstimate(**asdict(v)) for k, v in p.estimates.items()},
-                setup=p.setup,
-                objective_value=p.objective_value,
-            )
-            for p in r.points
-        ],
+        points=points,
         time_ms=r.time_ms,
         complete=r.complete,
         message=r.message,

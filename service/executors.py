@@ -28,7 +28,7 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
-from caldoe.service.problems import require_dask
+from caldoe.service.problems import LONGER, require_dask
 from caldoe.service.worker import error_json, run_item
 from caldoe.service.worker_process import PROGRESS, READY, serve
 
@@ -76,6 +76,16 @@ def _dotted(fn: Callable[..., Any]) -> str:
     return f"{fn.__module__}:{fn.__qualname__}"
 
 
+def _late(limit_s: float | None, why: str) -> str:
+    """The error document of an item that ran out of time before it had an answer."""
+    shown = f"{limit_s:.0f} s" if limit_s is not None else "its time limit"
+    return error_json(
+        "time_limit",
+        f"the request ran past its time limit of {shown} ({why}) and was stopped; "
+        f"{LONGER}",
+    )
+
+
 def _exit_cause(code: int | None) -> str:
     if code is None:
         return "exit code unknown"
@@ -121,6 +131,16 @@ class _Worker:
         self._ready = False
         self._closing = False  # a pool closed and used again (an app's lifespan restarted)
 
+    def poll_ready(self) -> bool:
+        """Whether this worker has said it is ready (reads its word if it has come)."""
+        conn = self._conn
+        if self._ready or conn is None:
+            return self._ready
+        with contextlib.suppress(EOFError, OSError):
+            if conn.poll(0):
+                self._ready = conn.recv() == READY
+        return self._ready
+
     def ensure_started(self) -> None:
         if self._proc is None or not self._proc.is_alive():
             self._kill()
@@ -136,22 +156,41 @@ class _Worker:
             conn.close()
 
     def call(
-        self, msg: tuple[Any, ...], timeout: float, on_progress: ProgressFn | None = None
+        self,
+        msg: tuple[Any, ...],
+        deadline: float | None,
+        grace_s: float,
+        on_progress: ProgressFn | None = None,
     ) -> tuple[bool, str]:
+        """Run ``msg`` (``action, request, time limit, ...``) by ``deadline``
+        (``time.monotonic()``), the worker's start included, and stop the worker ``grace_s``
+        past it if it has not answered.  The work is given what is left (at least nothing:
+        an optimize then answers at once with its partial ``time_limit`` status).  Without
+        a deadline (a batch item) the limit counts from when the worker is ready."""
         self.ensure_started()
         conn, proc = self._conn, self._proc  # close() may clear them from another thread
         if conn is None or proc is None:
             return False, error_json("cancelled", "the pool was closed under this item")
+        limit = float(msg[2]) if msg[2] is not None else None
         try:
             if not self._ready:
-                if not conn.poll(_START_S):
+                # a fresh worker loads the engine: seconds, more on a busy machine
+                start_by = time.monotonic() + _START_S
+                if deadline is not None:
+                    start_by = min(start_by, deadline + grace_s)
+                if not conn.poll(max(start_by - time.monotonic(), 0.0)):
+                    if deadline is not None and time.monotonic() >= deadline:
+                        return False, _late(limit, "its worker process was still starting")
                     self._kill()
                     return False, error_json(
                         "worker_crash", f"a worker process did not start in {_START_S:.0f} s"
                     )
                 self._ready = conn.recv() == READY
-            conn.send(msg)
-            t_end = time.monotonic() + timeout
+            if deadline is None:
+                deadline = time.monotonic() + (limit if limit is not None else 1e9)
+            left = max(deadline - time.monotonic(), 1e-6)  # a limit must be positive
+            conn.send((msg[0], msg[1], left if limit is not None else None, *msg[3:]))
+            t_end = max(deadline, time.monotonic()) + grace_s
             while conn.poll(max(t_end - time.monotonic(), 0.0)):
                 first, second = conn.recv()
                 if first == PROGRESS:  # the item is still running: pass it on
@@ -169,11 +208,9 @@ class _Worker:
             return False, error_json(
                 "worker_crash", f"the worker process died ({cause}) while running this item"
             )
-        log.warning("a %s item ran past %.0f s: its worker was stopped", msg[0], timeout)
+        log.warning("a %s item ran past its deadline: its worker was stopped", msg[0])
         self._restart()
-        return False, error_json(
-            "time_limit", f"the item ran past its time limit and was stopped after {timeout:.0f} s"
-        )
+        return False, _late(limit, "the work did not stop at the limit")
 
     def _restart(self) -> None:
         """Replace a stopped worker at once: it loads the engine before the next item."""
@@ -224,13 +261,36 @@ class LocalPool:
             with lock:
                 w.ensure_started()
 
+    def ready(self) -> int:
+        """How many workers have loaded the engine (a busy one counts: it is running an
+        item).  Never waits."""
+        count = 0
+        for lock, w in zip(self._locks, self._workers):
+            if not lock.acquire(blocking=False):
+                count += 1
+                continue
+            try:
+                count += w.poll_ready()
+            finally:
+                lock.release()
+        return count
+
     def run(
-        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+        self,
+        slot: int,
+        action: str,
+        request_json: str,
+        on_progress: ProgressFn | None = None,
+        deadline: float | None = None,
     ) -> tuple[bool, str]:
+        """Run one item in ``slot``'s worker by ``deadline`` (``time.monotonic()``: a
+        synchronous request's arrival plus the limit, whatever the worker's start takes of
+        it); without one (a batch item), within the time limit from its worker's start."""
         with self._locks[slot]:
             return self._workers[slot].call(
                 (action, request_json, self.time_limit_s, self.compiled, self.max_work),
-                self.time_limit_s + self.grace_s,
+                deadline,
+                self.grace_s,
                 on_progress,
             )
 
@@ -281,12 +341,20 @@ class SolvePool:
             self._free.append(slot)
 
     def run(
-        self, slot: int, action: str, request_json: str, on_progress: ProgressFn | None = None
+        self,
+        slot: int,
+        action: str,
+        request_json: str,
+        on_progress: ProgressFn | None = None,
+        deadline: float | None = None,
     ) -> tuple[bool, str]:
-        return self._pool.run(slot, action, request_json, on_progress)
+        return self._pool.run(slot, action, request_json, on_progress, deadline)
 
     def warm(self) -> None:
         self._pool.warm()
+
+    def ready(self) -> int:
+        return self._pool.ready()
 
     def close(self) -> None:
         self._pool.close()

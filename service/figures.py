@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -33,10 +34,41 @@ def media_type(fmt: str) -> str:
     return "image/svg+xml" if fmt == "svg" else "image/png"
 
 
+def _non_finite(data: Any, path: tuple[str, ...] = ()) -> tuple[tuple[str, ...], float] | None:
+    """The path of the first NaN or infinity in ``data`` (decoded JSON), if any."""
+    if isinstance(data, float):
+        return None if math.isfinite(data) else (path, data)
+    if isinstance(data, dict):
+        items: Any = data.items()
+    elif isinstance(data, list):
+        items = enumerate(data)
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite(value, (*path, str(key)))
+        if found is not None:
+            return found
+    return None
+
+
 def saved_answer(data: Any) -> BaseModel | None:
-    """The answer ``data`` is, if it is one (a sweep's, an optimize's or an analyze's)."""
+    """The answer ``data`` is, if it is one (a sweep's, an optimize's or an analyze's).
+    An answer holding a NaN or an infinity is refused at that field: caldoe never gives
+    one, and nothing can be drawn from it."""
     if not isinstance(data, dict):
         return None
+    found = _non_finite(data)
+    if found is not None:
+        path, value = found
+        raise actions.RequestError(
+            [
+                {
+                    "loc": list(path),
+                    "msg": f"must be a finite number, got {value}: not an answer caldoe gave",
+                    "type": "finite_number",
+                }
+            ]
+        )
     if "points" in data:
         model: type[BaseModel] = SweepResponse
     elif "solver" in data and "estimates" in data:

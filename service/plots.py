@@ -111,6 +111,8 @@ def targets(a: AnalyzeResponse) -> list[tuple[str, np.ndarray]]:
             continue
         ar = math.radians(alpha - g1)
         br = math.radians(obs[f"beta{tag}"] - g2)
+        if not abs(math.sin(ar + br)) > 1e-12:  # parallel sight lines (or NaN): no point
+            continue
         x = L * math.sin(br) * math.cos(ar) / math.sin(ar + br)
         y = L * math.sin(ar) * math.sin(br) / math.sin(ar + br)
         z = math.hypot(x, y) * math.tan(math.radians(obs[f"phi{tag}"]))

@@ -14,6 +14,14 @@ if TYPE_CHECKING:
     from caldoe.optim.errors import InvalidInput
 
 
+#: What to do about a request stopped at its time limit (batch items have the same limit
+#: as a synchronous request on a server, so a batch job is no way round it).
+LONGER = (
+    "make it smaller (fewer points, starts, samples or targets), or give it a longer limit "
+    "(CALDOE_REQUEST_TIME_LIMIT_S on a server, --time-limit for caldoe batch)"
+)
+
+
 class RequestError(ValueError):
     """A request was refused; ``errors`` lists ``{"loc": [...], "msg": ...}`` per field."""
 

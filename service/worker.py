@@ -16,6 +16,7 @@ from typing import Any
 
 from caldoe.optim.errors import TimeLimitReached
 from caldoe.service import actions
+from caldoe.service.problems import LONGER
 
 log = logging.getLogger("caldoe.worker")
 
@@ -43,10 +44,7 @@ def run_item(
             {"type": "invalid_request", "message": str(exc), "errors": exc.errors}
         )
     except TimeLimitReached as exc:
-        message = (
-            f"the request ran past its time limit ({exc}) and was stopped; make it smaller "
-            "or submit it as a batch job with a longer limit"
-        )
+        message = f"the request ran past its time limit ({exc}) and was stopped; {LONGER}"
         return False, json.dumps(
             {
                 "type": "time_limit",
@@ -60,23 +58,31 @@ def run_item(
                 ],
             }
         )
-    except MemoryError:
+    except (MemoryError, RuntimeError) as exc:
+        if not isinstance(exc, MemoryError) and "bad_alloc" not in str(exc):
+            return _internal_error(action)  # a RuntimeError of another kind is a bug
+        # numpy's MemoryError, or CasADi's std::bad_alloc (a RuntimeError) under the cap
         return False, error_json(
             "memory_limit",
             "the request needed more memory than a worker may use (CALDOE_WORKER_MEMORY_MB); "
             "make it smaller (fewer samples, candidates or targets)",
         )
     except Exception:  # noqa: BLE001 - a bug in one item must not stop the job
-        error_id = uuid.uuid4().hex[:12]
-        log.exception("internal error %s in a %s item", error_id, action)
-        return False, json.dumps(
-            {
-                "type": "internal_error",
-                "message": f"an internal error occurred (error id {error_id}); "
-                "the server's log has the details",
-                "error_id": error_id,
-            }
-        )
+        return _internal_error(action)
+
+
+def _internal_error(action: str) -> tuple[bool, str]:
+    """The error document of an unexpected failure (logged here with its traceback)."""
+    error_id = uuid.uuid4().hex[:12]
+    log.exception("internal error %s in a %s item", error_id, action)
+    return False, json.dumps(
+        {
+            "type": "internal_error",
+            "message": f"an internal error occurred (error id {error_id}); "
+            "the server's log has the details",
+            "error_id": error_id,
+        }
+    )
 
 
 #: The action of a figure item: ``{"body", "kind", "format", "action"}``, where ``body`` is a

@@ -96,7 +96,15 @@ def whitener(covariance: FloatArray, n_poses: int) -> FloatArray:
         cov = scipy.linalg.block_diag(*cov)
     if cov.shape != (3 * n_poses, 3 * n_poses):
         raise ValueError(f"covariance must be ({n_poses}, 3, 3) or ({3 * n_poses}, {3 * n_poses})")
-    chol = np.linalg.cholesky(0.5 * (cov + cov.T))
+    try:
+        chol = np.linalg.cholesky(0.5 * (cov + cov.T))
+    except np.linalg.LinAlgError as exc:
+        raise InvalidInput(
+            "measured",
+            "the measured points' covariance is not positive definite: some points lie so "
+            "near the line through A and B, or so close together, that they add no "
+            "independent measurement",
+        ) from exc
     return scipy.linalg.solve_triangular(chol, np.eye(3 * n_poses), lower=True)
 
 

@@ -30,6 +30,18 @@ TITLE = "Identification of robot parameters from triangulated tool positions"
 REFERENCE = "Rajagopalan 1986, sections 6.2-6.4"
 
 
+def _positive_definite(cov: np.ndarray) -> bool:
+    """Whether a point's 3x3 covariance is finite and positive definite (a Cholesky
+    factor exists), as the whitener needs."""
+    if not np.all(np.isfinite(cov)):
+        return False
+    try:
+        np.linalg.cholesky(0.5 * (cov + cov.T))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     model = model_from(request)
     pair = pair_from(request)
@@ -52,14 +64,22 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     )
     if not np.all(np.isfinite(measured)):
         raise InvalidInput("measured", "needs finite numbers")
+    behind = measured[:, 1] <= 0.0
+    if behind.any():  # the theodolites look along +Y from the line through A and B
+        i = int(np.argmax(behind))
+        raise InvalidInput(
+            f"measured.{i}",
+            f"must lie in front of the theodolites (Y > 0 in R_f), got Y = {measured[i, 1]:g} "
+            "mm: a point behind or on the line through A and B cannot be triangulated",
+        )
     own = pair.covariances(measured)
-    singular = ~np.all(np.isfinite(own.reshape(n, -1)), axis=1)
+    singular = ~np.array([_positive_definite(c) for c in own])
     if singular.any():
         i = int(np.argmax(singular))
         raise InvalidInput(
             f"measured.{i}",
-            "the theodolites cannot triangulate this point: it lies on the line through "
-            "A and B (Y = 0), where the sight lines are parallel",
+            f"the theodolites cannot triangulate this point (Y = {measured[i, 1]:g} mm): it "
+            "lies so near the line through A and B that the sight lines are parallel",
         )
     cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
     bounds, prior = _tolerances(request, model)

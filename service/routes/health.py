@@ -23,6 +23,7 @@ router = APIRouter(prefix="/v1", tags=["health"])
 async def health(request: Request) -> Health:
     settings = request.app.state.settings
     seen = await run_in_threadpool(_dispatcher_report, request.app.state.store)
+    pools = (request.app.state.solve_pool, request.app.state.light_pool)
     return Health(
         status="ok",
         version=caldoe.__version__,
@@ -30,6 +31,8 @@ async def health(request: Request) -> Health:
         executor="dask" if settings.dask_scheduler else "local",
         dispatching=seen.status in ("connected", "disconnected"),
         executor_state=seen,
+        workers_ready=sum(p.ready() for p in pools),
+        workers_total=sum(p.slots for p in pools),
     )
 
 

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import time
+import uuid
 from typing import Any
 
 from fastapi import HTTPException, Request, status
@@ -30,6 +32,8 @@ from pydantic import BaseModel
 from caldoe.service.executors import SolvePool
 from caldoe.service.refusal import error_body, refused
 from caldoe.service.worker import FIGURE, figure_content
+
+log = logging.getLogger("caldoe")
 
 #: How long a light request waits for a free worker before its 429 (seconds).
 LIGHT_WAIT_S = 2.0
@@ -51,9 +55,15 @@ def worker_answer(ok: bool, payload: str) -> Response:
     if kind == "invalid_request" or (kind == "time_limit" and err.get("errors")):
         return refused(err.get("errors", []))
     code = _WORKER_STATUS.get(kind, 500)
-    content: dict[str, Any] = error_body(err.get("message", "the request failed"))
-    if code == 500:
-        content["error_id"] = err.get("error_id")
+    message = err.get("message", "the request failed")
+    error_id = err.get("error_id")
+    if kind == "worker_crash":  # the worker died under the request (an OOM kill, a crash)
+        code, error_id = 503, uuid.uuid4().hex[:12]
+        log.error("a worker died under a request (error id %s): %s", error_id, message)
+        message = f"{message} (error id {error_id}); retry shortly"
+    content: dict[str, Any] = error_body(message)
+    if error_id is not None:
+        content["error_id"] = error_id
     headers = {"Retry-After": "1"} if code == 503 else None
     return JSONResponse(status_code=code, content=content, headers=headers)
 
@@ -69,6 +79,9 @@ async def _slot(pool: SolvePool, wait_s: float) -> int | None:
 
 async def _run(http: Request, light: bool, action: str, item_json: str) -> tuple[bool, str]:
     state = http.app.state
+    # the limit counts from the request's arrival: the wait for a slot, the worker's start,
+    # the solver's build and the work all come out of it
+    deadline = time.monotonic() + state.settings.request_time_limit_s
     pool: SolvePool = state.light_pool if light else state.solve_pool
     slot = await _slot(pool, LIGHT_WAIT_S if light else 0.0)
     if slot is None:
@@ -81,7 +94,7 @@ async def _run(http: Request, light: bool, action: str, item_json: str) -> tuple
             headers={"Retry-After": "1"},
         )
     try:
-        return await run_in_threadpool(pool.run, slot, action, item_json)
+        return await run_in_threadpool(pool.run, slot, action, item_json, None, deadline)
     finally:
         pool.release(slot)
 

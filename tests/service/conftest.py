@@ -38,6 +38,19 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
         yield c
 
 
+def wait_workers(c: TestClient, timeout_s: float = 300.0) -> None:
+    """Until health says every worker of the app's solve and light pools is ready."""
+    import time
+
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        h = c.get("/v1/health").json()
+        if h["workers_ready"] == h["workers_total"]:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"workers not ready after {timeout_s} s: {h}")
+
+
 def wait_done(
     c: TestClient, job_id: str, headers: dict[str, str] | None = None, timeout_s: float = 120.0
 ) -> dict[str, Any]:

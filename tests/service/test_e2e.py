@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import httpx
 import pytest
 
 from caldoe.client import AsyncClient, Client, InvalidRequest
@@ -59,6 +60,18 @@ class Server:
                     time.sleep(0.1)
         self.kill()
         raise AssertionError("the server did not start")
+
+    def wait_workers(self, timeout_s: float = 300.0) -> None:
+        """Until health says every worker of the solve and light pools has loaded the engine
+        (the readiness signal: a request's time limit counts its worker's start)."""
+        t_end = time.monotonic() + timeout_s
+        with httpx.Client(base_url=self.url, timeout=10) as c:
+            while time.monotonic() < t_end:
+                h = c.get("/v1/health").json()
+                if h["workers_total"] and h["workers_ready"] == h["workers_total"]:
+                    return
+                time.sleep(0.2)
+        raise AssertionError(f"the workers were not ready after {timeout_s:.0f} s: {h}")
 
     def kill(self) -> None:
         assert self.proc is not None

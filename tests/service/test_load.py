@@ -32,7 +32,8 @@ def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         CALDOE_REQUEST_TIME_LIMIT_S=str(TIME_LIMIT_S),
     )
     s.start()
-    with httpx.Client(base_url=s.url, timeout=120) as c:  # both solve workers loaded
+    s.wait_workers()
+    with httpx.Client(base_url=s.url, timeout=120) as c:  # both solve workers' solvers built
         for _ in range(2):
             c.post(OPTIMIZE[0], json=OPTIMIZE[1]).raise_for_status()
     yield s
@@ -250,3 +251,59 @@ def test_an_oversized_request_is_bounded_in_time_and_memory(
     elif r.status_code != 200:  # stopped at the time or memory limit, and says which
         assert "CALDOE_" in r.json()["detail"] or "time limit" in r.json()["detail"]
     assert peak[0] - before < 1024**3, (before, peak[0])
+
+
+def _sweep_grid(n: int) -> dict:  # type: ignore[type-arg]
+    body = _example("link_parameters.json")
+    body["sweep"] = {
+        "axes": [
+            {"name": "R_1", "start": 300, "stop": 900, "num": n},
+            {"name": "sweep", "start": 20, "stop": 90, "num": n},
+        ]
+    }
+    return body
+
+
+@pytest.mark.parametrize("n", [30, 100])
+def test_a_long_sweep_stops_at_its_limit_and_health_never_waits(
+    tmp_path_factory: pytest.TempPathFactory, n: int
+) -> None:
+    """Issue 28: a 30 x 30 link_parameters sweep ran on the HTTP process's event loop
+    (health waited 20 s), a 100 x 100 one 330 s past a 10 s limit.  Now both answer by the
+    limit plus the worker's grace, while health answers within a second throughout."""
+    limit = 10.0
+    s = Server(
+        tmp_path_factory.mktemp("sweep") / "jobs.sqlite",
+        _free_port(),
+        CALDOE_REQUEST_TIME_LIMIT_S=str(limit),
+    )
+    s.start()
+    try:
+        s.wait_workers()
+        slowest = [0.0]
+        done = threading.Event()
+
+        def probe() -> None:
+            with httpx.Client(base_url=s.url, timeout=30) as c:
+                while not done.wait(0.2):
+                    t = time.monotonic()
+                    assert c.get("/v1/health").status_code == 200
+                    slowest[0] = max(slowest[0], time.monotonic() - t)
+
+        prober = threading.Thread(target=probe)
+        prober.start()
+        t0 = time.monotonic()
+        try:
+            with httpx.Client(base_url=s.url, timeout=120) as c:
+                r = c.post("/v1/studies/link_parameters/sweep", json=_sweep_grid(n))
+        finally:
+            done.set()
+            prober.join(60)
+        elapsed = time.monotonic() - t0
+        assert r.status_code in (200, 422, 504), r.text
+        if r.status_code != 200:
+            assert "time limit" in r.text
+        assert elapsed <= limit + 2.0, elapsed
+        assert slowest[0] < 1.0, slowest[0]
+    finally:
+        s.stop()

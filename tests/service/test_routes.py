@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from caldoe.schemas.responses import Health
-from tests.service.conftest import example, make_settings, results_of, wait_done
+from tests.service.conftest import example, make_settings, results_of, wait_done, wait_workers
 
 
 def test_health(client: TestClient) -> None:
@@ -55,6 +55,7 @@ def test_optimize_time_limit_is_an_answer(tmp_path) -> None:  # type: ignore[no-
 
     app = create_app(make_settings(tmp_path, request_time_limit_s=1e-6), dispatch=False)
     with TestClient(app) as c:
+        wait_workers(c)  # the limit counts a worker's start: no answer could come before
         r = c.post("/v1/studies/precalibration/optimize", json={"study": "precalibration"})
     assert r.status_code == 200
     assert r.json()["status"] == "time_limit"

@@ -1,0 +1,139 @@
+"""The four 500s and two kinds of accepted nonsense that issue 28 found, each now a 4xx
+or a 503 that says what happened."""
+
+from __future__ import annotations
+
+import copy
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from caldoe.service.app import create_app
+from caldoe.service.routes.pooled import worker_answer
+from caldoe.service.worker import error_json, run_item
+
+from .conftest import example, make_settings
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    app = create_app(make_settings(tmp_path_factory.mktemp("no500")), dispatch=False)
+    with TestClient(app) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def point_answer(client: TestClient) -> dict[str, Any]:
+    body = example("point.json")
+    body.pop("monte_carlo")
+    r = client.post("/v1/studies/point/analyze", json=body)
+    assert r.status_code == 200, r.text
+    return r.json()  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("fmt", ["svg", "json"])
+def test_a_plan_whose_sight_lines_are_parallel_is_drawn_without_the_target(
+    client: TestClient, point_answer: dict[str, Any], fmt: str
+) -> None:
+    answer = copy.deepcopy(point_answer)
+    pre = answer["precalibration"]["estimates"]
+    for o in answer["observations"]:  # alpha = gamma1, beta = gamma2: parallel sight lines
+        if o["name"].startswith("alpha"):
+            o["value"] = pre["gamma1"]["value"]
+        elif o["name"].startswith("beta"):
+            o["value"] = pre["gamma2"]["value"]
+    r = client.post(f"/v1/figures/plan?format={fmt}", json=answer)
+    assert r.status_code == 200, r.text
+    if fmt == "json":
+        kinds = {p["kind"] for layer in r.json()["layers"] for p in layer["points"]}
+        assert kinds == {"theodolite"}  # A and B; no target at infinity
+    # the untouched answer still draws its target
+    r = client.post("/v1/figures/plan?format=json", json=point_answer)
+    assert "target" in {p["kind"] for layer in r.json()["layers"] for p in layer["points"]}
+
+
+def test_a_saved_answer_with_a_nan_is_refused_at_its_field(
+    client: TestClient, point_answer: dict[str, Any]
+) -> None:
+    answer = copy.deepcopy(point_answer)
+    answer["estimates"]["X"]["value"] = float("nan")
+    body = json.dumps(answer, allow_nan=True)  # Python's JSON carries NaN; caldoe never does
+    r = client.post("/v1/figures/plan", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    (e,) = r.json()["errors"]
+    assert e["loc"] == ["estimates", "X", "value"] and "finite" in e["msg"]
+
+
+@pytest.mark.parametrize(
+    ("y", "words"),
+    [(0.0, "in front of"), (5e-324, "parallel"), (-5.0, "in front of")],
+)
+def test_identification_refuses_a_point_on_or_behind_the_baseline(
+    client: TestClient, y: float, words: str
+) -> None:
+    body = example("identification.json")
+    body["measured"][0][1] = y
+    r = client.post("/v1/studies/identification/analyze", json=body)
+    assert r.status_code == 422, r.text
+    (e,) = r.json()["errors"]
+    assert e["loc"] == ["measured", "0"] and words in e["msg"]
+
+
+def test_casadis_bad_alloc_under_the_memory_cap_is_a_memory_limit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from caldoe.service import actions
+
+    def out_of_memory(*args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError(".../casadi/core/function.cpp: std::bad_alloc")
+
+    monkeypatch.setattr(actions, "run", out_of_memory)
+    ok, payload = run_item("optimize", json.dumps({"study": "precalibration"}), 10.0)
+    assert not ok and json.loads(payload)["type"] == "memory_limit"
+    assert worker_answer(ok, payload).status_code == 413
+    # another RuntimeError stays an internal error, with its id
+    monkeypatch.setattr(actions, "run", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("x")))
+    ok, payload = run_item("optimize", json.dumps({"study": "precalibration"}), 10.0)
+    assert json.loads(payload)["type"] == "internal_error"
+
+
+def test_a_worker_that_died_under_a_request_is_a_503_with_an_id_and_retry_after() -> None:
+    r = worker_answer(False, error_json("worker_crash", "the worker process died (SIGKILL)"))
+    assert r.status_code == 503 and r.headers["retry-after"] == "1"
+    body = json.loads(r.body)
+    assert len(body["error_id"]) == 12 and body["error_id"] in body["detail"]
+
+
+def test_a_real_worker_killed_mid_request_answers_503(tmp_path: Path) -> None:
+    """A solve-pool worker SIGKILLed while it runs an optimize: 503, not a 500 with no id."""
+    import os
+    import signal
+    import threading
+    import time
+
+    app = create_app(
+        make_settings(tmp_path, max_concurrent_solves=1, request_time_limit_s=60.0),
+        dispatch=False,
+    )
+    with TestClient(app) as c:
+        pool = app.state.solve_pool
+        body = {**example("link_parameters.json"), "solver": {"starts": 200, "agree": 0}}
+        answers: list[Any] = []
+        t = threading.Thread(
+            target=lambda: answers.append(c.post("/v1/studies/link_parameters/optimize", json=body))
+        )
+        t.start()
+        deadline = time.monotonic() + 60
+        worker = pool._pool._workers[0]
+        while time.monotonic() < deadline and not (worker._ready and not pool._free):
+            time.sleep(0.05)
+        time.sleep(1.0)  # inside the multistart
+        os.kill(worker._proc.pid, signal.SIGKILL)
+        t.join(60)
+    (r,) = answers
+    assert r.status_code == 503, r.text
+    assert r.headers["retry-after"] == "1" and len(r.json()["error_id"]) == 12
