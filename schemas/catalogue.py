@@ -26,6 +26,11 @@ class QuantityInfo(BaseModel):
     name: str
     unit: str
     description: str
+    default_weight: float | None = Field(
+        None,
+        description="An estimate's weight in the design objective when the request's "
+        "objective.weights leaves it out (estimates only).",
+    )
 
 
 class StudyInfo(BaseModel):

@@ -128,7 +128,12 @@ class Objective(Strict):
         description="Weighted sum of squares (thesis eq. 5.2.9) or weighted maximum.",
     )
     weights: dict[str, Annotated[float, Field(ge=0, le=1e6)]] | None = Field(
-        None, description="Weight per estimate (default 1 each)."
+        None,
+        description="Weight per estimate (>= 0). An estimate left out keeps its study's "
+        "default weight: 1 for what the study sets out to find (L, gamma1, gamma2; a link's "
+        "lengths and offsets), 0 for by-products such as joint centres "
+        "(GET /v1/studies lists each estimate's default_weight). The answer's "
+        "objective_weights lists the estimates that enter the objective.",
     )
 
 

@@ -271,7 +271,19 @@ class OptimizeResponse(AnalyzeResponse):
     objective_value: float | None = Field(description="At the best set-up.")
     initial_objective_value: float
     objective_units: dict[str, str] = Field(
-        description="Unit each estimate's error has in the objective (mm or arcsec)."
+        description="The estimates that enter the objective (weight > 0), each with the unit "
+        "its error has there (mm or arcsec)."
+    )
+    objective_measure: Literal["worst_case", "standard", "thesis_intermediate"] = Field(
+        "worst_case", description="The error measure the objective takes of each estimate."
+    )
+    objective_form: Literal["sum_of_squares", "max"] = Field(
+        "sum_of_squares", description="Weighted sum of squares (eq. 5.2.9) or maximum."
+    )
+    objective_weights: dict[str, float] = Field(
+        default_factory=dict,
+        description="The weight of each estimate in the objective (those of objective_units): "
+        "objective_value is sum(w e^2) over them for sum_of_squares, max(w e) for max.",
     )
     free: list[str]
     bounds: dict[str, tuple[float, float]]

@@ -109,9 +109,16 @@ def optimize_table(r: OptimizeResponse) -> str:
         f"multistart: {len(r.solver.starts)} of {r.solver.starts_planned} starts run; "
         f"{r.solver.stop_reason}",
     ]
-    units = ", ".join(f"{k} in {v}" for k, v in r.objective_units.items())
+    weights = r.objective_weights or dict.fromkeys(r.objective_units, 1.0)
+    terms = ", ".join(
+        f"{k} in {v}" + ("" if weights.get(k, 1.0) == 1.0 else f" x {_g(weights[k])}")
+        for k, v in r.objective_units.items()
+    )
+    form = "weighted sum of squares" if r.objective_form == "sum_of_squares" else "maximum"
+    measure = r.objective_measure.replace("_", " ")
     parts.append(
-        f"objective (errors of {units}): initial {_g(r.initial_objective_value)}"
+        f"objective ({form} of the {measure} errors of {terms}): "
+        f"initial {_g(r.initial_objective_value)}"
         f" -> best {_g(r.objective_value)}"
     )
     rows = [

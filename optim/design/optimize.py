@@ -281,7 +281,10 @@ def optimize(
     shared = dict(
         initial=initial,
         initial_objective_value=f_init,
-        objective_units={q.name: OBJECTIVE_UNIT.get(q.unit, q.unit) for q in study.estimates},
+        # exactly the estimates that enter the objective: those of positive weight
+        objective_units={
+            q.name: OBJECTIVE_UNIT.get(q.unit, q.unit) for q in study.estimates if weights[q.name]
+        },
         measure=objective.measure,
         form=objective.form,
         weights=weights,

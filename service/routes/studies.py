@@ -40,7 +40,9 @@ def study_info(study: Study) -> StudyInfo:
             for v in study.setup
         ],
         estimates=[
-            QuantityInfo(name=q.name, unit=q.unit, description=q.description)
+            QuantityInfo(
+                name=q.name, unit=q.unit, description=q.description, default_weight=q.weight
+            )
             for q in study.estimates
         ],
         inputs=[

@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 
 from caldoe.service.cli import main
 
-from .conftest import EXAMPLES
+from .conftest import EXAMPLES, example
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -318,3 +318,53 @@ def test_many_bad_fields_are_listed_up_to_the_cap_and_counted(client: TestClient
     errors = r.json()["errors"]
     assert len(errors) == MAX_LISTED + 1
     assert errors[-1]["msg"] == f"and {300 - MAX_LISTED} more errors not listed"
+
+
+# -- the objective is what it says (issue 24) ----------------------------------------------
+
+
+def _recomputed(answer: dict[str, Any]) -> float:
+    """sum(w e^2) of the answer's own worst cases, in the objective's units."""
+    total = 0.0
+    for name, w in answer["objective_weights"].items():
+        e = answer["estimates"][name]["worst_case"]
+        e *= 3600.0 if answer["objective_units"][name] == "arcsec" else 1.0  # deg -> arcsec
+        total += w * e * e
+    return total
+
+
+def test_the_objective_lists_exactly_what_it_sums_with_the_weights(client: TestClient) -> None:
+    body = example("link_parameters.json")
+    body["solver"] = {"starts": 2}
+    r = client.post("/v1/studies/link_parameters/optimize", json=body)
+    assert r.status_code == 200, r.text
+    a = r.json()
+    assert a["objective_weights"] == body["objective"]["weights"]  # the five asked for
+    assert set(a["objective_units"]) == set(a["objective_weights"])
+    assert len(a["estimates"]) == 23  # the others are estimated, not optimized for
+    assert a["objective_value"] == pytest.approx(_recomputed(a), rel=1e-9)
+
+
+def test_an_estimate_left_out_of_the_weights_keeps_its_default(client: TestClient) -> None:
+    catalogue = {s["name"]: s for s in client.get("/v1/studies").json()["data"]}
+    defaults = {q["name"]: q["default_weight"] for q in catalogue["precalibration"]["estimates"]}
+    assert defaults == {"L": 1.0, "gamma1": 1.0, "gamma2": 1.0}
+    body = {"study": "precalibration", "objective": {"weights": {"L": 2}}, "solver": {"starts": 2}}
+    a = client.post("/v1/studies/precalibration/optimize", json=body).json()
+    assert a["objective_weights"] == {"L": 2.0, "gamma1": 1.0, "gamma2": 1.0}
+    assert a["objective_value"] == pytest.approx(_recomputed(a), rel=1e-9)
+    jo = {q["name"]: q["default_weight"] for q in catalogue["joint_orientation"]["estimates"]}
+    assert jo["theta_x"] == 1.0 and jo["X_c"] == 0.0  # a by-product weighs nothing
+
+
+def test_the_optimize_table_names_the_objectives_terms(capsys: pytest.CaptureFixture[str]) -> None:
+    from caldoe.service import tables
+    from caldoe.service.actions import run
+
+    body = example("link_parameters.json")
+    body["solver"] = {"starts": 1}
+    body["objective"]["weights"]["a1"] = 4
+    text = tables.optimize_table(run(body, "optimize"))
+    line = next(x for x in text.splitlines() if x.startswith("objective"))
+    assert "a1 in mm x 4, a2 in mm, d1 in mm, d2 in mm, d3 in mm)" in line
+    assert "X_c1" not in line
