@@ -101,6 +101,14 @@ def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
     return "\n".join(parts)
 
 
+def _setup_units(study: str) -> dict[str, str]:
+    """Each set-up variable's unit (mm, deg, N), from the study catalogue."""
+    from caldoe.optim.studies import STUDIES
+
+    known = STUDIES.get(study)
+    return {v.name: v.unit for v in known.setup} if known is not None else {}
+
+
 def optimize_table(r: OptimizeResponse) -> str:
     parts = [
         f"{r.study}: design status {r.status} ({r.solver.successful_starts}/"
@@ -121,17 +129,19 @@ def optimize_table(r: OptimizeResponse) -> str:
         f"initial {_g(r.initial_objective_value)}"
         f" -> best {_g(r.objective_value)}"
     )
+    units = _setup_units(r.study)
     rows = [
         [
             k,
             _g(r.initial.setup[k]),
             _g(v),
+            units.get(k, ""),
             "free" if k in r.free else "fixed",
             f"[{_g(r.bounds[k][0])}, {_g(r.bounds[k][1])}]",
         ]
         for k, v in r.setup.items()
     ]
-    parts.append(_table(["setup", "initial", "best", "", "bounds"], rows))
+    parts.append(_table(["setup", "initial", "best", "unit", "", "bounds"], rows))
     parts.append(analysis_table(r, "best set-up"))
     if r.active_constraints:
         rows = [

@@ -25,6 +25,9 @@ def make_settings(tmp: Path, **kw: Any) -> Settings:
         request_time_limit_s=30.0,
         poll_interval_s=0.02,
         warm=False,  # a test app does not warm the whole catalogue in the background
+        # one light worker: an app's lifespan starts every pool worker, each loading the
+        # engine (seconds of CPU), and many tests start an app of their own
+        max_concurrent_light=1,
     )
     base.update(kw)
     return Settings(**base)

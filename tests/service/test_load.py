@@ -32,12 +32,14 @@ def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         CALDOE_REQUEST_TIME_LIMIT_S=str(TIME_LIMIT_S),
     )
     s.start()
-    s.wait_workers()
-    with httpx.Client(base_url=s.url, timeout=120) as c:  # both solve workers' solvers built
-        for _ in range(2):
-            c.post(OPTIMIZE[0], json=OPTIMIZE[1]).raise_for_status()
-    yield s
-    s.stop()
+    try:
+        s.wait_workers()
+        with httpx.Client(base_url=s.url, timeout=120) as c:  # both solve workers' solvers built
+            for _ in range(2):
+                c.post(OPTIMIZE[0], json=OPTIMIZE[1]).raise_for_status()
+        yield s
+    finally:
+        s.stop()
 
 
 def _clients(

@@ -368,3 +368,7 @@ def test_the_optimize_table_names_the_objectives_terms(capsys: pytest.CaptureFix
     line = next(x for x in text.splitlines() if x.startswith("objective"))
     assert "a1 in mm x 4, a2 in mm, d1 in mm, d2 in mm, d3 in mm)" in line
     assert "X_c1" not in line
+    header = next(x for x in text.splitlines() if x.startswith("setup "))
+    assert header.split()[:4] == ["setup", "initial", "best", "unit"]
+    r1 = next(x for x in text.splitlines() if x.startswith("R_1 "))
+    assert r1.split()[3] == "mm"  # each set-up row says its unit
