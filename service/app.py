@@ -320,6 +320,7 @@ def whole_body_message(request: Request, body: Any) -> str:
 
 #: Error answers declared on the operations they can come from: (status, description).
 _ERRORS = {
+    400: "The Content-Length header is not a number",
     401: "No valid API key (X-API-Key or Authorization: Bearer)",
     404: "No such job of this key",
     413: "The body is larger than CALDOE_MAX_BODY_BYTES, or the job has too many items",
@@ -397,7 +398,7 @@ def _declare_errors(path: str, method: str, op: dict[str, Any], keyed: bool) -> 
             statuses.append(401)
             op["security"] = [{"APIKey": []}, {"Bearer": []}]
     if method in ("post", "put", "patch"):
-        statuses.append(413)
+        statuses += [400, 413]
     if path.startswith("/v1/jobs/{job_id}"):
         statuses.append(404)
     if path.startswith(("/v1/studies/", "/v1/figures/")) and method == "post":

@@ -177,6 +177,10 @@ def stream_results(
     "/{job_id}",
     response_model=JobPublic,
     summary="Cancel a job; with purge=true, delete it and its results for good",
+    description="Without purge the job is cancelled, not deleted: its items not yet run "
+    "are dropped, and the job and the results of the items that had finished stay readable "
+    "(GET /v1/jobs/{job_id} and its /results) until the retention period ends. With "
+    "purge=true the job and every result are deleted at once, and both answer 404 after.",
     name="cancel_job",
 )
 def cancel(

@@ -57,7 +57,10 @@ def test_sensitivities_match_central_differences_and_agree() -> None:
     s = setup_vector(POINT, TARGET)
     cf = linearize(built, s, inst, src, "closed_form")
     ls = linearize(built, s, inst, src, "least_squares")
-    np.testing.assert_allclose(ls.jacobian, cf.jacobian, rtol=1e-9, atol=1e-12)
+    # round-off relative to the matrix: its entries reach 2e3 (mm/rad), so an entry that is
+    # 0 by geometry comes out of least squares as ~1e-12 on some BLAS kernels
+    scale = float(np.abs(cf.jacobian).max())
+    np.testing.assert_allclose(ls.jacobian, cf.jacobian, rtol=1e-9, atol=1e-15 * scale)
     x0 = np.concatenate([src.values, cf.own.values])  # (b, m)
     h = np.full(6, 1e-6)
     rows = np.vstack([x0 + np.diag(h), x0 - np.diag(h)])
