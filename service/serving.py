@@ -134,7 +134,9 @@ def run(app: Any, *, host: str, port: int, http_workers: int) -> int:
         return START_FAILED
     if http_workers == 1:
         server = _Server(config)
-        with contextlib.suppress(SystemExit):  # uvicorn's exit on a failed start
+        # SystemExit: uvicorn's exit on a failed start; KeyboardInterrupt: the Ctrl-C that
+        # uvicorn re-raises once it has shut down cleanly (as uvicorn.run swallows it)
+        with contextlib.suppress(SystemExit, KeyboardInterrupt):
             server.run(sockets=[sock])
         if not server.started:
             log.error("cannot serve: the start failed (the reason is above)")

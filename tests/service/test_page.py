@@ -150,6 +150,20 @@ def centre(page: Any, selector: str) -> np.ndarray:
     return np.array([box["x"] + box["width"] / 2, box["y"] + box["height"] / 2])
 
 
+def centres(page: Any, pattern: str, names: str) -> dict[str, np.ndarray]:
+    """The screen centres of several elements, read in one go: the page may still lay out
+    blocks above them (the plan's geometry comes from a worker), and a box read a moment
+    later than another would be shifted against it."""
+    boxes = page.evaluate(
+        """([pattern, names]) => Object.fromEntries([...names].map(n => {
+            const r = document.querySelector(pattern.replace("{}", n)).getBoundingClientRect();
+            return [n, [r.x + r.width / 2, r.y + r.height / 2]];
+        }))""",
+        [pattern, names],
+    )
+    return {k: np.array(v) for k, v in boxes.items()}
+
+
 def two_digits(x: float) -> str:
     return f"{float(f'{x:.2g}'):g}" if x >= 10 else f"{x:.2g}"
 
@@ -164,7 +178,7 @@ def test_precalibration_optimize_draws_the_optimum_to_scale(page: Any) -> None:
 
     # the optimum's A..E on screen, against the set-up's own numbers (1 px at the scale)
     scale = float(page.locator("#plan svg").get_attribute("data-px-per-mm"))
-    p = {k: centre(page, f"[data-layer=optimal] circle[data-name={k}]") for k in "ABCDE"}
+    p = centres(page, "[data-layer=optimal] circle[data-name={}]", "ABCDE")
     s = a["setup"]
     ruler = (p["E"] - p["C"]) / np.linalg.norm(p["E"] - p["C"])
     normal = np.array([-ruler[1], ruler[0]])
