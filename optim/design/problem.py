@@ -128,13 +128,15 @@ def _thesis_terms(st: Structure, s: ca.SX, b0: ca.SX, delta: ca.SX, wc_inputs: c
     own = delta[st.n_src :]
     m0 = built.readings(s, b0)
     jp, jd, jb, dp_dm, dp_db = intermediate_function(built)(m0, b0)
+    n_obs, n_b = jd.shape[1], jb.shape[1]
     cols = []
-    for v in range(jp.shape[1]):  # every point coordinate, through each of its sources
-        for i in range(dp_dm.shape[1]):
-            if not dp_dm[v, i].is_zero():
-                cols.append(jp[:, v] * dp_dm[v, i] * own[i])
-        for j in range(dp_db.shape[1]):
-            cols.append(jp[:, v] * dp_db[v, j] * wc_inputs[j])
+    for v in range(jp.shape[1]):  # every point coordinate, along each path of B.3.3
+        for c in range(dp_dm.shape[1]):
+            if not dp_dm[v, c].is_zero():
+                cols.append(jp[:, v] * dp_dm[v, c] * own[c % n_obs])
+        for c in range(dp_db.shape[1]):
+            if not dp_db[v, c].is_zero():
+                cols.append(jp[:, v] * dp_db[v, c] * wc_inputs[c % n_b])
     cols += [jd[:, i] * own[i] for i in range(jd.shape[1])]
     cols += [jb[:, j] * wc_inputs[j] for j in range(jb.shape[1])]
     return ca.horzcat(*cols)

@@ -12,8 +12,19 @@ their own worst-case bounds as if they were independent:
 So for an estimate ``q = G(P_1 .. P_n, d, b)`` of the points ``P``, direct readings ``d``
 and carried-in ``b``::
 
-    Delta q = sum |dG/dP| Delta P + sum |dG/dd| Delta d + sum |dG/db| Delta b,
-    Delta P = sum |dP/dm| Delta m + sum |dP/db| Delta b            (B.3.3)
+    Delta q = sum |dG/dP| Delta P + sum |dG/dd| Delta d + sum |dG/db| Delta b
+
+and a point's own bounds nest as B.3.3 prints them: X from its readings and the baseline
+(A.2.1), then Y through X (Y = X tan(alpha - gamma1), A.2.2), then Z through X and Y
+(Z = sqrt(X^2 + Y^2) tan(phi), A.2.3)::
+
+    Delta X = sum |dX/dm| Delta m + sum |dX/db| Delta b
+    Delta Y = |Y/X| Delta X + |X sec^2(alpha')| (Delta alpha + Delta gamma1)
+    Delta Z = |X tan(phi)/r| Delta X + |Y tan(phi)/r| Delta Y + |r sec^2(phi)| Delta phi
+
+The partial derivatives are CasADi's, of A.2.2 and A.2.3 written in X (and Y), not copied
+from the scan.  Each nested product is kept as one term of a sum of absolute values (the
+*layers* below), which is what the design's epigraph takes.
 
 (B.4-B.7 for the joint studies).  A quantity that reaches ``q`` along two paths (the
 baseline: through every point and directly) is counted on each, and terms that cancel
@@ -52,13 +63,65 @@ def sight_groups(observations: tuple[ObservationSpec, ...]) -> list[tuple[int, i
     return groups
 
 
+#: Layers of a point coordinate's nested bound (B.3.3): ``Delta P_v = sum over layers of
+#: |layer_v| . Delta``, one layer per path from a primitive to the coordinate.
+LAYERS = 4
+
+
+def _nested_layers(
+    m: ca.SX, b: ca.SX, groups: list[tuple[int, int, int]], tri: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """The B.3.3 layers of every point coordinate: ``(3n, LAYERS * n_obs)`` over the
+    readings and ``(3n, LAYERS * n_b)`` over the carried-in quantities.
+
+    For a point (X, Y, Z) from its readings (alpha, beta, phi) and b = (L, gamma1, gamma2):
+    layer 0 is X's own Jacobian, carried into Y by dY/dX and into Z by dZ/dX; layer 1 is
+    Y's own terms (alpha, gamma1) and, for Z, X's through Y; layer 2 Y's own through Z;
+    layer 3 Z's own (phi)."""
+    n_obs, n_b = m.numel(), b.numel()
+    x_s, y_s, a_s, g_s, f_s = (ca.SX.sym(n) for n in ("X", "Y", "alpha", "gamma1", "phi"))
+    y_of = x_s * ca.tan(a_s - g_s)  # A.2.2 in X
+    z_of = ca.sqrt(x_s**2 + y_s**2) * ca.tan(f_s)  # A.2.3 in X and Y
+    partials = ca.Function(
+        "b33",
+        [x_s, y_s, a_s, g_s, f_s],
+        [ca.jacobian(y_of, v) for v in (x_s, a_s, g_s)]
+        + [ca.jacobian(z_of, v) for v in (x_s, y_s, f_s)],
+    )
+    rows_m: list[ca.SX] = []
+    rows_b: list[ca.SX] = []
+    zero_m, zero_b = ca.SX(1, n_obs), ca.SX(1, n_b)
+    for k, (ia, _ib, ip) in enumerate(groups):
+        X, Y = tri[3 * k], tri[3 * k + 1]
+        cyx, cya, cyg, czx, czy, czf = partials(X, Y, m[ia], b[1], m[ip])
+        x_m, x_b = ca.jacobian(X, m), ca.jacobian(X, b)
+        y_own_m = ca.SX(1, n_obs)
+        y_own_m[ia] = cya
+        y_own_b = ca.SX(1, n_b)
+        y_own_b[1] = cyg
+        z_own_m = ca.SX(1, n_obs)
+        z_own_m[ip] = czf
+        layers = (  # (X, Y, Z) rows of each layer, over m and over b
+            ((x_m, x_b), (cyx * x_m, cyx * x_b), (czx * x_m, czx * x_b)),
+            ((zero_m, zero_b), (y_own_m, y_own_b), (czy * cyx * x_m, czy * cyx * x_b)),
+            ((zero_m, zero_b), (zero_m, zero_b), (czy * y_own_m, czy * y_own_b)),
+            ((zero_m, zero_b), (zero_m, zero_b), (z_own_m, zero_b)),
+        )
+        for v in range(3):
+            rows_m.append(ca.horzcat(*[layer[v][0] for layer in layers]))
+            rows_b.append(ca.horzcat(*[layer[v][1] for layer in layers]))
+    return ca.vertcat(*rows_m), ca.vertcat(*rows_b)
+
+
 @lru_cache(maxsize=64)  # built studies are per structure: bounded
 def intermediate_function(built: BuiltStudy) -> ca.Function:
     """``(m, b) -> (dG/dP, dG/dd, dG/db, dP/dm, dP/db)`` at the readings ``m``.
 
-    ``dP/dm`` is (3n, n_obs): each point's sensitivity to the readings (zero outside its
-    own three); ``dG/dd`` covers every reading that triangulates no point (zero columns
-    for the others), so that the caller can weigh all readings alike.
+    ``dP/dm`` is (3n, LAYERS * n_obs) and ``dP/db`` (3n, LAYERS * n_b): the layers of each
+    point coordinate's nested bound (:func:`_nested_layers`, B.3.3), so that
+    ``Delta P = sum_layers |dP/dm| Delta m + |dP/db| Delta b``; ``dG/dd`` covers every
+    reading that triangulates no point (zero columns for the others), so that the caller
+    can weigh all readings alike.
     """
     from caldoe.optim.studies.point import sight_readings, triangulate
 
@@ -81,8 +144,10 @@ def intermediate_function(built: BuiltStudy) -> ca.Function:
     jb = ca.jacobian(q, b) if n_b else ca.SX(q.numel(), 0)
     tri = ca.vertcat(*[triangulate(m[list(g)], b) for g in groups]) if groups else ca.SX(0, 1)
     at = [ca.substitute(x, p_all, tri) if groups else x for x in (jp, jd, jb)]
-    dp_dm = ca.jacobian(tri, m) if groups else ca.SX(0, n_obs)
-    dp_db = ca.jacobian(tri, b) if groups and n_b else ca.SX(tri.numel(), n_b)
+    if groups:
+        dp_dm, dp_db = _nested_layers(m, b, groups, tri)
+    else:
+        dp_dm, dp_db = ca.SX(0, LAYERS * n_obs), ca.SX(0, LAYERS * n_b)
     return ca.Function("intermediate", [m, b], [ca.densify(x) for x in (*at, dp_dm, dp_db)])
 
 
@@ -123,10 +188,10 @@ def thesis_worst_cases(
     hw = np.asarray(own_half_widths, dtype=float)
     wc_b = np.asarray(input_worst_case, dtype=float)
     total = np.abs(jd) @ hw
-    if jp.shape[2]:
-        wc_points = np.abs(dp_dm) @ hw
+    if jp.shape[2]:  # each point coordinate's nested bound: its layers, each summed
+        wc_points = np.abs(dp_dm) @ np.tile(hw, LAYERS)
         if wc_b.size:
-            wc_points = wc_points + np.abs(dp_db) @ wc_b
+            wc_points = wc_points + np.abs(dp_db) @ np.tile(wc_b, LAYERS)
         total = total + np.einsum("nkv,nv->nk", np.abs(jp), wc_points)
     if wc_b.size:
         total = total + np.abs(jb) @ wc_b

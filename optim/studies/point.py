@@ -14,7 +14,8 @@ covariance, from a pre-calibration or given directly.
 
 Appendix B's measure (``thesis_intermediate``, B.3.3): the intermediates are the
 baseline L, gamma1, gamma2 with their pre-calibration's own worst cases, and the three
-readings.
+readings; Y's bound is taken through X's, and Z's through X's and Y's, as B.3.3 nests
+them (:mod:`optim.propagation.intermediate`).
 """
 
 from __future__ import annotations

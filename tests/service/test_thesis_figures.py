@@ -80,9 +80,16 @@ def test_fig_5_6_orientation_errors_grow_with_y_c(answers) -> None:  # type: ign
         assert far > near
 
 
-def test_fig_5_8_d1_falls_and_flattens_in_the_thesis_measure(answers) -> None:  # type: ignore[no-untyped-def]
-    y = _curve(answers["fig_5_8"], "d1", "thesis_intermediate")
-    assert y[0] > 2 * y[8] and abs(y[22] / y[14] - 1) < 0.1
+def test_fig_5_8_d1_falls_to_a_minimum_then_rises_in_the_thesis_measure(answers) -> None:  # type: ignore[no-untyped-def]
+    """With B.3.3 nested as printed (Y through X, Z through X and Y), the thesis's measure of
+    d1 falls by half to a minimum near 600 mm radii, then rises by half again (56, 26, 41
+    mm): it does not flatten as the thesis's Fig. 5.8 does.  The one-level sum did."""
+    a = answers["fig_5_8"]
+    x = np.array(a.axes[0].values)
+    y = _curve(a, "d1", "thesis_intermediate")
+    lowest = int(np.argmin(y))
+    assert y[0] > 2 * y[lowest] and 400 <= x[lowest] <= 800
+    assert y[-1] > 1.4 * y[lowest]
 
 
 def test_fig_5_11_falls_with_r_d_and_grows_with_y(answers) -> None:  # type: ignore[no-untyped-def]

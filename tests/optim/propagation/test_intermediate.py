@@ -37,9 +37,9 @@ def _baseline() -> tuple:  # type: ignore[type-arg]
 
 
 def test_a_point_by_hand_b_3_3() -> None:
-    """B.3.3 at one level: each reading's and each baseline quantity's own bound times the
-    magnitude of its partial derivative, the derivatives by central differences of the
-    triangulation A.2.1-A.2.3."""
+    """B.3.3 as printed: X at one level (each reading's and each baseline quantity's bound
+    times its partial, by central differences of the triangulation A.2.1), then Y through
+    X, then Z through X and Y, with the partials of A.2.2 and A.2.3 written out by hand."""
     src, wc_b = _baseline()
     inst = Instrument(azimuth_arcsec=3, elevation_arcsec=3)
     a = analyze(POINT, setup={"X": 700, "Y": 1900, "Z": 250}, inputs=src, instrument=inst)
@@ -47,22 +47,43 @@ def test_a_point_by_hand_b_3_3() -> None:
     b0 = src.values
     m0 = np.asarray(built.readings(np.array([700.0, 1900.0, 250.0]), b0).full()).ravel()
 
-    def tri(m: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.asarray(built.closed_form(m, b).full()).ravel()
+    def x_of(m: np.ndarray, b: np.ndarray) -> float:
+        return float(np.asarray(built.closed_form(m, b).full()).ravel()[0])
 
-    expected = np.zeros(3)
-    for j, delta in enumerate([3 * ARCSEC, 3 * ARCSEC, 3 * ARCSEC]):
+    d_read = 3 * ARCSEC
+    dx = 0.0
+    for j in range(3):
         h = np.zeros(3)
         h[j] = 1e-7
-        expected += np.abs((tri(m0 + h, b0) - tri(m0 - h, b0)) / 2e-7) * delta
+        dx += abs((x_of(m0 + h, b0) - x_of(m0 - h, b0)) / 2e-7) * d_read
     for j in range(3):
         h = np.zeros(3)
         h[j] = 1e-6 * max(abs(b0[j]), 1.0)
-        expected += np.abs((tri(m0, b0 + h) - tri(m0, b0 - h)) / (2 * h[j])) * wc_b[j]
+        dx += abs((x_of(m0, b0 + h) - x_of(m0, b0 - h)) / (2 * h[j])) * wc_b[j]
+    X, Y, Z = 700.0, 1900.0, 250.0
+    alpha_p, phi = m0[0] - b0[1], m0[2]  # A's azimuth from AB, the elevation
+    r = math.hypot(X, Y)
+    dy = abs(Y / X) * dx + abs(X / math.cos(alpha_p) ** 2) * (d_read + wc_b[1])
+    dz = (
+        abs(X * math.tan(phi) / r) * dx
+        + abs(Y * math.tan(phi) / r) * dy
+        + abs(r / math.cos(phi) ** 2) * d_read
+    )
     got = np.array([e.thesis_intermediate for e in a.estimates])
-    np.testing.assert_allclose(got, expected, rtol=1e-6)
+    np.testing.assert_allclose(got, [dx, dy, dz], rtol=1e-6)
     exact = np.array([e.worst_case for e in a.estimates])
     assert np.all(got >= exact * (1 - 1e-12))
+
+
+def test_the_b_3_3_worked_example_gives_10_61_mm() -> None:
+    """Issue 28: the point (805, 3000, 0) with the thesis lab's pre-calibration.  B.3.3
+    gives dY = (Y/X) dX + X sec^2(alpha) d(alpha) = 10.61 mm (the one-level sum had given
+    5.707 mm)."""
+    src = analyze(PRECALIBRATION).source  # the thesis lab, its readings carried on
+    a = analyze(POINT, setup={"X": 805, "Y": 3000, "Z": 0}, inputs=src)
+    got = {e.name: e.thesis_intermediate for e in a.estimates}
+    assert got["Y"] == pytest.approx(10.61, abs=0.005)
+    assert got["X"] == pytest.approx(1.531, abs=0.0005)
 
 
 def test_a_joint_angle_by_hand_b_7_3() -> None:
