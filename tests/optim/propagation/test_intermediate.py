@@ -63,6 +63,7 @@ def test_a_point_by_hand_b_3_3() -> None:
     X, Y, Z = 700.0, 1900.0, 250.0
     alpha_p, phi = m0[0] - b0[1], m0[2]  # A's azimuth from AB, the elevation
     r = math.hypot(X, Y)
+    assert math.tan(alpha_p) == pytest.approx(Y / X) and math.tan(phi) == pytest.approx(Z / r)
     dy = abs(Y / X) * dx + abs(X / math.cos(alpha_p) ** 2) * (d_read + wc_b[1])
     dz = (
         abs(X * math.tan(phi) / r) * dx
