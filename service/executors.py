@@ -81,8 +81,7 @@ def _late(limit_s: float | None, why: str) -> str:
     shown = f"{limit_s:.0f} s" if limit_s is not None else "its time limit"
     return error_json(
         "time_limit",
-        f"the request ran past its time limit of {shown} ({why}) and was stopped; "
-        f"{LONGER}",
+        f"the request ran past its time limit of {shown} ({why}) and was stopped; {LONGER}",
     )
 
 
