@@ -342,23 +342,54 @@ Printed = tuple[dict[str, float], str, float]
 FAMILY_MAX = 8
 
 
+#: A4 portrait, inches: a figure of many panels is a grid that fits the page.
+PAGE_IN = (8.27, 11.69)
+#: The smallest legend text (points).
+LEGEND_PT = 7
+
+
+def _setup_unit(study: str, name: str) -> str:
+    """The unit of a study's set-up variable (mm, deg, N), for an axis label."""
+    from caldoe.optim.studies import STUDIES
+
+    known = STUDIES.get(study)
+    units = {v.name: v.unit for v in known.setup} if known is not None else {}
+    return units.get(name, "")
+
+
+def _grid(n: int) -> tuple[int, int, tuple[float, float]]:
+    """Rows, columns and size of a figure of ``n`` panels: one column up to four, then a
+    grid of two or three columns, never taller than an A4 page."""
+    cols = 1 if n <= 4 else 2 if n <= 10 else 3
+    rows = -(-n // cols)
+    width = 7.0 if cols == 1 else PAGE_IN[0]
+    return rows, cols, (width, min(PAGE_IN[1], 0.5 + 2.6 * rows if cols == 1 else 2.2 * rows))
+
+
 def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
     """Curves of each estimate's errors over the sweep: one variable, or a family of curves
     for a short second axis; contours for two long axes.  The exact worst case is solid,
     the thesis's (Appendix B) dashed, the standard uncertainty dotted; ``printed`` values
-    are marked with crosses."""
+    are crosses in their curve's colour.  Many estimates make a grid that fits a page,
+    with one legend for all panels."""
     names = list(s.units)
-    fig, axes = _subplots(len(names), 1, figsize=(7, 2.8 * len(names)), squeeze=False)
+    rows, cols, size = _grid(len(names))
+    fig = Figure(figsize=size, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
+    for ax in axes[len(names) :]:
+        ax.set_visible(False)
     x_axis, family = s.axes[0], s.axes[1] if len(s.axes) == 2 else None
     if family is not None and len(family.values) > FAMILY_MAX:
         if len(x_axis.values) > FAMILY_MAX:
-            return _contours(s, fig, axes, names)
+            return _contours(s, fig, axes[: len(names), None], names)
         x_axis, family = family, x_axis  # the long axis along x, the short one as curves
     groups = [(None, list(s.points))]
     if family is not None:
         groups = [(v, [p for p in s.points if p.values[family.name] == v]) for v in family.values]
     x = np.array(x_axis.values)
-    for ax, name in zip(axes[:, 0], names, strict=True):
+    x_unit = _setup_unit(s.study, x_axis.name)
+    shared = cols > 1  # a grid's panels share one legend, below them
+    for ax, name in zip(axes, names, strict=False):
         for g, (value, pts) in enumerate(groups):
             color = f"C{g % 10}"
             tag = "" if value is None else f"{family.name} = {value:g}: "  # type: ignore[union-attr]
@@ -370,25 +401,52 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
                 y = np.array([_value(p, name, key) for p in pts], dtype=float)
                 if np.isfinite(y).any() and not (key == "standard_uncertainty" and family):
                     ax.plot(x, y, style, color=color, label=f"{tag}{text}")
-            for p in pts:  # outside the domain or the lab
-                if p.status != "ok":
-                    ax.plot(p.values[x_axis.name], 0, "|", color="C3", ms=6)
+        off = [p.values[x_axis.name] for p in s.points if p.status != "ok"]
+        if off:  # outside the model's domain or breaking a lab rule
+            ax.plot(off, np.zeros(len(off)), "|", color="C3", ms=6, label="outside domain or lab")
+        marked = False
         for where, est, val in printed:
-            if est == name:
-                ax.plot(where[x_axis.name], val, "kx", ms=8, mew=2)
-        ax.set(xlabel=x_axis.name, ylabel=f"\u0394{name}, {s.units[name]}")
+            if est != name:
+                continue
+            g = next(
+                (
+                    i
+                    for i, (v, _) in enumerate(groups)
+                    if family is None or where.get(family.name) == v
+                ),
+                0,
+            )
+            label = "_" if marked else "printed in the thesis"
+            ax.plot(where[x_axis.name], val, "x", color=f"C{g % 10}", ms=8, mew=2, label=label)
+            marked = True
+        unit = f", {x_unit}" if x_unit else ""
+        ax.set_xlabel(f"{x_axis.name}{unit}", fontsize=8 if shared else None)
+        ax.set_ylabel(f"\u0394{name}, {s.units[name]}", fontsize=8 if shared else None)
+        if shared:
+            ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-        if any(line.get_label()[:1] != "_" for line in ax.get_lines()):
-            ax.legend(fontsize=6, ncol=2)
-        else:
+        if not any(line.get_label()[:1] != "_" for line in ax.get_lines()):
             ax.text(
                 0.5, 0.5, "no point of the sweep is defined", ha="center", transform=ax.transAxes
             )
+        elif not shared:
+            ax.legend(fontsize=LEGEND_PT, ncol=2)
+    if shared:
+        handles: dict[str, Any] = {}
+        for ax in axes[: len(names)]:
+            for line in ax.get_lines():
+                handles.setdefault(line.get_label(), line)
+        shown = {k: v for k, v in handles.items() if not k.startswith("_")}
+        if shown:
+            fig.legend(
+                list(shown.values()),
+                list(shown),
+                loc="outside lower center",
+                ncol=min(4, len(shown)),
+                fontsize=LEGEND_PT,
+            )
     title = f"{s.study} sweep" + (" (other variables optimized)" if s.optimize_rest else "")
-    if printed:
-        title += "; x: the thesis's printed values"
     fig.suptitle(title)
-    fig.tight_layout()
     return fig
 
 
@@ -400,9 +458,12 @@ def _contours(s: SweepResponse, fig: Figure, axes: Any, names: list[str]) -> Fig
         ).reshape(xa.size, ya.size)
         cs = ax.contourf(xa, ya, z.T, levels=12)
         fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
-        ax.set(xlabel=s.axes[0].name, ylabel=s.axes[1].name)
+        labels = []
+        for axis in s.axes:
+            unit = _setup_unit(s.study, axis.name)
+            labels.append(f"{axis.name}, {unit}" if unit else axis.name)
+        ax.set(xlabel=labels[0], ylabel=labels[1])
     fig.suptitle(f"{s.study} sweep")
-    fig.tight_layout()
     return fig
 
 
