@@ -188,6 +188,19 @@ def _owner() -> int:
     return int(given) if given.isdigit() else 0
 
 
+class _Build(subprocess.Popen):  # type: ignore[type-arg]
+    """A build child.  A background build outlives its starter's interest in it (and may
+    outlive the starter itself), so its object going away while it runs is no leak:
+    Python's ResourceWarning about that is silenced (the child is still reaped)."""
+
+    def __del__(self) -> None:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ResourceWarning)
+            super().__del__()
+
+
 def _spawn_build(text: str, target: Path, cc: str) -> subprocess.Popen[bytes]:
     """Start the build child (:data:`_BUILD`) at the lowest CPU priority, in a session of
     its own, with no descriptor of ours: standard input from /dev/null, standard output
@@ -200,7 +213,7 @@ def _spawn_build(text: str, target: Path, cc: str) -> subprocess.Popen[bytes]:
         argv = [nice, "-n", "19", *argv]
     try:
         with open(log_path(target), "ab") as log:  # a build that proves busy appends
-            return subprocess.Popen(
+            return _Build(
                 argv,
                 stdin=subprocess.DEVNULL,
                 stdout=log,
