@@ -105,6 +105,7 @@ class _Worker:
         self._conn: Connection | None = None
         self._ready = False
         self._closing = False
+        self._lifecycle = threading.Lock()  # starts and stops, from a caller or a restart
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
@@ -141,9 +142,10 @@ class _Worker:
         return self._ready
 
     def ensure_started(self) -> None:
-        if self._proc is None or not self._proc.is_alive():
-            self._kill()
-            self._start()
+        with self._lifecycle:
+            if self._proc is None or not self._proc.is_alive():
+                self._kill()
+                self._start()
 
     def _kill(self) -> None:
         proc, conn = self._proc, self._conn
@@ -212,17 +214,28 @@ class _Worker:
         return False, _late(limit, "the work did not stop at the limit")
 
     def _restart(self) -> None:
-        """Replace a stopped worker at once: it loads the engine before the next item."""
-        self._kill()
+        """Stop the worker and reap it now; start its replacement in the background (it
+        loads the engine before the next item), so that the answer of the item that
+        stopped it waits for neither (on a busy machine a start takes seconds)."""
+        with self._lifecycle:
+            self._kill()
         if not self._closing:
-            self._start()
+            threading.Thread(
+                target=self._replace, name="caldoe-worker-restart", daemon=True
+            ).start()
+
+    def _replace(self) -> None:
+        with self._lifecycle:
+            if not self._closing and self._proc is None:
+                self._start()
 
     def close(self) -> None:
         self._closing = True
-        if self._conn is not None:
-            with contextlib.suppress(OSError):
-                self._conn.send(None)
-        self._kill()
+        with self._lifecycle:
+            if self._conn is not None:
+                with contextlib.suppress(OSError):
+                    self._conn.send(None)
+            self._kill()
 
 
 class LocalPool:
