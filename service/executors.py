@@ -214,17 +214,24 @@ class _Worker:
         return False, _late(limit, "the work did not stop at the limit")
 
     def _restart(self) -> None:
-        """Stop the worker and reap it now; start its replacement in the background (it
-        loads the engine before the next item), so that the answer of the item that
-        stopped it waits for neither (on a busy machine a start takes seconds)."""
+        """Stop the worker now and replace it in the background: the reaping (a large
+        process's memory takes a while to free on a busy machine) and the new worker's
+        start (it loads the engine) delay neither the answer of the item that stopped it
+        nor the next item's wait for the slot beyond its own start."""
         with self._lifecycle:
-            self._kill()
-        if not self._closing:
-            threading.Thread(
-                target=self._replace, name="caldoe-worker-restart", daemon=True
-            ).start()
+            proc, conn = self._proc, self._conn
+            self._proc = self._conn = None
+            if proc is not None:
+                proc.kill()
+        threading.Thread(
+            target=self._replace, args=(proc, conn), name="caldoe-worker-restart", daemon=True
+        ).start()
 
-    def _replace(self) -> None:
+    def _replace(self, old: Any, conn: Connection | None) -> None:
+        if old is not None:
+            old.join(5)
+        if conn is not None:
+            conn.close()
         with self._lifecycle:
             if not self._closing and self._proc is None:
                 self._start()
