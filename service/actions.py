@@ -116,7 +116,7 @@ def _kwargs(req: Any) -> dict[str, Any]:
 
 
 #: The share of a sweep's time limit that its points may take.
-SWEEP_SHARE = 0.85
+SWEEP_SHARE = 0.75
 
 
 def _deadline(time_limit_s: float | None) -> float | None:
@@ -209,8 +209,10 @@ def sweep(
             bounds=r.bounds,
             objective=convert.objective(r.objective),
             settings=convert.settings(r.solver, time_limit_s, compiled=compiled),
-            # the points get 85% of the limit, the answer's building the rest (a 100 x 100
-            # grid of link_parameters: 8.5 s of points, then 1.5 s to convert and encode)
+            # the points get 75% of the limit, the answer the rest: building, encoding and
+            # sending it costs about a fifth of the points' time (a 100 x 100 grid of
+            # link_parameters: 8.5 s of points, then 1.5 s to convert and encode, and the
+            # 37 MB to send), and on a busy machine both slow down alike
             deadline=_deadline(None if time_limit_s is None else SWEEP_SHARE * time_limit_s),
             **kw,
         )
