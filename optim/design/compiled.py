@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -193,9 +194,7 @@ class _Build(subprocess.Popen):  # type: ignore[type-arg]
     outlive the starter itself), so its object going away while it runs is no leak:
     Python's ResourceWarning about that is silenced (the child is still reaped)."""
 
-    def __del__(self) -> None:
-        import warnings
-
+    def __del__(self) -> None:  # warnings is imported at the top: none at shutdown
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ResourceWarning)
             super().__del__()
