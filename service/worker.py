@@ -85,18 +85,24 @@ def _internal_error(action: str) -> tuple[bool, str]:
     )
 
 
-#: The action of a figure item: ``{"body", "kind", "format", "action"}``, where ``body`` is a
-#: request (run with ``action``, or the kind's default) or a saved answer, drawn as
-#: ``format`` (svg, png, or json: the plan's geometry).
+#: The action of a figure item: ``{"body", "kind", "format", "action", "saved"}``, where
+#: ``body`` is a request (run with ``action``, or the kind's default) or a saved answer
+#: (``saved``: it must be one), drawn as ``format`` (svg, png, or json: the plan's geometry).
 FIGURE = "figure"
 
 
 def _figure(item: dict[str, Any], time_limit_s: float | None, max_work: float | None) -> str:
-    """A figure item's ``{"media_type", "body"}`` (the body base64-encoded)."""
+    """A figure item's ``{"media_type", "body"}`` (the body base64-encoded).  The body is
+    checked here, in the worker, not in the HTTP process: a saved answer may be large."""
+    from caldoe.schemas.responses import AnalyzeResponse
     from caldoe.service import figures, plots
 
-    kind, fmt = item["kind"], item["format"]
-    answer = figures.answer_for(item["body"], kind, item.get("action"), time_limit_s, max_work)
+    kind, fmt, body = item["kind"], item["format"], item["body"]
+    if item.get("saved") and figures.saved_answer(body) is None:
+        raise figures.refused("body", "not a caldoe answer: post what a study route answered")
+    answer = figures.answer_for(body, kind, item.get("action"), time_limit_s, max_work)
+    if fmt == "json" and (kind != "plan" or not isinstance(answer, AnalyzeResponse)):
+        raise figures.refused("format", "json is the plan of an analyze or optimize answer")
     if fmt == "json":
         content, media = json.dumps(plots.plan_geometry(answer)).encode(), "application/json"
     else:

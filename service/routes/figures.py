@@ -3,13 +3,12 @@ draws), and the lab plan as geometry for the lab designer page (``format=json``)
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal
 
 from fastapi import APIRouter, Body, Request
 from fastapi.responses import Response
 
-from caldoe.schemas.responses import AnalyzeResponse
-from caldoe.service import figures
 from caldoe.service.deps import OwnerDep
 from caldoe.service.routes.pooled import run_figure
 
@@ -41,9 +40,5 @@ async def figure_of_answer(
     ),
     format: Literal["svg", "png", "json"] = "svg",  # noqa: A002 - the query's name
 ) -> Response:
-    saved = figures.saved_answer(answer)
-    if saved is None:
-        raise figures.refused("body", "not a caldoe answer: post what a study route answered")
-    if format == "json" and (kind != "plan" or not isinstance(saved, AnalyzeResponse)):
-        raise figures.refused("format", "json is the plan of an analyze or optimize answer")
-    return await run_figure(http, answer, kind, format)  # drawn in a light worker
+    # checked and drawn in a light worker: a saved answer may be large
+    return await run_figure(http, json.dumps(answer), kind, format, saved=True)

@@ -110,10 +110,20 @@ async def run_light(http: Request, action: str, request: BaseModel) -> Response:
 
 
 async def run_figure(
-    http: Request, body: Any, kind: str, fmt: str, action: str | None = None
+    http: Request,
+    body_json: str | bytes,
+    kind: str,
+    fmt: str,
+    action: str | None = None,
+    *,
+    saved: bool = False,
 ) -> Response:
-    """Draw ``body`` (a request, run with ``action``, or a saved answer) in the light pool."""
-    item = json.dumps({"body": body, "kind": kind, "format": fmt, "action": action})
+    """Draw ``body_json`` (a request, run with ``action``, or a saved answer; with ``saved``
+    it must be one) in the light pool.  The body goes in as the JSON text it came as: the
+    HTTP process neither decodes nor checks it (the worker does both)."""
+    text = body_json.decode() if isinstance(body_json, bytes) else body_json
+    rest = json.dumps({"kind": kind, "format": fmt, "action": action, "saved": saved})
+    item = '{"body": ' + text + ", " + rest[1:]
     ok, payload = await _run(http, True, FIGURE, item)
     if not ok:
         return worker_answer(ok, payload)

@@ -6,7 +6,6 @@ new study appears here without touching this file.
 
 from __future__ import annotations
 
-import json
 from typing import Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Request
@@ -159,12 +158,12 @@ def make_router() -> APIRouter:
             spec = getattr(request, "sweep", None)
             heavy = chosen == "optimize" or (chosen == "sweep" and spec and spec.optimize_rest)
             if not heavy:  # run and drawn in one light item
-                body = request.model_dump(mode="json")  # type: ignore[attr-defined]
+                body = request.model_dump_json()  # type: ignore[attr-defined]
                 return await run_figure(http, body, kind, format, chosen)
             answer = await run_heavy(http, chosen, request)
             if answer.status_code != 200:
                 return answer
-            return await run_figure(http, json.loads(answer.body), kind, format)
+            return await run_figure(http, answer.body, kind, format, saved=True)
 
         # the annotations are strings (PEP 563); the body model is local, so set it here
         for fn in (analyze, optimize, sweep, figure):
@@ -193,7 +192,7 @@ def make_router() -> APIRouter:
             answer = await run_heavy(http, "analyze", request)
             if answer.status_code != 200:
                 return answer
-            return await run_figure(http, json.loads(answer.body), kind, format)
+            return await run_figure(http, answer.body, kind, format, saved=True)
 
         analyze.__annotations__["request"] = figure.__annotations__["request"] = model
         register(
