@@ -147,9 +147,14 @@ class _Worker:
                 self._kill()
                 self._start()
 
-    def _kill(self) -> None:
+    def _detach(self) -> tuple[Any, Connection | None]:
+        """This worker's process and pipe, which it forgets."""
         proc, conn = self._proc, self._conn
         self._proc = self._conn = None
+        return proc, conn
+
+    def _kill(self) -> None:
+        proc, conn = self._detach()
         if proc is not None:
             proc.kill()
             proc.join(5)
@@ -219,8 +224,7 @@ class _Worker:
         start (it loads the engine) delay neither the answer of the item that stopped it
         nor the next item's wait for the slot beyond its own start."""
         with self._lifecycle:
-            proc, conn = self._proc, self._conn
-            self._proc = self._conn = None
+            proc, conn = self._detach()
             if proc is not None:
                 proc.kill()
         threading.Thread(
