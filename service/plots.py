@@ -201,10 +201,16 @@ def plan_geometry(a: AnalyzeResponse) -> dict[str, Any]:
     return {"study": a.study, "unit": "mm", "frame": "R_f from above", "layers": layers}
 
 
-def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any]) -> None:
+#: A plan label: the point's name, where it is (mm), its font size and colour.
+Label = tuple[str, float, float, float, Any]
+
+
+def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any]) -> list[Label]:
+    """Draw one answer's plan; its points' labels are returned, to be placed once every
+    layer is drawn (:func:`_place_labels`)."""
     layer = plan_layer(a)
     if layer is None:
-        return
+        return []
     for seg in layer["segments"]:
         (x0, y0), (x1, y1) = seg["from"], seg["to"]
         if seg["kind"] == "ruler":
@@ -213,15 +219,81 @@ def _plan_layer(ax: Any, a: AnalyzeResponse, style: dict[str, Any]) -> None:
             ax.plot([x0, x1], [y0, y1], lw=0.5, alpha=0.45, **style)
     for c in layer["circles"]:
         ax.add_patch(Circle((c["x"], c["y"]), c["r"], fill=False, ls=":", lw=0.8, **style))
+    labels: list[Label] = []
     for p in layer["points"]:
         marker, size = {"theodolite": ("^", 8), "mark": ("o", 6)}.get(p["kind"], ("o", 4))
         ax.plot(p["x"], p["y"], marker, ms=size, **style)
+        labels.append((p["name"], p["x"], p["y"], 7 if p["kind"] == "target" else 9, style))
+    return labels
+
+
+#: Distances (points) and directions at which a label is tried beside its point, nearest
+#: first: a crowded plan (link_parameters' 12 targets) pushes labels outwards.
+_RINGS_PT = (3.0, 7.0, 12.0, 18.0, 26.0, 36.0, 48.0)
+_DIRECTIONS = 16
+
+
+def _place_labels(fig: Figure, ax: Any, labels: list[Label]) -> None:
+    """Annotate each point with its name where the label meets no other label and no
+    point: greedily, on rings of growing distance, with a thin leader line when the label
+    had to move off its point.  The axes' limits and aspect are fixed first, so the
+    pixel geometry is the drawn one."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not labels:
+        return
+    canvas = FigureCanvasAgg(fig)
+    renderer = canvas.get_renderer()
+    ax.autoscale_view()
+    ax.apply_aspect()
+    px_per_pt = fig.dpi / 72.0
+    points = [ax.transData.transform((x, y)) for _, x, y, _, _ in labels]
+    taken = [(q[0] - 4, q[1] - 4, q[0] + 4, q[1] + 4) for q in points]  # the markers
+
+    def free(box: tuple[float, float, float, float]) -> bool:
+        return all(
+            box[2] <= o[0] or o[2] <= box[0] or box[3] <= o[1] or o[3] <= box[1] for o in taken
+        )
+
+    for (name, x, y, size, style), q in zip(labels, points, strict=True):
+        probe = ax.text(0, 0, name, fontsize=size)
+        extent = probe.get_window_extent(renderer)
+        probe.remove()
+        w, h = extent.width + 2, extent.height + 2
+        chosen = None
+        for ring in _RINGS_PT:
+            for k in range(_DIRECTIONS):
+                angle = math.pi / 4 + 2 * math.pi * k / _DIRECTIONS  # up-right first
+                dx, dy = ring * math.cos(angle), ring * math.sin(angle)
+                cx, cy = q[0] + dx * px_per_pt, q[1] + dy * px_per_pt
+                x0 = cx - (0 if dx > 0.3 * ring else w if dx < -0.3 * ring else w / 2)
+                y0 = cy - (0 if dy > 0.3 * ring else h if dy < -0.3 * ring else h / 2)
+                box = (x0, y0, x0 + w, y0 + h)
+                if free(box):
+                    chosen = (dx, dy, box, ring)
+                    break
+            if chosen is not None:
+                break
+        if chosen is None:  # nowhere free: the outermost up-right place
+            ring = _RINGS_PT[-1]
+            dx = dy = ring / math.sqrt(2)
+            x0, y0 = q[0] + dx * px_per_pt, q[1] + dy * px_per_pt
+            chosen = (dx, dy, (x0, y0, x0 + w, y0 + h), ring)
+        dx, dy, box, ring = chosen
+        taken.append(box)
         ax.annotate(
-            p["name"],
-            (p["x"], p["y"]),
+            name,
+            (x, y),
             textcoords="offset points",
-            xytext=(4, 4),
-            fontsize=7 if p["kind"] == "target" else 9,
+            xytext=(dx, dy),
+            ha="left" if dx > 0.3 * ring else "right" if dx < -0.3 * ring else "center",
+            va="bottom" if dy > 0.3 * ring else "top" if dy < -0.3 * ring else "center",
+            fontsize=size,
+            arrowprops=(
+                {"arrowstyle": "-", "lw": 0.4, "color": style.get("color", "k")}
+                if ring > _RINGS_PT[1]
+                else None
+            ),
             **style,
         )
 
@@ -250,11 +322,11 @@ def plan_figure(a: AnalyzeResponse) -> Figure:
         return _link_plan(a)
     fig, ax = _subplots(figsize=(7, 6))
     if isinstance(a, OptimizeResponse):
-        _plan_layer(ax, a.initial, {"color": "0.65"})
-        _plan_layer(ax, a, {"color": "C0"})
+        labels = _plan_layer(ax, a.initial, {"color": "0.65"})
+        labels += _plan_layer(ax, a, {"color": "C0"})
         ax.set_title(f"{a.study}: initial (grey) and optimal (blue) set-up")
     else:
-        _plan_layer(ax, a, {"color": "C0"})
+        labels = _plan_layer(ax, a, {"color": "C0"})
         ax.set_title(f"{a.study}: the lab seen from above")
     if not ax.lines:
         ax.text(
@@ -262,6 +334,7 @@ def plan_figure(a: AnalyzeResponse) -> Figure:
         )
     ax.set(xlabel="X along AB, mm", ylabel="Y in front of AB, mm", aspect="equal")
     ax.grid(alpha=0.3)
+    _place_labels(fig, ax, labels)
     return fig
 
 
@@ -328,6 +401,20 @@ def ellipse_figure(a: AnalyzeResponse) -> Figure:
     return fig
 
 
+def shown_unit(unit: str) -> tuple[float, str]:
+    """The factor and unit an error is drawn in (the display rule of
+    :mod:`service.display`): angles in arc-seconds, the rest in their own unit."""
+    return (3600.0, "arcsec") if unit == "deg" else (1.0, unit)
+
+
+def _degrees_beside(ax: Any, fontsize: float | None) -> None:
+    """A right-hand axis in degrees beside an axis drawn in arc-seconds."""
+    right = ax.secondary_yaxis("right", functions=(lambda a: a / 3600.0, lambda d: d * 3600.0))
+    right.set_ylabel("deg", fontsize=fontsize)
+    if fontsize is not None:
+        right.tick_params(labelsize=7)
+
+
 def _value(point: Any, name: str, key: str) -> float:
     value = getattr(point.estimates[name], key) if point.estimates else None
     return math.nan if value is None else float(value)
@@ -390,6 +477,7 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
     x_unit = _setup_unit(s.study, x_axis.name)
     shared = cols > 1  # a grid's panels share one legend, below them
     for ax, name in zip(axes, names, strict=False):
+        factor, y_unit = shown_unit(s.units[name])
         for g, (value, pts) in enumerate(groups):
             color = f"C{g % 10}"
             tag = "" if value is None else f"{family.name} = {value:g}: "  # type: ignore[union-attr]
@@ -398,7 +486,7 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
                 ("thesis_intermediate", "--", "thesis (App. B)"),
                 ("standard_uncertainty", ":", "std. uncertainty"),
             ):
-                y = np.array([_value(p, name, key) for p in pts], dtype=float)
+                y = factor * np.array([_value(p, name, key) for p in pts], dtype=float)
                 if np.isfinite(y).any() and not (key == "standard_uncertainty" and family):
                     ax.plot(x, y, style, color=color, label=f"{tag}{text}")
         off = [p.values[x_axis.name] for p in s.points if p.status != "ok"]
@@ -417,13 +505,17 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
                 0,
             )
             label = "_" if marked else "printed in the thesis"
-            ax.plot(where[x_axis.name], val, "x", color=f"C{g % 10}", ms=8, mew=2, label=label)
+            ax.plot(
+                where[x_axis.name], factor * val, "x", color=f"C{g % 10}", ms=8, mew=2, label=label
+            )
             marked = True
         unit = f", {x_unit}" if x_unit else ""
         ax.set_xlabel(f"{x_axis.name}{unit}", fontsize=8 if shared else None)
-        ax.set_ylabel(f"\u0394{name}, {s.units[name]}", fontsize=8 if shared else None)
+        ax.set_ylabel(f"\u0394{name}, {y_unit}", fontsize=8 if shared else None)
         if shared:
             ax.tick_params(labelsize=7)
+        if factor != 1.0:
+            _degrees_beside(ax, 8 if shared else None)
         ax.grid(alpha=0.3)
         if not any(line.get_label()[:1] != "_" for line in ax.get_lines()):
             ax.text(
@@ -453,11 +545,12 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
 def _contours(s: SweepResponse, fig: Figure, axes: Any, names: list[str]) -> Figure:
     xa, ya = np.array(s.axes[0].values), np.array(s.axes[1].values)
     for ax, name in zip(axes[:, 0], names, strict=True):
-        z = np.array(
+        factor, unit = shown_unit(s.units[name])
+        z = factor * np.array(
             [p.estimates[name].worst_case if p.estimates else np.nan for p in s.points]
         ).reshape(xa.size, ya.size)
         cs = ax.contourf(xa, ya, z.T, levels=12)
-        fig.colorbar(cs, ax=ax, label=f"{name} worst case, {s.units[name]}")
+        fig.colorbar(cs, ax=ax, label=f"{name} worst case, {unit}")
         labels = []
         for axis in s.axes:
             unit = _setup_unit(s.study, axis.name)

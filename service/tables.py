@@ -29,10 +29,12 @@ def _g(x: float | None, digits: int = 6) -> str:
 
 def sweep_table(r: SweepResponse) -> str:
     """One row per point: the swept values, each estimate's worst case and standard
-    uncertainty, and the status (with the rules a point breaks)."""
+    uncertainty by the display rules (angles in arc-seconds, degrees beside; lengths
+    under 1 mm in micrometres), and the status (with the rules a point breaks)."""
     names = list(r.units)
     swept = [a.name for a in r.axes]
-    headers = [*swept]
+    swept_units = _setup_units(r.study)
+    headers = [f"{a} ({swept_units[a]})" if a in swept_units else a for a in swept]
     for n in names:
         headers += [f"{n} worst", f"{n} std"]
     headers.append("status")
@@ -42,12 +44,13 @@ def sweep_table(r: SweepResponse) -> str:
         for n in names:
             e = p.estimates[n] if p.estimates else None
             row += [
-                _g(e.worst_case if e else None, 4),
-                _g(e.standard_uncertainty if e else None, 4),
+                "-" if e is None else display.uncertainty(e.worst_case, r.units[n]),
+                "-" if e is None else display.uncertainty(e.standard_uncertainty, r.units[n]),
             ]
         row.append(p.status + (f" ({', '.join(p.rules)})" if p.rules else ""))
         rows.append(row)
     units = ", ".join(f"{k} in {v}" for k, v in r.units.items())
+    units += "; angles' uncertainties shown in arc-seconds, degrees beside"
     title = (
         f"{r.study} sweep ({r.estimator}{', other variables optimized' if r.optimize_rest else ''})"
     )
@@ -76,7 +79,8 @@ def analysis_table(r: AnalyzeResponse, title: str | None = None) -> str:
     parts.append(_table([*headers, f"U ({any_e.coverage:g})"], rows))
     parts.append(
         "values rounded to their standard uncertainty, uncertainties to two digits "
-        "(GUM 7.2.6); angles' uncertainties in arc-seconds (--format json: full precision)"
+        "(GUM 7.2.6); angles' uncertainties in arc-seconds, degrees beside (--format json: "
+        "full precision, degrees)"
     )
     top = []
     for name, e in r.estimates.items():

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from caldoe.service import display
 from caldoe.service.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -64,13 +65,17 @@ def test_table_format(capsys: pytest.CaptureFixture[str]) -> None:
     )
     assert code == 0
     assert "design status optimal" in out and "gamma1" in out and "active constraint" in out
-    # rounded to the uncertainty, angles' uncertainties in arc-seconds, zero as 0
+    # rounded to the uncertainty, angles' uncertainties in arc-seconds (degrees beside),
+    # zero as zero to the uncertainty's places
     answer = json.loads(run(capsys, "optimize", str(EXAMPLES / "precalibration.json"))[1])
     g1 = answer["estimates"]["gamma1"]
     assert abs(g1["value"]) < 1e-9  # zero by geometry: A's offset is the frame's origin
     row = next(x.split() for x in out.splitlines() if x.startswith("gamma1 "))
     worst_arcsec = float(f"{g1['worst_case'] * 3600:.2g}")
-    assert row[1:5] == ["0", "deg", f"{worst_arcsec:g}", "arcsec"]
+    places = display.significant(g1["standard_uncertainty"])[1]
+    assert places >= 3 and row[1] == "0." + "0" * places
+    assert row[2:5] == ["deg", f"{worst_arcsec:g}", "arcsec"]
+    assert row[5] == f"({display.significant(g1['worst_case'])[0]}"
     assert "e-1" not in out.split("best set-up")[1].split("active constraint")[0]
     code, out, _ = run(capsys, "analyze", str(EXAMPLES / "point.json"), "--format", "table")
     assert code == 0 and "ellipsoid" in out
@@ -320,6 +325,7 @@ def test_optimize_prints_one_progress_line_per_start_on_a_terminal(tmp_path: Pat
     assert os.waitstatus_to_exitcode(status) == 0
     assert [x.split(",")[0] for x in lines] == [f"caldoe: start {k} of 4" for k in (1, 2, 3, 4)]
     assert "best objective" in lines[-1]
+    assert "caldoe: solver ready, 4 starts planned" in seen.decode()
     assert json.loads((tmp_path / "out.json").read_text())["status"] == "optimal"
 
 

@@ -25,12 +25,14 @@ def test_two_significant_digits(u: float, text: str, places: int) -> None:
 def test_the_value_follows_its_uncertainty() -> None:
     assert display.value_with_uncertainty(100.02147, 0.00035) == "100.02147"  # GUM 7.2.2
     assert display.value_with_uncertainty(1724.7785104, 0.06114) == "1724.779"
-    assert display.value_with_uncertainty(-2.5444437e-14, 0.002505) == "0"  # zero by geometry
+    # zero by geometry: zero to the uncertainty's places, with no sign
+    assert display.value_with_uncertainty(-2.5444437e-14, 0.002505) == "0.0000"
+    assert display.value_with_uncertainty(-0.4, 25.0) == "0"
     assert display.value_with_uncertainty(123456.0, 1234.0) == "123500"
 
 
 def test_angles_in_arcseconds_and_small_lengths_in_micrometres() -> None:
-    assert display.uncertainty(0.009045667, "deg") == "33 arcsec"
+    assert display.uncertainty(0.009045667, "deg") == "33 arcsec (0.0090 deg)"
     assert display.uncertainty(0.2378, "mm") == "240 µm"
     assert display.uncertainty(2.5, "mm") == "2.5 mm"
     assert display.uncertainty(0.012, "N/mm") == "0.012 N/mm"

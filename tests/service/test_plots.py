@@ -69,3 +69,48 @@ def test_a_sweep_figure_draws_whatever_the_axes_shapes_and_holes() -> None:
 
 def _axis(name: str, start: float, stop: float, num: int) -> dict:  # type: ignore[type-arg]
     return {"name": name, "start": start, "stop": stop, "num": num}
+
+
+def _example(name: str) -> dict:  # type: ignore[type-arg]
+    import json
+    from pathlib import Path
+
+    body = json.loads((Path(__file__).resolve().parents[2] / "examples" / name).read_text())
+    body.pop("monte_carlo", None)  # the figures need none of its draws
+    return body  # type: ignore[no-any-return]
+
+
+#: One answer or more per figure kind, the crowded ones included: link_parameters' plan
+#: holds 12 targets, its budget 23 estimates.
+CASES = {
+    "plan": [
+        "precalibration.json",
+        "point.json",
+        "link_parameters.json",
+        "joint_angle.json",
+        "link_compliance.json",
+    ],
+    "budget": ["precalibration.json", "joint_stiffness.json"],
+    "ellipses": ["point.json", "positioning_accuracy.json"],
+    "sweep": ["precalibration.json"],
+    "path": ["misalignment.json"],
+}
+
+
+@pytest.mark.parametrize(("kind", "name"), [(k, n) for k, names in CASES.items() for n in names])
+def test_no_two_texts_of_a_figure_overlap(kind: str, name: str) -> None:
+    from tests.texts import texts_overlap
+
+    body = _example(name)
+    if kind == "sweep":
+        body["sweep"] = {
+            "axes": [
+                {"name": "L", "start": 1000, "stop": 2500, "num": 7},
+                {"name": "R", "start": 1200, "stop": 2400, "num": 3},
+            ]
+        }
+    answer = figures.answer_for(body, kind)
+    fig = plots.figure(answer, kind)
+    assert not texts_overlap(fig), texts_overlap(fig)[:5]
+    if kind == "plan" and name == "link_parameters.json":
+        assert sum(1 for t in fig.axes[0].texts if t.get_text().strip()) >= 12  # all labelled

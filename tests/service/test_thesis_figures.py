@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from caldoe.service import thesis_figures as tf
+from tests.texts import texts_overlap
 
 FIGURES = {f.name: f for f in tf.FIGURES}
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "figures"
@@ -133,35 +134,6 @@ def test_caldoe_figures_writes_every_figure(tmp_path: Path) -> None:
         assert json.loads((tmp_path / f"{name}.json").read_text()) == FIGURES[name].request
 
 
-def _texts_overlap(figure) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
-    """Pairs of drawn text boxes of a figure that overlap by more than a pixel: titles, axis
-    labels, legend entries and notes (tick labels aside: matplotlib's locators space those
-    within an axis, and the constrained layout keeps the axes apart)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.text import Text
-
-    canvas = FigureCanvasAgg(figure)
-    canvas.draw()
-    renderer = canvas.get_renderer()
-    ticks = {id(t) for ax in figure.axes for t in (*ax.get_xticklabels(), *ax.get_yticklabels())}
-    boxes = [
-        (t.get_text(), t.get_window_extent(renderer))
-        for t in figure.findobj(Text)
-        if t.get_visible()
-        and t.get_text().strip()
-        and id(t) not in ticks
-        and (t.axes is None or t.axes.get_visible())
-    ]
-    bad = []
-    for i, (ta, a) in enumerate(boxes):
-        for tb, b in boxes[i + 1 :]:
-            w = min(a.x1, b.x1) - max(a.x0, b.x0)
-            h = min(a.y1, b.y1) - max(a.y0, b.y0)
-            if w > 1 and h > 1:
-                bad.append((ta, tb))
-    return bad
-
-
 @pytest.mark.parametrize("name", SWEEPS)
 def test_a_figure_fits_a_page_its_texts_do_not_overlap_and_its_legend_is_readable(
     answers, name: str
@@ -171,7 +143,7 @@ def test_a_figure_fits_a_page_its_texts_do_not_overlap_and_its_legend_is_readabl
     fig = plots.sweep_figure(answers[name], FIGURES[name].printed)
     width, height = fig.get_size_inches()
     assert width <= 8.27 + 1e-9 and height <= 11.69 + 1e-9  # A4 portrait
-    assert not _texts_overlap(fig), _texts_overlap(fig)[:5]
+    assert not texts_overlap(fig), texts_overlap(fig)[:5]
     legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
     assert legends
     for legend in legends:
