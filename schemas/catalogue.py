@@ -46,6 +46,23 @@ class StudyInfo(BaseModel):
     lab: list[LabInfo] = Field(
         default_factory=list, description="Lab parameters with their defaults."
     )
+    instrument_fields: list[str] = Field(
+        default_factory=list,
+        description="The fields of the request's instrument that the study reads: the "
+        "resolution of each kind of reading it makes, and how they are read. Others are "
+        "accepted and ignored.",
+    )
+    reading_kinds: list[str] = Field(
+        default_factory=list,
+        description="The kinds of reading the study makes (azimuth, elevation, length, "
+        "encoder, load, lever, deflection): the keys of instrument.degrees_of_freedom it "
+        "reads.",
+    )
+    example: dict[str, Any] | None = Field(
+        None,
+        description="A request that analyzes as it stands (the study's examples/*.json, "
+        "without its study key).",
+    )
     request_schema: dict[str, Any] = Field(description="JSON Schema of the study's request.")
 
 

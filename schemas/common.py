@@ -17,10 +17,52 @@ STUDY_DOC = (
 )
 
 
-class Strict(BaseModel):
-    """Base of every wire model: unknown fields and NaN/infinite numbers are refused."""
+#: Unit suffixes of field names: the unit goes in its own column, not in the title.
+UNIT_SUFFIXES = ("_arcsec", "_deg", "_mm", "_Nm", "_N", "_kgm2", "_kg", "_s", "_percent")
+#: Words a field name abbreviates.
+_WORDS = {"min": "minimum", "max": "maximum", "std": "standard deviation", "com": "centre of mass"}
+#: Names whose title is not their words (a symbol said in words, a clearer phrase).
+_TITLES = {
+    "min_focus_distance_mm": "Minimum focusing distance",
+    "chi2_quantile": "Chi-square quantile",
+    "kappa": "Polyhedron multiplier kappa",
+    "num": "Points",
+    "samples": "Samples",
+    "max_iter": "Iterations per start",
+    "optimize_rest": "Optimize the rest after the limit",
+    "time_limit_s": "Time limit",
+    "link_length_mm": "Link length",
+    "dial_gauge_resolution_mm": "Dial-gauge resolution",
+    "length_accuracy_mm": "Ruler length accuracy",
+    "degrees_of_freedom": "Degrees of freedom",
+    "monte_carlo": "Monte Carlo",
+    "instrument": "Instrument",
+}
+#: Symbols kept as the thesis writes them (their description says what they are).
+_GREEK = {"alpha", "beta", "gamma", "theta", "sigma", "kappa", "phi", "xi"}
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+def field_title(name: str, _info: object = None) -> str:
+    """The title of a field: its words in sentence case without the unit suffix
+    (``min_mark_spacing_mm`` -> "Minimum mark spacing"), or the thesis's symbol as it
+    is (``X1``, ``gamma1``, ``R_p``, ``K_t``)."""
+    if name in _TITLES:
+        return _TITLES[name]
+    stem = next((name[: -len(u)] for u in UNIT_SUFFIXES if name.endswith(u)), name)
+    words = stem.split("_")
+    if any(not w.isalpha() or not w.islower() or len(w) < 3 or w in _GREEK for w in words):
+        return stem  # a symbol
+    text = " ".join(_WORDS.get(w, w) for w in words)
+    return text[0].upper() + text[1:]
+
+
+class Strict(BaseModel):
+    """Base of every wire model: unknown fields and NaN/infinite numbers are refused.
+    Each field's JSON Schema title is :func:`field_title` of its name (the page's label)."""
+
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, field_title_generator=field_title
+    )
 
 
 NonNegative = Annotated[float, Field(ge=0)]
@@ -31,6 +73,21 @@ LengthAccuracy = Annotated[float, Field(ge=0, le=1000)]
 #: A lab length or coordinate: within 1 km.
 Millimetres = Annotated[float, Field(ge=-1e6, le=1e6)]
 Probability = Annotated[float, Field(gt=0, lt=1)]
+
+
+#: The Instrument field that gives each kind of reading its resolution or accuracy: a
+#: study reads the fields of the kinds its observations are (the catalogue lists them).
+READING_FIELDS = {
+    "azimuth": "azimuth_resolution_arcsec",
+    "elevation": "elevation_resolution_arcsec",
+    "length": "length_accuracy_mm",
+    "encoder": "encoder_resolution_arcsec",
+    "load": "load_accuracy_N",
+    "lever": "lever_accuracy_mm",
+    "deflection": "dial_gauge_resolution_mm",
+}
+#: Instrument fields every study with readings reads.
+READING_RULES = ("distribution", "degrees_of_freedom")
 
 
 class Instrument(Strict):

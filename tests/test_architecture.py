@@ -76,6 +76,11 @@ def test_all_is_the_public_surface(name: str) -> None:
     assert set(mod.__all__) == public
 
 
+#: The repository's folders installed under the caldoe namespace (examples: the example
+#: requests, data read by the service).
+LAYERS = ("optim", "schemas", "service", "client", "examples")
+
+
 def test_every_subpackage_is_installed() -> None:
     """pyproject.toml lists the packages of the caldoe namespace by hand (the folders are
     mapped under it): a new folder with an ``__init__.py`` must be listed there too."""
@@ -84,10 +89,12 @@ def test_every_subpackage_is_installed() -> None:
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     folders = {
         "caldoe." + ".".join(p.parent.relative_to(ROOT).parts)
-        for layer in ("optim", "schemas", "service", "client")
+        for layer in LAYERS
         for p in (ROOT / layer).rglob("__init__.py")
     }
     assert folders | {"caldoe"} == set(config["packages"])
     assert config["package-dir"] == {"caldoe": "caldoe"} | {
-        f"caldoe.{layer}": layer for layer in ("optim", "schemas", "service", "client")
+        f"caldoe.{layer}": layer for layer in LAYERS
     }
+    # the example requests ship with the package (the page starts from them)
+    assert config["package-data"]["caldoe.examples"] == ["*.json"]

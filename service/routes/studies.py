@@ -12,14 +12,28 @@ from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import Response
 from pydantic import BaseModel
 
+from caldoe import examples
 from caldoe.optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
 from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
 from caldoe.schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
+from caldoe.schemas.common import READING_FIELDS, READING_RULES
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service import actions, figures
 from caldoe.service.deps import OwnerDep
 from caldoe.service.routes.pooled import run_figure, run_heavy, run_light
+
+
+def reading_kinds(study: Study) -> list[str]:
+    """The kinds of reading ``study``'s observations are (with its default options)."""
+    kinds = {o.kind for o in study.observations(study.options_from({}))}
+    return [kind for kind in READING_FIELDS if kind in kinds]
+
+
+def instrument_fields(study: Study) -> list[str]:
+    """The instrument fields ``study`` reads: one per kind of reading it makes, then how
+    readings are read."""
+    return [READING_FIELDS[kind] for kind in reading_kinds(study)] + list(READING_RULES)
 
 
 def study_info(study: Study) -> StudyInfo:
@@ -51,6 +65,9 @@ def study_info(study: Study) -> StudyInfo:
             LabInfo(name=p.name, unit=p.unit, description=p.description, default=p.default)
             for p in study.lab_parameters
         ],
+        instrument_fields=instrument_fields(study),
+        reading_kinds=reading_kinds(study),
+        example=examples.request(study.name),
         request_schema=REQUEST_MODELS[study.name].model_json_schema(),
     )
 
@@ -69,6 +86,7 @@ def analysis_study_info(study: AnalysisStudy) -> StudyInfo:
         title=study.title,
         reference=study.reference,
         actions=["analyze"],
+        example=examples.request(study.name),
         request_schema=REQUEST_MODELS[study.name].model_json_schema(),
     )
 
