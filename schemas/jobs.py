@@ -83,7 +83,9 @@ class ItemProgress(BaseModel):
 
     index: int = Field(description="Position of the item in the submitted batch.")
     id: str | None = Field(description="The item's client id.")
-    start: int = Field(description="Starts finished.")
+    start: int = Field(
+        description="Starts finished (0: the solver is built and the first start runs)."
+    )
     starts: int = Field(description="Starts planned.")
     best_objective: float | None = Field(description="Best objective so far (None: none yet).")
     elapsed_s: float = Field(description="Seconds since the item started.")

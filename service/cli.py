@@ -161,6 +161,8 @@ def _refuse(exc: RequestError) -> int:
 
 def progress_line(done: int, planned: int, best: float | None, elapsed_s: float) -> str:
     """One line of a multistart's progress, as ``caldoe optimize`` prints it."""
+    if done == 0:
+        return f"caldoe: solver ready, {planned} starts planned, {elapsed_s:.1f} s"
     value = "none converged yet" if best is None else f"best objective {best:.6g}"
     return f"caldoe: start {done} of {planned}, {value}, {elapsed_s:.1f} s"
 

@@ -414,6 +414,8 @@ def _multistart(
     iterations = 0
     stop_reason = "every start ran"
     measure_at = 1 if len(starts) > 1 else 0
+    if settings.on_start is not None:  # the solver is built: the starts begin
+        settings.on_start(0, len(starts), None, time.perf_counter() - t_begin)
     for i, z0 in enumerate(starts):
         start_api = _api(study, z0 * nlp.scale)
         if time.perf_counter() - t_begin > settings.time_limit_s or (outcomes and budget.expired()):

@@ -75,8 +75,9 @@ class DesignSettings:
     on_start: Callable[[int, int, float | None, float], None] | None = field(
         default=None, compare=False
     )
-    """Called after each start with (starts done, starts planned, best objective so far or
-    None, seconds elapsed): progress for a terminal or a job."""
+    """Called once the solver is built (starts done 0) and after each start with (starts
+    done, starts planned, best objective so far or None, seconds elapsed): progress for a
+    terminal or a job."""
 
     compiled: bool = False
     """Run the NLP's derivatives as compiled C (needs a C compiler; built once per structure

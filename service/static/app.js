@@ -5,7 +5,47 @@
 
 const $ = (id) => document.getElementById(id);
 const SVG_NS = "http://www.w3.org/2000/svg";
-const state = { catalogue: [], study: null, schema: null, fields: [], answer: null, defaults: {}, units: {}, bounds: {} };
+const state = { catalogue: [], study: null, schema: null, fields: [], answer: null, defaults: {}, units: {}, bounds: {}, help: {} };
+/** Instrument fields each study reads (the catalogue's instrument_fields), by the path of
+ *  the request that holds the instrument: "" for the study's own, "precalibration" for a
+ *  chained pre-calibration's. */
+function studyAt(path) {
+  const holder = path.split(".").slice(0, -1).join(".");
+  return holder === "" ? state.study : state.catalogue.find((s) => s.name === holder.split(".").pop());
+}
+function instrumentFieldsAt(path) {
+  const study = studyAt(path);
+  return study && study.instrument_fields && study.instrument_fields.length ? study.instrument_fields : null;
+}
+/** The kinds of reading of the study whose instrument holds `path` (…instrument.degrees_of_freedom). */
+function readingKindsAt(path) {
+  const study = studyAt(path.split(".").slice(0, -1).join("."));
+  return study && study.reading_kinds && study.reading_kinds.length ? study.reading_kinds : null;
+}
+const ABBREVIATIONS = new Set(["Fig", "fig", "eq", "Eq", "e.g", "i.e", "cf", "etc", "vs", "No", "approx"]);
+/** The first sentence of a description (the line shown under a field): up to the first
+ *  full stop or semicolon outside brackets that ends no abbreviation ("Fig.", "eq."). */
+function firstSentence(text) {
+  const line = (text || "").split("\n")[0];
+  let depth = 0;
+  for (let i = 0; i < line.length; i++) {
+    const c = line[i];
+    if (c === "(" || c === "[") depth++;
+    else if (c === ")" || c === "]") depth = Math.max(depth - 1, 0);
+    else if (depth === 0 && (c === "." || c === ";") && (i + 1 === line.length || line[i + 1] === " ")) {
+      const word = /([A-Za-z.]+)$/.exec(line.slice(0, i));
+      if (c === "." && word && ABBREVIATIONS.has(word[1])) continue;
+      return line.slice(0, i);
+    }
+  }
+  return line.replace(/[.;]$/, "");
+}
+/** A field's label: its schema title, or its name in words. */
+function titleOf(s, name) {
+  if (s.title && s.title !== s.$defTitle) return s.title;
+  const words = name.replace(/_(mm|arcsec|deg|N|Nm|s|kg|kgm2|percent)$/, "").replace(/_/g, " ");
+  return words.charAt(0).toUpperCase() + words.slice(1);
+}
 
 // -- numbers as a metrologist reads them (the rules of caldoe.service.display) -------------
 
@@ -22,11 +62,12 @@ function roundTo(x, places) {
   return Math.round(x * f) / f;
 }
 function fixed(x, places) { return places > 0 ? x.toFixed(places) : String(Math.round(x)); }
-/** A value to `places` decimals; one that rounds to zero is "0" (zero by geometry). */
+/** A value to `places` decimals; one that rounds to zero is zero to those places
+ *  ("0.0000": zero by geometry, shown as precisely as its uncertainty allows). */
 function rounded(value, places) {
   if (!isFinite(value)) return String(value);
   const r = roundTo(value, places);
-  return r === 0 ? "0" : fixed(r, places);
+  return fixed(r === 0 ? 0 : r, places);
 }
 function valueWithUncertainty(value, u) { return rounded(value, significant(u).places); }
 /** An uncertainty as it is read: angles in arc-seconds beside degrees, lengths under 1 mm
@@ -67,9 +108,9 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 function resolve(schema) {
   let s = schema || {};
   if (!s.$ref) return s;
-  const { description, default: dflt } = s;
+  const { description, default: dflt, title } = s;
   while (s.$ref) s = state.schema.$defs[s.$ref.split("/").pop()];
-  const out = Object.assign({}, s);
+  const out = Object.assign({}, s, { $defTitle: s.title, title: title });
   if (description) out.description = description;
   if (dflt !== undefined) out.default = dflt;
   return out;
@@ -80,7 +121,7 @@ function unwrap(schema) {
   if (!s.anyOf) return { schema: s, nullable: false };
   const branches = s.anyOf.map(resolve).filter((b) => b.type !== "null");
   const nullable = branches.length < s.anyOf.length;
-  const merged = (b) => Object.assign({}, b, { description: s.description || b.description, default: s.default });
+  const merged = (b) => Object.assign({}, b, { description: s.description || b.description, default: s.default, title: s.title || b.title });
   if (branches.length === 1) return { schema: merged(branches[0]), nullable };
   const simple = branches.find((b) => ["number", "integer", "string", "boolean"].includes(b.type));
   if (simple && (s.default === undefined || typeof s.default !== "object")) return { schema: merged(simple), nullable, json: false };
@@ -99,89 +140,77 @@ function errorSlot(path) { return el("div", { class: "field-error", "data-error-
 function unitOf(path, schema) {
   const info = state.units[path];
   if (info) return info;
-  const m = /_(mm|arcsec|deg|N|s|percent)$/.exec(path.split(".").pop());
+  const m = /_(mm|arcsec|deg|N|Nm|s|kg|kgm2|percent)$/.exec(path.split(".").pop());
   return m ? m[1] : "";
 }
+/** A number field's bounds in words ("0 to 3600"), from its schema. */
+function rangeOf(s) {
+  const lo = s.minimum ?? s.exclusiveMinimum, hi = s.maximum ?? s.exclusiveMaximum;
+  const f = (x) => (Math.abs(x) >= 1e5 ? x.toExponential(0) : String(x));
+  if (lo !== undefined && hi !== undefined) return `${s.exclusiveMinimum !== undefined ? ">" : ""}${f(lo)} to ${s.exclusiveMaximum !== undefined ? "<" : ""}${f(hi)}`;
+  if (lo !== undefined) return `${s.exclusiveMinimum !== undefined ? ">" : "≥"} ${f(lo)}`;
+  if (hi !== undefined) return `${s.exclusiveMaximum !== undefined ? "<" : "≤"} ${f(hi)}`;
+  return "";
+}
 
-/** A widget for `schema` at `path`: {node, get()} where get() gives the value or undefined. */
+/** A widget for `schema` at `path`: {node, get()} where get() gives the value or undefined.
+ *  `fallback` is the study's example value at `path` (it wins over the schema default, so
+ *  every study's starting form analyzes as it stands). */
 function widget(name, schema, path, fallback, depth) {
   const { schema: s, nullable, json } = unwrap(schema);
-  const def = s.default ?? fallback ?? state.defaults[path];
-  const help = s.description || "";
-  const label = el("label", { for: `f-${path}`, title: help, text: name });
-  const unit = unitOf(path, s);
-  if (!json && s.type === "object" && s.properties && depth < 4) {
-    const box = el("fieldset", { "data-path": path });
-    const legend = el("legend", {});
-    let toggle = null;
-    if (nullable && (def === null || def === undefined)) {
-      toggle = el("input", { type: "checkbox", id: `f-${path}`, "data-include": path });
-      legend.append(el("label", {}, toggle, ` ${name}`));
-      box.classList.add("off");
-      toggle.addEventListener("change", () => box.classList.toggle("off", !toggle.checked));
-    } else legend.textContent = name;
-    box.append(legend);
-    if (help) box.append(el("div", { class: "note", text: help.split("\n")[0] }));
-    box.append(errorSlot(path));
-    const parts = [];
-    const defaults = def && typeof def === "object" ? def : {};
-    for (const [key, sub] of Object.entries(s.properties)) {
-      if (key === "study") continue;
-      const w = widget(key, sub, `${path}.${key}`, defaults[key], depth + 1);
-      parts.push([key, w]);
-      box.append(w.node);
-    }
-    return {
-      node: box,
-      get() {
-        if (toggle && !toggle.checked) return undefined;
-        const out = {};
-        for (const [key, w] of parts) { const v = w.get(); if (v !== undefined) out[key] = v; }
-        return out;
-      },
-    };
-  }
-  const row = el("div", { class: "field" });
+  const def = fallback !== undefined ? fallback : s.default ?? state.defaults[path];
+  const help = s.description || state.help[path] || "";
+  const title = titleOf(s, name);
+  if (!json && s.type === "object" && s.properties && depth < 4) return group(name, title, s, path, def, nullable, help, depth);
+  if (path.endsWith("sweep.axes")) return axesChooser(path, def);
+  const row = el("div", { class: "field", "data-field": path });
+  const label = el("label", { for: `f-${path}`, title: help, text: title });
   const slot = errorSlot(path);
+  let unit = unitOf(path, s);
   row.append(label);
   let get;
+  let control;
   // a map's keys: its schema's names, or the study's estimates for objective weights
-  const names = (s.propertyNames && s.propertyNames.enum) || (path.endsWith("weights") ? state.study.estimates.map((q) => q.name) : null);
+  let names = (s.propertyNames && s.propertyNames.enum) || (path.endsWith("weights") ? state.study.estimates.map((q) => q.name) : null);
+  const kinds = path.endsWith("instrument.degrees_of_freedom") ? readingKindsAt(path) : null;
+  if (names && kinds) names = names.filter((n) => kinds.includes(n)); // the readings it makes
   const ap = s.additionalProperties && resolve(s.additionalProperties);
   if (!json && s.type === "array" && s.items && resolve(s.items).enum) {
     // a list of names: one checkbox each (free variables: all ticked is the default)
     const options = resolve(s.items).enum;
     const chosen = Array.isArray(def) ? def : options;
-    const box = el("div", { class: "checks", id: `f-${path}`, "data-path": path });
+    control = el("div", { class: "checks", id: `f-${path}`, "data-path": path });
     const boxes = options.map((o) => {
       const c = el("input", { type: "checkbox", value: o, "data-path": `${path}.${o}` });
       c.checked = chosen.includes(o);
-      box.append(el("label", {}, c, ` ${o}`));
+      control.append(el("label", {}, c, ` ${o}`));
       return c;
     });
-    row.append(box);
     get = () => {
       const v = boxes.filter((c) => c.checked).map((c) => c.value);
       return nullable && v.length === options.length ? undefined : v; // all: the default
     };
   } else if (!json && s.type === "object" && names && ap && (ap.type === "number" || (ap.type === "array" && ap.prefixItems))) {
-    // a map of names to a number or a [low, high] pair (per-variable bounds)
-    const box = el("div", { id: `f-${path}`, "data-path": path });
+    // a map of names to a number or a [low, high] pair (per-variable bounds), each with
+    // the unit of the set-up variable it names
+    control = el("div", { id: `f-${path}`, "data-path": path, class: "pairs" });
     const inputs = [];
     const defaults = def && typeof def === "object" ? def : {};
     for (const n of names) {
       const hint = state.bounds[`${path}.${n}`] || defaults[n];
-      const pair = el("div", { class: "pair" }, el("span", { class: "unit", text: `${n}` }));
+      const pair = el("div", { class: `pair${ap.type === "number" ? " single" : ""}` }, el("span", { class: "key", text: `${n}` }));
       const cells = (ap.type === "number" ? [0] : [0, 1]).map((i) => {
         const input = el("input", { type: "number", step: "any", "data-path": `${path}.${n}`, placeholder: hint !== undefined ? String(Array.isArray(hint) ? hint[i] : hint) : "" });
         if (defaults[n] !== undefined) input.value = Array.isArray(defaults[n]) ? defaults[n][i] : defaults[n];
         pair.append(input);
         return input;
       });
-      box.append(pair, errorSlot(`${path}.${n}`));
+      const u = ap.type === "number" ? "" : state.units[`setup.${n}`] || "";
+      pair.append(el("span", { class: "unit", text: u }));
+      control.append(pair, errorSlot(`${path}.${n}`));
       inputs.push([n, cells]);
     }
-    row.append(box);
+    unit = "";
     get = () => {
       const out = {};
       for (const [n, cells] of inputs) {
@@ -194,47 +223,131 @@ function widget(name, schema, path, fallback, depth) {
     };
   } else if (!json && (s.enum || s.const !== undefined)) {
     const options = s.enum || [s.const];
-    const select = el("select", { id: `f-${path}`, "data-path": path });
-    if (nullable) select.append(el("option", { value: "", text: "(none)" }));
-    for (const o of options) select.append(el("option", { value: JSON.stringify(o), text: String(o) }));
-    if (def !== undefined && def !== null) select.value = JSON.stringify(def);
-    row.append(select);
-    get = () => (select.value === "" ? undefined : JSON.parse(select.value));
+    control = el("select", { id: `f-${path}`, "data-path": path });
+    if (nullable) control.append(el("option", { value: "", text: "(default)" }));
+    for (const o of options) control.append(el("option", { value: JSON.stringify(o), text: String(o) }));
+    if (def !== undefined && def !== null) control.value = JSON.stringify(def);
+    get = () => (control.value === "" ? undefined : JSON.parse(control.value));
   } else if (!json && s.type === "boolean") {
-    const c = el("input", { type: "checkbox", id: `f-${path}`, "data-path": path });
-    c.checked = Boolean(def);
-    row.append(c);
-    get = () => c.checked;
+    control = el("input", { type: "checkbox", id: `f-${path}`, "data-path": path });
+    control.checked = Boolean(def);
+    get = () => control.checked;
   } else if (!json && (s.type === "number" || s.type === "integer")) {
-    const input = el("input", {
+    control = el("input", {
       type: "number", id: `f-${path}`, "data-path": path, step: s.type === "integer" ? "1" : "any",
       min: s.minimum ?? s.exclusiveMinimum, max: s.maximum ?? s.exclusiveMaximum, title: help,
     });
-    if (def !== undefined && def !== null) input.value = def;
-    const wrap = el("div", { class: "pair" }, input, unit ? el("span", { class: "unit", text: unit }) : null);
-    row.append(wrap);
-    get = () => (input.value.trim() === "" ? undefined : Number(input.value));
+    if (def !== undefined && def !== null) control.value = def;
+    const range = rangeOf(s);
+    if (range) control.placeholder = range;
+    get = () => (control.value.trim() === "" ? undefined : Number(control.value));
   } else if (!json && s.type === "string") {
-    const input = el("input", { type: "text", id: `f-${path}`, "data-path": path });
-    if (def !== undefined && def !== null) input.value = def;
-    row.append(input);
-    get = () => (input.value === "" ? undefined : input.value);
+    control = el("input", { type: "text", id: `f-${path}`, "data-path": path });
+    if (def !== undefined && def !== null) control.value = def;
+    get = () => (control.value === "" ? undefined : control.value);
   } else {
     // anything richer (lists of objects, matrices): JSON, checked as it is read
-    const area = el("textarea", { id: `f-${path}`, "data-path": path, placeholder: "JSON" });
-    if (def !== undefined && def !== null) area.value = JSON.stringify(def);
-    else if (path === "sweep.axes") area.value = JSON.stringify(exampleAxis());
-    row.append(area);
+    control = el("textarea", { id: `f-${path}`, "data-path": path, placeholder: "JSON" });
+    if (def !== undefined && def !== null) control.value = JSON.stringify(def);
     get = () => {
-      const text = area.value.trim();
+      const text = control.value.trim();
       if (text === "") return undefined;
       try { return JSON.parse(text); } catch (e) {
         throw Object.assign(new Error("not JSON"), { errors: [{ loc: path.split("."), msg: `not valid JSON: ${e.message}` }] });
       }
     };
   }
+  if (control.classList.contains("pairs")) row.append(control); // each pair has its unit
+  else row.append(control, el("span", { class: "unit", "data-unit-for": path, text: unit }));
+  const line = firstSentence(help);
+  if (line) row.append(el("div", { class: "hint", title: help, text: line.length > 150 ? `${line.slice(0, 140).replace(/\s\S*$/, "")} …` : line }));
   row.append(slot);
   return { node: row, get };
+}
+
+/** An object's fields in a fieldset; an optional one (null by default) gets a checkbox
+ *  that includes it, ticked when the study's example gives it. */
+function group(name, title, s, path, def, nullable, help, depth) {
+  const box = el("fieldset", { "data-path": path });
+  const legend = el("legend", {});
+  let toggle = null;
+  if (nullable) {
+    toggle = el("input", { type: "checkbox", id: `f-${path}`, "data-include": path });
+    toggle.checked = def !== null && def !== undefined;
+    legend.append(el("label", {}, toggle, ` ${title}`));
+    box.classList.toggle("off", !toggle.checked);
+    toggle.addEventListener("change", () => box.classList.toggle("off", !toggle.checked));
+  } else legend.textContent = title;
+  box.append(legend);
+  if (help) box.append(el("div", { class: "note", text: firstSentence(help) }));
+  box.append(errorSlot(path));
+  const parts = [];
+  const defaults = def && typeof def === "object" ? def : {};
+  const reads = name === "instrument" ? instrumentFieldsAt(path) : null;
+  for (const [key, sub] of Object.entries(s.properties)) {
+    if (key === "study") continue;
+    if (reads && !reads.includes(key)) continue; // a field this study never reads
+    const w = widget(key, sub, `${path}.${key}`, defaults[key], depth + 1);
+    parts.push([key, w]);
+    box.append(w.node);
+  }
+  return {
+    node: box,
+    get() {
+      if (toggle && !toggle.checked) return undefined;
+      const out = {};
+      for (const [key, w] of parts) { const v = w.get(); if (v !== undefined) out[key] = v; }
+      return out;
+    },
+  };
+}
+
+/** The sweep's axes: one or two set-up variables, each from start to stop in a number of
+ *  points, chosen from the study's set-up (the free ones first). */
+function axesChooser(path, def) {
+  const box = el("div", { class: "axes", "data-path": path, id: `f-${path}` });
+  const rows = [];
+  const variables = state.study.setup;
+  const unitText = (n) => (variables.find((v) => v.name === n) || {}).unit || "";
+  const addRow = (axis) => {
+    const i = rows.length;
+    const select = el("select", { "data-axis": i, "data-part": "name" });
+    for (const v of variables) select.append(el("option", { value: v.name, text: v.name, title: v.description }));
+    select.value = axis.name;
+    const number = (part, value, step) => {
+      const input = el("input", { type: "number", step, "data-axis": i, "data-part": part, value: value ?? "" });
+      return input;
+    };
+    const start = number("start", axis.start, "any"), stop = number("stop", axis.stop, "any"), num = number("num", axis.num ?? 21, "1");
+    const unit = el("span", { class: "unit", text: unitText(axis.name) });
+    select.addEventListener("change", () => {
+      const v = variables.find((x) => x.name === select.value);
+      unit.textContent = unitText(select.value);
+      if (v && v.bounds) { start.value = v.bounds[0]; stop.value = v.bounds[1]; }
+    });
+    const row = el("div", { class: "axis-row", "data-axis": i },
+      select, el("span", { text: "from" }), start, el("span", { text: "to" }), stop, unit, el("span", { text: "in" }), num, el("span", { text: "points" }));
+    box.insertBefore(row, add);
+    box.insertBefore(errorSlot(`${path}.${i}`), add);
+    rows.push({ row, select, start, stop, num });
+    add.hidden = rows.length >= 2;
+  };
+  const add = el("button", { type: "button", class: "small", "data-add-axis": "true", text: "add a second axis (a grid)" });
+  box.append(add);
+  add.addEventListener("click", () => {
+    const used = rows.map((r) => r.select.value);
+    const v = variables.find((x) => !used.includes(x.name)) || variables[0];
+    addRow({ name: v.name, start: v.bounds[0], stop: v.bounds[1], num: 11 });
+    showRequest();
+  });
+  const initial = Array.isArray(def) && def.length ? def : exampleAxis();
+  for (const axis of initial) addRow(axis);
+  const node = el("div", { class: "field wide", "data-field": path },
+    el("label", { for: `f-${path}`, text: "Axes", title: "One variable, or two on a grid" }), box, errorSlot(path));
+  return {
+    node,
+    get: () => rows.map((r) => ({ name: r.select.value, start: Number(r.start.value), stop: Number(r.stop.value), num: Number(r.num.value) })),
+  };
 }
 
 /** A first sweep to edit: the first set-up variable over its bounds, 21 points. */
@@ -251,12 +364,15 @@ function buildForm() {
   state.units = {};
   state.bounds = {};
   state.defaults = {}; // the catalogue's defaults, where the schema says null ("default")
+  state.help = {}; // the catalogue's descriptions, where the schema has none
   for (const v of info.setup) {
+    state.help[`setup.${v.name}`] = v.description;
     state.units[`setup.${v.name}`] = v.unit;
     state.defaults[`setup.${v.name}`] = v.default;
     if (v.bounds) state.bounds[`bounds.${v.name}`] = v.bounds;
   }
   for (const p of info.lab) {
+    state.help[`lab.${p.name}`] = p.description;
     state.units[`lab.${p.name}`] = p.unit;
     state.defaults[`lab.${p.name}`] = p.default;
   }
@@ -266,7 +382,7 @@ function buildForm() {
   const props = Object.keys(state.schema.properties).filter((k) => k !== "study");
   props.sort((a, b) => (order.indexOf(a) + 100 * (order.indexOf(a) < 0)) - (order.indexOf(b) + 100 * (order.indexOf(b) < 0)));
   state.fields = props.map((key) => {
-    const w = widget(key, state.schema.properties[key], key, undefined, 0);
+    const w = widget(key, state.schema.properties[key], key, (info.example || {})[key], 0);
     form.append(w.node);
     return [key, w];
   });
@@ -324,6 +440,30 @@ function showErrors(err, general = $("form-error"), prefix = 0) {
 
 function busy(on) { for (const b of document.querySelectorAll(".actions button")) b.disabled = on; }
 
+/** What the page is waiting for, beside the buttons, with the seconds it has waited:
+ *  `phase` (data-phase, for tests) and a sentence; null clears it. */
+const activity = { t0: 0, timer: null, text: "" };
+function doing(phase, text) {
+  const box = $("activity");
+  if (phase === null) {
+    clearInterval(activity.timer);
+    activity.timer = null;
+    box.hidden = true;
+    box.dataset.phase = "";
+    return;
+  }
+  const paint = () => { $("activity-text").textContent = `${activity.text} (${((performance.now() - activity.t0) / 1000).toFixed(0)} s)`; };
+  if (!activity.timer) { activity.t0 = performance.now(); activity.timer = setInterval(paint, 500); }
+  activity.text = text;
+  box.dataset.phase = phase;
+  box.hidden = false;
+  paint();
+}
+function pointsOf(body) {
+  const axes = (body.sweep && body.sweep.axes) || [];
+  return axes.reduce((n, a) => n * (a.values ? a.values.length : a.num || 1), 1);
+}
+
 async function run(action) {
   clearErrors();
   let body;
@@ -332,11 +472,14 @@ async function run(action) {
   try {
     let answer;
     if (action === "optimize") answer = await optimizeAsJob(body);
-    else answer = await api(`/v1/studies/${state.study.name}/${action}`, { method: "POST", json: body });
+    else {
+      doing(action, action === "sweep" ? `computing the sweep's ${pointsOf(body)} points in a worker process` : "analyzing in a worker process");
+      answer = await api(`/v1/studies/${state.study.name}/${action}`, { method: "POST", json: body });
+    }
     await showAnswer(answer, action);
   } catch (e) {
     showErrors(e, $("form-error"), e.fromJob ? 2 : 0);
-  } finally { busy(false); }
+  } finally { busy(false); doing(null); }
 }
 
 /** optimize as a one-item job, so its progress can be watched start by start. */
@@ -346,15 +489,25 @@ async function optimizeAsJob(body) {
   try { job = await api("/v1/jobs", { method: "POST", json: { requests: [item] } }); } catch (e) { e.fromJob = true; throw e; }
   $("job-progress").hidden = false;
   $("job-status").textContent = "queued";
+  doing("queued", "waiting for a free worker");
   try {
     for (;;) {
       job = await api(`/v1/jobs/${job.id}`);
       const running = job.running && job.running[0];
-      if (running) {
+      if (running && running.start === 0) {
+        $("job-bar").max = running.starts;
+        $("job-bar").value = 0;
+        $("job-status").textContent = `solver ready: start 1 of ${running.starts} running`;
+        doing("starts", `solver built; start 1 of ${running.starts} running`);
+      } else if (running) {
         $("job-bar").max = running.starts;
         $("job-bar").value = running.start;
         const best = running.best_objective === null ? "none converged yet" : `best objective ${g(running.best_objective, 6)}`;
         $("job-status").textContent = `start ${running.start} of ${running.starts}, ${best}, ${running.elapsed_s.toFixed(1)} s`;
+        doing("starts", `start ${running.start} of ${running.starts} done, ${best}`);
+      } else if (job.status === "running") {
+        $("job-status").textContent = "building the solver";
+        doing("building", "building the solver: loading the engine and deriving the problem (the first request of a kind compiles it)");
       } else $("job-status").textContent = job.status;
       if (job.status === "done" || job.status === "cancelled") break;
       await sleep(250);
@@ -381,26 +534,34 @@ async function showAnswer(a, action) {
   $("answer-download").href = URL.createObjectURL(blob);
   $("answer-download").download = `${a.study}-${action}.json`;
   $("warnings").replaceChildren(...(a.warnings || []).map((w) => el("p", { class: "warning", text: `⚠ ${w}` })));
-  const isDesign = a.solver !== undefined;
+  const isDesign = isSetupDesign(a);
+  const own = !a.estimates || !a.covariance; // a study with its own answer: the JSON below
   $("summary").textContent = isDesign
     ? `${a.study}: ${a.status}; objective ${g(a.initial_objective_value, 6)} at the request's set-up, ${g(a.objective_value, 6)} at the optimum (${a.solver.method}, ${a.solver.starts.length} of ${a.solver.starts_planned} starts: ${a.solver.stop_reason})`
-    : action === "sweep" ? `${a.study} sweep: ${a.message || ""}` : `${a.study}: analysis of the set-up (${a.estimator || ""})`;
+    : action === "sweep" ? `${a.study} sweep: ${a.message || ""}`
+    : own ? `${a.study}: ${[a.status, a.message].filter(Boolean).join(": ") || "done"}. The whole answer is under "The answer as JSON" below.`
+    : `${a.study}: analysis of the set-up (${a.estimator || ""})`;
+  $("raw-block").open = own && action !== "sweep";
   for (const id of ["setup-block", "budget-block", "plan-block", "ellipses-block", "mc-block", "constraints-block", "sweep-block"]) $(id).hidden = true;
   $("estimates").replaceChildren();
+  $("estimates-block").hidden = true;
   if (action === "sweep") { await showSweep(a); return; }
   if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
+  $("estimates-block").hidden = false;
   showEstimates(a);
   showSetup(a);
   showBudget(a);
   showConstraints(a);
   showEllipses(a);
   showMonteCarlo(a);
+  doing("drawing", "drawing the lab plan");
   await showPlan(a);
 }
 
 function showEstimates(a) {
   const coverage = Object.values(a.estimates)[0].coverage;
-  const head = el("tr", {}, ...["estimate", "value", "unit", "worst case", "standard u", `expanded U (p = ${coverage})`].map((h) => el("th", { text: h })));
+  const head = el("tr", {}, ...["estimate", "value", "unit", "worst case", "standard u", `expanded U (p = ${coverage})`, "what it is"].map((h) => el("th", { text: h })));
+  const meaning = Object.fromEntries(state.study.estimates.map((q) => [q.name, q.description]));
   const rows = Object.entries(a.estimates).map(([name, e]) => {
     const cell = (x, measure) => {
       const f = formatUncertainty(x, e.unit);
@@ -410,16 +571,19 @@ function showEstimates(a) {
       el("td", { text: name }),
       el("td", { text: valueWithUncertainty(e.value, e.standard_uncertainty), title: String(e.value), "data-measure": "value" }),
       el("td", { text: e.unit }),
-      cell(e.worst_case, "worst_case"), cell(e.standard_uncertainty, "standard_uncertainty"), cell(e.expanded_uncertainty, "expanded_uncertainty"));
+      cell(e.worst_case, "worst_case"), cell(e.standard_uncertainty, "standard_uncertainty"), cell(e.expanded_uncertainty, "expanded_uncertainty"),
+      el("td", { class: "what", text: meaning[name] || "" }));
   });
   $("estimates").replaceChildren(head, ...rows);
 }
 
 function setupText(x, unit) { return rounded(x, unit === "deg" ? 5 : 3); }
+/** An optimize answer of a set-up study (its solver lists the multistart's starts). */
+function isSetupDesign(a) { return Boolean(a.solver && Array.isArray(a.solver.starts)); }
 function showSetup(a) {
   $("setup-block").hidden = false;
   const units = Object.fromEntries(state.study.setup.map((v) => [v.name, v.unit]));
-  const design = a.solver !== undefined;
+  const design = isSetupDesign(a);
   const head = el("tr", {}, ...(design ? ["variable", "initial", "optimal", "unit", ""] : ["variable", "value", "unit"]).map((h) => el("th", { text: h })));
   const rows = Object.entries(a.setup).map(([k, v]) => el("tr", { "data-variable": k },
     el("td", { text: k }),
@@ -450,7 +614,7 @@ function showBudget(a) {
 
 function showConstraints(a) {
   const list = a.active_constraints || [];
-  if (!a.solver) return;
+  if (!isSetupDesign(a)) return;
   $("constraints-block").hidden = false;
   const obj = g(a.objective_value, 5);
   const items = list.map((c) => {
@@ -603,6 +767,8 @@ function showMonteCarlo(a) {
 
 async function showSweep(a) {
   $("sweep-block").hidden = false;
+  $("sweep-figure").replaceChildren(el("p", { class: "note", text: "drawing the figure…" }));
+  doing("drawing", "drawing the sweep figure");
   try {
     const picture = await api("/v1/figures/sweep", { method: "POST", json: a });
     const holder = el("div");

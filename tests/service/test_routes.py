@@ -362,7 +362,8 @@ def test_a_running_optimize_item_reports_its_starts(client: TestClient) -> None:
     assert seen, "no progress was reported while the item ran"
     assert all(p["id"] == "long" and p["starts"] == 200 for p in seen)
     starts = [p["start"] for p in seen]
-    assert starts == sorted(starts) and 1 <= starts[0] < 200
+    # start 0: the solver is built and the starts begin (the page says so)
+    assert starts == sorted(starts) and 0 <= starts[0] < 200 and starts[-1] >= 1
     assert body["status"] == "done" and body["running"] == []
 
 

@@ -105,8 +105,10 @@ def test_progress_is_reported_after_every_start() -> None:
             starts=4, agree=0, on_start=lambda k, n, b, t: seen.append((k, n, b))
         ),
     )
-    assert [k for k, _, _ in seen] == [1, 2, 3, 4] and {n for _, n, _ in seen} == {4}
-    bests = [b for _, _, b in seen]
+    # once when the solver is built (none done), then after each start
+    assert [k for k, _, _ in seen] == [0, 1, 2, 3, 4] and {n for _, n, _ in seen} == {4}
+    assert seen[0][2] is None
+    bests = [b for _, _, b in seen[1:]]
     assert all(b is not None for b in bests) and bests == sorted(bests, reverse=True)
 
 
