@@ -34,8 +34,12 @@ class JointOrientationSetup(Strict):
 
 
 class JointOrientationLab(Strict):
-    min_focus_distance_mm: Millimetres | None = Field(None, ge=0, description="Default 1400.")
-    min_intersection_angle_deg: float | None = Field(None, ge=0, lt=180, description="10.")
+    min_focus_distance_mm: Millimetres | None = Field(
+        None, ge=0, description="Smallest distance from either theodolite (default 1400)."
+    )
+    min_intersection_angle_deg: float | None = Field(
+        None, ge=0, lt=180, description="Smallest angle at a sighted point (default 10)."
+    )
 
 
 class JointOrientationRequest(Chained):

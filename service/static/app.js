@@ -657,6 +657,8 @@ async function showPlan(a) {
   const py = (y) => H - oy - (y - y0) * scale; // Y up, as in the thesis's figures
   const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "plan", "data-px-per-mm": scale });
   root.append(svg("rect", { x: 0, y: 0, width: W, height: H, fill: "#fff", stroke: "none" }));
+  $("plan").replaceChildren(root); // in the page first, so its labels can be measured
+  const labels = [];
   for (const layer of plan.layers) {
     const gl = svg("g", { class: layer.name, "data-layer": layer.name });
     for (const c of layer.circles) gl.append(svg("circle", { class: c.kind, cx: px(c.x), cy: py(c.y), r: c.r * scale, "data-about": c.about }));
@@ -667,12 +669,14 @@ async function showPlan(a) {
         gl.append(svg("polygon", { points: `${cx},${cy - 7} ${cx - 6},${cy + 5} ${cx + 6},${cy + 5}`, opacity: 0.35 }));
       }
       gl.append(svg("circle", { class: `point ${p.kind}`, cx, cy, r: p.kind === "target" ? 2.5 : 3.5, "data-name": p.name, "data-kind": p.kind }));
-      const t = svg("text", { x: cx + 6, y: cy - 6 });
+      const t = svg("text", { x: cx + 6, y: cy - 6, "data-label": p.name, "dominant-baseline": "hanging" });
       t.textContent = p.name;
       gl.append(t);
+      labels.push({ t, cx, cy, layer: gl });
     }
     root.append(gl);
   }
+  placeLabels(labels);
   // a scale bar: a round length near a fifth of the width
   const target = (W / 5) / scale;
   const bar = Math.pow(10, Math.floor(Math.log10(target))) * [1, 2, 5].reduce((b, m) => (m * Math.pow(10, Math.floor(Math.log10(target))) <= target ? m : b), 1);
@@ -680,9 +684,44 @@ async function showPlan(a) {
   const label = svg("text", { x: 12, y: H - 17 });
   label.textContent = `${bar} mm`;
   root.append(label);
-  $("plan").replaceChildren(root);
   const two = plan.layers.length > 1;
   $("plan-legend").textContent = `${plan.frame}, ${g(1 / scale, 3)} mm per pixel. ${two ? "Grey: the request's set-up; blue: the optimum. " : ""}Triangles: theodolites; dashed: the minimum focusing distance; thin lines: sight lines.`;
+}
+
+/** Each label beside its point where it meets no other label and no point: greedily, on
+ *  rings of growing distance (px), the nearest free place first, with a thin leader line
+ *  when it had to move off its point (the rule of service.plots._place_labels). */
+function placeLabels(labels) {
+  const taken = labels.map((l) => [l.cx - 4, l.cy - 4, l.cx + 4, l.cy + 4]);
+  const rings = [4, 9, 15, 22, 31, 42, 56];
+  const free = (b) => taken.every((o) => b[2] <= o[0] || o[2] <= b[0] || b[3] <= o[1] || o[3] <= b[1]);
+  for (const l of labels) {
+    const size = l.t.getBBox();
+    const w = size.width + 2, h = size.height + 1;
+    let best = null;
+    for (const r of rings) {
+      for (let k = 0; k < 16 && !best; k++) {
+        const a = Math.PI / 4 + (2 * Math.PI * k) / 16; // up-right first
+        const dx = r * Math.cos(a), dy = -r * Math.sin(a); // the page's y runs down
+        const x0 = l.cx + dx - (dx > 0.3 * r ? 0 : dx < -0.3 * r ? w : w / 2);
+        const y0 = l.cy + dy - (dy < -0.3 * r ? h : dy > 0.3 * r ? 0 : h / 2);
+        const box = [x0, y0, x0 + w, y0 + h];
+        if (free(box)) best = { box, r };
+      }
+      if (best) break;
+    }
+    if (!best) {
+      const r = rings[rings.length - 1];
+      best = { box: [l.cx + r * 0.7, l.cy - r * 0.7 - h, l.cx + r * 0.7 + w, l.cy - r * 0.7], r };
+    }
+    taken.push(best.box);
+    l.t.setAttribute("x", best.box[0] + 1);
+    l.t.setAttribute("y", best.box[1]);
+    if (best.r > rings[1]) {
+      const mx = Math.min(Math.max(l.cx, best.box[0]), best.box[2]), my = Math.min(Math.max(l.cy, best.box[1]), best.box[3]);
+      l.layer.append(svg("line", { class: "leader", x1: l.cx, y1: l.cy, x2: mx, y2: my }));
+    }
+  }
 }
 
 // -- ellipses and Monte Carlo -------------------------------------------------------------------

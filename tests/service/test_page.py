@@ -9,6 +9,7 @@ Screenshots of each state go to ``test-artifacts/`` (``CALDOE_TEST_ARTIFACTS``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -170,11 +171,16 @@ def two_digits(x: float) -> str:
 
 def test_precalibration_optimize_draws_the_optimum_to_scale(page: Any) -> None:
     open_study(page, "precalibration")
+    watch_phases(page)
     page.click("#optimize")
     page.wait_for_selector("#plan svg [data-layer=optimal] circle[data-name=E]", timeout=90_000)
     a = answer_of(page)
     assert a["status"] == "optimal"
     shot(page, "precalibration-optimized")
+    # what the wait was for, in order: a worker, the solver's build, the starts, the plan
+    # (this module's server is fresh: its first optimize builds the solver)
+    phases = page.evaluate("window.phases")
+    assert [p for p in phases if p != "queued"][:3] == ["building", "starts", "drawing"], phases
 
     # the optimum's A..E on screen, against the set-up's own numbers (1 px at the scale)
     scale = float(page.locator("#plan svg").get_attribute("data-px-per-mm"))
@@ -204,7 +210,8 @@ def test_precalibration_optimize_draws_the_optimum_to_scale(page: Any) -> None:
     row = page.locator("#estimates tr[data-estimate=gamma1]")
     worst = row.locator("td[data-measure=worst_case]").text_content()
     assert worst.startswith(two_digits(a["estimates"]["gamma1"]["worst_case"] * 3600) + "″")
-    assert row.locator("td[data-measure=value]").text_content() == "0"
+    places = max(0, 1 - math.floor(math.log10(a["estimates"]["gamma1"]["standard_uncertainty"])))
+    assert row.locator("td[data-measure=value]").text_content() == "0." + "0" * places
     # one bar per reading in each estimate's budget
     readings = [o["name"] for o in a["observations"]]
     for name in a["estimates"]:
@@ -286,6 +293,7 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     assert page.locator("[data-error-for=coverage]").text_content() == ""
     # a point request with neither source names both fields beside them
     open_study(page, "point")
+    page.uncheck("[data-include=precalibration]")  # the example's source
     page.click("#analyze")
     for field in ("baseline", "precalibration"):
         slot = page.locator(f"[data-error-for={field}]")
@@ -294,15 +302,45 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     shot(page, "point-without-baseline")
 
 
-def test_a_sweep_draws_its_curves(page: Any) -> None:
+def watch_phases(page: Any) -> None:
+    """Record every phase the status line beside the buttons shows (``window.phases``)."""
+    page.evaluate(
+        """() => {
+            window.phases = [];
+            const box = document.getElementById("activity");
+            new MutationObserver(() => {
+                const p = box.dataset.phase;
+                if (p && window.phases[window.phases.length - 1] !== p) window.phases.push(p);
+            }).observe(box, { attributes: true, attributeFilter: ["data-phase"] });
+        }"""
+    )
+
+
+def test_a_sweep_is_chosen_from_the_set_up_and_draws_its_curves(page: Any) -> None:
     open_study(page, "precalibration")
+    watch_phases(page)
     page.check("[data-include=sweep]")
-    page.fill("[data-path='sweep.axes']", '[{"name": "L", "start": 1000, "stop": 2500, "num": 7}]')
+    axis = page.locator(".axis-row[data-axis='0']")
+    # the axes are the study's set-up variables, not JSON to type
+    options = axis.locator("select[data-part=name] option").evaluate_all("o => o.map(x => x.value)")
+    assert options == ["L", "R", "r1", "X1", "Y1", "Y2"]
+    axis.locator("select[data-part=name]").select_option("R")
+    assert axis.locator(".unit").text_content() == "mm"
+    axis.locator("[data-part=start]").fill("1000")
+    axis.locator("[data-part=stop]").fill("2500")
+    axis.locator("[data-part=num]").fill("7")
     page.click("#sweep")
     page.wait_for_selector("#sweep-figure svg", timeout=30_000)
     a = answer_of(page)
-    assert [p["values"]["L"] for p in a["points"]] == [1000, 1250, 1500, 1750, 2000, 2250, 2500]
+    assert [p["values"]["R"] for p in a["points"]] == [1000, 1250, 1500, 1750, 2000, 2250, 2500]
+    assert not page.locator("#estimates-block").is_visible()  # no empty Estimates heading
+    phases = page.evaluate("window.phases")
+    assert phases[:2] == ["sweep", "drawing"], phases  # what it computes, then the figure
+    assert not page.locator("#activity").is_visible()  # and gone when the figure is there
     shot(page, "sweep")
+    # a second axis makes a grid
+    page.click("[data-add-axis]")
+    assert page.locator(".axis-row").count() == 2 and page.locator("[data-add-axis]").is_hidden()
 
 
 def test_the_docs_work_offline(page: Any, server: str) -> None:
@@ -332,3 +370,147 @@ def test_the_page_and_docs_name_no_outside_asset(server: str) -> None:
                 if scheme in line and "www.w3.org/2000/svg" not in line
             ]
             assert not hits, (path, hits[:3])
+
+
+def _catalogue_names() -> list[str]:
+    from caldoe.schemas import REQUEST_MODELS
+
+    return list(REQUEST_MODELS)
+
+
+@pytest.mark.parametrize("study", _catalogue_names())
+def test_every_studys_default_form_analyzes(page: Any, study: str) -> None:
+    open_study(page, study)
+    page.click("#analyze")
+    page.wait_for_function(
+        "() => !document.getElementById('analyze').disabled"
+        " && (!document.getElementById('answer').hidden"
+        " || document.getElementById('form-error').textContent)",
+        timeout=120_000,
+    )
+    assert page.locator("#form-error").text_content() == ""
+    errors = [e for e in page.locator(".field-error").all_text_contents() if e.strip()]
+    assert not errors, errors
+    assert answer_of(page)["study"] == study
+    if study in ("precalibration", "point"):
+        shot(page, f"{study}-default-analysis")
+
+
+@pytest.mark.parametrize(
+    ("study", "shown", "hidden"),
+    [
+        (
+            "precalibration",
+            ["azimuth_resolution_arcsec", "length_accuracy_mm", "distribution"],
+            [
+                "elevation_resolution_arcsec",
+                "encoder_resolution_arcsec",
+                "load_accuracy_N",
+                "lever_accuracy_mm",
+                "dial_gauge_resolution_mm",
+            ],
+        ),
+        (
+            "point",
+            ["azimuth_resolution_arcsec", "elevation_resolution_arcsec"],
+            ["length_accuracy_mm", "encoder_resolution_arcsec", "load_accuracy_N"],
+        ),
+        (
+            "link_compliance",
+            ["load_accuracy_N", "lever_accuracy_mm", "dial_gauge_resolution_mm"],
+            ["azimuth_resolution_arcsec", "elevation_resolution_arcsec", "length_accuracy_mm"],
+        ),
+    ],
+)
+def test_a_study_shows_only_the_instrument_fields_it_reads(
+    page: Any, study: str, shown: list[str], hidden: list[str]
+) -> None:
+    open_study(page, study)
+    for name in shown:
+        assert page.locator(f"[data-path='instrument.{name}']").count() == 1, name
+    for name in hidden:
+        assert page.locator(f"[data-path='instrument.{name}']").count() == 0, name
+    # degrees of freedom only for the kinds of reading it makes
+    kinds = page.locator("[data-path^='instrument.degrees_of_freedom.']").evaluate_all(
+        "x => x.map(e => e.dataset.path.split('.').pop())"
+    )
+    expected = {
+        "precalibration": ["azimuth", "length"],
+        "point": ["azimuth", "elevation"],
+        "link_compliance": ["load", "lever", "deflection"],
+    }[study]
+    assert kinds == expected
+    if study == "point":  # its pre-calibration reads what a pre-calibration reads
+        nested = "precalibration.instrument"
+        assert page.locator(f"[data-path='{nested}.length_accuracy_mm']").count() == 1
+        assert page.locator(f"[data-path='{nested}.elevation_resolution_arcsec']").count() == 0
+
+
+def test_labels_are_titles_with_units_in_their_own_column(page: Any) -> None:
+    open_study(page, "precalibration")
+    row = page.locator("[data-field='lab.min_focus_distance_mm']")
+    assert row.locator("label").text_content() == "Minimum focusing distance"
+    assert row.locator(".unit").text_content() == "mm"
+    assert (
+        page.locator("[data-field='instrument.azimuth_resolution_arcsec'] .unit").text_content()
+        == "arcsec"
+    )
+    # no label carries a field name's underscores or unit suffix, and none breaks a word
+    labels = page.locator("#request-form .field > label").evaluate_all(
+        """ls => ls.filter(l => l.offsetParent).map(l => {
+            const r = document.createRange(); r.selectNodeContents(l);
+            return [l.textContent, r.getClientRects().length,
+                    l.textContent.split(" ").length];
+        })"""
+    )
+    assert labels
+    for text, lines, words in labels:
+        assert not text.endswith(("_mm", "_deg", "_arcsec", "_")), text
+        assert lines <= words, (text, lines)  # a line per word at most: no mid-word break
+    # bounds: each pair with its variable's unit, the default bounds as placeholders
+    pair = page.locator("[data-path='bounds'] .pair").first
+    assert pair.locator(".key").text_content() == "L"
+    assert pair.locator(".unit").text_content() == "mm"
+
+
+def test_the_buttons_and_estimates_are_in_view_at_1400_by_1000(page: Any) -> None:
+    for study in ("precalibration", "point"):
+        open_study(page, study)
+        page.click("#analyze")
+        page.wait_for_selector("#estimates tr[data-estimate]", timeout=60_000)
+        assert page.evaluate("window.scrollY") == 0
+        for selector in ("#analyze", "#optimize", "#estimates tr[data-estimate]:last-child"):
+            box = page.locator(selector).bounding_box()
+            assert box["y"] >= 0 and box["y"] + box["height"] <= 1000, (study, selector, box)
+
+
+def test_symbols_carry_a_one_line_explanation(page: Any) -> None:
+    open_study(page, "point")
+    for path in ("chi2_quantile", "kappa", "setup.X", "lab.min_intersection_angle_deg"):
+        hint = page.locator(f"[data-field='{path}'] .hint")
+        assert hint.count() == 1, path
+        text = hint.text_content()
+        assert 10 <= len(text) <= 160 and "\n" not in text, (path, text)
+    assert "chi2_p(3)" in page.locator("[data-field=chi2_quantile] .hint").text_content()
+    # the estimates say what they are
+    page.click("#analyze")
+    page.wait_for_selector("#estimates tr[data-estimate=X] td.what", timeout=60_000)
+    assert "Triangulated X" in page.locator("#estimates tr[data-estimate=X] td.what").text_content()
+
+
+def test_a_crowded_plans_labels_do_not_overlap(page: Any) -> None:
+    open_study(page, "link_parameters")
+    page.uncheck("[data-include=monte_carlo]")
+    page.click("#analyze")
+    page.wait_for_selector("#plan svg text[data-label=J6P3]", timeout=60_000)
+    boxes = page.locator("#plan svg text[data-label]").evaluate_all(
+        "ts => ts.map(t => { const r = t.getBoundingClientRect(); "
+        "return [t.dataset.label, r.left, r.top, r.right, r.bottom]; })"
+    )
+    assert len(boxes) >= 14  # A, B and twelve targets
+    for i, (na, *a) in enumerate(boxes):
+        for nb, *b in boxes[i + 1 :]:
+            w = min(a[2], b[2]) - max(a[0], b[0])
+            h = min(a[3], b[3]) - max(a[1], b[1])
+            assert w <= 0.5 or h <= 0.5, (na, nb)
+    shot(page, "link-parameters-plan")
