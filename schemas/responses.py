@@ -88,9 +88,17 @@ class Contribution(Out):
     )
 
 
+#: What an estimate's ``unit`` says, for every answer that carries one.
+UNIT_DOC = (
+    "The unit of the value and of its errors in this JSON: mm for lengths, degrees for "
+    "angles (the API's units, at full precision). Tables, the page and figures show an "
+    "angle's errors in arc-seconds with degrees beside, and lengths under 1 mm in µm."
+)
+
+
 class Estimate(Out):
     value: float = Field(description="Estimate at the exact readings of the set-up.")
-    unit: str
+    unit: str = Field(description=UNIT_DOC)
     worst_case: float = Field(
         description="The thesis's worst-case linear bound, propagated exactly from every "
         "primitive reading (eq. 5.2.2 over the primitives, correlations kept)."

@@ -112,7 +112,10 @@ class SweepResponse(_Out):
     study: str
     estimator: str
     axes: list[SweepAxisOut]
-    units: dict[str, str] = Field(description="Each estimate's unit.")
+    units: dict[str, str] = Field(
+        description="Each estimate's unit in this JSON: mm for lengths, degrees for angles "
+        "(tables and figures show an angle's errors in arc-seconds, degrees beside)."
+    )
     optimize_rest: bool
     points: list[SweepPointOut] = Field(
         description="Row-major over the axes: the last axis varies fastest."
