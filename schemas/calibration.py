@@ -10,7 +10,7 @@ the thesis's names (its d1, d2, d3, a1, a2 are the chain's d2, d4, d6, a2, a3).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
@@ -43,6 +43,11 @@ class ToolPoint(Strict):
 
 class Theodolites(Strict):
     """How tool positions are measured: resolutions, the baseline, and the sight limits."""
+
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "give at most one of 'baseline' or 'precalibration'",
+        "min_intersection_angle_deg must be below the maximum",
+    )
 
     instrument: Instrument = Field(default_factory=Instrument)
     baseline: Baseline | None = Field(None, description="L, gamma1, gamma2 with covariance.")
@@ -131,6 +136,8 @@ _Bound = Annotated[float, Field(ge=-1e9, le=1e9)]
 
 class IdentificationRequest(_Calibration):
     """Identify parameters from tool positions measured at known joint angles."""
+
+    field_rules: ClassVar[tuple[str, ...]] = ("give one measured point per pose",)
 
     study: Literal["identification"] = Field("identification", description=STUDY_DOC)
     poses: list[JointValues] = Field(min_length=1, max_length=2_000)

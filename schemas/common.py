@@ -6,7 +6,7 @@ arc-seconds.  Every model refuses unknown fields and non-finite numbers.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -56,13 +56,37 @@ def field_title(name: str, _info: object = None) -> str:
     return text[0].upper() + text[1:]
 
 
+def _state_rules(schema: dict[str, Any], model: type[BaseModel]) -> None:
+    """Put a model's rules between fields, which JSON Schema cannot say, into its schema:
+    ``x-rules`` (the phrases a refusal's message contains) and a sentence in its
+    description.  A model lists its own in ``field_rules``; those of its bases come too."""
+    rules: list[str] = []
+    for klass in reversed(model.__mro__):
+        for rule in klass.__dict__.get("field_rules", ()):
+            if rule not in rules:
+                rules.append(rule)
+    if rules:
+        schema["x-rules"] = rules
+        said = "Rules between fields (a request breaking one is refused with 422): "
+        said += "; ".join(rules) + "."
+        schema["description"] = f"{schema.get('description', '')}\n\n{said}".strip()
+
+
 class Strict(BaseModel):
     """Base of every wire model: unknown fields and NaN/infinite numbers are refused.
-    Each field's JSON Schema title is :func:`field_title` of its name (the page's label)."""
+    Each field's JSON Schema title is :func:`field_title` of its name (the page's label);
+    the rules between fields a model checks are stated in its schema (``field_rules``)."""
 
     model_config = ConfigDict(
-        extra="forbid", allow_inf_nan=False, field_title_generator=field_title
+        extra="forbid",
+        allow_inf_nan=False,
+        field_title_generator=field_title,
+        json_schema_extra=_state_rules,
     )
+
+    #: The rules between fields this model's validators check, each the phrase its
+    #: refusal's message contains.
+    field_rules: ClassVar[tuple[str, ...]] = ()
 
 
 NonNegative = Annotated[float, Field(ge=0)]
@@ -97,6 +121,11 @@ class Instrument(Strict):
     uncertainty and the error bound of the thesis's worst-case measure (``Delta`` for the
     thesis's rectangular reading).
     """
+
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "give the accuracy of every reference length (R and r1) when length_accuracy_mm is "
+        "given per length",
+    )
 
     azimuth_resolution_arcsec: ArcsecResolution = Field(
         3.0,
@@ -157,7 +186,10 @@ class Instrument(Strict):
         if isinstance(v, dict):
             missing = [k for k in ("R", "r1") if k not in v]
             if missing:
-                raise ValueError(f"give the accuracy of every reference length; missing {missing}")
+                raise ValueError(
+                    "give the accuracy of every reference length (R and r1) when "
+                    f"length_accuracy_mm is given per length; missing {missing}"
+                )
         return v
 
 
@@ -225,33 +257,31 @@ class SolverOptions(Strict):
     )
 
 
+#: A 3x3 matrix, its size in the schema.
+Matrix3 = Annotated[
+    list[
+        Annotated[list[Annotated[float, Field(ge=-1e6, le=1e6)]], Field(min_length=3, max_length=3)]
+    ],
+    Field(min_length=3, max_length=3),
+]
+
+
 class Baseline(Strict):
     """The theodolite baseline and offsets with their covariance, given directly."""
 
     L: float = Field(..., gt=0, le=1e6, description="Distance between the theodolites, mm.")
     gamma1: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of A, degrees.")
     gamma2: float = Field(0.0, ge=-180, le=180, description="Azimuth offset of B, degrees.")
-    covariance: list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]] = Field(
+    covariance: Matrix3 = Field(
         ...,
         description="3x3 covariance of (L, gamma1, gamma2) in mm and degrees "
         "(mm^2, mm*deg, deg^2).",
     )
-    worst_case: list[Annotated[float, Field(ge=0, le=1e6)]] | None = Field(
+    worst_case: (
+        Annotated[list[Annotated[float, Field(ge=0, le=1e6)]], Field(min_length=3, max_length=3)]
+        | None
+    ) = Field(
         None,
         description="Optional worst-case bounds of (L, gamma1, gamma2), mm and degrees; "
         "default sqrt(3) times the standard uncertainty.",
     )
-
-    @field_validator("covariance")
-    @classmethod
-    def _square(cls, v: list[list[float]]) -> list[list[float]]:
-        if len(v) != 3 or any(len(row) != 3 for row in v):
-            raise ValueError("must be a 3x3 matrix in the order L, gamma1, gamma2")
-        return v
-
-    @field_validator("worst_case")
-    @classmethod
-    def _three(cls, v: list[float] | None) -> list[float] | None:
-        if v is not None and len(v) != 3:
-            raise ValueError("must give 3 numbers: L, gamma1, gamma2")
-        return v

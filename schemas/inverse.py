@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -39,6 +39,8 @@ class PoseTarget(Strict):
 
 class InverseKinematicsRequest(Strict):
     """Joints that put the misaligned robot's tool at each target."""
+
+    field_rules: ClassVar[tuple[str, ...]] = ("give either targets or target_joints, not both",)
 
     study: Literal["inverse_kinematics"] = Field("inverse_kinematics", description=STUDY_DOC)
     robot: Preset | RobotSpec = Field(description="The nominal robot: a preset or links.")

@@ -178,7 +178,13 @@ class BacklashResponse(_Out):
     unloading_two_slope: TwoSlopeOut | None = Field(None, description="With two_slope.")
 
 
-Cov3 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]
+#: A 3x3 covariance, its size in the schema.
+Cov3 = Annotated[
+    list[
+        Annotated[list[Annotated[float, Field(ge=-1e6, le=1e6)]], Field(min_length=3, max_length=3)]
+    ],
+    Field(min_length=3, max_length=3),
+]
 
 
 def _three_by_three(v: Cov3 | None) -> Cov3 | None:

@@ -32,11 +32,18 @@ def _check_bounds(
 ) -> dict[str, tuple[float, float]] | None:
     for name, (lo, hi) in (v or {}).items():
         if lo > hi:
-            raise ValueError(f"bounds of {name}: the low end {lo} exceeds the high end {hi}")
+            raise ValueError(
+                f"bounds of {name}: the low end must not exceed the high end, got [{lo}, {hi}]"
+            )
     return v
 
 
 class _Common(Strict):
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "weights: each key must be one of the study's estimates",
+        "the low end must not exceed the high end",
+    )
+
     instrument: Instrument = Field(
         default_factory=Instrument, description="Instrument resolutions."
     )
@@ -154,6 +161,8 @@ class PointLab(Strict):
 class Chained(_Common):
     """A study that triangulates points: its baseline comes from a pre-calibration."""
 
+    field_rules: ClassVar[tuple[str, ...]] = ("give exactly one of 'baseline' or 'precalibration'",)
+
     baseline: Baseline | None = Field(
         None, description="L, gamma1, gamma2 and covariance, given directly."
     )
@@ -189,7 +198,9 @@ class PointRequest(Chained):
 def _check_weights(v: Objective, names: tuple[str, ...]) -> Objective:
     for key in v.weights or {}:
         if key not in names:
-            raise ValueError(f"weights: unknown estimate {key!r}; expected one of {list(names)}")
+            raise ValueError(
+                f"weights: each key must be one of the study's estimates {list(names)}, got {key!r}"
+            )
     return v
 
 

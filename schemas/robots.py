@@ -7,7 +7,7 @@ link: standard DH with a skew ``gamma`` about y); degrees and mm.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import (
     AliasChoices,
@@ -38,6 +38,8 @@ class LinkSpec(Strict):
     A skew misalignment (``gamma<i>`` in a study's misalignments) is ``Rot(y, gamma)`` after
     the link's transform in every convention.
     """
+
+    field_rules: ClassVar[tuple[str, ...]] = ("only a 'skew' link has a nominal skew",)
 
     type: Literal["revolute", "prismatic"] = Field("revolute", description="Joint type.")
     convention: Literal["dh", "craig", "skew"] = Field(
@@ -83,7 +85,13 @@ class LinkSpec(Strict):
         return v
 
 
-Matrix4 = list[list[Annotated[float, Field(ge=-1e6, le=1e6)]]]
+#: A 4x4 transform, its size in the schema.
+Matrix4 = Annotated[
+    list[
+        Annotated[list[Annotated[float, Field(ge=-1e6, le=1e6)]], Field(min_length=4, max_length=4)]
+    ],
+    Field(min_length=4, max_length=4),
+]
 
 
 class RobotSpec(Strict):

@@ -7,7 +7,7 @@ the points outside the model's domain or the lab.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -19,6 +19,12 @@ _Value = Annotated[float, Field(ge=-1e7, le=1e7)]
 class SweepAxis(Strict):
     """A swept set-up variable: explicit ``values``, or ``start``, ``stop`` and ``num``
     evenly spaced (API units: mm, degrees, N)."""
+
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "give one tied_ratio per tied variable",
+        "give values, or start, stop and num",
+        "give values or a range, not both",
+    )
 
     name: str = Field(max_length=40, description="The set-up variable, e.g. 'L' or 'R_p'.")
     values: list[_Value] | None = Field(None, min_length=1, max_length=10_000)

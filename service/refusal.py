@@ -44,6 +44,8 @@ MAX_LISTED = 50
 
 #: pydantic's names for the members of a union, as they stand in an error's ``loc``.
 _TYPE_WORDS = {"int", "float", "str", "bool", "none", "list", "dict", "tuple", "decimal"}
+#: A model's class name as a union member's label: CamelCase of two words or more.
+_MODEL_NAME = re.compile(r"^[A-Z][a-z0-9]+(?:[A-Z][a-z0-9]*)+$")
 #: Error types that say the input was of another type than the member wanted.
 _MISMATCH = re.compile(r"(_type|_parsing|^model_attributes_type|^is_instance_of)$")
 
@@ -52,6 +54,8 @@ def _is_tag(part: object) -> bool:
     """Whether a ``loc`` part is a union member's label, not a field name or an index."""
     if not isinstance(part, str):
         return False
+    if _MODEL_NAME.match(part):  # a model member (RobotSpec): fields are snake_case/symbols
+        return True
     return part in _TYPE_WORDS or not part.replace("_", "a").isalnum()
 
 
@@ -128,6 +132,16 @@ def _rule(kind: str, msg: str, ctx: Mapping[str, Any]) -> str:
     return msg[:1].lower() + msg[1:]
 
 
+def _mismatch(e: Mapping[str, Any]) -> bool:
+    """Whether a union member's error says only that the input is not of its kind: a type
+    error, or a name list (``literal_error``) given an object or a list (a robot given by
+    its links is no preset's name: its links' own errors are the ones to tell)."""
+    kind = str(e.get("type", ""))
+    if kind in ("literal_error", "enum"):
+        return isinstance(e.get("input"), dict | list)
+    return bool(_MISMATCH.search(kind))
+
+
 def _merge_unions(errors: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """One error per field of a union (``float | dict``): the member that took the input's
     type states its rule; when none did, one error says which types the field takes."""
@@ -150,7 +164,7 @@ def _merge_unions(errors: list[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
         if members is None:
             merged.append(e)
             continue
-        fitting = [m for _, m in members if not _MISMATCH.search(str(m.get("type", "")))]
+        fitting = [m for _, m in members if not _mismatch(m)]
         if fitting:
             merged += _merge_unions(fitting)
             continue

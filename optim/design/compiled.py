@@ -195,6 +195,8 @@ class _Build(subprocess.Popen):  # type: ignore[type-arg]
     Python's ResourceWarning about that is silenced (the child is still reaped)."""
 
     def __del__(self) -> None:  # warnings is imported at the top: none at shutdown
+        if sys.modules.get("warnings") is None:  # the interpreter is being torn down
+            return  # (catch_warnings would raise KeyError; the child is not ours to reap)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ResourceWarning)
             super().__del__()

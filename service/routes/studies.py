@@ -23,6 +23,17 @@ from caldoe.service import actions, figures
 from caldoe.service.deps import OwnerDep
 from caldoe.service.routes.pooled import run_figure, run_heavy, run_light
 
+#: The 422 of a study's route: which rules the schema states and which it cannot.
+REFUSAL_DOC = (
+    "Refused input: every bad field at once, each error naming its field (loc), the rule "
+    "and the value given. Rules on one field are in the request's JSON Schema; rules "
+    "between fields, which JSON Schema cannot state, are listed in the request schema's "
+    "x-rules (and its description), and a refusal for one has type value_error. Rules of "
+    "the study's model (a geometry its estimator cannot solve, a robot's number of "
+    "joints, a matrix that must be symmetric) depend on the model the request names; "
+    "they are refused with type invalid_input at the field they concern."
+)
+
 
 def reading_kinds(study: Study) -> list[str]:
     """The kinds of reading ``study``'s observations are (with its default options)."""
@@ -122,7 +133,7 @@ def make_router() -> APIRouter:
             description=f"{title} ({reference}).",
             responses={
                 200: {"model": model_out},
-                422: {"description": "Refused input, with the field paths and rules"},
+                422: {"description": REFUSAL_DOC},
             },
             response_class=Response,
             name=f"{action}_{name}",
@@ -142,7 +153,7 @@ def make_router() -> APIRouter:
                     "content": {"image/svg+xml": {}, "image/png": {}},
                     "description": "The figure",
                 },
-                422: {"description": "Refused input, with the field paths and rules"},
+                422: {"description": REFUSAL_DOC},
             },
             response_class=Response,
             name=f"figure_{name}",

@@ -175,3 +175,61 @@ TestJobsStatefully.settings = settings(
     derandomize=True,
     suppress_health_check=list(HealthCheck),
 )
+
+
+# -- ST202: a body valid by the schema is refused only for a rule the schema states --------
+
+
+def _stated_rules(study: str) -> list[str]:
+    """Every ``x-rules`` phrase of a study's request schema and of the models it holds."""
+    from caldoe.schemas import REQUEST_MODELS
+
+    found: list[str] = []
+
+    def walk(node: Any) -> None:
+        if isinstance(node, dict):
+            found.extend(node.get("x-rules", []))
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    walk(REQUEST_MODELS[study].model_json_schema())
+    return found
+
+
+def _refused_only_by_stated_rules(case: Any) -> None:
+    response = case.call()
+    assert response.status_code < 500 or _timed_out(response), response.text[:500]
+    if response.status_code != 422:
+        return
+    rules = _stated_rules(case.path.split("/")[3])
+    for error in response.json()["errors"]:
+        assert error["loc"] and error["msg"], error  # a field and a sentence, always
+        if error["type"] == "invalid_input":
+            continue  # a rule of the study's model, documented as such in the 422
+        assert any(rule in error["msg"] for rule in rules), (case.path, error, rules)
+
+
+@pytest.mark.parametrize(
+    "operation",
+    _operations(schema.include(path_regex=r"^/v1/studies/[a-z_]+/analyze$")),
+    ids=lambda o: o.label,
+)
+def test_a_valid_body_is_refused_only_by_a_rule_its_schema_states(operation: Any) -> None:
+    """Schemathesis's positive_data_acceptance (ST202): what the schema allows is
+    accepted, or refused for a rule between fields that the schema's x-rules state."""
+
+    @given(case=operation.as_strategy(generation_mode=GenerationMode.POSITIVE))
+    @settings(
+        max_examples=15,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    def run(case: Any) -> None:
+        _refused_only_by_stated_rules(case)
+
+    run()
