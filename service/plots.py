@@ -603,24 +603,30 @@ def accuracy_figure(r: PositioningAccuracyResponse) -> Figure:
 
 
 def path_figure(r: MisalignmentResponse) -> Figure:
-    """Seed 003: the tool's position and orientation errors along the straight line."""
+    """Seed 003: the tool's position and orientation errors along the straight line.  The
+    orientation panel is in arc-seconds (degrees beside): the rotation error's size, and
+    xi, the signed turn of Fig. IV.3 (its sign says which way the tool is turned)."""
     assert r.path is not None
     s = np.array([x.s for x in r.path.samples])
-    fig, axes = _subplots(2, 1, figsize=(7, 5.2), squeeze=False)
-    for ax, key, label in (
-        (axes[0, 0], "position_error_norm", "position error |E p|, mm"),
-        (axes[1, 0], "rotation_error_deg", "orientation error, deg"),
-    ):
-        y = np.array(
-            [math.nan if getattr(x, key) is None else getattr(x, key) for x in r.path.samples]
-        )
-        ax.plot(s, y, "-o", ms=3)
-        if key == "rotation_error_deg":
-            xi = [math.nan if x.xi_deg is None else abs(x.xi_deg) for x in r.path.samples]
-            ax.plot(s, xi, "--", label="|xi| (Fig. IV.3)")
-            ax.legend(fontsize=7)
-        ax.set(xlabel="fraction of the line covered, s", ylabel=label)
+    fig, axes = _subplots(2, 1, figsize=(7, 5.4), squeeze=False)
+    top, bottom = axes[0, 0], axes[1, 0]
+    position = [math.nan if x.position_error_norm is None else x.position_error_norm
+                for x in r.path.samples]  # fmt: skip
+    top.plot(s, position, "-o", ms=3, label="|E p|")
+    top.set(ylabel="position error |E p|, mm")
+    factor, unit = shown_unit("deg")
+    size = [math.nan if x.rotation_error_deg is None else factor * x.rotation_error_deg
+            for x in r.path.samples]  # fmt: skip
+    xi = [math.nan if x.xi_deg is None else factor * x.xi_deg for x in r.path.samples]
+    bottom.plot(s, size, "-o", ms=3, label="rotation error (its size)")
+    bottom.plot(s, xi, "--", label="xi, signed (Fig. IV.3)")
+    bottom.axhline(0.0, color="0.5", lw=0.6)
+    bottom.set(ylabel=f"orientation error, {unit}")
+    _degrees_beside(bottom, None)
+    for ax in (top, bottom):
+        ax.set(xlabel="fraction of the line covered, s")
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=LEGEND_PT)
     fig.suptitle(f"{r.robot}: errors along the path (seed 003)")
     fig.tight_layout()
     return fig

@@ -109,9 +109,13 @@ FIGURES: tuple[ThesisFigure, ...] = (
             "study": "joint_orientation",
             **_PRE,
             "setup": {"theta_y": 1, "theta_z": 1},
-            "sweep": {"axes": [_axis("R_p", 100, 1200, 23), _family("Z_c", [-1000, 0, 1000])]},
+            "sweep": {
+                "axes": [_axis("R_p", 100, 1200, 23), _family("Z_c", [-1000, -200, 0, 1000])]
+            },
         },
         "theta_z's error falls fast with R_p, then slowly (5.3.1.c)",
+        # the text's operating zone: "R_pj and Z_c1 be 700 mm, and -200 mm is 0.08 deg each"
+        _printed({"R_p": 700, "Z_c": -200}, theta_y=0.08, theta_z=0.08),
     ),
     ThesisFigure(
         "fig_5_8",

@@ -114,3 +114,16 @@ def test_no_two_texts_of_a_figure_overlap(kind: str, name: str) -> None:
     assert not texts_overlap(fig), texts_overlap(fig)[:5]
     if kind == "plan" and name == "link_parameters.json":
         assert sum(1 for t in fig.axes[0].texts if t.get_text().strip()) >= 12  # all labelled
+
+
+def test_the_path_figure_draws_xi_with_its_sign_in_arcseconds() -> None:
+    body = _example("misalignment.json")
+    body.pop("workspace_maximum", None)
+    body["misalignments"] = {k: -v for k, v in body["misalignments"].items()}  # xi < 0
+    answer = figures.answer_for(body, "path")
+    xi = np.array([x.xi_deg for x in answer.path.samples])
+    assert (xi < 0).all()
+    fig = plots.figure(answer, "path")
+    (line,) = [ln for ln in fig.axes[1].get_lines() if ln.get_label().startswith("xi")]
+    np.testing.assert_allclose(line.get_ydata(), 3600.0 * xi)  # signed, arc-seconds
+    assert fig.axes[1].get_ylabel() == "orientation error, arcsec"
