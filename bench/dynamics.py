@@ -29,8 +29,8 @@ import numpy as np
 from caldoe.optim.dynamics import Body, Dynamics
 from caldoe.optim.dynamics.codegen import generate_c, operation_counts, torque_function
 from caldoe.optim.kinematics import preset
-from caldoe.optim.kinematics.chain import Link, Robot
 from caldoe.optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.robot import Link, Robot
 
 SEED_003 = {
     "unsimplified": (798, 399),

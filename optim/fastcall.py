@@ -13,7 +13,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.arrays import FloatArray
 
 
 def evaluate(fn: ca.Function, *args: FloatArray) -> list[FloatArray]:

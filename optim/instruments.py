@@ -11,14 +11,27 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.propagation.observations import DISTRIBUTIONS
 from caldoe.optim.units import to_internal
 
-if TYPE_CHECKING:  # the studies package imports this module
-    from caldoe.optim.studies.base import ObservationSpec
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """A primitive observation: an instrument reading or a reference length.
+
+    ``kind`` is one of :data:`READING_KINDS` (``"azimuth"``, ``"elevation"``,
+    ``"length"``, ...); for lengths ``reference`` names the reference length whose
+    accuracy applies (``"R"``, ``"r1"``, ...).  The instrument that makes the reading
+    gives its resolution (:meth:`Instrument.resolution`).
+    """
+
+    name: str
+    unit: str
+    kind: str
+    description: str
+    reference: str | None = None
 
 
 #: The kinds of reading an instrument makes (each with its resolution).

@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim.analysis import (
-    _weight,
     lab_vector,
     own_block,
     resolve_lab,
@@ -32,12 +31,13 @@ from caldoe.optim.analysis import (
     setup_vector,
     structure,
 )
+from caldoe.optim.analysis.intermediate import thesis_worst_cases
+from caldoe.optim.analysis.linearize import least_squares_weight
 from caldoe.optim.chain import InputSource
 from caldoe.optim.design import DesignSettings, Objective, optimize
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
 from caldoe.optim.instruments import Instrument
-from caldoe.optim.propagation.intermediate import thesis_worst_cases
 from caldoe.optim.propagation.observations import stack
 from caldoe.optim.propagation.sensitivity import implicit_jacobians
 from caldoe.optim.studies.base import Study
@@ -274,7 +274,7 @@ def _batched_chunk(  # type: ignore[no-untyped-def]
         q[inside] = q0[inside]
         jm_in, jb_in = jm[inside], jb[inside]
     else:
-        du_dm, du_db, ok = implicit_jacobians(hu[inside], hb[inside], _weight(own))
+        du_dm, du_db, ok = implicit_jacobians(hu[inside], hb[inside], least_squares_weight(own))
         qi, gu_t, gb_t = evaluate_rows(built.from_unknowns, u0[inside], b[inside])
         gu, gb = np.swapaxes(gu_t, 1, 2), np.swapaxes(gb_t, 1, 2)
         q[inside] = qi

@@ -23,10 +23,10 @@ from pydantic import BaseModel, ValidationError
 
 from caldoe.optim import analysis as core_analysis
 from caldoe.optim import budget
+from caldoe.optim.catalogue import ANALYSIS_STUDIES, get_study
 from caldoe.optim.chain import InputSource
 from caldoe.optim.design import optimize as core_optimize
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES, get_study
 from caldoe.optim.sweep import sweep as core_sweep
 from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import ast
 import importlib
+import subprocess
+import sys
 import types
 from pathlib import Path
 
@@ -59,6 +61,7 @@ def test_layers_import_only_downwards(package: str) -> None:
         "caldoe.optim.propagation",
         "caldoe.optim.design",
         "caldoe.optim.studies",
+        "caldoe.optim.analysis",
         "caldoe.optim.kinematics",
         "caldoe.client",
         "caldoe.schemas",
@@ -98,3 +101,18 @@ def test_every_subpackage_is_installed() -> None:
     }
     # the example requests ship with the package (the page starts from them)
     assert config["package-data"]["caldoe.examples"] == ["*.json"]
+
+
+def test_the_import_contracts_hold() -> None:
+    """pyproject.toml's import-linter contracts: the layers of optim (ground < propagation <
+    robot < models < studies < analysis < consumers < catalogue), the service above the
+    core, the client on the schemas only, the models independent of each other."""
+    out = subprocess.run(
+        ["bash", str(ROOT / ".ci" / "lint-imports")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"},
+    )
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+    assert "0 broken" in out.stdout

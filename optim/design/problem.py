@@ -33,9 +33,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from caldoe.optim.analysis.intermediate import intermediate_function
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate, evaluate_rows
-from caldoe.optim.propagation.intermediate import intermediate_function
 from caldoe.optim.propagation.observations import FloatArray
 from caldoe.optim.studies.base import BuiltStudy
 from caldoe.optim.units import objective_factor, to_internal

@@ -34,8 +34,8 @@ import casadi as ca
 import numpy as np
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Robot, rot, trans
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot, rot, trans
 
 MM = 1e-3  # m per mm
 GRAVITY = (0.0, 0.0, -9.80665)  # m/s^2, in the base's world frame

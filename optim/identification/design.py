@@ -454,11 +454,15 @@ def _exchange(
             if len(s) == n:
                 chosen, _, ok = best_swap(factors, s, criterion, weight, deadline=deadline)
                 ends.append((chosen, ok))
+    # pose indices, whatever a search cut short by the deadline hands back (an empty
+    # design comes as a float array)
+    start = np.asarray(start, dtype=np.intp)
+    ends = [(np.asarray(c, dtype=np.intp), ok) for c, ok in ends]
     greedy_value = (
         float(value(pl.information[start].sum(0), criterion)) if len(start) == n else -np.inf
     )
     if not ends:  # the deadline passed before the greedy design was complete
-        return np.asarray(rounded), False, greedy_value
+        return np.asarray(rounded, dtype=np.intp), False, greedy_value
     vals = [float(value(pl.information[c].sum(0), criterion)) for c, _ in ends]
     best = int(np.argmax(vals))
     return ends[best][0], bool(done and all(ok for _, ok in ends)), greedy_value

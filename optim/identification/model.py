@@ -24,8 +24,8 @@ import numpy as np
 
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
-from caldoe.optim.kinematics.chain import Robot, rot, trans
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot, rot, trans
 
 PLACEMENT = ("X_c1", "Y_c1", "Z_c1", "dtheta_x", "dtheta_y", "dtheta_z")
 TOOL = ("X_t", "Y_t", "Z_t")

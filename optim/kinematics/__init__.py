@@ -4,7 +4,6 @@ axes, presets."""
 from __future__ import annotations
 
 from caldoe.optim.kinematics.axes import Circle, MeasuredChain, chain_from_axes, fit_circle
-from caldoe.optim.kinematics.chain import PARAMETERS, Link, Robot, link_transform
 from caldoe.optim.kinematics.errors import PoseError, error_matrix
 from caldoe.optim.kinematics.geometry import CommonNormal, common_normal, dh_offset_and_length
 from caldoe.optim.kinematics.inverse import STATUSES as IK_STATUSES
@@ -21,6 +20,7 @@ from caldoe.optim.kinematics.presets import (
     puma_joints_from_controller,
     puma_tool,
 )
+from caldoe.optim.robot import PARAMETERS, Link, Robot, link_transform
 
 __all__ = [
     "IK_STATUSES",

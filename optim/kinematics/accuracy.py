@@ -16,9 +16,9 @@ import numpy as np
 
 from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.propagation.observations import FloatArray
 from caldoe.optim.propagation.regions import Ellipsoid, confidence_ellipsoid, zonotope_ellipsoid
+from caldoe.optim.robot import Robot
 
 _MC_CHUNK = 20_000  # draws per batch of the Monte Carlo
 

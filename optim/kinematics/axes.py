@@ -26,9 +26,9 @@ import casadi as ca
 import numpy as np
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Link, Robot, link_transform
 from caldoe.optim.kinematics.geometry import common_normal
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Link, Robot, link_transform
 
 
 @dataclass(frozen=True)

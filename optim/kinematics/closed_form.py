@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from caldoe.optim.kinematics.chain import PARAMETERS, Robot
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import PARAMETERS, Robot
 
 _H = math.pi / 2
 #: The parameters a family fixes: (link, parameter) -> value (rad or mm).

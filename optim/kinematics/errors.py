@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot
 
 
 @dataclass(frozen=True)

@@ -39,9 +39,9 @@ import numpy as np
 from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.kinematics.closed_form import Family, configuration_measures, family_of, solve
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot
 
 STATUSES = (
     "solved",

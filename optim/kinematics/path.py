@@ -17,9 +17,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.kinematics.inverse import InverseKinematics, configuration_of, inverse_kinematics
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot
 
 
 def shifted_cosine(t: FloatArray) -> FloatArray:

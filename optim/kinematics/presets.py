@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Link, Robot
+from caldoe.optim.robot import Link, Robot
 
 PRESETS = ("planar_2r", "spatial_3r", "kermack_3dof", "puma560_thesis")
 

@@ -14,8 +14,8 @@ import numpy as np
 from scipy.stats import qmc
 
 from caldoe.optim import budget
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.propagation.observations import FloatArray
+from caldoe.optim.robot import Robot
 
 
 @dataclass(frozen=True)

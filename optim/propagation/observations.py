@@ -15,11 +15,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from caldoe.optim.arrays import FloatArray as FloatArray  # the layers above find it here
 from caldoe.optim.errors import InvalidInput
-
-FloatArray = NDArray[np.float64]
 
 #: Distributions a resolution ``Delta`` may be read as (the GUM's type-B evaluations).
 DISTRIBUTIONS = ("rectangular", "quantization", "normal")

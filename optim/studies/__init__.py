@@ -1,21 +1,13 @@
-"""The study catalogue: one module per measurement set-up of the thesis.
+"""The studies: one module per measurement set-up of the thesis (a model, its observation
+specs and its closed form) and one per analysis of a robot model.
 
-The service reads :data:`STUDIES` to serve every study without special cases.
+The set-up studies are :data:`STUDIES`; :mod:`optim.catalogue` lists every study the
+service serves, the analysis ones and the calibration ones included.
 """
 
 from __future__ import annotations
 
 from caldoe.optim.errors import InvalidInput as _InvalidInput
-from caldoe.optim.studies import cross_coupling as _cross_coupling
-from caldoe.optim.studies import dynamics as _dynamics
-from caldoe.optim.studies import identification as _identification
-from caldoe.optim.studies import inverse_kinematics as _inverse_kinematics
-from caldoe.optim.studies import joint_correction as _joint_correction
-from caldoe.optim.studies import joint_curves as _joint_curves
-from caldoe.optim.studies import joint_misalignment as _joint_misalignment
-from caldoe.optim.studies import misalignment as _misalignment
-from caldoe.optim.studies import pose_design as _pose_design
-from caldoe.optim.studies import positioning_accuracy as _positioning_accuracy
 from caldoe.optim.studies.base import (
     AnalysisStudy,
     BuiltStudy,
@@ -50,24 +42,6 @@ STUDIES: dict[str, Study] = {
 }
 
 
-#: Studies that only analyze, by name.
-ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
-    m.NAME: AnalysisStudy(m.NAME, m.TITLE, m.REFERENCE, m.run)
-    for m in (
-        _positioning_accuracy,
-        _misalignment,
-        _inverse_kinematics,
-        _identification,
-        _pose_design,
-        _cross_coupling,
-        _joint_misalignment,
-        _dynamics,
-        _joint_correction,
-    )
-}
-ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}
-
-
 def get_study(name: str) -> Study:
     """The study called ``name``; :class:`InvalidInput` naming the field ``study`` otherwise."""
     try:
@@ -77,7 +51,6 @@ def get_study(name: str) -> Study:
 
 
 __all__ = [
-    "ANALYSIS_STUDIES",
     "JOINT_ANGLE",
     "JOINT_ORIENTATION",
     "JOINT_STIFFNESS",

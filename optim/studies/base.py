@@ -26,6 +26,7 @@ from typing import Any
 import casadi as ca
 
 from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments import ObservationSpec
 
 #: Frozen, hashable study options (e.g. which reference lengths are observed).
 Options = tuple[tuple[str, Any], ...]
@@ -59,21 +60,6 @@ class Quantity:
     unit: str
     description: str
     weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class ObservationSpec:
-    """A primitive observation: an instrument reading or a reference length.
-
-    ``kind`` is ``"azimuth"``, ``"elevation"`` or ``"length"``; for lengths ``reference``
-    names the reference length whose accuracy applies (``"R"``, ``"r1"``, ...).
-    """
-
-    name: str
-    unit: str
-    kind: str
-    description: str
-    reference: str | None = None
 
 
 @dataclass(frozen=True)

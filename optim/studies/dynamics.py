@@ -36,9 +36,9 @@ import numpy as np
 
 from caldoe.optim.dynamics import GRAVITY, Body, Dynamics, Friction
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import Robot
 from caldoe.optim.kinematics.path import straight_line
 from caldoe.optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.robot import Robot
 from caldoe.optim.studies.robot_input import (
     joint_units,
     joints_of,

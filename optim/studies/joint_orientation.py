@@ -38,7 +38,7 @@ from typing import Any
 import casadi as ca
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import rot
+from caldoe.optim.robot import rot
 from caldoe.optim.studies.base import (
     ObservationSpec,
     Options,

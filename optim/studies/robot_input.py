@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.chain import CONVENTION_TEXT, CONVENTIONS, Link, Robot
 from caldoe.optim.kinematics.presets import preset
+from caldoe.optim.robot import CONVENTION_TEXT, CONVENTIONS, Link, Robot
 
 _DEG = math.pi / 180.0
 _ANGLES = ("theta", "alpha", "gamma")

@@ -13,7 +13,7 @@ from fastapi.responses import Response
 from pydantic import BaseModel
 
 from caldoe import examples
-from caldoe.optim.studies import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
+from caldoe.optim.catalogue import ANALYSIS_STUDIES, STUDIES, AnalysisStudy, Study
 from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
 from caldoe.schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, StudyInfo, VariableInfo
 from caldoe.schemas.common import READING_FIELDS, READING_RULES

@@ -110,7 +110,7 @@ BAD = [
         "instrument.azimuth_resolution_arcsec",
         "must be >= 0, got -3",
     ),
-    ('{"study": "precalibration", "bounds": {"L": [3000, 500]}}', "bounds", "exceeds"),
+    ('{"study": "precalibration", "bounds": {"L": [3000, 500]}}', "bounds", "must not exceed"),
     ('{"study": "precalibration", "setup": {"r1": 2000}}', "setup.r1", "smaller than R"),
     (
         '{"study": "precalibration", "setup": {"L": 600, "Y1": 1500, "Y2": 2500}}',
@@ -131,7 +131,11 @@ BAD = [
     ('{"study": "precalibration", "colour": "red"}', "colour", "is not a field here"),
     ('{"study": "triangulate"}', "study", "unknown study"),
     ('{"study": "precalibration", "setup": {"L": "long"}}', "setup.L", "number"),
-    ('{"study": "precalibration", "objective": {"weights": {"X": 1}}}', "objective", "unknown"),
+    (
+        '{"study": "precalibration", "objective": {"weights": {"X": 1}}}',
+        "objective",
+        "must be one of the study's estimates",
+    ),
     ('{"study": "point"}', "baseline", "exactly one of 'baseline' or 'precalibration'"),
     ("[1, 2]", "request", "JSON object"),
     ('{"study": ', "body", "malformed JSON"),

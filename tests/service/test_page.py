@@ -179,8 +179,11 @@ def test_precalibration_optimize_draws_the_optimum_to_scale(page: Any) -> None:
     shot(page, "precalibration-optimized")
     # what the wait was for, in order: a worker, the solver's build, the starts, the plan
     # (this module's server is fresh: its first optimize builds the solver)
+    # (a fast start may finish between two looks at the job: then no "starts" is seen)
     phases = page.evaluate("window.phases")
-    assert [p for p in phases if p != "queued"][:3] == ["building", "starts", "drawing"], phases
+    order = ["queued", "building", "starts", "drawing"]
+    assert phases == sorted(phases, key=order.index), phases
+    assert "building" in phases and phases[-1] == "drawing", phases
 
     # the optimum's A..E on screen, against the set-up's own numbers (1 px at the scale)
     scale = float(page.locator("#plan svg").get_attribute("data-px-per-mm"))

@@ -8,8 +8,8 @@ import pytest
 
 from caldoe.optim.dynamics import Body, Dynamics, Friction
 from caldoe.optim.kinematics import preset
-from caldoe.optim.kinematics.chain import Link, Robot
 from caldoe.optim.kinematics.presets import KERMACK_INERTIA
+from caldoe.optim.robot import Link, Robot
 
 pin = pytest.importorskip("pinocchio")
 

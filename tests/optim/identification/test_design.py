@@ -83,7 +83,7 @@ def test_a_design_no_pose_can_make_is_refused_naming_the_parameters() -> None:
     """The fuzz's request: planar_2r with its tool point on the last joint (Y_t = 0).  No
     pose sees the combination of d2, Z_t, Z_c1 and d1, so every criterion is infinite; it
     crashed the worker (Clarabel panicked on the degenerate cone) and later answered -inf."""
-    from caldoe.optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.catalogue import ANALYSIS_STUDIES
 
     with pytest.raises(InvalidInput) as info:
         ANALYSIS_STUDIES["pose_design"].run(

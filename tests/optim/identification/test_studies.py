@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from caldoe.optim.calibration.inputs import model_from
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES
-from caldoe.optim.studies.calibration_input import model_from
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 IDENTIFY = ANALYSIS_STUDIES["identification"].run
@@ -86,7 +86,7 @@ def test_pose_design_answers_at_its_time_limit() -> None:
 def test_invisible_compare_poses_are_refused_before_the_design_runs(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import caldoe.optim.studies.pose_design as study
+    import caldoe.optim.calibration.pose_design as study
 
     def never(*args: object, **kwargs: object) -> None:
         raise AssertionError("the design ran before the cheap check")

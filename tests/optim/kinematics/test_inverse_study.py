@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.kinematics import preset
-from caldoe.optim.studies import ANALYSIS_STUDIES
 from caldoe.optim.studies.robot_input import misalignment_vector
 from tests.service.conftest import example
 
@@ -110,7 +110,7 @@ def test_an_answer_half_a_turn_off_is_never_called_met() -> None:
     """Once, the orientation residual vee(R*^T R - R^T R*) let answers 180 degrees off pass
     as met (872 of 1,000 targets of this robot).  Every answer with joints is checked here
     by forward kinematics, the target's rotation angle included."""
-    from caldoe.optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.catalogue import ANALYSIS_STUDIES
     from caldoe.optim.studies.robot_input import robot_from
 
     robot = robot_from(_DH_ARM, None)
@@ -141,7 +141,7 @@ def test_robots_without_a_closed_form_are_solved_without_initial_joints(arm: dic
     of 886 targets.  With the joint-space multistart, at least 99 % of 1,000 random targets
     are met without initial joints, every answer with joints meets its target by forward
     kinematics, and the answer claims no configuration it does not enforce."""
-    from caldoe.optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.catalogue import ANALYSIS_STUDIES
     from caldoe.optim.studies.robot_input import robot_from
 
     robot = robot_from(arm, None)
@@ -167,7 +167,7 @@ def test_targets_out_of_reach_are_called_unreachable() -> None:
     """Issue 16 defect 5: a 10 mm offset d2 keeps the Kermack arm's plane 10 mm off its z
     axis, so points nearer the axis are out of reach; they were called not_converged.  The
     multistart's ends, polished by least squares, agree on the closest approach."""
-    from caldoe.optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.catalogue import ANALYSIS_STUDIES
 
     targets = [
         {"position": [r * math.cos(a), r * math.sin(a), 500.0]}

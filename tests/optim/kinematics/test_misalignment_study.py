@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.kinematics import error_matrix, preset
-from caldoe.optim.studies import ANALYSIS_STUDIES
 
 RUN = ANALYSIS_STUDIES["misalignment"].run
 A2, A3 = 457.2, 431.8

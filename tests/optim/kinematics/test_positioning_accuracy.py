@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES
 
 RUN = ANALYSIS_STUDIES["positioning_accuracy"].run
 SIGMA_DEG = math.degrees(0.01)  # seed 002 eq. (14): 0.01 rad

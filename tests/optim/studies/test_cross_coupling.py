@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES
 
 RUN = ANALYSIS_STUDIES["cross_coupling"].run
 EXAMPLE = json.loads(
@@ -119,7 +119,7 @@ def test_bad_items_name_the_field(item: dict, field: str) -> None:  # type: igno
 def test_the_compensation_check_of_4_7_2_against_a_hand_computation() -> None:
     """sigma_56 = 0.1802 from 5.6.3's readings; joints 5 and 6 then turn together by 20 and
     15 degrees: the 6 encoder should read 15 + 0.1802 x 20 = 18.604 degrees."""
-    from caldoe.optim.studies import ANALYSIS_STUDIES
+    from caldoe.optim.catalogue import ANALYSIS_STUDIES
 
     run = ANALYSIS_STUDIES["cross_coupling"].run
     measured = {

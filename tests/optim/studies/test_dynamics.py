@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES
 
 RUN = ANALYSIS_STUDIES["dynamics"].run
 EXAMPLE = json.loads(

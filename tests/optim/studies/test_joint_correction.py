@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from caldoe.optim.calibration.inputs import model_from
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification.correction import correct, readings_for, running_errors
-from caldoe.optim.studies import ANALYSIS_STUDIES
-from caldoe.optim.studies.calibration_input import model_from
 
 RUN = ANALYSIS_STUDIES["joint_correction"].run
 IDENTIFY = ANALYSIS_STUDIES["identification"].run

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES
 
 TRANSMISSION = ANALYSIS_STUDIES["transmission_error"].run
 BACKLASH = ANALYSIS_STUDIES["backlash"].run

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from caldoe.optim.analysis import analyze
+from caldoe.optim.catalogue import ANALYSIS_STUDIES
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.studies import ANALYSIS_STUDIES, JOINT_ORIENTATION, PRECALIBRATION
+from caldoe.optim.studies import JOINT_ORIENTATION, PRECALIBRATION
 
 RUN = ANALYSIS_STUDIES["joint_misalignment"].run
 

@@ -9,12 +9,13 @@ from typing import Any
 
 import numpy as np
 
+from caldoe.optim.analysis import analyze
 from caldoe.optim.chain import InputSource, given
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
 from caldoe.optim.identification.model import is_angle
 from caldoe.optim.instruments import Instrument
-from caldoe.optim.kinematics.chain import Robot
+from caldoe.optim.robot import Robot
 from caldoe.optim.studies.precalibration import PRECALIBRATION
 from caldoe.optim.studies.robot_input import joint_units, robot_from
 
@@ -109,8 +110,6 @@ def baseline_from(spec: Mapping[str, Any], instrument: Instrument) -> InputSourc
             b.get("worst_case"),
             field="theodolites.baseline",
         )
-    from caldoe.optim.analysis import analyze  # optim.analysis imports this package
-
     pre = dict(spec.get("precalibration") or {})
     inst = instrument_from(pre["instrument"]) if pre.get("instrument") else instrument
     try:

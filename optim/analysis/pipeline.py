@@ -16,317 +16,43 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
+from caldoe.optim.analysis.intermediate import thesis_worst_case
+from caldoe.optim.analysis.linearize import (
+    batch_estimator,
+    linearize,
+)
+from caldoe.optim.analysis.results import (
+    Analysis,
+    Contribution,
+    EstimateResult,
+    MonteCarloSummary,
+    ObservationResult,
+    Region,
+)
+from caldoe.optim.analysis.setup import (
+    lab_vector,
+    lab_violations,
+    resolve_lab,
+    resolve_setup,
+    setup_vector,
+    structure,
+)
 from caldoe.optim.chain import InputSource
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.fastcall import evaluate, evaluate_rows
 from caldoe.optim.instruments import Instrument
-from caldoe.optim.least_squares import solve_batch
 from caldoe.optim.propagation import measures, regions
 from caldoe.optim.propagation import montecarlo as mc
-from caldoe.optim.propagation.intermediate import thesis_worst_case
 from caldoe.optim.propagation.observations import (
     FloatArray,
-    ObservationBlock,
     bound_from_resolution,
-    independent_readings,
     stack,
 )
-from caldoe.optim.propagation.sensitivity import implicit_jacobian
-from caldoe.optim.studies.base import BuiltStudy, Study, build
+from caldoe.optim.studies.base import BuiltStudy, Study
 from caldoe.optim.units import to_internal
-
-ESTIMATORS = ("closed_form", "least_squares")
-
-
-@dataclass(frozen=True)
-class Contribution:
-    """One observation's share in one estimate's error (estimate units)."""
-
-    observation: str
-    sensitivity: float
-    sensitivity_unit: str
-    worst_case: float
-    standard_uncertainty: float
-    variance_share: float
-
-
-@dataclass(frozen=True)
-class EstimateResult:
-    name: str
-    unit: str
-    value: float
-    worst_case: float
-    standard_uncertainty: float
-    expanded_uncertainty: float
-    coverage: float
-    coverage_factor: float
-    contributions: tuple[Contribution, ...]
-    degrees_of_freedom: float | None = None
-    """Welch-Satterthwaite's effective degrees of freedom (GUM G.4); None: infinite."""
-    thesis_intermediate: float | None = None
-    """The thesis's worst case (Appendix B): intermediates' bounds summed as independent
-    (:mod:`optim.propagation.intermediate`); closed form only, else None."""
-
-
-@dataclass(frozen=True)
-class ObservationResult:
-    name: str
-    unit: str
-    kind: str
-    value: float
-    resolution: float
-    resolution_unit: str
-    bound: float
-    standard_uncertainty: float
-    distribution: str
-
-
-@dataclass(frozen=True)
-class Region:
-    """A confidence ellipse/ellipsoid of some estimates (API units)."""
-
-    names: tuple[str, ...]
-    unit: str
-    radii: tuple[float, ...]
-    axes: tuple[tuple[float, ...], ...]
-    coverage: float
-    quantile: float | None
-    kappa: float | None
-    method: str
-
-
-@dataclass(frozen=True)
-class MonteCarloSummary:
-    """The Monte Carlo check in API units, per estimate name."""
-
-    samples: int
-    seed: int
-    valid_samples: int
-    estimator: str
-    coverage: float
-    mean: dict[str, float]
-    standard_deviation: dict[str, float]
-    std_ratio: dict[str, float]
-    interval_low: dict[str, float]
-    interval_high: dict[str, float]
-    first_order_coverage: dict[str, float]
-    tolerance: dict[str, float]
-    interval_validated: dict[str, bool]
-    adequate: dict[str, bool]
-    region_coverage: float | None
-    linearization_adequate: bool
-    message: str
-    histogram: dict[str, tuple[tuple[float, ...], tuple[int, ...]]]
-
-
-@dataclass(frozen=True)
-class Analysis:
-    """Everything predicted about one set-up (API units: mm, degrees, arc-seconds)."""
-
-    study: str
-    estimator: str
-    setup: dict[str, float]
-    lab: dict[str, float]
-    estimates: tuple[EstimateResult, ...]
-    covariance_names: tuple[str, ...]
-    covariance: tuple[tuple[float, ...], ...]
-    correlation: tuple[tuple[float, ...], ...]
-    observations: tuple[ObservationResult, ...]
-    ellipsoid: Region | None
-    zonotope_ellipsoid: Region | None
-    monte_carlo: MonteCarloSummary | None
-    warnings: tuple[str, ...]
-    inputs_origin: str | None
-    source: InputSource = field(repr=False, compare=False)
-
-    def estimate(self, name: str) -> EstimateResult:
-        for e in self.estimates:
-            if e.name == name:
-                return e
-        raise KeyError(name)
-
-
-def _resolve(
-    field: str,
-    kind: str,
-    study: Study,
-    defaults: Mapping[str, float],
-    given: Mapping[str, float] | None,
-) -> dict[str, float]:
-    """``defaults`` overridden by ``given``, each value checked finite, unknown names refused."""
-    values = dict(given or {})
-    unknown = set(values) - set(defaults)
-    if unknown:
-        raise InvalidInput(
-            f"{field}.{sorted(unknown)[0]}", f"unknown {kind}; {study.name} takes {list(defaults)}"
-        )
-    out = {}
-    for name, default in defaults.items():
-        value = float(values.get(name, default))
-        if not math.isfinite(value):
-            raise InvalidInput(f"{field}.{name}", "must be a finite number")
-        out[name] = value
-    return out
-
-
-def resolve_setup(study: Study, setup: Mapping[str, float] | None) -> dict[str, float]:
-    """The full set-up in API units: the request's values, study defaults for the rest."""
-    defaults = {v.name: v.default for v in study.setup}
-    return _resolve("setup", "setup variable", study, defaults, setup)
-
-
-def resolve_lab(study: Study, lab: Mapping[str, float] | None) -> dict[str, float]:
-    """Lab parameters in API units: the request's, thesis defaults for the rest."""
-    defaults = {p.name: p.default for p in study.lab_parameters}
-    return _resolve("lab", "lab parameter", study, defaults, lab)
-
-
-def setup_vector(study: Study, setup: Mapping[str, float]) -> FloatArray:
-    """Internal set-up vector (mm, rad) from API values; a variable the set-up leaves out
-    (one the structure does not read) takes its default."""
-    return np.array([setup.get(v.name, v.default) * to_internal(v.unit) for v in study.setup])
-
-
-def lab_vector(study: Study, lab: Mapping[str, float]) -> FloatArray:
-    return np.array(
-        [
-            lab[p.name] * (to_internal(p.unit) if p.unit == "deg" else 1.0)
-            for p in study.lab_parameters
-        ]
-    )
-
-
-def structure(
-    study: Study, instrument: Instrument, options: Mapping[str, Any] | None = None
-) -> BuiltStudy:
-    """The built study for the options this instrument and the request imply (e.g. how
-    many positions a joint is turned to)."""
-    context = {"named_lengths": instrument.named_lengths, **dict(options or {})}
-    return build(study, study.options_from(context))
-
-
-def check_domain(built: BuiltStudy, values: FloatArray) -> None:
-    """Refuse a set-up whose domain rule values are not all positive, naming the field."""
-    for rule, value in zip(built.domain_rules, values):
-        if not (np.isfinite(value) and value > 0):
-            raise InvalidInput(rule.field, rule.text)
-
-
-def _call(fn: ca.Function, *args: FloatArray) -> list[FloatArray]:
-    """Evaluate a dense-output CasADi function; matrices come back shaped (column-major)."""
-    with np.errstate(all="ignore"):
-        flat = evaluate(fn, *args)
-    out = []
-    for k, x in enumerate(flat):
-        rows, cols = fn.size_out(k)
-        out.append(x if cols == 1 else x.reshape(cols, rows).T)
-    return out
-
-
-def lab_violations(
-    built: BuiltStudy, s: FloatArray, b: FloatArray, lab: FloatArray, tol: float = 1e-6
-) -> list[str]:
-    """Names and wording of the lab constraints the set-up breaks."""
-    if not built.lab_rules:
-        return []
-    (values,) = _call(built.lab_function, s, b, lab)
-    return [f"{r.name}: {r.text}" for r, v in zip(built.lab_rules, values) if v < -tol]
-
-
-def own_block(built: BuiltStudy, instrument: Instrument, m0: FloatArray) -> ObservationBlock:
-    obs = built.observations
-    return independent_readings(
-        [o.name for o in obs],
-        [o.unit for o in obs],
-        [o.kind for o in obs],
-        m0,
-        [instrument.resolution(o) for o in obs],
-        [instrument.distribution] * len(obs),
-        [instrument.dof(o) for o in obs],
-    )
-
-
-@dataclass(frozen=True)
-class Linearization:
-    """Internal results of step 3: estimates, sensitivities and the primitive blocks."""
-
-    q0: FloatArray
-    jacobian: FloatArray  # (k, n_src + n_own)
-    blocks: tuple[ObservationBlock, ...]
-    own: ObservationBlock
-
-
-def linearize(
-    built: BuiltStudy,
-    s: FloatArray,
-    instrument: Instrument,
-    inputs: InputSource | None,
-    estimator: str,
-) -> Linearization:
-    """Check the domain, then readings, estimates and the sensitivity to every primitive."""
-    if estimator not in ESTIMATORS:
-        raise InvalidInput("estimator", f"must be one of {list(ESTIMATORS)}")
-    b0 = inputs.values if inputs is not None else np.zeros(0)
-    if estimator == "closed_form":
-        domain, m0, q0, jm, jb = _call(built.at_setup_closed, s, b0)
-        check_domain(built, domain)
-        own = own_block(built, instrument, m0)
-    else:
-        domain, m0, u0, hu, hb = _call(built.at_setup_ls, s, b0)
-        check_domain(built, domain)
-        own = own_block(built, instrument, m0)
-        du_dm, du_db = implicit_jacobian(hu, hb, _weight(own))
-        q0, gu, gb = _call(built.from_unknowns, u0, b0)
-        jm, jb = gu @ du_dm, gu @ du_db + gb
-    if not (np.all(np.isfinite(jm)) and np.all(np.isfinite(q0))):
-        raise InvalidInput("setup", "the estimator is singular at this geometry")
-    if inputs is None:
-        return Linearization(q0, jm, (own,), own)
-    jac = np.hstack([jb @ inputs.jacobian, jm])
-    return Linearization(q0, jac, (*inputs.blocks, own), own)
-
-
-def _weight(own: ObservationBlock) -> FloatArray:
-    std = own.standard_uncertainties
-    floor = np.where(std > 0, std, np.max(std) if np.max(std) > 0 else 1.0)
-    return np.diag(1.0 / floor**2)
-
-
-def batch_estimator(
-    built: BuiltStudy,
-    s: FloatArray,
-    instrument: Instrument,
-    inputs: InputSource | None,
-    estimator: str,
-    own: ObservationBlock,
-):  # type: ignore[no-untyped-def]
-    """The real estimator on draws of all primitives: (N, n_src + n_own) -> (N, k)."""
-    n_src = inputs.n_primitives if inputs is not None else 0
-    b0 = inputs.values if inputs is not None else np.zeros(0)
-    weight = _weight(own)
-    angular = np.array(built.angular_observations)
-
-    def run(draws: FloatArray) -> FloatArray:
-        n = draws.shape[0]
-        b = inputs.estimator(draws[:, :n_src]) if inputs is not None else np.zeros((n, 0))
-        m = draws[:, n_src:]
-        if estimator == "closed_form":
-            return evaluate_rows(built.closed_form, m, b)[0]
-        u_nominal = np.asarray(built.truth(s, b0).full(), dtype=float).ravel()
-        res = solve_batch(
-            built.forward, built.forward_jacobian, m, b, np.tile(u_nominal, (n, 1)), weight, angular
-        )
-        out = evaluate_rows(built.from_unknowns, res.u, b)[0]
-        out[~res.converged] = np.nan
-        return out
-
-    return run
 
 
 def _region(names: tuple[str, ...], unit: str, ell: regions.Ellipsoid, f: float) -> Region:

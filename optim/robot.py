@@ -1,4 +1,7 @@
-"""Serial chains: standard DH, Craig's modified DH, and seed 003's skew link.
+"""The robot as a serial chain: standard DH, Craig's modified DH, and seed 003's skew link.
+
+The robot model that kinematics and dynamics both build on (its own module, below them,
+so those two stay independent of each other).
 
 Three link conventions (``convention``), inside in mm and radians:
 

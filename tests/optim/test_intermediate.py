@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from caldoe.optim.analysis import analyze, resolve_setup, setup_vector, structure
+from caldoe.optim.analysis.intermediate import sight_groups
 from caldoe.optim.chain import given
 from caldoe.optim.instruments import Instrument
-from caldoe.optim.propagation.intermediate import sight_groups
 from caldoe.optim.studies import JOINT_ANGLE, POINT, PRECALIBRATION, STUDIES
 
 DEG = math.pi / 180

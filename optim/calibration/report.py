@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from caldoe.optim.calibration.inputs import thesis_name, to_api, unit_of
 from caldoe.optim.identification import (
     CalibrationModel,
     Identifiability,
@@ -18,7 +19,6 @@ from caldoe.optim.identification import (
     whitener,
 )
 from caldoe.optim.identification.identify import column_scales
-from caldoe.optim.studies.calibration_input import thesis_name, to_api, unit_of
 
 
 def finite(x: float) -> float | None:

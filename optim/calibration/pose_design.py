@@ -17,10 +17,10 @@ import numpy as np
 from scipy.stats import qmc
 
 from caldoe.optim import budget
+from caldoe.optim.calibration.inputs import joint_rows, model_from, pair_from
+from caldoe.optim.calibration.report import assess
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification.design import design_poses
-from caldoe.optim.studies.calibration_input import joint_rows, model_from, pair_from
-from caldoe.optim.studies.calibration_report import assess
 from caldoe.optim.studies.robot_input import joint_units
 
 NAME = "pose_design"

@@ -14,16 +14,16 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim import budget
-from caldoe.optim.errors import InvalidInput
-from caldoe.optim.identification import identify, whitener
-from caldoe.optim.identification.correction import correct
-from caldoe.optim.studies.calibration_input import from_api, joint_rows, model_from, pair_from
-from caldoe.optim.studies.calibration_report import (
+from caldoe.optim.calibration.inputs import from_api, joint_rows, model_from, pair_from
+from caldoe.optim.calibration.joint_correction import errors_from
+from caldoe.optim.calibration.report import (
     identifiability_out,
     observability_out,
     parameters_out,
 )
-from caldoe.optim.studies.joint_correction import errors_from
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.identification import identify, whitener
+from caldoe.optim.identification.correction import correct
 
 NAME = "identification"
 TITLE = "Identification of robot parameters from triangulated tool positions"
