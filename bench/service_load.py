@@ -31,9 +31,9 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from caldoe.service.batch import run_local
-from caldoe.service.executors import LocalPool
-from caldoe.service.worker import run_item
+from caldoe.service.jobs.batch import run_local
+from caldoe.service.jobs.executors import LocalPool
+from caldoe.service.jobs.worker import run_item
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUEST = json.loads((ROOT / "examples" / "precalibration.json").read_text())

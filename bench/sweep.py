@@ -27,8 +27,8 @@ from fastapi.testclient import TestClient
 from caldoe.optim.analysis import analyze
 from caldoe.optim.studies import POINT, PRECALIBRATION
 from caldoe.optim.sweep import sweep
-from caldoe.service.app import create_app
 from caldoe.service.config import Settings
+from caldoe.service.http.app import create_app
 
 
 def _best_of(fn, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]

@@ -32,8 +32,8 @@ from caldoe.schemas import REQUEST_MODELS, RESPONSE_MODELS
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service import convert
+from caldoe.service.http.refusal import from_pydantic
 from caldoe.service.problems import RequestError
-from caldoe.service.refusal import from_pydantic
 
 ENGINE = threading.RLock()
 

@@ -170,7 +170,8 @@ def progress_line(done: int, planned: int, best: float | None, elapsed_s: float)
 def _single(args: argparse.Namespace) -> int:
     from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
     from caldoe.schemas.sweep import SweepResponse
-    from caldoe.service import actions, tables
+    from caldoe.service import actions
+    from caldoe.service.report import tables
 
     on_start = None
     if args.command == "optimize" and sys.stderr.isatty():
@@ -202,7 +203,7 @@ def _single(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from caldoe.service import figures
+    from caldoe.service.report import figures
 
     fmt = args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
     if fmt not in ("svg", "png"):
@@ -223,7 +224,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _figures(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from caldoe.service import thesis_figures
+    from caldoe.service.report import thesis_figures
 
     out = Path(args.out)
     try:
@@ -239,9 +240,10 @@ def _figures(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from caldoe.service import logs, serving
+    from caldoe.service import logs
     from caldoe.service.config import Settings
-    from caldoe.service.orphan import PARENT_ENV
+    from caldoe.service.http import serving
+    from caldoe.service.jobs.orphan import PARENT_ENV
 
     given = {
         "host": args.host,
@@ -275,7 +277,7 @@ def _serve(args: argparse.Namespace) -> int:
     # ends once this one is gone, however it ended
     os.environ[PARENT_ENV] = str(os.getpid())
     _own_builds()
-    from caldoe.service.store import JobStore, StoreError
+    from caldoe.service.jobs.store import JobStore, StoreError
 
     try:  # what every HTTP process would fail on, said once, before any starts
         JobStore(settings.db_path)
@@ -283,7 +285,7 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"caldoe: cannot serve: {exc}", file=sys.stderr)
         return serving.START_FAILED
     if settings.http_workers == 1:
-        from caldoe.service.app import create_app
+        from caldoe.service.http.app import create_app
 
         app: Any = create_app(settings)
     else:  # several processes: each builds its own app from the environment
@@ -296,7 +298,7 @@ def _serve(args: argparse.Namespace) -> int:
                 "CALDOE_WARM": "true" if settings.warm else "false",
             }
         )
-        app = "caldoe.service.app:app_from_env"
+        app = "caldoe.service.http.app:app_from_env"
     return serving.run(
         app, host=settings.host, port=settings.port, http_workers=settings.http_workers
     )
@@ -324,7 +326,7 @@ def _batch(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from caldoe.schemas.jobs import JobCreate
-    from caldoe.service.refusal import from_pydantic
+    from caldoe.service.http.refusal import from_pydantic
 
     data = _read(args.file)
     if isinstance(data, dict) and "study" in data and "requests" not in data:
@@ -417,9 +419,9 @@ def _batch_locally(
     import threading
 
     from caldoe.client.progress import ProgressBar
-    from caldoe.service.batch import PATIENCE_S, items_of, run_local
     from caldoe.service.config import Settings
-    from caldoe.service.executors import make_executor
+    from caldoe.service.jobs.batch import PATIENCE_S, items_of, run_local
+    from caldoe.service.jobs.executors import make_executor
 
     _own_builds()
     items = items_of(job)

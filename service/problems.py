@@ -1,7 +1,7 @@
 """What a request or a command can run into before any work starts (light to import).
 
 The command line catches these without loading the engine, so ``caldoe --help`` and an
-argument error stay cheap; :mod:`service.actions` and :mod:`service.executors` re-export
+argument error stay cheap; :mod:`service.actions` and :mod:`service.jobs.executors` re-export
 them under their old names.
 """
 

@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from caldoe.service.app import create_app
 from caldoe.service.config import Settings
+from caldoe.service.http.app import create_app
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

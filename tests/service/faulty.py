@@ -6,7 +6,7 @@ import json
 import os
 import time
 
-from caldoe.service.worker import run_item
+from caldoe.service.jobs.worker import run_item
 
 
 def crash_or_hang(

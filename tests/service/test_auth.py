@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
-from caldoe.service.app import create_app
+from caldoe.service.http.app import create_app
 from tests.service.conftest import make_settings
 
 A = {"X-API-Key": "key-a"}

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from caldoe.service import display
 from caldoe.service.cli import main
+from caldoe.service.report import display
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

@@ -19,10 +19,10 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from caldoe.service.batch import run_local  # noqa: E402
-from caldoe.service.dispatcher import Dispatcher  # noqa: E402
-from caldoe.service.executors import DaskPool  # noqa: E402
-from caldoe.service.store import ItemIn, JobStore  # noqa: E402
+from caldoe.service.jobs.batch import run_local  # noqa: E402
+from caldoe.service.jobs.dispatcher import Dispatcher  # noqa: E402
+from caldoe.service.jobs.executors import DaskPool  # noqa: E402
+from caldoe.service.jobs.store import ItemIn, JobStore  # noqa: E402
 
 BIN = Path(sys.executable).parent
 #: An analyze item of about 0.2 s (a 200,000-draw Monte Carlo check).
@@ -138,8 +138,9 @@ def test_a_job_survives_its_scheduler_killed_and_restarted(
             "the first items",
         )
         cluster.kill_scheduler()  # its workers exit with it, as Dask workers do
-        time.sleep(1.0)
-        assert pools[0].slots == 0  # nothing is claimed while the scheduler is away
+        # nothing is claimed while the scheduler is away, once the pool's watch has seen it
+        # go (a readiness signal, not a sleep: with the cores busy the watch runs late)
+        _wait(lambda: pools[0].slots == 0, 60, "the pool to see its scheduler gone")
         cluster.start_scheduler()
         cluster.add_worker()
         _wait(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from caldoe.service import display
+from caldoe.service.report import display
 
 
 @pytest.mark.parametrize(

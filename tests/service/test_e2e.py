@@ -17,7 +17,7 @@ import pytest
 
 from caldoe.client import AsyncClient, Client, InvalidRequest
 from caldoe.schemas import PrecalibrationRequest
-from caldoe.service.store import JobStore
+from caldoe.service.jobs.store import JobStore
 from tests.service.conftest import example
 
 

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from caldoe.service.batch import run_local
-from caldoe.service.executors import DaskPool, LocalPool
+from caldoe.service.jobs.batch import run_local
+from caldoe.service.jobs.executors import DaskPool, LocalPool
 from tests.service.faulty import crash_or_hang
 
 

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from caldoe.service.app import create_app
-from caldoe.service.routes.pooled import worker_answer
-from caldoe.service.worker import error_json, run_item
+from caldoe.service.http.app import create_app
+from caldoe.service.http.routes.pooled import worker_answer
+from caldoe.service.jobs.worker import error_json, run_item
 
 from .conftest import example, make_settings
 

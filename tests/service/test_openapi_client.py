@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from caldoe.service.app import create_app
+from caldoe.service.http.app import create_app
 from tests.service.conftest import example, make_settings
 
 pytest.importorskip("openapi_python_client")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from caldoe.service import actions, figures, plots
+from caldoe.service import actions
+from caldoe.service.report import figures, plots
 
 
 def test_the_precalibration_marks_are_the_studys_geometry() -> None:

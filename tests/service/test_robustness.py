@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from caldoe.service.app import create_app
-from caldoe.service.store import IdempotencyConflict, ItemIn, JobStore, QuotaExceeded
+from caldoe.service.http.app import create_app
+from caldoe.service.jobs.store import IdempotencyConflict, ItemIn, JobStore, QuotaExceeded
 from tests.service.conftest import example, make_settings
 
 KEY = {"X-API-Key": "key-a"}
@@ -133,7 +133,7 @@ def test_a_chunked_body_over_the_limit_is_413(keyed: TestClient) -> None:
 def test_an_unexpected_error_is_a_json_500_with_an_id_and_no_server_path(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from caldoe.service.routes import pooled
+    from caldoe.service.http.routes import pooled
 
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError(f"boom in {__file__}")
@@ -153,7 +153,7 @@ def test_an_unexpected_error_is_a_json_500_with_an_id_and_no_server_path(
 
 
 def test_a_batch_items_internal_error_carries_no_traceback() -> None:
-    from caldoe.service.worker import run_item
+    from caldoe.service.jobs.worker import run_item
 
     ok, payload = run_item("analyze", json.dumps({"study": "precalibration"}), None)
     assert ok

@@ -220,7 +220,7 @@ def test_the_install_claims_only_the_caldoe_name(tmp_path: Path) -> None:
     (wheel,) = tmp_path.glob("caldoe-*.whl")
     with zipfile.ZipFile(wheel) as z:
         tops = {n.split("/")[0] for n in z.namelist()}
-        assert "caldoe/service/static/index.html" in z.namelist()
+        assert "caldoe/service/http/static/index.html" in z.namelist()
     assert {t for t in tops if not t.endswith(".dist-info")} == {"caldoe"}
     target = tmp_path / "site"
     done = subprocess.run(
@@ -311,7 +311,7 @@ def test_a_body_of_many_unknown_keys_is_refused_small_and_at_once(client: TestCl
 
 
 def test_many_bad_fields_are_listed_up_to_the_cap_and_counted(client: TestClient) -> None:
-    from caldoe.service.refusal import MAX_LISTED
+    from caldoe.service.http.refusal import MAX_LISTED
 
     body = {"study": "precalibration", **{f"k{i}": i for i in range(300)}}
     r = client.post(URL, json=body)
@@ -358,8 +358,8 @@ def test_an_estimate_left_out_of_the_weights_keeps_its_default(client: TestClien
 
 
 def test_the_optimize_table_names_the_objectives_terms(capsys: pytest.CaptureFixture[str]) -> None:
-    from caldoe.service import tables
     from caldoe.service.actions import run
+    from caldoe.service.report import tables
 
     body = example("link_parameters.json")
     body["solver"] = {"starts": 1}

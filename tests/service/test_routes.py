@@ -51,7 +51,7 @@ def test_optimize_returns_status_and_report(client: TestClient) -> None:
 
 
 def test_optimize_time_limit_is_an_answer(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from caldoe.service.app import create_app
+    from caldoe.service.http.app import create_app
 
     app = create_app(make_settings(tmp_path, request_time_limit_s=1e-6), dispatch=False)
     with TestClient(app) as c:
@@ -125,7 +125,7 @@ def test_unknown_study_and_route_are_404(client: TestClient) -> None:
 
 
 def test_body_size_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from caldoe.service.app import create_app
+    from caldoe.service.http.app import create_app
 
     app = create_app(
         make_settings(tmp_path, max_body_bytes=1000, max_batch_items=2), dispatch=False
@@ -204,7 +204,7 @@ def test_idempotency_key_returns_the_same_job(client: TestClient) -> None:
 
 
 def test_cancel(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from caldoe.service.app import create_app
+    from caldoe.service.http.app import create_app
 
     app = create_app(make_settings(tmp_path), dispatch=False)  # nothing runs: stays queued
     with TestClient(app) as c:
@@ -412,8 +412,8 @@ def test_type_a_degrees_of_freedom_reach_the_answer(client: TestClient) -> None:
 def test_an_item_cancelled_by_a_closing_pool_is_a_503_to_retry() -> None:
     """The solve pool closed under a running item (the service stopping) is not a fault of
     the service's code: 503 with Retry-After, never a 500 (the fuzz once met it)."""
-    from caldoe.service.routes.pooled import worker_answer
-    from caldoe.service.worker import error_json
+    from caldoe.service.http.routes.pooled import worker_answer
+    from caldoe.service.jobs.worker import error_json
 
     r = worker_answer(False, error_json("cancelled", "the pool was closed under this item"))
     assert r.status_code == 503 and r.headers["retry-after"] == "1"
@@ -442,7 +442,7 @@ def test_link_compliance_is_served(client: TestClient) -> None:
 
 def test_the_warm_up_builds_every_designable_studys_default_request() -> None:
     from caldoe.service import actions
-    from caldoe.service.warm import _designable, default_request
+    from caldoe.service.jobs.warm import _designable, default_request
 
     names = _designable()
     assert "link_compliance" in names and "precalibration" in names

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 schemathesis = pytest.importorskip("schemathesis")
 from schemathesis import GenerationMode  # noqa: E402
 
-from caldoe.service.app import create_app  # noqa: E402
+from caldoe.service.http.app import create_app  # noqa: E402
 from tests.service.conftest import make_settings  # noqa: E402
 
 _APP = create_app(

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from caldoe.service import thesis_figures as tf
+from caldoe.service.report import thesis_figures as tf
 from tests.texts import texts_overlap
 
 FIGURES = {f.name: f for f in tf.FIGURES}
@@ -138,7 +138,7 @@ def test_caldoe_figures_writes_every_figure(tmp_path: Path) -> None:
 def test_a_figure_fits_a_page_its_texts_do_not_overlap_and_its_legend_is_readable(
     answers, name: str
 ) -> None:  # type: ignore[no-untyped-def]
-    from caldoe.service import plots
+    from caldoe.service.report import plots
 
     fig = plots.sweep_figure(answers[name], FIGURES[name].printed)
     width, height = fig.get_size_inches()

@@ -4,7 +4,7 @@ compiled libraries of the small ones land in the on-disk cache (``CALDOE_CACHE_D
 ``caldoe serve`` starts this in a low-priority child process at start-up (turn it off with
 ``CALDOE_WARM=false`` or ``caldoe serve --no-warm``): the solve workers serve the
 interpreted NLP until a library is there, then switch to it.  Run by hand as
-``python -m service.warm``.
+``python -m service.jobs.warm``.
 """
 
 from __future__ import annotations
@@ -55,10 +55,10 @@ def _designable() -> list[str]:
 
 
 def start_in_background() -> subprocess.Popen[bytes] | None:
-    """``python -m service.warm`` as a child at the lowest CPU priority (None on failure)."""
+    """``python -m service.jobs.warm`` as a child at the lowest CPU priority (None on failure)."""
     try:
         return subprocess.Popen(
-            [sys.executable, "-m", "caldoe.service.warm"],
+            [sys.executable, "-m", "caldoe.service.jobs.warm"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             preexec_fn=lambda: os.nice(19),  # noqa: PLW1509 - no threads yet in the child
@@ -79,7 +79,7 @@ def main() -> int:
     """Warm once per machine at a time: a second caller (another HTTP process) leaves."""
     import fcntl
 
-    from caldoe.service.orphan import watch_parent
+    from caldoe.service.jobs.orphan import watch_parent
 
     watch_parent()  # a warm-up whose service was killed stops
 

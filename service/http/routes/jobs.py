@@ -8,9 +8,9 @@ from fastapi import APIRouter, Header, HTTPException, Query, Response, status
 from fastapi.responses import StreamingResponse
 
 from caldoe.schemas.jobs import ItemProgress, JobCreate, JobPublic, JobsPublic, Progress, ResultLine
-from caldoe.service.batch import request_of
-from caldoe.service.deps import OwnerDep, SettingsDep, StoreDep
-from caldoe.service.store import IdempotencyConflict, ItemIn, JobRow, QuotaExceeded
+from caldoe.service.http.deps import OwnerDep, SettingsDep, StoreDep
+from caldoe.service.jobs.batch import request_of
+from caldoe.service.jobs.store import IdempotencyConflict, ItemIn, JobRow, QuotaExceeded
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 

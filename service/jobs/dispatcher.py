@@ -19,8 +19,8 @@ import os
 import threading
 from collections.abc import Callable
 
-from caldoe.service.executors import Executor, ItemLost, ProgressFn, start_slot_threads
-from caldoe.service.store import DispatchLock, JobStore, StoreError
+from caldoe.service.jobs.executors import Executor, ItemLost, ProgressFn, start_slot_threads
+from caldoe.service.jobs.store import DispatchLock, JobStore, StoreError
 
 log = logging.getLogger("caldoe.dispatcher")
 

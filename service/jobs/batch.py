@@ -13,8 +13,8 @@ from typing import Any
 from pydantic import BaseModel
 
 from caldoe.schemas.jobs import JobCreate
-from caldoe.service.executors import Executor, ItemLost, start_slot_threads
-from caldoe.service.lines import result_line
+from caldoe.service.jobs.executors import Executor, ItemLost, start_slot_threads
+from caldoe.service.jobs.lines import result_line
 
 
 def request_of(item: BaseModel) -> dict[str, Any]:

@@ -28,9 +28,9 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
+from caldoe.service.jobs.worker import error_json, run_item
+from caldoe.service.jobs.worker_process import PROGRESS, READY, serve
 from caldoe.service.problems import LONGER, require_dask
-from caldoe.service.worker import error_json, run_item
-from caldoe.service.worker_process import PROGRESS, READY, serve
 
 _GRACE_S = 5.0
 _SYNC_GRACE_S = 1.5
@@ -112,7 +112,7 @@ class _Worker:
         self._proc = self._ctx.Process(
             target=serve, args=(child, _dotted(self._target), self._memory_mb), daemon=True
         )
-        # A Ctrl-C while the child imports the engine must not kill it (service.worker_process):
+        # A Ctrl-C while the child imports the engine must not kill it (jobs.worker_process):
         # the child starts with SIGINT blocked (a mask survives exec) and, when started from
         # the main thread (the only one that may set handlers), ignored too (a disposition
         # Python keeps).  The disposition is process-wide: a Ctrl-C that lands in those few

@@ -9,8 +9,8 @@ from typing import Any, Literal
 from fastapi import APIRouter, Body, Request
 from fastapi.responses import Response
 
-from caldoe.service.deps import OwnerDep
-from caldoe.service.routes.pooled import run_figure
+from caldoe.service.http.deps import OwnerDep
+from caldoe.service.http.routes.pooled import run_figure
 
 router = APIRouter(prefix="/v1/figures", tags=["figures"])
 

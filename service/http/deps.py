@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request, status
 
 from caldoe.service.config import Settings
-from caldoe.service.store import JobStore
+from caldoe.service.jobs.store import JobStore
 
 
 def get_settings(request: Request) -> Settings:

@@ -7,7 +7,7 @@ from typing import Any
 
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
-from caldoe.service import display
+from caldoe.service.report import display
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:

@@ -1,6 +1,6 @@
 """The FastAPI application: ``create_app(settings)`` builds a fresh one (no globals).
 
-Errors (one body, :mod:`service.refusal`): refused input is 422 with a sentence in
+Errors (one body, :mod:`service.http.refusal`): refused input is 422 with a sentence in
 ``detail`` and the field paths in ``errors`` (``{loc, msg, type}``), an unknown route 404,
 a missing or wrong API key 401, a body over the limit 413, too many concurrent optimize
 requests 429, a job store that cannot be written 503.
@@ -23,15 +23,17 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import caldoe
-from caldoe.service import actions, logs, pages, warm
+from caldoe.service import actions, logs
 from caldoe.service.config import Settings
-from caldoe.service.dispatcher import Dispatcher
-from caldoe.service.executors import SolvePool, make_executor
+from caldoe.service.http import pages
+from caldoe.service.http.refusal import error_body, from_pydantic, refused
+from caldoe.service.http.routes import figures, health, jobs, studies
+from caldoe.service.jobs import warm
+from caldoe.service.jobs.dispatcher import Dispatcher
+from caldoe.service.jobs.executors import SolvePool, make_executor
+from caldoe.service.jobs.orphan import watch_serve_parent
+from caldoe.service.jobs.store import JobStore, StoreError
 from caldoe.service.logs import AccessLog
-from caldoe.service.orphan import watch_serve_parent
-from caldoe.service.refusal import error_body, from_pydantic, refused
-from caldoe.service.routes import figures, health, jobs, studies
-from caldoe.service.store import JobStore, StoreError
 
 log = logging.getLogger("caldoe")
 
@@ -80,7 +82,7 @@ class RequireKey:
         ):
             from fastapi import HTTPException
 
-            from caldoe.service.deps import authenticate
+            from caldoe.service.http.deps import authenticate
 
             headers = {
                 k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]
@@ -473,7 +475,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         description="Predict and minimise the estimation errors of a calibration set-up. "
         "Lengths in mm, angles in degrees, resolutions in arc-seconds.",
         lifespan=lifespan,
-        docs_url=None,  # served offline by caldoe.service.pages
+        docs_url=None,  # served offline by caldoe.service.http.pages
         redoc_url=None,
     )
     pages.mount(app)

@@ -5,8 +5,8 @@ from fastapi.concurrency import run_in_threadpool
 
 import caldoe
 from caldoe.schemas.responses import ExecutorState, Health
-from caldoe.service.dispatcher import HEARTBEAT
-from caldoe.service.store import JobStore, StoreError
+from caldoe.service.jobs.dispatcher import HEARTBEAT
+from caldoe.service.jobs.store import JobStore, StoreError
 
 #: A dispatcher heartbeat older than this (seconds) says nothing about the service now.
 STALE_S = 5.0

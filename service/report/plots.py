@@ -403,7 +403,7 @@ def ellipse_figure(a: AnalyzeResponse) -> Figure:
 
 def shown_unit(unit: str) -> tuple[float, str]:
     """The factor and unit an error is drawn in (the display rule of
-    :mod:`service.display`): angles in arc-seconds, the rest in their own unit."""
+    :mod:`service.report.display`): angles in arc-seconds, the rest in their own unit."""
     return (3600.0, "arcsec") if unit == "deg" else (1.0, unit)
 
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from caldoe.service import actions, plots
+from caldoe.service import actions
+from caldoe.service.report import plots
 
 _PRE = {"precalibration": {"study": "precalibration"}}
 
@@ -30,7 +31,7 @@ class ThesisFigure:
     trend: str
     printed: tuple[plots.Printed, ...] = field(default=())
     kind: str = "sweep"
-    """The figure's kind (:data:`service.plots.KINDS`): a sweep's curves, or the robot
+    """The figure's kind (:data:`service.report.plots.KINDS`): a sweep's curves, or the robot
     studies' ellipses and path errors."""
 
 

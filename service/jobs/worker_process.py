@@ -59,7 +59,7 @@ def serve(conn: Connection, target_path: str, memory_mb: int | None = None) -> N
     # interruption means, a worker dying under its item would be a false failure
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the parent
-    from caldoe.service.orphan import watch_parent
+    from caldoe.service.jobs.orphan import watch_parent
 
     watch_parent()  # a worker whose service was killed ends (its item is requeued)
     module, name = target_path.split(":")

@@ -1,5 +1,5 @@
 """A figure of a request or of a saved answer: what ``caldoe plot`` and
-``POST /v1/studies/{study}/figure`` share (the drawing itself is :mod:`service.plots`)."""
+``POST /v1/studies/{study}/figure`` share (the drawing itself is :mod:`service.report.plots`)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from pydantic import BaseModel, ValidationError
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from caldoe.schemas.sweep import SweepResponse
-from caldoe.service import actions, plots
-from caldoe.service.refusal import from_pydantic
+from caldoe.service import actions
+from caldoe.service.http.refusal import from_pydantic
+from caldoe.service.report import plots
 
 #: The action a request runs for a figure of each kind when none is named.
 DEFAULT_ACTION = {

@@ -29,16 +29,16 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 
-from caldoe.service.executors import SolvePool
-from caldoe.service.refusal import error_body, refused
-from caldoe.service.worker import FIGURE, figure_content
+from caldoe.service.http.refusal import error_body, refused
+from caldoe.service.jobs.executors import SolvePool
+from caldoe.service.jobs.worker import FIGURE, figure_content
 
 log = logging.getLogger("caldoe")
 
 #: How long a light request waits for a free worker before its 429 (seconds).
 LIGHT_WAIT_S = 2.0
 
-#: HTTP status of the failures a worker reports (``service.worker``) other than a refused
+#: HTTP status of the failures a worker reports (``service.jobs.worker``) other than a refused
 #: request, or work that outgrew the time limit at a loop sized by a field (both 422, naming
 #: the field): one over the memory cap is 413, one whose solver would not stop and had to be
 #: stopped 504.  ``cancelled``: the pool was closed under the item (the service is

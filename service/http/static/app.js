@@ -47,7 +47,7 @@ function titleOf(s, name) {
   return words.charAt(0).toUpperCase() + words.slice(1);
 }
 
-// -- numbers as a metrologist reads them (the rules of caldoe.service.display) -------------
+// -- numbers as a metrologist reads them (the rules of caldoe.service.report.display) -------------
 
 /** u to two significant digits, and the decimal places that leaves (GUM 7.2.6). */
 function significant(u, digits = 2) {
@@ -690,7 +690,7 @@ async function showPlan(a) {
 
 /** Each label beside its point where it meets no other label and no point: greedily, on
  *  rings of growing distance (px), the nearest free place first, with a thin leader line
- *  when it had to move off its point (the rule of service.plots._place_labels). */
+ *  when it had to move off its point (the rule of service.report.plots._place_labels). */
 function placeLabels(labels) {
   const taken = labels.map((l) => [l.cx - 4, l.cy - 4, l.cx + 4, l.cy + 4]);
   const rings = [4, 9, 15, 22, 31, 42, 56];

@@ -19,9 +19,10 @@ from caldoe.schemas.catalogue import LabInfo, QuantityInfo, StudiesPublic, Study
 from caldoe.schemas.common import READING_FIELDS, READING_RULES
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.sweep import SweepResponse
-from caldoe.service import actions, figures
-from caldoe.service.deps import OwnerDep
-from caldoe.service.routes.pooled import run_figure, run_heavy, run_light
+from caldoe.service import actions
+from caldoe.service.http.deps import OwnerDep
+from caldoe.service.http.routes.pooled import run_figure, run_heavy, run_light
+from caldoe.service.report import figures
 
 #: The 422 of a study's route: which rules the schema states and which it cannot.
 REFUSAL_DOC = (
@@ -107,7 +108,7 @@ def make_router() -> APIRouter:
 
     Nothing runs in this process: plain analyses, batched sweeps and figures go to the
     light pool, designs and the searching or sampling work to the solve pool
-    (:mod:`service.routes.pooled`).
+    (:mod:`service.http.routes.pooled`).
     """
     # the key is checked before the body by the app's RequireKey middleware
     router = APIRouter(prefix="/v1/studies", tags=["studies"])

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from caldoe.service.lines import result_line
+from caldoe.service.jobs.lines import result_line
 
 #: An item that made its worker crash this many times is failed instead of retried.
 MAX_ATTEMPTS = 3

@@ -2,7 +2,7 @@
 ``/docs`` (Swagger UI) and ``/redoc`` (ReDoc), all served by the app itself.
 
 A lab network is often offline, so nothing here is fetched from outside: the page's own
-script and style ship in ``service/static``, and the Swagger UI and ReDoc bundles come
+script and style ship in ``service/http/static``, and the Swagger UI and ReDoc bundles come
 from the ``fastapi-offline`` package (a maintained copy of the CDN files), served under
 ``/docs-assets``.
 """

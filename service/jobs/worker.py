@@ -95,7 +95,7 @@ def _figure(item: dict[str, Any], time_limit_s: float | None, max_work: float | 
     """A figure item's ``{"media_type", "body"}`` (the body base64-encoded).  The body is
     checked here, in the worker, not in the HTTP process: a saved answer may be large."""
     from caldoe.schemas.responses import AnalyzeResponse
-    from caldoe.service import figures, plots
+    from caldoe.service.report import figures, plots
 
     kind, fmt, body = item["kind"], item["format"], item["body"]
     if item.get("saved") and figures.saved_answer(body) is None:
