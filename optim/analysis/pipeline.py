@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from caldoe.optim.analysis.intermediate import thesis_worst_case
 from caldoe.optim.analysis.linearize import (
+    Linearization,
     batch_estimator,
     linearize,
 )
@@ -48,6 +50,7 @@ from caldoe.optim.propagation import measures, regions
 from caldoe.optim.propagation import montecarlo as mc
 from caldoe.optim.propagation.observations import (
     FloatArray,
+    ObservationBlock,
     bound_from_resolution,
     stack,
 )
@@ -83,7 +86,7 @@ def analyze(
     deadline: float | None = None,
     options: Mapping[str, Any] | None = None,
 ) -> Analysis:
-    """Predict the estimation errors of ``study`` at one set-up.
+    """Predict the estimation errors of ``study`` at one set-up: the stages in order.
 
     Parameters
     ----------
@@ -106,6 +109,7 @@ def analyze(
     instrument = instrument or Instrument()
     if not (0.0 < coverage < 1.0):
         raise InvalidInput("coverage", "must lie strictly between 0 and 1")
+    # 1. the set-up and the lab
     full_setup = resolve_setup(study, setup)
     full_lab = resolve_lab(study, lab)
     if study.inputs and inputs is None:
@@ -117,8 +121,77 @@ def analyze(
     built = structure(study, instrument, options)
     s = setup_vector(study, full_setup)
     b0 = inputs.values if inputs is not None else np.zeros(0)
+    # 2-3. readings, observation blocks, sensitivities
     lin = linearize(built, s, instrument, inputs, estimator)
     allobs = stack(lin.blocks)
+    # 4. measures and budget, in API units
+    m = _measures(lin, allobs)
+    units = _Units.of(study, built, instrument, inputs)
+    thesis = None
+    if estimator == "closed_form":  # 5. the thesis's Appendix B measure
+        wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
+        thesis = thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in)
+    estimates = _estimates(study, lin, allobs, m, units, coverage, thesis)
+    observations = _observations(allobs, instrument, units)
+    # 6. regions and the Monte Carlo check
+    ellipsoid, zonotope, region_idx = _regions(
+        study, lin, allobs, m.cov_q, units, coverage, chi2_quantile, kappa
+    )
+    summary = None
+    if monte_carlo is not None:
+        est = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
+        summary = _monte_carlo(
+            study, est, lin, m.cov_q, units, monte_carlo, coverage, region_idx, deadline, estimator
+        )
+    # 7. the answer
+    warnings = tuple(
+        f"the set-up breaks the lab constraint {v}"
+        for v in lab_violations(built, s, b0, lab_vector(study, full_lab))
+    )
+    source = InputSource(
+        names=study.estimate_names,
+        units=tuple(units.estimates),
+        values=lin.q0,
+        blocks=lin.blocks,
+        jacobian=lin.jacobian,
+        estimator=batch_estimator(built, s, instrument, inputs, estimator, lin.own),
+        origin=study.name,
+    )
+    used = set(study.used_setup(built.options))
+    return Analysis(
+        study=study.name,
+        estimator=estimator,
+        setup={k: v for k, v in full_setup.items() if k in used},  # what the model reads
+        lab=full_lab,
+        estimates=estimates,
+        covariance_names=study.estimate_names,
+        covariance=_rows(m.cov_q * np.outer(units.fq, units.fq)),
+        correlation=_rows(measures.correlation(m.cov_q)),
+        observations=observations,
+        ellipsoid=ellipsoid,
+        zonotope_ellipsoid=zonotope,
+        monte_carlo=summary,
+        warnings=warnings,
+        inputs_origin=inputs.origin if inputs is not None else None,
+        source=source,
+    )
+
+
+@dataclass(frozen=True)
+class _Measures:
+    """The estimates' measures, internal units: covariance (eq. 5.2.3's propagation),
+    worst case (eq. 5.2.2), standard uncertainties, budget and effective dof."""
+
+    cov_q: FloatArray
+    wc: FloatArray
+    u: FloatArray
+    bud: measures.Budget
+    nu_eff: FloatArray
+
+
+def _measures(lin: Linearization, allobs: ObservationBlock) -> _Measures:
+    """Stage 4: covariance ``J S J^T``, worst case ``|J| b``, ``u``, the budget and
+    Welch-Satterthwaite's ``nu_eff`` (GUM G.4); overflowing resolutions are refused."""
     with np.errstate(all="ignore"):
         cov_q = measures.propagate_covariance(lin.jacobian, allobs.covariance)
         wc = measures.worst_case(lin.jacobian, allobs.half_widths)
@@ -131,55 +204,90 @@ def analyze(
         )
     bud = measures.budget(lin.jacobian, allobs.covariance, allobs.half_widths)
     nu_eff = measures.welch_satterthwaite(u, bud.standard, allobs.degrees_of_freedom)
+    return _Measures(cov_q, wc, u, bud, nu_eff)
 
-    q_units = [q.unit for q in study.estimates]
-    fq = np.array([1.0 / to_internal(x) for x in q_units])  # internal -> API
-    res_units = _resolution_units(built, instrument, inputs)
-    fres = np.array([to_internal(x) for x in res_units])  # resolution unit -> internal
 
-    thesis = None
-    if estimator == "closed_form":
-        wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
-        thesis = thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in)
-    estimates = []
+@dataclass(frozen=True)
+class _Units:
+    """The estimates' units and internal -> API factors ``fq``; each reading's resolution
+    unit and its resolution-unit -> internal factor ``fres``."""
+
+    estimates: list[str]
+    fq: FloatArray
+    resolutions: list[str]
+    fres: FloatArray
+
+    @classmethod
+    def of(
+        cls, study: Study, built: BuiltStudy, instrument: Instrument, inputs: InputSource | None
+    ) -> _Units:
+        q_units = [q.unit for q in study.estimates]
+        res_units = _resolution_units(built, instrument, inputs)
+        return cls(
+            q_units,
+            np.array([1.0 / to_internal(x) for x in q_units]),
+            res_units,
+            np.array([to_internal(x) for x in res_units]),
+        )
+
+
+def _estimates(
+    study: Study,
+    lin: Linearization,
+    allobs: ObservationBlock,
+    m: _Measures,
+    units: _Units,
+    coverage: float,
+    thesis: FloatArray | None,
+) -> tuple[EstimateResult, ...]:
+    """Each estimate with its measures and budget in API units; the expanded uncertainty
+    with the Student-t factor of its ``nu_eff`` (GUM G.4)."""
+    fq, fres, res_units = units.fq, units.fres, units.resolutions
+    out = []
     for i, q in enumerate(study.estimates):
         contribs = tuple(
             Contribution(
                 observation=name,
-                sensitivity=float(bud.sensitivity[i, j] * fq[i] * fres[j]),
+                sensitivity=float(m.bud.sensitivity[i, j] * fq[i] * fres[j]),
                 sensitivity_unit=f"{q.unit}/{res_units[j]}",
-                worst_case=float(bud.worst_case[i, j] * fq[i]),
-                standard_uncertainty=float(bud.standard[i, j] * fq[i]),
-                variance_share=float(bud.variance_share[i, j]),
+                worst_case=float(m.bud.worst_case[i, j] * fq[i]),
+                standard_uncertainty=float(m.bud.standard[i, j] * fq[i]),
+                variance_share=float(m.bud.variance_share[i, j]),
             )
             for j, name in enumerate(allobs.names)
         )
-        kp = measures.coverage_factor(coverage, float(nu_eff[i]))
-        estimates.append(
+        kp = measures.coverage_factor(coverage, float(m.nu_eff[i]))
+        out.append(
             EstimateResult(
                 name=q.name,
                 unit=q.unit,
                 value=float(lin.q0[i] * fq[i]),
-                worst_case=float(wc[i] * fq[i]),
-                standard_uncertainty=float(u[i] * fq[i]),
-                expanded_uncertainty=float(kp * u[i] * fq[i]),
+                worst_case=float(m.wc[i] * fq[i]),
+                standard_uncertainty=float(m.u[i] * fq[i]),
+                expanded_uncertainty=float(kp * m.u[i] * fq[i]),
                 coverage=coverage,
                 coverage_factor=kp,
                 contributions=contribs,
-                degrees_of_freedom=float(nu_eff[i]) if math.isfinite(nu_eff[i]) else None,
+                degrees_of_freedom=float(m.nu_eff[i]) if math.isfinite(m.nu_eff[i]) else None,
                 thesis_intermediate=None if thesis is None else float(thesis[i] * fq[i]),
             )
         )
-    cov_api = cov_q * np.outer(fq, fq)
+    return tuple(out)
 
-    # an input carried in (a pre-calibration's estimate) is normal, and its bound is its
-    # own (the chained worst case), not 3 sigma; an own reading's bound follows its law
+
+def _observations(
+    allobs: ObservationBlock, instrument: Instrument, units: _Units
+) -> tuple[ObservationResult, ...]:
+    """Each reading with its resolution, bound and standard uncertainty.  An input carried
+    in (a pre-calibration's estimate) is normal, and its bound is its own (the chained
+    worst case), not 3 sigma; an own reading's bound follows its law."""
+    fres, res_units = units.fres, units.resolutions
     dists = [instrument.distribution if k != "input" else "normal" for k in allobs.kinds]
     per_bound = [
         bound_from_resolution(1.0, d) if k != "input" else 1.0
         for d, k in zip(dists, allobs.kinds, strict=True)
     ]
-    observations = tuple(
+    return tuple(
         ObservationResult(
             name=name,
             unit=allobs.units[j],
@@ -194,75 +302,65 @@ def analyze(
         for j, name in enumerate(allobs.names)
     )
 
-    ellipsoid = zonotope = None
-    region_idx: list[int] = []
-    if study.region:
-        region_idx = [study.estimate_names.index(n) for n in study.region]
-        unit = q_units[region_idx[0]]
-        f = fq[region_idx[0]]
-        sub_cov = cov_q[np.ix_(region_idx, region_idx)]
-        ellipsoid = _region(
-            study.region, unit, regions.confidence_ellipsoid(sub_cov, coverage, chi2_quantile), f
-        )
-        zonotope = _region(
-            study.region,
-            unit,
-            regions.zonotope_ellipsoid(
-                lin.jacobian[region_idx], allobs.covariance, coverage, kappa
-            ),
-            f,
-        )
 
-    summary = None
-    if monte_carlo is not None:
-        samples, seed = monte_carlo
-        est = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
-        angular = [x == "deg" for x in q_units]
-        r = mc.run(
-            est,
-            lin.blocks,
-            estimate=lin.q0,
-            covariance=cov_q,
-            samples=samples,
-            seed=seed,
-            probability=coverage,
-            region=region_idx,
-            angular=angular,
-            deadline=deadline,
-        )
-        summary = _mc_summary(study, r, fq, estimator)
+def _regions(
+    study: Study,
+    lin: Linearization,
+    allobs: ObservationBlock,
+    cov_q: FloatArray,
+    units: _Units,
+    coverage: float,
+    chi2_quantile: float | None,
+    kappa: float | None,
+) -> tuple[Region | None, Region | None, list[int]]:
+    """The confidence ellipsoid of the study's region (seed 002) and the polyhedron
+    method's, with the region's estimate indices."""
+    if not study.region:
+        return None, None, []
+    region_idx = [study.estimate_names.index(n) for n in study.region]
+    unit = units.estimates[region_idx[0]]
+    f = units.fq[region_idx[0]]
+    sub_cov = cov_q[np.ix_(region_idx, region_idx)]
+    ellipsoid = _region(
+        study.region, unit, regions.confidence_ellipsoid(sub_cov, coverage, chi2_quantile), f
+    )
+    zonotope = _region(
+        study.region,
+        unit,
+        regions.zonotope_ellipsoid(lin.jacobian[region_idx], allobs.covariance, coverage, kappa),
+        f,
+    )
+    return ellipsoid, zonotope, region_idx
 
-    warnings = tuple(
-        f"the set-up breaks the lab constraint {v}"
-        for v in lab_violations(built, s, b0, lab_vector(study, full_lab))
+
+def _monte_carlo(
+    study: Study,
+    est: Any,
+    lin: Linearization,
+    cov_q: FloatArray,
+    units: _Units,
+    monte_carlo: tuple[int, int],
+    coverage: float,
+    region_idx: list[int],
+    deadline: float | None,
+    estimator: str,
+) -> MonteCarloSummary:
+    """The Monte Carlo check (JCGM 101) with the real estimator ``est``, chunked and
+    stopped at ``deadline``."""
+    samples, seed = monte_carlo
+    r = mc.run(
+        est,
+        lin.blocks,
+        estimate=lin.q0,
+        covariance=cov_q,
+        samples=samples,
+        seed=seed,
+        probability=coverage,
+        region=region_idx,
+        angular=[x == "deg" for x in units.estimates],
+        deadline=deadline,
     )
-    source = InputSource(
-        names=study.estimate_names,
-        units=tuple(q_units),
-        values=lin.q0,
-        blocks=lin.blocks,
-        jacobian=lin.jacobian,
-        estimator=batch_estimator(built, s, instrument, inputs, estimator, lin.own),
-        origin=study.name,
-    )
-    used = set(study.used_setup(built.options))
-    return Analysis(
-        study=study.name,
-        estimator=estimator,
-        setup={k: v for k, v in full_setup.items() if k in used},  # what the model reads
-        lab=full_lab,
-        estimates=tuple(estimates),
-        covariance_names=study.estimate_names,
-        covariance=_rows(cov_api),
-        correlation=_rows(measures.correlation(cov_q)),
-        observations=observations,
-        ellipsoid=ellipsoid,
-        zonotope_ellipsoid=zonotope,
-        monte_carlo=summary,
-        warnings=warnings,
-        inputs_origin=inputs.origin if inputs is not None else None,
-        source=source,
-    )
+    return _mc_summary(study, r, units.fq, estimator)
 
 
 def _rows(a: FloatArray) -> tuple[tuple[float, ...], ...]:

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from caldoe.optim.design.optimize import (
+from caldoe.optim.design.optimize import optimize
+from caldoe.optim.design.problem import build_nlp, objective_values, pack_parameters, rule_values
+from caldoe.optim.design.results import (
     ActiveConstraint,
     DesignResult,
     Objective,
     StartOutcome,
     ViolatedConstraint,
-    optimize,
 )
-from caldoe.optim.design.problem import build_nlp, objective_values, pack_parameters, rule_values
 from caldoe.optim.design.settings import DesignSettings
 from caldoe.optim.design.status import IPOPT_STATUS_MAP, Status, from_ipopt
 
