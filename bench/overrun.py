@@ -6,7 +6,8 @@ otherwise give the server half the machine whatever the loops do), then sends re
 that cannot finish in the limit, one at a time, each to a fresh and to a warm worker:
 
 * a 30 x 30 link_parameters sweep (its points stop at the deadline);
-* a link_parameters optimize with 400 starts (its best start so far, ``time_limit``);
+* a link_parameters optimize with 200 starts, the most a request may plan (its best start
+  so far, ``time_limit``);
 * a point analysis with 2,000,000 Monte Carlo draws (chunked, stopped at the deadline).
 
 Prints each answer's status and its time from sending to the last byte, minus the limit
@@ -47,9 +48,9 @@ CASES = {
             },
         },
     ),
-    "optimize 400 starts": (
+    "optimize 200 starts": (
         "link_parameters/optimize",
-        {**LINK, "solver": {"starts": 400, "agree": 0}},
+        {**LINK, "solver": {"starts": 200, "agree": 0}},
     ),
     "monte carlo 2e6": (
         "point/analyze",

@@ -197,7 +197,13 @@ class MonteCarloSpec(Strict):
     """Monte Carlo check with the real estimator (JCGM 101)."""
 
     samples: int = Field(10_000, ge=100, le=2_000_000, description="Number of draws.")
-    seed: int = Field(0, ge=0, le=2**63 - 1, description="Seed of numpy's default_rng.")
+    seed: int = Field(
+        0,
+        ge=0,
+        le=2**53 - 1,
+        description="Seed of numpy's default_rng (at most 2^53 - 1, the largest integer every "
+        "JSON reader holds exactly).",
+    )
 
 
 class Objective(Strict):

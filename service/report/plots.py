@@ -35,6 +35,7 @@ from matplotlib.patches import Circle, Ellipse
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from caldoe.schemas.sweep import SweepResponse
+from caldoe.service.report import display
 
 KINDS = ("plan", "budget", "ellipses", "sweep", "path")
 FORMATS = ("svg", "png")
@@ -352,9 +353,9 @@ def budget_figure(a: AnalyzeResponse) -> Figure:
         shares = [100.0 * c.variance_share for c in e.contributions]
         ax.barh(labels, shares, color="C0")
         ax.invert_yaxis()
-        ax.set_title(
-            f"{name}: worst case {e.worst_case:.3g} {e.unit}, "
-            f"u = {e.standard_uncertainty:.3g} {e.unit}",
+        ax.set_title(  # the display rule: an angle's errors in arc-seconds, degrees beside
+            f"{name}: worst case {display.uncertainty(e.worst_case, e.unit)}, "
+            f"u = {display.uncertainty(e.standard_uncertainty, e.unit)}",
             fontsize=9,
         )
         ax.set_xlabel("share of the variance, %")

@@ -160,12 +160,18 @@ def optimize_table(r: OptimizeResponse) -> str:
     return "\n\n".join(parts)
 
 
+def _angle_error(x_deg: float | None) -> str:
+    """An angular error by the display rule: arc-seconds, its degrees beside (signed)."""
+    return "-" if x_deg is None else f"{_g(x_deg * 3600.0, 4)} ({_g(x_deg, 4)})"
+
+
 def misalignment_table(r: Any) -> str:
-    """A misalignment answer as text."""
+    """A misalignment answer as text; its angular errors in arc-seconds, degrees beside."""
     parts = [
         f"{r.study}: robot {r.robot} at joints {', '.join(_g(x) for x in r.joints)}",
         f"position error {_g(r.position_error_norm, 4)} mm, rotation "
-        f"{_g(r.rotation_error_deg, 4)} deg, xi {_g(r.xi_deg, 4)} deg",
+        f"{_angle_error(r.rotation_error_deg)} arcsec (deg), xi {_angle_error(r.xi_deg)} "
+        "arcsec (deg)",
     ]
     parts += [f"  {s.parameter}: {_g(s.position_error, 4)} mm" for s in r.shares]
     if r.path is not None:
@@ -175,14 +181,15 @@ def misalignment_table(r: Any) -> str:
                 _g(x.s, 3),
                 x.status,
                 _g(x.position_error_norm, 4),
-                _g(x.rotation_error_deg, 4),
-                _g(x.xi_deg, 4),
+                _angle_error(x.rotation_error_deg),
+                _angle_error(x.xi_deg),
             ]
             if x.joints is not None
             else [_g(x.time, 3), _g(x.s, 3), x.status, "-", "-", "-"]
             for x in r.path.samples
         ]
-        parts.append(_table(["t", "s", "status", "|E p| mm", "|w| deg", "xi deg"], rows))
+        heads = ["t", "s", "status", "|E p| mm", "|w| arcsec (deg)", "xi arcsec (deg)"]
+        parts.append(_table(heads, rows))
         if r.path.maximum is not None:
             parts.append(
                 f"path maximum {_g(r.path.maximum.position_error_norm, 4)} mm at t = "

@@ -128,3 +128,20 @@ def test_the_path_figure_draws_xi_with_its_sign_in_arcseconds() -> None:
     (line,) = [ln for ln in fig.axes[1].get_lines() if ln.get_label().startswith("xi")]
     np.testing.assert_allclose(line.get_ydata(), 3600.0 * xi)  # signed, arc-seconds
     assert fig.axes[1].get_ylabel() == "orientation error, arcsec"
+
+
+def test_angles_errors_are_shown_in_arcseconds_with_degrees_beside() -> None:
+    """The display rule in a budget figure's titles and in the misalignment table."""
+    from caldoe.service.report import display, tables
+
+    answer = actions.run({"study": "precalibration"}, "analyze")
+    fig = plots.figure(answer, "budget")
+    g1 = answer.estimates["gamma1"]
+    title = next(ax.get_title() for ax in fig.axes if ax.get_title().startswith("gamma1"))
+    assert display.uncertainty(g1.worst_case, "deg") in title and "arcsec" in title
+    body = _example("misalignment.json")
+    body.pop("workspace_maximum", None)
+    r = actions.run(body, "analyze")
+    text = tables.misalignment_table(r)
+    assert f"{r.rotation_error_deg * 3600:.4g} ({r.rotation_error_deg:.4g}) arcsec (deg)" in text
+    assert "|w| arcsec (deg)" in text

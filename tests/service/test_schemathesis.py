@@ -29,16 +29,19 @@ def _operations(chosen: Any) -> list[Any]:
     return [r.ok() for r in chosen.get_all_operations()]
 
 
-def fuzz(operation: Any, examples: int, check: Callable[[Any], None]) -> None:
-    """``examples`` cases of one operation, valid and invalid ones, through ``check``.
+def fuzz(
+    operation: Any,
+    examples: int,
+    check: Callable[[Any], None],
+    modes: tuple[Any, ...] = (GenerationMode.POSITIVE, GenerationMode.NEGATIVE),
+) -> None:
+    """``examples`` cases of one operation, valid and invalid ones (``modes``), through
+    ``check``.
 
     Each operation is its own pytest item (schemathesis's ``parametrize`` runs them as
     sub-tests, which the pytest-xdist workers the suite runs on do not run).
     """
-    cases = st.one_of(
-        operation.as_strategy(generation_mode=GenerationMode.POSITIVE),
-        operation.as_strategy(generation_mode=GenerationMode.NEGATIVE),
-    )
+    cases = st.one_of(*(operation.as_strategy(generation_mode=mode) for mode in modes))
 
     @given(case=cases)
     @settings(
@@ -220,16 +223,4 @@ def _refused_only_by_stated_rules(case: Any) -> None:
 def test_a_valid_body_is_refused_only_by_a_rule_its_schema_states(operation: Any) -> None:
     """Schemathesis's positive_data_acceptance (ST202): what the schema allows is
     accepted, or refused for a rule between fields that the schema's x-rules state."""
-
-    @given(case=operation.as_strategy(generation_mode=GenerationMode.POSITIVE))
-    @settings(
-        max_examples=15,
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=list(HealthCheck),
-    )
-    def run(case: Any) -> None:
-        _refused_only_by_stated_rules(case)
-
-    run()
+    fuzz(operation, 15, _refused_only_by_stated_rules, modes=(GenerationMode.POSITIVE,))
