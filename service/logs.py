@@ -55,6 +55,9 @@ class AccessLog:
             await self.app(scope, receive, send)
             return
         start = time.perf_counter()
+        # the request's arrival, before its body is read and parsed: a time limit counts
+        # from here (request.state.arrived)
+        scope.setdefault("state", {})["arrived"] = time.monotonic()
         seen: dict[str, Any] = {"status": 500, "headers": []}
 
         async def sending(message: Any) -> None:

@@ -33,7 +33,7 @@ from caldoe.service.jobs.worker_process import PROGRESS, READY, serve
 from caldoe.service.problems import LONGER, require_dask
 
 _GRACE_S = 5.0
-_SYNC_GRACE_S = 1.5
+_SYNC_GRACE_S = 1.0
 _START_S = 120.0  # a fresh worker imports numpy, CasADi and cvxpy: seconds on a busy machine
 log = logging.getLogger("caldoe.executors")
 
@@ -341,7 +341,8 @@ class SolvePool:
         target: Callable[..., tuple[bool, str]] = run_item,
     ) -> None:
         # a synchronous caller waits: a solver call that ignores the deadline is stopped
-        # within 1.5 s of it
+        # within 1 s of it (the answer then still reaches its client by limit + 2 s when
+        # the cores are busy: 0.6 s was measured from the stop to the client)
         self._pool = LocalPool(
             workers,
             time_limit_s,

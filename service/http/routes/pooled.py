@@ -79,9 +79,12 @@ async def _slot(pool: SolvePool, wait_s: float) -> int | None:
 
 async def _run(http: Request, light: bool, action: str, item_json: str) -> tuple[bool, str]:
     state = http.app.state
-    # the limit counts from the request's arrival: the wait for a slot, the worker's start,
-    # the solver's build and the work all come out of it
-    deadline = time.monotonic() + state.settings.request_time_limit_s
+    # the limit counts from the request's arrival (stamped by the outermost middleware,
+    # before the body was read and parsed): the parsing, the wait for a slot, the worker's
+    # start, the solver's build and the work all come out of it
+    arrived = getattr(http.state, "arrived", None)
+    start = arrived if isinstance(arrived, float) else time.monotonic()
+    deadline = start + state.settings.request_time_limit_s
     pool: SolvePool = state.light_pool if light else state.solve_pool
     slot = await _slot(pool, LIGHT_WAIT_S if light else 0.0)
     if slot is None:
