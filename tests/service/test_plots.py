@@ -7,6 +7,7 @@ import pytest
 
 from caldoe.service import actions
 from caldoe.service.report import figures, plots
+from tests.service.conftest import example
 
 
 def test_the_precalibration_marks_are_the_studys_geometry() -> None:
@@ -73,12 +74,11 @@ def _axis(name: str, start: float, stop: float, num: int) -> dict:  # type: igno
 
 
 def _example(name: str) -> dict:  # type: ignore[type-arg]
-    import json
-    from pathlib import Path
-
-    body = json.loads((Path(__file__).resolve().parents[2] / "examples" / name).read_text())
-    body.pop("monte_carlo", None)  # the figures need none of its draws
-    return body  # type: ignore[no-any-return]
+    """An example request without its Monte Carlo block (the figures need none of its
+    draws)."""
+    body = example(name)
+    body.pop("monte_carlo", None)
+    return body
 
 
 #: One answer or more per figure kind, the crowded ones included: link_parameters' plan
