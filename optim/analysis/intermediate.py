@@ -34,7 +34,7 @@ pre-calibration has no intermediates: there it equals the exact worst case.
 
 ``G`` comes without re-deriving any formula: the study's own closed form, with each point's
 three readings replaced by the readings of a free point ``P`` (the inverse of the
-triangulation, :func:`optim.studies.point.sight_readings`).
+triangulation, :func:`optim.instruments.theodolite_pair.sight_readings`).
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from caldoe.optim.instruments.theodolite_pair import sight_readings, triangulate
 from caldoe.optim.propagation.observations import FloatArray
 from caldoe.optim.studies.base import BuiltStudy, ObservationSpec
 
@@ -123,8 +124,6 @@ def intermediate_function(built: BuiltStudy) -> ca.Function:
     reading that triangulates no point (zero columns for the others), so that the caller
     can weigh all readings alike.
     """
-    from caldoe.optim.studies.point import sight_readings, triangulate
-
     study, opts = built.study, built.options
     n_obs, n_b = built.n_obs, len(study.inputs)
     m = ca.SX.sym("m", n_obs)

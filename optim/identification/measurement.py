@@ -2,7 +2,8 @@
 
 Each tool position ``P`` in R_f is triangulated from two azimuths and one elevation with the
 baseline ``L, gamma1, gamma2`` carried in from a pre-calibration (thesis 4.3.1 eq. 4.3.1,
-A.2).  Its error covariance is
+A.2), by the theodolite pair's model (:mod:`optim.instruments.theodolite_pair`).  Its error
+covariance is
 
     Sigma_P = G_m Sigma_m G_m^T + G_b Sigma_b G_b^T
 
@@ -24,6 +25,8 @@ import numpy as np
 from caldoe.optim.chain import InputSource
 from caldoe.optim.fastcall import evaluate_rows
 from caldoe.optim.instruments import Instrument
+from caldoe.optim.instruments.theodolite_pair import OBSERVATIONS as PAIR_OBSERVATIONS
+from caldoe.optim.instruments.theodolite_pair import pair_functions
 from caldoe.optim.propagation.observations import (
     FloatArray,
     independent_readings,
@@ -42,15 +45,6 @@ class TheodolitePair:
     max_intersection_angle_deg: float = 170.0
 
     @cached_property
-    def _built(self):  # noqa: ANN202 - a BuiltStudy
-        # Imported here: the studies package imports this module through its plain-data
-        # studies, so a module-level import would be circular.
-        from caldoe.optim.studies.base import build
-        from caldoe.optim.studies.point import POINT
-
-        return build(POINT)
-
-    @cached_property
     def reading_std(self) -> FloatArray:
         """Standard uncertainties of (alpha, beta, phi), rad."""
         return np.array(
@@ -58,7 +52,7 @@ class TheodolitePair:
                 standard_from_resolution(
                     self.instrument.resolution(o), self.instrument.distribution
                 )
-                for o in self._built.observations
+                for o in PAIR_OBSERVATIONS
             ]
         )
 
@@ -77,7 +71,7 @@ class TheodolitePair:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         n = pts.shape[0]
         b = np.tile(self.baseline.values, (n, 1))
-        _, m0, _, jm, jb = evaluate_rows(self._built.at_setup_closed, pts, b)
+        m0, jm, jb = evaluate_rows(pair_functions()["at_points"], pts, b)
         return m0, np.swapaxes(jm, 1, 2), np.swapaxes(jb, 1, 2)
 
     def covariances(self, points: FloatArray) -> FloatArray:
@@ -118,10 +112,10 @@ class TheodolitePair:
 
     def symbolic_covariance(self, p: ca.SX) -> ca.SX:
         """``Sigma_P`` as a CasADi expression of the point (for the Ipopt refinement)."""
-        built = self._built
+        pair = pair_functions()
         b = ca.DM(self.baseline.values)
-        m0 = built.readings(p, b)
-        gm, gb = built.closed_jacobian(m0, b)
+        m0 = pair["readings"](p, b)
+        gm, gb = pair["jacobian"](m0, b)
         return (
             gm @ ca.diag(ca.DM(self.reading_std**2)) @ gm.T
             + gb @ ca.DM(self.baseline_covariance) @ gb.T
@@ -135,7 +129,7 @@ class TheodolitePair:
         m0, _, _ = self.sensitivities(pts)
         src = np.concatenate([blk.sample(rng, n) for blk in self.baseline.blocks], axis=1)
         base = self.baseline.estimator(src)  # (n, 3)
-        own = self._built.observations
+        own = PAIR_OBSERVATIONS
         half = np.array([self.instrument.resolution(o) for o in own])
         block = independent_readings(
             [o.name for o in own] * pts.shape[0],
@@ -147,5 +141,5 @@ class TheodolitePair:
         )
         readings = block.sample(rng, n).reshape(n * pts.shape[0], 3)
         b = np.repeat(base, pts.shape[0], axis=0)
-        (est,) = evaluate_rows(self._built.closed_form, readings, b)
+        (est,) = evaluate_rows(pair_functions()["triangulate"], readings, b)
         return est.reshape(n, pts.shape[0], 3)

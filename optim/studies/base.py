@@ -265,11 +265,6 @@ def _at_setup(
     }
 
 
-def wrap_angle(x: ca.SX) -> ca.SX:
-    """``x`` wrapped to (-pi, pi], smooth (derivative 1) away from the cut."""
-    return ca.atan2(ca.sin(x), ca.cos(x))
-
-
 def cross2(u: tuple[ca.SX, ca.SX], v: tuple[ca.SX, ca.SX]) -> ca.SX:
     """z-component of the planar cross product ``u x v``."""
     return u[0] * v[1] - u[1] * v[0]

@@ -28,6 +28,7 @@ from typing import Any
 import casadi as ca
 
 from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments.theodolite_pair import sight_readings, triangulate
 from caldoe.optim.studies.base import (
     ObservationSpec,
     Options,
@@ -37,7 +38,7 @@ from caldoe.optim.studies.base import (
     Study,
 )
 from caldoe.optim.studies.joint_orientation import AXES, nominal_frame
-from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import INPUTS, sight_rules
 from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 #: The extended tool of 4.4: shared with the joint-stiffness study.

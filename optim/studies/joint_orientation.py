@@ -38,6 +38,7 @@ from typing import Any
 import casadi as ca
 
 from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments.theodolite_pair import sight_readings, triangulate
 from caldoe.optim.robot import rot
 from caldoe.optim.studies.base import (
     ObservationSpec,
@@ -47,7 +48,7 @@ from caldoe.optim.studies.base import (
     SetupVariable,
     Study,
 )
-from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import INPUTS, sight_rules
 from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 MAX_POSITIONS = 6

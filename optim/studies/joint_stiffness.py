@@ -24,6 +24,7 @@ from collections.abc import Mapping
 
 import casadi as ca
 
+from caldoe.optim.instruments.theodolite_pair import sight_readings
 from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
@@ -40,7 +41,7 @@ from caldoe.optim.studies.joint_angle import (
     points,
     tool_line,
 )
-from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules
+from caldoe.optim.studies.point import INPUTS, sight_rules
 from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 _LBF_IN_IN_N_M = 0.0254 * 4.4482216152605  # 1 lbf*in in N*m

@@ -47,10 +47,11 @@ import casadi as ca
 import numpy as np
 
 from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments.theodolite_pair import sight_readings, triangulate
 from caldoe.optim.kinematics.presets import PUMA_READY, preset
 from caldoe.optim.studies.base import ObservationSpec, Options, Quantity, Rule, SetupVariable, Study
 from caldoe.optim.studies.joint_orientation import tilted_frame
-from caldoe.optim.studies.point import INPUTS, sight_readings, sight_rules, triangulate
+from caldoe.optim.studies.point import INPUTS, sight_rules
 from caldoe.optim.studies.point import LAB as SIGHT_LAB
 
 JOINTS = 6

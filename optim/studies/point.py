@@ -1,16 +1,10 @@
 """Triangulation of a target P = (X, Y, Z) in R_f (thesis 4.3.1 eq. 4.3.1, A.2, B.3).
 
-Theodolite A reads the azimuth ``alpha' = gamma1 + a`` and the elevation ``phi``; B reads
-``beta' = gamma2 + b`` (``a`` counter-clockwise from AB, ``b`` clockwise from BA, as in
-:mod:`optim.studies.precalibration`).  The estimator (A.2.1-A.2.3) in its sine form, which
-stays regular at ``a = 90 deg``::
-
-    X = L sin(b) cos(a) / sin(a + b)      (= L tan b / (tan a + tan b))
-    Y = L sin(a) sin(b) / sin(a + b)      (= X tan a)
-    Z = sqrt(X^2 + Y^2) tan(phi)
-
-The baseline ``L`` and the offsets ``gamma1``, ``gamma2`` are carried in with their
-covariance, from a pre-calibration or given directly.
+The measurement model is the theodolite pair's (:mod:`optim.instruments.theodolite_pair`):
+A reads the azimuth ``alpha'`` and the elevation ``phi``, B the azimuth ``beta'``, and the
+point follows in closed form (A.2.1-A.2.3).  The baseline ``L`` and the offsets
+``gamma1``, ``gamma2`` are carried in with their covariance, from a pre-calibration or
+given directly.
 
 Appendix B's measure (``thesis_intermediate``, B.3.3): the intermediates are the
 baseline L, gamma1, gamma2 with their pre-calibration's own worst cases, and the three
@@ -24,6 +18,8 @@ from collections.abc import Mapping
 
 import casadi as ca
 
+from caldoe.optim.instruments.theodolite_pair import OBSERVATIONS as PAIR_OBSERVATIONS
+from caldoe.optim.instruments.theodolite_pair import sight_readings, triangulate
 from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
@@ -32,7 +28,6 @@ from caldoe.optim.studies.base import (
     Rule,
     SetupVariable,
     Study,
-    wrap_angle,
 )
 
 SETUP = (
@@ -55,11 +50,7 @@ INPUTS = (
     Quantity("gamma2", "deg", "Azimuth offset of theodolite B"),
 )
 
-OBSERVATIONS = (
-    ObservationSpec("alpha", "deg", "azimuth", "Azimuth of the target read at A"),
-    ObservationSpec("beta", "deg", "azimuth", "Azimuth of the target read at B"),
-    ObservationSpec("phi", "deg", "elevation", "Elevation of the target read at A"),
-)
+OBSERVATIONS = PAIR_OBSERVATIONS
 
 LAB = (
     LabParameter(
@@ -78,16 +69,6 @@ LAB = (
 )
 
 
-def sight_readings(p: ca.SX, b: ca.SX) -> ca.SX:
-    """What A and B read for a point ``p`` of R_f: (alpha', beta', phi) (A.2, inverted)."""
-    return _forward(p, b, ())
-
-
-def triangulate(m: ca.SX, b: ca.SX) -> ca.SX:
-    """The point from (alpha', beta', phi) and the baseline (A.2.1-A.2.3)."""
-    return _closed_form(m, b, ())
-
-
 def sight_rules(p: ca.SX, b: ca.SX, lab: Mapping[str, ca.SX], tag: str = "") -> list[Rule]:
     """Focusing distance and intersection angle at ``p`` (lab rules ``>= 0``)."""
     rules = _lab(p, b, lab, ())
@@ -102,12 +83,7 @@ def _observations(opts: Options) -> tuple[ObservationSpec, ...]:
 
 
 def _forward(u: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
-    X, Y, Z = u[0], u[1], u[2]
-    L, g1, g2 = b[0], b[1], b[2]
-    a = ca.atan2(Y, X)
-    bb = ca.atan2(Y, L - X)
-    phi = ca.atan2(Z, ca.sqrt(X**2 + Y**2))
-    return ca.vertcat(g1 + a, g2 + bb, phi)
+    return sight_readings(u, b)
 
 
 def _truth(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
@@ -119,13 +95,7 @@ def _readings(s: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
 
 
 def _closed_form(m: ca.SX, b: ca.SX, opts: Options) -> ca.SX:
-    L, g1, g2 = b[0], b[1], b[2]
-    a = wrap_angle(m[0] - g1)
-    bb = wrap_angle(m[1] - g2)
-    X = L * ca.sin(bb) * ca.cos(a) / ca.sin(a + bb)  # (A.2.1)
-    Y = L * ca.sin(a) * ca.sin(bb) / ca.sin(a + bb)  # (A.2.2)
-    Z = ca.sqrt(X**2 + Y**2) * ca.tan(m[2])  # (A.2.3)
-    return ca.vertcat(X, Y, Z)
+    return triangulate(m, b)
 
 
 def _domain(s: ca.SX, b: ca.SX, opts: Options) -> list[Rule]:

@@ -41,6 +41,7 @@ from typing import Any
 
 import casadi as ca
 
+from caldoe.optim.angles import wrap_angle
 from caldoe.optim.studies.base import (
     LabParameter,
     ObservationSpec,
@@ -50,7 +51,6 @@ from caldoe.optim.studies.base import (
     SetupVariable,
     Study,
     ccw_angle,
-    wrap_angle,
 )
 
 SETUP = (
