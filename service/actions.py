@@ -93,9 +93,9 @@ def _inputs(req: Any) -> tuple[InputSource | None, AnalyzeResponse | None]:
         return convert.baseline(study, req.baseline), None
     pre = req.precalibration
     try:
-        a = core_analysis.analyze(get_study(pre.study), **_kwargs(pre))
+        a = core_analysis.upstream_analysis(get_study(pre.study), "precalibration", **_kwargs(pre))
     except InvalidInput as exc:
-        raise RequestError.from_invalid(exc, ("precalibration",)) from exc
+        raise RequestError.from_invalid(exc) from exc
     return a.source, convert.analysis_response(a)
 
 

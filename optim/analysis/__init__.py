@@ -7,13 +7,16 @@
    through the closed form, or the implicit-function theorem on the forward model);
 3. :mod:`.pipeline`: the measures and the budget, the regions, the Monte Carlo summary
    and the answer in API units (:func:`analyze` runs every stage);
-4. :mod:`.intermediate`: the thesis's Appendix B measure, from the study's closed form.
+4. :mod:`.intermediate`: the thesis's Appendix B measure, from the study's closed form;
+5. :mod:`.chaining`: one study's answer carried into another as its inputs (the
+   pre-calibration's baseline into every triangulation).
 
 :mod:`.results` holds what an analysis answers.
 """
 
 from __future__ import annotations
 
+from caldoe.optim.analysis.chaining import upstream_analysis
 from caldoe.optim.analysis.linearize import (
     Linearization,
     batch_estimator,
@@ -60,4 +63,5 @@ __all__ = [
     "resolve_setup",
     "setup_vector",
     "structure",
+    "upstream_analysis",
 ]

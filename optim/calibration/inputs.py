@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from caldoe.optim.analysis import analyze
+from caldoe.optim.analysis import upstream_analysis
 from caldoe.optim.chain import InputSource, given
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
@@ -112,17 +112,14 @@ def baseline_from(spec: Mapping[str, Any], instrument: Instrument) -> InputSourc
         )
     pre = dict(spec.get("precalibration") or {})
     inst = instrument_from(pre["instrument"]) if pre.get("instrument") else instrument
-    try:
-        a = analyze(
-            PRECALIBRATION,
-            setup={k: v for k, v in dict(pre.get("setup") or {}).items() if v is not None},
-            instrument=inst,
-            estimator=pre.get("estimator", "closed_form"),
-            lab={k: v for k, v in dict(pre.get("lab") or {}).items() if v is not None},
-        )
-    except InvalidInput as exc:
-        raise InvalidInput(f"theodolites.precalibration.{exc.field}", exc.rule) from exc
-    return a.source
+    return upstream_analysis(
+        PRECALIBRATION,
+        "theodolites.precalibration",
+        setup={k: v for k, v in dict(pre.get("setup") or {}).items() if v is not None},
+        instrument=inst,
+        estimator=pre.get("estimator", "closed_form"),
+        lab={k: v for k, v in dict(pre.get("lab") or {}).items() if v is not None},
+    ).source
 
 
 def pair_from(request: Mapping[str, Any]) -> TheodolitePair:
