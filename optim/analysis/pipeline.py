@@ -71,6 +71,31 @@ def _region(names: tuple[str, ...], unit: str, ell: regions.Ellipsoid, f: float)
     )
 
 
+def _check_request(study: Study, inputs: InputSource | None, coverage: float) -> None:
+    if not (0.0 < coverage < 1.0):
+        raise InvalidInput("coverage", "must lie strictly between 0 and 1")
+    if study.inputs and inputs is None:
+        raise InvalidInput(
+            "baseline",
+            f"study {study.name!r} needs its inputs "
+            f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)",
+        )
+
+
+def _carried_source(study: Study, lin: Linearization, units: _Units, estimator: Any) -> InputSource:
+    """The estimates as another study's inputs: values, the primitive blocks behind them,
+    ``dq/dm`` and the real estimator (:mod:`optim.analysis.chaining`)."""
+    return InputSource(
+        names=study.estimate_names,
+        units=tuple(units.estimates),
+        values=lin.q0,
+        blocks=lin.blocks,
+        jacobian=lin.jacobian,
+        estimator=estimator,
+        origin=study.name,
+    )
+
+
 def analyze(
     study: Study,
     *,
@@ -107,17 +132,10 @@ def analyze(
         Structure options of the request (``Study.options_from`` reads them).
     """
     instrument = instrument or Instrument()
-    if not (0.0 < coverage < 1.0):
-        raise InvalidInput("coverage", "must lie strictly between 0 and 1")
     # 1. the set-up and the lab
+    _check_request(study, inputs, coverage)
     full_setup = resolve_setup(study, setup)
     full_lab = resolve_lab(study, lab)
-    if study.inputs and inputs is None:
-        raise InvalidInput(
-            "baseline",
-            f"study {study.name!r} needs its inputs "
-            f"{[q.name for q in study.inputs]} (a baseline or a pre-calibration)",
-        )
     built = structure(study, instrument, options)
     s = setup_vector(study, full_setup)
     b0 = inputs.values if inputs is not None else np.zeros(0)
@@ -148,15 +166,7 @@ def analyze(
         f"the set-up breaks the lab constraint {v}"
         for v in lab_violations(built, s, b0, lab_vector(study, full_lab))
     )
-    source = InputSource(
-        names=study.estimate_names,
-        units=tuple(units.estimates),
-        values=lin.q0,
-        blocks=lin.blocks,
-        jacobian=lin.jacobian,
-        estimator=batch_estimator(built, s, instrument, inputs, estimator, lin.own),
-        origin=study.name,
-    )
+    estimator_fn = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
     used = set(study.used_setup(built.options))
     return Analysis(
         study=study.name,
@@ -173,7 +183,7 @@ def analyze(
         monte_carlo=summary,
         warnings=warnings,
         inputs_origin=inputs.origin if inputs is not None else None,
-        source=source,
+        source=_carried_source(study, lin, units, estimator_fn),
     )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,7 @@ from caldoe.optim.design.results import (
 )
 from caldoe.optim.design.settings import DesignSettings
 from caldoe.optim.design.starts import (
+    Run,
     api_setup,
     better_run,
     comparable_runs,
@@ -140,7 +141,13 @@ def optimize(
     monte_carlo: tuple[int, int] | None = None,
     options: Mapping[str, Any] | None = None,
 ) -> DesignResult:
-    """Search the set-up that minimises the weighted estimation errors of ``study``."""
+    """Search the set-up that minimises the weighted estimation errors of ``study``.
+
+    The stages: resolve the request and analyze its initial set-up; build the scaled NLP
+    of the study structure (:func:`design_problem`) and its box in scaled variables
+    (:func:`scaled_box`); run the multistart (:func:`run_multistart`); answer with the best
+    converged start and its analysis, or with the status of the failure.
+    """
     t_begin = time.perf_counter()
     instrument = instrument or Instrument()
     objective = objective or Objective()
@@ -160,7 +167,6 @@ def optimize(
     )
     initial = analyze(study, setup=full_setup, **common)  # validates the domain
 
-    wvec = np.array([weights[q.name] for q in study.estimates])
     nlp, p, f_init, obj_scale = design_problem(
         study,
         initial,
@@ -170,46 +176,51 @@ def optimize(
         measure=objective.measure,
         form=objective.form,
         lab=full_lab,
-        weights=wvec,
+        weights=np.array([weights[q.name] for q in study.estimates]),
         options=options,
     )
-    s_init = setup_vector(study, full_setup)
+    z_box = scaled_box(study, nlp, box, setup_vector(study, full_setup), free_names)
+    starts = start_points(nlp, p, z_box.initial, z_box.lower, z_box.upper, settings)
+    run = run_multistart(study, nlp, settings, starts, p, (z_box.lower, z_box.upper), t_begin)
 
-    units = np.array([to_internal(v.unit) for v in study.setup])
-    to_z = units / nlp.scale
-    lbz = np.array([box[n][0] for n in study.setup_names]) * to_z
-    ubz = np.array([box[n][1] for n in study.setup_names]) * to_z
-    z_init = s_init / nlp.scale
-    fixed = np.array([n not in free_names for n in study.setup_names])
-    lbz[fixed] = ubz[fixed] = z_init[fixed]
+    solved = [x for x in run.solutions if x[0].solved and math.isfinite(x[1])]
+    shared = _run_summary(study, initial, f_init, objective, weights, run, len(solved))
+    shared.update(free=free_names, bounds=box, starts_planned=len(starts))
+    shared["time_ms"] = 1000.0 * (time.perf_counter() - t_begin)
+    if not solved:
+        return _failure(run.nlp, run.solutions, len(starts), initial, shared)
+    best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
+    s_best = best.x[: run.nlp.n_z] * run.nlp.scale
+    best_setup = {k: v for k, v in api_setup(study, s_best).items() if k in initial.setup}
+    analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
+    status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
+    active = active_constraints(
+        study, run.nlp, best, p, z_box.lower, z_box.upper, z_box.fixed, obj_scale, z_box.to_z
+    )
+    return DesignResult(
+        status=status.value,
+        setup=best_setup,
+        analysis=analysis,
+        objective_value=best_value,
+        active_constraints=active,
+        violated_constraints=(),
+        message=f"best of {len(solved)} converged starts; {len(run.outcomes)} of "
+        f"{len(starts)} run ({run.stop_reason})",
+        **shared,
+    )
 
-    starts = start_points(nlp, p, z_init, lbz, ubz, settings)
-    box_z = (lbz, ubz)
-    method = method_choice(nlp, settings)
-    if method == "sqp" and not sqp_serves(nlp):
-        raise InvalidInput(
-            "solver.method",
-            f"'sqp' serves design NLPs of at most {SQP_MAX_VARIABLES} variables; this one "
-            f"has {nlp.x.numel()}: use 'ipopt' or 'auto'",
-        )
-    if method is None:
-        # a small structure's first request: both methods run the multistart, and the
-        # better serves the structure from then on (this request gets its answer too)
-        # (progress is reported for the first of the two)
-        by_ipopt = multistart(study, nlp, "ipopt", settings, starts, p, box_z, t_begin)
-        quiet = replace(settings, on_start=None)
-        by_sqp = multistart(study, gauss_newton_rows(nlp), "sqp", quiet, starts, p, box_z, t_begin)
-        run = better_run(by_ipopt, by_sqp, settings)
-        if comparable_runs(by_ipopt, by_sqp):
-            record_method(nlp, run.method)
-    else:
-        run_nlp = gauss_newton_rows(nlp) if method == "sqp" else nlp
-        run = multistart(study, run_nlp, method, settings, starts, p, box_z, t_begin)
-    nlp, outcomes, solutions, stop_reason = run.nlp, run.outcomes, run.solutions, run.stop_reason
 
-    solved = [x for x in solutions if x[0].solved and math.isfinite(x[1])]
-    elapsed = 1000.0 * (time.perf_counter() - t_begin)
-    shared = dict(
+def _run_summary(
+    study: Study,
+    initial: Analysis,
+    f_init: float,
+    objective: Objective,
+    weights: Mapping[str, float],
+    run: Run,
+    successful: int,
+) -> dict[str, Any]:
+    """What every design answer reports of its request and its multistart."""
+    return dict(
         initial=initial,
         initial_objective_value=f_init,
         # exactly the estimates that enter the objective: those of positive weight
@@ -219,53 +230,106 @@ def optimize(
         measure=objective.measure,
         form=objective.form,
         weights=weights,
-        free=free_names,
-        bounds=box,
-        starts=tuple(outcomes),
-        successful_starts=len(solved),
+        starts=tuple(run.outcomes),
+        successful_starts=successful,
         iterations=run.iterations,
-        time_ms=elapsed,
         hessian=run.hessian,
         method=run.method,
-        starts_planned=len(starts),
-        stop_reason=stop_reason,
+        stop_reason=run.stop_reason,
     )
-    if not solved:
-        status = failure_status([x[0] for x in solutions], len(starts))
-        violated: tuple[ViolatedConstraint, ...] = ()
-        if status is Status.INFEASIBLE and solutions:
-            least = min(solutions, key=lambda x: violation(nlp, x[2]))
-            violated = violated_constraints(nlp, least[2])
-        msg = {
-            Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
-            "the constraints listed in violated_constraints",
-            Status.TIME_LIMIT: "the time limit was reached before any start converged",
-        }.get(status, "no start converged; try more starts or other bounds")
-        return DesignResult(
-            status=status.value,
-            setup=dict(initial.setup),
-            analysis=None,
-            objective_value=None,
-            active_constraints=(),
-            violated_constraints=violated,
-            message=msg,
-            **shared,
+
+
+@dataclass(frozen=True)
+class ScaledBox:
+    """The set-up's box in the NLP's scaled variables ``z = s / scale``; a variable left
+    out of ``free`` is held at its initial value (``lower = upper``)."""
+
+    lower: FloatArray
+    upper: FloatArray
+    initial: FloatArray
+    fixed: FloatArray  # bool, per set-up variable
+    to_z: FloatArray  # API unit -> scaled variable, per set-up variable
+
+
+def scaled_box(
+    study: Study,
+    nlp: DesignNLP,
+    box: Mapping[str, tuple[float, float]],
+    s_init: FloatArray,
+    free_names: tuple[str, ...],
+) -> ScaledBox:
+    """The bounds ``box`` (API units) and the initial set-up ``s_init`` (internal units)
+    in scaled variables."""
+    units = np.array([to_internal(v.unit) for v in study.setup])
+    to_z = units / nlp.scale
+    lbz = np.array([box[n][0] for n in study.setup_names]) * to_z
+    ubz = np.array([box[n][1] for n in study.setup_names]) * to_z
+    z_init = s_init / nlp.scale
+    fixed = np.array([n not in free_names for n in study.setup_names])
+    lbz[fixed] = ubz[fixed] = z_init[fixed]
+    return ScaledBox(lbz, ubz, z_init, fixed, to_z)
+
+
+def run_multistart(
+    study: Study,
+    nlp: DesignNLP,
+    settings: DesignSettings,
+    starts: list[FloatArray],
+    p: FloatArray,
+    box_z: tuple[FloatArray, FloatArray],
+    t_begin: float,
+) -> Run:
+    """The multistart by the method the settings and the structure's record choose.
+
+    A small structure's first request runs both Ipopt and the Gauss-Newton SQP over the
+    same starts; the better serves the structure from then on, and this request gets its
+    answer too (progress is reported for the first of the two)."""
+    method = method_choice(nlp, settings)
+    if method == "sqp" and not sqp_serves(nlp):
+        raise InvalidInput(
+            "solver.method",
+            f"'sqp' serves design NLPs of at most {SQP_MAX_VARIABLES} variables; this one "
+            f"has {nlp.x.numel()}: use 'ipopt' or 'auto'",
         )
-    best_status, best_value, best, _ = min(solved, key=lambda x: x[1])
-    s_best = best.x[: nlp.n_z] * nlp.scale
-    best_setup = {k: v for k, v in api_setup(study, s_best).items() if k in initial.setup}
-    analysis = analyze(study, setup=best_setup, monte_carlo=monte_carlo, **common)
-    status = Status.OPTIMAL if any(x[0] is Status.OPTIMAL for x in solved) else best_status
-    active = active_constraints(study, nlp, best, p, lbz, ubz, fixed, obj_scale, to_z)
+    if method is not None:
+        run_nlp = gauss_newton_rows(nlp) if method == "sqp" else nlp
+        return multistart(study, run_nlp, method, settings, starts, p, box_z, t_begin)
+    by_ipopt = multistart(study, nlp, "ipopt", settings, starts, p, box_z, t_begin)
+    quiet = replace(settings, on_start=None)
+    by_sqp = multistart(study, gauss_newton_rows(nlp), "sqp", quiet, starts, p, box_z, t_begin)
+    run = better_run(by_ipopt, by_sqp, settings)
+    if comparable_runs(by_ipopt, by_sqp):
+        record_method(nlp, run.method)
+    return run
+
+
+def _failure(
+    nlp: DesignNLP,
+    solutions: Sequence[Any],
+    planned: int,
+    initial: Analysis,
+    shared: Mapping[str, Any],
+) -> DesignResult:
+    """The answer when no start converged: its status, and for an infeasible lab the
+    constraints the least violating start breaks."""
+    status = failure_status([x[0] for x in solutions], planned)
+    violated: tuple[ViolatedConstraint, ...] = ()
+    if status is Status.INFEASIBLE and solutions:
+        least = min(solutions, key=lambda x: violation(nlp, x[2]))
+        violated = violated_constraints(nlp, least[2])
+    msg = {
+        Status.INFEASIBLE: "no set-up satisfies every lab constraint and bound: relax "
+        "the constraints listed in violated_constraints",
+        Status.TIME_LIMIT: "the time limit was reached before any start converged",
+    }.get(status, "no start converged; try more starts or other bounds")
     return DesignResult(
         status=status.value,
-        setup=best_setup,
-        analysis=analysis,
-        objective_value=best_value,
-        active_constraints=active,
-        violated_constraints=(),
-        message=f"best of {len(solved)} converged starts; {len(outcomes)} of {len(starts)} "
-        f"run ({stop_reason})",
+        setup=dict(initial.setup),
+        analysis=None,
+        objective_value=None,
+        active_constraints=(),
+        violated_constraints=violated,
+        message=msg,
         **shared,
     )
 
