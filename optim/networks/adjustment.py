@@ -1,0 +1,221 @@
+"""Least-squares adjustment of a network, and its pre-analysis.
+
+Gauss-Newton on the whitened residuals ``W^1/2 (l - f(x))`` with a Levenberg-Marquardt
+damping that is only raised when a step would increase ``v^T P v``; the design matrix
+comes from CasADi's AD of the polar model (:func:`optim.instruments.polar.polar_function`)
+and the normal equations are solved by blocks (:mod:`.normals`).  A pre-analysis is the
+same model at the planned layout with no measurements: the covariance ``Q_xx = N^-1`` (with
+the datum's constraints), from which everything of :mod:`.reliability` follows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from caldoe.optim import budget
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.networks.datum import HELMERT, helmert_directions, null_motions
+from caldoe.optim.networks.layout import Layout, Rows, indices, layout_of, linearize
+from caldoe.optim.networks.layout import standard_deviations as _stds
+from caldoe.optim.networks.model import Network
+from caldoe.optim.networks.normals import BlockArrow, Factored, factor, rank_defects
+
+
+@dataclass(frozen=True)
+class Solution:
+    """A network's parameters, linearization and factored normal equations at them."""
+
+    net: Network
+    layout: Layout
+    poses: FloatArray  # (n_st, 6)
+    points: FloatArray  # (n_t, 3)
+    rows: Rows
+    std: FloatArray  # a-priori standard deviations (rad, mm)
+    factored: Factored
+    constraints: int  # inner constraints (the datum defect of a free network)
+    residuals: FloatArray | None  # l - f(x), rad or mm (None: pre-analysis)
+    iterations: int
+    converged: bool
+
+    @property
+    def n_observations(self) -> int:
+        return self.std.size
+
+    @property
+    def dof(self) -> int:
+        """Redundancy ``f = n - u + d``."""
+        return self.n_observations - self.layout.n_unknowns + self.constraints
+
+
+def measured_values(net: Network) -> FloatArray:
+    obs = [o.value for o in net.observations] + [b.length_mm for b in net.scale_bars]
+    return np.array(obs, dtype=float)
+
+
+def misclosure(net: Network, rows: Rows, values: FloatArray) -> FloatArray:
+    """``l - f(x)``, directions wrapped to (-pi, pi]."""
+    v = values - rows.computed
+    _, _, k = indices(net)
+    angular = np.zeros(v.size, dtype=bool)
+    angular[: k.size] = k < 2
+    v[angular] = np.angle(np.exp(1j * v[angular]))
+    return v
+
+
+def _blocks(
+    rows: Rows, lay: Layout, w: FloatArray, g: FloatArray | None, damping: float
+) -> BlockArrow:
+    """``N = A^T W A`` by blocks, damped by ``(1 + damping)`` on its diagonal, bordered by
+    the constraint directions ``g`` (k, u) if given."""
+    nb, n_small = lay.n_blocks, lay.n_small
+    k = 0 if g is None else g.shape[0]
+    has = rows.block >= 0
+    at, asm, blk, wt = rows.a_block[has], rows.a_small[has], rows.block[has], w[has]
+    d = np.zeros((nb, 3, 3))
+    np.add.at(d, blk, wt[:, None, None] * at[:, :, None] * at[:, None, :])
+    b = np.zeros((nb, 3, n_small + k))
+    own = np.zeros((nb, 3, n_small))
+    np.add.at(own, blk, wt[:, None, None] * at[:, :, None] * asm[:, None, :])
+    b[:, :, :n_small] = own
+    c = np.zeros((n_small + k, n_small + k))
+    c[:n_small, :n_small] = rows.a_small.T @ (w[:, None] * rows.a_small)
+    if damping:
+        d += damping * np.einsum("nii->ni", d)[:, :, None] * np.eye(3)
+        c[:n_small, :n_small] += damping * np.diag(np.diag(c[:n_small, :n_small]))
+    if g is not None:
+        scale = float(np.mean(np.einsum("nii->n", d))) if nb else 1.0
+        gb = g[:, : 3 * nb].reshape(k, nb, 3).transpose(1, 2, 0) * scale
+        b[:, :, n_small:] += gb
+        gs = g[:, 3 * nb :].T * scale
+        c[:n_small, n_small:] += gs
+        c[n_small:, :n_small] += gs.T
+    return BlockArrow(d, b, c)
+
+
+def _rhs(
+    rows: Rows, lay: Layout, w: FloatArray, v: FloatArray, k: int
+) -> tuple[FloatArray, FloatArray]:
+    has = rows.block >= 0
+    r_t = np.zeros((lay.n_blocks, 3))
+    np.add.at(r_t, rows.block[has], (w[has] * v[has])[:, None] * rows.a_block[has])
+    r_s = np.concatenate([rows.a_small.T @ (w * v), np.zeros(k)])
+    return r_t, r_s
+
+
+def _apply(
+    net: Network, lay: Layout, poses: FloatArray, points: FloatArray, x: FloatArray, y: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    poses, points = poses.copy(), points.copy()
+    mask = lay.station_cols >= 0
+    poses[mask] += y[lay.station_cols[mask]]
+    inb = lay.block >= 0
+    points[inb] += x[lay.block[inb]]
+    ins = np.flatnonzero(lay.target_cols >= 0)
+    for t in ins:
+        points[t] += y[lay.target_cols[t] : lay.target_cols[t] + 3]
+    return poses, points
+
+
+def datum_constraints(
+    net: Network, lay: Layout, rows: Rows, std: FloatArray, poses: FloatArray, points: FloatArray
+) -> FloatArray | None:
+    """The inner constraints of a free network (k, u); ``None`` for a fixed datum.  Refuses
+    a network whose datum leaves directions free, naming them."""
+    weak, null = rank_defects(_blocks(rows, lay, 1.0 / std**2, None, 0.0))
+    if weak:
+        names = [t.name for t in net.targets if lay.block[net.target_index()[t.name]] in weak]
+        raise InvalidInput(
+            "observations",
+            f"targets {names[:10]} are seen by fewer instruments than they need: a target "
+            "needs two stations that measure its angles, or one that also measures its "
+            "distance",
+        )
+    fixed_names = [t.name for t in net.targets if t.fixed]
+    if net.datum.kind == "free":
+        if fixed_names or any(len(s.fixed - {"omega", "phi"}) for s in net.stations):
+            raise InvalidInput(
+                "datum.kind",
+                "a free network has no fixed targets or stations: drop them or "
+                "use datum.kind='fixed'",
+            )
+        chosen = net.datum.points or tuple(t.name for t in net.targets)
+        ti = net.target_index()
+        for name in chosen:
+            if name not in ti:
+                raise InvalidInput("datum.points", f"unknown target {name!r}")
+        centre = points[[ti[n] for n in chosen]].mean(axis=0)
+        g = helmert_directions(net, lay, poses, points, centre)
+        free = null_motions(rows, lay, std, g)
+        if len(free) != null.shape[1]:
+            raise InvalidInput(
+                "observations",
+                f"the network has a rank defect of {null.shape[1]}, of which only "
+                f"{[HELMERT[k] for k in free]} are datum motions: some station or target is "
+                "not tied to the rest",
+            )
+        keep = np.zeros(lay.n_unknowns, dtype=bool)
+        for name in chosen:
+            t = ti[name]
+            if lay.block[t] >= 0:
+                keep[3 * lay.block[t] : 3 * lay.block[t] + 3] = True
+            else:
+                c = 3 * lay.n_blocks + lay.target_cols[t]
+                keep[c : c + 3] = True
+        return (g[free] * keep) if free else None
+    if null.shape[1]:
+        centre = (
+            points[[t.fixed for t in net.targets]].mean(axis=0)
+            if fixed_names
+            else (points.mean(axis=0))
+        )
+        g = helmert_directions(net, lay, poses, points, centre)
+        free = null_motions(rows, lay, std, g)
+        named = [HELMERT[k] for k in free] or ["directions that are no single similarity motion"]
+        raise InvalidInput(
+            "datum",
+            f"the datum leaves a rank defect of {null.shape[1]}: the observations do not fix "
+            f"{named}; fix more targets or stations, add scale, or use datum.kind='free'",
+        )
+    return None
+
+
+def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -> Solution:
+    """Adjust a measured network, or (no measurements) pre-analyse its planned layout."""
+    lay = layout_of(net)
+    poses, points = net.station_poses(), net.target_positions()
+    rows = linearize(net, lay, poses, points)
+    std = _stds(net, rows)
+    w = 1.0 / std**2
+    g = datum_constraints(net, lay, rows, std, poses, points)
+    k = 0 if g is None else g.shape[0]
+    if not net.measured:
+        f = factor(_blocks(rows, lay, w, g, 0.0))
+        return Solution(net, lay, poses, points, rows, std, f, k, None, 0, True)
+    values = measured_values(net)
+    v = misclosure(net, rows, values)
+    cost, damping, converged, it = float(v @ (w * v)), 0.0, False, 0
+    for it in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
+        budget.check("network adjustment", "observations")
+        f = factor(_blocks(rows, lay, w, g, damping))
+        x, y = f.solve(*_rhs(rows, lay, w, v, k))
+        new_poses, new_points = _apply(net, lay, poses, points, x, y[: lay.n_small])
+        new_rows = linearize(net, lay, new_poses, new_points)
+        new_v = misclosure(net, new_rows, values)
+        new_cost = float(new_v @ (w * new_v))
+        if new_cost <= cost * (1 + 1e-12) or not np.isfinite(cost):
+            step = max(float(np.max(np.abs(x), initial=0.0)), float(np.max(np.abs(y), initial=0.0)))
+            poses, points, rows, v = new_poses, new_points, new_rows, new_v
+            # converged when the step no longer moves a coordinate (mm) or an angle (rad)
+            # beyond round-off, or the cost stops falling
+            done = step <= tolerance or abs(cost - new_cost) <= 1e-15 * max(new_cost, 1e-300)
+            cost, damping = new_cost, damping / 10.0 if damping > 1e-6 else 0.0
+            if done:
+                converged = True
+                break
+        else:
+            damping = max(damping * 10.0, 1e-4)
+    f = factor(_blocks(rows, lay, w, g, 0.0))
+    return Solution(net, lay, poses, points, rows, std, f, k, v, it, converged)

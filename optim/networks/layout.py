@@ -1,0 +1,185 @@
+"""Where each unknown of a network sits in the block-arrow normal equations
+(:mod:`.normals`), and the network's observations linearized at a set of parameters.
+
+A target that no scale bar joins is a 3x3 block of ``D``; the station parameters that are
+not fixed and the targets a scale bar joins are the small unknowns ``s``; a free network's
+inner constraints add their multipliers after them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments.polar import polar_function
+from caldoe.optim.networks.model import OBSERVATION_KINDS, STATION_PARAMETERS, Network
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Column bookkeeping: ``station_cols[s, p]`` is the small column of station ``s``'s
+    parameter ``p`` (-1 when fixed); ``block[t]`` the ``D`` block of target ``t`` and
+    ``target_cols[t]`` its first small column (-1 when not there, or fixed)."""
+
+    station_cols: np.ndarray  # (n_stations, 6) int
+    block: np.ndarray  # (n_targets,) int
+    target_cols: np.ndarray  # (n_targets,) int
+    n_blocks: int
+    n_small: int
+
+    @property
+    def n_unknowns(self) -> int:
+        return 3 * self.n_blocks + self.n_small
+
+    def unknown_names(self, net: Network) -> list[str]:
+        """Every unknown, in the order (blocks, small): ``T7.x``, ``S1.kappa``, ..."""
+        names = [""] * self.n_unknowns
+        for t, tgt in enumerate(net.targets):
+            for c, axis in enumerate("xyz"):
+                if self.block[t] >= 0:
+                    names[3 * self.block[t] + c] = f"{tgt.name}.{axis}"
+                elif self.target_cols[t] >= 0:
+                    names[3 * self.n_blocks + self.target_cols[t] + c] = f"{tgt.name}.{axis}"
+        for s, st in enumerate(net.stations):
+            for p, par in enumerate(STATION_PARAMETERS):
+                if self.station_cols[s, p] >= 0:
+                    names[3 * self.n_blocks + self.station_cols[s, p]] = f"{st.name}.{par}"
+        return names
+
+
+def layout_of(net: Network) -> Layout:
+    on_bars = {n for b in net.scale_bars for n in (b.target_a, b.target_b)}
+    col = 0
+    station_cols = np.full((len(net.stations), 6), -1, dtype=int)
+    for s, st in enumerate(net.stations):
+        for p in st.unknown:
+            station_cols[s, p] = col
+            col += 1
+    block = np.full(len(net.targets), -1, dtype=int)
+    target_cols = np.full(len(net.targets), -1, dtype=int)
+    n_blocks = 0
+    for t, tgt in enumerate(net.targets):
+        if tgt.fixed:
+            continue
+        if tgt.name in on_bars:
+            target_cols[t] = col
+            col += 3
+        else:
+            block[t] = n_blocks
+            n_blocks += 1
+    return Layout(station_cols, block, target_cols, n_blocks, col)
+
+
+@dataclass(frozen=True)
+class Rows:
+    """The observations (polar readings, then scale bars) linearized: ``computed`` values,
+    each row's part over the small unknowns (n_obs, n_small) and over its target's block
+    (``block`` index or -1, ``a_block`` (n_obs, 3)), its range and zenith angle."""
+
+    computed: FloatArray
+    a_small: FloatArray
+    block: np.ndarray
+    a_block: FloatArray
+    range_mm: FloatArray
+    zenith: FloatArray
+
+
+@cache
+def _polar() -> ca.Function:
+    return polar_function()
+
+
+def indices(net: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Station, target and kind index of every polar observation."""
+    si, ti = net.station_index(), net.target_index()
+    s = np.array([si[o.station] for o in net.observations], dtype=int)
+    t = np.array([ti[o.target] for o in net.observations], dtype=int)
+    k = np.array([OBSERVATION_KINDS[o.kind] for o in net.observations], dtype=int)
+    return s, t, k
+
+
+def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) -> Rows:
+    """The design matrix rows at ``poses`` (n_st, 6) and ``points`` (n_t, 3)."""
+    s, t, k = indices(net)
+    n_obs, n_bar = len(s), len(net.scale_bars)
+    n = n_obs + n_bar
+    computed = np.zeros(n)
+    a_small = np.zeros((n, lay.n_small))
+    block = np.full(n, -1, dtype=int)
+    a_block = np.zeros((n, 3))
+    rng = np.zeros(n)
+    zen = np.full(n, np.pi / 2)
+    if n_obs:
+        m, js_t, jp_t = evaluate_rows(_polar(), poses[s], points[t])
+        rows = np.arange(n_obs)
+        computed[:n_obs] = m[rows, k]
+        js = js_t[rows, :, k]  # (n_obs, 6): evaluate_rows gives each matrix transposed
+        jp = jp_t[rows, :, k]  # (n_obs, 3)
+        rng[:n_obs], zen[:n_obs] = m[:, 2], m[:, 1]
+        cols = lay.station_cols[s]  # (n_obs, 6)
+        for p in range(6):
+            ok = cols[:, p] >= 0
+            a_small[rows[ok], cols[ok, p]] += js[ok, p]
+        _place_target(a_small, block, a_block, lay, rows, t, jp)
+    ti = net.target_index()
+    for j, bar in enumerate(net.scale_bars):
+        ia, ib = ti[bar.target_a], ti[bar.target_b]
+        diff = points[ia] - points[ib]
+        length = float(np.linalg.norm(diff))
+        u = diff / length
+        r = n_obs + j
+        computed[r], rng[r] = length, length
+        for idx, sign in ((ia, 1.0), (ib, -1.0)):
+            if lay.target_cols[idx] >= 0:
+                a_small[r, lay.target_cols[idx] : lay.target_cols[idx] + 3] += sign * u
+    return Rows(computed, a_small, block, a_block, rng, zen)
+
+
+def _place_target(
+    a_small: FloatArray,
+    block: np.ndarray,
+    a_block: FloatArray,
+    lay: Layout,
+    rows: np.ndarray,
+    t: np.ndarray,
+    jp: FloatArray,
+) -> None:
+    in_block = lay.block[t] >= 0
+    block[rows[in_block]] = lay.block[t[in_block]]
+    a_block[rows[in_block]] = jp[in_block]
+    small = lay.target_cols[t] >= 0
+    for c in range(3):
+        a_small[rows[small], lay.target_cols[t[small]] + c] += jp[small, c]
+
+
+def standard_deviations(net: Network, rows: Rows) -> FloatArray:
+    """Each observation's a-priori standard deviation (rad or mm): its own ``std`` if given,
+    else its instrument's at the observation's range and zenith angle; then the bars'."""
+    s, _, _ = indices(net)
+    n_obs = len(s)
+    std = np.zeros(n_obs + len(net.scale_bars))
+    for i, o in enumerate(net.observations):
+        if o.std is not None:
+            std[i] = o.std
+    kinds = np.array([o.kind for o in net.observations])
+    for si, st in enumerate(net.stations):
+        for kind in ("hz", "v", "d"):
+            sel = np.flatnonzero((s == si) & (kinds == kind))
+            sel = sel[[net.observations[i].std is None for i in sel]]
+            if sel.size:
+                std[sel] = st.instrument.standard(kind, rows.range_mm[sel], rows.zenith[sel])
+    for j, bar in enumerate(net.scale_bars):
+        std[n_obs + j] = bar.std_mm
+    if not np.all(np.isfinite(std)) or np.any(std <= 0):
+        bad = int(np.flatnonzero(~(np.isfinite(std) & (std > 0)))[0])
+        raise InvalidInput(
+            f"observations[{bad}].std" if bad < n_obs else f"scale_bars[{bad - n_obs}].std_mm",
+            "must be a positive finite standard deviation",
+        )
+    return std

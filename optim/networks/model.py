@@ -1,0 +1,122 @@
+"""A metrology network as plain data: stations, targets, observations, scale bars, datum.
+
+Internal units throughout: mm and radians.  A station carries six parameters
+``(X, Y, Z, omega, phi, kappa)`` (:mod:`optim.instruments.polar`); those it names in
+``fixed`` are known (a levelled station fixes ``omega`` and ``phi`` at its inclination
+sensor's values, zero by default; a station of the datum fixes all six).  A target is a
+point: an SMR nest on the robot, a monument, a fixed control point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments.polar import PolarInstrument
+
+#: A station's parameters, in order.
+STATION_PARAMETERS = ("X", "Y", "Z", "omega", "phi", "kappa")
+#: Observation kinds and their index in a polar reading ``(Hz, V, D)``.
+OBSERVATION_KINDS = {"hz": 0, "v": 1, "d": 2}
+
+
+@dataclass(frozen=True)
+class Station:
+    """An instrument set up somewhere: its approximate (or known) pose and what is known."""
+
+    name: str
+    instrument: PolarInstrument
+    pose: tuple[float, float, float, float, float, float]  # X, Y, Z mm; omega, phi, kappa rad
+    fixed: frozenset[str] = frozenset({"omega", "phi"})  # levelled by default
+
+    @property
+    def unknown(self) -> tuple[int, ...]:
+        """Indices of the unknown parameters among :data:`STATION_PARAMETERS`."""
+        return tuple(i for i, n in enumerate(STATION_PARAMETERS) if n not in self.fixed)
+
+
+@dataclass(frozen=True)
+class Target:
+    """A point: its approximate (or known, when ``fixed``) coordinates in the lab, mm."""
+
+    name: str
+    position: tuple[float, float, float]
+    fixed: bool = False
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One polar reading of ``target`` from ``station``: ``kind`` in ``hz``, ``v``, ``d``.
+
+    ``value`` is the measured reading (rad or mm), ``None`` for a pre-analysis; ``std``
+    overrides the instrument's standard uncertainty (rad or mm)."""
+
+    station: str
+    target: str
+    kind: str
+    value: float | None = None
+    std: float | None = None
+
+
+@dataclass(frozen=True)
+class ScaleBar:
+    """A calibrated length between two targets (its nests), mm, with its standard
+    uncertainty; ``length`` is ``None`` in a pre-analysis (the planned distance is used)."""
+
+    name: str
+    target_a: str
+    target_b: str
+    std_mm: float
+    length_mm: float | None = None
+
+
+@dataclass(frozen=True)
+class Datum:
+    """How the network is placed: by its fixed targets and stations (``fixed``), or free,
+    by inner constraints over ``points`` (all unknown targets when empty): the
+    minimum-trace solution over those points, the S-transformation's datum."""
+
+    kind: str = "fixed"
+    points: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("fixed", "free"):
+            raise InvalidInput("datum.kind", "must be 'fixed' or 'free'")
+
+
+@dataclass(frozen=True)
+class Network:
+    stations: tuple[Station, ...]
+    targets: tuple[Target, ...]
+    observations: tuple[Observation, ...]
+    scale_bars: tuple[ScaleBar, ...] = ()
+    datum: Datum = field(default_factory=Datum)
+
+    @property
+    def measured(self) -> bool:
+        """True when every observation and scale bar carries a measured value."""
+        return all(o.value is not None for o in self.observations) and all(
+            b.length_mm is not None for b in self.scale_bars
+        )
+
+    def station_index(self) -> dict[str, int]:
+        return {s.name: i for i, s in enumerate(self.stations)}
+
+    def target_index(self) -> dict[str, int]:
+        return {t.name: i for i, t in enumerate(self.targets)}
+
+    def target_positions(self) -> FloatArray:
+        return np.array([t.position for t in self.targets], dtype=float).reshape(-1, 3)
+
+    def station_poses(self) -> FloatArray:
+        return np.array([s.pose for s in self.stations], dtype=float).reshape(-1, 6)
+
+    def without(self, drop: Sequence[int]) -> Network:
+        """The same network without the observations at the indices ``drop``."""
+        gone = set(drop)
+        kept = tuple(o for i, o in enumerate(self.observations) if i not in gone)
+        return Network(self.stations, self.targets, kept, self.scale_bars, self.datum)

@@ -1,0 +1,157 @@
+"""Baarda's reliability of a network, as JAG3D reports it.
+
+With the observations' cofactors ``Q_ll = diag(sigma_i^2)`` (the a-priori variance factor
+``sigma_0^2 = 1``) and the adjusted parameters' ``Q_xx``:
+
+* redundancy numbers ``r_i = (Q_vv P)_ii = 1 - a_i Q_xx a_i^T / sigma_i^2``, each in
+  [0, 1], summing to the redundancy ``n - u + d``;
+* the w-test ``w_i = v_i / (sigma_i sqrt(r_i))``, standard normal without a blunder,
+  rejected when ``|w_i| > k = Phi^-1(1 - alpha_0 / 2)``;
+* the non-centrality ``lambda_0 = (Phi^-1(1 - alpha_0/2) + Phi^-1(beta))^2`` (17.07 for
+  alpha_0 = 0.1 %, beta = 80 %), the minimal detectable bias ``MDB_i = sigma_i
+  sqrt(lambda_0 / r_i)``, and Baarda's normalized external reliability
+  ``lambda-bar_i = sqrt(lambda_0 (1 - r_i) / r_i)``;
+* the external reliability in length: each target's shift ``Q_xx a_i^T MDB_i / sigma_i^2``
+  under an undetected ``MDB_i``, the largest over the targets for each observation and
+  over the observations for each target;
+* the global test: ``Omega = v^T P v`` against ``chi^2_{1 - alpha}(f)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from caldoe.optim import budget
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.networks.adjustment import Solution
+
+#: Below this redundancy number an observation is uncontrolled: no test can see its error.
+UNCONTROLLED = 1e-9
+
+
+@dataclass(frozen=True)
+class SignificanceLevels:
+    """``alpha_0`` (one w-test), ``beta`` (its power) and ``alpha`` of the global test."""
+
+    alpha0: float = 0.001
+    beta: float = 0.80
+    alpha_global: float = 0.05
+
+    @property
+    def k(self) -> float:
+        return float(stats.norm.ppf(1.0 - self.alpha0 / 2.0))
+
+    @property
+    def lambda0(self) -> float:
+        return float((self.k + stats.norm.ppf(self.beta)) ** 2)
+
+
+@dataclass(frozen=True)
+class Reliability:
+    redundancy: FloatArray  # r_i
+    mdb: FloatArray  # rad or mm; inf where uncontrolled
+    lambda_bar: FloatArray  # normalized external reliability
+    shift_mm: FloatArray  # largest target shift under MDB_i, per observation
+    shift_target: np.ndarray  # which target, per observation (-1: none)
+    target_shift_mm: FloatArray  # largest shift of each target over the observations
+    w: FloatArray | None  # w-test statistics (adjustment only)
+
+
+def explained(sol: Solution) -> FloatArray:
+    """``a_i Q_xx a_i^T`` of every observation, from the selected blocks of ``Q_xx``."""
+    f, rows = sol.factored, sol.rows
+    n_s = sol.layout.n_small
+    q_ss = f.S_inv[:n_s, :n_s]
+    out = np.einsum("ni,ij,nj->n", rows.a_small, q_ss, rows.a_small)
+    has = rows.block >= 0
+    if has.any():
+        blk = rows.block[has]
+        q_tt = f.target_covariances()
+        q_ts = f.cross_covariances()[:, :, :n_s]
+        at, asm = rows.a_block[has], rows.a_small[has]
+        out[has] += np.einsum("ni,nij,nj->n", at, q_tt[blk], at)
+        out[has] += 2.0 * np.einsum("ni,nij,nj->n", at, q_ts[blk], asm)
+    return out
+
+
+def reliability(sol: Solution, levels: SignificanceLevels, chunk: int = 2048) -> Reliability:
+    """Redundancy numbers, MDBs, external reliability and (measured) the w-tests."""
+    var = sol.std**2
+    r = np.clip(1.0 - explained(sol) / var, 0.0, 1.0)
+    controlled = r > UNCONTROLLED
+    mdb = np.full(r.size, np.inf)
+    mdb[controlled] = sol.std[controlled] * np.sqrt(levels.lambda0 / r[controlled])
+    lam = np.full(r.size, np.inf)
+    lam[controlled] = np.sqrt(levels.lambda0 * (1 - r[controlled]) / r[controlled])
+    shift, which, per_target = _external(sol, np.where(controlled, mdb, 0.0), chunk)
+    w = None
+    if sol.residuals is not None:
+        w = np.zeros(r.size)
+        w[controlled] = sol.residuals[controlled] / (sol.std[controlled] * np.sqrt(r[controlled]))
+    return Reliability(r, mdb, lam, shift, which, per_target, w)
+
+
+def _external(
+    sol: Solution, bias: FloatArray, chunk: int
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Every target's shift under each observation's bias ``bias_i``: ``dx = M^-1 A^T P
+    e_i bias_i`` by blocks (:mod:`.normals`), in chunks of observations."""
+    f, rows, lay = sol.factored, sol.rows, sol.layout
+    n, n_s, nb = bias.size, lay.n_small, lay.n_blocks
+    scale = bias / sol.std**2
+    n_t = len(sol.net.targets)
+    per_target = np.zeros(n_t)
+    shift = np.zeros(n)
+    which = np.full(n, -1, dtype=int)
+    blocks_of = np.flatnonzero(lay.block >= 0)  # target index of each block, in block order
+    blocks_of = blocks_of[np.argsort(lay.block[blocks_of])]
+    small_targets = np.flatnonzero(lay.target_cols >= 0)
+    k_flat = f.K.reshape(3 * nb, -1)
+    for lo in range(0, n, chunk):
+        budget.check("network external reliability", "observations")
+        hi = min(n, lo + chunk)
+        a_s = np.zeros((hi - lo, f.S_inv.shape[0]))
+        a_s[:, :n_s] = rows.a_small[lo:hi]
+        blk = rows.block[lo:hi]
+        has = blk >= 0
+        a_s[has] -= np.einsum("ni,nim->nm", rows.a_block[lo:hi][has], f.K[blk[has]])
+        y = (a_s @ f.S_inv.T) * scale[lo:hi, None]  # (c, m): the small unknowns' response
+        shifts = []
+        if nb:
+            xb = -(k_flat @ y.T).reshape(nb, 3, hi - lo)  # (nb, 3, c)
+            own = np.einsum("nij,nj->ni", f.D_inv[blk[has]], rows.a_block[lo:hi][has])
+            cols = np.flatnonzero(has)
+            xb[blk[has], :, cols] += own * scale[lo:hi][has, None]
+            shifts.append((blocks_of, np.linalg.norm(xb, axis=1)))
+        for t in small_targets:
+            c0 = lay.target_cols[t]
+            shifts.append((np.array([t]), np.linalg.norm(y[:, c0 : c0 + 3], axis=1)[None, :]))
+        for targets, norms in shifts:
+            np.maximum.at(per_target, targets, norms.max(axis=1))
+            best = norms.argmax(axis=0)
+            val = norms[best, np.arange(hi - lo)]
+            better = val > shift[lo:hi]
+            shift[lo:hi][better] = val[better]
+            which[lo:hi][better] = targets[best[better]]
+    return shift, which, per_target
+
+
+@dataclass(frozen=True)
+class GlobalTest:
+    omega: float  # v^T P v
+    dof: int
+    variance_factor: float  # sigma_0^2 a posteriori = Omega / f
+    quantile: float  # chi^2_{1 - alpha}(f)
+    passed: bool
+
+
+def global_test(sol: Solution, levels: SignificanceLevels) -> GlobalTest | None:
+    if sol.residuals is None or sol.dof <= 0:
+        return None
+    v = sol.residuals
+    omega = float(v @ (v / sol.std**2))
+    q = float(stats.chi2.ppf(1.0 - levels.alpha_global, sol.dof))
+    return GlobalTest(omega, sol.dof, omega / sol.dof, q, omega <= q)

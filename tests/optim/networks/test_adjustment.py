@@ -1,0 +1,248 @@
+"""The network adjustment against independent solutions: the point study, scipy's least
+squares, a dense inverse, the pseudo-inverse, and finite differences."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from caldoe.optim.analysis import analyze
+from caldoe.optim.chain import given
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.instruments.polar import PolarInstrument, polar_function
+from caldoe.optim.networks.adjustment import _apply, measured_values, solve
+from caldoe.optim.networks.datum import helmert_directions
+from caldoe.optim.networks.layout import layout_of, linearize
+from caldoe.optim.networks.model import Datum, Network, Observation, Station, Target
+from caldoe.optim.networks.reliability import SignificanceLevels, reliability
+from caldoe.optim.studies import POINT
+from tests.optim.networks.nets import ALL, exact_readings, measured, tracker_network
+
+
+def dense_normal(sol) -> np.ndarray:  # noqa: ANN001 - a Solution
+    """``A^T W A`` of the unknowns (blocks, small) as one dense matrix."""
+    a = dense_design(sol.rows, sol.layout)
+    return a.T @ (a / sol.std[:, None] ** 2)
+
+
+def dense_design(rows, lay) -> np.ndarray:  # noqa: ANN001
+    nb = 3 * lay.n_blocks
+    a = np.zeros((rows.computed.size, lay.n_unknowns))
+    a[:, nb:] = rows.a_small
+    for i in np.flatnonzero(rows.block >= 0):
+        a[i, 3 * rows.block[i] : 3 * rows.block[i] + 3] = rows.a_block[i]
+    return a
+
+
+def full_inverse(sol) -> np.ndarray:  # noqa: ANN001
+    """Every column of ``M^-1`` over the unknowns, by the block solve."""
+    lay, f = sol.layout, sol.factored
+    u, nb, m = lay.n_unknowns, 3 * lay.n_blocks, f.S_inv.shape[0]
+    out = np.zeros((u, u))
+    for j in range(u):
+        e = np.zeros(nb + m)
+        e[j] = 1.0
+        x, y = f.solve(e[:nb].reshape(-1, 3), e[nb:])
+        out[:, j] = np.concatenate([x.ravel(), y[: lay.n_small]])
+    return out
+
+
+def test_the_thesis_pair_as_a_network_gives_the_point_studys_covariance() -> None:
+    """Stations A = (0, 0, 0) and B = (L, 0, 0) known (the baseline without error), one
+    target read by A's two circles and B's horizontal one, 3" rectangular: the network's
+    covariance of the target is the point study's ``G_m Sigma_m G_m^T``."""
+    ell, p = 1610.0, (800.0, 1500.0, 300.0)
+    baseline = given(["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [ell, 0, 0], np.zeros((3, 3)))
+    study = analyze(POINT, setup=dict(zip("XYZ", p)), instrument=Instrument(), inputs=baseline)
+    cov_point = np.array(study.covariance)
+    theo = PolarInstrument("theodolite", 3.0, 3.0, "rectangular")
+    net = Network(
+        (
+            Station("A", theo, (0, 0, 0, 0, 0, 0), ALL),
+            Station("B", theo, (ell, 0, 0, 0, 0, np.pi), ALL),
+        ),
+        (Target("P", p),),
+        (Observation("A", "P", "hz"), Observation("A", "P", "v"), Observation("B", "P", "hz")),
+    )
+    sol = solve(net)
+    cov_net = sol.factored.target_covariances()[0]
+    assert sol.dof == 0
+    np.testing.assert_allclose(cov_net, cov_point, rtol=0, atol=1e-12 * np.abs(cov_point).max())
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_redundancy_numbers_sum_to_the_redundancy_and_lie_in_0_1(free: bool) -> None:
+    net = tracker_network(free=free)
+    net = replace(net, datum=Datum("free")) if free else net
+    sol = solve(net)
+    rel = reliability(sol, SignificanceLevels())
+    n, u = sol.n_observations, sol.layout.n_unknowns
+    assert sol.constraints == (4 if free else 0)  # levelled: 3 translations, 1 rotation
+    assert abs(rel.redundancy.sum() - (n - u + sol.constraints)) < 1e-9
+    assert rel.redundancy.min() >= 0 and rel.redundancy.max() <= 1
+    assert rel.redundancy.min() > 0.05  # every reading is checked by the others
+
+
+def test_the_block_inverse_is_the_dense_inverse() -> None:
+    sol = solve(tracker_network())
+    q = np.linalg.inv(dense_normal(sol))
+    np.testing.assert_allclose(full_inverse(sol), q, rtol=1e-9, atol=1e-9 * np.abs(q).max())
+
+
+def _noisy(net: Network, seed: int) -> Network:
+    rng = np.random.default_rng(seed)
+    sol = solve(net)
+    values = exact_readings(net) + rng.standard_normal(sol.std.size) * sol.std
+    targets = tuple(
+        Target(t.name, tuple(np.array(t.position) + rng.normal(0, 3, 3))) for t in net.targets
+    )
+    stations = tuple(
+        replace(s, pose=tuple(np.array(s.pose) + np.r_[rng.normal(0, 3, 3), 0, 0, 0.002]))
+        if s.fixed != ALL
+        else s
+        for s in net.stations
+    )
+    return replace(measured(net, values), targets=targets, stations=stations)
+
+
+def test_the_adjustment_agrees_with_scipy_least_squares() -> None:
+    """Same residuals, scipy's own trust-region solver: the same estimate to 1e-9 and the
+    same ``(J^T W J)^-1`` from scipy's Jacobian at its solution."""
+    net = _noisy(tracker_network(), seed=7)
+    sol = solve(net)
+    assert sol.converged
+    lay = layout_of(net)
+    values = measured_values(net)
+    poses0, points0 = net.station_poses(), net.target_positions()
+    nb = 3 * lay.n_blocks
+
+    def state(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _apply(net, lay, poses0, points0, x[:nb].reshape(-1, 3), x[nb:])
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        rows = linearize(net, lay, *state(x))
+        v = values - rows.computed
+        k = len(net.observations)
+        kinds = np.array([o.kind for o in net.observations])
+        v[:k][kinds != "d"] = np.angle(np.exp(1j * v[:k][kinds != "d"]))
+        return v / sol.std
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        return -dense_design(linearize(net, lay, *state(x)), lay) / sol.std[:, None]
+
+    ref = least_squares(
+        fun,
+        np.zeros(lay.n_unknowns),
+        jac=jac,
+        method="trf",
+        x_scale="jac",
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+    )
+    poses, points = state(ref.x)
+    size = np.abs(points).max()  # relative to the network's size (a coordinate may be ~0)
+    np.testing.assert_allclose(sol.points, points, rtol=1e-9, atol=1e-9 * size)
+    np.testing.assert_allclose(sol.poses[:, :3], poses[:, :3], rtol=1e-9, atol=1e-9 * size)
+    np.testing.assert_allclose(sol.poses[:, 3:], poses[:, 3:], rtol=1e-9, atol=1e-12)
+    q_ref = np.linalg.inv(ref.jac.T @ ref.jac)
+    np.testing.assert_allclose(full_inverse(sol), q_ref, rtol=1e-9, atol=1e-9 * np.abs(q_ref).max())
+
+
+def test_the_free_network_is_the_pseudo_inverse_s_transformed_to_its_datum_points() -> None:
+    """Inner constraints over T0..T4: the covariance equals ``S N^+ S^T``, the
+    pseudo-inverse moved to those points by the S-transformation
+    ``S = I - H (H^T E H)^-1 H^T E`` (``H`` the null directions, ``E`` the datum points)."""
+    points = ("T0", "T1", "T2", "T3", "T4")
+    net = replace(tracker_network(free=True), datum=Datum("free", points))
+    sol = solve(net)
+    n = dense_normal(sol)
+    lay = sol.layout
+    h = helmert_directions(net, lay, net.station_poses(), net.target_positions(), np.zeros(3))
+    h = h[[0, 1, 2, 5]].T  # the four motions a levelled network cannot see
+    assert np.linalg.norm(n @ h) <= 1e-8 * np.linalg.norm(n) * np.linalg.norm(h)
+    e = np.zeros(lay.n_unknowns)
+    names = lay.unknown_names(net)
+    for i, name in enumerate(names):
+        e[i] = name.split(".")[0] in points
+    s = np.eye(lay.n_unknowns) - h @ np.linalg.solve(h.T @ (e[:, None] * h), h.T * e)
+    q_s = s @ np.linalg.pinv(n, rcond=1e-13, hermitian=True) @ s.T
+    np.testing.assert_allclose(full_inverse(sol), q_s, rtol=1e-8, atol=1e-8 * np.abs(q_s).max())
+
+
+def test_the_polar_jacobian_is_the_finite_difference_one() -> None:
+    fn = polar_function()
+    station = np.array([[100.0, -50.0, 20.0, 0.01, -0.02, 0.7]])
+    target = np.array([[2500.0, 1800.0, 400.0]])
+    m, js, jp = evaluate_rows(fn, station, target)
+    for arg, jac in ((0, js[0].T), (1, jp[0].T)):
+        base = [station[0], target[0]][arg]
+        h = 1e-6 * np.maximum(np.abs(base), 1.0)
+        for c in range(base.size):
+            up, dn = base.copy(), base.copy()
+            up[c] += h[c]
+            dn[c] -= h[c]
+            args_up = [station, target]
+            args_dn = [station, target]
+            args_up[arg], args_dn[arg] = up[None], dn[None]
+            fd = (evaluate_rows(fn, *args_up)[0][0] - evaluate_rows(fn, *args_dn)[0][0]) / (
+                2 * h[c]
+            )
+            np.testing.assert_allclose(jac[:, c], fd, rtol=1e-6, atol=1e-6 * np.abs(jac).max())
+
+
+def test_exact_readings_give_the_geometry_back() -> None:
+    """Round trip: the exact readings of a layout, adjusted from perturbed approximations,
+    give the layout (every residual zero)."""
+    net = tracker_network()
+    exact = measured(net, exact_readings(net))
+    rng = np.random.default_rng(3)
+    start = replace(
+        exact,
+        targets=tuple(
+            Target(t.name, tuple(np.array(t.position) + rng.normal(0, 20, 3))) for t in net.targets
+        ),
+    )
+    sol = solve(start)
+    np.testing.assert_allclose(sol.points, net.target_positions(), atol=1e-8)
+    np.testing.assert_allclose(sol.poses, net.station_poses(), atol=1e-8)
+
+
+def test_a_station_that_sees_a_target_alone_with_angles_is_refused() -> None:
+    theo = PolarInstrument("theodolite")
+    net = Network(
+        (
+            Station("A", theo, (0, 0, 0, 0, 0, 0), ALL),
+            Station("B", theo, (2000, 0, 0, 0, 0, 0), ALL),
+        ),
+        (Target("P", (800, 1500, 300)), Target("Q", (900, 1600, 0))),
+        (
+            Observation("A", "P", "hz"),
+            Observation("A", "P", "v"),
+            Observation("B", "P", "hz"),
+            Observation("A", "Q", "hz"),
+            Observation("A", "Q", "v"),
+        ),
+    )
+    with pytest.raises(InvalidInput, match=r"\['Q'\] are seen by fewer instruments"):
+        solve(net)
+
+
+def test_a_free_network_without_a_datum_names_its_defect() -> None:
+    net = tracker_network(free=True)  # datum 'fixed', but nothing is fixed
+    with pytest.raises(InvalidInput) as info:
+        solve(net)
+    assert info.value.field == "datum"
+    assert "rank defect of 4" in info.value.rule
+    for motion in (
+        "translation along x",
+        "translation along y",
+        "translation along z",
+        "rotation about z",
+    ):
+        assert motion in info.value.rule
