@@ -12,12 +12,14 @@ from pathlib import Path
 from typing import Any
 
 FOLDER = Path(__file__).parent
+#: Studies whose page example has a name of its own (they have several examples).
+DEFAULT_EXAMPLE = {"network": "network_tracker"}
 
 
 def request(study: str) -> dict[str, Any] | None:
     """The example request of ``study`` without its ``study`` key, or None when there is
-    no ``<study>.json``."""
-    path = FOLDER / f"{study}.json"
+    no ``<study>.json`` (:data:`DEFAULT_EXAMPLE` names the others')."""
+    path = FOLDER / f"{DEFAULT_EXAMPLE.get(study, study)}.json"
     if not path.is_file():
         return None
     body = json.loads(path.read_text(encoding="utf-8"))

@@ -33,6 +33,7 @@ from caldoe.schemas.joints import (
     TransmissionErrorRequest,
     TransmissionErrorResponse,
 )
+from caldoe.schemas.network import NetworkRequest, NetworkResponse
 from caldoe.schemas.registry import REQUEST_MODELS, StudyRequest
 from caldoe.schemas.requests import PointRequest, PrecalibrationRequest
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
@@ -58,6 +59,7 @@ RESPONSE_MODELS = {
     "joint_misalignment": JointMisalignmentResponse,
     "dynamics": DynamicsResponse,
     "joint_correction": JointCorrectionResponse,
+    "network": NetworkResponse,
 }
 
 __all__ = [
@@ -70,6 +72,8 @@ __all__ = [
     "DynamicsRequest",
     "JointCorrectionRequest",
     "JointCorrectionResponse",
+    "NetworkRequest",
+    "NetworkResponse",
     "DynamicsResponse",
     "CrossCouplingResponse",
     "IdentificationRequest",

@@ -17,6 +17,7 @@ from caldoe.schemas.joints import (
     JointMisalignmentRequest,
     TransmissionErrorRequest,
 )
+from caldoe.schemas.network import NetworkRequest
 from caldoe.schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
 from caldoe.schemas.robot_studies import (
     JointAngleRequest,
@@ -45,6 +46,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "joint_misalignment": JointMisalignmentRequest,
     "dynamics": DynamicsRequest,
     "joint_correction": JointCorrectionRequest,
+    "network": NetworkRequest,
 }
 
 StudyRequest = Annotated[

@@ -3,6 +3,7 @@
 ::
 
     caldoe analyze FILE [--format json|table]    analyze a request file (- reads stdin)
+    caldoe analyze NET.json --csv OBS.csv         adjust a network from its measured readings
     caldoe optimize FILE [--format json|table]   optimize its set-up
     caldoe serve [--host H] [--port P] [--db PATH] [--workers N]
     caldoe batch FILE [--out FILE] [--server URL [--api-key K] | --dask ADDRESS]
@@ -103,6 +104,13 @@ def _parser() -> argparse.ArgumentParser:
         c = sub.add_parser(name, help=text, description=text)
         c.add_argument("file", help="request JSON file, or - for standard input")
         c.add_argument("--format", choices=("json", "table"), default="json")
+        if name == "analyze":
+            c.add_argument(
+                "--csv",
+                metavar="FILE",
+                help="a network's measured readings (station, target, face, hz_deg, v_deg, "
+                "d_mm): read into the request's observations_csv",
+            )
     s = sub.add_parser("serve", help="run the REST service (SQLite job store, local workers)")
     s.add_argument("--host", help="address to bind (default 127.0.0.1, CALDOE_HOST)")
     s.add_argument("--port", type=int, help="port (default 8000, CALDOE_PORT)")
@@ -188,6 +196,10 @@ def _single(args: argparse.Namespace) -> int:
             f"caldoe batch {args.file}",
             "wrong_command",
         )
+    if getattr(args, "csv", None):
+        if not isinstance(data, dict):
+            raise _file_error(f"{args.file} is not a request object", "wrong_file")
+        data = {**data, "observations_csv": _read_text(args.csv)}
     response = actions.run(data, args.command, on_start=on_start, compiled=True)
     if args.format == "json":
         print(response.model_dump_json(indent=2))

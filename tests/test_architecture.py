@@ -100,7 +100,7 @@ def test_every_subpackage_is_installed() -> None:
         f"caldoe.{layer}": layer for layer in LAYERS
     }
     # the example requests ship with the package (the page starts from them)
-    assert config["package-data"]["caldoe.examples"] == ["*.json"]
+    assert config["package-data"]["caldoe.examples"] == ["*.json", "*.csv"]  # network data
 
 
 def test_the_import_contracts_hold() -> None:

@@ -126,12 +126,13 @@ def datum_constraints(
     a network whose datum leaves directions free, naming them."""
     weak, null = rank_defects(_blocks(rows, lay, 1.0 / std**2, None, 0.0))
     if weak:
-        names = [t.name for t in net.targets if lay.block[net.target_index()[t.name]] in weak]
+        order = {int(lay.block[t]): t for t in range(len(net.targets)) if lay.block[t] >= 0}
+        idx = [order[b] for b in weak]
         raise InvalidInput(
-            "observations",
-            f"targets {names[:10]} are seen by fewer instruments than they need: a target "
-            "needs two stations that measure its angles, or one that also measures its "
-            "distance",
+            f"targets.{idx[0]}",
+            f"targets {[net.targets[t].name for t in idx[:10]]} are seen by fewer instruments "
+            "than they need: a target needs two stations that measure its angles, or one "
+            "that also measures its distance",
         )
     fixed_names = [t.name for t in net.targets if t.fixed]
     if net.datum.kind == "free":

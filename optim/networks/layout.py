@@ -173,13 +173,15 @@ def standard_deviations(net: Network, rows: Rows) -> FloatArray:
             sel = np.flatnonzero((s == si) & (kinds == kind))
             sel = sel[[net.observations[i].std is None for i in sel]]
             if sel.size:
-                std[sel] = st.instrument.standard(kind, rows.range_mm[sel], rows.zenith[sel])
+                u = st.instrument.standard(kind, rows.range_mm[sel], rows.zenith[sel])
+                repeats = np.array([net.observations[i].repeats for i in sel], dtype=float)
+                std[sel] = u / np.sqrt(repeats)
     for j, bar in enumerate(net.scale_bars):
         std[n_obs + j] = bar.std_mm
     if not np.all(np.isfinite(std)) or np.any(std <= 0):
         bad = int(np.flatnonzero(~(np.isfinite(std) & (std > 0)))[0])
         raise InvalidInput(
-            f"observations[{bad}].std" if bad < n_obs else f"scale_bars[{bad - n_obs}].std_mm",
+            f"observations.{bad}.std" if bad < n_obs else f"scale_bars.{bad - n_obs}.std_mm",
             "must be a positive finite standard deviation",
         )
     return std

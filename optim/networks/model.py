@@ -53,13 +53,16 @@ class Observation:
     """One polar reading of ``target`` from ``station``: ``kind`` in ``hz``, ``v``, ``d``.
 
     ``value`` is the measured reading (rad or mm), ``None`` for a pre-analysis; ``std``
-    overrides the instrument's standard uncertainty (rad or mm)."""
+    overrides the instrument's standard uncertainty (rad or mm); ``repeats`` readings were
+    averaged into ``value`` (two faces: 2), which divides the instrument's by sqrt(repeats).
+    """
 
     station: str
     target: str
     kind: str
     value: float | None = None
     std: float | None = None
+    repeats: int = 1
 
 
 @dataclass(frozen=True)

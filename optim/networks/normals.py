@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,14 @@ def schur(m: BlockArrow, d_inv: FloatArray) -> FloatArray:
 
 def factor(m: BlockArrow) -> Factored:
     """Factor ``M`` by blocks (every ``D_i`` and ``S`` must be regular: see
-    :func:`rank_defects`)."""
-    d_inv = np.linalg.inv(m.D)
-    k = d_inv @ m.B
-    s = m.C - np.einsum("nim,nik->mk", m.B, k)
-    s_inv = np.linalg.inv(s) if s.size else np.zeros((0, 0))
+    :func:`rank_defects`); :class:`InvalidInput` when they are not, numerically."""
+    try:
+        d_inv = np.linalg.inv(m.D)
+        k = d_inv @ m.B
+        s = m.C - np.einsum("nim,nik->mk", m.B, k)
+        s_inv = np.linalg.inv(s) if s.size else np.zeros((0, 0))
+    except np.linalg.LinAlgError as exc:
+        raise InvalidInput("observations", "the normal equations are singular") from exc
+    if not (np.all(np.isfinite(d_inv)) and np.all(np.isfinite(s_inv))):
+        raise InvalidInput("observations", "the normal equations are singular")
     return Factored(d_inv, k, s_inv)

@@ -19,7 +19,7 @@ import numpy as np
 
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.networks.adjustment import Solution, solve
-from caldoe.optim.networks.model import Network
+from caldoe.optim.networks.model import Network, Observation
 from caldoe.optim.networks.reliability import Reliability, SignificanceLevels, reliability
 
 
@@ -29,7 +29,8 @@ class Rejected:
 
     index: int
     w: float
-    residual: float
+    residual: float  # rad or mm
+    observation: Observation
 
 
 def snoop(
@@ -53,7 +54,10 @@ def snoop(
             trial = solve(current.without([i]))
         except InvalidInput:
             break  # without it the network is no longer determined: keep it, it is named
-        rejected.append(Rejected(kept[i], float(rel.w[i]), float(sol.residuals[i])))
+        assert sol.residuals is not None
+        rejected.append(
+            Rejected(kept[i], float(rel.w[i]), float(sol.residuals[i]), current.observations[i])
+        )
         kept.pop(i)
         current, sol = current.without([i]), trial
         rel = reliability(sol, levels)

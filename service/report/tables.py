@@ -398,6 +398,49 @@ def joint_correction_table(r: Any) -> str:
     )
 
 
+def network_table(r: Any) -> str:
+    """Targets with their uncertainty and external reliability; the observations a w-test
+    flags or data snooping rejected; the global test."""
+    head = f"{r.study} ({r.mode}): {r.message}\n\n"
+    targets = _table(
+        ["target", "X mm", "Y mm", "Z mm", "u_X um", "u_Y um", "u_Z um", "ext. rel. um"],
+        [
+            [
+                t.name + (" (fixed)" if t.fixed else ""),
+                f"{t.X:.3f}",
+                f"{t.Y:.3f}",
+                f"{t.Z:.3f}",
+                *[f"{1000 * s:.1f}" for s in t.sigma_mm],
+                f"{1000 * t.external_mm:.1f}",
+            ]
+            for t in r.targets
+        ],
+    )
+    worst = sorted(r.observations, key=lambda o: o.redundancy)[:5]
+    weakest = _table(
+        ["station", "target", "kind", "r", "MDB", "unit", "ext. rel. um"],
+        [
+            [
+                o.station,
+                o.target,
+                o.kind,
+                f"{o.redundancy:.3f}",
+                "-" if o.mdb is None else _g(o.mdb, 3),
+                o.error_unit,
+                f"{1000 * o.external_mm:.1f}",
+            ]
+            for o in worst
+        ],
+    )
+    out = head + targets + "\n\nThe least controlled observations:\n\n" + weakest
+    if r.rejected:
+        out += "\n\nRejected by data snooping:\n\n" + _table(
+            ["index", "station", "target", "kind", "w"],
+            [[str(x.index), x.station, x.target, x.kind, f"{x.w:.2f}"] for x in r.rejected],
+        )
+    return out
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -411,4 +454,5 @@ STUDY_TABLES = {
     "joint_misalignment": joint_misalignment_table,
     "dynamics": dynamics_table,
     "joint_correction": joint_correction_table,
+    "network": network_table,
 }

@@ -517,3 +517,33 @@ def test_a_crowded_plans_labels_do_not_overlap(page: Any) -> None:
             h = min(a[3], b[3]) - max(a[1], b[1])
             assert w <= 0.5 or h <= 0.5, (na, nb)
     shot(page, "link-parameters-plan")
+
+
+def test_a_network_is_drawn_with_its_ellipses_and_its_blunder_in_red(
+    page: Any, server: str
+) -> None:
+    """The tracker example's plan and side view: 3 stations, 40 targets with an ellipse
+    each, every line of sight; then an adjustment's answer, whose rejected reading (S2 to
+    T7) is drawn dashed red."""
+    open_study(page, "network")
+    page.click("#analyze")
+    page.wait_for_selector("#network-block:not([hidden]) svg.network", timeout=120_000)
+    for view in ("XY", "XZ"):
+        svg = page.locator(f'svg.network[data-view="{view}"]')
+        assert svg.locator("ellipse.ellipse").count() == 40
+        assert svg.locator("rect.station").count() == 3
+        assert svg.locator("line.sight").count() == 3 * 40
+        assert svg.locator("line.sight.flagged, line.sight.rejected").count() == 0
+        radii = svg.locator("ellipse.ellipse").evaluate_all(
+            "els => els.map(e => Number(e.getAttribute('rx')))"
+        )
+        assert max(radii) > 2 and all(math.isfinite(r) for r in radii)  # visible, enlarged
+    assert "enlarged" in page.locator("#network-legend").text_content()
+    shot(page, "network-tracker-pre-analysis")
+    body = json.loads((EXAMPLES / "network_adjust.json").read_text())
+    body["observations_csv"] = (EXAMPLES / "network_adjust.csv").read_text()
+    answer = httpx.post(f"{server}/v1/studies/network/adjust", json=body, timeout=120).json()
+    page.evaluate("a => showAnswer(a, 'analyze')", answer)
+    red = page.locator('svg.network[data-view="XY"] line.sight.rejected')
+    assert red.count() == 1 and red.get_attribute("data-sight") == "S2>T7"
+    shot(page, "network-adjustment-blunder")

@@ -235,6 +235,23 @@ def make_router() -> APIRouter:
         )
         if study.name in ("positioning_accuracy", "misalignment"):  # seed 002's, seed 003's
             register_figure(study.name, figure)
+        if study.name == "network":  # measured data: the analyze route with mode adjustment
+            add_adjust(study, model)
+
+    def add_adjust(study: AnalysisStudy, model: Any) -> None:
+        async def adjust(request: model, http: Request) -> Response:  # type: ignore[valid-type]
+            measured = request.model_copy(update={"mode": "adjustment"})  # type: ignore[attr-defined]
+            return await run_heavy(http, "analyze", measured)
+
+        adjust.__annotations__["request"] = model
+        register(
+            study.name,
+            "adjust",
+            adjust,
+            f"{study.title}: the adjustment of measured readings (mode adjustment)",
+            study.reference,
+            RESPONSE_MODELS[study.name],
+        )
 
     for s in served_studies():
         add(s)
@@ -247,7 +264,8 @@ def make_router() -> APIRouter:
         if study not in REQUEST_MODELS:
             detail = f"unknown study {study!r}; known: {known}"
         elif study in ANALYSIS_STUDIES:
-            detail = f"{study} only analyzes: POST /v1/studies/{study}/analyze"
+            also = f" (or /v1/studies/{study}/adjust)" if study == "network" else ""
+            detail = f"{study} only analyzes: POST /v1/studies/{study}/analyze{also}"
         else:
             detail = f"unknown action {action!r}; use {list(actions.ACTIONS)}"
         raise HTTPException(status_code=404, detail=detail)

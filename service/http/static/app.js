@@ -545,7 +545,9 @@ async function showAnswer(a, action) {
   for (const id of ["setup-block", "budget-block", "plan-block", "ellipses-block", "mc-block", "constraints-block", "sweep-block"]) $(id).hidden = true;
   $("estimates").replaceChildren();
   $("estimates-block").hidden = true;
+  $("network-block").hidden = true;
   if (action === "sweep") { await showSweep(a); return; }
+  if (a.study === "network") { showNetwork(a); return; }
   if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
   $("estimates-block").hidden = false;
   showEstimates(a);
@@ -686,6 +688,76 @@ async function showPlan(a) {
   root.append(label);
   const two = plan.layers.length > 1;
   $("plan-legend").textContent = `${plan.frame}, ${g(1 / scale, 3)} mm per pixel. ${two ? "Grey: the request's set-up; blue: the optimum. " : ""}Triangles: theodolites; dashed: the minimum focusing distance; thin lines: sight lines.`;
+}
+
+/** A network's plan (X, Y) and side view (X, Z), to scale: stations (squares), targets,
+ *  scale bars, every line of sight (red where its w-test is rejected, dashed red where data
+ *  snooping removed it) and each target's confidence ellipse in the view's plane (its
+ *  covariance's 2x2 marginal at chi2_p(2)), enlarged by one factor the legend states. */
+function showNetwork(a) {
+  $("network-block").hidden = false;
+  const where = {};
+  for (const s of a.stations) where[s.name] = s;
+  for (const t of a.targets) where[t.name] = t;
+  const flagged = new Set(a.observations.filter((o) => o.flagged).map((o) => `${o.station}>${o.target}`));
+  const rejected = new Set(a.rejected.map((o) => `${o.station}>${o.target}`));
+  const pairs = new Set(a.observations.map((o) => `${o.station}>${o.target}`).concat([...rejected]));
+  const all = [...a.stations, ...a.targets];
+  const span = Math.max(...["X", "Y", "Z"].map((k) => Math.max(...all.map((p) => p[k])) - Math.min(...all.map((p) => p[k]))), 1);
+  const biggest = Math.max(...a.targets.map((t) => t.ellipsoid.radii_mm[0]), 1e-12);
+  const enlarge = Math.pow(10, Math.round(Math.log10((0.03 * span) / biggest)));
+  const q = -2 * Math.log(1 - (a.targets[0] ? a.targets[0].ellipsoid.probability : 0.95)); // chi2_p(2)
+  const views = [["network-plan", "X", "Y", 0, 1], ["network-side", "X", "Z", 0, 2]];
+  for (const [id, hx, hy, i, j] of views) {
+    const W = 620, H = 360, M = 64; // room for the labels at the edges
+    const xs = all.map((p) => p[hx]), ys = all.map((p) => p[hy]);
+    const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
+    const scale = Math.min((W - 2 * M) / Math.max(x1 - x0, 1e-9), (H - 2 * M) / Math.max(y1 - y0, 1e-9));
+    const px = (x) => M + ((W - 2 * M) - (x1 - x0) * scale) / 2 + (x - x0) * scale;
+    const py = (y) => H - M - ((H - 2 * M) - (y1 - y0) * scale) / 2 - (y - y0) * scale;
+    const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "network", "data-view": `${hx}${hy}` });
+    root.append(svg("rect", { x: 0, y: 0, width: W, height: H, fill: "#fff", stroke: "#ccc" }));
+    $(id).replaceChildren(root);
+    for (const key of pairs) {
+      const [s, t] = key.split(">");
+      if (!where[s] || !where[t]) continue;
+      const kind = rejected.has(key) ? "rejected" : flagged.has(key) ? "flagged" : "";
+      root.append(svg("line", { class: `sight ${kind}`.trim(), x1: px(where[s][hx]), y1: py(where[s][hy]), x2: px(where[t][hx]), y2: py(where[t][hy]), "data-sight": key }));
+    }
+    for (const b of a.scale_bars) {
+      const p = where[b.target_a], r = where[b.target_b];
+      root.append(svg("line", { class: "bar", x1: px(p[hx]), y1: py(p[hy]), x2: px(r[hx]), y2: py(r[hy]) }));
+    }
+    const labels = [];
+    for (const t of a.targets) {
+      const c = t.covariance_mm2;
+      const sxx = c[i][i], syy = c[j][j], sxy = c[i][j];
+      const tr = (sxx + syy) / 2, det = Math.sqrt(Math.max(((sxx - syy) / 2) ** 2 + sxy * sxy, 0));
+      const l1 = tr + det, l2 = Math.max(tr - det, 0);
+      const angle = (Math.atan2(2 * sxy, sxx - syy) / 2) * 180 / Math.PI;
+      const cx = px(t[hx]), cy = py(t[hy]);
+      root.append(svg("ellipse", { class: "ellipse", cx, cy, rx: Math.sqrt(q * l1) * enlarge * scale, ry: Math.sqrt(q * l2) * enlarge * scale, transform: `rotate(${-angle} ${cx} ${cy})`, "data-ellipse": t.name }));
+      root.append(svg("circle", { class: "target", cx, cy, r: 2, "data-name": t.name }));
+      const label = svg("text", { x: cx + 5, y: cy - 5, "data-label": t.name });
+      label.textContent = t.name;
+      root.append(label);
+      labels.push({ t: label, cx, cy, layer: root });
+    }
+    for (const s of a.stations) {
+      const cx = px(s[hx]), cy = py(s[hy]);
+      root.append(svg("rect", { class: "station", x: cx - 4, y: cy - 4, width: 8, height: 8, "data-name": s.name }));
+      const label = svg("text", { x: cx + 6, y: cy - 6, "data-label": s.name });
+      label.textContent = `${s.name} (${s.kind.replace("_", " ")})`;
+      root.append(label);
+      labels.push({ t: label, cx, cy, layer: root });
+    }
+    placeLabels(labels);
+    const name = svg("text", { x: 8, y: 14 });
+    name.textContent = `${hx} right, ${hy} up (mm)`;
+    root.append(name);
+  }
+  const worst = a.targets.reduce((m, t) => (t.ellipsoid.radii_mm[0] > m.ellipsoid.radii_mm[0] ? t : m), a.targets[0]);
+  $("network-legend").textContent = `Squares: stations; dots: targets; thick grey: scale bars; thin: lines of sight, red where a w-test is rejected, dashed red where data snooping removed the reading. Ellipses at ${Math.round(100 * worst.ellipsoid.probability)} % in each view's plane, enlarged ${enlarge}x: the largest, ${worst.name}'s, has a semi-axis of ${g(1000 * worst.ellipsoid.radii_mm[0], 3)} um in 3-D.`;
 }
 
 /** Each label beside its point where it meets no other label and no point: greedily, on

@@ -1,0 +1,426 @@
+"""``network``: a metrology network pre-analysed (a planned layout) or adjusted (measured).
+
+Plain data in and out, API units: coordinates in mm, station angles and readings in
+degrees, angular standard deviations, residuals and MDBs in arc-seconds, distances in mm,
+spec-sheet length terms as ``a_mm + b_ppm`` (1 ppm = 1 um per m).  Without observations
+every station observes every target with each reading its instrument makes (a planned
+layout); with measured values (or a CSV, :mod:`.observations_csv`) the network is adjusted,
+data-snooped and its variance components estimated if asked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments.polar import PolarInstrument
+from caldoe.optim.instruments.spec_sheet import LengthTerm
+from caldoe.optim.networks.adjustment import Solution, solve
+from caldoe.optim.networks.model import (
+    STATION_PARAMETERS,
+    Datum,
+    Network,
+    Observation,
+    ScaleBar,
+    Station,
+    Target,
+)
+from caldoe.optim.networks.observations_csv import read_observations
+from caldoe.optim.networks.reliability import (
+    Reliability,
+    SignificanceLevels,
+    global_test,
+    reliability,
+)
+from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
+from caldoe.optim.propagation.regions import confidence_ellipsoid
+
+NAME = "network"
+TITLE = "Metrology network: pre-analysis or adjustment, with Baarda's reliability"
+REFERENCE = "Baarda 1968; JAG3D; ISO 10360-10"
+
+_DEG = math.pi / 180.0
+_ARCSEC = math.pi / 648000.0
+
+
+def instrument_from(spec: Mapping[str, Any], field: str) -> PolarInstrument:
+    def term(key: str) -> LengthTerm | None:
+        t = spec.get(key)
+        if t is None:
+            return None
+        return LengthTerm(float(t.get("a_mm", 0.0)), float(t.get("b_ppm", 0.0)) / 1000.0)
+
+    try:
+        return PolarInstrument(
+            kind=spec.get("kind", "theodolite"),
+            hz_arcsec=float(spec.get("hz_arcsec", 3.0)),
+            v_arcsec=float(spec.get("v_arcsec", 3.0)),
+            distribution=spec.get("distribution", "rectangular"),
+            transverse=term("transverse_mpe"),
+            distance=term("distance"),
+            distance_reading=spec.get("distance_reading", "standard"),
+            mpe_reading=spec.get("mpe_reading", "mpe_95"),
+        )
+    except InvalidInput as exc:
+        raise InvalidInput(f"{field}.{exc.field}", exc.rule) from exc
+
+
+def network_from(request: Mapping[str, Any]) -> Network:
+    """The request as a :class:`Network` (internal units), every name and reading checked."""
+    instruments = {
+        name: instrument_from(spec, f"instruments.{name}")
+        for name, spec in dict(request.get("instruments") or {}).items()
+    }
+    stations = tuple(_station(s, i, instruments) for i, s in enumerate(request["stations"]))
+    targets = tuple(
+        Target(t["name"], (float(t["X"]), float(t["Y"]), float(t["Z"])), bool(t.get("fixed")))
+        for t in request["targets"]
+    )
+    _unique([s.name for s in stations], "stations")
+    _unique([t.name for t in targets], "targets")
+    obs = _observations(request, stations, targets)
+    bars = tuple(
+        ScaleBar(b["name"], b["target_a"], b["target_b"], float(b["std_mm"]), b.get("length_mm"))
+        for b in request.get("scale_bars") or []
+    )
+    datum = request.get("datum") or {}
+    net = Network(
+        stations,
+        targets,
+        obs,
+        bars,
+        Datum(datum.get("kind", "fixed"), tuple(datum.get("points") or ())),
+    )
+    check(net)
+    return net
+
+
+def _station(s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstrument]) -> Station:
+    if s["instrument"] not in instruments:
+        raise InvalidInput(
+            f"stations.{i}.instrument", f"unknown instrument; known: {sorted(instruments)}"
+        )
+    pose = tuple(float(s.get(p, 0.0)) * (1.0 if p in "XYZ" else _DEG) for p in STATION_PARAMETERS)
+    if s.get("fixed"):
+        fixed = frozenset(STATION_PARAMETERS)
+    elif s.get("levelled", True):
+        fixed = frozenset({"omega", "phi"})
+    else:
+        fixed = frozenset()
+    return Station(s["name"], instruments[s["instrument"]], pose, fixed)  # type: ignore[arg-type]
+
+
+def _unique(names: list[str], field: str) -> None:
+    seen: set[str] = set()
+    for i, n in enumerate(names):
+        if n in seen:
+            raise InvalidInput(f"{field}.{i}.name", f"{n!r} is named twice")
+        seen.add(n)
+
+
+def _observations(
+    request: Mapping[str, Any], stations: tuple[Station, ...], targets: tuple[Target, ...]
+) -> tuple[Observation, ...]:
+    if request.get("observations_csv"):
+        return tuple(
+            read_observations(request["observations_csv"], request.get("faces", "combine"))
+        )
+    given = request.get("observations")
+    if not given:  # a planned layout: every station sees every target
+        return tuple(
+            Observation(s.name, t.name, kind)
+            for s in stations
+            for t in targets
+            for kind in s.instrument.observes
+        )
+    out = []
+    for o in given:
+        angle = o["kind"] in ("hz", "v")
+        value = o.get("value")
+        std = o.get("std")
+        out.append(
+            Observation(
+                o["station"],
+                o["target"],
+                o["kind"],
+                None if value is None else float(value) * (_DEG if angle else 1.0),
+                None if std is None else float(std) * (_ARCSEC if angle else 1.0),
+            )
+        )
+    return tuple(out)
+
+
+def check(net: Network) -> None:
+    """Every name known, no station observing itself, every reading one its instrument
+    makes, every scale bar between two known, distinct targets."""
+    stations, targets = net.station_index(), net.target_index()
+    for i, o in enumerate(net.observations):
+        where = f"observations.{i}"
+        if o.station not in stations:
+            raise InvalidInput(f"{where}.station", f"unknown station {o.station!r}")
+        if o.target == o.station:
+            raise InvalidInput(f"{where}.target", "a station cannot observe itself")
+        if o.target not in targets:
+            raise InvalidInput(f"{where}.target", f"unknown target {o.target!r}")
+        st = net.stations[stations[o.station]]
+        if o.kind not in st.instrument.observes:
+            raise InvalidInput(
+                f"{where}.kind", f"a {st.instrument.kind} observes {list(st.instrument.observes)}"
+            )
+        gap = np.subtract(net.targets[targets[o.target]].position, st.pose[:3])
+        if float(np.linalg.norm(gap)) < 1e-3:
+            raise InvalidInput(
+                f"{where}.target", f"{o.target!r} stands at station {o.station!r}'s own centre"
+            )
+    seen = {o.station for o in net.observations}
+    for i, st in enumerate(net.stations):
+        if st.name not in seen:
+            raise InvalidInput(f"stations.{i}", f"station {st.name!r} observes nothing")
+    for j, b in enumerate(net.scale_bars):
+        for key, name in (("target_a", b.target_a), ("target_b", b.target_b)):
+            if name not in targets:
+                raise InvalidInput(f"scale_bars.{j}.{key}", f"unknown target {name!r}")
+        if b.target_a == b.target_b:
+            raise InvalidInput(f"scale_bars.{j}.target_b", "a scale bar joins two targets")
+        if not b.std_mm > 0:
+            raise InvalidInput(f"scale_bars.{j}.std_mm", "must be positive")
+
+
+def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    net = network_from(request)
+    levels = SignificanceLevels(
+        float(request.get("alpha0", 0.001)),
+        float(request.get("beta", 0.80)),
+        float(request.get("alpha_global", 0.05)),
+    )
+    mode = request.get("mode", "auto")
+    if mode == "auto":
+        mode = "adjustment" if net.measured else "pre_analysis"
+    if mode == "adjustment":
+        _require_values(net)
+    else:
+        net = _planned(net)
+    budget.admit(
+        "observations",
+        (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
+        "network design-matrix numbers",
+    )
+    rejected: list[Rejected] = []
+    kept = list(range(len(net.observations)))
+    comps: list[Any] = []
+    if mode == "adjustment" and request.get("snooping", True):
+        sol, rel, rejected, kept = snoop(net, levels)
+    else:
+        sol = solve(net)
+        rel = reliability(sol, levels)
+    if mode == "adjustment" and request.get("variance_components"):
+        scaled, comps = variance_components(sol.net, levels)
+        sol = solve(scaled)
+        rel = reliability(sol, levels)
+    return answer(
+        sol, rel, levels, mode, rejected, kept, comps, float(request.get("coverage", 0.95))
+    )
+
+
+def _require_values(net: Network) -> None:
+    for i, o in enumerate(net.observations):
+        if o.value is None:
+            raise InvalidInput(f"observations.{i}.value", "an adjustment needs every reading")
+    for j, b in enumerate(net.scale_bars):
+        if b.length_mm is None:
+            raise InvalidInput(f"scale_bars.{j}.length_mm", "an adjustment needs the bar's length")
+
+
+def _planned(net: Network) -> Network:
+    """The layout without measurements (a pre-analysis reads the planned geometry)."""
+    obs = tuple(
+        Observation(o.station, o.target, o.kind, None, o.std, o.repeats) for o in net.observations
+    )
+    bars = tuple(ScaleBar(b.name, b.target_a, b.target_b, b.std_mm) for b in net.scale_bars)
+    return Network(net.stations, net.targets, obs, bars, net.datum)
+
+
+def _api(kind: str, value: float) -> float:
+    """A reading's error from internal units to arc-seconds (angles) or mm."""
+    return value / _ARCSEC if kind in ("hz", "v") else value
+
+
+def answer(
+    sol: Solution,
+    rel: Reliability,
+    levels: SignificanceLevels,
+    mode: str,
+    rejected: list[Rejected],
+    kept: list[int],
+    comps: list[Any],
+    coverage: float,
+) -> dict[str, Any]:
+    test = global_test(sol, levels)
+    return {
+        "study": NAME,
+        "mode": mode,
+        "status": "converged" if sol.converged else "not_converged",
+        "message": _message(sol, mode, rejected, test),
+        "targets": _targets(sol, rel, coverage),
+        "stations": _stations(sol),
+        "observations": _observation_rows(sol, rel, levels, kept),
+        "scale_bars": _bar_rows(sol, rel, levels),
+        "rejected": [
+            {
+                "index": r.index,
+                "station": r.observation.station,
+                "target": r.observation.target,
+                "kind": r.observation.kind,
+                "w": r.w,
+                "residual": _api(r.observation.kind, r.residual),
+            }
+            for r in rejected
+        ],
+        "unknowns": sol.layout.n_unknowns,
+        "datum_constraints": sol.constraints,
+        "dof": sol.dof,
+        "global_test": None if test is None else dict(vars(test)),
+        "variance_components": [dict(vars(c)) for c in comps],
+        "levels": {
+            "alpha0": levels.alpha0,
+            "beta": levels.beta,
+            "alpha_global": levels.alpha_global,
+            "k": levels.k,
+            "lambda0": levels.lambda0,
+        },
+        "iterations": sol.iterations,
+        "warnings": [] if sol.converged else ["the adjustment did not converge"],
+    }
+
+
+def _message(sol: Solution, mode: str, rejected: list[Rejected], test: Any) -> str:
+    n = sol.n_observations
+    head = (
+        f"pre-analysis of the planned layout: {n} observations, {sol.layout.n_unknowns} "
+        f"unknowns, redundancy {sol.dof}"
+        if mode == "pre_analysis"
+        else f"adjusted in {sol.iterations} iterations: {n} observations, redundancy {sol.dof}"
+    )
+    if rejected:
+        head += f"; data snooping rejected {len(rejected)} observation(s)"
+    if test is not None:
+        verdict = "passes" if test.passed else "fails"
+        head += f"; the global test {verdict} (variance factor {test.variance_factor:.3g})"
+    return head
+
+
+def _targets(sol: Solution, rel: Reliability, coverage: float) -> list[dict[str, Any]]:
+    lay = sol.layout
+    cov_blocks = sol.factored.target_covariances()
+    out = []
+    for t, tgt in enumerate(sol.net.targets):
+        if lay.block[t] >= 0:
+            cov = cov_blocks[lay.block[t]]
+        elif lay.target_cols[t] >= 0:
+            c = lay.target_cols[t]
+            cov = sol.factored.S_inv[c : c + 3, c : c + 3]
+        else:
+            cov = np.zeros((3, 3))
+        ell = confidence_ellipsoid(cov, coverage)
+        x, y, z = (float(v) for v in sol.points[t])
+        out.append(
+            {
+                "name": tgt.name,
+                "X": x,
+                "Y": y,
+                "Z": z,
+                "fixed": tgt.fixed,
+                "sigma_mm": [float(math.sqrt(max(cov[i, i], 0.0))) for i in range(3)],
+                "sigma_position_mm": float(math.sqrt(max(np.trace(cov), 0.0))),
+                "covariance_mm2": cov.tolist(),
+                "ellipsoid": {
+                    "radii_mm": ell.radii.tolist(),
+                    "axes": ell.axes.tolist(),
+                    "probability": coverage,
+                },
+                "external_mm": float(rel.target_shift_mm[t]),
+            }
+        )
+    return out
+
+
+def _stations(sol: Solution) -> list[dict[str, Any]]:
+    lay, s_inv = sol.layout, sol.factored.S_inv
+    out = []
+    for s, st in enumerate(sol.net.stations):
+        sigma = {}
+        for p, name in enumerate(STATION_PARAMETERS):
+            c = lay.station_cols[s, p]
+            if c >= 0:
+                u = math.sqrt(max(s_inv[c, c], 0.0))
+                sigma[name] = u if name in "XYZ" else u / _ARCSEC
+        pose = sol.poses[s]
+        row = {
+            n: float(pose[p]) * (1.0 if n in "XYZ" else 1 / _DEG)
+            for p, n in enumerate(STATION_PARAMETERS)
+        }
+        out.append({"name": st.name, "kind": st.instrument.kind, **row, "sigma": sigma})
+    return out
+
+
+def _row(
+    kind: str, i: int, sol: Solution, rel: Reliability, levels: SignificanceLevels
+) -> dict[str, Any]:
+    angle = kind in ("hz", "v")
+    computed = float(sol.rows.computed[i])
+    if kind == "hz":
+        computed %= 2 * math.pi
+    w = None if rel.w is None else float(rel.w[i])
+    who = int(rel.shift_target[i])
+    return {
+        "kind": kind,
+        "unit": "deg" if angle else "mm",
+        "error_unit": "arcsec" if angle else "mm",
+        "computed": computed / _DEG if angle else computed,
+        "std": _api(kind, float(sol.std[i])),
+        "residual": None if sol.residuals is None else _api(kind, float(sol.residuals[i])),
+        "redundancy": float(rel.redundancy[i]),
+        "w": w,
+        "flagged": w is not None and abs(w) > levels.k,
+        "mdb": None if not math.isfinite(rel.mdb[i]) else _api(kind, float(rel.mdb[i])),
+        "lambda_bar": None if not math.isfinite(rel.lambda_bar[i]) else float(rel.lambda_bar[i]),
+        "external_mm": float(rel.shift_mm[i]),
+        "external_target": sol.net.targets[who].name if who >= 0 else None,
+    }
+
+
+def _observation_rows(
+    sol: Solution, rel: Reliability, levels: SignificanceLevels, kept: list[int]
+) -> list[dict[str, Any]]:
+    rows = []
+    for i, o in enumerate(sol.net.observations):
+        value = None if o.value is None else (o.value / _DEG if o.kind != "d" else o.value)
+        rows.append(
+            {
+                "index": kept[i] if i < len(kept) else i,
+                "station": o.station,
+                "target": o.target,
+                "value": value,
+                **_row(o.kind, i, sol, rel, levels),
+            }
+        )
+    return rows
+
+
+def _bar_rows(sol: Solution, rel: Reliability, levels: SignificanceLevels) -> list[dict[str, Any]]:
+    n = len(sol.net.observations)
+    return [
+        {
+            "name": b.name,
+            "target_a": b.target_a,
+            "target_b": b.target_b,
+            "length_mm": b.length_mm,
+            **_row("d", n + j, sol, rel, levels),
+        }
+        for j, b in enumerate(sol.net.scale_bars)
+    ]

@@ -1,0 +1,310 @@
+"""Wire contract of the ``network`` study: a metrology network of theodolites, total
+stations and laser trackers, pre-analysed (a planned layout) or adjusted (measured).
+
+Units: coordinates mm; station angles and readings degrees; angular standard deviations,
+residuals and MDBs arc-seconds; distances mm; spec-sheet length terms ``a_mm + b_ppm``
+(1 ppm = 1 um per m of range).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from caldoe.schemas.common import STUDY_DOC, Millimetres, Probability, Strict
+
+Name = Annotated[str, Field(min_length=1, max_length=64)]
+Degrees = Annotated[float, Field(ge=-720, le=720)]
+
+
+class LengthTerm(Strict):
+    """``a + b L``: a constant in mm and a part proportional to the range in ppm."""
+
+    a_mm: float = Field(ge=0, le=1000, description="Constant part, mm.")
+    b_ppm: float = Field(
+        0.0, ge=0, le=1e5, description="Part proportional to the range, ppm (um per m)."
+    )
+
+
+class NetworkInstrument(Strict):
+    """A polar instrument's accuracy.  Angles as a resolution read by ``distribution`` (the
+    thesis studies' semantics; ``normal``: the number is the standard deviation), or, for a
+    tracker, as a transverse MPE; distances as ``a + b ppm``, a standard deviation or an MPE
+    read as ``distance_reading``."""
+
+    kind: Literal["theodolite", "total_station", "laser_tracker"] = Field(
+        "theodolite", description="What it observes: angles (theodolite), or angles and distance."
+    )
+    hz_arcsec: float = Field(
+        3.0, gt=0, le=3600, description="Horizontal-circle resolution, arc-seconds."
+    )
+    v_arcsec: float = Field(
+        3.0, gt=0, le=3600, description="Vertical-circle resolution, arc-seconds."
+    )
+    distribution: Literal["rectangular", "quantization", "normal"] = Field(
+        "rectangular", description="How the angle resolutions are read as uncertainties."
+    )
+    transverse_mpe: LengthTerm | None = Field(
+        None,
+        description="A tracker's transverse MPE (AT960: 0.015 mm + 6 ppm); replaces the angle "
+        "resolutions: u_V = u_t / D, u_Hz = u_t / (D sin V).",
+    )
+    distance: LengthTerm | None = Field(
+        None,
+        description="Distance accuracy (total station: 1 mm + 1.5 ppm; AT960 ADM: "
+        "0.010 mm + 0.3 ppm); needed by total stations and trackers.",
+    )
+    distance_reading: Literal["standard", "mpe_95", "typical_half", "rectangular"] = Field(
+        "standard",
+        description="standard: the distance term is a standard deviation; mpe_95: an MPE "
+        "bounding 95 % of a normal error (u = MPE/1.96); typical_half: typical results are "
+        "half the MPE (u = MPE/2); rectangular: u = MPE/sqrt(3).",
+    )
+    mpe_reading: Literal["mpe_95", "typical_half", "rectangular"] = Field(
+        "mpe_95", description="How the transverse MPE is read (as distance_reading)."
+    )
+
+
+class NetworkStation(Strict):
+    """Where an instrument stands: approximate (or, when fixed, known) pose."""
+
+    name: Name = Field(description="The station's name.")
+    instrument: Name = Field(description="A key of instruments.")
+    X: Millimetres = Field(description="Station centre, mm.")
+    Y: Millimetres = Field(description="Station centre, mm.")
+    Z: Millimetres = Field(description="Station centre, mm.")
+    omega: Degrees = Field(0.0, description="Rotation about x, degrees (0 when levelled).")
+    phi: Degrees = Field(0.0, description="Rotation about y, degrees (0 when levelled).")
+    kappa: Degrees = Field(0.0, description="Azimuth of the horizontal circle's zero, degrees.")
+    levelled: bool = Field(
+        True, description="Levelled (compensator or inclination sensor): omega, phi known."
+    )
+    fixed: bool = Field(False, description="Pose known: part of the datum.")
+
+
+class NetworkTarget(Strict):
+    """A point: an SMR nest on the robot, a monument, a control point."""
+
+    name: Name = Field(description="The target's name.")
+    X: Millimetres = Field(description="Planned or approximate coordinate, mm.")
+    Y: Millimetres = Field(description="Planned or approximate coordinate, mm.")
+    Z: Millimetres = Field(description="Planned or approximate coordinate, mm.")
+    fixed: bool = Field(False, description="Known control point: part of the datum.")
+
+
+class NetworkObservation(Strict):
+    """One reading of a target from a station."""
+
+    station: Name = Field(description="The station that reads.")
+    target: Name = Field(description="The target it reads.")
+    kind: Literal["hz", "v", "d"] = Field(
+        description="hz: horizontal direction (clockwise), v: zenith angle, d: slope distance."
+    )
+    value: float | None = Field(
+        None, ge=-1e6, le=1e6, description="Measured value, degrees or mm (none: planned)."
+    )
+    std: float | None = Field(
+        None,
+        gt=0,
+        le=1e4,
+        description="Standard deviation, arc-seconds or mm (default: the "
+        "instrument's at this range).",
+    )
+
+
+class ScaleBarSpec(Strict):
+    """A calibrated length between two targets' nests."""
+
+    name: Name = Field(description="The bar's name.")
+    target_a: Name = Field(description="Target at one end.")
+    target_b: Name = Field(description="Target at the other end.")
+    std_mm: float = Field(gt=0, le=100, description="Standard uncertainty of its length, mm.")
+    length_mm: float | None = Field(
+        None, gt=0, le=1e5, description="Calibrated length, mm (none: the planned distance)."
+    )
+
+
+class DatumSpec(Strict):
+    """How the network is placed in the lab."""
+
+    kind: Literal["fixed", "free"] = Field(
+        "fixed",
+        description="fixed: by fixed targets and stations; free: by inner constraints "
+        "(minimum trace over the datum points).",
+    )
+    points: list[Name] = Field(
+        default_factory=list, max_length=20000, description="Datum points (free; default all)."
+    )
+
+
+class NetworkRequest(Strict):
+    """Pre-analyse or adjust a metrology network, with Baarda's reliability."""
+
+    field_rules: ClassVar[tuple[str, ...]] = ("give observations or observations_csv, not both",)
+
+    study: Literal["network"] = Field("network", description=STUDY_DOC)
+    mode: Literal["auto", "pre_analysis", "adjustment"] = Field(
+        "auto",
+        description="pre_analysis: the planned layout, no measurements; adjustment: the "
+        "measured values; auto: adjustment when every value is given.",
+    )
+    instruments: dict[Name, NetworkInstrument] = Field(
+        min_length=1, max_length=20, description="The instruments, by name."
+    )
+    stations: list[NetworkStation] = Field(min_length=1, max_length=100)
+    targets: list[NetworkTarget] = Field(min_length=1, max_length=20000)
+    observations: list[NetworkObservation] | None = Field(
+        None,
+        max_length=500_000,
+        description="The readings; none: every station reads every target with each "
+        "reading its instrument makes.",
+    )
+    observations_csv: str | None = Field(
+        None,
+        max_length=50_000_000,
+        description="Measured readings as CSV: station, target, face, hz_deg|hz_gon|hz_rad, "
+        "v_deg|v_gon|v_rad, d_mm|d_m (see examples/network_adjust.csv).",
+    )
+    faces: Literal["combine", "separate"] = Field(
+        "combine", description="Two-face readings averaged, or kept as two observations."
+    )
+    scale_bars: list[ScaleBarSpec] = Field(default_factory=list, max_length=100)
+    datum: DatumSpec = Field(default_factory=DatumSpec)
+    alpha0: float = Field(
+        0.001, gt=0, lt=0.5, description="Significance level of one w-test (Baarda: 0.1 %)."
+    )
+    beta: float = Field(0.80, gt=0, lt=1, description="Power of the w-test (Baarda: 80 %).")
+    alpha_global: float = Field(0.05, gt=0, lt=0.5, description="Level of the global test.")
+    snooping: bool = Field(True, description="Data snooping in an adjustment.")
+    variance_components: bool = Field(
+        False, description="Estimate a variance factor per instrument kind and reading."
+    )
+    coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> NetworkRequest:
+        if self.observations is not None and self.observations_csv is not None:
+            raise ValueError("give observations or observations_csv, not both")
+        return self
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class EllipsoidOut(_Out):
+    radii_mm: list[float] = Field(description="Semi-axes, largest first, mm.")
+    axes: list[list[float]] = Field(description="Unit vector of each semi-axis (rows).")
+    probability: float
+
+
+class TargetOut(_Out):
+    name: str
+    X: float
+    Y: float
+    Z: float
+    fixed: bool
+    sigma_mm: list[float] = Field(description="Standard uncertainty of X, Y, Z, mm.")
+    sigma_position_mm: float = Field(description="sqrt of the covariance's trace, mm.")
+    covariance_mm2: list[list[float]]
+    ellipsoid: EllipsoidOut
+    external_mm: float = Field(
+        description="Largest shift of the target under any observation's undetected MDB, mm."
+    )
+
+
+class StationOut(_Out):
+    name: str
+    kind: str
+    X: float
+    Y: float
+    Z: float
+    omega: float
+    phi: float
+    kappa: float
+    sigma: dict[str, float] = Field(
+        description="Standard uncertainty of each unknown parameter: mm, or arc-seconds."
+    )
+
+
+class _Reliability(_Out):
+    kind: str
+    unit: str = Field(description="Unit of the value: deg or mm.")
+    error_unit: str = Field(description="Unit of std, residual, MDB: arcsec or mm.")
+    computed: float = Field(description="The reading the adjusted (or planned) network gives.")
+    std: float
+    residual: float | None
+    redundancy: float = Field(description="Redundancy number r_i, in [0, 1].")
+    w: float | None = Field(description="Baarda's w-test statistic.")
+    flagged: bool = Field(description="|w| above the critical value k.")
+    mdb: float | None = Field(description="Minimal detectable bias (none: uncontrolled).")
+    lambda_bar: float | None = Field(description="Normalized external reliability.")
+    external_mm: float = Field(description="Largest target shift under this MDB, mm.")
+    external_target: str | None
+
+
+class ObservationOut(_Reliability):
+    index: int = Field(description="Index of the observation in the request (or the CSV's).")
+    station: str
+    target: str
+    value: float | None
+
+
+class ScaleBarOut(_Reliability):
+    name: str
+    target_a: str
+    target_b: str
+    length_mm: float | None
+
+
+class RejectedOut(_Out):
+    index: int
+    station: str
+    target: str
+    kind: str
+    w: float
+    residual: float = Field(description="Its residual when rejected: arc-seconds or mm.")
+
+
+class GlobalTestOut(_Out):
+    omega: float = Field(description="v^T P v.")
+    dof: int
+    variance_factor: float = Field(description="A-posteriori variance factor Omega / f.")
+    quantile: float = Field(description="chi^2_{1-alpha}(f).")
+    passed: bool
+
+
+class VarianceComponentOut(_Out):
+    group: str
+    factor: float = Field(description="s_g^2: 1 when the a-priori accuracy held.")
+    redundancy: float
+    count: int
+
+
+class LevelsOut(_Out):
+    alpha0: float
+    beta: float
+    alpha_global: float
+    k: float = Field(description="Critical value of the w-test.")
+    lambda0: float = Field(description="Non-centrality: (k + Phi^-1(beta))^2.")
+
+
+class NetworkResponse(_Out):
+    study: str
+    mode: str
+    status: str = Field(description="converged or not_converged.")
+    message: str
+    targets: list[TargetOut]
+    stations: list[StationOut]
+    observations: list[ObservationOut]
+    scale_bars: list[ScaleBarOut]
+    rejected: list[RejectedOut] = Field(description="Observations data snooping rejected.")
+    unknowns: int
+    datum_constraints: int
+    dof: int = Field(description="Redundancy n - u + d.")
+    global_test: GlobalTestOut | None
+    variance_components: list[VarianceComponentOut]
+    levels: LevelsOut
+    iterations: int
+    warnings: list[str]
