@@ -237,6 +237,10 @@ class _Reliability(_Out):
     residual: float | None
     redundancy: float = Field(description="Redundancy number r_i, in [0, 1].")
     w: float | None = Field(description="Baarda's w-test statistic.")
+    p_value: float | None = Field(description="Two-sided p-value of the w-test.")
+    gross_error: float | None = Field(
+        description="Estimated gross error v / r (positive: the reading too large)."
+    )
     flagged: bool = Field(description="|w| above the critical value k.")
     mdb: float | None = Field(description="Minimal detectable bias (none: uncontrolled).")
     lambda_bar: float | None = Field(description="Normalized external reliability.")

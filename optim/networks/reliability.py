@@ -6,7 +6,9 @@ With the observations' cofactors ``Q_ll = diag(sigma_i^2)`` (the a-priori varian
 * redundancy numbers ``r_i = (Q_vv P)_ii = 1 - a_i Q_xx a_i^T / sigma_i^2``, each in
   [0, 1], summing to the redundancy ``n - u + d``;
 * the w-test ``w_i = v_i / (sigma_i sqrt(r_i))``, standard normal without a blunder,
-  rejected when ``|w_i| > k = Phi^-1(1 - alpha_0 / 2)``;
+  rejected when ``|w_i| > k = Phi^-1(1 - alpha_0 / 2)``, with its two-sided p-value, and
+  the estimated gross error ``v_i / r_i`` (``v = l - f(x)``: positive when the reading is
+  too large; JAG3D's "gross error");
 * the non-centrality ``lambda_0 = (Phi^-1(1 - alpha_0/2) + Phi^-1(beta))^2`` (17.07 for
   alpha_0 = 0.1 %, beta = 80 %), the minimal detectable bias ``MDB_i = sigma_i
   sqrt(lambda_0 / r_i)``, and Baarda's normalized external reliability
@@ -58,6 +60,8 @@ class Reliability:
     shift_target: np.ndarray  # which target, per observation (-1: none)
     target_shift_mm: FloatArray  # largest shift of each target over the observations
     w: FloatArray | None  # w-test statistics (adjustment only)
+    gross_error: FloatArray | None  # the bias each reading's residual points to, v_i / r_i
+    p_value: FloatArray | None  # two-sided, of each w-test
 
 
 def explained(sol: Solution) -> FloatArray:
@@ -87,11 +91,14 @@ def reliability(sol: Solution, levels: SignificanceLevels, chunk: int = 2048) ->
     lam = np.full(r.size, np.inf)
     lam[controlled] = np.sqrt(levels.lambda0 * (1 - r[controlled]) / r[controlled])
     shift, which, per_target = _external(sol, np.where(controlled, mdb, 0.0), chunk)
-    w = None
+    w = gross = p = None
     if sol.residuals is not None:
-        w = np.zeros(r.size)
-        w[controlled] = sol.residuals[controlled] / (sol.std[controlled] * np.sqrt(r[controlled]))
-    return Reliability(r, mdb, lam, shift, which, per_target, w)
+        w, gross = np.zeros(r.size), np.zeros(r.size)
+        v = sol.residuals[controlled]
+        w[controlled] = v / (sol.std[controlled] * np.sqrt(r[controlled]))
+        gross[controlled] = v / r[controlled]
+        p = 2.0 * stats.norm.sf(np.abs(w))
+    return Reliability(r, mdb, lam, shift, which, per_target, w, gross, p)
 
 
 def _external(

@@ -386,6 +386,8 @@ def _row(
         "residual": None if sol.residuals is None else _api(kind, float(sol.residuals[i])),
         "redundancy": float(rel.redundancy[i]),
         "w": w,
+        "p_value": None if rel.p_value is None else float(rel.p_value[i]),
+        "gross_error": None if rel.gross_error is None else _api(kind, float(rel.gross_error[i])),
         "flagged": w is not None and abs(w) > levels.k,
         "mdb": None if not math.isfinite(rel.mdb[i]) else _api(kind, float(rel.mdb[i])),
         "lambda_bar": None if not math.isfinite(rel.lambda_bar[i]) else float(rel.lambda_bar[i]),

@@ -50,6 +50,14 @@ def test_the_adjust_route_finds_the_csvs_blunder(client: TestClient) -> None:
     assert [(x["station"], x["target"], x["kind"]) for x in a["rejected"]] == [("S2", "T7", "d")]
     assert a["global_test"]["passed"]
     assert not any(o["flagged"] for o in a["observations"])
+    # the blunder, averaged over the two faces, is +5 mm; its estimate from the residual
+    no_snooping = client.post(
+        "/v1/studies/network/adjust", json={**_adjust_body(), "snooping": False}
+    ).json()
+    worst = max(no_snooping["observations"], key=lambda o: abs(o["w"]))
+    assert (worst["station"], worst["target"], worst["kind"]) == ("S2", "T7", "d")
+    # (its estimate's standard deviation is sigma_d / sqrt(r) = 0.74 mm)
+    assert worst["gross_error"] == pytest.approx(5.0, abs=2.5) and worst["p_value"] < 1e-6
 
 
 def test_the_thesis_pair_as_a_network_is_served(client: TestClient) -> None:
@@ -72,7 +80,15 @@ def test_the_thesis_pair_as_a_network_is_served(client: TestClient) -> None:
             ["observations", "3", "target"],
             "cannot observe itself",
         ),
-        (lambda b: b["observations"].pop(), ["targets", "0"], "fewer instruments"),
+        (
+            lambda b: (
+                b["targets"].append({"name": "Q", "X": 900.0, "Y": 1600.0, "Z": 0.0}),
+                b["observations"].append({"station": "A", "target": "Q", "kind": "hz"}),
+                b["observations"].append({"station": "A", "target": "Q", "kind": "v"}),
+            ),
+            ["targets", "1"],
+            "fewer instruments",
+        ),
         (lambda b: [s.update(fixed=False) for s in b["stations"]], ["datum"], "rank defect"),
         (
             lambda b: b["observations"].append({"station": "A", "target": "P", "kind": "d"}),
@@ -170,3 +186,25 @@ def test_two_faces_separate_give_twice_the_observations(client: TestClient) -> N
     n_s = len(separate["observations"]) + len(separate["rejected"])
     assert n_s == 2 * n_c
     assert json.dumps(separate["rejected"]).count('"T7"') >= 1
+
+
+def test_a_batch_file_runs_a_network_pre_analysis_and_an_adjustment(tmp_path: Any) -> None:
+    items = [
+        {**example("network_theodolites.json"), "id": "pair"},
+        {**_adjust_body(), "id": "measured"},
+    ]
+    batch = tmp_path / "batch.json"
+    batch.write_text(json.dumps({"requests": items}))
+    out = tmp_path / "out.jsonl"
+    done = subprocess.run(
+        [sys.executable, "-m", "caldoe", "batch", str(batch), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = {x["id"]: x for x in map(json.loads, out.read_text().splitlines())}
+    assert lines["pair"]["status"] == "done" and lines["pair"]["result"]["dof"] == 0
+    measured = lines["measured"]["result"]
+    assert measured["mode"] == "adjustment" and measured["rejected"][0]["target"] == "T7"
