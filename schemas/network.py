@@ -138,6 +138,13 @@ class DatumSpec(Strict):
     )
 
 
+class NetworkMonteCarloSpec(Strict):
+    """Samples of the Monte Carlo check and the seed that makes them reproducible."""
+
+    samples: int = Field(1000, ge=10, le=100_000, description="Simulated measurements.")
+    seed: int = Field(0, ge=0, le=2**53 - 1, description="Random seed.")
+
+
 class NetworkRequest(Strict):
     """Pre-analyse or adjust a metrology network, with Baarda's reliability."""
 
@@ -181,6 +188,11 @@ class NetworkRequest(Strict):
         False, description="Estimate a variance factor per instrument kind and reading."
     )
     coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
+    monte_carlo: NetworkMonteCarloSpec | None = Field(
+        None,
+        description="Simulate the layout this many times, each sample adjusted in full "
+        "(SpatialAnalyzer's USMN check: 300 samples are within 5 % of 10,000).",
+    )
 
     @model_validator(mode="after")
     def _one_source(self) -> NetworkRequest:
@@ -294,6 +306,23 @@ class LevelsOut(_Out):
     lambda0: float = Field(description="Non-centrality: (k + Phi^-1(beta))^2.")
 
 
+class MonteCarloTargetOut(_Out):
+    name: str
+    sigma_mm: list[float] = Field(description="Sample standard deviation of X, Y, Z, mm.")
+    predicted_mm: list[float] = Field(description="First-order one, mm.")
+    ratio: list[float] = Field(description="Sample over first order.")
+
+
+class NetworkMonteCarloOut(_Out):
+    samples: int = Field(description="Samples drawn and adjusted.")
+    planned: int
+    seed: int
+    stopped_early: bool = Field(description="The time limit stopped the loop.")
+    not_converged: int = Field(description="Samples whose adjustment did not converge.")
+    targets: list[MonteCarloTargetOut]
+    largest_deviation: float = Field(description="Largest |ratio - 1| over the targets.")
+
+
 class NetworkResponse(_Out):
     study: str
     mode: str
@@ -312,3 +341,4 @@ class NetworkResponse(_Out):
     levels: LevelsOut
     iterations: int
     warnings: list[str]
+    monte_carlo: NetworkMonteCarloOut | None = None

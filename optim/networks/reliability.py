@@ -81,6 +81,10 @@ def explained(sol: Solution) -> FloatArray:
     return out
 
 
+#: Numbers of one chunk's target shifts (3 per target per observation): about 160 MB.
+CHUNK_NUMBERS = 20_000_000
+
+
 def reliability(sol: Solution, levels: SignificanceLevels, chunk: int = 2048) -> Reliability:
     """Redundancy numbers, MDBs, external reliability and (measured) the w-tests."""
     var = sol.std**2
@@ -108,6 +112,7 @@ def _external(
     e_i bias_i`` by blocks (:mod:`.normals`), in chunks of observations."""
     f, rows, lay = sol.factored, sol.rows, sol.layout
     n, n_s, nb = bias.size, lay.n_small, lay.n_blocks
+    chunk = max(1, min(chunk, CHUNK_NUMBERS // max(3 * nb, 1)))
     scale = bias / sol.std**2
     n_t = len(sol.net.targets)
     per_target = np.zeros(n_t)

@@ -37,6 +37,7 @@ from caldoe.optim.networks.reliability import (
     global_test,
     reliability,
 )
+from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
 from caldoe.optim.propagation.regions import confidence_ellipsoid
 
@@ -222,9 +223,56 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         scaled, comps = variance_components(sol.net, levels)
         sol = solve(scaled)
         rel = reliability(sol, levels)
-    return answer(
-        sol, rel, levels, mode, rejected, kept, comps, float(request.get("coverage", 0.95))
+    coverage = float(request.get("coverage", 0.95))
+    out = answer(sol, rel, levels, mode, rejected, kept, comps, coverage)
+    spec = request.get("monte_carlo")
+    if spec:
+        out["monte_carlo"] = _monte_carlo(sol, int(spec.get("samples", 1000)), spec.get("seed", 0))
+        if out["monte_carlo"]["stopped_early"]:
+            out["warnings"].append(
+                f"the time limit stopped the Monte Carlo check after "
+                f"{out['monte_carlo']['samples']} of {out['monte_carlo']['planned']} samples"
+            )
+    return out
+
+
+def _monte_carlo(sol: Solution, samples: int, seed: int) -> dict[str, Any]:
+    """USMN's check: the planned (or adjusted) geometry measured ``samples`` times."""
+    net = sol.net
+    budget.admit(
+        "monte_carlo.samples",
+        samples * (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
+        "adjusted Monte Carlo samples",
     )
+    where = tuple(
+        Target(t.name, tuple(float(v) for v in sol.points[i]), t.fixed)  # type: ignore[arg-type]
+        for i, t in enumerate(net.targets)
+    )
+    poses = tuple(
+        Station(s.name, s.instrument, tuple(float(v) for v in sol.poses[i]), s.fixed)  # type: ignore[arg-type]
+        for i, s in enumerate(net.stations)
+    )
+    planned = _planned(Network(poses, where, net.observations, net.scale_bars, net.datum))
+    mc = monte_carlo(planned, samples, int(seed))
+    ratio = mc.sigma_mm / np.where(mc.predicted_mm > 0, mc.predicted_mm, np.nan)
+    free = [i for i, t in enumerate(net.targets) if not t.fixed]
+    return {
+        "samples": mc.samples,
+        "planned": mc.planned,
+        "seed": mc.seed,
+        "stopped_early": mc.stopped_early,
+        "not_converged": mc.not_converged,
+        "targets": [
+            {
+                "name": net.targets[i].name,
+                "sigma_mm": mc.sigma_mm[i].tolist(),
+                "predicted_mm": mc.predicted_mm[i].tolist(),
+                "ratio": ratio[i].tolist(),
+            }
+            for i in free
+        ],
+        "largest_deviation": float(np.nanmax(np.abs(ratio[free] - 1.0))) if free else 0.0,
+    }
 
 
 def _require_values(net: Network) -> None:

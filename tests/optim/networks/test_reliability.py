@@ -2,22 +2,28 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import stats
 
+from caldoe.optim import budget
 from caldoe.optim.instruments.polar import PolarInstrument
 from caldoe.optim.instruments.spec_sheet import LengthTerm
 from caldoe.optim.networks.adjustment import solve
 from caldoe.optim.networks.model import Station
 from caldoe.optim.networks.reliability import SignificanceLevels, reliability
+from caldoe.optim.networks.simulation import error_laws
 from caldoe.optim.networks.snooping import snoop, variance_components
+from caldoe.optim.networks.study import network_from, run
 from tests.optim.networks.nets import exact_readings, measured, tracker_network
 
 SAMPLES = 2000  # simulated networks per Monte Carlo check
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
 
 def test_baardas_lambda0_for_the_usual_levels() -> None:
@@ -168,3 +174,40 @@ def test_a_free_stations_network_has_six_datum_motions_with_scale_fixed() -> Non
     rel = reliability(sol, SignificanceLevels())
     assert abs(rel.redundancy.sum() - sol.dof) < 1e-9
     assert isinstance(stations[0], Station)
+
+
+@pytest.mark.slow
+def test_the_studys_monte_carlo_draws_rectangular_angles_and_agrees_with_first_order() -> None:
+    """The thesis pair's 3" resolutions, read as rectangular: 2,000 samples drawn uniform
+    and each triangulated; the target's position sigma is the first-order one within 3 %."""
+    body = json.loads((EXAMPLES / "network_theodolites.json").read_text())
+    body["monte_carlo"] = {"samples": SAMPLES, "seed": 3}
+    mc = run(body)["monte_carlo"]
+    assert mc["samples"] == SAMPLES and not mc["stopped_early"]
+    (t,) = mc["targets"]
+    sample = math.sqrt(sum(s**2 for s in t["sigma_mm"]))
+    predicted = math.sqrt(sum(s**2 for s in t["predicted_mm"]))
+    assert abs(sample / predicted - 1) < 0.03
+
+
+def test_the_monte_carlo_stops_at_the_time_limit_and_says_so() -> None:
+    body = json.loads((EXAMPLES / "network_tracker.json").read_text())
+    body["monte_carlo"] = {"samples": 100_000, "seed": 1}
+    with budget.time_limit(1.0):
+        answer = run(body)
+    mc = answer["monte_carlo"]
+    assert mc["stopped_early"] and 0 < mc["samples"] < 100_000
+    assert any("stopped the Monte Carlo" in w for w in answer["warnings"])
+
+
+def test_error_laws_keep_the_resolution_semantics() -> None:
+    """A 3" rectangular theodolite's angles are drawn uniform in +-3"; a tracker's MPE-based
+    angles and every distance are normal with their standard deviation."""
+    theo = solve(network_from(json.loads((EXAMPLES / "network_theodolites.json").read_text())))
+    delta, dists = error_laws(theo)
+    assert dists == ["rectangular"] * 3
+    np.testing.assert_allclose(delta, 3 * math.pi / 648000)
+    np.testing.assert_allclose(theo.std, delta / math.sqrt(3))
+    trk = solve(tracker_network(n_targets=3))
+    delta, dists = error_laws(trk)
+    assert set(dists) == {"normal"} and np.array_equal(delta, trk.std)
