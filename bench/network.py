@@ -18,20 +18,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from caldoe.optim.instruments.polar import PolarInstrument
-from caldoe.optim.instruments.spec_sheet import LengthTerm
+from caldoe.optim.instruments.polar import at960
 from caldoe.optim.networks.adjustment import solve
 from caldoe.optim.networks.layout import layout_of, linearize
 from caldoe.optim.networks.model import Network, Observation, ScaleBar, Station, Target
 from caldoe.optim.networks.reliability import SignificanceLevels, reliability
 
-TRACKER = PolarInstrument(
-    "laser_tracker",
-    transverse=LengthTerm(0.015, 0.006),
-    distance=LengthTerm(0.010, 0.0003),
-    mpe_reading="typical_half",
-    distance_reading="typical_half",
-)
+TRACKER = at960("typical_half")
 
 
 def network(n_targets: int, n_stations: int, seed: int = 0) -> Network:
@@ -104,25 +97,31 @@ def main() -> None:
     t0 = time.perf_counter()
     sol = solve(meas)
     t_adjust = time.perf_counter() - t0
-    print(f"adjustment: {t_adjust:.3f} s, {sol.iterations} iterations, {sol.layout.n_unknowns} "
-          f"unknowns (goal <= 1 s)")
+    print(
+        f"adjustment: {t_adjust:.3f} s, {sol.iterations} iterations, {sol.layout.n_unknowns} "
+        f"unknowns (goal <= 1 s)"
+    )
 
     t0 = time.perf_counter()
     pre = solve(net)
     rel = reliability(pre, SignificanceLevels())
     cov = pre.factored.target_covariances()
     t_pre = time.perf_counter() - t0
-    print(f"pre-analysis (covariances, redundancy, MDB, external reliability): {t_pre:.3f} s "
-          f"(goal <= 2 s); sum r = {rel.redundancy.sum():.6f} = n - u = {pre.dof}; "
-          f"{cov.shape[0]} 3x3 covariances")
+    print(
+        f"pre-analysis (covariances, redundancy, MDB, external reliability): {t_pre:.3f} s "
+        f"(goal <= 2 s); sum r = {rel.redundancy.sum():.6f} = n - u = {pre.dof}; "
+        f"{cov.shape[0]} 3x3 covariances"
+    )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory so far: {peak:.0f} MB (goal < 1024 MB)")
 
     t_dense = dense_baseline(net)
     print(f"dense numpy baseline (A, N, N^-1, redundancy): {t_dense:.3f} s")
     print(f"ratio dense / caldoe pre-analysis: {t_dense / t_pre:.1f}")
-    print(f"ratio dense / caldoe adjustment (one dense solve vs the whole adjustment): "
-          f"{t_dense / t_adjust:.1f}")
+    print(
+        f"ratio dense / caldoe adjustment (one dense solve vs the whole adjustment): "
+        f"{t_dense / t_adjust:.1f}"
+    )
 
 
 if __name__ == "__main__":

@@ -167,3 +167,15 @@ def polar_function() -> ca.Function:
     return ca.Function(
         "polar", [s, p], [m, ca.densify(ca.jacobian(m, s)), ca.densify(ca.jacobian(m, p))]
     )
+
+
+def at960(reading: str = "typical_half") -> PolarInstrument:
+    """A Leica AT960/AT500-like laser tracker from its spec sheet (ISO 10360-10): transverse
+    MPE 15 um + 6 um/m, ADM 10 um + 0.3 um/m, both read as ``reading``."""
+    return PolarInstrument(
+        "laser_tracker",
+        transverse=LengthTerm(0.015, 0.006),
+        distance=LengthTerm(0.010, 0.0003),
+        mpe_reading=reading,
+        distance_reading=reading,
+    )

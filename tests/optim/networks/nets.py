@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from caldoe.optim.instruments.polar import PolarInstrument
-from caldoe.optim.instruments.spec_sheet import LengthTerm
+from caldoe.optim.instruments.polar import at960
 from caldoe.optim.networks.layout import layout_of, linearize
 from caldoe.optim.networks.model import Network, Observation, ScaleBar, Station, Target
 
 #: A Leica AT960-like tracker, its MPE read as "typical = MPE / 2".
-TRACKER = PolarInstrument(
-    "laser_tracker",
-    transverse=LengthTerm(0.015, 0.006),
-    distance=LengthTerm(0.010, 0.0003),
-    mpe_reading="typical_half",
-    distance_reading="typical_half",
-)
+TRACKER = at960("typical_half")
 ALL = frozenset({"X", "Y", "Z", "omega", "phi", "kappa"})
 
 
