@@ -20,9 +20,9 @@ import numpy as np
 
 from caldoe.optim.instruments.polar import at960
 from caldoe.optim.networks.adjustment import solve
-from caldoe.optim.networks.layout import layout_of, linearize
+from caldoe.optim.networks.layout import bounds, layout_of, linearize
 from caldoe.optim.networks.model import Network, Observation, ScaleBar, Station, Target
-from caldoe.optim.networks.reliability import SignificanceLevels, reliability
+from caldoe.optim.networks.reliability import SignificanceLevels, reliability, worst_cases
 
 TRACKER = at960("typical_half")
 
@@ -106,11 +106,13 @@ def main() -> None:
     pre = solve(net)
     rel = reliability(pre, SignificanceLevels())
     cov = pre.factored.target_covariances()
+    worst = worst_cases(pre, bounds(pre.net, pre.rows, pre.std))
     t_pre = time.perf_counter() - t0
     print(
-        f"pre-analysis (covariances, redundancy, MDB, external reliability): {t_pre:.3f} s "
+        "pre-analysis (covariances, redundancy, MDB, external reliability, worst cases): "
+        f"{t_pre:.3f} s "
         f"(goal <= 2 s); sum r = {rel.redundancy.sum():.6f} = n - u = {pre.dof}; "
-        f"{cov.shape[0]} 3x3 covariances"
+        f"{cov.shape[0]} 3x3 covariances, {worst.shape[0]} targets' worst cases"
     )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory so far: {peak:.0f} MB (goal < 1024 MB)")

@@ -224,6 +224,10 @@ class TargetOut(_Out):
     external_mm: float = Field(
         description="Largest shift of the target under any observation's undetected MDB, mm."
     )
+    worst_case_mm: list[float] = Field(
+        description="Worst case of X, Y, Z, mm: each reading's error bound (its resolution's "
+        "by its distribution; 3 sigma otherwise) summed through the estimator."
+    )
 
 
 class StationOut(_Out):

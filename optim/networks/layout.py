@@ -185,3 +185,20 @@ def standard_deviations(net: Network, rows: Rows) -> FloatArray:
             "must be a positive finite standard deviation",
         )
     return std
+
+
+def bounds(net: Network, rows: Rows, std: FloatArray) -> FloatArray:
+    """Each reading's error bound, which a worst case sums: an angle read as a resolution
+    has its distribution's bound (``rectangular``: Delta; ``quantization``: Delta/2;
+    ``normal``: 3 Delta), every other reading (a tracker's MPE-based angles, distances,
+    scale bars, a reading with its own ``std``) 3 standard deviations."""
+    s, _, _ = indices(net)
+    out = 3.0 * std
+    kinds = np.array([o.kind for o in net.observations])
+    own = np.array([o.std is not None for o in net.observations], dtype=bool)
+    for si, st in enumerate(net.stations):
+        for kind in ("hz", "v"):
+            sel = np.flatnonzero((s == si) & (kinds == kind) & ~own)
+            if sel.size:
+                out[sel] = st.instrument.bound(kind, rows.range_mm[sel], rows.zenith[sel])
+    return out

@@ -21,6 +21,7 @@ With the observations' cofactors ``Q_ll = diag(sigma_i^2)`` (the a-priori varian
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,25 +106,17 @@ def reliability(sol: Solution, levels: SignificanceLevels, chunk: int = 2048) ->
     return Reliability(r, mdb, lam, shift, which, per_target, w, gross, p)
 
 
-def _external(
-    sol: Solution, bias: FloatArray, chunk: int
-) -> tuple[FloatArray, np.ndarray, FloatArray]:
-    """Every target's shift under each observation's bias ``bias_i``: ``dx = M^-1 A^T P
-    e_i bias_i`` by blocks (:mod:`.normals`), in chunks of observations."""
+def _responses(sol: Solution, scale: FloatArray, chunk: int) -> Iterator[Response]:
+    """Every unknown's response ``dx = M^-1 a_i^T scale_i`` to each observation ``i``, by
+    blocks (:mod:`.normals`) and in chunks of observations: for a target of block ``j``
+    ``dx_j = -K_j y_i`` (plus ``D_j^-1 a_t,i scale_i`` for the observation's own target),
+    ``y_i = S^-1 (a_s,i - K_t(i)^T a_t,i) scale_i`` for the small unknowns."""
     f, rows, lay = sol.factored, sol.rows, sol.layout
-    n, n_s, nb = bias.size, lay.n_small, lay.n_blocks
+    n, n_s, nb = scale.size, lay.n_small, lay.n_blocks
     chunk = max(1, min(chunk, CHUNK_NUMBERS // max(3 * nb, 1)))
-    scale = bias / sol.std**2
-    n_t = len(sol.net.targets)
-    per_target = np.zeros(n_t)
-    shift = np.zeros(n)
-    which = np.full(n, -1, dtype=int)
-    blocks_of = np.flatnonzero(lay.block >= 0)  # target index of each block, in block order
-    blocks_of = blocks_of[np.argsort(lay.block[blocks_of])]
-    small_targets = np.flatnonzero(lay.target_cols >= 0)
     k_flat = f.K.reshape(3 * nb, -1)
     for lo in range(0, n, chunk):
-        budget.check("network external reliability", "observations")
+        budget.check("network reliability", "observations")
         hi = min(n, lo + chunk)
         a_s = np.zeros((hi - lo, f.S_inv.shape[0]))
         a_s[:, :n_s] = rows.a_small[lo:hi]
@@ -131,24 +124,73 @@ def _external(
         has = blk >= 0
         a_s[has] -= np.einsum("ni,nim->nm", rows.a_block[lo:hi][has], f.K[blk[has]])
         y = (a_s @ f.S_inv.T) * scale[lo:hi, None]  # (c, m): the small unknowns' response
-        shifts = []
+        xb = None
         if nb:
             xb = -(k_flat @ y.T).reshape(nb, 3, hi - lo)  # (nb, 3, c)
             own = np.einsum("nij,nj->ni", f.D_inv[blk[has]], rows.a_block[lo:hi][has])
-            cols = np.flatnonzero(has)
-            xb[blk[has], :, cols] += own * scale[lo:hi][has, None]
-            shifts.append((blocks_of, np.linalg.norm(xb, axis=1)))
+            xb[blk[has], :, np.flatnonzero(has)] += own * scale[lo:hi][has, None]
+        yield Response(lo, hi, y, xb)
+
+
+@dataclass(frozen=True)
+class Response:
+    """One chunk of :func:`_responses`: observations ``lo:hi``, the small unknowns' response
+    ``y`` (c, m) and the block targets' ``xb`` (nb, 3, c) (``None`` without blocks)."""
+
+    lo: int
+    hi: int
+    y: FloatArray
+    xb: FloatArray | None
+
+
+def _target_order(sol: Solution) -> tuple[np.ndarray, np.ndarray]:
+    """The target index of each block, in block order, and the targets among the small
+    unknowns."""
+    lay = sol.layout
+    blocks_of = np.flatnonzero(lay.block >= 0)
+    return blocks_of[np.argsort(lay.block[blocks_of])], np.flatnonzero(lay.target_cols >= 0)
+
+
+def _external(
+    sol: Solution, bias: FloatArray, chunk: int
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Every target's shift under each observation's bias ``bias_i``: ``dx = M^-1 A^T P
+    e_i bias_i``; the largest per observation (and which target) and per target."""
+    n, n_t = bias.size, len(sol.net.targets)
+    per_target = np.zeros(n_t)
+    shift = np.zeros(n)
+    which = np.full(n, -1, dtype=int)
+    blocks_of, small_targets = _target_order(sol)
+    for r in _responses(sol, bias / sol.std**2, chunk):
+        shifts = []
+        if r.xb is not None:
+            shifts.append((blocks_of, np.linalg.norm(r.xb, axis=1)))
         for t in small_targets:
-            c0 = lay.target_cols[t]
-            shifts.append((np.array([t]), np.linalg.norm(y[:, c0 : c0 + 3], axis=1)[None, :]))
+            c0 = sol.layout.target_cols[t]
+            shifts.append((np.array([t]), np.linalg.norm(r.y[:, c0 : c0 + 3], axis=1)[None, :]))
         for targets, norms in shifts:
             np.maximum.at(per_target, targets, norms.max(axis=1))
             best = norms.argmax(axis=0)
-            val = norms[best, np.arange(hi - lo)]
-            better = val > shift[lo:hi]
-            shift[lo:hi][better] = val[better]
-            which[lo:hi][better] = targets[best[better]]
+            val = norms[best, np.arange(r.hi - r.lo)]
+            better = val > shift[r.lo : r.hi]
+            shift[r.lo : r.hi][better] = val[better]
+            which[r.lo : r.hi][better] = targets[best[better]]
     return shift, which, per_target
+
+
+def worst_cases(sol: Solution, bounds: FloatArray, chunk: int = 2048) -> FloatArray:
+    """Each target coordinate's worst case (n_targets, 3), mm: ``sum_i |dx/dl_i| Delta_i``
+    over the readings' bounds (the thesis's worst-case measure, eq. 5.2.5, of the linear
+    least-squares estimator ``dx = Q A^T P dl``); zero for fixed targets."""
+    out = np.zeros((len(sol.net.targets), 3))
+    blocks_of, small_targets = _target_order(sol)
+    for r in _responses(sol, bounds / sol.std**2, chunk):
+        if r.xb is not None:
+            out[blocks_of] += np.abs(r.xb).sum(axis=2)
+        for t in small_targets:
+            c0 = sol.layout.target_cols[t]
+            out[t] += np.abs(r.y[:, c0 : c0 + 3]).sum(axis=0)
+    return out
 
 
 @dataclass(frozen=True)

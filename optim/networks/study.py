@@ -21,6 +21,7 @@ from caldoe.optim.errors import InvalidInput
 from caldoe.optim.instruments.polar import PolarInstrument
 from caldoe.optim.instruments.spec_sheet import LengthTerm
 from caldoe.optim.networks.adjustment import Solution, solve
+from caldoe.optim.networks.layout import bounds
 from caldoe.optim.networks.model import (
     STATION_PARAMETERS,
     Datum,
@@ -36,6 +37,7 @@ from caldoe.optim.networks.reliability import (
     SignificanceLevels,
     global_test,
     reliability,
+    worst_cases,
 )
 from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
@@ -365,6 +367,7 @@ def _message(sol: Solution, mode: str, rejected: list[Rejected], test: Any) -> s
 def _targets(sol: Solution, rel: Reliability, coverage: float) -> list[dict[str, Any]]:
     lay = sol.layout
     cov_blocks = sol.factored.target_covariances()
+    worst = worst_cases(sol, bounds(sol.net, sol.rows, sol.std))
     out = []
     for t, tgt in enumerate(sol.net.targets):
         if lay.block[t] >= 0:
@@ -392,6 +395,7 @@ def _targets(sol: Solution, rel: Reliability, coverage: float) -> list[dict[str,
                     "probability": coverage,
                 },
                 "external_mm": float(rel.target_shift_mm[t]),
+                "worst_case_mm": worst[t].tolist(),
             }
         )
     return out

@@ -17,9 +17,9 @@ from caldoe.optim.instruments import Instrument
 from caldoe.optim.instruments.polar import PolarInstrument, polar_function
 from caldoe.optim.networks.adjustment import _apply, measured_values, solve
 from caldoe.optim.networks.datum import helmert_directions
-from caldoe.optim.networks.layout import layout_of, linearize
+from caldoe.optim.networks.layout import bounds, layout_of, linearize
 from caldoe.optim.networks.model import Datum, Network, Observation, Station, Target
-from caldoe.optim.networks.reliability import SignificanceLevels, reliability
+from caldoe.optim.networks.reliability import SignificanceLevels, reliability, worst_cases
 from caldoe.optim.studies import POINT
 from tests.optim.networks.nets import ALL, exact_readings, measured, tracker_network
 
@@ -246,3 +246,31 @@ def test_a_free_network_without_a_datum_names_its_defect() -> None:
         "rotation about z",
     ):
         assert motion in info.value.rule
+
+
+@pytest.mark.parametrize("distribution", ["rectangular", "quantization", "normal"])
+def test_the_thesis_pairs_worst_case_is_the_point_studys(distribution: str) -> None:
+    """The resolution semantics carry over: the network's worst case of the target (each
+    reading's bound by its distribution, summed through the estimator) is the point study's
+    exact worst case with the same instrument and an exact baseline."""
+    ell, p = 1610.0, (800.0, 1500.0, 300.0)
+    baseline = given(["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [ell, 0, 0], np.zeros((3, 3)))
+    study = analyze(
+        POINT,
+        setup=dict(zip("XYZ", p)),
+        instrument=Instrument(distribution=distribution),
+        inputs=baseline,
+    )
+    expected = [e.worst_case for e in study.estimates]
+    theo = PolarInstrument("theodolite", 3.0, 3.0, distribution)
+    net = Network(
+        (
+            Station("A", theo, (0, 0, 0, 0, 0, 0), ALL),
+            Station("B", theo, (ell, 0, 0, 0, 0, np.pi), ALL),
+        ),
+        (Target("P", p),),
+        (Observation("A", "P", "hz"), Observation("A", "P", "v"), Observation("B", "P", "hz")),
+    )
+    sol = solve(net)
+    worst = worst_cases(sol, bounds(net, sol.rows, sol.std))[0]
+    np.testing.assert_allclose(worst, expected, rtol=1e-10)
