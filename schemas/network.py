@@ -91,6 +91,13 @@ class NetworkTarget(Strict):
     Y: Millimetres = Field(description="Planned or approximate coordinate, mm.")
     Z: Millimetres = Field(description="Planned or approximate coordinate, mm.")
     fixed: bool = Field(False, description="Known control point: part of the datum.")
+    std_mm: float | None = Field(
+        None,
+        gt=0,
+        le=1000,
+        description="A control point known this well (each coordinate's standard deviation, "
+        "mm): its X, Y, Z are observed and adjusted (a hierarchical, stochastic datum).",
+    )
 
 
 class NetworkObservation(Strict):
@@ -278,6 +285,12 @@ class ScaleBarOut(_Reliability):
     length_mm: float | None
 
 
+class ControlOut(_Reliability):
+    target: str
+    axis: str = Field(description="X, Y or Z.")
+    value: float = Field(description="The control point's given coordinate, mm.")
+
+
 class RejectedOut(_Out):
     index: int
     station: str
@@ -336,6 +349,7 @@ class NetworkResponse(_Out):
     stations: list[StationOut]
     observations: list[ObservationOut]
     scale_bars: list[ScaleBarOut]
+    control: list[ControlOut] = Field(description="The control points' observed coordinates.")
     rejected: list[RejectedOut] = Field(description="Observations data snooping rejected.")
     unknowns: int
     datum_constraints: int

@@ -51,8 +51,10 @@ class Solution:
 
 
 def measured_values(net: Network) -> FloatArray:
+    """The readings, the bars' lengths and the control points' given coordinates."""
     obs = [o.value for o in net.observations] + [b.length_mm for b in net.scale_bars]
-    return np.array(obs, dtype=float)
+    control = [c for t in net.control_targets() for c in net.targets[t].position]
+    return np.array(obs + control, dtype=float)
 
 
 def misclosure(net: Network, rows: Rows, values: FloatArray) -> FloatArray:
@@ -136,7 +138,8 @@ def datum_constraints(
         )
     fixed_names = [t.name for t in net.targets if t.fixed]
     if net.datum.kind == "free":
-        if fixed_names or any(len(s.fixed - {"omega", "phi"}) for s in net.stations):
+        fixed_any = fixed_names or net.control_targets()
+        if fixed_any or any(len(s.fixed - {"omega", "phi"}) for s in net.stations):
             raise InvalidInput(
                 "datum.kind",
                 "a free network has no fixed targets or stations: drop them or "

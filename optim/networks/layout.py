@@ -108,7 +108,8 @@ def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) 
     """The design matrix rows at ``poses`` (n_st, 6) and ``points`` (n_t, 3)."""
     s, t, k = indices(net)
     n_obs, n_bar = len(s), len(net.scale_bars)
-    n = n_obs + n_bar
+    control = net.control_targets()
+    n = n_obs + n_bar + 3 * len(control)
     computed = np.zeros(n)
     a_small = np.zeros((n, lay.n_small))
     block = np.full(n, -1, dtype=int)
@@ -138,6 +139,15 @@ def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) 
         for idx, sign in ((ia, 1.0), (ib, -1.0)):
             if lay.target_cols[idx] >= 0:
                 a_small[r, lay.target_cols[idx] : lay.target_cols[idx] + 3] += sign * u
+    for j, t in enumerate(control):  # a control point's coordinates, observed
+        for c in range(3):
+            r = n_obs + n_bar + 3 * j + c
+            computed[r] = points[t, c]
+            if lay.block[t] >= 0:
+                block[r] = lay.block[t]
+                a_block[r, c] = 1.0
+            else:
+                a_small[r, lay.target_cols[t] + c] = 1.0
     return Rows(computed, a_small, block, a_block, rng, zen)
 
 
@@ -163,7 +173,8 @@ def standard_deviations(net: Network, rows: Rows) -> FloatArray:
     else its instrument's at the observation's range and zenith angle; then the bars'."""
     s, _, _ = indices(net)
     n_obs = len(s)
-    std = np.zeros(n_obs + len(net.scale_bars))
+    control = net.control_targets()
+    std = np.zeros(n_obs + len(net.scale_bars) + 3 * len(control))
     for i, o in enumerate(net.observations):
         if o.std is not None:
             std[i] = o.std
@@ -178,10 +189,17 @@ def standard_deviations(net: Network, rows: Rows) -> FloatArray:
                 std[sel] = u / np.sqrt(repeats)
     for j, bar in enumerate(net.scale_bars):
         std[n_obs + j] = bar.std_mm
+    start = n_obs + len(net.scale_bars)
+    for j, t in enumerate(control):
+        std[start + 3 * j : start + 3 * j + 3] = net.targets[t].std_mm
     if not np.all(np.isfinite(std)) or np.any(std <= 0):
         bad = int(np.flatnonzero(~(np.isfinite(std) & (std > 0)))[0])
         raise InvalidInput(
-            f"observations.{bad}.std" if bad < n_obs else f"scale_bars.{bad - n_obs}.std_mm",
+            f"observations.{bad}.std"
+            if bad < n_obs
+            else f"scale_bars.{bad - n_obs}.std_mm"
+            if bad < n_obs + len(net.scale_bars)
+            else "targets.std_mm",
             "must be a positive finite standard deviation",
         )
     return std

@@ -41,11 +41,20 @@ class Station:
 
 @dataclass(frozen=True)
 class Target:
-    """A point: its approximate (or known, when ``fixed``) coordinates in the lab, mm."""
+    """A point: its approximate (or known, when ``fixed``) coordinates in the lab, mm.
+
+    A control point known with an uncertainty (JAG3D's stochastic datum point, the
+    hierarchical datum) gives ``std_mm``: its ``position`` is then also observed, each
+    coordinate with that standard deviation, and adjusted with the rest."""
 
     name: str
     position: tuple[float, float, float]
     fixed: bool = False
+    std_mm: float | None = None
+
+    @property
+    def stochastic(self) -> bool:
+        return self.std_mm is not None and not self.fixed
 
 
 @dataclass(frozen=True)
@@ -117,6 +126,11 @@ class Network:
 
     def station_poses(self) -> FloatArray:
         return np.array([s.pose for s in self.stations], dtype=float).reshape(-1, 6)
+
+    def control_targets(self) -> list[int]:
+        """Indices of the stochastic control points, whose coordinates are observed (three
+        rows each, after the polar readings and the scale bars)."""
+        return [i for i, t in enumerate(self.targets) if t.stochastic]
 
     def without(self, drop: Sequence[int]) -> Network:
         """The same network without the observations at the indices ``drop``."""

@@ -74,8 +74,11 @@ class VarianceComponent:
 
 def groups_of(net: Network) -> list[str]:
     st = {s.name: s.instrument.kind for s in net.stations}
-    return [f"{st[o.station]}.{o.kind}" for o in net.observations] + ["scale_bars"] * len(
-        net.scale_bars
+    polar = [f"{st[o.station]}.{o.kind}" for o in net.observations]
+    return (
+        polar
+        + ["scale_bars"] * len(net.scale_bars)
+        + ["control"] * (3 * len(net.control_targets()))
     )
 
 
@@ -121,4 +124,10 @@ def _with_std(
         replace(b, std_mm=float(base_std[n_obs + j] * np.sqrt(total[groups[n_obs + j]])))
         for j, b in enumerate(net.scale_bars)
     )
-    return Network(net.stations, net.targets, obs, bars, net.datum)
+    targets = tuple(  # ``net`` is the original: its control std is the a-priori one
+        replace(t, std_mm=float(t.std_mm * np.sqrt(total["control"])))
+        if t.std_mm is not None and t.stochastic
+        else t
+        for t in net.targets
+    )
+    return Network(net.stations, targets, obs, bars, net.datum)

@@ -81,7 +81,12 @@ def network_from(request: Mapping[str, Any]) -> Network:
     }
     stations = tuple(_station(s, i, instruments) for i, s in enumerate(request["stations"]))
     targets = tuple(
-        Target(t["name"], (float(t["X"]), float(t["Y"]), float(t["Z"])), bool(t.get("fixed")))
+        Target(
+            t["name"],
+            (float(t["X"]), float(t["Y"]), float(t["Z"])),
+            bool(t.get("fixed")),
+            None if t.get("std_mm") is None else float(t["std_mm"]),
+        )
         for t in request["targets"]
     )
     _unique([s.name for s in stations], "stations")
@@ -320,6 +325,7 @@ def answer(
         "stations": _stations(sol),
         "observations": _observation_rows(sol, rel, levels, kept),
         "scale_bars": _bar_rows(sol, rel, levels),
+        "control": _control_rows(sol, rel, levels),
         "rejected": [
             {
                 "index": r.index,
@@ -463,6 +469,27 @@ def _observation_rows(
                 **_row(o.kind, i, sol, rel, levels),
             }
         )
+    return rows
+
+
+def _control_rows(
+    sol: Solution, rel: Reliability, levels: SignificanceLevels
+) -> list[dict[str, Any]]:
+    """A control point's observed coordinates, each a reading (mm) with its reliability."""
+    start = len(sol.net.observations) + len(sol.net.scale_bars)
+    rows = []
+    for j, t in enumerate(sol.net.control_targets()):
+        target = sol.net.targets[t]
+        for c, axis in enumerate("XYZ"):
+            rows.append(
+                {
+                    "target": target.name,
+                    "axis": axis,
+                    "value": target.position[c],
+                    **_row("d", start + 3 * j + c, sol, rel, levels),
+                    "kind": "coordinate",
+                }
+            )
     return rows
 
 

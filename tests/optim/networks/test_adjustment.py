@@ -274,3 +274,56 @@ def test_the_thesis_pairs_worst_case_is_the_point_studys(distribution: str) -> N
     sol = solve(net)
     worst = worst_cases(sol, bounds(net, sol.rows, sol.std))[0]
     np.testing.assert_allclose(worst, expected, rtol=1e-10)
+
+
+def _with_control(net: Network, std_mm: float) -> Network:
+    """No station fixed; T0, T2, T4 control points known to ``std_mm``."""
+    stations = tuple(replace(s, fixed=frozenset({"omega", "phi"})) for s in net.stations)
+    targets = tuple(
+        replace(t, std_mm=std_mm) if t.name in ("T0", "T2", "T4") else t for t in net.targets
+    )
+    return replace(net, stations=stations, targets=targets)
+
+
+def test_a_hierarchical_datum_tends_to_the_fixed_one_as_its_points_harden() -> None:
+    """Stochastic control points (JAG3D's hierarchical datum): with a tiny std the
+    covariance of the other targets is that of the same points fixed; with a realistic one
+    it is larger; the redundancy counts the control coordinates as observations."""
+    base = tracker_network(bars=False)
+    hard = solve(_with_control(base, 1e-7))
+    fixed = replace(
+        base,
+        stations=tuple(replace(s, fixed=frozenset({"omega", "phi"})) for s in base.stations),
+        targets=tuple(replace(t, fixed=t.name in ("T0", "T2", "T4")) for t in base.targets),
+    )
+    ref = solve(fixed)
+    others = [i for i, t in enumerate(base.targets) if t.name not in ("T0", "T2", "T4")]
+    cov_hard = hard.factored.target_covariances()[hard.layout.block[others]]
+    cov_ref = ref.factored.target_covariances()[ref.layout.block[others]]
+    np.testing.assert_allclose(cov_hard, cov_ref, rtol=1e-5, atol=1e-9)
+    soft = solve(_with_control(base, 0.05))
+    cov_soft = soft.factored.target_covariances()[soft.layout.block[others]]
+    assert np.all(np.einsum("nii->n", cov_soft) > np.einsum("nii->n", cov_ref))
+    rel = reliability(soft, SignificanceLevels())
+    assert soft.n_observations == len(base.observations) + 9
+    assert abs(rel.redundancy.sum() - soft.dof) < 1e-9
+
+
+def test_a_control_point_that_moved_has_the_largest_w_test() -> None:
+    """Control point T2 was knocked 0.5 mm along x since it was surveyed (its std 0.02 mm):
+    its X coordinate has the largest |w|, not any reading."""
+    net = _with_control(tracker_network(n_targets=10, seed=3, bars=False), 0.02)
+    rows = linearize(net, layout_of(net), net.station_poses(), net.target_positions())
+    std = solve(net).std
+    rng = np.random.default_rng(4)
+    values = rows.computed + rng.standard_normal(std.size) * std
+    n = len(net.observations)
+    targets = list(net.targets)
+    for j, t in enumerate(net.control_targets()):
+        shift = np.array([0.5, 0.0, 0.0]) if net.targets[t].name == "T2" else 0.0
+        targets[t] = replace(targets[t], position=tuple(values[n + 3 * j : n + 3 * j + 3] + shift))
+    measured_net = replace(measured(net, values[:n]), targets=tuple(targets))
+    sol = solve(measured_net)
+    rel = reliability(sol, SignificanceLevels())
+    worst = int(np.argmax(np.abs(rel.w)))
+    assert worst == n + 3 * [net.targets[t].name for t in net.control_targets()].index("T2")
