@@ -64,6 +64,13 @@ class NetworkInstrument(Strict):
     mpe_reading: Literal["mpe_95", "typical_half", "rectangular"] = Field(
         "mpe_95", description="How the transverse MPE is read (as distance_reading)."
     )
+    calibrate: list[Literal["additive_constant", "scale"]] = Field(
+        default_factory=list,
+        max_length=2,
+        description="Its own parameters the network estimates (self-characterisation): the "
+        "distance meter's additive constant (mm) and scale (ppm). Stations naming this "
+        "instrument are one instrument, moved.",
+    )
 
 
 class NetworkStation(Strict):
@@ -291,6 +298,14 @@ class ControlOut(_Reliability):
     value: float = Field(description="The control point's given coordinate, mm.")
 
 
+class InstrumentParameterOut(_Out):
+    instrument: str
+    parameter: str = Field(description="additive_constant or scale.")
+    value: float = Field(description="Estimated value: mm (additive constant) or ppm (scale).")
+    sigma: float = Field(description="Its standard uncertainty, same unit.")
+    unit: str
+
+
 class RejectedOut(_Out):
     index: int
     station: str
@@ -350,6 +365,9 @@ class NetworkResponse(_Out):
     observations: list[ObservationOut]
     scale_bars: list[ScaleBarOut]
     control: list[ControlOut] = Field(description="The control points' observed coordinates.")
+    instrument_parameters: list[InstrumentParameterOut] = Field(
+        description="The instruments' own parameters, estimated."
+    )
     rejected: list[RejectedOut] = Field(description="Observations data snooping rejected.")
     unknowns: int
     datum_constraints: int

@@ -50,6 +50,10 @@ POLAR_KINDS = {
 }
 #: A distance read as a standard deviation (``"standard"``) or as an MPE.
 DISTANCE_READINGS = ("standard", *MPE_READINGS)
+#: The instrument's own parameters a network may estimate (self-characterisation): the
+#: distance meter's additive constant ``c`` (mm) and scale ``s`` (ppm),
+#: ``D_read = D (1 + s 10^-6) + c``.
+CALIBRATABLE = ("additive_constant", "scale")
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,8 @@ class PolarInstrument:
         ``standard`` (the term is a standard deviation) or an MPE reading.
     mpe_reading : str
         How the transverse MPE is read (:data:`~.spec_sheet.MPE_READINGS`).
+    calibrate : tuple of str
+        Parameters of this instrument the network estimates (:data:`CALIBRATABLE`).
     """
 
     kind: str = "theodolite"
@@ -83,8 +89,14 @@ class PolarInstrument:
     distance: LengthTerm | None = None
     distance_reading: str = "standard"
     mpe_reading: str = "mpe_95"
+    calibrate: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        for name in self.calibrate:
+            if name not in CALIBRATABLE:
+                raise InvalidInput("calibrate", f"must be among {list(CALIBRATABLE)}")
+        if self.calibrate and self.kind == "theodolite":
+            raise InvalidInput("calibrate", "a theodolite measures no distance to calibrate")
         if self.kind not in POLAR_KINDS:
             raise InvalidInput("kind", f"must be one of {sorted(POLAR_KINDS)}")
         for name in ("hz_arcsec", "v_arcsec"):

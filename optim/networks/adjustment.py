@@ -10,7 +10,7 @@ the datum's constraints), from which everything of :mod:`.reliability` follows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,7 @@ class Solution:
     residuals: FloatArray | None  # l - f(x), rad or mm (None: pre-analysis)
     iterations: int
     converged: bool
+    extra: FloatArray = field(default_factory=lambda: np.zeros(0))  # instruments' own (mm, ppm)
 
     @property
     def n_observations(self) -> int:
@@ -170,11 +171,10 @@ def datum_constraints(
                 keep[c : c + 3] = True
         return (g[free] * keep) if free else None
     if null.shape[1]:
-        centre = (
-            points[[t.fixed for t in net.targets]].mean(axis=0)
-            if fixed_names
-            else (points.mean(axis=0))
-        )
+        anchors = [points[i] for i, t in enumerate(net.targets) if t.fixed] + [
+            poses[i, :3] for i, st in enumerate(net.stations) if not st.unknown
+        ]
+        centre = np.mean(anchors, axis=0) if anchors else points.mean(axis=0)
         g = helmert_directions(net, lay, poses, points, centre)
         free = null_motions(rows, lay, std, g)
         named = [HELMERT[k] for k in free] or ["directions that are no single similarity motion"]
@@ -190,14 +190,15 @@ def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -
     """Adjust a measured network, or (no measurements) pre-analyse its planned layout."""
     lay = layout_of(net)
     poses, points = net.station_poses(), net.target_positions()
-    rows = linearize(net, lay, poses, points)
+    extra = np.zeros(len(lay.extra))
+    rows = linearize(net, lay, poses, points, extra)
     std = _stds(net, rows)
     w = 1.0 / std**2
     g = datum_constraints(net, lay, rows, std, poses, points)
     k = 0 if g is None else g.shape[0]
     if not net.measured:
         f = factor(_blocks(rows, lay, w, g, 0.0))
-        return Solution(net, lay, poses, points, rows, std, f, k, None, 0, True)
+        return Solution(net, lay, poses, points, rows, std, f, k, None, 0, True, extra)
     values = measured_values(net)
     v = misclosure(net, rows, values)
     cost, damping, converged, it = float(v @ (w * v)), 0.0, False, 0
@@ -206,12 +207,13 @@ def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -
         f = factor(_blocks(rows, lay, w, g, damping))
         x, y = f.solve(*_rhs(rows, lay, w, v, k))
         new_poses, new_points = _apply(net, lay, poses, points, x, y[: lay.n_small])
-        new_rows = linearize(net, lay, new_poses, new_points)
+        new_extra = extra + y[lay.extra_cols]
+        new_rows = linearize(net, lay, new_poses, new_points, new_extra)
         new_v = misclosure(net, new_rows, values)
         new_cost = float(new_v @ (w * new_v))
         if new_cost <= cost * (1 + 1e-12) or not np.isfinite(cost):
             step = max(float(np.max(np.abs(x), initial=0.0)), float(np.max(np.abs(y), initial=0.0)))
-            poses, points, rows, v = new_poses, new_points, new_rows, new_v
+            poses, points, rows, v, extra = new_poses, new_points, new_rows, new_v, new_extra
             # converged when the step no longer moves a coordinate (mm) or an angle (rad)
             # beyond round-off, or the cost stops falling
             done = step <= tolerance or abs(cost - new_cost) <= 1e-15 * max(new_cost, 1e-300)
@@ -222,4 +224,4 @@ def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -
         else:
             damping = max(damping * 10.0, 1e-4)
     f = factor(_blocks(rows, lay, w, g, 0.0))
-    return Solution(net, lay, poses, points, rows, std, f, k, v, it, converged)
+    return Solution(net, lay, poses, points, rows, std, f, k, v, it, converged, extra)

@@ -87,6 +87,9 @@ def helmert_directions(
             full = np.concatenate([motions[k], turned[k - 3] if 3 <= k <= 5 else np.zeros(3)])
             cols = lay.station_cols[s]
             g[k, nb + cols[cols >= 0]] = full[cols >= 0]
+    for (_, par), c in zip(lay.extra, lay.extra_cols, strict=True):
+        if par == "scale":  # a larger network read by a meter that reads short: unseen
+            g[6, nb + c] = -1e6
     return g
 
 

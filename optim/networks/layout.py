@@ -8,7 +8,7 @@ inner constraints add their multipliers after them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 
 import casadi as ca
@@ -32,6 +32,8 @@ class Layout:
     target_cols: np.ndarray  # (n_targets,) int
     n_blocks: int
     n_small: int
+    extra: tuple[tuple[str, str], ...] = ()  # (instrument key, parameter) estimated
+    extra_cols: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def n_unknowns(self) -> int:
@@ -50,6 +52,8 @@ class Layout:
             for p, par in enumerate(STATION_PARAMETERS):
                 if self.station_cols[s, p] >= 0:
                     names[3 * self.n_blocks + self.station_cols[s, p]] = f"{st.name}.{par}"
+        for (key, par), c in zip(self.extra, self.extra_cols, strict=True):
+            names[3 * self.n_blocks + c] = f"{key}.{par}"
         return names
 
 
@@ -61,6 +65,13 @@ def layout_of(net: Network) -> Layout:
         for p in st.unknown:
             station_cols[s, p] = col
             col += 1
+    extra: list[tuple[str, str]] = []
+    for st in net.stations:
+        for par in st.instrument.calibrate:
+            if (st.key, par) not in extra:
+                extra.append((st.key, par))
+    extra_cols = np.arange(col, col + len(extra), dtype=int)
+    col += len(extra)
     block = np.full(len(net.targets), -1, dtype=int)
     target_cols = np.full(len(net.targets), -1, dtype=int)
     n_blocks = 0
@@ -73,7 +84,7 @@ def layout_of(net: Network) -> Layout:
         else:
             block[t] = n_blocks
             n_blocks += 1
-    return Layout(station_cols, block, target_cols, n_blocks, col)
+    return Layout(station_cols, block, target_cols, n_blocks, col, tuple(extra), extra_cols)
 
 
 @dataclass(frozen=True)
@@ -104,8 +115,15 @@ def indices(net: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, t, k
 
 
-def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) -> Rows:
-    """The design matrix rows at ``poses`` (n_st, 6) and ``points`` (n_t, 3)."""
+def linearize(
+    net: Network,
+    lay: Layout,
+    poses: FloatArray,
+    points: FloatArray,
+    extra: FloatArray | None = None,
+) -> Rows:
+    """The design matrix rows at ``poses`` (n_st, 6), ``points`` (n_t, 3) and the
+    instruments' own parameters ``extra`` (``lay.extra``: mm and ppm; zero if ``None``)."""
     s, t, k = indices(net)
     n_obs, n_bar = len(s), len(net.scale_bars)
     control = net.control_targets()
@@ -123,6 +141,8 @@ def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) 
         js = js_t[rows, :, k]  # (n_obs, 6): evaluate_rows gives each matrix transposed
         jp = jp_t[rows, :, k]  # (n_obs, 3)
         rng[:n_obs], zen[:n_obs] = m[:, 2], m[:, 1]
+        if lay.extra:
+            _instrument_terms(net, lay, s, k, m[:, 2], extra, computed, js, jp, a_small)
         cols = lay.station_cols[s]  # (n_obs, 6)
         for p in range(6):
             ok = cols[:, p] >= 0
@@ -149,6 +169,40 @@ def linearize(net: Network, lay: Layout, poses: FloatArray, points: FloatArray) 
             else:
                 a_small[r, lay.target_cols[t] + c] = 1.0
     return Rows(computed, a_small, block, a_block, rng, zen)
+
+
+def _instrument_terms(
+    net: Network,
+    lay: Layout,
+    s: np.ndarray,
+    k: np.ndarray,
+    distance: FloatArray,
+    extra: FloatArray | None,
+    computed: FloatArray,
+    js: FloatArray,
+    jp: FloatArray,
+    a_small: FloatArray,
+) -> None:
+    """``D_read = D (1 + s 10^-6) + c`` for the distances of instruments with their own
+    parameters: the reading, its derivatives scaled by ``1 + s 10^-6``, and the columns
+    ``dD/dc = 1``, ``dD/ds = D 10^-6``."""
+    values = np.zeros(len(lay.extra)) if extra is None else extra
+    where = {e: i for i, e in enumerate(lay.extra)}
+    keys = np.array([st.key for st in net.stations])[s]
+    for key in set(keys.tolist()):
+        rows = np.flatnonzero((keys == key) & (k == 2))
+        c_i, s_i = where.get((key, "additive_constant")), where.get((key, "scale"))
+        if rows.size == 0 or (c_i is None and s_i is None):
+            continue
+        factor = 1.0 + (values[s_i] * 1e-6 if s_i is not None else 0.0)
+        offset = values[c_i] if c_i is not None else 0.0
+        computed[rows] = distance[rows] * factor + offset
+        js[rows] *= factor
+        jp[rows] *= factor
+        if c_i is not None:
+            a_small[rows, lay.extra_cols[c_i]] = 1.0
+        if s_i is not None:
+            a_small[rows, lay.extra_cols[s_i]] = distance[rows] * 1e-6
 
 
 def _place_target(

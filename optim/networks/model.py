@@ -32,6 +32,11 @@ class Station:
     instrument: PolarInstrument
     pose: tuple[float, float, float, float, float, float]  # X, Y, Z mm; omega, phi, kappa rad
     fixed: frozenset[str] = frozenset({"omega", "phi"})  # levelled by default
+    instrument_key: str = ""  # stations of one key are one instrument (its own parameters)
+
+    @property
+    def key(self) -> str:
+        return self.instrument_key or self.name
 
     @property
     def unknown(self) -> tuple[int, ...]:

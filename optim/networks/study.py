@@ -68,6 +68,7 @@ def instrument_from(spec: Mapping[str, Any], field: str) -> PolarInstrument:
             distance=term("distance"),
             distance_reading=spec.get("distance_reading", "standard"),
             mpe_reading=spec.get("mpe_reading", "mpe_95"),
+            calibrate=tuple(spec.get("calibrate") or ()),
         )
     except InvalidInput as exc:
         raise InvalidInput(f"{field}.{exc.field}", exc.rule) from exc
@@ -120,7 +121,10 @@ def _station(s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstru
         fixed = frozenset({"omega", "phi"})
     else:
         fixed = frozenset()
-    return Station(s["name"], instruments[s["instrument"]], pose, fixed)  # type: ignore[arg-type]
+    # stations that name one instrument are that instrument, moved: one set of its own
+    # parameters (self-characterisation) serves them all
+    inst = instruments[s["instrument"]]
+    return Station(s["name"], inst, pose, fixed, s["instrument"])  # type: ignore[arg-type]
 
 
 def _unique(names: list[str], field: str) -> None:
@@ -337,6 +341,7 @@ def answer(
             }
             for r in rejected
         ],
+        "instrument_parameters": _instrument_parameters(sol),
         "unknowns": sol.layout.n_unknowns,
         "datum_constraints": sol.constraints,
         "dof": sol.dof,
@@ -470,6 +475,24 @@ def _observation_rows(
             }
         )
     return rows
+
+
+def _instrument_parameters(sol: Solution) -> list[dict[str, Any]]:
+    """The instruments' own parameters estimated (additive constant mm, scale ppm)."""
+    n_s = sol.layout.n_small
+    q = sol.factored.S_inv[:n_s, :n_s]
+    return [
+        {
+            "instrument": key,
+            "parameter": par,
+            "value": float(sol.extra[i]) if sol.extra.size else 0.0,
+            "sigma": float(np.sqrt(max(q[c, c], 0.0))),
+            "unit": "mm" if par == "additive_constant" else "ppm",
+        }
+        for i, ((key, par), c) in enumerate(
+            zip(sol.layout.extra, sol.layout.extra_cols, strict=True)
+        )
+    ]
 
 
 def _control_rows(

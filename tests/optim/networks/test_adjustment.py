@@ -327,3 +327,95 @@ def test_a_control_point_that_moved_has_the_largest_w_test() -> None:
     rel = reliability(sol, SignificanceLevels())
     worst = int(np.argmax(np.abs(rel.w)))
     assert worst == n + 3 * [net.targets[t].name for t in net.control_targets()].index("T2")
+
+
+def test_a_trackers_own_additive_constant_and_scale_are_found() -> None:
+    """Readings from a tracker whose distance meter adds 0.05 mm and reads 20 ppm long (the
+    three stations one instrument, moved), two scale bars: the network estimates both
+    within three standard deviations, and without them its variance factor is off."""
+    from caldoe.optim.networks.study import run
+
+    tracker = {
+        "kind": "laser_tracker",
+        "transverse_mpe": {"a_mm": 0.015, "b_ppm": 6.0},
+        "distance": {"a_mm": 0.010, "b_ppm": 0.3},
+        "mpe_reading": "typical_half",
+        "distance_reading": "typical_half",
+    }
+    net = tracker_network(n_targets=30, seed=5)
+    net = replace(
+        net,
+        scale_bars=net.scale_bars
+        + (replace(net.scale_bars[0], name="B2", target_a="T2", target_b="T3"),),
+    )
+    exact = exact_readings(net)
+    kinds = [o.kind for o in net.observations]
+    biased = exact.copy()
+    for i, kind in enumerate(kinds):
+        if kind == "d":
+            biased[i] = exact[i] * (1 + 20e-6) + 0.05
+    std = solve(net).std
+    values = biased + np.random.default_rng(2).standard_normal(exact.size) * std
+    n = len(net.observations)
+    request = {
+        "study": "network",
+        "mode": "adjustment",
+        "snooping": False,
+        "instruments": {"AT": {**tracker, "calibrate": ["additive_constant", "scale"]}},
+        "stations": [
+            {
+                "name": s.name,
+                "instrument": "AT",
+                "X": s.pose[0],
+                "Y": s.pose[1],
+                "Z": s.pose[2],
+                "kappa": float(np.degrees(s.pose[5])),
+                "fixed": s.name == "S1",
+            }
+            for s in net.stations
+        ],
+        "targets": [
+            {"name": t.name, "X": t.position[0], "Y": t.position[1], "Z": t.position[2]}
+            for t in net.targets
+        ],
+        "observations": [
+            {
+                "station": o.station,
+                "target": o.target,
+                "kind": o.kind,
+                "value": float(np.degrees(values[i])) if o.kind != "d" else float(values[i]),
+            }
+            for i, o in enumerate(net.observations)
+        ],
+        "scale_bars": [
+            {
+                "name": b.name,
+                "target_a": b.target_a,
+                "target_b": b.target_b,
+                "std_mm": b.std_mm,
+                "length_mm": float(values[n + j]),
+            }
+            for j, b in enumerate(net.scale_bars)
+        ],
+    }
+    answer = run(request)
+    found = {p["parameter"]: p for p in answer["instrument_parameters"]}
+    assert abs(found["additive_constant"]["value"] - 0.05) < 3 * found["additive_constant"]["sigma"]
+    assert abs(found["scale"]["value"] - 20.0) < 3 * found["scale"]["sigma"]
+    assert found["scale"]["sigma"] < 10.0  # the bars give the scale
+    assert answer["global_test"]["passed"]
+    request["instruments"]["AT"]["calibrate"] = []
+    assert not run(request)["global_test"]["passed"]
+
+
+def test_a_calibrated_scale_without_a_length_standard_is_a_named_defect() -> None:
+    """With the tracker's scale estimated and no scale bar, nothing fixes the network's
+    scale: the refusal names it."""
+    net = tracker_network(bars=False)
+    stations = tuple(
+        replace(s, instrument=replace(s.instrument, calibrate=("scale",)), instrument_key="AT")
+        for s in net.stations
+    )
+    with pytest.raises(InvalidInput) as info:
+        solve(replace(net, stations=stations))
+    assert info.value.field == "datum" and "'scale'" in info.value.rule
