@@ -4,6 +4,7 @@ squares, a dense inverse, the pseudo-inverse, and finite differences."""
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -52,15 +53,19 @@ def full_inverse(sol) -> np.ndarray:  # noqa: ANN001
     return out
 
 
-def test_the_thesis_pair_as_a_network_gives_the_point_studys_covariance() -> None:
-    """Stations A = (0, 0, 0) and B = (L, 0, 0) known (the baseline without error), one
-    target read by A's two circles and B's horizontal one, 3" rectangular: the network's
-    covariance of the target is the point study's ``G_m Sigma_m G_m^T``."""
+def thesis_pair(distribution: str) -> tuple[Any, Network]:
+    """The point study's example with an exact baseline, and the same pair as a network:
+    A = (0, 0, 0) and B = (L, 0, 0) known, P read by A's two circles and B's horizontal
+    one, 3" resolutions read by ``distribution``."""
     ell, p = 1610.0, (800.0, 1500.0, 300.0)
     baseline = given(["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [ell, 0, 0], np.zeros((3, 3)))
-    study = analyze(POINT, setup=dict(zip("XYZ", p)), instrument=Instrument(), inputs=baseline)
-    cov_point = np.array(study.covariance)
-    theo = PolarInstrument("theodolite", 3.0, 3.0, "rectangular")
+    study = analyze(
+        POINT,
+        setup=dict(zip("XYZ", p)),
+        instrument=Instrument(distribution=distribution),
+        inputs=baseline,
+    )
+    theo = PolarInstrument("theodolite", 3.0, 3.0, distribution)
     net = Network(
         (
             Station("A", theo, (0, 0, 0, 0, 0, 0), ALL),
@@ -69,6 +74,15 @@ def test_the_thesis_pair_as_a_network_gives_the_point_studys_covariance() -> Non
         (Target("P", p),),
         (Observation("A", "P", "hz"), Observation("A", "P", "v"), Observation("B", "P", "hz")),
     )
+    return study, net
+
+
+def test_the_thesis_pair_as_a_network_gives_the_point_studys_covariance() -> None:
+    """Stations A = (0, 0, 0) and B = (L, 0, 0) known (the baseline without error), one
+    target read by A's two circles and B's horizontal one, 3" rectangular: the network's
+    covariance of the target is the point study's ``G_m Sigma_m G_m^T``."""
+    study, net = thesis_pair("rectangular")
+    cov_point = np.array(study.covariance)
     sol = solve(net)
     cov_net = sol.factored.target_covariances()[0]
     assert sol.dof == 0
@@ -253,24 +267,8 @@ def test_the_thesis_pairs_worst_case_is_the_point_studys(distribution: str) -> N
     """The resolution semantics carry over: the network's worst case of the target (each
     reading's bound by its distribution, summed through the estimator) is the point study's
     exact worst case with the same instrument and an exact baseline."""
-    ell, p = 1610.0, (800.0, 1500.0, 300.0)
-    baseline = given(["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [ell, 0, 0], np.zeros((3, 3)))
-    study = analyze(
-        POINT,
-        setup=dict(zip("XYZ", p)),
-        instrument=Instrument(distribution=distribution),
-        inputs=baseline,
-    )
+    study, net = thesis_pair(distribution)
     expected = [e.worst_case for e in study.estimates]
-    theo = PolarInstrument("theodolite", 3.0, 3.0, distribution)
-    net = Network(
-        (
-            Station("A", theo, (0, 0, 0, 0, 0, 0), ALL),
-            Station("B", theo, (ell, 0, 0, 0, 0, np.pi), ALL),
-        ),
-        (Target("P", p),),
-        (Observation("A", "P", "hz"), Observation("A", "P", "v"), Observation("B", "P", "hz")),
-    )
     sol = solve(net)
     worst = worst_cases(sol, bounds(net, sol.rows, sol.std))[0]
     np.testing.assert_allclose(worst, expected, rtol=1e-10)
