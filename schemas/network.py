@@ -202,6 +202,11 @@ class NetworkRequest(Strict):
         False, description="Estimate a variance factor per instrument kind and reading."
     )
     coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
+    full_covariance: bool = Field(
+        False,
+        description="Answer the joint covariance of all targets' coordinates (at most 300 "
+        "targets), not only each target's own.",
+    )
     monte_carlo: NetworkMonteCarloSpec | None = Field(
         None,
         description="Simulate the layout this many times, each sample adjusted in full "
@@ -355,6 +360,11 @@ class NetworkMonteCarloOut(_Out):
     largest_deviation: float = Field(description="Largest |ratio - 1| over the targets.")
 
 
+class FullCovarianceOut(_Out):
+    names: list[str] = Field(description="Row and column names: target.X, target.Y, ...")
+    matrix_mm2: list[list[float]] = Field(description="The joint covariance, mm^2.")
+
+
 class NetworkResponse(_Out):
     study: str
     mode: str
@@ -378,3 +388,4 @@ class NetworkResponse(_Out):
     iterations: int
     warnings: list[str]
     monte_carlo: NetworkMonteCarloOut | None = None
+    covariance: FullCovarianceOut | None = None

@@ -236,6 +236,8 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         rel = reliability(sol, levels)
     coverage = float(request.get("coverage", 0.95))
     out = answer(sol, rel, levels, mode, rejected, kept, comps, coverage)
+    if request.get("full_covariance"):
+        out["covariance"] = full_covariance(sol)
     spec = request.get("monte_carlo")
     if spec:
         out["monte_carlo"] = _monte_carlo(sol, int(spec.get("samples", 1000)), spec.get("seed", 0))
@@ -245,6 +247,39 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
                 f"{out['monte_carlo']['samples']} of {out['monte_carlo']['planned']} samples"
             )
     return out
+
+
+#: The most targets whose joint covariance an answer carries ((3n)^2 numbers).
+MAX_FULL_COVARIANCE_TARGETS = 300
+
+
+def full_covariance(sol: Solution) -> dict[str, Any]:
+    """The joint covariance of every unknown target's X, Y, Z (mm^2), the cross terms the
+    shared stations and scale bars make included."""
+    lay = sol.layout
+    free = [t for t in range(len(sol.net.targets)) if not sol.net.targets[t].fixed]
+    if len(free) > MAX_FULL_COVARIANCE_TARGETS:
+        raise InvalidInput(
+            "full_covariance",
+            f"is for at most {MAX_FULL_COVARIANCE_TARGETS} targets; this network has "
+            f"{len(free)}: read each target's covariance_mm2 instead",
+        )
+    f = sol.factored
+    # every unknown target as (a block row of K, or a unit row on its small columns)
+    rows, own = [], np.zeros((3 * len(free), 3 * len(free)))
+    blocks = f.D_inv
+    for j, t in enumerate(free):
+        if lay.block[t] >= 0:
+            rows.append(-f.K[lay.block[t]])
+            own[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = blocks[lay.block[t]]
+        else:
+            e = np.zeros((3, f.S_inv.shape[0]))
+            e[:, lay.target_cols[t] : lay.target_cols[t] + 3] = np.eye(3)
+            rows.append(e)
+    g = np.vstack(rows) if rows else np.zeros((0, f.S_inv.shape[0]))
+    cov = g @ f.S_inv @ g.T + own
+    names = [f"{sol.net.targets[t].name}.{axis}" for t in free for axis in "XYZ"]
+    return {"names": names, "matrix_mm2": cov.tolist()}
 
 
 def _monte_carlo(sol: Solution, samples: int, seed: int) -> dict[str, Any]:

@@ -417,3 +417,22 @@ def test_a_calibrated_scale_without_a_length_standard_is_a_named_defect() -> Non
     with pytest.raises(InvalidInput) as info:
         solve(replace(net, stations=stations))
     assert info.value.field == "datum" and "'scale'" in info.value.rule
+
+
+def test_the_full_covariance_is_the_dense_inverses_target_part() -> None:
+    """full_covariance: the joint covariance of every target (the bar's ends included),
+    against the dense inverse of the normal matrix, rows picked by name."""
+    from caldoe.optim.networks.study import full_covariance
+
+    sol = solve(tracker_network())
+    out = full_covariance(sol)
+    q = np.linalg.inv(dense_normal(sol))
+    names = sol.layout.unknown_names(sol.net)
+    index = [
+        names.index(n.replace(".X", ".x").replace(".Y", ".y").replace(".Z", ".z"))
+        for n in out["names"]
+    ]
+    expected = q[np.ix_(index, index)]
+    np.testing.assert_allclose(
+        out["matrix_mm2"], expected, rtol=1e-9, atol=1e-9 * abs(expected).max()
+    )
