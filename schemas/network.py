@@ -64,6 +64,20 @@ class NetworkInstrument(Strict):
     mpe_reading: Literal["mpe_95", "typical_half", "rectangular"] = Field(
         "mpe_95", description="How the transverse MPE is read (as distance_reading)."
     )
+    min_range_mm: float | None = Field(
+        None,
+        ge=0,
+        le=1e6,
+        description="Shortest distance it reads (a theodolite's minimum focusing distance), mm.",
+    )
+    max_range_mm: float | None = Field(None, gt=0, le=1e6, description="Longest, mm.")
+    acceptance_deg: float | None = Field(
+        None,
+        gt=0,
+        le=90,
+        description="Half-angle about an SMR nest's axis within which its reflector returns "
+        "the beam (a tracker's SMR: 30).",
+    )
     calibrate: list[Literal["additive_constant", "scale"]] = Field(
         default_factory=list,
         max_length=2,
@@ -98,6 +112,12 @@ class NetworkTarget(Strict):
     Y: Millimetres = Field(description="Planned or approximate coordinate, mm.")
     Z: Millimetres = Field(description="Planned or approximate coordinate, mm.")
     fixed: bool = Field(False, description="Known control point: part of the datum.")
+    normal: list[Annotated[float, Field(ge=-1e6, le=1e6)]] | None = Field(
+        None,
+        min_length=3,
+        max_length=3,
+        description="Axis of the target's SMR nest (its acceptance cone opens along it).",
+    )
     std_mm: float | None = Field(
         None,
         gt=0,
@@ -137,6 +157,15 @@ class ScaleBarSpec(Strict):
     length_mm: float | None = Field(
         None, gt=0, le=1e5, description="Calibrated length, mm (none: the planned distance)."
     )
+
+
+class ObstacleBox(Strict):
+    """An axis-aligned box no line of sight may pass through (the robot's envelope, a
+    fixture): a sight line is blocked by a box holding neither of its ends."""
+
+    name: Name = Field(description="The obstacle's name.")
+    min: list[Millimetres] = Field(min_length=3, max_length=3, description="Lower corner, mm.")
+    max: list[Millimetres] = Field(min_length=3, max_length=3, description="Upper corner, mm.")
 
 
 class DatumSpec(Strict):
@@ -191,6 +220,12 @@ class NetworkRequest(Strict):
         "combine", description="Two-face readings averaged, or kept as two observations."
     )
     scale_bars: list[ScaleBarSpec] = Field(default_factory=list, max_length=100)
+    obstacles: list[ObstacleBox] = Field(
+        default_factory=list,
+        max_length=100,
+        description="Boxes no line of sight may pass through; a planned layout reads only "
+        "what each station can see.",
+    )
     datum: DatumSpec = Field(default_factory=DatumSpec)
     alpha0: float = Field(
         0.001, gt=0, lt=0.5, description="Significance level of one w-test (Baarda: 0.1 %)."
@@ -365,6 +400,12 @@ class FullCovarianceOut(_Out):
     matrix_mm2: list[list[float]] = Field(description="The joint covariance, mm^2.")
 
 
+class HiddenOut(_Out):
+    station: str
+    target: str
+    reason: str = Field(description="Why the station cannot read the target.")
+
+
 class NetworkResponse(_Out):
     study: str
     mode: str
@@ -389,3 +430,6 @@ class NetworkResponse(_Out):
     warnings: list[str]
     monte_carlo: NetworkMonteCarloOut | None = None
     covariance: FullCovarianceOut | None = None
+    hidden: list[HiddenOut] = Field(
+        default_factory=list, description="Station-target pairs that cannot be measured."
+    )

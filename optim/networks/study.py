@@ -41,6 +41,7 @@ from caldoe.optim.networks.reliability import (
 )
 from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
+from caldoe.optim.networks.visibility import Sight, box_from, hidden_reasons
 from caldoe.optim.propagation.regions import confidence_ellipsoid
 
 NAME = "network"
@@ -76,6 +77,13 @@ def instrument_from(spec: Mapping[str, Any], field: str) -> PolarInstrument:
 
 def network_from(request: Mapping[str, Any]) -> Network:
     """The request as a :class:`Network` (internal units), every name and reading checked."""
+    return planned_network(request)[0]
+
+
+def planned_network(request: Mapping[str, Any]) -> tuple[Network, list[dict[str, str]]]:
+    """The request as a :class:`Network`, and the station-target pairs it cannot measure
+    (:mod:`.visibility`: obstacles, range, the SMR's acceptance) with the reason.  A
+    planned layout without readings gets a reading only on the pairs that can be seen."""
     instruments = {
         name: instrument_from(spec, f"instruments.{name}")
         for name, spec in dict(request.get("instruments") or {}).items()
@@ -92,7 +100,8 @@ def network_from(request: Mapping[str, Any]) -> Network:
     )
     _unique([s.name for s in stations], "stations")
     _unique([t.name for t in targets], "targets")
-    obs = _observations(request, stations, targets)
+    hidden = _hidden_pairs(request, stations, targets)
+    obs = _observations(request, stations, targets, {(h["station"], h["target"]) for h in hidden})
     bars = tuple(
         ScaleBar(b["name"], b["target_a"], b["target_b"], float(b["std_mm"]), b.get("length_mm"))
         for b in request.get("scale_bars") or []
@@ -106,7 +115,38 @@ def network_from(request: Mapping[str, Any]) -> Network:
         Datum(datum.get("kind", "fixed"), tuple(datum.get("points") or ())),
     )
     check(net)
-    return net
+    return net, hidden
+
+
+def _hidden_pairs(
+    request: Mapping[str, Any], stations: tuple[Station, ...], targets: tuple[Target, ...]
+) -> list[dict[str, str]]:
+    """Every station-target pair that cannot be measured, with why."""
+    boxes = tuple(box_from(b, i) for i, b in enumerate(request.get("obstacles") or []))
+    specs = dict(request.get("instruments") or {})
+    normals = [
+        None if t.get("normal") is None else tuple(float(v) for v in t["normal"])
+        for t in request["targets"]
+    ]
+    for i, n in enumerate(normals):
+        if n is not None and not any(n):
+            raise InvalidInput(f"targets.{i}.normal", "must not be the zero vector")
+    points = np.array([t.position for t in targets], dtype=float).reshape(-1, 3)
+    out = []
+    for s, st in zip(request["stations"], stations, strict=True):
+        spec = specs[s["instrument"]]
+        sight = Sight(
+            float(spec.get("min_range_mm") or 0.0),
+            float(spec.get("max_range_mm") or float("inf")),
+            None if spec.get("acceptance_deg") is None else float(spec["acceptance_deg"]),
+        )
+        reasons = hidden_reasons(np.array(st.pose[:3]), points, normals, sight, boxes)  # type: ignore[arg-type]
+        out += [
+            {"station": st.name, "target": t.name, "reason": r}
+            for t, r in zip(targets, reasons, strict=True)
+            if r is not None
+        ]
+    return out
 
 
 def _station(s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstrument]) -> Station:
@@ -136,18 +176,22 @@ def _unique(names: list[str], field: str) -> None:
 
 
 def _observations(
-    request: Mapping[str, Any], stations: tuple[Station, ...], targets: tuple[Target, ...]
+    request: Mapping[str, Any],
+    stations: tuple[Station, ...],
+    targets: tuple[Target, ...],
+    hidden: set[tuple[str, str]],
 ) -> tuple[Observation, ...]:
     if request.get("observations_csv"):
         return tuple(
             read_observations(request["observations_csv"], request.get("faces", "combine"))
         )
     given = request.get("observations")
-    if not given:  # a planned layout: every station sees every target
+    if not given:  # a planned layout: every station reads every target it can see
         return tuple(
             Observation(s.name, t.name, kind)
             for s in stations
             for t in targets
+            if (s.name, t.name) not in hidden
             for kind in s.instrument.observes
         )
     out = []
@@ -204,7 +248,7 @@ def check(net: Network) -> None:
 
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
-    net = network_from(request)
+    net, hidden = planned_network(request)
     levels = SignificanceLevels(
         float(request.get("alpha0", 0.001)),
         float(request.get("beta", 0.80)),
@@ -236,6 +280,13 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         rel = reliability(sol, levels)
     coverage = float(request.get("coverage", 0.95))
     out = answer(sol, rel, levels, mode, rejected, kept, comps, coverage)
+    out["hidden"] = hidden
+    read = {(o.station, o.target) for o in net.observations}
+    out["warnings"] += [
+        f"{h['station']} reads {h['target']}, yet {h['reason']}"
+        for h in hidden
+        if (h["station"], h["target"]) in read
+    ]
     if request.get("full_covariance"):
         out["covariance"] = full_covariance(sol)
     spec = request.get("monte_carlo")

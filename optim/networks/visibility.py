@@ -1,0 +1,107 @@
+"""Which station can see which target: obstacles, range and the SMR's acceptance angle.
+
+* **Obstacles** are axis-aligned boxes (the robot's envelope, a fixture, a column). A line
+  of sight from a station ``S`` to a target ``P`` is blocked by a box it passes through,
+  found by the slab method (Kay and Kajiya): the segment ``S + t (P - S)``, ``t`` in
+  [0, 1], meets the box where the three slabs' entry and exit parameters overlap.  A box
+  that holds one of the segment's ends (an SMR on the robot, inside its envelope) does not
+  block that segment: the target is measured where it stands.
+* **Range**: an instrument reads between its ``min_range_mm`` (a theodolite's minimum
+  focusing distance) and ``max_range_mm``.
+* **Acceptance**: an SMR in its nest accepts the beam within ``acceptance_deg`` of the
+  nest's axis (``normal``); a station seeing it from further off cannot measure it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned obstacle, mm (``lower`` below ``upper`` on every axis)."""
+
+    name: str
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+
+
+def box_from(spec: dict[str, object], i: int) -> Box:
+    """A request's obstacle ``i`` as a :class:`Box`, its corners checked."""
+    lower = tuple(float(v) for v in spec["min"])  # type: ignore[attr-defined]
+    upper = tuple(float(v) for v in spec["max"])  # type: ignore[attr-defined]
+    if len(lower) != 3 or len(upper) != 3 or not all(a < b for a, b in zip(lower, upper)):
+        raise InvalidInput(f"obstacles.{i}.max", "must be above min in x, y and z")
+    return Box(str(spec.get("name") or f"box{i}"), lower, upper)  # type: ignore[arg-type]
+
+
+def segments_through_box(starts: FloatArray, ends: FloatArray, box: Box) -> np.ndarray:
+    """True where the segment from ``starts[i]`` to ``ends[i]`` passes through ``box`` and
+    neither end lies inside it (the slab method)."""
+    lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+    d = ends - starts
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - starts) / d
+        t2 = (hi - starts) / d
+    t_near = np.where(d == 0, -np.inf, np.minimum(t1, t2))
+    t_far = np.where(d == 0, np.inf, np.maximum(t1, t2))
+    # a segment parallel to a slab and outside it never meets the box
+    outside = (d == 0) & ((starts < lo) | (starts > hi))
+    enter = t_near.max(axis=1)
+    leave = t_far.min(axis=1)
+    hits = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0) & ~outside.any(axis=1)
+    inside = np.all((starts >= lo) & (starts <= hi), axis=1) | np.all(
+        (ends >= lo) & (ends <= hi), axis=1
+    )
+    return hits & ~inside
+
+
+@dataclass(frozen=True)
+class Sight:
+    """What a station needs to see a target."""
+
+    min_range_mm: float = 0.0
+    max_range_mm: float = float("inf")
+    acceptance_deg: float | None = None  # None: no SMR acceptance (a prism, a theodolite)
+
+
+def hidden_reasons(
+    station: FloatArray,
+    points: FloatArray,
+    normals: list[tuple[float, float, float] | None],
+    sight: Sight,
+    boxes: tuple[Box, ...],
+) -> list[str | None]:
+    """For each target, why ``station`` cannot see it (``None``: it can)."""
+    rel = points - station
+    dist = np.linalg.norm(rel, axis=1)
+    reasons: list[str | None] = [None] * len(points)
+    for i, r in enumerate(dist):
+        if r < sight.min_range_mm:
+            reasons[i] = f"closer than the minimum range {sight.min_range_mm:g} mm ({r:.0f} mm)"
+        elif r > sight.max_range_mm:
+            reasons[i] = f"beyond the maximum range {sight.max_range_mm:g} mm ({r:.0f} mm)"
+    if sight.acceptance_deg is not None:
+        for i, n in enumerate(normals):
+            if n is None or reasons[i] is not None:
+                continue
+            axis = np.asarray(n, dtype=float)
+            cos = float(-rel[i] @ axis) / (dist[i] * np.linalg.norm(axis))
+            angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+            if angle > sight.acceptance_deg:
+                reasons[i] = (
+                    f"seen {angle:.0f} deg off its nest's axis (acceptance "
+                    f"{sight.acceptance_deg:g} deg)"
+                )
+    starts = np.repeat(station[None, :], len(points), axis=0)
+    for box in boxes:
+        through = segments_through_box(starts, points, box)
+        for i in np.flatnonzero(through):
+            if reasons[i] is None:
+                reasons[i] = f"the line of sight passes through obstacle {box.name!r}"
+    return reasons
