@@ -75,17 +75,17 @@ def rank_defects(m: BlockArrow, rtol: float = 1e-10) -> tuple[list[int], FloatAr
     weak = [int(i) for i in np.flatnonzero(w[:, 0] <= rtol * np.maximum(w[:, -1], 1e-300))]
     if weak or m.n_small == 0:
         return weak, np.zeros((m.n_small, 0))
-    s = schur(m, np.linalg.inv(d))
+    _, s = schur(m, np.linalg.inv(d))
     cs = np.sqrt(np.maximum(np.diag(s), 1e-300))
     vals, vecs = np.linalg.eigh(s / np.outer(cs, cs))
     free = vals <= rtol * max(float(vals[-1]), 1e-300)
     return [], vecs[:, free] / cs[:, None]
 
 
-def schur(m: BlockArrow, d_inv: FloatArray) -> FloatArray:
-    """``S = C - sum_i B_i^T D_i^-1 B_i``."""
+def schur(m: BlockArrow, d_inv: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``K_i = D_i^-1 B_i`` and ``S = C - sum_i B_i^T K_i``."""
     k = d_inv @ m.B
-    return m.C - np.einsum("nim,nik->mk", m.B, k)
+    return k, m.C - np.einsum("nim,nik->mk", m.B, k)
 
 
 def factor(m: BlockArrow) -> Factored:
@@ -93,8 +93,7 @@ def factor(m: BlockArrow) -> Factored:
     :func:`rank_defects`); :class:`InvalidInput` when they are not, numerically."""
     try:
         d_inv = np.linalg.inv(m.D)
-        k = d_inv @ m.B
-        s = m.C - np.einsum("nim,nik->mk", m.B, k)
+        k, s = schur(m, d_inv)
         s_inv = np.linalg.inv(s) if s.size else np.zeros((0, 0))
     except np.linalg.LinAlgError as exc:
         raise InvalidInput("observations", "the normal equations are singular") from exc
