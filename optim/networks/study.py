@@ -248,6 +248,14 @@ def check(net: Network) -> None:
 
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    if request.get("mode") == "adjustment" and not (
+        request.get("observations") or request.get("observations_csv")
+    ):
+        raise InvalidInput(
+            "observations",
+            "an adjustment needs the measured readings: observations with values, or "
+            "observations_csv (on the command line: caldoe analyze NET.json --csv OBS.csv)",
+        )
     net, hidden = planned_network(request)
     levels = SignificanceLevels(
         float(request.get("alpha0", 0.001)),

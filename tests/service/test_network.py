@@ -208,3 +208,10 @@ def test_a_batch_file_runs_a_network_pre_analysis_and_an_adjustment(tmp_path: An
     assert lines["pair"]["status"] == "done" and lines["pair"]["result"]["dof"] == 0
     measured = lines["measured"]["result"]
     assert measured["mode"] == "adjustment" and measured["rejected"][0]["target"] == "T7"
+
+
+def test_an_adjustment_without_readings_says_how_to_give_them(client: TestClient) -> None:
+    r = client.post("/v1/studies/network/adjust", json=example("network_adjust.json"))
+    assert r.status_code == 422
+    error = r.json()["errors"][0]
+    assert error["loc"] == ["observations"] and "--csv" in error["msg"]
