@@ -71,6 +71,16 @@ class NetworkInstrument(Strict):
         description="Shortest distance it reads (a theodolite's minimum focusing distance), mm.",
     )
     max_range_mm: float | None = Field(None, gt=0, le=1e6, description="Longest, mm.")
+    elevation_min_deg: float | None = Field(
+        None,
+        ge=-90,
+        le=90,
+        description="Lowest elevation of a line of sight above the instrument's horizon it "
+        "reads, degrees (none: -90).",
+    )
+    elevation_max_deg: float | None = Field(
+        None, ge=-90, le=90, description="Highest elevation it reads, degrees (none: 90)."
+    )
     acceptance_deg: float | None = Field(
         None,
         gt=0,
@@ -102,6 +112,12 @@ class NetworkStation(Strict):
         True, description="Levelled (compensator or inclination sensor): omega, phi known."
     )
     fixed: bool = Field(False, description="Pose known: part of the datum.")
+    reads: list[Literal["hz", "v", "d"]] = Field(
+        default_factory=list,
+        max_length=3,
+        description="The readings a planned layout takes from here (default: every reading "
+        "its instrument makes; the thesis's theodolite B reads only hz).",
+    )
 
 
 class NetworkTarget(Strict):

@@ -140,6 +140,24 @@ class PolarInstrument:
         u0 = standard_from_resolution(arcsec * to_internal("arcsec"), self.distribution)
         return np.full(rng.shape, u0)
 
+    def standard_expression(self, kind: str, range_mm: ca.SX, zenith_rad: ca.SX) -> ca.SX:
+        """:meth:`standard` as a CasADi expression of the range and zenith angle (what a
+        network design differentiates): the same terms, ``|sin V|`` kept off zero."""
+        if kind == "d":
+            assert self.distance is not None
+            term = self.distance.a_mm + self.distance.b_mm_per_m * range_mm / 1000.0
+            if self.distance_reading == "standard":
+                return term
+            return standard_from_mpe(1.0, self.distance_reading) * term
+        if self.transverse is not None:
+            t = self.transverse.a_mm + self.transverse.b_mm_per_m * range_mm / 1000.0
+            u = standard_from_mpe(1.0, self.mpe_reading) * t / range_mm
+            if kind == "hz":
+                return u / ca.fmax(ca.fabs(ca.sin(zenith_rad)), 1e-9)
+            return u
+        arcsec = self.hz_arcsec if kind == "hz" else self.v_arcsec
+        return ca.SX(standard_from_resolution(arcsec * to_internal("arcsec"), self.distribution))
+
     def bound(self, kind: str, range_mm: FloatArray, zenith_rad: FloatArray) -> FloatArray:
         """The bound of each error that a worst case sums: the resolution's bound for angles
         read as resolutions, 3 standard deviations for normal and MPE-derived terms."""

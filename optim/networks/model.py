@@ -33,10 +33,16 @@ class Station:
     pose: tuple[float, float, float, float, float, float]  # X, Y, Z mm; omega, phi, kappa rad
     fixed: frozenset[str] = frozenset({"omega", "phi"})  # levelled by default
     instrument_key: str = ""  # stations of one key are one instrument (its own parameters)
+    reads: tuple[str, ...] = ()  # the readings a planned layout takes here (empty: all)
 
     @property
     def key(self) -> str:
         return self.instrument_key or self.name
+
+    @property
+    def readings(self) -> tuple[str, ...]:
+        """What a planned layout reads from here: ``reads``, else all its instrument makes."""
+        return self.reads or self.instrument.observes
 
     @property
     def unknown(self) -> tuple[int, ...]:

@@ -41,7 +41,7 @@ from caldoe.optim.networks.reliability import (
 )
 from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
-from caldoe.optim.networks.visibility import Sight, box_from, hidden_reasons
+from caldoe.optim.networks.visibility import Box, box_from, hidden_reasons, sight_of
 from caldoe.optim.propagation.regions import confidence_ellipsoid
 
 NAME = "network"
@@ -84,11 +84,25 @@ def planned_network(request: Mapping[str, Any]) -> tuple[Network, list[dict[str,
     """The request as a :class:`Network`, and the station-target pairs it cannot measure
     (:mod:`.visibility`: obstacles, range, the SMR's acceptance) with the reason.  A
     planned layout without readings gets a reading only on the pairs that can be seen."""
-    instruments = {
+    instruments = instruments_from(request)
+    stations = tuple(station_from(s, i, instruments) for i, s in enumerate(request["stations"]))
+    targets = targets_from(request)
+    _unique([s.name for s in stations], "stations")
+    hidden = _hidden_pairs(request, stations, targets)
+    obs = _observations(request, stations, targets, {(h["station"], h["target"]) for h in hidden})
+    net = Network(stations, targets, obs, scale_bars_from(request), datum_from(request))
+    check(net)
+    return net, hidden
+
+
+def instruments_from(request: Mapping[str, Any]) -> dict[str, PolarInstrument]:
+    return {
         name: instrument_from(spec, f"instruments.{name}")
         for name, spec in dict(request.get("instruments") or {}).items()
     }
-    stations = tuple(_station(s, i, instruments) for i, s in enumerate(request["stations"]))
+
+
+def targets_from(request: Mapping[str, Any]) -> tuple[Target, ...]:
     targets = tuple(
         Target(
             t["name"],
@@ -98,32 +112,12 @@ def planned_network(request: Mapping[str, Any]) -> tuple[Network, list[dict[str,
         )
         for t in request["targets"]
     )
-    _unique([s.name for s in stations], "stations")
     _unique([t.name for t in targets], "targets")
-    hidden = _hidden_pairs(request, stations, targets)
-    obs = _observations(request, stations, targets, {(h["station"], h["target"]) for h in hidden})
-    bars = tuple(
-        ScaleBar(b["name"], b["target_a"], b["target_b"], float(b["std_mm"]), b.get("length_mm"))
-        for b in request.get("scale_bars") or []
-    )
-    datum = request.get("datum") or {}
-    net = Network(
-        stations,
-        targets,
-        obs,
-        bars,
-        Datum(datum.get("kind", "fixed"), tuple(datum.get("points") or ())),
-    )
-    check(net)
-    return net, hidden
+    return targets
 
 
-def _hidden_pairs(
-    request: Mapping[str, Any], stations: tuple[Station, ...], targets: tuple[Target, ...]
-) -> list[dict[str, str]]:
-    """Every station-target pair that cannot be measured, with why."""
-    boxes = tuple(box_from(b, i) for i, b in enumerate(request.get("obstacles") or []))
-    specs = dict(request.get("instruments") or {})
+def normals_from(request: Mapping[str, Any]) -> list[tuple[float, float, float] | None]:
+    """Each target's SMR nest axis (``None``: no acceptance cone), the zero vector refused."""
     normals = [
         None if t.get("normal") is None else tuple(float(v) for v in t["normal"])
         for t in request["targets"]
@@ -131,15 +125,36 @@ def _hidden_pairs(
     for i, n in enumerate(normals):
         if n is not None and not any(n):
             raise InvalidInput(f"targets.{i}.normal", "must not be the zero vector")
+    return normals  # type: ignore[return-value]
+
+
+def scale_bars_from(request: Mapping[str, Any]) -> tuple[ScaleBar, ...]:
+    return tuple(
+        ScaleBar(b["name"], b["target_a"], b["target_b"], float(b["std_mm"]), b.get("length_mm"))
+        for b in request.get("scale_bars") or []
+    )
+
+
+def datum_from(request: Mapping[str, Any]) -> Datum:
+    datum = request.get("datum") or {}
+    return Datum(datum.get("kind", "fixed"), tuple(datum.get("points") or ()))
+
+
+def boxes_from(request: Mapping[str, Any]) -> tuple[Box, ...]:
+    return tuple(box_from(b, i) for i, b in enumerate(request.get("obstacles") or []))
+
+
+def _hidden_pairs(
+    request: Mapping[str, Any], stations: tuple[Station, ...], targets: tuple[Target, ...]
+) -> list[dict[str, str]]:
+    """Every station-target pair that cannot be measured, with why."""
+    boxes = boxes_from(request)
+    specs = dict(request.get("instruments") or {})
+    normals = normals_from(request)
     points = np.array([t.position for t in targets], dtype=float).reshape(-1, 3)
     out = []
     for s, st in zip(request["stations"], stations, strict=True):
-        spec = specs[s["instrument"]]
-        sight = Sight(
-            float(spec.get("min_range_mm") or 0.0),
-            float(spec.get("max_range_mm") or float("inf")),
-            None if spec.get("acceptance_deg") is None else float(spec["acceptance_deg"]),
-        )
+        sight = sight_of(specs[s["instrument"]])
         reasons = hidden_reasons(np.array(st.pose[:3]), points, normals, sight, boxes)  # type: ignore[arg-type]
         out += [
             {"station": st.name, "target": t.name, "reason": r}
@@ -149,7 +164,10 @@ def _hidden_pairs(
     return out
 
 
-def _station(s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstrument]) -> Station:
+def station_from(
+    s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstrument]
+) -> Station:
+    """Request station ``i`` as a :class:`Station` (pose in radians, what is known of it)."""
     if s["instrument"] not in instruments:
         raise InvalidInput(
             f"stations.{i}.instrument", f"unknown instrument; known: {sorted(instruments)}"
@@ -164,7 +182,13 @@ def _station(s: Mapping[str, Any], i: int, instruments: Mapping[str, PolarInstru
     # stations that name one instrument are that instrument, moved: one set of its own
     # parameters (self-characterisation) serves them all
     inst = instruments[s["instrument"]]
-    return Station(s["name"], inst, pose, fixed, s["instrument"])  # type: ignore[arg-type]
+    reads = tuple(s.get("reads") or ())
+    for kind in reads:
+        if kind not in inst.observes:
+            raise InvalidInput(
+                f"stations.{i}.reads", f"a {inst.kind} reads {list(inst.observes)}, not {kind!r}"
+            )
+    return Station(s["name"], inst, pose, fixed, s["instrument"], reads)  # type: ignore[arg-type]
 
 
 def _unique(names: list[str], field: str) -> None:
@@ -192,7 +216,7 @@ def _observations(
             for s in stations
             for t in targets
             if (s.name, t.name) not in hidden
-            for kind in s.instrument.observes
+            for kind in s.readings
         )
     out = []
     for o in given:

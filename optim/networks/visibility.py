@@ -10,10 +10,14 @@
   focusing distance) and ``max_range_mm``.
 * **Acceptance**: an SMR in its nest accepts the beam within ``acceptance_deg`` of the
   nest's axis (``normal``); a station seeing it from further off cannot measure it.
+* **Elevation**: an instrument reads lines of sight whose elevation above its horizon
+  ``asin((Z_P - Z_S) / D)`` lies within ``[elevation_min_deg, elevation_max_deg]`` (a
+  theodolite's eyepiece, a tracker's head).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +72,26 @@ class Sight:
     min_range_mm: float = 0.0
     max_range_mm: float = float("inf")
     acceptance_deg: float | None = None  # None: no SMR acceptance (a prism, a theodolite)
+    elevation_min_deg: float = -90.0
+    elevation_max_deg: float = 90.0
+
+
+def sight_of(spec: dict[str, object]) -> Sight:
+    """An instrument's request (``min_range_mm``, ``max_range_mm``, ``acceptance_deg``,
+    ``elevation_min_deg``, ``elevation_max_deg``; absent: no limit) as a :class:`Sight`."""
+
+    def number(key: str, default: float) -> float:
+        v = spec.get(key)
+        return default if v is None else float(v)  # type: ignore[arg-type]
+
+    acceptance = spec.get("acceptance_deg")
+    return Sight(
+        number("min_range_mm", 0.0),
+        number("max_range_mm", float("inf")),
+        None if acceptance is None else float(acceptance),  # type: ignore[arg-type]
+        number("elevation_min_deg", -90.0),
+        number("elevation_max_deg", 90.0),
+    )
 
 
 def hidden_reasons(
@@ -86,6 +110,15 @@ def hidden_reasons(
             reasons[i] = f"closer than the minimum range {sight.min_range_mm:g} mm ({r:.0f} mm)"
         elif r > sight.max_range_mm:
             reasons[i] = f"beyond the maximum range {sight.max_range_mm:g} mm ({r:.0f} mm)"
+        else:
+            elevation = math.degrees(
+                math.asin(max(-1.0, min(1.0, (float(rel[i, 2]) / r if r > 0 else 0.0))))
+            )
+            if not sight.elevation_min_deg <= elevation <= sight.elevation_max_deg:
+                reasons[i] = (
+                    f"seen at an elevation of {elevation:.0f} deg, outside "
+                    f"[{sight.elevation_min_deg:g}, {sight.elevation_max_deg:g}] deg"
+                )
     if sight.acceptance_deg is not None:
         for i, n in enumerate(normals):
             if n is None or reasons[i] is not None:

@@ -1,0 +1,375 @@
+"""The station-placement NLP: decision vector, parameters, objective and rows, and Ipopt.
+
+Decision vector ``z = (x, tau)``: the moving stations' coordinates in metres
+(:class:`~.plan.Placement`) and, for a worst-target objective, the epigraph variable
+``tau`` (um^2).  Parameters (what a start fixes, so one built solver serves every start):
+which pairs are read (``mask``), each reading's external-reliability limit (``ext``, mm),
+and the sight lines' separating half-spaces ``L x <= h`` (metres; unused rows ``0 <= 1``).
+
+Rows, every one ``>= 0``: the reliability floors of each reading (:mod:`.model`), what each
+station needs to read each of its pairs (range, elevation, acceptance, intersection
+angle), the epigraph (one target's minors), the sight lines, a polygon region's edges.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.design.status import Status, from_ipopt
+from caldoe.optim.network_design import model
+from caldoe.optim.network_design.plan import Placement
+from caldoe.optim.network_design.sight import Plane
+
+MAP_MODE = "serial"
+EPIGRAPH = ("worst_axis", "worst_position", "worst_direction")
+
+
+@dataclass(frozen=True)
+class Groups:
+    """Where each kind of row sits in ``g``."""
+
+    floors_block: slice
+    floors_small: slice
+    floors_bars: slice
+    sight: slice
+    epigraph: slice
+    los: slice
+    polygon: slice
+    n_floor_block: int  # rows per block target
+    n_floor_small: int
+
+
+@dataclass
+class DesignNLP:
+    structure: model.Structure
+    placement: Placement
+    consts: dict[str, FloatArray]
+    solver: ca.Function
+    evaluate: (
+        ca.Function
+    )  # (z, p) -> (f, g, cov in units (3 x 3T_unknown), r_block, r_small, r_bars)
+    groups: Groups
+    n_los: int
+    epigraph: bool
+    unknown_targets: np.ndarray  # target index of each column block of cov
+    labels: list[tuple[Any, ...]]  # what each row of g is (:func:`row_labels`)
+
+    @property
+    def n_x(self) -> int:
+        return self.placement.M.shape[1]
+
+    def parameters(
+        self, on: np.ndarray, ext: np.ndarray, planes: list[Plane], unit: float
+    ) -> FloatArray:
+        """The parameter vector of a start: ``on`` (K, T) pairs read; ``ext`` (3K, T) each
+        reading's external-reliability limit, mm; the sight lines' planes; the objective's
+        unit (um^2 or um^2 of the sum)."""
+        st, c = self.structure, self.consts
+        slots = np.zeros((model.SLOTS * st.k, len(st.plan.targets)))
+        for k, ds in enumerate(st.plan.stations):
+            for kind in ds.station.readings:
+                j = {"hz": 0, "v": 1, "d": 2}[kind]
+                slots[model.SLOTS * k + j] = on[k]
+        los_l = np.zeros((self.n_los, self.n_x))
+        los_h = np.ones(self.n_los)
+        pm = self.placement
+        for i, pl in enumerate(planes[: self.n_los]):
+            rows = slice(3 * pl.station, 3 * pl.station + 3)
+            los_l[i] = pl.n @ pm.M[rows]
+            los_h[i] = (pl.c - float(pl.n @ pm.c[rows])) / 1000.0
+        b, s = c["blocks"], c["small"]
+        return np.concatenate(
+            [
+                slots[:, b].ravel(order="F"),
+                slots[:, s].ravel(order="F"),
+                ext[:, b].ravel(order="F"),
+                ext[:, s].ravel(order="F"),
+                on.T.ravel(),
+                los_l.ravel(order="F"),
+                los_h,
+                [unit],
+            ]
+        )
+
+
+def build(
+    st: model.Structure,
+    pm: Placement,
+    consts: dict[str, FloatArray],
+    bars: tuple[FloatArray, FloatArray, list[tuple[int, int]]],
+    n_los: int,
+    settings: dict[str, Any],
+) -> DesignNLP:
+    """The NLP of ``st`` with ``n_los`` sight-line rows; ``bars`` are the scale bars' rows
+    over the small unknowns, their standard deviations and their end targets' columns."""
+    plan, k, m = st.plan, st.k, st.m
+    pts = plan.points
+    blocks, small = consts["blocks"], consts["small"]
+    tb, ts, n_t = len(blocks), len(small), len(plan.targets)
+    n_x = pm.M.shape[1]
+    kind = plan.objective.kind
+    epigraph = kind in EPIGRAPH
+    x = ca.MX.sym("x", n_x)
+    tau = ca.MX.sym("tau") if epigraph else ca.MX(0, 1)
+    z = ca.vertcat(x, tau)
+    mask_b = ca.MX.sym("mask_b", model.SLOTS * k, tb)
+    mask_s = ca.MX.sym("mask_s", model.SLOTS * k, ts)
+    ext_b = ca.MX.sym("ext_b", model.SLOTS * k, tb)
+    ext_s = ca.MX.sym("ext_s", model.SLOTS * k, ts)
+    on = ca.MX.sym("on", k, n_t)
+    los_l = ca.MX.sym("los_l", n_los, n_x)
+    los_h = ca.MX.sym("los_h", n_los)
+    unit = ca.MX.sym("unit")  # um^2 of one unit of tau (the start's measure): tau ~ 1
+    p = ca.vertcat(*(ca.vec(v) for v in (mask_b, mask_s, ext_b, ext_s, on, los_l, los_h)), unit)
+    pos = ca.mtimes(ca.DM(pm.M), x) * 1000.0 + ca.DM(pm.c)
+
+    s_mat = ca.MX(ca.DM(consts["c0"]))
+    a_bar, sd_bar, bar_cols = bars
+    if a_bar.size:
+        s_mat += ca.DM(a_bar.T @ (a_bar / sd_bar[:, None] ** 2))
+    if tb:
+        f1 = model.normals_function(st).map("m", MAP_MODE, tb, [0], [3])
+        d_inv, kt, bt, c_sum = f1(pos, ca.DM(pts[blocks].T), mask_b, ca.DM(consts["g"]))
+        s_mat += c_sum - ca.mtimes(bt, kt.T)
+    if ts:
+        f1s = model.small_normals_function(st).map("m", MAP_MODE, ts, [0], [0])
+        s_mat += f1s(pos, ca.DM(pts[small].T), mask_s, ca.DM(consts["select"]))
+    s_inv = ca.inv(s_mat) if m else ca.MX(0, 0)
+
+    covs, floors_b, floors_s, red_b, red_s = [], ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1)
+    if tb:
+        f2 = model.block_analysis_function(st).map("m", MAP_MODE, tb, [0, 6], [])
+        kst = ca.mtimes(s_inv, kt)
+        cov_b, red_b, fl_b = f2(pos, ca.DM(pts[blocks].T), mask_b, d_inv, kt, kst, s_inv, ext_b)
+        covs.append(cov_b)
+        floors_b = ca.vec(fl_b)
+    unknown_small = [j for j, t in enumerate(small) if st.layout.target_cols[t] >= 0]
+    if ts:
+        f2s = model.small_analysis_function(st).map("m", MAP_MODE, ts, [0, 4], [])
+        cov_s, red_s, fl_s = f2s(
+            pos, ca.DM(pts[small].T), mask_s, ca.DM(consts["select"]), s_inv, ext_s
+        )
+        floors_s = ca.vec(fl_s)
+        for j in unknown_small:
+            covs.append(cov_s[:, 3 * j : 3 * j + 3])
+    cov = ca.horzcat(*covs) * (1e6 / unit) if covs else ca.MX(3, 0)
+    n_unknown = cov.shape[1] // 3
+    unknown_targets = np.concatenate([blocks, small[unknown_small]]).astype(int)
+
+    # the scale bars' own readings: redundancy and floors
+    r_bars, floors_bars = ca.MX(0, 1), []
+    if a_bar.size:
+        a = ca.DM(a_bar)
+        r_bars = 1 - ca.sum2(ca.mtimes(a, s_inv) * a) / ca.DM(sd_bar**2)
+        fl, lam0 = plan.floors, plan.levels.lambda0
+        for j in range(a_bar.shape[0]):
+            if fl.r_min:
+                floors_bars.append(r_bars[j] - fl.r_min)
+            if fl.mdb_distance_mm is not None:
+                floors_bars.append(r_bars[j] - lam0 * sd_bar[j] ** 2 / fl.mdb_distance_mm**2)
+            if fl.external_mm is not None:
+                q = ca.mtimes(s_inv, a[j, :].T)
+                for c0 in bar_cols[j]:
+                    shift2 = ca.sumsqr(q[c0 : c0 + 3])
+                    floors_bars.append(
+                        r_bars[j] - lam0 * shift2 / (fl.external_mm**2 * sd_bar[j] ** 2)
+                    )
+    floors_bars_v = ca.vertcat(*floors_bars) if floors_bars else ca.MX(0, 1)
+
+    # what each station needs to read each pair
+    sight_rows = []
+    with_n = [t for t in range(n_t) if plan.normals[t] is not None]
+    without = [t for t in range(n_t) if plan.normals[t] is None]
+    for group, normal in ((with_n, True), (without, False)):
+        if not group:
+            continue
+        f3 = model.sight_function(st, normal).map("m", MAP_MODE, len(group), [0], [])
+        nrm = np.array([plan.normals[t] if normal else (0.0, 0.0, 1.0) for t in group]).T
+        cols = [on[:, t] for t in group]
+        sight_rows.append(ca.vec(f3(pos, ca.DM(pts[group].T), ca.horzcat(*cols), ca.DM(nrm))))
+    sight_v = ca.vertcat(*sight_rows) if sight_rows else ca.MX(0, 1)
+
+    if epigraph:
+        fe = model.objective_function(kind, plan.objective.direction).map(
+            "m", MAP_MODE, n_unknown, [1], []
+        )
+        epi = ca.vec(fe(cov, tau))
+        f = tau
+    else:
+        epi = ca.MX(0, 1)
+        diag = ca.vertcat(
+            *[
+                ca.vertcat(cov[0, 3 * j], cov[1, 3 * j + 1], cov[2, 3 * j + 2])
+                for j in range(n_unknown)
+            ]
+        )
+        if kind == "mean":
+            f = ca.sum1(diag) / max(n_unknown, 1)
+        else:
+            w = np.tile(np.asarray(plan.objective.weights, dtype=float), n_unknown)
+            f = ca.dot(ca.DM(w), diag)
+    los = los_h - ca.mtimes(los_l, x) if n_los else ca.MX(0, 1)
+    poly = []
+    for s_i, ds in enumerate(plan.stations):
+        if ds.region is None or ds.mount is not None:
+            continue
+        for a_x, a_y, b in ds.region.halfplanes:
+            row = a_x * pm.M[3 * s_i] + a_y * pm.M[3 * s_i + 1]
+            const = b - a_x * pm.c[3 * s_i] - a_y * pm.c[3 * s_i + 1]
+            poly.append(const / 1000.0 - ca.dot(ca.DM(row), x))
+    poly_v = ca.vertcat(*poly) if poly else ca.MX(0, 1)
+    parts = [floors_b, floors_s, floors_bars_v, sight_v, epi, los, poly_v]
+    g = ca.vertcat(*parts)
+    edges = np.cumsum([0] + [int(v.shape[0]) for v in parts])
+    groups = Groups(
+        *(slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])),
+        model.floors_per_target(st),
+        model.floors_per_target(st),
+    )
+    opts = {
+        "print_time": False,
+        "error_on_fail": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": int(settings.get("max_iter", 200)),
+        # L-BFGS creeps near a kink of the epigraph: an objective that stops moving (1e-6
+        # relative over 5 iterations) at a dual infeasibility below 1e-4 is converged
+        "ipopt.tol": float(settings.get("tol", 1e-6)),
+        "ipopt.acceptable_tol": 1e-4,
+        "ipopt.acceptable_iter": 5,
+        "ipopt.acceptable_obj_change_tol": 1e-6,
+        "ipopt.constr_viol_tol": 1e-7,
+        "ipopt.hessian_approximation": settings.get("hessian", "limited-memory"),
+        "ipopt.max_wall_time": float(settings.get("wall_s", 60.0)),
+    }
+    opts.update(settings.get("ipopt", {}))
+    solver = ca.nlpsol("network_design", "ipopt", {"x": z, "p": p, "f": f, "g": g}, opts)
+    evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
+    labels = row_labels(st, consts, bars[2], with_n, without, unknown_targets, n_los)
+    if len(labels) != int(g.shape[0]):  # the labels mirror the rows' construction
+        raise AssertionError(f"{len(labels)} labels for {g.shape[0]} rows")
+    return DesignNLP(
+        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels
+    )
+
+
+def _floor_names(st: model.Structure, kind: str) -> list[str]:
+    fl = st.plan.floors
+    names = ["r_min"] if fl.r_min else []
+    if (fl.mdb_distance_mm if kind == "d" else fl.mdb_angle) is not None:
+        names.append("mdb")
+    if fl.external_mm is not None:
+        names.append("external")
+    return names
+
+
+def row_labels(
+    st: model.Structure,
+    consts: dict[str, FloatArray],
+    bar_cols: list[list[int]],
+    with_n: list[int],
+    without: list[int],
+    unknown_targets: np.ndarray,
+    n_los: int,
+) -> list[tuple[Any, ...]]:
+    """Each row of ``g``, in the order :func:`build` stacks them: ``("floor", name,
+    station, target, kind)``, ``("bar_floor", name, bar)``, ``("sight", rule, station,
+    target)``, ``("intersection", a, b, target)``, ``("epigraph", target)``,
+    ``("los", i)``, ``("polygon", station, edge)``."""
+    plan = st.plan
+    out: list[tuple[Any, ...]] = []
+    for group in (consts["blocks"], consts["small"]):
+        for t in group:
+            for k, ds in enumerate(plan.stations):
+                for kind in ds.station.readings:
+                    out += [("floor", n, k, int(t), kind) for n in _floor_names(st, kind)]
+    for j, cols in enumerate(bar_cols):
+        fl = plan.floors
+        names = (["r_min"] if fl.r_min else []) + (
+            ["mdb"] if fl.mdb_distance_mm is not None else []
+        )
+        names += ["external"] * (len(cols) if fl.external_mm is not None else 0)
+        out += [("bar_floor", n, j) for n in names]
+    for group, normal in ((with_n, True), (without, False)):
+        for t in group:
+            for k, ds in enumerate(plan.stations):
+                sight = ds.sight
+                rules = ["min_range"]
+                if np.isfinite(sight.max_range_mm):
+                    rules.append("max_range")
+                if sight.elevation_min_deg > -90.0:
+                    rules.append("elevation_min")
+                if sight.elevation_max_deg < 90.0:
+                    rules.append("elevation_max")
+                if normal and sight.acceptance_deg is not None:
+                    rules.append("acceptance")
+                out += [("sight", r, k, t) for r in rules]
+            if plan.min_intersection > 0:
+                angular = [
+                    k for k, ds in enumerate(plan.stations) if "d" not in ds.station.readings
+                ]
+                for i, a in enumerate(angular):
+                    out += [("intersection", a, b, t) for b in angular[i + 1 :]]
+    if plan.objective.kind in EPIGRAPH:
+        per = 7 if plan.objective.kind == "worst_axis" else 1
+        for t in unknown_targets:
+            out += [("epigraph", int(t))] * per
+    out += [("los", i) for i in range(n_los)]
+    for s_i, ds in enumerate(plan.stations):
+        if ds.region is None or ds.mount is not None:
+            continue
+        out += [("polygon", s_i, e) for e in range(len(ds.region.halfplanes))]
+    return out
+
+
+@dataclass(frozen=True)
+class Outcome:
+    status: Status
+    solver_status: str
+    z: FloatArray
+    f: float
+    g: FloatArray
+    lam_g: FloatArray
+    lam_x: FloatArray
+    iterations: int
+    time_s: float
+
+
+def run(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> Outcome:
+    """One Ipopt solve from ``z0``; CasADi's own failure is an outcome, not a crash."""
+    t0 = time.perf_counter()
+    lbx = np.concatenate([nlp.placement.lower, [1e-12] if nlp.epigraph else []])
+    ubx = np.concatenate([nlp.placement.upper, [np.inf] if nlp.epigraph else []])
+    n_g = int(nlp.solver.size1_out("g"))
+    try:
+        r = nlp.solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=np.zeros(n_g), ubg=np.full(n_g, np.inf))
+    except RuntimeError as exc:
+        return Outcome(
+            Status.ERROR,
+            str(exc)[:200],
+            z0,
+            np.nan,
+            np.zeros(n_g),
+            np.zeros(n_g),
+            np.zeros(z0.size),
+            0,
+            time.perf_counter() - t0,
+        )
+    stats = nlp.solver.stats()
+    return Outcome(
+        from_ipopt(str(stats.get("return_status", ""))),
+        str(stats.get("return_status", "")),
+        np.asarray(r["x"]).ravel(),
+        float(r["f"]),
+        np.asarray(r["g"]).ravel(),
+        np.asarray(r["lam_g"]).ravel(),
+        np.asarray(r["lam_x"]).ravel(),
+        int(stats.get("iter_count", 0)),
+        time.perf_counter() - t0,
+    )

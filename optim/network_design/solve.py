@@ -1,0 +1,455 @@
+"""Station placement by multistart Ipopt, every answer re-checked by the network's own
+pre-analysis (:mod:`optim.networks`), which shares no code with the symbolic model.
+
+Each start:
+
+1. fixes the pairs its layout reads (:func:`.sight.visible`) and the separating planes
+   that keep those sight lines clear;
+2. solves the NLP (:mod:`.nlp`);
+3. re-checks the optimum: the pairs it sees (a pair hidden there is dropped, so an answer
+   never holds a blocked sight line), and every floor by the network's pre-analysis and
+   Baarda's reliability.  The NLP bounds a reading's shift of its own target; where the
+   re-check finds another target shifted beyond the limit, that reading's limit is
+   tightened by the ratio and the start solved again (a cutting-plane loop), as it is
+   when the optimum sees pairs the start did not.
+
+At most :data:`ROUNDS` rounds a start.  The best start is the lowest objective among those
+whose re-check holds; each round starts from the last, so a start's objective never rises
+from one accepted round to the next.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from caldoe.optim import budget
+from caldoe.optim.arrays import FloatArray
+from caldoe.optim.design.multistart import sobol_points
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.network_design import model, nlp
+from caldoe.optim.network_design.plan import Placement, Plan, placement
+from caldoe.optim.network_design.sight import planes, visible
+from caldoe.optim.networks.adjustment import Solution, datum_constraints, solve
+from caldoe.optim.networks.layout import layout_of, linearize, standard_deviations
+from caldoe.optim.networks.model import Network, Observation, Station
+from caldoe.optim.networks.reliability import UNCONTROLLED, Reliability, reliability
+
+#: Rounds of one start (re-solved when the optimum sees new pairs or a floor needs a cut).
+ROUNDS = 4
+#: How far inside its separating plane a sight line is kept, mm.
+SIGHT_MARGIN_MM = 1.0
+#: Relative slack of the re-check (the solver's constraint tolerance is 1e-7).
+CHECK_RTOL = 1e-5
+
+
+def positions_at(plan: Plan, pm: Placement, x: FloatArray) -> FloatArray:
+    return pm.positions(x)
+
+
+def network_at(plan: Plan, positions: FloatArray, on: np.ndarray) -> Network:
+    """The planned network with its stations at ``positions``, reading the pairs ``on``."""
+    stations = tuple(
+        Station(
+            ds.station.name,
+            ds.station.instrument,
+            (*(float(v) for v in positions[k]), *ds.station.pose[3:]),  # type: ignore[arg-type]
+            ds.station.fixed,
+            ds.station.instrument_key,
+            ds.station.reads,
+        )
+        for k, ds in enumerate(plan.stations)
+    )
+    obs = tuple(
+        Observation(st.name, t.name, kind)
+        for k, st in enumerate(stations)
+        for i, t in enumerate(plan.targets)
+        if on[k, i]
+        for kind in st.readings
+    )
+    return Network(stations, plan.targets, obs, plan.scale_bars, plan.datum)
+
+
+@dataclass(frozen=True)
+class Check:
+    """The network's own pre-analysis at a layout, and what it says of the design."""
+
+    solution: Solution
+    reliability: Reliability
+    objective: float  # in the objective's reported unit (mm, or mm^2 for the weighted sum)
+    per_target: FloatArray  # each unknown target's measure (same unit), nan for fixed
+    violations: list[str]
+    ext_ratio: FloatArray  # per observation: largest shift / own target's shift
+
+
+def target_covariances(sol: Solution) -> FloatArray:
+    """Every target's 3x3 covariance (mm^2; zero for fixed targets)."""
+    lay, f = sol.layout, sol.factored
+    out = np.zeros((len(sol.net.targets), 3, 3))
+    blocks = f.target_covariances() if lay.n_blocks else np.zeros((0, 3, 3))
+    for t in range(len(sol.net.targets)):
+        if lay.block[t] >= 0:
+            out[t] = blocks[lay.block[t]]
+        elif lay.target_cols[t] >= 0:
+            c = lay.target_cols[t]
+            out[t] = f.S_inv[c : c + 3, c : c + 3]
+    return out
+
+
+def measure(plan: Plan, cov: FloatArray) -> tuple[float, FloatArray]:
+    """The objective of the covariances ``cov`` (n_t, 3, 3; mm^2) and each target's part:
+    worst_axis ``max sqrt(lambda_max)``, worst_position ``max sqrt(tr)``, worst_direction
+    ``max sqrt(d^T Q d)`` (mm); mean ``sqrt(mean tr)`` (the RMS position sigma, mm);
+    weighted_sum ``sum w . diag`` (mm^2)."""
+    obj = plan.objective
+    unknown = np.array([not t.fixed for t in plan.targets])
+    per = np.full(len(plan.targets), np.nan)
+    c = cov[unknown]
+    if obj.kind == "worst_axis":
+        per[unknown] = np.sqrt(np.maximum(np.linalg.eigvalsh(c)[:, -1], 0))
+    elif obj.kind in ("worst_position", "mean"):
+        per[unknown] = np.sqrt(np.maximum(np.einsum("nii->n", c), 0))
+    elif obj.kind == "worst_direction":
+        d = np.asarray(obj.direction) / np.linalg.norm(obj.direction)
+        per[unknown] = np.sqrt(np.maximum(np.einsum("i,nij,j->n", d, c, d), 0))
+    else:
+        per[unknown] = np.einsum("nii,i->n", c, np.asarray(obj.weights, dtype=float))
+    if obj.kind == "mean":
+        return float(np.sqrt(np.mean(per[unknown] ** 2))), per
+    if obj.kind == "weighted_sum":
+        return float(np.sum(per[unknown])), per
+    return float(np.nanmax(per)), per
+
+
+def check(plan: Plan, positions: FloatArray, on: np.ndarray) -> Check:
+    """Pre-analyse the layout with the network's own code and test every floor on it."""
+    net = network_at(plan, positions, on)
+    sol = solve(net)
+    rel = reliability(sol, plan.levels)
+    value, per = measure(plan, target_covariances(sol))
+    fl = plan.floors
+    bad = []
+    kinds = [o.kind for o in net.observations] + ["d"] * len(net.scale_bars)
+    names = [f"{o.station}->{o.target} {o.kind}" for o in net.observations] + [
+        f"scale bar {b.name}" for b in net.scale_bars
+    ]
+    n = len(kinds)
+    r, mdb = rel.redundancy[:n], rel.mdb[:n]
+    for i in range(n):
+        if fl.r_min and r[i] < fl.r_min * (1 - CHECK_RTOL):
+            bad.append(f"{names[i]}: redundancy number {r[i]:.3f} below r_min {fl.r_min:g}")
+        limit = fl.mdb_distance_mm if kinds[i] == "d" else fl.mdb_angle
+        if limit is not None and mdb[i] > limit * (1 + CHECK_RTOL):
+            bad.append(f"{names[i]}: MDB above its limit")
+        if fl.external_mm is not None and rel.shift_mm[i] > fl.external_mm * (1 + CHECK_RTOL):
+            bad.append(
+                f"{names[i]}: shifts target {net.targets[rel.shift_target[i]].name} by "
+                f"{rel.shift_mm[i] * 1000:.1f} um under its MDB "
+                f"(limit {fl.external_mm * 1000:g} um)"
+            )
+    ratio = np.ones(n)
+    if fl.external_mm is not None:
+        own = _own_shift(sol, rel)
+        ratio = np.where(own > 0, rel.shift_mm[:n] / np.maximum(own[:n], 1e-300), 1.0)
+    return Check(sol, rel, value, per, bad, ratio)
+
+
+def _own_shift(sol: Solution, rel: Reliability) -> FloatArray:
+    """Each polar reading's shift of its own target under its MDB (mm); the bars' ends'
+    largest (what the NLP bounds)."""
+    from caldoe.optim.networks.reliability import _responses  # the same block responses
+
+    n = sol.n_observations
+    own = np.zeros(n)
+    net, lay = sol.net, sol.layout
+    ti = net.target_index()
+    tgt = np.array([ti[o.target] for o in net.observations] + [-1] * (n - len(net.observations)))
+    bar_ends = [(ti[b.target_a], ti[b.target_b]) for b in net.scale_bars]
+    scale = np.where(np.isfinite(rel.mdb), rel.mdb, 0.0) / sol.std**2
+    for r in _responses(sol, scale, 2048):
+        for i in range(r.lo, r.hi):
+            ends = (
+                [tgt[i]]
+                if tgt[i] >= 0
+                else list(bar_ends[i - len(net.observations)])
+                if i - len(net.observations) < len(bar_ends)
+                else []
+            )
+            best = 0.0
+            for t in ends:
+                if lay.block[t] >= 0 and r.xb is not None:
+                    best = max(best, float(np.linalg.norm(r.xb[lay.block[t], :, i - r.lo])))
+                elif lay.target_cols[t] >= 0:
+                    c = lay.target_cols[t]
+                    best = max(best, float(np.linalg.norm(r.y[i - r.lo, c : c + 3])))
+            own[i] = best
+    return own
+
+
+@dataclass
+class Run:
+    """One start's outcome."""
+
+    start: int
+    status: str
+    objective: float | None
+    positions: FloatArray | None
+    on: np.ndarray | None
+    rounds: int = 0
+    iterations: int = 0
+    time_s: float = 0.0
+    message: str = ""
+    check: Check | None = field(default=None, repr=False)
+    outcome: nlp.Outcome | None = field(default=None, repr=False)
+    parameters: FloatArray | None = field(default=None, repr=False)
+    planes: list[Any] = field(default_factory=list, repr=False)
+
+
+@dataclass
+class Design:
+    plan: Plan
+    placement: Placement
+    nlp: nlp.DesignNLP
+    runs: list[Run]
+    best: Run | None
+    stopped_early: bool
+
+
+def prepare(plan: Plan) -> tuple[model.Structure, dict[str, FloatArray], tuple[Any, Any, Any]]:
+    """The symbolic model's structure and constants from the planned layout with every pair
+    read (its columns, the free datum's constraints, the bars' rows)."""
+    k, n_t = len(plan.stations), len(plan.targets)
+    pos0 = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
+    pm = placement(plan)
+    pos0 = pm.positions(_clip(pm, pm.variables(pos0)))
+    net = network_at(plan, pos0, np.ones((k, n_t), dtype=bool))
+    lay = layout_of(net)
+    if lay.extra:
+        raise InvalidInput(
+            "instruments.calibrate",
+            "a network design plans the layout, not the instruments' self-characterisation: "
+            "drop calibrate here and give it to the network study of the designed layout",
+        )
+    if net.control_targets():
+        raise InvalidInput(
+            "targets.std_mm",
+            "a network design takes fixed or unknown targets; give stochastic control points "
+            "to the network study of the designed layout",
+        )
+    rows = linearize(net, lay, net.station_poses(), net.target_positions())
+    std = standard_deviations(net, rows)
+    g = datum_constraints(net, lay, rows, std, net.station_poses(), net.target_positions())
+    n_datum = 0 if g is None else g.shape[0]
+    st = model.Structure(plan, lay, n_datum)
+    has = rows.block >= 0
+    w = 1.0 / std**2
+    scale = float(np.sum(w[has] * np.sum(rows.a_block[has] ** 2, axis=1)) / max(lay.n_blocks, 1))
+    consts = model.numeric_inputs(st, g, scale)
+    n_obs = len(net.observations)
+    nb = len(net.scale_bars)
+    a_bar = np.zeros((nb, st.m))
+    a_bar[:, : lay.n_small] = rows.a_small[n_obs : n_obs + nb]
+    ti = net.target_index()
+    bar_cols = [
+        [int(lay.target_cols[ti[b.target_a]]), int(lay.target_cols[ti[b.target_b]])]
+        for b in net.scale_bars
+    ]
+    bar_cols = [[c for c in cols if c >= 0] for cols in bar_cols]
+    return st, consts, (a_bar, std[n_obs : n_obs + nb], bar_cols)
+
+
+def _clip(pm: Placement, x: FloatArray) -> FloatArray:
+    return np.clip(x, pm.lower, pm.upper)
+
+
+def starts(plan: Plan, pm: Placement, n: int, seed: int) -> list[FloatArray]:
+    """The user's layout (clipped into the regions), then the best of a Sobol design over
+    the regions' boxes (points outside a polygon dropped), screened for sight: a start's
+    pairs are fixed for its solve, so those where the fewest stations see some target are
+    taken last (ranked by that count, then by the pairs seen)."""
+    pos0 = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
+    out = [_clip(pm, pm.variables(pos0))]
+    if pm.M.shape[1] == 0 or n <= 1:
+        return out
+    scored = []
+    for x in sobol_points(pm.lower, pm.upper, SCREENED * n, seed):
+        pos = pm.positions(x)
+        if not all(
+            ds.region is None or ds.mount is not None or ds.region.contains(pos[k])
+            for k, ds in enumerate(plan.stations)
+        ):
+            continue
+        on = visible(plan, pos)
+        seen = on.sum(axis=0)
+        scored.append((-int(seen.min()), -int(seen.sum()), len(scored), x))
+    scored.sort(key=lambda c: c[:3])
+    return out + [c[3] for c in scored[: n - 1]]
+
+
+#: Candidate layouts screened for each start taken.
+SCREENED = 16
+
+
+def design(
+    plan: Plan,
+    settings: dict[str, Any],
+    progress: Any = None,
+    from_x: FloatArray | None = None,
+) -> Design:
+    """Place the stations: every start (until the time limit), re-checked; the best.
+    ``from_x`` replaces the starts by that one layout (a floor's cost from an optimum)."""
+    st, consts, bars = prepare(plan)
+    pm = placement(plan)
+    k, n_t = len(plan.stations), len(plan.targets)
+    moving = {s for s in range(k) if np.any(pm.M[3 * s : 3 * s + 3])}
+    n_los = len(moving) * n_t * len(plan.boxes)
+    problem = nlp.build(st, pm, consts, bars, n_los, settings)
+    runs: list[Run] = []
+    stopped = False
+    if from_x is not None:
+        todo = [from_x]
+    else:
+        todo = starts(plan, pm, int(settings.get("starts", 8)), int(settings.get("seed", 0)))
+    for i, x0 in enumerate(todo):
+        if budget.expired():
+            stopped = True
+            break
+        runs.append(_start(plan, pm, problem, i, x0, moving))
+        if progress is not None:
+            progress(i + 1, len(todo))
+    ok = [r for r in runs if r.status in ("optimal", "acceptable") and r.objective is not None]
+    best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
+    return Design(plan, pm, problem, runs, best, stopped)
+
+
+def _start(
+    plan: Plan, pm: Placement, problem: nlp.DesignNLP, i: int, x0: FloatArray, moving: set[int]
+) -> Run:
+    t0 = time.perf_counter()
+    k, n_t = len(plan.stations), len(plan.targets)
+    ext_limit = plan.floors.external_mm if plan.floors.external_mm is not None else 1.0
+    ext = np.full((model.SLOTS * k, n_t), ext_limit)
+    x = x0.copy()
+    run = Run(i, "infeasible", None, None, None)
+    accepted: Run | None = None
+    iterations = 0
+    for rnd in range(1, ROUNDS + 1):
+        budget.check("network design", "starts")
+        positions = pm.positions(x)
+        on = visible(plan, positions)
+        try:
+            start_check = check(plan, positions, on)
+        except InvalidInput as exc:
+            run.message = f"the start's layout cannot be pre-analysed: {exc.rule}"
+            break
+        stuck = _uncontrolled(plan, start_check)
+        if stuck:
+            run.message = stuck
+            break
+        cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM)
+        unit = _unit(plan, start_check)
+        p = problem.parameters(on, ext, cuts, unit)
+        z0 = np.concatenate([x, [1.05]]) if problem.epigraph else x
+        out = nlp.run(problem, z0, p)
+        iterations += out.iterations
+        if not out.status.solved:
+            run.status, run.message = str(out.status), out.solver_status
+            break
+        x_new = out.z[: pm.M.shape[1]]
+        pos_new = pm.positions(x_new)
+        seen = visible(plan, pos_new)
+        kept = on & seen  # a pair the optimum no longer sees is not read
+        try:
+            result = check(plan, pos_new, kept)
+        except InvalidInput as exc:
+            run.status, run.message = (
+                "infeasible",
+                f"the optimum cannot be pre-analysed: {exc.rule}",
+            )
+            break
+        candidate = Run(
+            i,
+            str(out.status),
+            result.objective,
+            pos_new,
+            kept,
+            rnd,
+            iterations,
+            0.0,
+            "",
+            result,
+            out,
+            p,
+            cuts,
+        )
+        better = accepted is None or result.objective <= accepted.objective + 1e-12  # type: ignore[operator]
+        if not result.violations and better:
+            accepted = candidate
+        x = x_new
+        more = bool(np.any(seen & ~on))
+        if result.violations and plan.floors.external_mm is not None:
+            ext = _tightened(plan, result, kept, ext)
+            continue
+        if not more or result.violations:
+            if result.violations and accepted is None:
+                run = candidate
+                run.status, run.message = "floors_not_met", "; ".join(result.violations[:3])
+            break
+    if accepted is not None:
+        run = accepted
+        run.iterations = iterations
+    run.time_s = time.perf_counter() - t0
+    return run
+
+
+def _uncontrolled(plan: Plan, c: Check) -> str:
+    """Why no move can meet the floors from this start: a floor that needs every reading
+    controlled, and a target whose readings just determine it (r = 0: seen by one station,
+    or by two theodolites), which no station position changes while the pairs read stay
+    fixed.  Empty when there is none."""
+    fl = plan.floors
+    if not (fl.r_min or fl.mdb_angle is not None or fl.mdb_distance_mm is not None):
+        return ""
+    net = c.solution.net
+    n = len(net.observations)
+    bad = np.flatnonzero(c.reliability.redundancy[:n] <= UNCONTROLLED)
+    if not bad.size:
+        return ""
+    names = sorted({net.observations[i].target for i in bad})
+    return (
+        f"at this start {', '.join(names[:5])} {'is' if len(names) == 1 else 'are'} read by "
+        "too few stations to control their readings (r = 0), which the floors forbid"
+    )
+
+
+def _unit(plan: Plan, c: Check) -> float:
+    """The objective's unit in the NLP: the start's value of what it bounds or sums (um^2),
+    so that ``tau`` starts near 1 whatever the instruments."""
+    if plan.objective.kind == "mean":
+        return max((c.objective * 1000.0) ** 2, 1e-12)
+    if plan.objective.kind == "weighted_sum":
+        return max(c.objective * 1e6, 1e-12)
+    return max((float(np.nanmax(c.per_target)) * 1000.0) ** 2, 1e-12)
+
+
+def _tightened(plan: Plan, c: Check, on: np.ndarray, ext: FloatArray) -> FloatArray:
+    """Each reading's own-target limit divided by how much farther its worst shift goes."""
+    out = ext.copy()
+    net = c.solution.net
+    ti = net.target_index()
+    si = net.station_index()
+    for i, o in enumerate(net.observations):
+        if c.ext_ratio[i] > 1.0 and c.reliability.shift_mm[i] > plan.floors.external_mm * (
+            1 + CHECK_RTOL
+        ):  # type: ignore[operator]
+            slot = model.SLOTS * si[o.station] + {"hz": 0, "v": 1, "d": 2}[o.kind]
+            out[slot, ti[o.target]] = ext[slot, ti[o.target]] / (c.ext_ratio[i] * 1.01)
+    return out
+
+
+def finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None

@@ -1,0 +1,386 @@
+"""``network_design``: where a network's stations stand, chosen by multistart Ipopt under the
+lab's sight lines, the instruments' reach and Baarda's reliability floors.
+
+Plain data in and out, in the network study's units (mm, degrees, arc-seconds; the
+floors' MDBs in arc-seconds and mm, external reliability in mm).  The request is a planned
+network (:mod:`optim.networks.study`) whose stations carry where they may stand
+(``region``: a box ``min``/``max`` in plan, or a convex ``polygon``; ``z_range``; or
+``mount`` on another station), plus the objective and the floors.  The answer is the
+designed layout with the network's own pre-analysis of it, every sight line re-checked,
+what holds each station where it stands, what a tighter floor costs, and, with
+``trade_off``, the objective for K = 1 .. K stations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.network_design.explain import active_constraints, floor_costs
+from caldoe.optim.network_design.plan import (
+    DesignStation,
+    Floors,
+    Objective,
+    Plan,
+    Region,
+    polygon_region,
+)
+from caldoe.optim.network_design.sight import reasons as hidden_pairs
+from caldoe.optim.network_design.solve import Design, Run, check, design, network_at
+from caldoe.optim.networks import study as network_study
+from caldoe.optim.networks.reliability import SignificanceLevels
+from caldoe.optim.networks.simulation import monte_carlo
+from caldoe.optim.networks.visibility import segments_through_box, sight_of
+
+NAME = "network_design"
+TITLE = "Network design: where the stations stand, under sight lines and reliability floors"
+REFERENCE = "thesis ch. 5 (design of experiments); Baarda 1968; ISO 10360-10"
+
+_ARCSEC = math.pi / 648000.0
+
+
+def plan_from(request: Mapping[str, Any]) -> Plan:
+    """The request as a :class:`Plan`: the network's parts, each station's region, the
+    objective and the floors (internal units)."""
+    instruments = network_study.instruments_from(request)
+    specs = dict(request.get("instruments") or {})
+    given = list(request["stations"])
+    names = [s["name"] for s in given]
+    stations = []
+    for i, s in enumerate(given):
+        st = network_study.station_from(s, i, instruments)
+        if names.index(st.name) != i:
+            raise InvalidInput(f"stations.{i}.name", f"{st.name!r} is named twice")
+        stations.append(
+            DesignStation(
+                st, sight_of(specs[s["instrument"]]), _region(s, i), _mount(s, i, names, given)
+            )
+        )
+    objective = dict(request.get("objective") or {})
+    floors = dict(request.get("floors") or {})
+    arcsec = floors.get("mdb_arcsec")
+    return Plan(
+        tuple(stations),
+        network_study.targets_from(request),
+        tuple(network_study.normals_from(request)),
+        network_study.scale_bars_from(request),
+        network_study.datum_from(request),
+        network_study.boxes_from(request),
+        Objective(
+            objective.get("kind", "worst_axis"),
+            tuple(float(v) for v in objective.get("direction") or (0.0, 0.0, 1.0)),  # type: ignore[arg-type]
+            tuple(float(v) for v in objective.get("weights") or (1.0, 1.0, 1.0)),  # type: ignore[arg-type]
+        ),
+        Floors(
+            float(floors.get("r_min") or 0.0),
+            None if arcsec is None else float(arcsec) * _ARCSEC,
+            None if floors.get("mdb_mm") is None else float(floors["mdb_mm"]),
+            None if floors.get("external_mm") is None else float(floors["external_mm"]),
+        ),
+        SignificanceLevels(float(request.get("alpha0", 0.001)), float(request.get("beta", 0.80))),
+        math.radians(float(request.get("min_intersection_deg") or 0.0)),
+    )
+
+
+def _region(s: Mapping[str, Any], i: int) -> Region | None:
+    spec = s.get("region")
+    if spec is None or s.get("mount") is not None:
+        return None
+    z = s.get("z_range")
+    zr = (float(s["Z"]), float(s["Z"])) if z is None else (float(z[0]), float(z[1]))
+    if zr[0] > zr[1]:
+        raise InvalidInput(f"stations.{i}.z_range", "must be [lowest, highest]")
+    if spec.get("polygon") is not None:
+        return polygon_region(
+            [(float(a), float(b)) for a, b in spec["polygon"]], zr, f"stations.{i}.region.polygon"
+        )
+    lo, hi = spec.get("min"), spec.get("max")
+    if lo is None or hi is None:
+        raise InvalidInput(f"stations.{i}.region", "give min and max (x, y), or a polygon")
+    if not (float(lo[0]) <= float(hi[0]) and float(lo[1]) <= float(hi[1])):
+        raise InvalidInput(f"stations.{i}.region.max", "must not be below min in x or y")
+    return Region((float(lo[0]), float(lo[1]), zr[0]), (float(hi[0]), float(hi[1]), zr[1]))
+
+
+def _mount(
+    s: Mapping[str, Any], i: int, names: list[str], given: list[Mapping[str, Any]]
+) -> tuple[int, tuple[float, float, float]] | None:
+    spec = s.get("mount")
+    if spec is None:
+        return None
+    base = spec.get("station")
+    if base not in names[:i]:
+        raise InvalidInput(f"stations.{i}.mount.station", "must name a station listed before it")
+    b = names.index(base)
+    if given[b].get("mount") is not None:
+        raise InvalidInput(f"stations.{i}.mount.station", "must not ride on another itself")
+    offset = spec.get("offset")
+    if offset is None:  # where the two stand in the request
+        offset = [float(s[a]) - float(given[b][a]) for a in "XYZ"]
+    return b, (float(offset[0]), float(offset[1]), float(offset[2]))
+
+
+def _settings(request: Mapping[str, Any]) -> dict[str, Any]:
+    return {"starts": int(request.get("starts", 8)), "seed": int(request.get("seed", 0))}
+
+
+def run(request: Mapping[str, Any]) -> dict[str, Any]:
+    plan = plan_from(request)
+    budget.admit(
+        "targets",
+        len(plan.stations) * len(plan.targets) * 3 * (4 * len(plan.stations) + 12),
+        "network design rows",
+    )
+    settings = _settings(request)
+    initial = _initial(plan)
+    table: list[dict[str, Any]] = []
+    if request.get("trade_off"):
+        for k in range(1, len(plan.stations)):
+            if budget.expired():
+                break
+            table.append(_row(k, _design_or_none(plan.first(k), settings), table))
+    result = design(plan, settings)
+    if request.get("trade_off"):
+        table.append(_row(len(plan.stations), result, table))
+    out = _answer(plan, result, initial, request)
+    out["trade_off"] = table
+    if request.get("trade_off") and len(table) < len(plan.stations):
+        out["warnings"].append(
+            f"the time limit stopped the trade-off after K = {len(table) - 1} of "
+            f"{len(plan.stations)} stations"
+        )
+    return out
+
+
+def _design_or_none(plan: Plan, settings: dict[str, Any]) -> Design | str:
+    try:
+        return design(plan, settings)
+    except InvalidInput as exc:  # too few stations to fix the datum, say
+        return f"{exc.field}: {exc.rule}"
+
+
+def _initial(plan: Plan) -> dict[str, Any] | None:
+    """The request's own layout, pre-analysed (``None`` when it cannot be)."""
+    from caldoe.optim.network_design.plan import placement
+    from caldoe.optim.network_design.sight import visible
+
+    pm = placement(plan)
+    pos0 = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
+    pos = pm.positions(np.clip(pm.variables(pos0), pm.lower, pm.upper))
+    try:
+        c = check(plan, pos, visible(plan, pos))
+    except InvalidInput as exc:
+        return {"objective": None, "message": exc.rule, "positions": pos.tolist()}
+    return {
+        "objective": c.objective,
+        "floors_hold": not c.violations,
+        "message": "; ".join(c.violations[:3]),
+        "positions": pos.tolist(),
+    }
+
+
+def _row(k: int, result: Design | str, done: list[dict[str, Any]]) -> dict[str, Any]:
+    if isinstance(result, str) or result.best is None:
+        why = result if isinstance(result, str) else _failure(result)
+        return {
+            "K": k,
+            "status": "infeasible",
+            "objective": None,
+            "worst_mdb_arcsec": None,
+            "worst_mdb_mm": None,
+            "smallest_r": None,
+            "buys": None,
+            "message": why,
+        }
+    best = result.best
+    summary = _floors_summary(best)
+    before = next((r["objective"] for r in reversed(done) if r["objective"] is not None), None)
+    return {
+        "K": k,
+        "status": "optimal",
+        "objective": best.objective,
+        "worst_mdb_arcsec": summary["worst_mdb_arcsec"],
+        "worst_mdb_mm": summary["worst_mdb_mm"],
+        "smallest_r": summary["smallest_r"],
+        "buys": None if before is None else before - best.objective,  # type: ignore[operator]
+        "message": "",
+    }
+
+
+def _failure(result: Design) -> str:
+    msgs = sorted({r.message for r in result.runs if r.message})
+    return (
+        f"no start met every constraint ({len(result.runs)} starts): " + "; ".join(msgs[:3])
+        if msgs
+        else f"no start met every constraint ({len(result.runs)} starts)"
+    )
+
+
+def _floors_summary(best: Run) -> dict[str, Any]:
+    c = best.check
+    assert c is not None
+    sol, rel = c.solution, c.reliability
+    kinds = [o.kind for o in sol.net.observations] + ["d"] * len(sol.net.scale_bars)
+    n = len(kinds)
+    angle = np.array([k != "d" for k in kinds])
+    mdb = rel.mdb[:n]
+    finite = np.isfinite(mdb)
+    return {
+        "smallest_r": float(rel.redundancy[:n].min()) if n else None,
+        "worst_mdb_arcsec": float(mdb[angle & finite].max() / _ARCSEC)
+        if np.any(angle & finite)
+        else None,
+        "worst_mdb_mm": float(mdb[~angle & finite].max()) if np.any(~angle & finite) else None,
+        "worst_external_mm": float(rel.shift_mm[:n].max()) if n else None,
+        "uncontrolled": int(np.sum(~finite)),
+        "holds": not c.violations,
+        "violations": c.violations,
+    }
+
+
+def _answer(
+    plan: Plan, result: Design, initial: dict[str, Any] | None, request: Mapping[str, Any]
+) -> dict[str, Any]:
+    unit = "mm^2" if plan.objective.kind == "weighted_sum" else "mm"
+    runs = [
+        {
+            "start": r.start,
+            "status": r.status,
+            "objective": r.objective,
+            "rounds": r.rounds,
+            "iterations": r.iterations,
+            "time_s": r.time_s,
+            "message": r.message,
+        }
+        for r in result.runs
+    ]
+    out: dict[str, Any] = {
+        "study": NAME,
+        "objective": {"kind": plan.objective.kind, "value": None, "unit": unit},
+        "initial": initial,
+        "runs": runs,
+        "stopped_early": result.stopped_early,
+        "warnings": [],
+    }
+    if result.stopped_early:
+        out["warnings"].append(
+            f"the time limit stopped the multistart after {len(result.runs)} starts"
+        )
+    best = result.best
+    if best is None:
+        out |= {
+            "status": "infeasible",
+            "message": _failure(result),
+            "stations": [],
+            "network": None,
+            "hidden": [],
+            "floors": None,
+            "active": [],
+            "floor_costs": [],
+            "sight_lines_clear": None,
+        }
+        return out
+    assert best.positions is not None and best.check is not None
+    out["status"] = "optimal"
+    out["objective"]["value"] = best.objective
+    gain = ""
+    if initial and initial.get("objective"):
+        out["improvement"] = initial["objective"] / best.objective if best.objective else None
+        gain = (
+            f" ({initial['objective'] / best.objective:.2f} times better than the request's layout)"
+        )
+    out["message"] = (
+        f"{plan.objective.kind.replace('_', ' ')} {_fmt(best.objective, unit)}{gain}, "
+        f"best of {len(result.runs)} starts"
+    )
+    out["stations"] = [
+        {
+            "name": ds.station.name,
+            "X": float(best.positions[k, 0]),
+            "Y": float(best.positions[k, 1]),
+            "Z": float(best.positions[k, 2]),
+            "initial": None if initial is None else dict(zip("XYZ", initial["positions"][k])),
+            "moves": bool(np.any(result.placement.M[3 * k : 3 * k + 3])),
+        }
+        for k, ds in enumerate(plan.stations)
+    ]
+    coverage = float(request.get("coverage", 0.95))
+    sol, rel = best.check.solution, best.check.reliability
+    net = network_study.answer(
+        sol,
+        rel,
+        plan.levels,
+        "pre_analysis",
+        [],
+        list(range(len(sol.net.observations))),
+        [],
+        coverage,
+    )
+    out["network"] = net
+    out["hidden"] = hidden_pairs(plan, best.positions)
+    out["sight_lines_clear"] = sight_lines_clear(plan, best.positions, best.on)
+    out["floors"] = _floors_summary(best)
+    out["active"] = active_constraints(result, best)
+    if request.get("floor_costs", True) and plan.floors.any:
+        out["floor_costs"] = floor_costs(result, best, _settings(request))
+    else:
+        out["floor_costs"] = []
+    spec = request.get("monte_carlo")
+    if spec:
+        out["monte_carlo"] = _monte_carlo(
+            plan, best, int(spec.get("samples", 500)), int(spec.get("seed", 0))
+        )
+    return out
+
+
+def sight_lines_clear(plan: Plan, positions: np.ndarray, on: np.ndarray | None) -> bool:
+    """Every pair the design reads, tested against every box once more (the slab test)."""
+    if on is None:
+        return True
+    for k in range(len(plan.stations)):
+        idx = np.flatnonzero(on[k])
+        if not idx.size:
+            continue
+        starts = np.repeat(positions[k][None, :], idx.size, axis=0)
+        for box in plan.boxes:
+            if np.any(segments_through_box(starts, plan.points[idx], box)):
+                return False
+    return True
+
+
+def _monte_carlo(plan: Plan, best: Run, samples: int, seed: int) -> dict[str, Any]:
+    """The designed network measured ``samples`` times, each adjusted in full: the worst
+    target's spread against its predicted sigma."""
+    assert best.positions is not None and best.on is not None and best.check is not None
+    net = network_at(plan, best.positions, best.on)
+    budget.admit(
+        "monte_carlo.samples",
+        samples * (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
+        "adjusted Monte Carlo samples",
+    )
+    mc = monte_carlo(net, samples, seed)
+    per = best.check.per_target
+    worst = int(np.nanargmax(per))
+    sample = float(np.sqrt(np.sum(mc.sigma_mm[worst] ** 2)))
+    predicted = float(np.sqrt(np.sum(mc.predicted_mm[worst] ** 2)))
+    return {
+        "samples": mc.samples,
+        "planned": mc.planned,
+        "seed": seed,
+        "stopped_early": mc.stopped_early,
+        "worst_target": plan.targets[worst].name,
+        "sigma_position_mm": sample,
+        "predicted_mm": predicted,
+        "ratio": sample / predicted if predicted > 0 else None,
+    }
+
+
+def _fmt(value: float, unit: str) -> str:
+    if unit == "mm":
+        return f"{value * 1000:.1f} um"
+    return f"{value:.4g} mm^2"
