@@ -59,6 +59,7 @@ class DesignNLP:
     epigraph: bool
     unknown_targets: np.ndarray  # target index of each column block of cov
     labels: list[tuple[Any, ...]]  # what each row of g is (:func:`row_labels`)
+    polish: ca.Function  # the same NLP warm-started to the full tolerance
 
     @property
     def n_x(self) -> int:
@@ -249,13 +250,25 @@ def build(
         "ipopt.max_wall_time": float(settings.get("wall_s", 60.0)),
     }
     opts.update(settings.get("ipopt", {}))
-    solver = ca.nlpsol("network_design", "ipopt", {"x": z, "p": p, "f": f, "g": g}, opts)
+    problem = {"x": z, "p": p, "f": f, "g": g}
+    solver = ca.nlpsol("network_design", "ipopt", problem, opts)
+    # the polish: warm from an optimum and its multipliers, to the full tolerance
+    warm = dict(opts) | {
+        "ipopt.tol": 1e-10,
+        "ipopt.acceptable_iter": 0,
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.warm_start_bound_push": 1e-9,
+        "ipopt.warm_start_mult_bound_push": 1e-9,
+        "ipopt.mu_init": 1e-7,
+        "ipopt.max_iter": 100,
+    }
+    polish = ca.nlpsol("network_design_polish", "ipopt", problem, warm)
     evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
     labels = row_labels(st, consts, bars[2], with_n, without, unknown_targets, n_los)
     if len(labels) != int(g.shape[0]):  # the labels mirror the rows' construction
         raise AssertionError(f"{len(labels)} labels for {g.shape[0]} rows")
     return DesignNLP(
-        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels
+        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels, polish
     )
 
 
@@ -341,27 +354,40 @@ class Outcome:
     time_s: float
 
 
-def run(nlp: DesignNLP, z0: FloatArray, p: FloatArray) -> Outcome:
-    """One Ipopt solve from ``z0``; CasADi's own failure is an outcome, not a crash."""
+def run(nlp: DesignNLP, z0: FloatArray, p: FloatArray, warm: Outcome | None = None) -> Outcome:
+    """One Ipopt solve from ``z0`` (``warm``: the polish, from that outcome's point and
+    multipliers); CasADi's own failure is an outcome, not a crash."""
     t0 = time.perf_counter()
     lbx = np.concatenate([nlp.placement.lower, [1e-12] if nlp.epigraph else []])
     ubx = np.concatenate([nlp.placement.upper, [np.inf] if nlp.epigraph else []])
-    n_g = int(nlp.solver.size1_out("g"))
+    solver = nlp.solver if warm is None else nlp.polish
+    n_g = int(solver.size1_out("g"))
+    args: dict[str, Any] = {
+        "x0": z0,
+        "p": p,
+        "lbx": lbx,
+        "ubx": ubx,
+        "lbg": np.zeros(n_g),
+        "ubg": np.full(n_g, np.inf),
+    }
+    if warm is not None:
+        args |= {"x0": warm.z, "lam_g0": warm.lam_g, "lam_x0": warm.lam_x}
     try:
-        r = nlp.solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=np.zeros(n_g), ubg=np.full(n_g, np.inf))
+        r = solver(**args)
     except RuntimeError as exc:
+        zeros = np.zeros(n_g)
         return Outcome(
             Status.ERROR,
             str(exc)[:200],
             z0,
             np.nan,
-            np.zeros(n_g),
-            np.zeros(n_g),
+            zeros,
+            zeros,
             np.zeros(z0.size),
             0,
             time.perf_counter() - t0,
         )
-    stats = nlp.solver.stats()
+    stats = solver.stats()
     return Outcome(
         from_ipopt(str(stats.get("return_status", ""))),
         str(stats.get("return_status", "")),

@@ -3,15 +3,11 @@ them clear while the stations move.
 
 Visibility is discrete, so the NLP does not decide it.  Each start fixes the pairs it reads
 (every pair its layout can see: :func:`visible`), and keeps each of them clear of every
-obstacle by one linear row: a plane that separates the sight line from the box.  Two
-convex sets are disjoint exactly when such a plane exists; for a segment and an
-axis-aligned box one is found among six axes (the separating-axis theorem): the box's
-three face normals and the cross products of the segment with them.  The plane is put on
-the box's face along its axis and the station kept on the target's side,
-``n . S <= c``; the target sits on that side too, so the whole segment does.  Of the axes
-that separate, the one leaving the station the widest margin is taken.  The rows are a
-conservative inner approximation: a station stopped by one is re-checked at the optimum,
-and the next round starts from there with the pairs that layout sees.
+obstacle by one linear row ``n . S <= c``: a facet of the box's shadow seen from the
+target (:func:`separating_plane`), the one the station stands furthest beyond.  The rows
+are an inner approximation of the clear region (a union of half-spaces, of which a start
+keeps one): the optimum is re-checked, and the next round starts from there with the
+pairs and the planes that layout has.
 """
 
 from __future__ import annotations
@@ -61,47 +57,94 @@ class Plane:
     c: float
 
 
-def separating_plane(s: FloatArray, p: FloatArray, box: Box) -> tuple[FloatArray, float] | None:
-    """The plane ``n . x <= c`` holding the segment ``[s, p]`` with the box beyond it
-    (touching it), of the six separating axes the one with the widest margin at ``s``;
-    ``None`` when none separates (the segment meets the box)."""
+def separating_plane(
+    s: FloatArray, p: FloatArray, box: Box, avoid: FloatArray | None = None
+) -> tuple[FloatArray, float] | None:
+    """The half-space ``n . x <= c`` that keeps a station at ``s`` seeing the target at ``p``
+    past ``box``, of the widest margin at ``s``; ``None`` when the box blocks the line.
+
+    The blocked stations form a convex set, the box's *shadow* seen from the target (every
+    point whose segment to ``p`` meets the box).  Its facets are the box's faces that face
+    the target and the planes through the target tangent to the box along an edge (the
+    silhouette); the shadow is the intersection of the half-spaces on the box's side of
+    them, so a station outside it lies beyond one of them, and the plane it lies beyond
+    keeps the segment clear (the target lies on or behind it as well).  Those planes are
+    the shadow's own boundary, so a station stopped by one is stopped by the obstacle
+    itself, not by an approximation of it.  ``avoid``: a normal not to take again (the
+    plane a station stands on at an edge of the shadow, where another facet lets it on)."""
     lo, hi = np.asarray(box.lower), np.asarray(box.upper)
     corners = np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    e = np.eye(3)
-    d = p - s
-    axes = [e[i] for i in range(3)] + [np.cross(d, e[i]) for i in range(3)]
     best: tuple[FloatArray, float] | None = None
-    best_margin = -np.inf
-    for a in axes:
-        norm = float(np.linalg.norm(a))
-        if norm < 1e-12:
-            continue
-        for n in (a / norm, -a / norm):
-            c = float((corners @ n).min())  # the box lies in n . x >= c
-            seg = max(float(n @ s), float(n @ p))
-            if seg < c:
+    best_margin = 0.0 if avoid is None else -1e-6 * float(np.linalg.norm(hi - lo))
+
+    def other(n: FloatArray) -> bool:
+        return avoid is None or float(n @ avoid) < 1.0 - 1e-9
+
+    e = np.eye(3)
+    for i in range(3):  # the faces the target sees: both ends beyond one
+        for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
+            if n @ p <= c:
                 margin = c - float(n @ s)
-                if margin > best_margin:
-                    best, best_margin = (n, c), margin
+                if margin > best_margin and other(n):
+                    best, best_margin = (n, float(c)), margin
+    size = float(np.linalg.norm(hi - lo))
+    for a, b in _edges(corners):  # the silhouette: planes through the target and an edge
+        n = np.cross(b - a, a - p)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12 * size * size:
+            continue
+        n = n / norm
+        c = float(n @ p)
+        side = corners @ n - c
+        if np.all(side >= -1e-9 * size):
+            pass  # the box beyond: keep n . x <= c
+        elif np.all(side <= 1e-9 * size):
+            n, c = -n, -c
+        else:
+            continue  # the plane cuts the box: not tangent
+        margin = c - float(n @ s)
+        if margin > best_margin and other(n):
+            best, best_margin = (n, c), margin
     return best
 
 
+def _edges(corners: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+    """The box's twelve edges (corners indexed by their x, y, z bits)."""
+    out = []
+    for i in range(8):
+        for bit in (1, 2, 4):
+            if not i & bit:
+                out.append((corners[i], corners[i | bit]))
+    return out
+
+
 def planes(
-    plan: Plan, positions: FloatArray, on: np.ndarray, moving: set[int], margin_mm: float
+    plan: Plan,
+    positions: FloatArray,
+    on: np.ndarray,
+    moving: set[int],
+    margin_mm: float,
+    switch: dict[tuple[int, int, int], FloatArray] | None = None,
 ) -> list[Plane]:
     """A separating plane, ``margin_mm`` inside, for every pair read by a moving station
-    and every box; a box the whole region stays clear of needs none."""
+    and every box; a box the whole region stays clear of needs none.  ``switch`` names
+    planes (station, target, box -> normal) that held a station at an edge of the shadow:
+    another facet through that edge is taken instead where the station stands on one."""
     out = []
     pts = plan.points
+    switch = switch or {}
     for k in sorted(moving):
         region = plan.stations[k].region
         for t in np.flatnonzero(on[k]):
             for b, box in enumerate(plan.boxes):
                 if _inside(pts[t], box):
                     continue  # the target's own box (an SMR on the robot) does not block it
-                found = separating_plane(positions[k], pts[t], box)
+                found = None
+                if (k, int(t), b) in switch:
+                    found = separating_plane(positions[k], pts[t], box, switch[(k, int(t), b)])
+                found = found or separating_plane(positions[k], pts[t], box)
                 if found is None:
                     continue  # not visible: visible() would not have set on[k, t]
                 n, c = found

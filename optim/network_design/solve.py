@@ -41,8 +41,9 @@ from caldoe.optim.networks.reliability import UNCONTROLLED, Reliability, reliabi
 
 #: Rounds of one start (re-solved when the optimum sees new pairs or a floor needs a cut).
 ROUNDS = 4
-#: How far inside its separating plane a sight line is kept, mm.
-SIGHT_MARGIN_MM = 1.0
+#: How far inside its separating plane a station is kept, mm: round-off only (the re-check
+#: must agree); a beam that needs clearance is given by boxes grown by it.
+SIGHT_MARGIN_MM = 1e-3
 #: Relative slack of the re-check (the solver's constraint tolerance is 1e-7).
 CHECK_RTOL = 1e-5
 
@@ -323,7 +324,43 @@ def design(
             progress(i + 1, len(todo))
     ok = [r for r in runs if r.status in ("optimal", "acceptable") and r.objective is not None]
     best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
+    if best is not None and not budget.expired():
+        best = _polished(plan, pm, problem, best)
     return Design(plan, pm, problem, runs, best, stopped)
+
+
+def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> Run:
+    """The best start's last solve carried on to the full tolerance from its own point and
+    multipliers (the multistart's solves stop at Ipopt's acceptable level), kept when the
+    re-check holds and it is no worse."""
+    assert best.outcome is not None and best.parameters is not None and best.on is not None
+    out = nlp.run(problem, best.outcome.z, best.parameters, warm=best.outcome)
+    if not out.status.solved:
+        return best
+    pos = pm.positions(out.z[: pm.M.shape[1]])
+    if np.any(best.on & ~visible(plan, pos)):
+        return best
+    try:
+        result = check(plan, pos, best.on)
+    except InvalidInput:
+        return best
+    if result.violations or result.objective > best.objective:  # type: ignore[operator]
+        return best
+    return Run(
+        best.start,
+        str(out.status),
+        result.objective,
+        pos,
+        best.on,
+        best.rounds,
+        best.iterations + out.iterations,
+        best.time_s + out.time_s,
+        "",
+        result,
+        out,
+        best.parameters,
+        best.planes,
+    )
 
 
 def _start(
@@ -334,6 +371,7 @@ def _start(
     ext_limit = plan.floors.external_mm if plan.floors.external_mm is not None else 1.0
     ext = np.full((model.SLOTS * k, n_t), ext_limit)
     x = x0.copy()
+    switch: dict[tuple[int, int, int], FloatArray] = {}
     run = Run(i, "infeasible", None, None, None)
     accepted: Run | None = None
     iterations = 0
@@ -350,7 +388,7 @@ def _start(
         if stuck:
             run.message = stuck
             break
-        cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM)
+        cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM, switch)
         unit = _unit(plan, start_check)
         p = problem.parameters(on, ext, cuts, unit)
         z0 = np.concatenate([x, [1.05]]) if problem.epigraph else x
@@ -394,6 +432,9 @@ def _start(
         if result.violations and plan.floors.external_mm is not None:
             ext = _tightened(plan, result, kept, ext)
             continue
+        switch = _binding_planes(problem, out, cuts)
+        if switch and not result.violations:
+            continue  # held at an edge of a shadow: try the facet on its other side
         if not more or result.violations:
             if result.violations and accepted is None:
                 run = candidate
@@ -404,6 +445,22 @@ def _start(
         run.iterations = iterations
     run.time_s = time.perf_counter() - t0
     return run
+
+
+def _binding_planes(
+    problem: nlp.DesignNLP, out: nlp.Outcome, cuts: list[Any]
+) -> dict[tuple[int, int, int], FloatArray]:
+    """The sight-line planes that bind at ``out`` (a multiplier above 1e-4 of the largest),
+    by (station, target, box)."""
+    lam = np.abs(out.lam_g[problem.groups.los])
+    if not lam.size or lam.max() <= 0:
+        return {}
+    big = max(float(np.abs(out.lam_g).max()), 1e-300)
+    return {
+        (pl.station, pl.target, pl.box): pl.n
+        for pl, w in zip(cuts, lam[: len(cuts)], strict=False)
+        if w > 1e-4 * big
+    }
 
 
 def _uncontrolled(plan: Plan, c: Check) -> str:

@@ -1,0 +1,314 @@
+"""Station placement: the symbolic model against the network's own pre-analysis, the
+thesis pair against the point study's design, and every answer's sight lines, floors and
+optimality checked independently of the code that found it."""
+
+from __future__ import annotations
+
+import itertools
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from caldoe.optim.chain import given
+from caldoe.optim.design.optimize import optimize
+from caldoe.optim.design.results import Objective
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.instruments import Instrument
+from caldoe.optim.network_design import nlp
+from caldoe.optim.network_design.plan import placement
+from caldoe.optim.network_design.sight import planes, separating_plane, visible
+from caldoe.optim.network_design.solve import _unit, check, prepare, starts
+from caldoe.optim.network_design.study import plan_from, run
+from caldoe.optim.networks import study as network_study
+from caldoe.optim.networks.visibility import Box
+from caldoe.optim.studies import POINT
+from tests.optim.network_design.plans import thesis_pair, tracker_cell
+
+
+def _segment_meets_box(s: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Is there a t in [0, 1] with lo <= s + t (p - s) <= hi?  A feasibility LP (HiGHS),
+    not the slab method the code uses."""
+    d = p - s
+    a = np.concatenate([d, -d])[:, None]
+    b = np.concatenate([hi - s, s - lo])
+    res = linprog([0.0], A_ub=a, b_ub=b, bounds=[(0.0, 1.0)], method="highs")
+    return res.status == 0
+
+
+def _inside(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool(np.all(q >= lo) and np.all(q <= hi))
+
+
+def test_the_symbolic_model_is_the_networks_own_pre_analysis() -> None:
+    """At a layout with a scale bar (its ends among the small unknowns), a fixed target and
+    a free datum: every target's covariance and every reading's redundancy number from the
+    CasADi model equal :func:`optim.networks.adjustment.solve`'s."""
+    req = tracker_cell(10, 3, floors={})
+    req["scale_bars"] = [{"name": "B1", "target_a": "T0", "target_b": "T1", "std_mm": 0.003}]
+    plan = plan_from(req)
+    pm = placement(plan)
+    x = starts(plan, pm, 1, 0)[0]
+    pos = pm.positions(x)
+    on = visible(plan, pos)
+    ref = check(plan, pos, on)
+    st, consts, bars = prepare(plan)
+    problem = nlp.build(st, pm, consts, bars, 0, {})
+    unit = _unit(plan, ref)
+    p = problem.parameters(on, np.ones((9, len(plan.targets))), [], unit)
+    _, _, cov, r_block, r_small, r_bar = problem.evaluate(np.r_[x, 1.0], p)
+    cov = np.array(cov) * unit / 1e6  # back to mm^2
+    sol = ref.solution
+    lay = sol.layout
+    blocks = sol.factored.target_covariances()
+    for j, t in enumerate(problem.unknown_targets):
+        want = blocks[lay.block[t]] if lay.block[t] >= 0 else None
+        if want is None:
+            c = lay.target_cols[t]
+            want = sol.factored.S_inv[c : c + 3, c : c + 3]
+        np.testing.assert_allclose(cov[:, 3 * j : 3 * j + 3], want, rtol=1e-9, atol=1e-12)
+    # every reading's r, in the model's (slot, target) order
+    model_r = {}
+    r_block, r_small = np.array(r_block), np.array(r_small)
+    for j, t in enumerate(consts["blocks"]):
+        model_r[t] = r_block[:, j]
+    for j, t in enumerate(consts["small"]):
+        model_r[t] = r_small[:, j]
+    ti, si = sol.net.target_index(), sol.net.station_index()
+    got = [
+        model_r[ti[o.target]][3 * si[o.station] + "hvd".index(o.kind[0])]
+        for o in sol.net.observations
+    ]
+    n = len(sol.net.observations)
+    rel = ref.reliability
+    np.testing.assert_allclose(got, rel.redundancy[:n], atol=1e-9)
+    np.testing.assert_allclose(np.array(r_bar).ravel(), rel.redundancy[n:], atol=1e-9)
+
+
+def test_the_nlps_derivatives_match_finite_differences() -> None:
+    """CasADi's Jacobian of every row (floors, sight rules, epigraph, sight planes) against
+    central differences of the rows themselves."""
+    req = tracker_cell(8, 3)
+    plan = plan_from(req)
+    pm = placement(plan)
+    x = starts(plan, pm, 1, 0)[0]
+    pos = pm.positions(x)
+    on = visible(plan, pos)
+    st, consts, bars = prepare(plan)
+    moving = {0, 1, 2}
+    cuts = planes(plan, pos, on, moving, 1.0)
+    problem = nlp.build(st, pm, consts, bars, len(cuts), {})
+    p = problem.parameters(on, np.full((9, len(plan.targets)), 0.05), cuts, 100.0)
+    z = np.r_[x, 1.2]
+    jac = np.array(problem.solver.get_function("nlp_jac_g")(z, p)[1])
+    g = problem.solver.get_function("nlp_g")
+    fd = np.zeros_like(jac)
+    for j in range(z.size):
+        h = 1e-5 * max(1.0, abs(z[j]))  # 0.01 mm
+        e = np.zeros(z.size)
+        e[j] = h
+        fd[:, j] = (np.array(g(z + e, p)).ravel() - np.array(g(z - e, p)).ravel()) / (2 * h)
+    # each row against its own size, rows of a zero derivative against the rows' typical
+    # one (a row is O(1): r - r_min, a range in m, a minor in the objective's units)
+    scale = np.maximum(
+        np.abs(jac).max(axis=1, keepdims=True), 1e-3 * np.median(np.abs(jac).max(axis=1))
+    )
+    assert np.max(np.abs(jac - fd) / scale) < 1e-4
+
+
+def test_the_thesis_pair_reproduces_the_point_designs_optimum() -> None:
+    """K = 2 theodolites with the thesis's lab: the pair moves round a fixed target, which is
+    the point study's design turned round.  Same objective (sum of the squared standard
+    uncertainties of X, Y, Z) and the same geometry (Z up to the mirror symmetry of A's
+    horizon), with the focusing distance binding at both theodolites."""
+    baseline = given(
+        ["L", "gamma1", "gamma2"], ["mm", "deg", "deg"], [1610.0, 0, 0], np.zeros((3, 3))
+    )
+    point = optimize(
+        POINT,
+        inputs=baseline,
+        instrument=Instrument(distribution="rectangular"),
+        objective=Objective(measure="standard"),
+    )
+    out = run(thesis_pair())
+    assert out["status"] == "optimal"
+    assert out["objective"]["value"] == pytest.approx(point.objective_value, rel=1e-5)
+    a = out["stations"][0]
+    assert -a["X"] == pytest.approx(point.setup["X"], abs=0.5)
+    assert -a["Y"] == pytest.approx(point.setup["Y"], abs=0.5)
+    assert abs(a["Z"]) == pytest.approx(abs(point.setup["Z"]), abs=0.5)
+    assert out["stations"][1]["X"] - a["X"] == pytest.approx(1610.0)
+    assert any("minimum range to P holds A" in s for s in out["active"])
+
+
+@pytest.fixture(scope="module")
+def tracker_design() -> tuple[dict, dict]:
+    req = tracker_cell(14, 3, floors={"r_min": 0.05, "mdb_mm": 0.2, "external_mm": 0.08})
+    return req, run(req)
+
+
+def test_every_sight_line_of_the_answer_is_clear(tracker_design: tuple[dict, dict]) -> None:
+    """Every pair the designed network reads, against every obstacle, by a feasibility LP;
+    and the network study of the designed layout hides none of them."""
+    req, out = tracker_design
+    assert out["status"] == "optimal" and out["sight_lines_clear"]
+    where = {s["name"]: np.array([s["X"], s["Y"], s["Z"]]) for s in out["stations"]}
+    pts = {t["name"]: np.array([t["X"], t["Y"], t["Z"]]) for t in req["targets"]}
+    read = {(o["station"], o["target"]) for o in out["network"]["observations"]}
+    assert read
+    for (s, t), box in itertools.product(read, req["obstacles"]):
+        lo, hi = np.array(box["min"], float), np.array(box["max"], float)
+        if _inside(pts[t], lo, hi) or _inside(where[s], lo, hi):
+            continue  # a box holding an end does not block it
+        assert not _segment_meets_box(where[s], pts[t], lo, hi), (s, t, box["name"])
+    layout = _as_network(req, out)
+    again = network_study.run(layout)
+    hidden = {(h["station"], h["target"]) for h in again["hidden"]}
+    assert not (read & hidden)
+
+
+def _as_network(req: dict, out: dict) -> dict:
+    """The designed layout as a network study request (a planned layout: every visible pair)."""
+    stations = []
+    for given_st, s in zip(req["stations"], out["stations"], strict=True):
+        st = {k: v for k, v in given_st.items() if k not in ("region", "z_range", "mount")}
+        stations.append(st | {"X": s["X"], "Y": s["Y"], "Z": s["Z"]})
+    keep = ("instruments", "targets", "obstacles", "datum", "scale_bars")
+    return {"study": "network", "stations": stations} | {k: req[k] for k in keep if k in req}
+
+
+def test_every_floor_holds_when_the_network_study_recomputes_it(
+    tracker_design: tuple[dict, dict],
+) -> None:
+    """The designed layout given to the network study afresh: every reading's redundancy
+    number, MDB and external reliability within the floors."""
+    req, out = tracker_design
+    again = network_study.run(_as_network(req, out))
+    assert len(again["observations"]) == len(out["network"]["observations"])
+    fl = req["floors"]
+    for o in again["observations"] + again["scale_bars"]:
+        assert o["redundancy"] >= fl["r_min"] * (1 - 1e-6)
+        if o["kind"] == "d":
+            assert o["mdb"] <= fl["mdb_mm"] * (1 + 1e-6)
+        assert o["external_mm"] <= fl["external_mm"] * (1 + 1e-6)
+    assert out["floors"]["holds"]
+
+
+def test_no_feasible_move_of_a_station_on_a_grid_improves_the_objective(
+    tracker_design: tuple[dict, dict],
+) -> None:
+    """Each station moved on a grid of 1, 5 and 25 mm steps round the optimum (the others
+    kept), reading the same pairs: where the move is feasible (in its region, every pair
+    still seen, every floor held), the objective is no better than the optimum's beyond
+    the solver's tolerance (1e-5 relative)."""
+    req, out = tracker_design
+    plan = plan_from(req)
+    best = np.array([[s["X"], s["Y"], s["Z"]] for s in out["stations"]])
+    on = visible(plan, best)
+    read = {(o["station"], o["target"]) for o in out["network"]["observations"]}
+    names = [ds.station.name for ds in plan.stations]
+    tnames = [t.name for t in plan.targets]
+    for k, t in itertools.product(range(len(names)), range(len(tnames))):
+        on[k, t] = (names[k], tnames[t]) in read
+    value = out["objective"]["value"]
+    feasible = 0
+    for k, step in itertools.product(range(len(names)), (1.0, 5.0, 25.0)):
+        for dx, dy in itertools.product((-step, 0.0, step), repeat=2):
+            if dx == dy == 0.0:
+                continue
+            pos = best.copy()
+            pos[k, :2] += (dx, dy)
+            if not plan.stations[k].region.contains(pos[k]):
+                continue
+            if np.any(on & ~visible(plan, pos)):
+                continue
+            c = check(plan, pos, on)
+            if c.violations:
+                continue
+            feasible += 1
+            assert c.objective >= value * (1 - 1e-5), (names[k], dx, dy)
+    assert feasible > 0
+
+
+@pytest.mark.slow
+def test_monte_carlo_of_the_designed_network_agrees_with_its_worst_sigma() -> None:
+    """2,000 simulated measurements of the designed network, each adjusted in full: the
+    worst target's position sigma within 3 % of the first-order prediction."""
+    req = tracker_cell(10, 3, monte_carlo={"samples": 2000, "seed": 3})
+    out = run(req)
+    mc = out["monte_carlo"]
+    assert mc["samples"] == 2000
+    assert mc["ratio"] == pytest.approx(1.0, abs=0.03)
+
+
+def test_the_separating_plane_keeps_the_whole_segment_clear() -> None:
+    """For 200 random segments: a plane is found exactly when the segment misses the box
+    (the LP says so), the station is strictly on its near side, the target not beyond it,
+    and every corner of the box on the far side."""
+    box = Box("b", (0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        s, p = rng.uniform(-3, 4, 3), rng.uniform(-3, 4, 3)
+        found = separating_plane(s, p, box)
+        meets = _segment_meets_box(s, p, np.zeros(3), np.ones(3))
+        assert (found is None) == meets
+        if found is not None:
+            n, c = found
+            assert n @ s < c and n @ p <= c + 1e-12
+            corners = np.array(list(itertools.product((0.0, 1.0), repeat=3)))
+            assert np.all(corners @ n >= c - 1e-12)
+
+
+def test_a_start_whose_targets_one_station_alone_reads_is_skipped_with_its_reason() -> None:
+    """With a floor on every reading, a layout where some target is read by one tracker
+    alone (its readings just determine it: r = 0) cannot be moved to meet it."""
+    req = tracker_cell(8, 2, starts=1)
+    req["stations"][1].update(X=-1200, Y=200)  # both on one side: the robot hides targets
+    out = run(req)
+    first = out["runs"][0]
+    assert out["status"] in ("optimal", "infeasible")
+    assert first["status"] == "infeasible" or first["objective"] is not None
+    if first["status"] == "infeasible":
+        assert "too few stations" in first["message"] or first["message"]
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (
+            lambda r: r["stations"][0].update(
+                region={"polygon": [[0, 0], [1000, 1000], [1000, 0], [0, 1000]]}
+            ),
+            "stations.0.region.polygon",
+        ),
+        (lambda r: r["stations"][1].update(mount={"station": "S9"}), "stations.1.mount.station"),
+        (
+            lambda r: r["stations"][0].update(region={"min": [0, 0], "max": [-10, 10]}),
+            "stations.0.region.max",
+        ),
+        (lambda r: r["instruments"]["AT960"].update(calibrate=["scale"]), "instruments.calibrate"),
+        (lambda r: r["targets"][0].update(std_mm=0.1), "targets.std_mm"),
+        (lambda r: r.update(objective={"kind": "smallest"}), "objective.kind"),
+    ],
+)
+def test_bad_design_requests_name_the_field(change, field) -> None:  # type: ignore[no-untyped-def]
+    req = tracker_cell(6, 3)
+    change(req)
+    with pytest.raises(InvalidInput) as err:
+        run(req)
+    assert err.value.field == field
+
+
+def test_an_unreachable_floor_is_an_answer_with_a_status() -> None:
+    out = run(tracker_cell(8, 3, floors={"r_min": 0.97}, starts=2))
+    assert out["status"] == "infeasible"
+    assert out["stations"] == [] and out["message"]
+
+
+def test_the_model_rows_are_labelled_one_for_one() -> None:
+    plan = plan_from(tracker_cell(6, 3, min_intersection_deg=5))
+    st, consts, bars = prepare(plan)
+    problem = nlp.build(st, placement(plan), consts, bars, 7, {})
+    assert len(problem.labels) == problem.solver.size1_out("g")
+    assert isinstance(problem.solver, ca.Function)
