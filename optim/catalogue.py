@@ -10,6 +10,7 @@ from __future__ import annotations
 from caldoe.optim.calibration import identification as _identification
 from caldoe.optim.calibration import joint_correction as _joint_correction
 from caldoe.optim.calibration import pose_design as _pose_design
+from caldoe.optim.network_design import study as _network_design
 from caldoe.optim.networks import study as _network
 from caldoe.optim.studies import STUDIES, AnalysisStudy, Study, get_study
 from caldoe.optim.studies import cross_coupling as _cross_coupling
@@ -34,6 +35,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _dynamics,
         _joint_correction,
         _network,
+        _network_design,
     )
 }
 ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}

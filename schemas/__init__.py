@@ -34,6 +34,7 @@ from caldoe.schemas.joints import (
     TransmissionErrorResponse,
 )
 from caldoe.schemas.network import NetworkRequest, NetworkResponse
+from caldoe.schemas.network_design import NetworkDesignRequest, NetworkDesignResponse
 from caldoe.schemas.registry import REQUEST_MODELS, StudyRequest
 from caldoe.schemas.requests import PointRequest, PrecalibrationRequest
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
@@ -60,6 +61,7 @@ RESPONSE_MODELS = {
     "dynamics": DynamicsResponse,
     "joint_correction": JointCorrectionResponse,
     "network": NetworkResponse,
+    "network_design": NetworkDesignResponse,
 }
 
 __all__ = [
@@ -72,6 +74,8 @@ __all__ = [
     "DynamicsRequest",
     "JointCorrectionRequest",
     "JointCorrectionResponse",
+    "NetworkDesignRequest",
+    "NetworkDesignResponse",
     "NetworkRequest",
     "NetworkResponse",
     "DynamicsResponse",

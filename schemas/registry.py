@@ -18,6 +18,7 @@ from caldoe.schemas.joints import (
     TransmissionErrorRequest,
 )
 from caldoe.schemas.network import NetworkRequest
+from caldoe.schemas.network_design import NetworkDesignRequest
 from caldoe.schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
 from caldoe.schemas.robot_studies import (
     JointAngleRequest,
@@ -47,6 +48,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "dynamics": DynamicsRequest,
     "joint_correction": JointCorrectionRequest,
     "network": NetworkRequest,
+    "network_design": NetworkDesignRequest,
 }
 
 StudyRequest = Annotated[

@@ -70,7 +70,15 @@ def active_constraints(result: Design, best: Run) -> list[str]:
         if w <= ACTIVE_SHARE * scale:
             continue
         kind = lab[0]
-        if kind == "los" and lab[1] < len(best.planes):
+        if kind == "los" and lab[1] < len(best.planes) and best.planes[lab[1]].target < 0:
+            pl = best.planes[lab[1]]
+            hold(
+                pl.station,
+                w,
+                f"obstacle {plan.boxes[pl.box].name!r} itself holds {names[pl.station]} at "
+                f"{_where(best.positions[pl.station])}",
+            )
+        elif kind == "los" and lab[1] < len(best.planes):
             pl = best.planes[lab[1]]
             hold(
                 pl.station,
@@ -171,7 +179,7 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
             again, why = None, exc.rule
         else:
             why = again.runs[0].message if again.runs and again.best is None else ""
-        row: dict[str, Any] = {"floor": name, "from": before, "to": after, "unit": unit}
+        row: dict[str, Any] = {"floor": name, "before": before, "after": after, "unit": unit}
         if again is not None and again.best is not None and again.best.objective is not None:
             cost = again.best.objective - best.objective  # type: ignore[operator]
             row |= {"objective": again.best.objective, "costs": cost, "feasible": True}

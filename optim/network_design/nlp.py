@@ -60,6 +60,7 @@ class DesignNLP:
     unknown_targets: np.ndarray  # target index of each column block of cov
     labels: list[tuple[Any, ...]]  # what each row of g is (:func:`row_labels`)
     polish: ca.Function  # the same NLP warm-started to the full tolerance
+    rounds: ca.Function  # and warm-started to the cold solve's
 
     @property
     def n_x(self) -> int:
@@ -250,26 +251,34 @@ def build(
         "ipopt.max_wall_time": float(settings.get("wall_s", 60.0)),
     }
     opts.update(settings.get("ipopt", {}))
+    opts.update(settings.get("nlpsol", {}))
     problem = {"x": z, "p": p, "f": f, "g": g}
     solver = ca.nlpsol("network_design", "ipopt", problem, opts)
-    # the polish: warm from an optimum and its multipliers, to the full tolerance
+    # warm from an optimum and its multipliers: the next round of a start (to the cold
+    # solve's tolerance) and the polish of the best start (to the full one)
     warm = dict(opts) | {
-        "ipopt.tol": 1e-10,
-        "ipopt.acceptable_iter": 0,
         "ipopt.warm_start_init_point": "yes",
         "ipopt.warm_start_bound_push": 1e-9,
         "ipopt.warm_start_mult_bound_push": 1e-9,
-        "ipopt.mu_init": 1e-7,
+        "ipopt.mu_init": 1e-6,
         "ipopt.max_iter": 100,
     }
-    polish = ca.nlpsol("network_design_polish", "ipopt", problem, warm)
+    rounds = ca.nlpsol("network_design_round", "ipopt", problem, warm)
+    strict = warm | {
+        "ipopt.tol": 1e-10,
+        "ipopt.acceptable_tol": 1e-7,
+        "ipopt.acceptable_iter": 3,
+        "ipopt.acceptable_obj_change_tol": 1e-9,
+    }
+    polish = ca.nlpsol("network_design_polish", "ipopt", problem, strict)
     evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
     labels = row_labels(st, consts, bars[2], with_n, without, unknown_targets, n_los)
     if len(labels) != int(g.shape[0]):  # the labels mirror the rows' construction
         raise AssertionError(f"{len(labels)} labels for {g.shape[0]} rows")
     return DesignNLP(
-        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels, polish
-    )
+        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels,
+        polish, rounds,
+    )  # fmt: skip
 
 
 def _floor_names(st: model.Structure, kind: str) -> list[str]:
@@ -354,13 +363,19 @@ class Outcome:
     time_s: float
 
 
-def run(nlp: DesignNLP, z0: FloatArray, p: FloatArray, warm: Outcome | None = None) -> Outcome:
-    """One Ipopt solve from ``z0`` (``warm``: the polish, from that outcome's point and
-    multipliers); CasADi's own failure is an outcome, not a crash."""
+def run(
+    nlp: DesignNLP,
+    z0: FloatArray,
+    p: FloatArray,
+    warm: Outcome | None = None,
+    polish: bool = False,
+) -> Outcome:
+    """One Ipopt solve from ``z0`` (``warm``: with that outcome's multipliers, to the full
+    tolerance with ``polish``); CasADi's own failure is an outcome, not a crash."""
     t0 = time.perf_counter()
     lbx = np.concatenate([nlp.placement.lower, [1e-12] if nlp.epigraph else []])
     ubx = np.concatenate([nlp.placement.upper, [np.inf] if nlp.epigraph else []])
-    solver = nlp.solver if warm is None else nlp.polish
+    solver = nlp.solver if warm is None else nlp.polish if polish else nlp.rounds
     n_g = int(solver.size1_out("g"))
     args: dict[str, Any] = {
         "x0": z0,
@@ -370,8 +385,8 @@ def run(nlp: DesignNLP, z0: FloatArray, p: FloatArray, warm: Outcome | None = No
         "lbg": np.zeros(n_g),
         "ubg": np.full(n_g, np.inf),
     }
-    if warm is not None:
-        args |= {"x0": warm.z, "lam_g0": warm.lam_g, "lam_x0": warm.lam_x}
+    if warm is not None:  # its multipliers; the point is z0 (the same as warm.z, or moved)
+        args |= {"lam_g0": warm.lam_g, "lam_x0": warm.lam_x}
     try:
         r = solver(**args)
     except RuntimeError as exc:

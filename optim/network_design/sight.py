@@ -48,7 +48,8 @@ def reasons(plan: Plan, positions: FloatArray) -> list[dict[str, str]]:
 
 @dataclass(frozen=True)
 class Plane:
-    """``n . S <= c`` (mm) keeps station ``k``'s sight line to ``target`` clear of ``box``."""
+    """``n . S <= c`` (mm) keeps station ``k``'s sight line to ``target`` clear of ``box``
+    (``target`` -1: keeps the station itself out of the box)."""
 
     station: int
     target: int
@@ -151,7 +152,25 @@ def planes(
                 if region is not None and _region_clear(region, n, c - margin_mm):
                     continue
                 out.append(Plane(k, int(t), b, n, c - margin_mm))
+        for b, box in enumerate(plan.boxes):  # and the station itself stays out of every box
+            face = outside_face(positions[k], box)
+            if face is not None and not (region is not None and _region_clear(region, *face)):
+                out.append(Plane(k, -1, b, face[0], face[1] - margin_mm))
     return out
+
+
+def outside_face(s: FloatArray, box: Box) -> tuple[FloatArray, float] | None:
+    """The face plane of ``box`` that ``s`` stands furthest beyond, as ``n . x <= c``;
+    ``None`` when ``s`` is inside the box."""
+    lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+    e = np.eye(3)
+    best, margin = None, 0.0
+    for i in range(3):
+        for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
+            m = float(c - n @ s)
+            if m > margin:
+                best, margin = (n, float(c)), m
+    return best
 
 
 def _inside(p: FloatArray, box: Box) -> bool:

@@ -20,6 +20,7 @@ from one accepted round to the next.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -30,14 +31,17 @@ import numpy as np
 from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.design.multistart import sobol_points
+from caldoe.optim.design.status import Status
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.network_design import model, nlp
 from caldoe.optim.network_design.plan import Placement, Plan, placement
-from caldoe.optim.network_design.sight import planes, visible
+from caldoe.optim.network_design.sight import outside_face, planes, visible
 from caldoe.optim.networks.adjustment import Solution, datum_constraints, solve
 from caldoe.optim.networks.layout import layout_of, linearize, standard_deviations
 from caldoe.optim.networks.model import Network, Observation, Station
 from caldoe.optim.networks.reliability import UNCONTROLLED, Reliability, reliability
+
+log = logging.getLogger("caldoe.network_design")
 
 #: Rounds of one start (re-solved when the optimum sees new pairs or a floor needs a cut).
 ROUNDS = 4
@@ -269,9 +273,11 @@ def _clip(pm: Placement, x: FloatArray) -> FloatArray:
 
 def starts(plan: Plan, pm: Placement, n: int, seed: int) -> list[FloatArray]:
     """The user's layout (clipped into the regions), then the best of a Sobol design over
-    the regions' boxes (points outside a polygon dropped), screened for sight: a start's
-    pairs are fixed for its solve, so those where the fewest stations see some target are
-    taken last (ranked by that count, then by the pairs seen)."""
+    the regions' boxes (points outside a polygon or inside an obstacle dropped).  A start's
+    pairs are fixed for its solve, so candidates are ranked by sight first (the fewest
+    stations that see some target, then the pairs seen), and the best few by how far their
+    pre-analysis is from the floors (the largest shortfall of a redundancy number), so
+    that Ipopt starts where the floors can be met."""
     pos0 = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
     out = [_clip(pm, pm.variables(pos0))]
     if pm.M.shape[1] == 0 or n <= 1:
@@ -282,15 +288,44 @@ def starts(plan: Plan, pm: Placement, n: int, seed: int) -> list[FloatArray]:
         if not all(
             ds.region is None or ds.mount is not None or ds.region.contains(pos[k])
             for k, ds in enumerate(plan.stations)
-        ):
+        ) or any(outside_face(p, box) is None for p in pos for box in plan.boxes):
             continue
         on = visible(plan, pos)
         seen = on.sum(axis=0)
-        scored.append((-int(seen.min()), -int(seen.sum()), len(scored), x))
+        scored.append((-int(seen.min()), -int(seen.sum()), len(scored), x, on))
     scored.sort(key=lambda c: c[:3])
-    return out + [c[3] for c in scored[: n - 1]]
+    if not plan.floors.any:
+        return out + [c[3] for c in scored[: n - 1]]
+    ranked = []
+    for c in scored[: PRE_ANALYSED * (n - 1)]:
+        pos = pm.positions(c[3])
+        try:
+            pre = check(plan, pos, c[4])
+        except InvalidInput:
+            continue
+        ranked.append((_shortfall(plan, pre), c[2], c[3]))
+    ranked.sort(key=lambda c: c[:2])
+    return out + [c[2] for c in ranked[: n - 1]]
 
 
+def _shortfall(plan: Plan, c: Check) -> float:
+    """How far a layout's readings are from the floors, in redundancy numbers: the largest
+    of ``r_min - r`` and ``lambda0 sigma^2 / MDB_max^2 - r`` (0 when every floor holds)."""
+    fl = plan.floors
+    net = c.solution.net
+    n = len(net.observations) + len(net.scale_bars)
+    r = c.reliability.redundancy[:n]
+    need = np.full(n, fl.r_min)
+    kinds = [o.kind for o in net.observations] + ["d"] * len(net.scale_bars)
+    for i, kind in enumerate(kinds):
+        limit = fl.mdb_distance_mm if kind == "d" else fl.mdb_angle
+        if limit is not None:
+            need[i] = max(need[i], plan.levels.lambda0 * c.solution.std[i] ** 2 / limit**2)
+    return float(np.max(need - r, initial=0.0))
+
+
+#: Candidates pre-analysed for each start taken (the best by sight).
+PRE_ANALYSED = 3
 #: Candidate layouts screened for each start taken.
 SCREENED = 16
 
@@ -307,7 +342,7 @@ def design(
     pm = placement(plan)
     k, n_t = len(plan.stations), len(plan.targets)
     moving = {s for s in range(k) if np.any(pm.M[3 * s : 3 * s + 3])}
-    n_los = len(moving) * n_t * len(plan.boxes)
+    n_los = len(moving) * (n_t + 1) * len(plan.boxes)
     problem = nlp.build(st, pm, consts, bars, n_los, settings)
     runs: list[Run] = []
     stopped = False
@@ -322,7 +357,16 @@ def design(
         runs.append(_start(plan, pm, problem, i, x0, moving))
         if progress is not None:
             progress(i + 1, len(todo))
-    ok = [r for r in runs if r.status in ("optimal", "acceptable") and r.objective is not None]
+    # a round that ran out of iterations still counts when the re-check holds there: its
+    # point is a feasible layout, and the polish below carries the best on
+    ok = [
+        r
+        for r in runs
+        if r.status in ("optimal", "acceptable", "not_converged")
+        and r.objective is not None
+        and r.check is not None
+        and not r.check.violations
+    ]
     best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
     if best is not None and not budget.expired():
         best = _polished(plan, pm, problem, best)
@@ -334,7 +378,7 @@ def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> R
     multipliers (the multistart's solves stop at Ipopt's acceptable level), kept when the
     re-check holds and it is no worse."""
     assert best.outcome is not None and best.parameters is not None and best.on is not None
-    out = nlp.run(problem, best.outcome.z, best.parameters, warm=best.outcome)
+    out = nlp.run(problem, best.outcome.z, best.parameters, warm=best.outcome, polish=True)
     if not out.status.solved:
         return best
     pos = pm.positions(out.z[: pm.M.shape[1]])
@@ -366,6 +410,9 @@ def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> R
 def _start(
     plan: Plan, pm: Placement, problem: nlp.DesignNLP, i: int, x0: FloatArray, moving: set[int]
 ) -> Run:
+    """One start's rounds (the module docstring): solve, re-check, and go on while a round
+    has something to change (pairs newly seen, a floor that needs a cut, a sight line held
+    at an edge of its shadow) and the last one gained at least :data:`ROUND_GAIN`."""
     t0 = time.perf_counter()
     k, n_t = len(plan.stations), len(plan.targets)
     ext_limit = plan.floors.external_mm if plan.floors.external_mm is not None else 1.0
@@ -375,6 +422,9 @@ def _start(
     run = Run(i, "infeasible", None, None, None)
     accepted: Run | None = None
     iterations = 0
+    why = ""
+    last: nlp.Outcome | None = None
+    unit: float | None = None
     for rnd in range(1, ROUNDS + 1):
         budget.check("network design", "starts")
         positions = pm.positions(x)
@@ -389,13 +439,23 @@ def _start(
             run.message = stuck
             break
         cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM, switch)
-        unit = _unit(plan, start_check)
+        if unit is None:  # one unit for every round of a start: a round starts warm
+            unit = _unit(plan, start_check)
         p = problem.parameters(on, ext, cuts, unit)
         z0 = np.concatenate([x, [1.05]]) if problem.epigraph else x
-        out = nlp.run(problem, z0, p)
+        # the first round from the start, the next ones warm from the last optimum
+        out = nlp.run(problem, z0, p, warm=last)
+        last = out
         iterations += out.iterations
-        if not out.status.solved:
+        log.debug(
+            "start %d round %d: %s in %d iterations, %.2f s, f %.6g (%s)",
+            i, rnd, out.solver_status, out.iterations, out.time_s, out.f, why or "cold",
+        )  # fmt: skip
+        failed = out.status not in (Status.OPTIMAL, Status.ACCEPTABLE, Status.NOT_CONVERGED)
+        if failed or (rnd == 1 and not out.status.solved):
             run.status, run.message = str(out.status), out.solver_status
+            if rnd > 1:
+                run.message += f" in round {rnd} ({why})"
             break
         x_new = out.z[: pm.M.shape[1]]
         pos_new = pm.positions(x_new)
@@ -410,41 +470,42 @@ def _start(
             )
             break
         candidate = Run(
-            i,
-            str(out.status),
-            result.objective,
-            pos_new,
-            kept,
-            rnd,
-            iterations,
-            0.0,
-            "",
-            result,
-            out,
-            p,
-            cuts,
-        )
-        better = accepted is None or result.objective <= accepted.objective + 1e-12  # type: ignore[operator]
-        if not result.violations and better:
+            i, str(out.status), result.objective, pos_new, kept, rnd, iterations, 0.0, "",
+            result, out, p, cuts,
+        )  # fmt: skip
+        before = None if accepted is None else accepted.objective
+        if not result.violations and (before is None or result.objective <= before):  # type: ignore[operator]
             accepted = candidate
+        gained = before is None or result.objective < before * (1 - ROUND_GAIN)  # type: ignore[operator]
+        if not out.status.solved or not gained:
+            break  # a later round that did not converge, or gained nothing: stop here
         x = x_new
-        more = bool(np.any(seen & ~on))
         if result.violations and plan.floors.external_mm is not None:
             ext = _tightened(plan, result, kept, ext)
+            why = "each reading's own-target limit tightened where another target shifted more"
             continue
-        switch = _binding_planes(problem, out, cuts)
-        if switch and not result.violations:
-            continue  # held at an edge of a shadow: try the facet on its other side
-        if not more or result.violations:
-            if result.violations and accepted is None:
+        if result.violations:
+            if accepted is None:
                 run = candidate
                 run.status, run.message = "floors_not_met", "; ".join(result.violations[:3])
             break
+        if np.any(seen & ~on):
+            why = "the optimum sees pairs the start did not"
+            switch = {}
+            continue
+        switch = _binding_planes(problem, out, cuts)
+        if not switch:
+            break
+        why = "a sight line held at an edge of its obstacle's shadow, the other facet tried"
     if accepted is not None:
         run = accepted
         run.iterations = iterations
     run.time_s = time.perf_counter() - t0
     return run
+
+
+#: A start's next round is worth it only after a round that gained this much (relative).
+ROUND_GAIN = 1e-4
 
 
 def _binding_planes(

@@ -1,0 +1,268 @@
+"""Wire contract of the ``network_design`` study: where a network's stations stand, under
+the lab's sight lines, the instruments' reach and Baarda's reliability floors.
+
+The request is a planned network (:mod:`caldoe.schemas.network`: instruments, stations,
+targets, scale bars, obstacles, datum) whose stations say where they may stand, plus the
+objective and the floors.  Units as the network study's: mm, degrees, arc-seconds.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from caldoe.schemas.common import STUDY_DOC, Millimetres, Probability, Strict
+from caldoe.schemas.network import (
+    DatumSpec,
+    HiddenOut,
+    Name,
+    NetworkInstrument,
+    NetworkResponse,
+    NetworkStation,
+    NetworkTarget,
+    ObstacleBox,
+    ScaleBarSpec,
+)
+
+Point2 = Annotated[list[Millimetres], Field(min_length=2, max_length=2)]
+
+
+class StationRegion(Strict):
+    """Where on the floor a station may stand: a box (``min``, ``max``: x, y) or a convex
+    polygon (its vertices in order)."""
+
+    min: Point2 | None = Field(None, description="Lowest (x, y) of the box, mm.")
+    max: Point2 | None = Field(None, description="Highest (x, y) of the box, mm.")
+    polygon: list[Point2] | None = Field(
+        None, min_length=3, max_length=64, description="A convex polygon's vertices, mm."
+    )
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> StationRegion:
+        box = self.min is not None or self.max is not None
+        if box == (self.polygon is not None):
+            raise ValueError("give min and max, or a polygon")
+        if box and (self.min is None or self.max is None):
+            raise ValueError("a box needs both min and max")
+        return self
+
+
+class StationMount(Strict):
+    """A station carried by another at a fixed offset (two theodolites on one baseline)."""
+
+    station: Name = Field(description="The carrying station, listed before this one.")
+    offset: list[Millimetres] | None = Field(
+        None,
+        min_length=3,
+        max_length=3,
+        description="This station's position minus the carrier's, mm (default: as given).",
+    )
+
+
+class DesignStation(NetworkStation):
+    """A network station and where the design may put it (X, Y, Z are the start)."""
+
+    region: StationRegion | None = Field(
+        None, description="Where it may stand (none: it stands at X, Y, Z)."
+    )
+    z_range: list[Millimetres] | None = Field(
+        None,
+        min_length=2,
+        max_length=2,
+        description="Lowest and highest instrument height, mm (none: Z as given).",
+    )
+    mount: StationMount | None = Field(None, description="Carried by another station.")
+
+
+class DesignObjective(Strict):
+    """What "the smallest errors" means over the unknown targets."""
+
+    kind: Literal["worst_axis", "worst_position", "worst_direction", "mean", "weighted_sum"] = (
+        Field(
+            "worst_axis",
+            description="worst_axis: the largest 1-sigma ellipsoid semi-axis of any target; "
+            "worst_position: the largest sqrt(trace); worst_direction: the largest sigma "
+            "along direction; mean: sqrt of the mean squared position sigma; weighted_sum: "
+            "the thesis's sum of weighted squared standard uncertainties (eq. 5.2.9).",
+        )
+    )
+    direction: list[Annotated[float, Field(ge=-1e6, le=1e6)]] | None = Field(
+        None, min_length=3, max_length=3, description="For worst_direction (default z)."
+    )
+    weights: list[Annotated[float, Field(ge=0, le=1e6)]] | None = Field(
+        None, min_length=3, max_length=3, description="For weighted_sum: X, Y, Z (default 1)."
+    )
+
+
+class DesignFloors(Strict):
+    """Baarda's reliability floors every planned reading must meet."""
+
+    r_min: float = Field(0.0, ge=0, lt=1, description="Smallest redundancy number.")
+    mdb_arcsec: float | None = Field(
+        None, gt=0, le=3600, description="Largest MDB of an angle, arc-seconds."
+    )
+    mdb_mm: float | None = Field(
+        None, gt=0, le=1000, description="Largest MDB of a distance (and a scale bar), mm."
+    )
+    external_mm: float | None = Field(
+        None,
+        gt=0,
+        le=1000,
+        description="Largest shift of any target under any reading's undetected MDB, mm.",
+    )
+
+
+class DesignMonteCarlo(Strict):
+    samples: int = Field(500, ge=10, le=100_000, description="Simulated measurements.")
+    seed: int = Field(0, ge=0, le=2**53 - 1, description="Random seed.")
+
+
+class NetworkDesignRequest(Strict):
+    """Place a network's stations: multistart Ipopt, every answer re-checked."""
+
+    field_rules: ClassVar[tuple[str, ...]] = ()
+
+    study: Literal["network_design"] = Field("network_design", description=STUDY_DOC)
+    instruments: dict[Name, NetworkInstrument] = Field(min_length=1, max_length=20)
+    stations: list[DesignStation] = Field(min_length=1, max_length=12)
+    targets: list[NetworkTarget] = Field(min_length=1, max_length=2000)
+    scale_bars: list[ScaleBarSpec] = Field(default_factory=list, max_length=20)
+    obstacles: list[ObstacleBox] = Field(
+        default_factory=list,
+        max_length=20,
+        description="Boxes no line of sight may pass through (grow them by the clearance a "
+        "beam needs); a box holding an end of a line does not block it.",
+    )
+    datum: DatumSpec = Field(default_factory=DatumSpec)
+    objective: DesignObjective = Field(default_factory=DesignObjective)
+    floors: DesignFloors = Field(default_factory=DesignFloors)
+    min_intersection_deg: float = Field(
+        0.0,
+        ge=0,
+        lt=90,
+        description="Smallest angle between two angle-only stations' lines of sight at a "
+        "target (the thesis's intersection angle).",
+    )
+    trade_off: bool = Field(
+        False,
+        description="Also design the first K stations for K = 1 .. len(stations) and answer "
+        "the trade-off table.",
+    )
+    floor_costs: bool = Field(
+        True, description="Tighten each floor one step and re-solve: what it costs."
+    )
+    starts: int = Field(8, ge=1, le=200, description="Multistart starts (yours first).")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="Seed of the start design.")
+    alpha0: float = Field(0.001, gt=0, lt=0.5, description="Level of one w-test.")
+    beta: float = Field(0.80, gt=0, lt=1, description="Power of the w-test.")
+    coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
+    monte_carlo: DesignMonteCarlo | None = Field(
+        None, description="Simulate the designed network, each sample adjusted in full."
+    )
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ObjectiveOut(_Out):
+    kind: str
+    value: float | None = Field(description="At the optimum: mm (mm^2 for weighted_sum).")
+    unit: str
+
+
+class DesignedStationOut(_Out):
+    name: str
+    X: float
+    Y: float
+    Z: float
+    initial: dict[str, float] | None = Field(description="Where the request put it, mm.")
+    moves: bool = Field(description="A design variable (or carried by one).")
+
+
+class InitialOut(_Out):
+    objective: float | None = Field(description="The request's own layout's objective.")
+    floors_hold: bool | None = None
+    message: str = ""
+    positions: list[list[float]]
+
+
+class FloorsOut(_Out):
+    smallest_r: float | None
+    worst_mdb_arcsec: float | None
+    worst_mdb_mm: float | None
+    worst_external_mm: float | None
+    uncontrolled: int = Field(description="Readings with r = 0.")
+    holds: bool = Field(description="Every floor holds, recomputed by the network study.")
+    violations: list[str]
+
+
+class FloorCostOut(_Out):
+    floor: str = Field(description="r_min, mdb_arcsec, mdb_mm or external_mm.")
+    before: float = Field(description="The floor as asked.")
+    after: float = Field(description="One step tighter.")
+    unit: str
+    objective: float | None = Field(description="The optimum re-solved under it.")
+    costs: float | None = Field(description="Objective after minus before (mm or mm^2).")
+    feasible: bool
+    text: str
+
+
+class TradeOffRow(_Out):
+    K: int
+    status: str
+    objective: float | None
+    worst_mdb_arcsec: float | None
+    worst_mdb_mm: float | None
+    smallest_r: float | None
+    buys: float | None = Field(description="The objective the K-th station takes off.")
+    message: str
+
+
+class RunOut(_Out):
+    start: int
+    status: str
+    objective: float | None
+    rounds: int
+    iterations: int
+    time_s: float
+    message: str
+
+
+class DesignMonteCarloOut(_Out):
+    samples: int
+    planned: int
+    seed: int
+    stopped_early: bool
+    worst_target: str
+    sigma_position_mm: float = Field(description="Its sample sqrt(trace), mm.")
+    predicted_mm: float = Field(description="First order, mm.")
+    ratio: float | None
+
+
+class NetworkDesignResponse(_Out):
+    study: str
+    status: str = Field(description="optimal, or infeasible (no start met the rules).")
+    message: str
+    objective: ObjectiveOut
+    initial: InitialOut | None
+    improvement: float | None = Field(
+        None, description="The request's layout's objective over the optimum's."
+    )
+    stations: list[DesignedStationOut]
+    network: NetworkResponse | None = Field(
+        description="The network study's pre-analysis of the designed layout."
+    )
+    hidden: list[HiddenOut] = Field(description="Pairs the designed layout cannot read.")
+    sight_lines_clear: bool | None = Field(
+        description="Every pair read, tested against every obstacle once more."
+    )
+    floors: FloorsOut | None
+    active: list[str] = Field(description="What holds the layout where it is, in words.")
+    floor_costs: list[FloorCostOut]
+    trade_off: list[TradeOffRow]
+    runs: list[RunOut]
+    monte_carlo: DesignMonteCarloOut | None = None
+    stopped_early: bool
+    warnings: list[str]
