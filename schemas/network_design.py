@@ -264,5 +264,6 @@ class NetworkDesignResponse(_Out):
     trade_off: list[TradeOffRow]
     runs: list[RunOut]
     monte_carlo: DesignMonteCarloOut | None = None
+    obstacles: list[ObstacleBox] = Field(description="The request's obstacles (to draw).")
     stopped_early: bool
     warnings: list[str]

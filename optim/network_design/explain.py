@@ -15,10 +15,15 @@ from typing import Any
 
 import numpy as np
 
+from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.network_design.plan import Floors
 from caldoe.optim.network_design.solve import Design, Run, design
 
+#: How far a floor's cost raises ``r_min``; the MDB and external limits go 10 % lower.
+R_STEP = 0.05
+#: A tighter floor's cost below this share of the objective is reported as none.
+NEGLIGIBLE = 1e-4
 #: A row binds when its multiplier is above this share of the largest one.
 ACTIVE_SHARE = 1e-4
 
@@ -140,13 +145,14 @@ def _floor_text(name: str) -> str:
 
 
 def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dict[str, Any]]:
-    """Each floor tightened one step (``r_min`` + 0.1, an MDB or external limit 10 %
-    lower) and the design solved again from its optimum: what it costs in the objective."""
+    """Each floor tightened one step (``r_min`` + :data:`R_STEP`, an MDB or external limit
+    10 % lower) and the design solved again from its optimum: what it costs in the
+    objective (a floor that does not bind costs nothing)."""
     plan = result.plan
     fl = plan.floors
     steps: list[tuple[str, Floors, float, float, str]] = []
     if fl.r_min:
-        to = min(fl.r_min + 0.1, 0.95)
+        to = min(fl.r_min + R_STEP, 0.95)
         steps.append(("r_min", dataclasses.replace(fl, r_min=to), fl.r_min, to, ""))
     if fl.mdb_angle is not None:
         to = fl.mdb_angle * 0.9
@@ -170,8 +176,17 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
             ("external_mm", dataclasses.replace(fl, external_mm=to), fl.external_mm, to, "mm")
         )
     x = best.outcome.z[: result.placement.M.shape[1]] if best.outcome is not None else None
+    # the same floors solved again from the optimum: the reference each tighter floor's
+    # solve is measured against (a re-solve may go on from where the multistart stopped)
+    reference = best.objective
+    if steps:
+        again = design(plan, settings, from_x=x)
+        if again.best is not None and again.best.objective is not None:
+            reference = min(reference, again.best.objective)  # type: ignore[type-var]
     out = []
     for name, floors, before, after, unit in steps:
+        if budget.expired():
+            break
         tighter = dataclasses.replace(plan, floors=floors)
         try:
             again = design(tighter, settings, from_x=x)
@@ -181,11 +196,13 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
             why = again.runs[0].message if again.runs and again.best is None else ""
         row: dict[str, Any] = {"floor": name, "before": before, "after": after, "unit": unit}
         if again is not None and again.best is not None and again.best.objective is not None:
-            cost = again.best.objective - best.objective  # type: ignore[operator]
+            cost = max(again.best.objective - reference, 0.0)  # type: ignore[operator]
             row |= {"objective": again.best.objective, "costs": cost, "feasible": True}
+            head = f"{_verb(name)} {name} from {before:.3g} to {after:.3g}"
             row["text"] = (
-                f"{_verb(name)} {name} from {before:.3g} to {after:.3g} costs "
-                f"{_amount(cost, plan.objective.kind)} on the objective"
+                f"{head} costs {_amount(cost, plan.objective.kind)} on the objective"
+                if cost > NEGLIGIBLE * reference  # type: ignore[operator]
+                else f"{head} costs nothing measurable: the floor does not bind there"
             )
         else:
             row |= {"objective": None, "costs": None, "feasible": False}

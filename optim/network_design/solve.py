@@ -32,7 +32,7 @@ from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.design.multistart import sobol_points
 from caldoe.optim.design.status import Status
-from caldoe.optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design import model, nlp
 from caldoe.optim.network_design.plan import Placement, Plan, placement
 from caldoe.optim.network_design.sight import outside_face, planes, visible
@@ -343,6 +343,11 @@ def design(
     k, n_t = len(plan.stations), len(plan.targets)
     moving = {s for s in range(k) if np.any(pm.M[3 * s : 3 * s + 3])}
     n_los = len(moving) * (n_t + 1) * len(plan.boxes)
+    left = budget.remaining()
+    if left is not None:  # Ipopt's own clock stops a solve the request's limit would cut
+        settings = dict(settings) | {
+            "wall_s": max(min(float(settings.get("wall_s", 60.0)), left), 1.0)
+        }
     problem = nlp.build(st, pm, consts, bars, n_los, settings)
     runs: list[Run] = []
     stopped = False
@@ -354,7 +359,11 @@ def design(
         if budget.expired():
             stopped = True
             break
-        runs.append(_start(plan, pm, problem, i, x0, moving))
+        try:
+            runs.append(_start(plan, pm, problem, i, x0, moving))
+        except TimeLimitReached:  # mid-start: the starts done so far are the answer
+            stopped = True
+            break
         if progress is not None:
             progress(i + 1, len(todo))
     # a round that ran out of iterations still counts when the re-check holds there: its

@@ -138,22 +138,22 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     )
     settings = _settings(request)
     initial = _initial(plan)
+    result = design(plan, settings)  # the answer first; the trade-off and costs as time allows
+    out = _answer(plan, result, initial, request)
     table: list[dict[str, Any]] = []
     if request.get("trade_off"):
         for k in range(1, len(plan.stations)):
             if budget.expired():
                 break
             table.append(_row(k, _design_or_none(plan.first(k), settings), table))
-    result = design(plan, settings)
-    if request.get("trade_off"):
-        table.append(_row(len(plan.stations), result, table))
-    out = _answer(plan, result, initial, request)
+        if len(table) == len(plan.stations) - 1:
+            table.append(_row(len(plan.stations), result, table))
+        else:
+            out["warnings"].append(
+                f"the time limit stopped the trade-off after K = {len(table)} of "
+                f"{len(plan.stations)} stations"
+            )
     out["trade_off"] = table
-    if request.get("trade_off") and len(table) < len(plan.stations):
-        out["warnings"].append(
-            f"the time limit stopped the trade-off after K = {len(table) - 1} of "
-            f"{len(plan.stations)} stations"
-        )
     return out
 
 
@@ -215,9 +215,9 @@ def _row(k: int, result: Design | str, done: list[dict[str, Any]]) -> dict[str, 
 def _failure(result: Design) -> str:
     msgs = sorted({r.message for r in result.runs if r.message})
     return (
-        f"no start met every constraint ({len(result.runs)} starts): " + "; ".join(msgs[:3])
+        f"no start met every constraint ({_starts(result)}): " + "; ".join(msgs[:3])
         if msgs
-        else f"no start met every constraint ({len(result.runs)} starts)"
+        else f"no start met every constraint ({_starts(result)})"
     )
 
 
@@ -265,6 +265,9 @@ def _answer(
         "initial": initial,
         "runs": runs,
         "stopped_early": result.stopped_early,
+        "obstacles": [
+            {"name": b.name, "min": list(b.lower), "max": list(b.upper)} for b in plan.boxes
+        ],
         "warnings": [],
     }
     if result.stopped_early:
@@ -384,3 +387,8 @@ def _fmt(value: float, unit: str) -> str:
     if unit == "mm":
         return f"{value * 1000:.1f} um"
     return f"{value:.4g} mm^2"
+
+
+def _starts(result: Design) -> str:
+    n = len(result.runs)
+    return f"{n} start" if n == 1 else f"{n} starts"

@@ -76,10 +76,18 @@ def rank_defects(m: BlockArrow, rtol: float = 1e-10) -> tuple[list[int], FloatAr
     if weak or m.n_small == 0:
         return weak, np.zeros((m.n_small, 0))
     _, s = schur(m, np.linalg.inv(d))
-    cs = np.sqrt(np.maximum(np.diag(s), 1e-300))
+    # scaled by the small unknowns' own normal diagonal (before the targets are reduced
+    # out): a direction the targets' elimination leaves nothing of is null even when every
+    # direction is (one station alone, whose S is round-off only)
+    cs = np.sqrt(np.maximum(np.diag(m.C), 1e-300))
     vals, vecs = np.linalg.eigh(s / np.outer(cs, cs))
-    free = vals <= rtol * max(float(vals[-1]), 1e-300)
+    free = vals <= NULL_SHARE
     return [], vecs[:, free] / cs[:, None]
+
+
+#: A direction of the Schur complement, scaled by the small unknowns' own normal diagonal,
+#: is null below this (a determined one keeps a share of order one; round-off ~1e-12).
+NULL_SHARE = 1e-8
 
 
 def schur(m: BlockArrow, d_inv: FloatArray) -> tuple[FloatArray, FloatArray]:

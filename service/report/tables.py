@@ -441,6 +441,59 @@ def network_table(r: Any) -> str:
     return out
 
 
+def network_design_table(r: Any) -> str:
+    """The designed stations against the request's, what holds them there, what a tighter
+    floor costs and the trade-off over the number of stations."""
+    out = f"{r.study}: {r.status}: {r.message}\n\n"
+    if r.stations:
+        out += _table(
+            ["station", "X mm", "Y mm", "Z mm", "from X", "from Y", "from Z"],
+            [
+                [
+                    s.name,
+                    f"{s.X:.1f}",
+                    f"{s.Y:.1f}",
+                    f"{s.Z:.1f}",
+                    *(["-"] * 3 if s.initial is None else [f"{s.initial[a]:.1f}" for a in "XYZ"]),
+                ]
+                for s in r.stations
+            ],
+        )
+    if r.active:
+        out += "\n\nWhat holds the layout:\n" + "\n".join(f"  - {t}" for t in r.active)
+    if r.floor_costs:
+        out += "\n\nTighter floors:\n" + "\n".join(f"  - {c.text}" for c in r.floor_costs)
+    if r.trade_off:
+
+        def um(v: float | None) -> str:
+            return "-" if v is None else f"{1000 * v:.1f}"
+
+        out += "\n\nHow many stations:\n\n" + _table(
+            [
+                "K",
+                "objective um",
+                "worst MDB arcsec",
+                "worst MDB um",
+                "smallest r",
+                "buys um",
+                "status",
+            ],
+            [
+                [
+                    str(t.K),
+                    um(t.objective),
+                    "-" if t.worst_mdb_arcsec is None else _g(t.worst_mdb_arcsec, 3),
+                    um(t.worst_mdb_mm),
+                    "-" if t.smallest_r is None else f"{t.smallest_r:.3f}",
+                    um(t.buys),
+                    t.status,
+                ]
+                for t in r.trade_off
+            ],
+        )
+    return out
+
+
 #: The text form of each plain-data study's answer.
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
@@ -455,4 +508,5 @@ STUDY_TABLES = {
     "dynamics": dynamics_table,
     "joint_correction": joint_correction_table,
     "network": network_table,
+    "network_design": network_design_table,
 }

@@ -546,8 +546,10 @@ async function showAnswer(a, action) {
   $("estimates").replaceChildren();
   $("estimates-block").hidden = true;
   $("network-block").hidden = true;
+  $("design-block").hidden = true;
   if (action === "sweep") { await showSweep(a); return; }
   if (a.study === "network") { showNetwork(a); return; }
+  if (a.study === "network_design") { showNetworkDesign(a); return; }
   if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
   $("estimates-block").hidden = false;
   showEstimates(a);
@@ -694,15 +696,18 @@ async function showPlan(a) {
  *  scale bars, every line of sight (red where its w-test is rejected, dashed red where data
  *  snooping removed it) and each target's confidence ellipse in the view's plane (its
  *  covariance's 2x2 marginal at chi2_p(2)), enlarged by one factor the legend states. */
-function showNetwork(a) {
+function showNetwork(a, extra = null) {
   $("network-block").hidden = false;
   const where = {};
   for (const s of a.stations) where[s.name] = s;
   for (const t of a.targets) where[t.name] = t;
+  const initial = extra ? extra.initial.filter((s) => s.initial) : [];
+  const boxes = extra ? extra.obstacles : [];
+  const corners = boxes.flatMap((b) => [{ X: b.min[0], Y: b.min[1], Z: b.min[2] }, { X: b.max[0], Y: b.max[1], Z: b.max[2] }]);
   const flagged = new Set(a.observations.filter((o) => o.flagged).map((o) => `${o.station}>${o.target}`));
   const rejected = new Set(a.rejected.map((o) => `${o.station}>${o.target}`));
   const pairs = new Set(a.observations.map((o) => `${o.station}>${o.target}`).concat([...rejected]));
-  const all = [...a.stations, ...a.targets];
+  const all = [...a.stations, ...a.targets, ...initial.map((s) => s.initial), ...corners];
   const span = Math.max(...["X", "Y", "Z"].map((k) => Math.max(...all.map((p) => p[k])) - Math.min(...all.map((p) => p[k]))), 1);
   const biggest = Math.max(...a.targets.map((t) => t.ellipsoid.radii_mm[0]), 1e-12);
   const enlarge = Math.pow(10, Math.round(Math.log10((0.03 * span) / biggest)));
@@ -718,6 +723,15 @@ function showNetwork(a) {
     const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "network", "data-view": `${hx}${hy}` });
     root.append(svg("rect", { x: 0, y: 0, width: W, height: H, fill: "#fff", stroke: "#ccc" }));
     $(id).replaceChildren(root);
+    for (const b of boxes) { // an obstacle, projected on the view's plane
+      const xa = px(b.min[i]), xb = px(b.max[i]), ya = py(b.min[j]), yb = py(b.max[j]);
+      root.append(svg("rect", { class: "obstacle", x: Math.min(xa, xb), y: Math.min(ya, yb), width: Math.abs(xb - xa), height: Math.abs(yb - ya), "data-obstacle": b.name }));
+    }
+    for (const s of initial) { // where the request put it, and its move to the optimum
+      const o = s.initial, n = where[s.name];
+      root.append(svg("line", { class: "move", x1: px(o[hx]), y1: py(o[hy]), x2: px(n[hx]), y2: py(n[hy]), "data-move": s.name }));
+      root.append(svg("rect", { class: "station initial", x: px(o[hx]) - 4, y: py(o[hy]) - 4, width: 8, height: 8, "data-initial": s.name }));
+    }
     for (const key of pairs) {
       const [s, t] = key.split(">");
       if (!where[s] || !where[t]) continue;
@@ -757,7 +771,44 @@ function showNetwork(a) {
     root.append(name);
   }
   const worst = a.targets.reduce((m, t) => (t.ellipsoid.radii_mm[0] > m.ellipsoid.radii_mm[0] ? t : m), a.targets[0]);
-  $("network-legend").textContent = `Squares: stations; dots: targets; thick grey: scale bars; thin: lines of sight, red where a w-test is rejected, dashed red where data snooping removed the reading. Ellipses at ${Math.round(100 * worst.ellipsoid.probability)} % in each view's plane, enlarged ${enlarge}x: the largest, ${worst.name}'s, has a semi-axis of ${g(1000 * worst.ellipsoid.radii_mm[0], 3)} um in 3-D.`;
+  const designed = extra ? "Hollow squares: where the request put the stations, dashed to where the design puts them; shaded: obstacles. " : "";
+  $("network-legend").textContent = `${designed}Squares: stations; dots: targets; thick grey: scale bars; thin: lines of sight, red where a w-test is rejected, dashed red where data snooping removed the reading. Ellipses at ${Math.round(100 * worst.ellipsoid.probability)} % in each view's plane, enlarged ${enlarge}x: the largest, ${worst.name}'s, has a semi-axis of ${g(1000 * worst.ellipsoid.radii_mm[0], 3)} um in 3-D.`;
+}
+
+/** A network design: the designed network drawn over the request's layout (showNetwork),
+ *  what holds each station where it stands, what a tighter floor costs, and the trade-off
+ *  over the number of stations as a table and a bar per K. */
+function showNetworkDesign(a) {
+  $("design-block").hidden = false;
+  $("design-active").replaceChildren(...(a.active || []).map((t) => el("li", { text: t })));
+  $("design-costs").replaceChildren(...(a.floor_costs || []).map((c) => el("li", { text: c.text })));
+  const rows = a.trade_off || [];
+  const um = (v) => (v === null || v === undefined ? "–" : g(1000 * v, 3));
+  const head = el("tr", {}, ...["K", "objective (um)", "worst MDB (arcsec)", "worst MDB (um)", "smallest r", "the K-th station buys (um)", "status"].map((h) => el("th", { text: h })));
+  const body = rows.map((r) => el("tr", { "data-k": String(r.K) }, ...[String(r.K), um(r.objective), r.worst_mdb_arcsec === null ? "–" : g(r.worst_mdb_arcsec, 3), um(r.worst_mdb_mm), r.smallest_r === null ? "–" : g(r.smallest_r, 3), um(r.buys), r.message ? `${r.status}: ${r.message}` : r.status].map((v) => el("td", { text: v }))));
+  $("design-tradeoff").replaceChildren(...(rows.length ? [el("table", {}, head, ...body)] : []));
+  const feasible = rows.filter((r) => r.objective !== null);
+  const chart = $("design-chart");
+  chart.replaceChildren();
+  if (feasible.length) {
+    const W = 420, H = 180, M = 36, top = Math.max(...feasible.map((r) => r.objective));
+    const root = svg("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "tradeoff" });
+    const bw = (W - 2 * M) / rows.length;
+    rows.forEach((r, k) => {
+      const x = M + k * bw + bw * 0.15;
+      const label = svg("text", { x: x + bw * 0.35, y: H - 8, "text-anchor": "middle" });
+      label.textContent = `K = ${r.K}`;
+      root.append(label);
+      if (r.objective === null) return;
+      const h = ((H - 2 * M) * r.objective) / top;
+      root.append(svg("rect", { class: "bar-k", x, y: H - M - h, width: bw * 0.7, height: h, "data-k": String(r.K) }));
+      const v = svg("text", { x: x + bw * 0.35, y: H - M - h - 4, "text-anchor": "middle" });
+      v.textContent = `${g(1000 * r.objective, 3)} um`;
+      root.append(v);
+    });
+    chart.append(root);
+  }
+  if (a.network) showNetwork(a.network, { initial: a.stations, obstacles: a.obstacles || [] });
 }
 
 /** Each label beside its point where it meets no other label and no point: greedily, on
