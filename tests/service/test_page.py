@@ -547,3 +547,30 @@ def test_a_network_is_drawn_with_its_ellipses_and_its_blunder_in_red(
     red = page.locator('svg.network[data-view="XY"] line.sight.rejected')
     assert red.count() == 1 and red.get_attribute("data-sight") == "S2>T7"
     shot(page, "network-adjustment-blunder")
+
+
+def test_a_network_design_is_drawn_over_the_requests_layout(page: Any, server: str) -> None:
+    """A designed tracker cell: every station's hollow square where the request put it and
+    a dashed move to the optimum, the obstacles shaded in both views, what holds the
+    stations in words, and the trade-off table with a bar per feasible K."""
+    from tests.optim.network_design.plans import tracker_cell
+
+    body = tracker_cell(10, 3, trade_off=True, starts=2)
+    answer = httpx.post(f"{server}/v1/studies/network_design/analyze", json=body, timeout=300)
+    assert answer.status_code == 200, answer.text
+    a = answer.json()
+    open_study(page, "network")
+    page.evaluate("a => showAnswer(a, 'analyze')", a)
+    page.wait_for_selector("#design-block:not([hidden]) table", timeout=60_000)
+    for view in ("XY", "XZ"):
+        svg = page.locator(f'svg.network[data-view="{view}"]')
+        assert svg.locator("rect.station.initial").count() == 3
+        assert svg.locator("line.move").count() == 3
+        assert svg.locator("rect.obstacle").count() == len(body["obstacles"])
+        assert svg.locator("ellipse.ellipse").count() == 10
+    assert page.locator("#design-active li").count() == len(a["active"]) > 0
+    assert page.locator("#design-tradeoff tr[data-k]").count() == 3
+    feasible = sum(r["objective"] is not None for r in a["trade_off"])
+    assert page.locator("#design-chart rect.bar-k").count() == feasible >= 1
+    assert "Hollow squares" in page.locator("#network-legend").text_content()
+    shot(page, "network-design-tracker-cell")
