@@ -785,8 +785,9 @@ function showNetworkDesign(a) {
   const rows = a.trade_off || [];
   const um = (v) => (v === null || v === undefined ? "–" : g(1000 * v, 3));
   const head = el("tr", {}, ...["K", "objective (um)", "worst MDB (arcsec)", "worst MDB (um)", "smallest r", "the K-th station buys (um)", "status"].map((h) => el("th", { text: h })));
-  const body = rows.map((r) => el("tr", { "data-k": String(r.K) }, ...[String(r.K), um(r.objective), r.worst_mdb_arcsec === null ? "–" : g(r.worst_mdb_arcsec, 3), um(r.worst_mdb_mm), r.smallest_r === null ? "–" : g(r.smallest_r, 3), um(r.buys), r.message ? `${r.status}: ${r.message}` : r.status].map((v) => el("td", { text: v }))));
-  $("design-tradeoff").replaceChildren(...(rows.length ? [el("table", {}, head, ...body)] : []));
+  const body = rows.map((r) => el("tr", { "data-k": String(r.K) }, ...[String(r.K), um(r.objective), r.worst_mdb_arcsec === null ? "–" : g(r.worst_mdb_arcsec, 3), um(r.worst_mdb_mm), r.smallest_r === null ? "–" : g(r.smallest_r, 3), um(r.buys), r.status].map((v) => el("td", { text: v }))));
+  const why = rows.filter((r) => r.message).map((r) => el("li", { class: "note", text: `K = ${r.K}: ${r.message}` }));
+  $("design-tradeoff").replaceChildren(...(rows.length ? [el("table", {}, head, ...body), el("ul", {}, ...why)] : []));
   const feasible = rows.filter((r) => r.objective !== null);
   const chart = $("design-chart");
   chart.replaceChildren();
