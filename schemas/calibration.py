@@ -16,6 +16,7 @@ from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from caldoe.schemas.common import STUDY_DOC, Baseline, Instrument, Millimetres, Strict
 from caldoe.schemas.joints import RunningErrorsSpec
+from caldoe.schemas.network import NetworkInstrument, ObstacleBox
 from caldoe.schemas.requests import PrecalibrationRequest
 from caldoe.schemas.robots import Angle, JointValues, Preset, RobotSpec
 
@@ -97,6 +98,31 @@ class CandidateSpec(Strict):
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
 
+class TrackerSpec(Strict):
+    """One polar instrument at a known, levelled pose in R_f (the frame the tool points
+    are in: the robot stands at its placement there)."""
+
+    instrument: NetworkInstrument = Field(
+        description="Its accuracy and reach (the network study's instrument: kind, "
+        "transverse_mpe, distance, min/max range, elevation limits)."
+    )
+    X: Millimetres = Field(description="Station centre in R_f, mm.")
+    Y: Millimetres = Field(description="Station centre in R_f, mm.")
+    Z: Millimetres = Field(description="Station centre in R_f, mm.")
+    kappa: float = Field(0.0, ge=-720, le=720, description="Its circle's zero, degrees.")
+    obstacles: list[ObstacleBox] = Field(
+        default_factory=list, max_length=50, description="Boxes no line of sight may cross."
+    )
+
+
+class TaskSpace(Strict):
+    """The work envelope a calibration is for, as poses."""
+
+    joints: list[JointValues] = Field(
+        min_length=1, max_length=20_000, description="Poses of the envelope, degrees (mm)."
+    )
+
+
 class PoseDesignRequest(_Calibration):
     """Choose calibration poses that make the identified parameters most precise."""
 
@@ -107,9 +133,21 @@ class PoseDesignRequest(_Calibration):
         description="D: log det of the information; A: trace of the covariance; "
         "E: smallest eigenvalue of the information.",
     )
-    weighting: Literal["triangulation", "equal"] = Field(
-        "triangulation",
-        description="Each pose's own measurement covariance, or equal weights (to compare).",
+    weighting: Literal["instrument", "triangulation", "equal"] | None = Field(
+        None,
+        description="instrument: each pose's own point covariance (the tracker's at that "
+        "range and incidence, or the theodolites' triangulation, also called triangulation; "
+        "the default); equal: all alike (to compare).",
+    )
+    tracker: TrackerSpec | None = Field(
+        None,
+        description="Measure the tool point with one tracker (or total station) instead of "
+        "the theodolites: poses it cannot see are no candidates.",
+    )
+    task_space: TaskSpace | None = Field(
+        None,
+        description="Judge the designs by the calibrated robot's predicted position "
+        "uncertainty over these poses (its largest and RMS).",
     )
     candidates: CandidateSpec = Field(default_factory=CandidateSpec)
     refine: bool = Field(True, description="Refine the chosen joints with Ipopt (D and A).")
@@ -235,11 +273,22 @@ class PoseOut(_Out):
     point_std: list[float] = Field(description="Its standard uncertainty per axis, mm.")
 
 
+class TaskSpaceOut(_Out):
+    poses: int
+    max_mm: float = Field(description="Largest predicted position uncertainty, mm.")
+    rms_mm: float = Field(description="Its RMS over the envelope's poses, mm.")
+
+
 class Assessment(_Out):
     values: DesignValues
     observability: Observability
     parameters: list[ParameterOut]
     identifiability: IdentifiabilityOut
+    task_space: TaskSpaceOut | None = Field(
+        None,
+        description="The calibrated robot's predicted position uncertainty over the "
+        "request's task_space: sqrt(tr(J Sigma_theta J^T)) per pose.",
+    )
 
 
 class PoseDesignResponse(_Out):
@@ -247,6 +296,7 @@ class PoseDesignResponse(_Out):
     robot: str
     criterion: str
     weighting: str
+    instrument: str = Field(description="theodolites or tracker: what measures the tool.")
     poses: list[PoseOut]
     placement: dict[str, float]
     tool: dict[str, float]

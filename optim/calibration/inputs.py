@@ -13,8 +13,13 @@ from caldoe.optim.analysis import upstream_analysis
 from caldoe.optim.chain import InputSource, given
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification import PLACEMENT, TOOL, CalibrationModel, TheodolitePair
+from caldoe.optim.identification.measurement import PointInstrument
 from caldoe.optim.identification.model import is_angle
+from caldoe.optim.identification.tracker import TrackerStation
 from caldoe.optim.instruments import Instrument
+from caldoe.optim.networks.study import boxes_from
+from caldoe.optim.networks.study import instrument_from as polar_from
+from caldoe.optim.networks.visibility import sight_of
 from caldoe.optim.robot import Robot
 from caldoe.optim.studies.precalibration import PRECALIBRATION
 from caldoe.optim.studies.robot_input import joint_units, robot_from
@@ -143,3 +148,30 @@ def joint_rows(robot: Robot, rows: Any, field: str) -> np.ndarray:
     if q.ndim != 2 or q.shape[1] != robot.dof:
         raise InvalidInput(field, f"each pose needs {robot.dof} joint values")
     return q * joint_units(robot)
+
+
+def tracker_from(request: Mapping[str, Any]) -> TrackerStation:
+    """The request's ``tracker``: a polar instrument (the network study's instrument spec)
+    standing levelled at ``X, Y, Z`` (mm), ``kappa`` (degrees) in the frame the tool points
+    are in (R_f, where the robot stands at its placement), with the lab's ``obstacles``."""
+
+    spec = dict(request["tracker"])
+    inst = dict(spec.get("instrument") or {})
+    pose = (
+        float(spec.get("X", 0.0)),
+        float(spec.get("Y", 0.0)),
+        float(spec.get("Z", 0.0)),
+        0.0,
+        0.0,
+        math.radians(float(spec.get("kappa", 0.0))),
+    )
+    return TrackerStation(
+        polar_from(inst, "tracker.instrument"), pose, sight_of(inst), boxes_from(spec)
+    )
+
+
+def measurement_from(request: Mapping[str, Any]) -> PointInstrument:
+    """What measures the tool point: the request's ``tracker``, else its theodolites."""
+    if request.get("tracker"):
+        return tracker_from(request)
+    return pair_from(request)

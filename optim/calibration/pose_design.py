@@ -17,7 +17,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from caldoe.optim import budget
-from caldoe.optim.calibration.inputs import joint_rows, model_from, pair_from
+from caldoe.optim.calibration.inputs import joint_rows, measurement_from, model_from
 from caldoe.optim.calibration.report import assess
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification.design import design_poses
@@ -37,7 +37,7 @@ def _time_limit(request: Mapping[str, Any]) -> float:
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     model = model_from(request)
-    pair = pair_from(request)
+    pair = measurement_from(request)  # the theodolites, or the request's tracker
     robot = model.robot
     units = joint_units(robot)
     spec = dict(request.get("candidates") or {})
@@ -59,7 +59,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         if not seen.all():
             raise InvalidInput(
                 "compare_poses",
-                f"the theodolites cannot see poses {np.flatnonzero(~seen).tolist()}",
+                f"the {_who(request)} cannot see poses {np.flatnonzero(~seen).tolist()}",
             )
     bounds = {
         key: _bounds(request.get(key), names, current, key)
@@ -78,7 +78,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         refine_joints=bool(request.get("refine", True)),
         placement_bounds=bounds.get("placement_bounds"),
         tool_bounds=bounds.get("tool_bounds"),
-        weighting=request.get("weighting", "triangulation"),
+        weighting=_weighting(request),
         time_limit_s=_time_limit(request),
     )
     cov = pair.covariances(d.points)
@@ -96,7 +96,8 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "study": NAME,
         "robot": robot.name if isinstance(request.get("robot"), str) else "custom",
         "criterion": d.criterion,
-        "weighting": request.get("weighting", "triangulation"),
+        "weighting": _weighting(request),
+        "instrument": _who(request),
         "poses": poses,
         "placement": dict(zip(("X_c1", "Y_c1", "Z_c1"), map(float, d.placement), strict=True)),
         "tool": dict(zip(("X_t", "Y_t", "Z_t"), map(float, d.tool_point), strict=True)),
@@ -121,6 +122,20 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "candidates": {"given": int(cand.shape[0]), "not_visible": d.not_visible},
         "timings_s": d.timings_s,
     }
+
+
+def _who(request: Mapping[str, Any]) -> str:
+    return "tracker" if request.get("tracker") else "theodolites"
+
+
+def _weighting(request: Mapping[str, Any]) -> str:
+    """``instrument`` (each pose's point covariance: the tracker's, or the theodolites'
+    triangulation) unless ``equal`` is asked."""
+    tracker = bool(request.get("tracker"))
+    asked = request.get("weighting") or ("instrument" if tracker else "triangulation")
+    if asked == "triangulation" and tracker:
+        raise InvalidInput("weighting", "a tracker does not triangulate: use instrument or equal")
+    return str(asked)
 
 
 def _bounds(given: Any, names: tuple[str, ...], current: Any, field: str) -> np.ndarray | None:

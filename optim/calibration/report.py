@@ -11,7 +11,6 @@ from caldoe.optim.calibration.inputs import thesis_name, to_api, unit_of
 from caldoe.optim.identification import (
     CalibrationModel,
     Identifiability,
-    TheodolitePair,
     criteria,
     identifiability,
     observability,
@@ -19,6 +18,7 @@ from caldoe.optim.identification import (
     whitener,
 )
 from caldoe.optim.identification.identify import column_scales
+from caldoe.optim.identification.measurement import PointInstrument
 
 
 def finite(x: float) -> float | None:
@@ -71,7 +71,7 @@ def parameters_out(
 
 
 def assess(
-    request: Mapping[str, Any], model: CalibrationModel, pair: TheodolitePair, joints: np.ndarray
+    request: Mapping[str, Any], model: CalibrationModel, pair: PointInstrument, joints: np.ndarray
 ) -> dict[str, Any]:
     """A set of poses judged with the joint covariance of their points (baseline shared):
     the parameters' uncertainty of the weighted least squares that uses it."""
@@ -85,6 +85,7 @@ def assess(
     info = (jw / scale).T @ (jw / scale)
     vals = criteria(info)
     std = np.zeros(len(model.identify))
+    cov = None
     if ident.rank == len(model.identify):
         cov = predicted_covariance(jac, pair.joint_covariance(points))
         std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -93,4 +94,27 @@ def assess(
         "observability": observability_out(jw, model.identify, n),
         "parameters": parameters_out(request, model, std),
         "identifiability": identifiability_out(ident),
+        "task_space": None if cov is None else task_space(request, model, cov),
+    }
+
+
+def task_space(
+    request: Mapping[str, Any], model: CalibrationModel, cov: np.ndarray
+) -> dict[str, Any] | None:
+    """The predicted position uncertainty of the calibrated robot over the work envelope
+    the request gives (``task_space.joints``, degrees): at each pose
+    ``sigma_P = sqrt(tr(J Sigma_theta J^T))`` with ``J`` the tool point's sensitivity to the
+    identified parameters and ``Sigma_theta`` their covariance; its largest and RMS."""
+    spec = request.get("task_space")
+    if not spec:
+        return None
+    from caldoe.optim.calibration.inputs import joint_rows
+
+    joints = joint_rows(model.robot, spec["joints"], "task_space.joints")
+    jac = model.jacobians(joints)  # (n, 3, k)
+    per = np.sqrt(np.maximum(np.einsum("nik,kl,nil->n", jac, cov, jac), 0.0))
+    return {
+        "poses": int(per.size),
+        "max_mm": float(per.max()),
+        "rms_mm": float(np.sqrt(np.mean(per**2))),
     }

@@ -35,7 +35,7 @@ from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput, SolverError
 from caldoe.optim.identification.exchange import best_swap, fedorov_e, greedy, greedy_e
 from caldoe.optim.identification.identify import column_scales
-from caldoe.optim.identification.measurement import TheodolitePair
+from caldoe.optim.identification.measurement import PointInstrument
 from caldoe.optim.identification.model import CalibrationModel
 from caldoe.optim.identification.relaxation import Relaxation, relax, unit_scales
 from caldoe.optim.propagation.observations import FloatArray
@@ -55,12 +55,14 @@ class Pool:
     mean_variance: float  # mm^2, the pool's mean per-axis variance
 
 
-WEIGHTINGS = ("triangulation", "equal")
+#: How a pose's point is weighted: by its instrument's covariance there (``instrument``;
+#: ``triangulation``, the theodolite pair's name for it) or all alike (``equal``).
+WEIGHTINGS = ("instrument", "triangulation", "equal")
 
 
 def pool(
     model: CalibrationModel,
-    pair: TheodolitePair,
+    pair: PointInstrument,
     joints: FloatArray,
     weighting: str = "triangulation",
 ) -> Pool:
@@ -82,7 +84,7 @@ def pool(
     seen = pair.visibility(points)
     qs, points = qs[seen], points[seen]
     if qs.shape[0] == 0:
-        raise InvalidInput("candidates", "the theodolites can see none of the candidate poses")
+        raise InvalidInput("candidates", "the instrument can see none of the candidate poses")
     jac = model.jacobians(qs) / column_scales(model.identify)
     cov = pair.covariances(points)
     mean_var = float(np.mean(np.einsum("nii->n", cov)) / 3.0)
@@ -130,7 +132,7 @@ class Refinement:
 
 def refine(
     model: CalibrationModel,
-    pair: TheodolitePair,
+    pair: PointInstrument,
     joints: FloatArray,
     criterion: str,
     limits: FloatArray,
@@ -156,7 +158,6 @@ def refine(
     scale = ca.DM(column_scales(model.identify))
     info = ca.SX.zeros(len(model.identify), len(model.identify))
     sight: list[ca.SX] = []
-    ell = float(pair.baseline.values[0])
     for i in range(n):
         qi = q[i, :].T
         p = model.functions["position"](qi, full)
@@ -165,7 +166,7 @@ def refine(
         if equal_variance is not None:
             cov = equal_variance * ca.DM.eye(3)
         info += jac.T @ ca.inv(cov) @ jac
-        sight += _sight(p, ell, pair)
+        sight += pair.sight_rules(p)
     obj = -_log_det(info) if criterion == "D" else _trace_inverse(info)
     x = ca.vertcat(ca.vec(q), xyz, tool)
     g = ca.vertcat(*sight)
@@ -211,25 +212,6 @@ def _lo(bounds: FloatArray | None, x0: FloatArray) -> FloatArray:
 
 def _hi(bounds: FloatArray | None, x0: FloatArray) -> FloatArray:
     return x0 if bounds is None else np.asarray(bounds, dtype=float)[:, 1]
-
-
-def _sight(p: ca.SX, ell: float, pair: TheodolitePair) -> list[ca.SX]:
-    """The visibility rules of :meth:`TheodolitePair.visibility` as ``g >= 0`` (scaled)."""
-    x, y, z = p[0], p[1], p[2]
-    f = pair.min_focus_distance_mm
-    angle = ca.pi - ca.atan2(y, x) - ca.atan2(y, ell - x)
-    lo, hi = (
-        np.radians(pair.min_intersection_angle_deg),
-        np.radians(pair.max_intersection_angle_deg),
-    )
-    eps = 1e-6  # keep Ipopt's iterates strictly inside (it may end on a bound to 1e-8)
-    return [
-        y / 1000.0 - eps,
-        (ca.sqrt(x**2 + y**2 + z**2) - f) / 1000.0 - eps,
-        (ca.sqrt((ell - x) ** 2 + y**2 + z**2) - f) / 1000.0 - eps,
-        angle - lo - eps,
-        hi - angle - eps,
-    ]
 
 
 def _cholesky(m: ca.SX) -> list[list[ca.SX]]:
@@ -314,7 +296,7 @@ def _check_identifiable(info: FloatArray, names: tuple[str, ...]) -> None:
 
 def design_poses(
     model: CalibrationModel,
-    pair: TheodolitePair,
+    pair: PointInstrument,
     candidates: FloatArray,
     n: int,
     criterion: str = "D",
@@ -473,7 +455,7 @@ def _left(deadline: float | None) -> float | None:
 
 
 def _admissible(
-    model: CalibrationModel, pair: TheodolitePair, ref: Refinement, limits: FloatArray
+    model: CalibrationModel, pair: PointInstrument, ref: Refinement, limits: FloatArray
 ) -> bool:
     """The refined poses are inside the joint limits and seen by both theodolites."""
     moved = model.moved(ref.placement, ref.tool_point)

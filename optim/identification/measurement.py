@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -32,6 +33,18 @@ from caldoe.optim.propagation.observations import (
     independent_readings,
     standard_from_resolution,
 )
+
+
+class PointInstrument(Protocol):
+    """What the pose design and its report ask of the instrument measuring the tool point
+    (the theodolite pair here, a tracker in :mod:`.tracker`)."""
+
+    def visibility(self, points: FloatArray) -> FloatArray: ...
+    def covariances(self, points: FloatArray) -> FloatArray: ...
+    def joint_covariance(self, points: FloatArray) -> FloatArray: ...
+    def symbolic_covariance(self, p: ca.SX) -> ca.SX: ...
+    def sight_rules(self, p: ca.SX) -> list[ca.SX]: ...
+    def simulate(self, points: FloatArray, rng: np.random.Generator, n: int) -> FloatArray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +122,23 @@ class TheodolitePair:
             & (angle >= self.min_intersection_angle_deg)
             & (angle <= self.max_intersection_angle_deg)
         )
+
+    def sight_rules(self, p: ca.SX) -> list[ca.SX]:
+        """The rules of :meth:`visibility` as ``g >= 0`` (scaled), for the refinement."""
+        x, y, z = p[0], p[1], p[2]
+        ell = float(self.baseline.values[0])
+        f = self.min_focus_distance_mm
+        angle = ca.pi - ca.atan2(y, x) - ca.atan2(y, ell - x)
+        lo = np.radians(self.min_intersection_angle_deg)
+        hi = np.radians(self.max_intersection_angle_deg)
+        eps = 1e-6  # keep Ipopt's iterates strictly inside (it may end on a bound to 1e-8)
+        return [
+            y / 1000.0 - eps,
+            (ca.sqrt(x**2 + y**2 + z**2) - f) / 1000.0 - eps,
+            (ca.sqrt((ell - x) ** 2 + y**2 + z**2) - f) / 1000.0 - eps,
+            angle - lo - eps,
+            hi - angle - eps,
+        ]
 
     def symbolic_covariance(self, p: ca.SX) -> ca.SX:
         """``Sigma_P`` as a CasADi expression of the point (for the Ipopt refinement)."""
