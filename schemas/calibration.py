@@ -70,34 +70,6 @@ class Theodolites(Strict):
         return self
 
 
-class _Calibration(Strict):
-    robot: Preset | RobotSpec = Field(description="The nominal robot: a preset or links.")
-    link_length_mm: float | None = Field(None, gt=0, le=1e6)
-    placement: Placement = Field(default_factory=Placement)
-    tool: ToolPoint = Field(default_factory=ToolPoint)
-    parameters: list[str] | None = Field(
-        None,
-        min_length=1,
-        max_length=200,
-        description="Parameters to identify (default: every link length and offset, the "
-        "placement's position and the tool point; for puma560_thesis the set of eq. 6.6).",
-    )
-    theodolites: Theodolites = Field(default_factory=Theodolites)
-
-
-class CandidateSpec(Strict):
-    """The pool of candidate poses: given, or sampled (Sobol) inside joint limits."""
-
-    joints: list[JointValues] | None = Field(
-        None, max_length=20_000, description="Candidate poses, degrees (mm)."
-    )
-    count: int = Field(1000, ge=1, le=20_000, description="Poses to sample when not given.")
-    joint_limits: list[tuple[Angle, Angle]] | None = Field(
-        None, description="[low, high] per joint, degrees; default +/-180."
-    )
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-
-
 class TrackerSpec(Strict):
     """One polar instrument at a known, levelled pose in R_f (the frame the tool points
     are in: the robot stands at its placement there)."""
@@ -113,6 +85,41 @@ class TrackerSpec(Strict):
     obstacles: list[ObstacleBox] = Field(
         default_factory=list, max_length=50, description="Boxes no line of sight may cross."
     )
+
+
+class _Calibration(Strict):
+    robot: Preset | RobotSpec = Field(description="The nominal robot: a preset or links.")
+    link_length_mm: float | None = Field(None, gt=0, le=1e6)
+    placement: Placement = Field(default_factory=Placement)
+    tool: ToolPoint = Field(default_factory=ToolPoint)
+    parameters: list[str] | None = Field(
+        None,
+        min_length=1,
+        max_length=200,
+        description="Parameters to identify (default: every link length and offset, the "
+        "placement's position and the tool point; for puma560_thesis the set of eq. 6.6).",
+    )
+    theodolites: Theodolites = Field(default_factory=Theodolites)
+    tracker: TrackerSpec | None = Field(
+        None,
+        description="The tool point measured by one tracker (or total station) instead of "
+        "the theodolites, in its frame: R_f is then the tracker's, the placement "
+        "(X_c1 .. dtheta_z) is the robot base to tracker transform and the tool point the "
+        "SMR's offset; in a pose design, poses it cannot see are no candidates.",
+    )
+
+
+class CandidateSpec(Strict):
+    """The pool of candidate poses: given, or sampled (Sobol) inside joint limits."""
+
+    joints: list[JointValues] | None = Field(
+        None, max_length=20_000, description="Candidate poses, degrees (mm)."
+    )
+    count: int = Field(1000, ge=1, le=20_000, description="Poses to sample when not given.")
+    joint_limits: list[tuple[Angle, Angle]] | None = Field(
+        None, description="[low, high] per joint, degrees; default +/-180."
+    )
+    seed: int = Field(0, ge=0, le=2**31 - 1)
 
 
 class TaskSpace(Strict):
@@ -138,11 +145,6 @@ class PoseDesignRequest(_Calibration):
         description="instrument: each pose's own point covariance (the tracker's at that "
         "range and incidence, or the theodolites' triangulation, also called triangulation; "
         "the default); equal: all alike (to compare).",
-    )
-    tracker: TrackerSpec | None = Field(
-        None,
-        description="Measure the tool point with one tracker (or total station) instead of "
-        "the theodolites: poses it cannot see are no candidates.",
     )
     task_space: TaskSpace | None = Field(
         None,

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim import budget
-from caldoe.optim.calibration.inputs import from_api, joint_rows, model_from, pair_from
+from caldoe.optim.calibration.inputs import from_api, joint_rows, measurement_from, model_from
 from caldoe.optim.calibration.joint_correction import errors_from
 from caldoe.optim.calibration.report import (
     identifiability_out,
@@ -44,7 +44,7 @@ def _positive_definite(cov: np.ndarray) -> bool:
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:
     model = model_from(request)
-    pair = pair_from(request)
+    pair = measurement_from(request)  # the theodolites, or the tracker the points are in
     joints = joint_rows(model.robot, request.get("poses"), "poses")
     if request.get("running_errors"):  # eq. 6.1: the controller's readings made true
         errors = errors_from(request["running_errors"])
@@ -65,7 +65,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     if not np.all(np.isfinite(measured)):
         raise InvalidInput("measured", "needs finite numbers")
     behind = measured[:, 1] <= 0.0
-    if behind.any():  # the theodolites look along +Y from the line through A and B
+    if behind.any() and not request.get("tracker"):  # the theodolites look along +Y
         i = int(np.argmax(behind))
         raise InvalidInput(
             f"measured.{i}",
@@ -79,7 +79,9 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         raise InvalidInput(
             f"measured.{i}",
             f"the theodolites cannot triangulate this point (Y = {measured[i, 1]:g} mm): it "
-            "lies so near the line through A and B that the sight lines are parallel",
+            "lies so near the line through A and B that the sight lines are parallel"
+            if not request.get("tracker")
+            else "the tracker's covariance of this point is singular (at its centre?)",
         )
     cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
     bounds, prior = _tolerances(request, model)

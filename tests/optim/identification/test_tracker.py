@@ -109,3 +109,38 @@ def test_triangulation_weighting_is_refused_for_a_tracker() -> None:
     with pytest.raises(InvalidInput) as err:
         run({**_request(), "weighting": "triangulation"})
     assert err.value.field == "weighting"
+
+
+def test_tracker_data_identify_the_base_to_tracker_transform_and_the_smr_offset() -> None:
+    """Points a tracker measured (simulated from a robot whose base stands 4 mm and 0.05 deg
+    off in the tracker's frame and whose SMR sits 0.3 mm off its nominal offset), identified
+    with those nine parameters unknown, each point weighted by the tracker's covariance:
+    each recovered within 4 of its predicted sigmas."""
+    from caldoe.optim.calibration.identification import run as identify
+
+    req = _request()
+    tracker = tracker_from(req)
+    names = ["X_c1", "Y_c1", "Z_c1", "dtheta_x", "dtheta_y", "dtheta_z", "X_t", "Y_t", "Z_t"]
+    base = {k: req[k] for k in ("robot", "placement", "tool")} | {
+        "parameters": names,
+        "tracker": req["tracker"],
+    }
+    model = model_from(base)
+    truth = model.nominal.copy()
+    shift = np.array([4.0, -3.0, 2.0, np.radians(0.05), np.radians(-0.03), np.radians(0.05)])
+    truth[:6] += shift
+    truth[6:] += [0.3, -0.2, 0.25]
+    rng = np.random.default_rng(9)
+    cand = np.radians(rng.uniform(-150, 150, (400, 6)))
+    seen = tracker.visibility(model.positions(cand, truth))
+    poses = cand[seen][:30]
+    points = model.positions(poses, truth)
+    measured = tracker.simulate(points, rng, 1)[0]
+    body = base | {"poses": np.degrees(poses).tolist(), "measured": measured.tolist()}
+    out = identify(body)
+    assert out["status"] == "identified"
+    est = {p["name"]: p for p in out["parameters"]}
+    want = dict(zip(names, truth, strict=True))
+    for name in names:
+        value = want[name] if not name.startswith("dtheta") else np.degrees(want[name])
+        assert abs(est[name]["value"] - value) <= 4 * est[name]["std"], name
