@@ -74,6 +74,11 @@ class TrackerSpec(Strict):
     """One polar instrument at a known, levelled pose in R_f (the frame the tool points
     are in: the robot stands at its placement there)."""
 
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "one station fixes a point only with its distance: give a laser_tracker or a "
+        "total_station (two theodolites are the theodolites block)",
+    )
+
     instrument: NetworkInstrument = Field(
         description="Its accuracy and reach (the network study's instrument: kind, "
         "transverse_mpe, distance, min/max range, elevation limits)."
@@ -85,6 +90,15 @@ class TrackerSpec(Strict):
     obstacles: list[ObstacleBox] = Field(
         default_factory=list, max_length=50, description="Boxes no line of sight may cross."
     )
+
+    @model_validator(mode="after")
+    def _measures_distance(self) -> TrackerSpec:
+        if self.instrument.kind == "theodolite":
+            raise ValueError(
+                "one station fixes a point only with its distance: give a laser_tracker or a "
+                "total_station (two theodolites are the theodolites block)"
+            )
+        return self
 
 
 class _Calibration(Strict):

@@ -32,6 +32,11 @@ class StationRegion(Strict):
     """Where on the floor a station may stand: a box (``min``, ``max``: x, y) or a convex
     polygon (its vertices in order)."""
 
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "give min and max, or a polygon",
+        "a box needs both min and max",
+    )
+
     min: Point2 | None = Field(None, description="Lowest (x, y) of the box, mm.")
     max: Point2 | None = Field(None, description="Highest (x, y) of the box, mm.")
     polygon: list[Point2] | None = Field(

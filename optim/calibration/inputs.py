@@ -165,9 +165,14 @@ def tracker_from(request: Mapping[str, Any]) -> TrackerStation:
         0.0,
         math.radians(float(spec.get("kappa", 0.0))),
     )
-    return TrackerStation(
-        polar_from(inst, "tracker.instrument"), pose, sight_of(inst), boxes_from(spec)
-    )
+    polar = polar_from(inst, "tracker.instrument")
+    if "d" not in polar.observes:
+        raise InvalidInput(
+            "tracker.instrument.kind",
+            "one station fixes a point only with its distance: a laser_tracker or a "
+            "total_station (two theodolites are the theodolites block)",
+        )
+    return TrackerStation(polar, pose, sight_of(inst), boxes_from(spec))
 
 
 def measurement_from(request: Mapping[str, Any]) -> PointInstrument:

@@ -19,6 +19,7 @@ from scipy.stats import qmc
 from caldoe.optim import budget
 from caldoe.optim.calibration.inputs import joint_rows, measurement_from, model_from
 from caldoe.optim.calibration.report import assess
+from caldoe.optim.calibration.validation import validation_poses
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification.design import design_poses
 from caldoe.optim.studies.robot_input import joint_units
@@ -82,6 +83,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         time_limit_s=_time_limit(request),
     )
     cov = pair.covariances(d.points)
+    validation = _validation(request, model, pair, cand, d.joints, units)
     poses = [
         {
             "joints": [float(x) for x in d.joints[i] / units],
@@ -120,8 +122,37 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "design": assess(request, d.model, pair, d.joints),
         "comparison": comparison,
         "candidates": {"given": int(cand.shape[0]), "not_visible": d.not_visible},
+        "validation": validation,
         "timings_s": d.timings_s,
     }
+
+
+def _validation(
+    request: Mapping[str, Any],
+    model: Any,
+    pair: Any,
+    cand: np.ndarray,
+    chosen: np.ndarray,
+    units: np.ndarray,
+) -> dict[str, Any]:
+    """ISO 9283's five test poses (:mod:`.validation`) from the candidates the instrument
+    sees and the design did not choose, over the task space (else the visible candidates)."""
+    points = model.positions(cand)
+    seen = np.asarray(pair.visibility(points), dtype=bool)
+    taken = np.array([np.any(np.all(np.isclose(q, chosen, atol=1e-9), axis=1)) for q in cand])
+    available = seen & ~taken
+    spec = request.get("task_space")
+    envelope = (
+        model.positions(joint_rows(model.robot, spec["joints"], "task_space.joints"))
+        if spec
+        else points[seen]
+    )
+    out = validation_poses(cand, points, available, envelope)
+    for p in out["points"]:
+        i = p.pop("index")
+        p["joints"] = [float(x) for x in cand[i] / units]
+        p["point"] = [float(x) for x in points[i]]
+    return out
 
 
 def _who(request: Mapping[str, Any]) -> str:

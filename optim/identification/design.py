@@ -94,7 +94,8 @@ def pool(
         root = np.linalg.cholesky(np.linalg.inv(cov))  # R R^T = Sigma^-1
     except np.linalg.LinAlgError as exc:
         raise InvalidInput(
-            "theodolites.instrument", "the candidates' point covariances are singular"
+            getattr(pair, "field", "theodolites.instrument"),
+            "the candidates' point covariances are singular",
         ) from exc
     factors = np.swapaxes(jac, 1, 2) @ root
     info = factors @ np.swapaxes(factors, 1, 2)

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from caldoe.optim.arrays import FloatArray
+from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
 from caldoe.optim.instruments.polar import (
     PolarInstrument,
@@ -44,6 +45,8 @@ class TrackerStation:
     pose: tuple[float, float, float, float, float, float]
     sight: Sight = Sight()
     boxes: tuple[Box, ...] = ()
+    #: Where a refusal about it points in a request.
+    field = "tracker.instrument"
 
     @cached_property
     def _polar(self) -> ca.Function:
@@ -61,7 +64,14 @@ class TrackerStation:
 
     def covariances(self, points: FloatArray) -> FloatArray:
         """Each point's covariance (N, 3, 3), mm^2: ``J^-1 diag(sigma^2) J^-T``."""
-        _, jp, std = self.readings(points)
+        m, jp, std = self.readings(points)
+        near = m[:, 2] < 1e-6 * max(float(np.max(m[:, 2], initial=0.0)), 1.0)
+        if near.any() or not np.all(np.isfinite(std)):
+            raise InvalidInput(
+                "tracker",
+                f"a tool point at the tracker's own centre (pose {int(np.argmax(near))}) has no "
+                "covariance: the station must stand away from the tool's reach",
+            )
         inv = np.linalg.inv(jp)
         return np.einsum("nij,nj,nkj->nik", inv, std**2, inv)
 

@@ -69,6 +69,12 @@ def rank_defects(m: BlockArrow, rtol: float = 1e-10) -> tuple[list[int], FloatAr
     complement (m, k): the directions the observations leave free once every target is
     fixed by its own.  Both are judged after Jacobi scaling, relative to ``rtol``."""
     d = m.D
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(m.B)) and np.all(np.isfinite(m.C))):
+        raise InvalidInput(
+            "observations",
+            "the readings' derivatives are not finite: a station stands on a target it "
+            "reads, or a coordinate is beyond what the instruments resolve",
+        )
     scale = np.sqrt(np.maximum(np.einsum("nii->ni", d), 1e-300))
     ds = d / (scale[:, :, None] * scale[:, None, :])
     w = np.linalg.eigvalsh(ds)
