@@ -307,6 +307,20 @@ class Assessment(_Out):
     )
 
 
+class ValidationPoseOut(_Out):
+    name: str = Field(description="P1 (the cube's centre) .. P5 (on its diagonals).")
+    target: list[float] = Field(description="The ISO 9283 point, mm in R_f.")
+    joints: list[float] = Field(description="The nearest visible candidate not chosen, deg.")
+    point: list[float] = Field(description="Its tool point, mm.")
+    distance_mm: float = Field(description="From the ISO point.")
+
+
+class ValidationOut(_Out):
+    cube_centre: list[float]
+    cube_side_mm: float
+    points: list[ValidationPoseOut]
+
+
 class PoseDesignResponse(_Out):
     study: str
     robot: str
@@ -341,6 +355,9 @@ class PoseDesignResponse(_Out):
     )
     comparison: Assessment | None = Field(description="The same for compare_poses.")
     candidates: dict[str, int]
+    validation: ValidationOut = Field(
+        description="ISO 9283's five test poses, disjoint from the calibration poses."
+    )
     timings_s: dict[str, float]
 
 

@@ -144,3 +144,30 @@ def test_tracker_data_identify_the_base_to_tracker_transform_and_the_smr_offset(
     for name in names:
         value = want[name] if not name.startswith("dtheta") else np.degrees(want[name])
         assert abs(est[name]["value"] - value) <= 4 * est[name]["std"], name
+
+
+def test_the_validation_poses_stand_for_iso_9283s_points_and_are_not_calibration_poses(
+    designs: tuple[dict, dict, dict],
+) -> None:
+    """Five poses, none a calibration pose, each seen by the tracker; P1 at the cube's centre
+    and P2 .. P5 at 10 % of the diagonal plane's diagonals from its corners (checked from
+    the cube's centre and side alone), each pose the nearest free candidate to its point."""
+    req, tracked, _ = designs
+    v = tracked["validation"]
+    assert [p["name"] for p in v["points"]] == ["P1", "P2", "P3", "P4", "P5"]
+    chosen = {tuple(np.round(p["joints"], 9)) for p in tracked["poses"]}
+    assert not chosen & {tuple(np.round(p["joints"], 9)) for p in v["points"]}
+    c, h = np.array(v["cube_centre"]), v["cube_side_mm"] / 2
+    targets = np.array([p["target"] for p in v["points"]])
+    np.testing.assert_allclose(targets[0], c)
+    corners = c + np.array([[-h, -h, -h], [h, -h, -h], [h, h, h], [-h, h, h]])
+    diagonal = np.linalg.norm(corners[2] - corners[0])
+    for t in targets[1:]:
+        assert min(np.linalg.norm(corners - t, axis=1)) == pytest.approx(0.1 * diagonal)
+    tracker = tracker_from(req)
+    points = np.array([p["point"] for p in v["points"]])
+    assert tracker.visibility(points).all()
+    model = model_from(req)
+    np.testing.assert_allclose(
+        model.positions(np.radians([p["joints"] for p in v["points"]])), points, atol=1e-6
+    )
