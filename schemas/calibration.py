@@ -70,6 +70,21 @@ class Theodolites(Strict):
         return self
 
 
+class TrackerRegion(Strict):
+    """A box the tracker's station may stand in, mm in R_f (equal bounds fix an axis)."""
+
+    field_rules: ClassVar[tuple[str, ...]] = ("min must not be above max",)
+
+    min: list[Millimetres] = Field(min_length=3, max_length=3, description="Lowest (x, y, z).")
+    max: list[Millimetres] = Field(min_length=3, max_length=3, description="Highest (x, y, z).")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> TrackerRegion:
+        if any(a > b for a, b in zip(self.min, self.max, strict=True)):
+            raise ValueError("min must not be above max")
+        return self
+
+
 class TrackerSpec(Strict):
     """One polar instrument at a known, levelled pose in R_f (the frame the tool points
     are in: the robot stands at its placement there)."""
@@ -89,6 +104,11 @@ class TrackerSpec(Strict):
     kappa: float = Field(0.0, ge=-720, le=720, description="Its circle's zero, degrees.")
     obstacles: list[ObstacleBox] = Field(
         default_factory=list, max_length=50, description="Boxes no line of sight may cross."
+    )
+    region: TrackerRegion | None = Field(
+        None,
+        description="Design the station too (pose design): where it may stand; the station "
+        "and the poses are then designed by alternation, the criterion never falling.",
     )
 
     @model_validator(mode="after")
@@ -315,6 +335,20 @@ class ValidationPoseOut(_Out):
     distance_mm: float = Field(description="From the ISO point.")
 
 
+class StationRoundOut(_Out):
+    round: int
+    step: str = Field(description="station (poses fixed) or poses (station fixed).")
+    station: list[float] = Field(description="The station after the step, mm.")
+    value: float = Field(description="The criterion after it (never falls).")
+
+
+class StationDesignOut(_Out):
+    initial: list[float]
+    station: list[float]
+    rounds: list[StationRoundOut]
+    monotone: bool
+
+
 class ValidationOut(_Out):
     cube_centre: list[float]
     cube_side_mm: float
@@ -357,6 +391,9 @@ class PoseDesignResponse(_Out):
     candidates: dict[str, int]
     validation: ValidationOut = Field(
         description="ISO 9283's five test poses, disjoint from the calibration poses."
+    )
+    station_design: StationDesignOut | None = Field(
+        None, description="With tracker.region: the station designed with the poses."
     )
     timings_s: dict[str, float]
 

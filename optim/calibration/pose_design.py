@@ -19,6 +19,7 @@ from scipy.stats import qmc
 from caldoe.optim import budget
 from caldoe.optim.calibration.inputs import joint_rows, measurement_from, model_from
 from caldoe.optim.calibration.report import assess
+from caldoe.optim.calibration.station_and_poses import alternate
 from caldoe.optim.calibration.validation import validation_poses
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.identification.design import design_poses
@@ -69,19 +70,38 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             ("tool_bounds", ("X_t", "Y_t", "Z_t"), model.tool_point),
         )
     }
-    d = design_poses(
-        model,
-        pair,
-        cand,
-        int(request.get("poses", 20)),
-        request.get("criterion", "D"),
-        limits=limits,
-        refine_joints=bool(request.get("refine", True)),
-        placement_bounds=bounds.get("placement_bounds"),
-        tool_bounds=bounds.get("tool_bounds"),
-        weighting=_weighting(request),
-        time_limit_s=_time_limit(request),
-    )
+
+    def designed(instrument: Any) -> Any:
+        return design_poses(
+            model,
+            instrument,
+            cand,
+            int(request.get("poses", 20)),
+            request.get("criterion", "D"),
+            limits=limits,
+            refine_joints=bool(request.get("refine", True)),
+            placement_bounds=bounds.get("placement_bounds"),
+            tool_bounds=bounds.get("tool_bounds"),
+            weighting=_weighting(request),
+            time_limit_s=_time_limit(request),
+        )
+
+    station = None
+    region = (request.get("tracker") or {}).get("region")
+    if region:  # the station and the poses together (:mod:`.station_and_poses`)
+        box = (np.asarray(region["min"], dtype=float), np.asarray(region["max"], dtype=float))
+        if box[0].shape != (3,) or box[1].shape != (3,) or np.any(box[0] > box[1]):
+            raise InvalidInput("tracker.region", "needs min and max (x, y, z), min <= max")
+        start = np.asarray(pair.pose[:3])
+        pair, d, rounds = alternate(model, pair, box, designed, request.get("criterion", "D"))
+        station = {
+            "initial": start.tolist(),
+            "station": list(pair.pose[:3]),
+            "rounds": rounds,
+            "monotone": all(b["value"] >= a["value"] for a, b in zip(rounds, rounds[1:])),
+        }
+    else:
+        d = designed(pair)
     cov = pair.covariances(d.points)
     validation = _validation(request, model, pair, cand, d.joints, units)
     poses = [
@@ -123,6 +143,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         "comparison": comparison,
         "candidates": {"given": int(cand.shape[0]), "not_visible": d.not_visible},
         "validation": validation,
+        "station_design": station,
         "timings_s": d.timings_s,
     }
 

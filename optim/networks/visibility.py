@@ -138,3 +138,80 @@ def hidden_reasons(
             if reasons[i] is None:
                 reasons[i] = f"the line of sight passes through obstacle {box.name!r}"
     return reasons
+
+
+def separating_plane(
+    s: FloatArray, p: FloatArray, box: Box, avoid: FloatArray | None = None
+) -> tuple[FloatArray, float] | None:
+    """The half-space ``n . x <= c`` that keeps a station at ``s`` seeing the target at ``p``
+    past ``box``, of the widest margin at ``s``; ``None`` when the box blocks the line.
+
+    The blocked stations form a convex set, the box's *shadow* seen from the target (every
+    point whose segment to ``p`` meets the box).  Its facets are the box's faces that face
+    the target and the planes through the target tangent to the box along an edge (the
+    silhouette); the shadow is the intersection of the half-spaces on the box's side of
+    them, so a station outside it lies beyond one of them, and the plane it lies beyond
+    keeps the segment clear (the target lies on or behind it as well).  Those planes are
+    the shadow's own boundary, so a station stopped by one is stopped by the obstacle
+    itself, not by an approximation of it.  ``avoid``: a normal not to take again (the
+    plane a station stands on at an edge of the shadow, where another facet lets it on)."""
+    lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    best: tuple[FloatArray, float] | None = None
+    best_margin = 0.0 if avoid is None else -1e-6 * float(np.linalg.norm(hi - lo))
+
+    def other(n: FloatArray) -> bool:
+        return avoid is None or float(n @ avoid) < 1.0 - 1e-9
+
+    e = np.eye(3)
+    for i in range(3):  # the faces the target sees: both ends beyond one
+        for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
+            if n @ p <= c:
+                margin = c - float(n @ s)
+                if margin > best_margin and other(n):
+                    best, best_margin = (n, float(c)), margin
+    size = float(np.linalg.norm(hi - lo))
+    for a, b in _edges(corners):  # the silhouette: planes through the target and an edge
+        n = np.cross(b - a, a - p)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12 * size * size:
+            continue
+        n = n / norm
+        c = float(n @ p)
+        side = corners @ n - c
+        if np.all(side >= -1e-9 * size):
+            pass  # the box beyond: keep n . x <= c
+        elif np.all(side <= 1e-9 * size):
+            n, c = -n, -c
+        else:
+            continue  # the plane cuts the box: not tangent
+        margin = c - float(n @ s)
+        if margin > best_margin and other(n):
+            best, best_margin = (n, c), margin
+    return best
+
+
+def _edges(corners: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+    """The box's twelve edges (corners indexed by their x, y, z bits)."""
+    out = []
+    for i in range(8):
+        for bit in (1, 2, 4):
+            if not i & bit:
+                out.append((corners[i], corners[i | bit]))
+    return out
+
+
+def outside_face(s: FloatArray, box: Box) -> tuple[FloatArray, float] | None:
+    """The face plane of ``box`` that ``s`` stands furthest beyond, as ``n . x <= c``;
+    ``None`` when ``s`` is inside the box."""
+    lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+    e = np.eye(3)
+    best, margin = None, 0.0
+    for i in range(3):
+        for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
+            m = float(c - n @ s)
+            if m > margin:
+                best, margin = (n, float(c)), m
+    return best

@@ -171,3 +171,29 @@ def test_the_validation_poses_stand_for_iso_9283s_points_and_are_not_calibration
     np.testing.assert_allclose(
         model.positions(np.radians([p["joints"] for p in v["points"]])), points, atol=1e-6
     )
+
+
+def test_the_station_and_the_poses_designed_together_never_lose_ground() -> None:
+    """With a region for the tracker: the D criterion after every step is no lower than the
+    step before, the last is above the first (the station moved for the better), the final
+    station stands in its region and sees every chosen pose (the LP once more), and the
+    task-space criterion is no worse than with the station where the request put it."""
+    req = _request() | {"refine": False}
+    fixed = run(req)
+    req["tracker"] = req["tracker"] | {
+        "region": {"min": [-500, -1500, -300], "max": [2000, 0, 300]}
+    }
+    out = run(req)
+    sd = out["station_design"]
+    values = [r["value"] for r in sd["rounds"]]
+    assert sd["monotone"] and all(b >= a for a, b in zip(values, values[1:]))
+    assert values[-1] > values[0]
+    s = np.array(sd["station"])
+    assert np.all(s >= [-500, -1500, -300]) and np.all(s <= [2000, 0, 300])
+    tracker = tracker_from({"tracker": req["tracker"] | dict(zip("XYZ", s))})
+    points = np.array([p["point"] for p in out["poses"]])
+    assert tracker.visibility(points).all()
+    for box in req["tracker"]["obstacles"]:
+        lo, hi = np.array(box["min"]), np.array(box["max"])
+        assert not any(_meets(s, p, lo, hi) for p in points)
+    assert out["design"]["task_space"]["max_mm"] <= fixed["design"]["task_space"]["max_mm"]
