@@ -18,6 +18,7 @@ from caldoe.schemas.network import (
     HiddenOut,
     Name,
     NetworkInstrument,
+    NetworkMonteCarloSpec,
     NetworkResponse,
     NetworkStation,
     NetworkTarget,
@@ -118,11 +119,6 @@ class DesignFloors(Strict):
     )
 
 
-class DesignMonteCarlo(Strict):
-    samples: int = Field(500, ge=10, le=100_000, description="Simulated measurements.")
-    seed: int = Field(0, ge=0, le=2**53 - 1, description="Random seed.")
-
-
 class NetworkDesignRequest(Strict):
     """Place a network's stations: multistart Ipopt, every answer re-checked."""
 
@@ -162,7 +158,7 @@ class NetworkDesignRequest(Strict):
     alpha0: float = Field(0.001, gt=0, lt=0.5, description="Level of one w-test.")
     beta: float = Field(0.80, gt=0, lt=1, description="Power of the w-test.")
     coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
-    monte_carlo: DesignMonteCarlo | None = Field(
+    monte_carlo: NetworkMonteCarloSpec | None = Field(
         None, description="Simulate the designed network, each sample adjusted in full."
     )
 

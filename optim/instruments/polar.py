@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -124,39 +125,35 @@ class PolarInstrument:
         """Standard uncertainties of observations of ``kind`` (``hz``, ``v``, ``d``) at the
         given ranges and zenith angles: rad for the angles, mm for distances."""
         rng = np.asarray(range_mm, dtype=float)
+        u = self._by_range(kind, rng, np.asarray(zenith_rad), np.sin, np.abs, np.maximum)
+        return np.full(rng.shape, self._resolution_standard(kind)) if u is None else u
+
+    def standard_expression(self, kind: str, range_mm: ca.SX, zenith_rad: ca.SX) -> ca.SX:
+        """:meth:`standard` as a CasADi expression of the range and zenith angle (what a
+        network design differentiates): the same terms."""
+        u = self._by_range(kind, range_mm, zenith_rad, ca.sin, ca.fabs, ca.fmax)
+        return ca.SX(self._resolution_standard(kind)) if u is None else u
+
+    def _by_range(self, kind: str, rng: Any, zen: Any, sin: Any, fabs: Any, fmax: Any) -> Any:
+        """The range-dependent standard uncertainty (``None`` for an angle read as a
+        resolution), with the array functions ``sin``, ``fabs``, ``fmax`` of numpy or
+        CasADi: the distance ``a + b L``, a tracker's transverse ``u_t / D`` (V) and
+        ``u_t / (D |sin V|)`` (Hz, ``|sin V|`` kept off zero)."""
         if kind == "d":
             assert self.distance is not None
             term = self.distance.a_mm + self.distance.b_mm_per_m * rng / 1000.0
             if self.distance_reading == "standard":
                 return term
             return standard_from_mpe(1.0, self.distance_reading) * term
-        if self.transverse is not None:
-            t = self.transverse.a_mm + self.transverse.b_mm_per_m * rng / 1000.0
-            u = standard_from_mpe(1.0, self.mpe_reading) * t / rng
-            if kind == "hz":
-                return u / np.maximum(np.abs(np.sin(np.asarray(zenith_rad))), 1e-9)
-            return u
-        arcsec = self.hz_arcsec if kind == "hz" else self.v_arcsec
-        u0 = standard_from_resolution(arcsec * to_internal("arcsec"), self.distribution)
-        return np.full(rng.shape, u0)
+        if self.transverse is None:
+            return None
+        t = self.transverse.a_mm + self.transverse.b_mm_per_m * rng / 1000.0
+        u = standard_from_mpe(1.0, self.mpe_reading) * t / rng
+        return u / fmax(fabs(sin(zen)), 1e-9) if kind == "hz" else u
 
-    def standard_expression(self, kind: str, range_mm: ca.SX, zenith_rad: ca.SX) -> ca.SX:
-        """:meth:`standard` as a CasADi expression of the range and zenith angle (what a
-        network design differentiates): the same terms, ``|sin V|`` kept off zero."""
-        if kind == "d":
-            assert self.distance is not None
-            term = self.distance.a_mm + self.distance.b_mm_per_m * range_mm / 1000.0
-            if self.distance_reading == "standard":
-                return term
-            return standard_from_mpe(1.0, self.distance_reading) * term
-        if self.transverse is not None:
-            t = self.transverse.a_mm + self.transverse.b_mm_per_m * range_mm / 1000.0
-            u = standard_from_mpe(1.0, self.mpe_reading) * t / range_mm
-            if kind == "hz":
-                return u / ca.fmax(ca.fabs(ca.sin(zenith_rad)), 1e-9)
-            return u
+    def _resolution_standard(self, kind: str) -> float:
         arcsec = self.hz_arcsec if kind == "hz" else self.v_arcsec
-        return ca.SX(standard_from_resolution(arcsec * to_internal("arcsec"), self.distribution))
+        return standard_from_resolution(arcsec * to_internal("arcsec"), self.distribution)
 
     def bound(self, kind: str, range_mm: FloatArray, zenith_rad: FloatArray) -> FloatArray:
         """The bound of each error that a worst case sums: the resolution's bound for angles
