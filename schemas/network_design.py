@@ -161,6 +161,14 @@ class NetworkDesignRequest(Strict):
     monte_carlo: NetworkMonteCarloSpec | None = Field(
         None, description="Simulate the designed network, each sample adjusted in full."
     )
+    scale_bar_candidates: list[ScaleBarSpec] = Field(
+        default_factory=list,
+        max_length=200,
+        description="Where scale bars (reference lengths) could go: between two targets' "
+        "nests. The design chooses scale_bars_to_choose of them at the designed layout for "
+        "the A-criterion (the targets' summed variances): relaxation, rounding, exchange.",
+    )
+    scale_bars_to_choose: int = Field(1, ge=1, le=50, description="How many to choose.")
 
 
 class _Out(BaseModel):
@@ -242,6 +250,19 @@ class DesignMonteCarloOut(_Out):
     ratio: float | None
 
 
+class ScaleBarChoiceOut(_Out):
+    chosen: list[str]
+    a_criterion_mm2: float = Field(description="The targets' summed variances with them.")
+    bound_mm2: float | None = Field(
+        description="The relaxation's lower bound on every choice (to its solver's tolerance)."
+    )
+    gap_mm2: float | None = Field(description="Choice minus bound: what could be left.")
+    relaxation: str
+    exchanges: int
+    weights: dict[str, float] = Field(description="The relaxation's weight of each candidate.")
+    objective_with_bars: float = Field(description="The design's objective with them, mm.")
+
+
 class NetworkDesignResponse(_Out):
     study: str
     status: str = Field(description="optimal, or infeasible (no start met the rules).")
@@ -265,6 +286,7 @@ class NetworkDesignResponse(_Out):
     trade_off: list[TradeOffRow]
     runs: list[RunOut]
     monte_carlo: DesignMonteCarloOut | None = None
+    scale_bars: ScaleBarChoiceOut | None = None
     obstacles: list[ObstacleBox] = Field(description="The request's obstacles (to draw).")
     stopped_early: bool
     warnings: list[str]

@@ -13,6 +13,7 @@ what holds each station where it stands, what a tighter floor costs, and, with
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -21,6 +22,7 @@ import numpy as np
 
 from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
+from caldoe.optim.network_design.bars import choose
 from caldoe.optim.network_design.explain import active_constraints, floor_costs
 from caldoe.optim.network_design.plan import (
     DesignStation,
@@ -333,12 +335,49 @@ def _answer(
         out["floor_costs"] = floor_costs(result, best, _settings(request))
     else:
         out["floor_costs"] = []
+    if request.get("scale_bar_candidates"):
+        out["scale_bars"] = _scale_bars(plan, best, request)
     spec = request.get("monte_carlo")
     if spec:
         out["monte_carlo"] = _monte_carlo(
             plan, best, int(spec.get("samples", 500)), int(spec.get("seed", 0))
         )
     return out
+
+
+def _scale_bars(plan: Plan, best: Run, request: Mapping[str, Any]) -> dict[str, Any]:
+    """The scale bars chosen from the candidates at the designed layout (:mod:`.bars`), and
+    the objective with them measured too."""
+    assert best.positions is not None and best.on is not None
+    candidates = list(
+        network_study.scale_bars_from({"scale_bars": request["scale_bar_candidates"]})
+    )
+    names = {t.name for t in plan.targets}
+    for j, b in enumerate(candidates):
+        for key, name in (("target_a", b.target_a), ("target_b", b.target_b)):
+            if name not in names:
+                raise InvalidInput(f"scale_bar_candidates.{j}.{key}", f"unknown target {name!r}")
+        if b.target_a == b.target_b:
+            raise InvalidInput(
+                f"scale_bar_candidates.{j}.target_b", "a scale bar joins two targets"
+            )
+    k = int(request.get("scale_bars_to_choose", 1))
+    net = network_at(plan, best.positions, best.on)
+    c = choose(net, candidates, k)
+    with_bars = dataclasses.replace(
+        plan, scale_bars=plan.scale_bars + tuple(candidates[j] for j in c.chosen)
+    )
+    after = check(with_bars, best.positions, best.on)
+    return {
+        "chosen": [candidates[j].name for j in c.chosen],
+        "a_criterion_mm2": c.value,
+        "bound_mm2": c.bound,
+        "gap_mm2": None if c.bound is None else c.value - c.bound,
+        "relaxation": c.relaxation,
+        "exchanges": c.exchanges,
+        "weights": {b.name: float(w) for b, w in zip(candidates, c.weights, strict=True)},
+        "objective_with_bars": after.objective,
+    }
 
 
 def sight_lines_clear(plan: Plan, positions: np.ndarray, on: np.ndarray | None) -> bool:

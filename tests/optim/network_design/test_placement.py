@@ -20,8 +20,10 @@ from caldoe.optim.network_design import nlp
 from caldoe.optim.network_design.plan import placement
 from caldoe.optim.network_design.sight import planes, separating_plane, visible
 from caldoe.optim.network_design.solve import _unit, check, prepare, starts
+from caldoe.optim.network_design.solve import target_covariances as target_covs
 from caldoe.optim.network_design.study import plan_from, run
 from caldoe.optim.networks import study as network_study
+from caldoe.optim.networks.adjustment import solve as solve_network
 from caldoe.optim.networks.visibility import Box
 from caldoe.optim.studies import POINT
 from tests.optim.network_design.plans import thesis_pair, tracker_cell
@@ -312,3 +314,59 @@ def test_the_model_rows_are_labelled_one_for_one() -> None:
     problem = nlp.build(st, placement(plan), consts, bars, 7, {})
     assert len(problem.labels) == problem.solver.size1_out("g")
     assert isinstance(problem.solver, ca.Function)
+
+
+def test_the_scale_bars_chosen_are_the_best_of_every_choice_and_above_the_bound() -> None:
+    """Twelve candidate bars between the nests of a designed tracker cell, three to choose:
+    the relaxation's bound lies below every choice, the choice (rounded and exchanged) is
+    the best of all 220 by brute force, and its A-criterion is the network study's own
+    summed target variances with those bars measured."""
+    import itertools
+
+    from caldoe.optim.network_design import bars
+    from caldoe.optim.networks.model import Network, ScaleBar
+
+    req = tracker_cell(10, 3, floors={}, starts=2)
+    pairs = [
+        (0, 1),
+        (2, 3),
+        (4, 5),
+        (6, 7),
+        (8, 9),
+        (0, 5),
+        (1, 6),
+        (2, 7),
+        (3, 8),
+        (4, 9),
+        (0, 9),
+        (2, 5),
+    ]
+    req["scale_bar_candidates"] = [
+        {"name": f"C{j}", "target_a": f"T{a}", "target_b": f"T{b}", "std_mm": 0.002}
+        for j, (a, b) in enumerate(pairs)
+    ]
+    req["scale_bars_to_choose"] = 3
+    out = run(req)
+    sb = out["scale_bars"]
+    plan = plan_from(req)
+    best = np.array([[s["X"], s["Y"], s["Z"]] for s in out["stations"]])
+    read = {(o["station"], o["target"]) for o in out["network"]["observations"]}
+    on = np.array(
+        [[(ds.station.name, t.name) in read for t in plan.targets] for ds in plan.stations]
+    )
+    from caldoe.optim.network_design.solve import network_at
+
+    net = network_at(plan, best, on)
+    cands = [
+        ScaleBar(c["name"], c["target_a"], c["target_b"], c["std_mm"])
+        for c in req["scale_bar_candidates"]
+    ]
+    crit = bars.criterion(net, cands)
+    brute = min(crit.value(list(s)) for s in itertools.combinations(range(len(cands)), 3))
+    assert sb["a_criterion_mm2"] == pytest.approx(brute, rel=1e-12)
+    assert sb["bound_mm2"] <= brute * (1 + 1e-6) and sb["gap_mm2"] >= -1e-12
+    chosen = tuple(c for c in cands if c.name in sb["chosen"])
+    sol = solve_network(Network(net.stations, net.targets, net.observations, chosen, net.datum))
+    cov = target_covs(sol)
+    assert sb["a_criterion_mm2"] == pytest.approx(float(np.einsum("nii->", cov)), rel=1e-9)
+    assert sb["objective_with_bars"] <= out["objective"]["value"] * (1 + 1e-9)
