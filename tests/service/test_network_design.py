@@ -99,3 +99,12 @@ def test_the_cli_prints_the_design_table_and_a_batch_runs_it(tmp_path: Any) -> N
     assert done.returncode == 0, done.stderr
     (line,) = map(json.loads, lines.read_text().splitlines())
     assert line["status"] == "done" and line["result"]["status"] == "optimal"
+
+
+@pytest.mark.parametrize("name", ["network_design.json", "pose_design_tracker.json"])
+def test_the_readmes_examples_are_valid_requests(name: str) -> None:
+    from caldoe.schemas import REQUEST_MODELS
+    from tests.service.conftest import EXAMPLES
+
+    body = json.loads((EXAMPLES / name).read_text())
+    REQUEST_MODELS[body["study"]].model_validate(body)
