@@ -14,7 +14,7 @@ angle), the epigraph (one target's minors), the sight lines, a polygon region's 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -59,8 +59,19 @@ class DesignNLP:
     epigraph: bool
     unknown_targets: np.ndarray  # target index of each column block of cov
     labels: list[tuple[Any, ...]]  # what each row of g is (:func:`row_labels`)
-    polish: ca.Function  # the same NLP warm-started to the full tolerance
-    rounds: ca.Function  # and warm-started to the cold solve's
+    warm_options: dict[str, dict[str, Any]]  # "rounds", "polish": their nlpsol options
+    problem: dict[str, ca.MX]
+    _warm: dict[str, ca.Function] = field(default_factory=dict)
+
+    def warm(self, kind: str) -> ca.Function:
+        """The same NLP warm-started (``rounds``: to the cold solve's tolerance, the next
+        round of a start; ``polish``: to the full one), built on first use: a build of
+        the 200-target NLP costs seconds, and many answers need neither."""
+        if kind not in self._warm:
+            self._warm[kind] = ca.nlpsol(
+                f"network_design_{kind}", "ipopt", self.problem, self.warm_options[kind]
+            )
+        return self._warm[kind]
 
     @property
     def n_x(self) -> int:
@@ -263,21 +274,19 @@ def build(
         "ipopt.mu_init": 1e-6,
         "ipopt.max_iter": 100,
     }
-    rounds = ca.nlpsol("network_design_round", "ipopt", problem, warm)
     strict = warm | {
         "ipopt.tol": 1e-10,
         "ipopt.acceptable_tol": 1e-7,
         "ipopt.acceptable_iter": 3,
         "ipopt.acceptable_obj_change_tol": 1e-9,
     }
-    polish = ca.nlpsol("network_design_polish", "ipopt", problem, strict)
     evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
     labels = row_labels(st, consts, bars[2], with_n, without, unknown_targets, n_los)
     if len(labels) != int(g.shape[0]):  # the labels mirror the rows' construction
         raise AssertionError(f"{len(labels)} labels for {g.shape[0]} rows")
     return DesignNLP(
         st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels,
-        polish, rounds,
+        {"rounds": warm, "polish": strict}, problem,
     )  # fmt: skip
 
 
@@ -375,7 +384,7 @@ def run(
     t0 = time.perf_counter()
     lbx = np.concatenate([nlp.placement.lower, [1e-12] if nlp.epigraph else []])
     ubx = np.concatenate([nlp.placement.upper, [np.inf] if nlp.epigraph else []])
-    solver = nlp.solver if warm is None else nlp.polish if polish else nlp.rounds
+    solver = nlp.solver if warm is None else nlp.warm("polish" if polish else "rounds")
     n_g = int(solver.size1_out("g"))
     args: dict[str, Any] = {
         "x0": z0,
