@@ -275,6 +275,7 @@ def build(
         "ipopt.max_iter": 100,
     }
     strict = warm | {
+        "ipopt.max_iter": 30,  # a polish: it carries on, it does not start again
         "ipopt.tol": 1e-10,
         "ipopt.acceptable_tol": 1e-7,
         "ipopt.acceptable_iter": 3,

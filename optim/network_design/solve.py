@@ -377,8 +377,8 @@ def design(
         and not r.check.violations
     ]
     best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
-    if best is not None and not budget.expired():
-        best = _polished(plan, pm, problem, best)
+    if best is not None and best.status != "optimal" and not budget.expired():
+        best = _polished(plan, pm, problem, best)  # Ipopt stopped short of its tolerance
     return Design(plan, pm, problem, runs, best, stopped)
 
 
