@@ -21,7 +21,6 @@ from one accepted round to the next.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -50,10 +49,6 @@ ROUNDS = 4
 SIGHT_MARGIN_MM = 1e-3
 #: Relative slack of the re-check (the solver's constraint tolerance is 1e-7).
 CHECK_RTOL = 1e-5
-
-
-def positions_at(plan: Plan, pm: Placement, x: FloatArray) -> FloatArray:
-    return pm.positions(x)
 
 
 def network_at(plan: Plan, positions: FloatArray, on: np.ndarray) -> Network:
@@ -576,7 +571,3 @@ def _tightened(plan: Plan, c: Check, on: np.ndarray, ext: FloatArray) -> FloatAr
             slot = model.SLOTS * si[o.station] + {"hz": 0, "v": 1, "d": 2}[o.kind]
             out[slot, ti[o.target]] = ext[slot, ti[o.target]] / (c.ext_ratio[i] * 1.01)
     return out
-
-
-def finite(v: float) -> float | None:
-    return v if math.isfinite(v) else None
