@@ -423,7 +423,10 @@ def _exchange(
 
     if criterion == "E":
         start, done = greedy_e(pl.information, n, crit, deadline)
-        ends = [fedorov_e(pl.information, s, crit, deadline=deadline) for s in (rounded, start)]
+        ends = [
+            fedorov_e(pl.information, s, crit, deadline=deadline, rayleigh=True)
+            for s in (rounded, start)
+        ]
     else:
         # D and A in parameters scaled to unit mean information: log det shifts by a
         # constant and trace(M^-1) = trace(S^2 M'^-1) exactly, and the updates keep their

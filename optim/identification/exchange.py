@@ -213,10 +213,13 @@ def fedorov_e(
     value,
     max_sweeps: int = 50,
     deadline: float | None = None,
+    rayleigh: bool = False,
 ) -> tuple[FloatArray, bool]:
     """Modified Fedorov exchange (Cook and Nachtsheim 1980) for a criterion ``value`` of
     whole information matrices (used for E): each position in turn takes the best candidate.
-    Returns the design and whether it converged before ``deadline``."""
+    With ``rayleigh`` (``value`` is the smallest eigenvalue), candidates are screened by an
+    upper bound first (:func:`_best_by_rayleigh`): the same choice, a fraction of the
+    eigenvalue problems.  Returns the design and whether it converged before ``deadline``."""
     chosen = list(np.asarray(start, dtype=int))
     m = info[chosen].sum(axis=0)
     current = float(value(m))
@@ -225,17 +228,52 @@ def fedorov_e(
         for pos in range(len(chosen)):
             if deadline is not None and time.monotonic() > deadline:
                 return np.array(chosen), False
-            trial = value(m - info[chosen[pos]] + info)
-            trial[chosen] = -np.inf
-            j = int(np.argmax(trial))
-            if trial[j] > current + 1e-12 * max(1.0, abs(current)):
-                m = m - info[chosen[pos]] + info[j]
+            rest = m - info[chosen[pos]]
+            if rayleigh:
+                j, best = _best_by_rayleigh(info, rest, chosen, value, current)
+            else:
+                trial = value(rest + info)
+                trial[chosen] = -np.inf
+                j = int(np.argmax(trial))
+                best = float(trial[j])
+            if j >= 0 and best > current + 1e-12 * max(1.0, abs(current)):
+                m = rest + info[j]
                 chosen[pos] = j
-                current = float(trial[j])
+                current = best
                 swapped = True
         if not swapped:
             return np.array(chosen), True
     return np.array(chosen), False
+
+
+#: Candidates whose eigenvalues one screened step computes together.
+RAYLEIGH_BLOCK = 32
+
+
+def _best_by_rayleigh(
+    info: FloatArray, rest: FloatArray, chosen: list[int], value, floor: float
+) -> tuple[int, float]:
+    """The candidate ``j`` maximising ``lambda_min(rest + M_j)`` (-1 when none beats
+    ``floor``), screened by Rayleigh's bound: with ``v`` the eigenvector of ``rest``'s
+    smallest eigenvalue ``lambda``, ``lambda_min(rest + M_j) <= v^T (rest + M_j) v =
+    lambda + v^T M_j v``.  Candidates are taken by decreasing bound, a block at a time, and
+    the search stops once the bound falls below the best exact value found (or ``floor``):
+    no candidate left can beat it, so the choice is the exhaustive search's."""
+    w, vecs = np.linalg.eigh(rest)
+    v = vecs[:, 0]
+    bound = np.maximum(w[0] + np.einsum("i,kij,j->k", v, info, v), 0.0)
+    bound[chosen] = -np.inf
+    order = np.argsort(-bound, kind="stable")
+    best, best_j = floor, -1
+    for lo in range(0, order.size, RAYLEIGH_BLOCK):
+        block = order[lo : lo + RAYLEIGH_BLOCK]
+        if bound[block[0]] <= best:
+            break
+        vals = value(rest + info[block])
+        k = int(np.argmax(vals))
+        if vals[k] > best:
+            best, best_j = float(vals[k]), int(block[k])
+    return best_j, best
 
 
 def greedy_e(

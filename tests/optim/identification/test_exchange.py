@@ -78,3 +78,26 @@ def test_greedy_adds_the_best_pose_each_time(scaled, criterion: str) -> None:
         trial[picks[:step]] = -np.inf
         assert trial[j] >= trial.max() - 1e-9 * abs(trial.max())
         m = m + info[j]
+
+
+def test_the_screened_e_exchange_makes_the_exhaustive_ones_choices() -> None:
+    """Rayleigh's bound only skips candidates that cannot win: on random low-rank pools the
+    screened modified Fedorov exchange ends on the same design, with the same lambda_min,
+    as the one that computes every candidate's eigenvalues."""
+    from caldoe.optim.identification.exchange import fedorov_e
+
+    rng = np.random.default_rng(11)
+
+    def e(m: np.ndarray) -> np.ndarray:
+        return value(m, "E")
+
+    for trial in range(5):
+        k, pool_size, n = 8, 300, 6
+        factors = rng.standard_normal((pool_size, k, 3)) * rng.uniform(0.2, 3.0, (pool_size, 1, 1))
+        info = factors @ np.swapaxes(factors, 1, 2)
+        start = rng.choice(pool_size, n, replace=False)
+        full, ok_full = fedorov_e(info, start, e)
+        fast, ok_fast = fedorov_e(info, start, e, rayleigh=True)
+        assert ok_full and ok_fast, trial
+        assert sorted(full) == sorted(fast), trial
+        assert float(e(info[fast].sum(axis=0))) == pytest.approx(float(e(info[full].sum(axis=0))))
