@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim import budget
-from caldoe.optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design.plan import Floors
 from caldoe.optim.network_design.solve import Design, Run, design
 
@@ -180,7 +180,10 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
     # solve is measured against (a re-solve may go on from where the multistart stopped)
     reference = best.objective
     if steps:
-        again = design(plan, settings, from_x=x)
+        try:
+            again = design(plan, settings, from_x=x)
+        except TimeLimitReached:
+            return []
         if again.best is not None and again.best.objective is not None:
             reference = min(reference, again.best.objective)  # type: ignore[type-var]
     out = []
@@ -190,6 +193,8 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
         tighter = dataclasses.replace(plan, floors=floors)
         try:
             again = design(tighter, settings, from_x=x)
+        except TimeLimitReached:  # the costs found so far are the answer's
+            break
         except InvalidInput as exc:
             again, why = None, exc.rule
         else:

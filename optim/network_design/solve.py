@@ -349,7 +349,10 @@ def design(
     if from_x is not None:
         todo = [from_x]
     else:
-        todo = starts(plan, pm, int(settings.get("starts", 8)), int(settings.get("seed", 0)))
+        try:
+            todo = starts(plan, pm, int(settings.get("starts", 8)), int(settings.get("seed", 0)))
+        except TimeLimitReached:  # the screening ran out of time: the request's layout alone
+            todo, stopped = starts(plan, pm, 1, 0), True
     for i, x0 in enumerate(todo):
         if budget.expired():
             stopped = True

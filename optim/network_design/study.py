@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim import budget
-from caldoe.optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design.bars import choose
 from caldoe.optim.network_design.explain import active_constraints, floor_costs
 from caldoe.optim.network_design.plan import (
@@ -147,7 +147,10 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         for k in range(1, len(plan.stations)):
             if budget.expired():
                 break
-            table.append(_row(k, _design_or_none(plan.first(k), settings), table))
+            try:
+                table.append(_row(k, _design_or_none(plan.first(k), settings), table))
+            except TimeLimitReached:  # the answer stands; the table stops here
+                break
         if len(table) == len(plan.stations) - 1:
             table.append(_row(len(plan.stations), result, table))
         else:
@@ -316,17 +319,17 @@ def _answer(
     ]
     coverage = float(request.get("coverage", 0.95))
     sol, rel = best.check.solution, best.check.reliability
-    net = network_study.answer(
-        sol,
-        rel,
-        plan.levels,
-        "pre_analysis",
-        [],
-        list(range(len(sol.net.observations))),
-        [],
-        coverage,
-    )
-    out["network"] = net
+    kept = list(range(len(sol.net.observations)))
+    try:
+        out["network"] = network_study.answer(
+            sol, rel, plan.levels, "pre_analysis", [], kept, [], coverage
+        )
+    except TimeLimitReached:  # its worst cases ran past the limit: the design stands
+        out["network"] = None
+        out["warnings"].append(
+            "the time limit left no time for the designed layout's full pre-analysis "
+            "(network): its stations, floors and objective above are the re-check's"
+        )
     out["hidden"] = hidden_pairs(plan, best.positions)
     out["sight_lines_clear"] = sight_lines_clear(plan, best.positions, best.on)
     out["floors"] = _floors_summary(best)

@@ -370,3 +370,16 @@ def test_the_scale_bars_chosen_are_the_best_of_every_choice_and_above_the_bound(
     cov = target_covs(sol)
     assert sb["a_criterion_mm2"] == pytest.approx(float(np.einsum("nii->", cov)), rel=1e-9)
     assert sb["objective_with_bars"] <= out["objective"]["value"] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("seconds", [0.5, 3.0])
+def test_a_time_limit_stops_the_design_with_an_answer_that_says_so(seconds: float) -> None:
+    """Whether the limit falls in the multistart, the floor costs or the trade-off, the
+    request is answered, and the answer's warnings say where the time limit stopped it."""
+    from caldoe.optim import budget
+
+    req = tracker_cell(14, 3, starts=8, trade_off=True, floor_costs=True)
+    with budget.time_limit(seconds):
+        out = run(req)
+    assert out["status"] in ("optimal", "infeasible")
+    assert any("time limit" in w for w in out["warnings"])
