@@ -22,6 +22,7 @@ import numpy as np
 
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.design.status import Status, from_ipopt
+from caldoe.optim.ipopt_deadline import deadline_option
 from caldoe.optim.network_design import model
 from caldoe.optim.network_design.plan import Placement
 from caldoe.optim.network_design.sight import Plane
@@ -261,6 +262,9 @@ def build(
         "ipopt.hessian_approximation": settings.get("hessian", "limited-memory"),
         "ipopt.max_wall_time": float(settings.get("wall_s", 60.0)),
     }
+    # the request's deadline, read after every iteration: a solver serves many solves, and
+    # max_wall_time (fixed at the build) would give a late one the whole limit again
+    opts |= deadline_option("network_design")  # kept alive by warm_options below
     opts.update(settings.get("ipopt", {}))
     opts.update(settings.get("nlpsol", {}))
     problem = {"x": z, "p": p, "f": f, "g": g}
