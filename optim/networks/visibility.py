@@ -155,52 +155,58 @@ def separating_plane(
     the shadow's own boundary, so a station stopped by one is stopped by the obstacle
     itself, not by an approximation of it.  ``avoid``: a normal not to take again (the
     plane a station stands on at an edge of the shadow, where another facet lets it on)."""
-    lo, hi = np.asarray(box.lower), np.asarray(box.upper)
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
+    lo, hi = np.asarray(box.lower, dtype=float), np.asarray(box.upper, dtype=float)
+    corners = _corners(lo, hi)
+    size = float(np.linalg.norm(hi - lo))
     best: tuple[FloatArray, float] | None = None
-    best_margin = 0.0 if avoid is None else -1e-6 * float(np.linalg.norm(hi - lo))
-
-    def other(n: FloatArray) -> bool:
-        return avoid is None or float(n @ avoid) < 1.0 - 1e-9
-
+    best_margin = 0.0 if avoid is None else -1e-6 * size
     e = np.eye(3)
     for i in range(3):  # the faces the target sees: both ends beyond one
         for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
             if n @ p <= c:
                 margin = c - float(n @ s)
-                if margin > best_margin and other(n):
+                if margin > best_margin and (avoid is None or float(n @ avoid) < 1.0 - 1e-9):
                     best, best_margin = (n, float(c)), margin
-    size = float(np.linalg.norm(hi - lo))
-    for a, b in _edges(corners):  # the silhouette: planes through the target and an edge
-        n = np.cross(b - a, a - p)
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-12 * size * size:
-            continue
-        n = n / norm
-        c = float(n @ p)
-        side = corners @ n - c
-        if np.all(side >= -1e-9 * size):
-            pass  # the box beyond: keep n . x <= c
-        elif np.all(side <= 1e-9 * size):
-            n, c = -n, -c
-        else:
-            continue  # the plane cuts the box: not tangent
-        margin = c - float(n @ s)
-        if margin > best_margin and other(n):
-            best, best_margin = (n, c), margin
+    # the silhouette: the planes through the target and an edge, all twelve at once
+    a, b = corners[_EDGE_ENDS[:, 0]], corners[_EDGE_ENDS[:, 1]]
+    u, v = b - a, a - p
+    n = np.stack(
+        (
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ),
+        axis=1,
+    )
+    norm = np.sqrt(np.einsum("ij,ij->i", n, n))
+    proper = norm >= 1e-12 * size * size  # an edge in line with the target spans no plane
+    n = n[proper] / norm[proper, None]
+    c = n @ p
+    side = corners @ n.T - c  # (8, planes): where each corner lies
+    beyond = np.all(side >= -1e-9 * size, axis=0)  # the box beyond: keep n . x <= c
+    before = np.all(side <= 1e-9 * size, axis=0) & ~beyond  # the box before: flip it
+    sign = np.where(before, -1.0, 1.0)
+    tangent = beyond | before  # a plane that cuts the box is not tangent
+    n, c = (n * sign[:, None])[tangent], (c * sign)[tangent]
+    margins = c - n @ s
+    allowed = margins > best_margin
+    if avoid is not None:
+        allowed &= n @ avoid < 1.0 - 1e-9
+    if np.any(allowed):
+        j = int(np.argmax(np.where(allowed, margins, -np.inf)))  # the first of the widest
+        best = (n[j], float(c[j]))
     return best
 
 
-def _edges(corners: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
-    """The box's twelve edges (corners indexed by their x, y, z bits)."""
-    out = []
-    for i in range(8):
-        for bit in (1, 2, 4):
-            if not i & bit:
-                out.append((corners[i], corners[i | bit]))
-    return out
+def _corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """The box's eight corners, indexed by their x, y, z bits (4, 2, 1)."""
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
+#: The corners' indices at the ends of each of the box's twelve edges.
+_EDGE_ENDS = np.array([(i, i | bit) for i in range(8) for bit in (1, 2, 4) if not i & bit])
 
 
 def outside_face(s: FloatArray, box: Box) -> tuple[FloatArray, float] | None:
