@@ -13,7 +13,7 @@ from typing import Any
 
 FOLDER = Path(__file__).parent
 #: Studies whose page example has a name of its own (they have several examples).
-DEFAULT_EXAMPLE = {"network": "network_tracker"}
+DEFAULT_EXAMPLE = {"network": "network_tracker", "network_design": "network_design_cell"}
 
 
 def request(study: str) -> dict[str, Any] | None:

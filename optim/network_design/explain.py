@@ -179,6 +179,8 @@ def floor_costs(result: Design, best: Run, settings: dict[str, Any]) -> list[dic
     # the same floors solved again from the optimum: the reference each tighter floor's
     # solve is measured against (a re-solve may go on from where the multistart stopped)
     reference = best.objective
+    if budget.expired():  # the design took the whole limit: each cost is a solve more
+        return []
     if steps:
         try:
             again = design(plan, settings, from_x=x)

@@ -20,6 +20,7 @@ from one accepted round to the next.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -262,6 +263,33 @@ def prepare(plan: Plan) -> tuple[model.Structure, dict[str, FloatArray], tuple[A
     return st, consts, (a_bar, std[n_obs : n_obs + nb], bar_cols)
 
 
+def grown(plan: Plan, fewer: FloatArray) -> FloatArray:
+    """The decision vector of ``plan`` with its first stations where ``fewer`` (k, 3) puts
+    them (the optimum of the plan's first k stations) and the others where the request
+    does: the trade-off's start for a station more.  Its first stations see what they saw
+    at the smaller optimum, so the larger design starts from what fewer stations reach
+    (cold starts alone can end worse with a station more than without it)."""
+    pos = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
+    pos[: len(fewer)] = fewer
+    pm = placement(plan)
+    return _clip(pm, pm.variables(pos))
+
+
+def better(a: Design, b: Design) -> Design:
+    """``a``'s starts and ``b``'s as one design whose best is the better of the two (each
+    best keeps the NLP it was solved with)."""
+    runs = a.runs + [dataclasses.replace(r, start=len(a.runs) + r.start) for r in b.runs]
+    pick = a
+    if b.best is not None and (
+        a.best is None or b.best.objective < a.best.objective  # type: ignore[operator]
+    ):
+        pick = b
+    best = pick.best
+    if best is not None and pick is b:
+        best = dataclasses.replace(best, start=len(a.runs) + best.start)
+    return Design(a.plan, a.placement, pick.nlp, runs, best, a.stopped_early or b.stopped_early)
+
+
 def _clip(pm: Placement, x: FloatArray) -> FloatArray:
     return np.clip(x, pm.lower, pm.upper)
 
@@ -330,9 +358,11 @@ def design(
     settings: dict[str, Any],
     progress: Any = None,
     from_x: FloatArray | None = None,
+    seeds: tuple[FloatArray, ...] = (),
 ) -> Design:
     """Place the stations: every start (until the time limit), re-checked; the best.
-    ``from_x`` replaces the starts by that one layout (a floor's cost from an optimum)."""
+    ``from_x`` replaces the starts by that one layout (a floor's cost from an optimum);
+    ``seeds`` are layouts tried before the screened starts (:func:`grown`)."""
     st, consts, bars = prepare(plan)
     pm = placement(plan)
     k, n_t = len(plan.stations), len(plan.targets)
@@ -353,6 +383,7 @@ def design(
             todo = starts(plan, pm, int(settings.get("starts", 8)), int(settings.get("seed", 0)))
         except TimeLimitReached:  # the screening ran out of time: the request's layout alone
             todo, stopped = starts(plan, pm, 1, 0), True
+        todo = [_clip(pm, x) for x in seeds] + todo
     for i, x0 in enumerate(todo):
         if budget.expired():
             stopped = True

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from caldoe.optim import budget
+from caldoe.optim.arrays import FloatArray
 from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design.bars import choose
 from caldoe.optim.network_design.explain import active_constraints, floor_costs
@@ -33,7 +34,15 @@ from caldoe.optim.network_design.plan import (
     polygon_region,
 )
 from caldoe.optim.network_design.sight import reasons as hidden_pairs
-from caldoe.optim.network_design.solve import Design, Run, check, design, network_at
+from caldoe.optim.network_design.solve import (
+    Design,
+    Run,
+    better,
+    check,
+    design,
+    grown,
+    network_at,
+)
 from caldoe.optim.networks import study as network_study
 from caldoe.optim.networks.reliability import SignificanceLevels
 from caldoe.optim.networks.simulation import monte_carlo
@@ -141,30 +150,61 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     settings = _settings(request)
     initial = _initial(plan)
     result = design(plan, settings)  # the answer first; the trade-off and costs as time allows
-    out = _answer(plan, result, initial, request)
     table: list[dict[str, Any]] = []
+    warnings: list[str] = []
     if request.get("trade_off"):
-        for k in range(1, len(plan.stations)):
-            if budget.expired():
-                break
-            try:
-                table.append(_row(k, _design_or_none(plan.first(k), settings), table))
-            except TimeLimitReached:  # the answer stands; the table stops here
-                break
-        if len(table) == len(plan.stations) - 1:
-            table.append(_row(len(plan.stations), result, table))
-        else:
-            out["warnings"].append(
-                f"the time limit stopped the trade-off after K = {len(table)} of "
-                f"{len(plan.stations)} stations"
-            )
+        result, table, warnings = _trade_off(plan, settings, result)
+    out = _answer(plan, result, initial, request)
+    out["warnings"] += warnings
     out["trade_off"] = table
     return out
 
 
-def _design_or_none(plan: Plan, settings: dict[str, Any]) -> Design | str:
+def _trade_off(
+    plan: Plan, settings: dict[str, Any], result: Design
+) -> tuple[Design, list[dict[str, Any]], list[str]]:
+    """The table over K = 1..K_max.  Each K's design also starts from the K - 1 optimum
+    with the new station where the request puts it (:func:`grown`), the full plan's too:
+    its answer is the better of that and the multistart's."""
+    table: list[dict[str, Any]] = []
+    fewer: FloatArray | None = None  # the last K's optimal positions
+    k_max = len(plan.stations)
+    for k in range(1, k_max + 1):
+        if budget.expired():
+            break
+        sub = plan.first(k) if k < k_max else plan
+        seeds = () if fewer is None else (grown(sub, fewer),)
+        try:
+            if k < k_max:
+                found = _design_or_none(sub, settings, seeds)
+            else:
+                found = result
+                if seeds:
+                    found = better(result, design(plan, settings, from_x=seeds[0]))
+        except TimeLimitReached:  # the answer stands; the table stops here
+            break
+        if k == k_max:
+            result = found  # type: ignore[assignment]
+        table.append(_row(k, found, table))
+        best = None if isinstance(found, str) else found.best
+        fewer = None if best is None or best.positions is None else best.positions
+    if len(table) == k_max:
+        return result, table, []
+    if len(table) == k_max - 1:  # the answer's own row is known whatever the time
+        table.append(_row(k_max, result, table))
+        return result, table, []
+    return (
+        result,
+        table,
+        [f"the time limit stopped the trade-off after K = {len(table)} of {k_max} stations"],
+    )
+
+
+def _design_or_none(
+    plan: Plan, settings: dict[str, Any], seeds: tuple[FloatArray, ...] = ()
+) -> Design | str:
     try:
-        return design(plan, settings)
+        return design(plan, settings, seeds=seeds)
     except InvalidInput as exc:  # too few stations to fix the datum, say
         return f"{exc.field}: {exc.rule}"
 
@@ -336,6 +376,11 @@ def _answer(
     out["active"] = active_constraints(result, best)
     if request.get("floor_costs", True) and plan.floors.any:
         out["floor_costs"] = floor_costs(result, best, _settings(request))
+        if budget.expired():
+            out["warnings"].append(
+                "the time limit left no time for every floor's cost "
+                f"({len(out['floor_costs'])} found)"
+            )
     else:
         out["floor_costs"] = []
     if request.get("scale_bar_candidates"):

@@ -101,7 +101,9 @@ def test_the_cli_prints_the_design_table_and_a_batch_runs_it(tmp_path: Any) -> N
     assert line["status"] == "done" and line["result"]["status"] == "optimal"
 
 
-@pytest.mark.parametrize("name", ["network_design.json", "pose_design_tracker.json"])
+@pytest.mark.parametrize(
+    "name", ["network_design.json", "network_design_cell.json", "pose_design_tracker.json"]
+)
 def test_the_readmes_examples_are_valid_requests(name: str) -> None:
     from caldoe.schemas import REQUEST_MODELS
     from tests.service.conftest import EXAMPLES

@@ -383,3 +383,38 @@ def test_a_time_limit_stops_the_design_with_an_answer_that_says_so(seconds: floa
         out = run(req)
     assert out["status"] in ("optimal", "infeasible")
     assert any("time limit" in w for w in out["warnings"])
+
+
+def test_a_solve_begun_past_the_deadline_stops_at_its_first_iteration() -> None:
+    """The solver was built with the whole limit as its max_wall_time; the deadline read
+    after each iteration stops it anyway (a late start would otherwise overrun the limit)."""
+    from caldoe.optim import budget
+    from caldoe.optim.network_design.solve import design
+
+    d = design(plan_from(tracker_cell(14, 3)), {"starts": 2})
+    assert d.best is not None and d.best.outcome is not None
+    z0 = d.best.outcome.z
+    with budget.time_limit(0.0):
+        out = nlp.run(d.nlp, z0, d.best.parameters)
+    assert out.solver_status == "User_Requested_Stop" and out.iterations <= 1
+    again = nlp.run(d.nlp, z0, d.best.parameters)  # the same solver, with time to spare
+    assert again.status.solved
+
+
+def test_a_station_more_starts_from_what_fewer_reach() -> None:
+    """The page's example lab: two cold starts alone put four trackers at 10.7 um, worse
+    than three at 9.8 um.  Each K's design also starts from the K - 1 optimum with the new
+    station where the request puts it, so the table falls with K and the answer is its
+    last row."""
+    import json
+
+    from tests.service.conftest import EXAMPLES
+
+    body = json.loads((EXAMPLES / "network_design_cell.json").read_text())
+    body["floor_costs"] = False
+    out = run(body)
+    rows = [r for r in out["trade_off"] if r["objective"] is not None]
+    assert [r["K"] for r in rows] == [3, 4]
+    assert rows[1]["objective"] < rows[0]["objective"] and rows[1]["buys"] > 0
+    assert out["objective"]["value"] == rows[1]["objective"]
+    assert not out["warnings"] and out["sight_lines_clear"]
