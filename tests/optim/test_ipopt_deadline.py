@@ -9,7 +9,6 @@ import numpy as np
 from caldoe.optim import budget
 from caldoe.optim.ipopt_deadline import deadline_option
 
-
 _KEEP: dict[int, dict] = {}
 
 
