@@ -209,6 +209,21 @@ class Robot:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         return evaluate_rows(self.functions["position"], qs, np.tile(p, (qs.shape[0], 1)))[0]
 
+    def fk_transforms(self, qs: FloatArray, p: FloatArray | None = None) -> FloatArray:
+        """Base-to-tool transforms at many poses at once, (N, dof) -> (N, 4, 4): one
+        mapped call (10,000 single calls of :meth:`fk` cost seconds before a request's
+        work even starts)."""
+        from caldoe.optim.fastcall import evaluate_rows
+
+        p = self.nominal_parameters if p is None else p
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if qs.shape[1] != self.dof:
+            raise InvalidInput("joints", f"needs {self.dof} joint values, got {qs.shape[1]}")
+        if not np.all(np.isfinite(qs)):
+            raise InvalidInput("joints", "must be finite numbers")
+        t = evaluate_rows(self.functions["fk"], qs, np.tile(p, (qs.shape[0], 1)))[0]
+        return np.swapaxes(t, 1, 2)  # evaluate_rows gives each sample's matrix transposed
+
     def _q(self, q: Sequence[float]) -> FloatArray:
         arr = np.asarray(q, dtype=float).ravel()
         if arr.size != self.dof:

@@ -86,12 +86,12 @@ def _targets(request: Mapping[str, Any], nominal) -> np.ndarray:
     if (given is None) == (at_joints is None):
         raise InvalidInput("targets", "give either targets or target_joints, not both")
     if at_joints is not None:
-        return np.array(
-            [
-                nominal.fk(joints_of(nominal, q, f"target_joints.{i}"))
-                for i, q in enumerate(at_joints)
-            ]
-        )
+        qs = np.array(
+            [joints_of(nominal, q, f"target_joints.{i}") for i, q in enumerate(at_joints)]
+        ).reshape(len(at_joints), nominal.dof)
+        for i in np.flatnonzero(~np.isfinite(qs).all(axis=1))[:1]:
+            raise InvalidInput(f"target_joints.{i}", "must be finite numbers")
+        return nominal.fk_transforms(qs)
     full = nominal.dof >= 6
     out = np.tile(np.eye(4), (len(given), 1, 1))
     for i, t in enumerate(given):

@@ -204,6 +204,17 @@ def test_vectorized_positions_match_single_poses() -> None:
     np.testing.assert_allclose(many, [KERMACK.fk(q)[:3, 3] for q in qs], atol=1e-9)
 
 
+def test_vectorized_transforms_match_single_poses_and_refuse_nan() -> None:
+    """Rotation and position, not their transposes (the mapped call returns each sample's
+    matrix column-major)."""
+    puma = preset("puma560_thesis")
+    qs = RNG.uniform(-3, 3, (50, puma.dof))
+    np.testing.assert_allclose(puma.fk_transforms(qs), [puma.fk(q) for q in qs], atol=1e-9)
+    qs[7, 2] = np.nan
+    with pytest.raises(InvalidInput, match="finite"):
+        puma.fk_transforms(qs)
+
+
 @pytest.mark.parametrize(
     ("build", "field"),
     [
