@@ -280,6 +280,11 @@ def test_ctrl_c_leaves_only_true_lines(tmp_path: Path, when: str) -> None:
     lines = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(lines) < 40 and (lines or when == "while the workers load")
     assert all(x["status"] == "done" for x in lines)  # no false worker_crash line
+    # the resume finishes what is missing, each index once; its items need not be the
+    # interrupted run's 60 starts (--resume goes by index), and 4 cost a fifteenth
+    for item in items:
+        item["solver"]["starts"] = 4
+    batch.write_text(json.dumps({"requests": items}))
     code = subprocess.run(
         [
             sys.executable,

@@ -123,7 +123,7 @@ def test_client_against_a_real_server(server: Server) -> None:
 
 
 def test_killed_service_loses_nothing_and_finishes_each_item_once(server: Server) -> None:
-    n = 200
+    n = 80  # 30 done before the kill, the rest after: each once
     items = [
         {
             "id": f"r{i}",

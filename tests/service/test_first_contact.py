@@ -70,8 +70,9 @@ def test_default_serve_answers_with_the_cores_busy_and_sigterm_leaves_nothing(
         assert "ready: http://127.0.0.1" in (tmp_path / "serve.log").read_text()
         # the warm-up (lowest priority) reaches its first build once the loops are gone; on a
         # machine busy with other work it may not in a minute (the builds' own ending with
-        # their owner is tests/optim/design/test_build_lifecycle.py's), so it is not required
-        building = wait_until(lambda: marked(marker), 60, 0.5)
+        # their owner is tests/optim/design/test_build_lifecycle.py's), so it is not required,
+        # and 20 s is all it is given (an idle machine starts it in a few)
+        building = wait_until(lambda: marked(marker), 20, 0.5)
         print(f"a warm-up build was {'compiling' if building else 'not yet compiling'}")
         assert len(with_env_mark(mark)) >= 4  # the server, its workers, the warm-up, ...
         serve.send_signal(signal.SIGTERM)
