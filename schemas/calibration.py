@@ -380,7 +380,8 @@ class PoseDesignResponse(_Out):
         "their exchanges, and the Ipopt refinement."
     )
     solver: dict[str, str | int | float] = Field(
-        description="relaxation (multiplicative+newton for D and A, else the conic solver), "
+        description="relaxation (multiplicative+newton for D and A, barrier+columns for E, "
+        "else the conic solver), "
         "relaxation_status, relaxation_iterations, relaxation_failures, refinement_status, "
         "refinement_iterations."
     )

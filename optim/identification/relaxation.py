@@ -23,12 +23,16 @@ gradient entries (the best vertex of the capped simplex for the linearised crite
   ``alpha = S / k``; on the plain simplex this is the Kiefer-Wolfowitz equivalence bound);
 * A: ``-trace(W M*^-1) <= -T^2 / S`` with ``T = trace(W M(w)^-1)`` (the same argument).
 
-E-optimality (``lambda_min``, not smooth) and designs with extra constraints stay with a
-conic solver through cvxpy; a solver that fails is followed by the next installed one.
+E-optimality (``lambda_min``, not smooth): :func:`relax_e`, a barrier on the epigraph
+over a working set of poses with column generation, certified over the whole pool by the
+dual matrix (:func:`e_bound`).  Designs with extra constraints, and E when that fails, stay
+with a conic solver through cvxpy; a solver that fails is followed by the next installed
+one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass
@@ -281,11 +285,20 @@ def relax(
     ``factors`` (K, k, r), its bound in :func:`optim.identification.design.value`'s sense.
 
     D and A go to :func:`relax_first_order` unless ``solver`` names a conic solver; E goes
-    to :func:`relax_conic`.  Each parameter is scaled to unit mean information first
+    to :func:`relax_e` (to :func:`relax_conic` on the whole pool if that fails, or when
+    ``solver`` names a conic solver).  Each parameter is scaled to unit mean information first
     (``M' = S M S``: log det shifts by ``-2 sum log s``, ``trace M^-1 = trace(S^2 M'^-1)``),
     which changes neither criterion.  A conic solver's D or A weights are certified by
     :func:`certified_bound` too, so an inaccurate end cannot overstate the bound.
     """
+    if criterion == "E" and solver in (None, E_COLUMNS):
+        try:
+            return relax_e(factors, n, deadline=deadline)
+        except SolverError as exc:  # the whole pool's program, as before
+            left = None if deadline is None else deadline - time.monotonic()
+            info = factors @ np.swapaxes(factors, 1, 2)
+            rel = relax_conic(info, n, "E", None, left)
+            return dataclasses.replace(rel, failures=(f"{E_COLUMNS}: {exc}", *rel.failures))
     d = unit_scales(np.sum(factors**2, axis=2))
     shift = -2.0 * float(np.sum(np.log(d))) if criterion == "D" else 0.0
     if criterion == "E" or (solver is not None and solver != FIRST_ORDER):
@@ -304,6 +317,253 @@ def relax(
     return Relaxation(
         rel.weights, rel.bound + shift, rel.solver, rel.status, rel.value + shift, rel.iterations
     )
+
+
+#: The E relaxation's method name (:func:`relax_e`).
+E_COLUMNS = "barrier+columns"
+
+
+def e_bound(info: FloatArray, z: FloatArray, n: int) -> tuple[float, FloatArray]:
+    """The E relaxation's bound from any ``Z >= 0`` (its trace scaled to one):
+    ``lambda_min(M(w)) <= <Z, M(w)> = sum w_i <Z, M_i>`` for every ``w`` on the capped
+    simplex, whose largest right side puts weight one on the ``n`` largest
+    ``c_i = <Z, M_i>``.  Returns the bound and ``c``; the bound holds whatever ``Z``."""
+    vals, vecs = np.linalg.eigh(0.5 * (z + z.T))
+    vals = np.clip(vals, 0.0, None)
+    if not vals.sum() > 0:
+        raise SolverError("the E bound needs a nonzero dual matrix")
+    z = (vecs * (vals / vals.sum())) @ vecs.T
+    c = np.einsum("kij,ij->k", info, z)
+    return float(np.sum(np.partition(c, c.size - n)[-n:])), c
+
+
+def relax_e(
+    factors: FloatArray,
+    n: int,
+    *,
+    rtol: float = 1e-7,
+    deadline: float | None = None,
+) -> Relaxation:
+    """The E-optimal relaxation ``max lambda_min(M(w))`` on the capped simplex
+    (``M_i = L_i L_i^T``, ``factors`` (K, k, r)), by column generation over a working set
+    of poses:
+
+    1. the working set's relaxation by a logarithmic barrier on the epigraph
+       (``M(w) - t I >= 0``, :func:`_e_restricted_barrier`; the conic solver through cvxpy
+       if Newton's method fails there), whose central path gives the dual matrix
+       ``Z = S^-1 / tr S^-1``;
+    2. ``Z`` bounds the whole pool (:func:`e_bound`), and the poses whose ``<Z, M_i>``
+       reaches the working set's top ``n`` join it, until the bound meets ``lambda_min``
+       at the weights to ``rtol``.
+
+    The whole pool's semidefinite program is what made the E relaxation slow (its LMI has a
+    dense column per pose); a working set of a hundred or two is solved in milliseconds a
+    Newton step.  The bound is certified whatever the iterate; ``status`` is ``time_limit``
+    or ``not_converged`` when it stopped with a gap."""
+    size, k, _ = factors.shape
+    if size <= n:
+        raise SolverError(f"the pool has {size} poses, not more than the {n} to choose")
+    info = factors @ np.swapaxes(factors, 1, 2)
+    c = float(np.abs(info).max()) or 1.0
+    scaled, roots = info / c, factors / np.sqrt(c)
+    try:
+        z0 = np.linalg.inv(scaled.sum(0))  # the whole pool's weakest directions first
+    except np.linalg.LinAlgError as exc:
+        raise SolverError("the pool's total information is singular") from exc
+    best_u, score = e_bound(scaled, z0, n)
+    work = np.sort(np.argsort(-score)[: min(size, max(4 * n, 100))])
+    best_w = np.full(size, n / size)  # a feasible start, and a bound, before any round
+    best_f = float(np.linalg.eigvalsh(scaled.sum(0) * (n / size))[0])
+    status, steps = "optimal", 0
+    while True:
+        if deadline is not None and time.monotonic() > deadline:
+            status = "time_limit"
+            break
+        try:
+            w_work, z, taken = _e_restricted_barrier(roots[work], n, 0.1 * rtol, deadline)
+            steps += taken
+        except (SolverError, np.linalg.LinAlgError):
+            left = None if deadline is None else deadline - time.monotonic()
+            w_work, z = _e_restricted(scaled[work], n, "CLARABEL", left)
+        w = np.zeros(size)
+        w[work] = w_work
+        f = float(np.linalg.eigvalsh(np.einsum("k,kij->ij", w, scaled))[0])
+        u, cz = e_bound(scaled, z, n)
+        if f > best_f:
+            best_w, best_f = w, f
+        best_u = min(best_u, u)
+        if best_u - best_f <= rtol * abs(best_f):
+            break
+        inside = np.zeros(size, dtype=bool)
+        inside[work] = True
+        level = float(np.partition(cz[work], work.size - n)[work.size - n])
+        join = np.flatnonzero(~inside & (cz >= level * (1 - 1e-9)))
+        if join.size == 0:  # the set holds every pose that could lift the bound
+            status = "not_converged"
+            break
+        join = join[np.argsort(-cz[join])][: max(50, work.size // 2)]
+        work = np.union1d(work[w_work > 1e-9], join)
+        if work.size <= n:
+            work = np.union1d(work, np.argsort(-cz)[: 2 * n])
+    return Relaxation(best_w, best_u * c, E_COLUMNS, status, best_f * c, steps)
+
+
+class _EBarrier:
+    """``phi(w, t) = t + mu (log det S + sum log w + log(1 - w))``, ``S = M(w) - t I``, on
+    the poses ``idx`` (columns as in :class:`_Criterion`), its gradient and Hessian:
+
+    * ``d phi / d w_i = mu tr(S^-1 M_i) + mu (1/w_i - 1/(1 - w_i))``,
+      ``d phi / d t = 1 - mu tr S^-1``;
+    * ``d2 / d w_i d w_j = -mu |L_i^T S^-1 L_j|_F^2`` (minus the box barrier's diagonal),
+      ``d2 / d w_i d t = mu |S^-1 L_i|_F^2``, ``d2 / d t2 = -mu |S^-1|_F^2``."""
+
+    def __init__(self, columns: FloatArray, k: int, r: int) -> None:
+        self.cols, self.k, self.r = columns, k, r
+
+    def merit(self, w: FloatArray, t: float, mu: float) -> float:
+        if np.any(w <= 0) or np.any(w >= 1):
+            return -np.inf
+        m = (self.cols * np.repeat(w, self.r)) @ self.cols.T - t * np.eye(self.k)
+        try:
+            chol = np.linalg.cholesky(m)
+        except np.linalg.LinAlgError:
+            return -np.inf
+        logdet = 2.0 * float(np.log(np.diag(chol)).sum())
+        return t + mu * (logdet + float(np.sum(np.log(w) + np.log1p(-w))))
+
+    def newton(self, w: FloatArray, t: float, mu: float) -> tuple[FloatArray, FloatArray]:
+        """Gradient and Hessian of ``phi`` in ``(w, t)``."""
+        k, r = self.k, self.r
+        s = w.size
+        m = (self.cols * np.repeat(w, r)) @ self.cols.T - t * np.eye(k)
+        chol = np.linalg.cholesky(m)
+        cinv = sl.solve_triangular(chol, np.eye(k), lower=True, check_finite=False)
+        b = cinv @ self.cols  # C^-1 L: tr(S^-1 M_i) = |B_i|^2
+        e = cinv.T @ b  # S^-1 L
+        g = np.empty(s + 1)
+        g[:s] = mu * ((b * b).sum(0).reshape(s, r).sum(1) + 1.0 / w - 1.0 / (1.0 - w))
+        sinv = cinv.T @ cinv
+        g[s] = 1.0 - mu * float(np.trace(sinv))
+        h = np.empty((s + 1, s + 1))
+        gram = b.T @ b
+        h[:s, :s] = -mu * (gram * gram).reshape(s, r, s, r).sum(axis=(1, 3))
+        h[:s, :s] -= np.diag(mu * (1.0 / w**2 + 1.0 / (1.0 - w) ** 2))
+        h[:s, s] = h[s, :s] = mu * (e * e).sum(0).reshape(s, r).sum(1)
+        h[s, s] = -mu * float(np.sum(sinv * sinv))
+        return g, h
+
+    def dual(self, w: FloatArray, t: float) -> FloatArray:
+        """``S^-1``, whose trace-one scaling is the dual matrix of the central path."""
+        m = (self.cols * np.repeat(w, self.r)) @ self.cols.T - t * np.eye(self.k)
+        return np.linalg.inv(m)
+
+
+def _e_center(
+    bar: _EBarrier, w: FloatArray, t: float, mu: float, n: int
+) -> tuple[FloatArray, float, float, int]:
+    """Newton's method on ``phi`` with ``sum w = n`` to the central point of ``mu``; returns
+    ``w``, ``t``, the KKT threshold of ``c_i`` (the multiplier of the sum) and the steps."""
+    s = w.size
+    e = np.zeros(s + 1)
+    e[:s] = 1.0
+    steps, threshold = 0, 0.0
+    for _ in range(50):
+        steps += 1
+        g, h = bar.newton(w, t, mu)
+        try:
+            factor = sl.cho_factor(-h, check_finite=False)
+            x1 = sl.cho_solve(factor, g, check_finite=False)
+            x2 = sl.cho_solve(factor, e, check_finite=False)
+        except np.linalg.LinAlgError:  # round-off near the boundary: a symmetric solve
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", sl.LinAlgWarning)
+                x = sl.solve(-h, np.c_[g, e], assume_a="sym", check_finite=False)
+            x1, x2 = x[:, 0], x[:, 1]
+        nu = -float(e @ x1) / float(e @ x2)
+        threshold = -nu
+        d = x1 + nu * x2
+        decrement = float(d @ g)
+        if decrement < 0.1 * mu:
+            break
+        dw, dt = d[:s], float(d[s])
+        step = 1.0
+        if (dw < 0).any():
+            step = min(step, 0.99 * float(np.min(-w[dw < 0] / dw[dw < 0])))
+        if (dw > 0).any():
+            step = min(step, 0.99 * float(np.min((1.0 - w[dw > 0]) / dw[dw > 0])))
+        here = bar.merit(w, t, mu)
+        while bar.merit(w + step * dw, t + step * dt, mu) < here + 0.25 * step * decrement:
+            step *= 0.5
+            if step < 1e-14:
+                return w, t, threshold, steps
+        w, t = w + step * dw, t + step * dt
+    return w, t, threshold, steps
+
+
+def _e_restricted_barrier(
+    factors: FloatArray, n: int, rtol: float, deadline: float | None = None
+) -> tuple[FloatArray, FloatArray, int]:
+    """``max t`` s.t. ``sum w_i M_i - t I >= 0`` on the capped simplex over the poses
+    ``factors`` (``M_i = L_i L_i^T``) by the barrier path of :class:`_EBarrier`, ``mu`` cut
+    tenfold after each centring until the barrier's gap ``mu (k + 2 s)`` is below
+    ``rtol * t``: the weights, the dual matrix ``S^-1`` of the last centre, the steps."""
+    s, k, r = factors.shape
+    cols = np.ascontiguousarray(np.transpose(factors, (1, 0, 2)).reshape(k, s * r))
+    bar = _EBarrier(cols, k, r)
+    w = _interior(np.full(s, n / s), n, 1e-6)
+    lam = float(np.linalg.eigvalsh((cols * np.repeat(w, r)) @ cols.T)[0])
+    if not lam > 0:
+        raise SolverError("the working set does not fix every parameter")
+    t, mu, steps = 0.5 * lam, lam / (k + 2 * s), 0
+    while True:
+        w, t, _, taken = _e_center(bar, w, t, mu, n)
+        steps += taken
+        late = deadline is not None and time.monotonic() > deadline
+        if mu * (k + 2 * s) < rtol * abs(t) or late:  # a late centre still bounds
+            return w, bar.dual(w, t), steps
+        mu *= 0.1
+
+
+def _e_restricted(
+    info: FloatArray, n: int, solver: str, time_limit_s: float | None
+) -> tuple[FloatArray, FloatArray]:
+    """``max t`` s.t. ``sum w_i M_i - t I >= 0``, ``0 <= w <= 1``, ``sum w = n`` over the
+    poses ``info``: the weights and the LMI's dual matrix."""
+    m_poses, k, _ = info.shape
+    w = cp.Variable(m_poses, nonneg=True)
+    t = cp.Variable()
+    m = cp.reshape(info.reshape(m_poses, k * k).T @ w, (k, k), order="C")
+    lmi = 0.5 * (m + m.T) - t * np.eye(k) >> 0
+    prob = cp.Problem(cp.Maximize(t), [w <= 1, cp.sum(w) == n, lmi])
+    opts: dict[str, float] = {}
+    if solver == "CLARABEL":  # the bound is as good as the dual matrix: to round-off
+        opts |= {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+    if time_limit_s is not None:
+        key = "time_limit" if solver == "CLARABEL" else "time_limit_secs"
+        opts[key] = max(time_limit_s, 0.01)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver, **opts)
+    except cp.error.SolverError as exc:
+        raise SolverError(str(exc)) from exc
+    except BaseException as exc:  # Clarabel's Rust panic (see _conic_once)
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise SolverError(str(exc)) from exc
+    # an inaccurate end still gives weights and a dual matrix: the bound is certified from
+    # them (e_bound), so accuracy only decides how tight it is
+    if (
+        w.value is None
+        or lmi.dual_value is None
+        or prob.status
+        not in (
+            "optimal",
+            "optimal_inaccurate",
+        )
+    ):
+        raise SolverError(f"the restricted E relaxation ended {prob.status}")
+    return np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0), np.asarray(lmi.dual_value)
 
 
 def unit_scales(diagonals: FloatArray) -> FloatArray:

@@ -106,9 +106,14 @@ def test_a_relaxation_stopped_at_its_deadline_still_bounds(small_pool, clarabel_
     assert rel.bound - 2 * np.log(d).sum() >= clarabel_optimum["D"].bound - 1e-9
 
 
+def _broken_columns(*args, **kwargs):  # type: ignore[no-untyped-def]
+    raise SolverError("broke")
+
+
 def test_a_failing_conic_solver_is_followed_by_the_next(small_pool, monkeypatch) -> None:
     """Clarabel stopped with InsufficientProgress on the equal-weighting example; the
-    relaxation then answers from SCS and names what failed."""
+    relaxation then answers from SCS and names what failed (the E relaxation's own method
+    failing first, so that the whole pool goes to the conic solvers)."""
     real = relaxation._conic_once
 
     def flaky(info, n, criterion, solver, time_limit_s):  # type: ignore[no-untyped-def]
@@ -117,9 +122,13 @@ def test_a_failing_conic_solver_is_followed_by_the_next(small_pool, monkeypatch)
         return real(info, n, criterion, solver, time_limit_s)
 
     monkeypatch.setattr(relaxation, "_conic_once", flaky)
+    monkeypatch.setattr(relaxation, "relax_e", _broken_columns)
     rel = relax(small_pool.factors, N, "E")
     assert rel.solver == "SCS" and rel.bound > 0
-    assert rel.failures == ("CLARABEL: ended insufficient_progress",)
+    assert rel.failures == (
+        f"{relaxation.E_COLUMNS}: broke",
+        "CLARABEL: ended insufficient_progress",
+    )
     # The conic route for D is certified as well: SCS's moderate accuracy cannot overstate
     # the bound.
     exact = relax(small_pool.factors, N, "D")
@@ -132,6 +141,87 @@ def test_every_solver_failing_names_each(small_pool, monkeypatch) -> None:
         raise SolverError(f"{solver} broke")
 
     monkeypatch.setattr(relaxation, "_conic_once", broken)
+    monkeypatch.setattr(relaxation, "relax_e", _broken_columns)
     with pytest.raises(SolverError) as info:
         relax(small_pool.factors, N, "E")
     assert "CLARABEL: CLARABEL broke" in str(info.value) and "SCS: SCS broke" in str(info.value)
+
+
+def _capped_simplex_points(size: int, n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Random weights on the capped simplex, and exact designs (n ones)."""
+    out = [capped_scale(rng.exponential(size=size) ** p, n) for p in (0.5, 1.0, 3.0)]
+    for _ in range(3):
+        w = np.zeros(size)
+        w[rng.choice(size, n, replace=False)] = 1.0
+        out.append(w)
+    return out
+
+
+def test_the_e_bound_holds_for_any_dual_matrix(small_pool) -> None:
+    """lambda_min(M(w)) <= <Z, M(w)> <= the top-n sum, for every trace-one Z >= 0 and every
+    w on the capped simplex: e_bound is a certificate whatever Z the solver returns."""
+    rng = np.random.default_rng(5)
+    info = small_pool.information
+    for _ in range(5):
+        a = rng.normal(size=(info.shape[1], 3))
+        u, _ = relaxation.e_bound(info, a @ a.T, N)  # a rank-3 Z, scaled inside
+        for w in _capped_simplex_points(len(info), N, rng):
+            assert u >= np.linalg.eigvalsh(np.einsum("k,kij->ij", w, info))[0] * (1 - 1e-12)
+
+
+def test_the_e_barrier_derivatives_match_finite_differences(small_pool) -> None:
+    f = small_pool.factors[:40]
+    f = f / np.sqrt(np.linalg.eigvalsh(small_pool.information[:40].sum(0))[0])  # lambda ~ 1
+    size, k, r = f.shape
+    bar = relaxation._EBarrier(np.transpose(f, (1, 0, 2)).reshape(k, size * r), k, r)
+    w = np.random.default_rng(2).uniform(0.2, 0.8, size)
+    t = 0.5 * np.linalg.eigvalsh(np.einsum("kab,kcb->ac", f * np.sqrt(w)[:, None, None], f))[0]
+    mu, x, step = 0.3, np.r_[w, t], 1e-6
+    g, h = bar.newton(w, t, mu)
+    eye = np.eye(size + 1)
+    fd_g = [
+        (bar.merit(*_wt(x + step * e), mu) - bar.merit(*_wt(x - step * e), mu)) / 2 / step
+        for e in eye
+    ]
+    fd_h = [
+        (bar.newton(*_wt(x + step * e), mu)[0] - bar.newton(*_wt(x - step * e), mu)[0]) / 2 / step
+        for e in eye
+    ]
+    assert np.allclose(g, fd_g, rtol=1e-6, atol=1e-8 * np.abs(g).max())
+    assert np.allclose(h, np.array(fd_h).T, rtol=1e-5, atol=1e-6 * np.abs(h).max())
+
+
+def _wt(x: np.ndarray) -> tuple[np.ndarray, float]:
+    return x[:-1], float(x[-1])
+
+
+@pytest.fixture(scope="module")
+def clarabel_e(small_pool):
+    return relax_conic(small_pool.information, N, "E", ("CLARABEL",))
+
+
+def test_the_e_relaxation_meets_the_whole_pools_program_and_certifies_it(
+    small_pool, clarabel_e
+) -> None:
+    """The working set's barrier with column generation against Clarabel on all 250 poses:
+    the same optimum to its accuracy, a bound that is certified (no exact design beats it)
+    and at least as tight."""
+    ours = relax(small_pool.factors, N, "E")
+    assert ours.solver == relaxation.E_COLUMNS and ours.status == "optimal"
+    w = ours.weights
+    assert w.sum() == pytest.approx(N, rel=1e-9) and np.all((w >= 0) & (w <= 1))
+    assert ours.value == pytest.approx(
+        np.linalg.eigvalsh(np.einsum("k,kij->ij", w, small_pool.information))[0], rel=1e-12
+    )
+    assert ours.value <= ours.bound <= ours.value * (1 + 1e-7)
+    assert ours.bound >= clarabel_e.value * (1 - 1e-7)  # a bound of the conic optimum too
+    # as tight as Clarabel's answer to its own accuracy; and that answer is no bound: the
+    # weights found here reach more than it (16.3044359 against 16.3044316 on this pool)
+    assert ours.bound <= clarabel_e.bound * (1 + 1e-6)
+    assert ours.value >= clarabel_e.value
+
+
+def test_an_e_relaxation_stopped_at_its_deadline_still_bounds(small_pool, clarabel_e) -> None:
+    rel = relaxation.relax_e(small_pool.factors, N, deadline=0.0)
+    assert rel.status == "time_limit"
+    assert np.isfinite(rel.bound) and rel.bound >= clarabel_e.value * (1 - 1e-9)
