@@ -174,18 +174,70 @@ def inverse_kinematics(
         [_flag(v, n, k) for v, k in zip((arm, elbow, wrist), FLAGS, strict=True)], axis=1
     )
     lo, hi = _limits(robot, limits)
-    reachable = np.ones(n, dtype=bool)
+    q0 = None
     if initial is not None:
-        q = np.broadcast_to(np.asarray(initial, dtype=float), (n, robot.dof)).copy()
-        if not np.all(np.isfinite(q)):
+        q0 = np.broadcast_to(np.asarray(initial, dtype=float), (n, robot.dof)).copy()
+        if not np.all(np.isfinite(q0)):
             raise InvalidInput("initial", "must be finite numbers")
+    tols = (tol_mm, tol_rad, max_iter, singular_tol)
+    blocks = []
+    for start in range(0, n, BLOCK):  # the deadline is checked between blocks too
+        if start:
+            budget.check("inverse kinematics", "targets")
+        sl = slice(start, start + BLOCK)
+        block_q0 = None if q0 is None else q0[sl]
+        blocks.append(_solve_block(robot, rows[sl], given[sl], flags[sl], block_q0, lo, hi, tols))
+    if q0 is not None:
         seeded_by = "initial joints"
     elif fam is not None:
-        q, reachable = _seed(robot, fam, given, flags)
         seeded_by = f"closed form ({fam.name})"
     else:
-        q = np.zeros((n, robot.dof))
         seeded_by = "zero joints"
+    retried = sum(b.retried for b in blocks)
+    if retried:
+        seeded_by += f", then a joint-space multistart for {retried} target(s)"
+    return joined([b.answer for b in blocks], seeded_by)
+
+
+#: Targets solved at once: a block's closed-form seeds and Newton steps are batched, and the
+#: request's deadline is checked between blocks (10,001 path samples took 1.6 s in one go).
+BLOCK = 1024
+
+
+@dataclass(frozen=True)
+class _Block:
+    answer: InverseKinematics
+    retried: int  # targets the multistart took over
+
+
+def joined(parts: list[InverseKinematics], seeded_by: str) -> InverseKinematics:
+    """Consecutive target sets' answers as one."""
+    return InverseKinematics(
+        joints=np.vstack([p.joints for p in parts]),
+        status=[s for p in parts for s in p.status],
+        iterations=np.concatenate([p.iterations for p in parts]),
+        position_error=np.concatenate([p.position_error for p in parts]),
+        orientation_error=np.concatenate([p.orientation_error for p in parts]),
+        condition=np.concatenate([p.condition for p in parts]),
+        configuration=np.vstack([p.configuration for p in parts]),
+        seeded_by=seeded_by,
+        family=parts[0].family if parts else None,
+    )
+
+
+def _solve_block(robot, rows, given, flags, q0, lo, hi, tols) -> _Block:
+    """One block of targets (:func:`inverse_kinematics`'s work, checked inputs)."""
+    tol_mm, tol_rad, max_iter, singular_tol = tols
+    full_pose = robot.dof >= 6
+    n = rows.shape[0]
+    fam = family_of(robot)
+    reachable = np.ones(n, dtype=bool)
+    if q0 is not None:
+        q = q0.copy()
+    elif fam is not None:
+        q, reachable = _seed(robot, fam, given, flags)
+    else:
+        q = np.zeros((n, robot.dof))
     q = np.clip(q, lo, hi)
     fn = _residual_function(robot, full_pose, fam.name if fam else None)
     p = np.tile(robot.nominal_parameters, (n, 1))
@@ -198,14 +250,15 @@ def inverse_kinematics(
     q, res, jac, meas, iters = _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter)
     pos, ori = _errors(res, reach, full_pose)
     met = (pos <= tol_mm) & (ori <= tol_rad)
-    if initial is None and not met.all():
+    retried = 0
+    if q0 is None and not met.all():
         # the seed did not lead there: a joint-space multistart for the targets it missed
         miss = np.flatnonzero(~met)
         ms = _multistart(fn, robot, rows[miss], lo, hi, unmet, max_iter, flags[miss], fam)
         q[miss], res[miss], jac[miss], meas[miss] = ms.q, ms.res, ms.jac, ms.meas
         iters[miss] += ms.iterations
         reachable[miss] &= ~ms.stalled
-        seeded_by += f", then a joint-space multistart for {miss.size} target(s)"
+        retried = miss.size
         pos, ori = _errors(res, reach, full_pose)
         met = (pos <= tol_mm) & (ori <= tol_rad)
     sv = np.linalg.svd(jac, compute_uv=False)
@@ -221,9 +274,10 @@ def inverse_kinematics(
     ]
     found = met & np.isin(status, ("solved", "singular"))
     joints = np.where(found[:, None], q, np.nan)
-    return InverseKinematics(
-        joints, status, iters, pos, ori, cond, got, seeded_by, fam.name if fam else None
+    answer = InverseKinematics(
+        joints, status, iters, pos, ori, cond, got, "", fam.name if fam else None
     )
+    return _Block(answer, retried)
 
 
 def _damped_newton(fn, q, p, rows, lo, hi, unmet, max_iter):

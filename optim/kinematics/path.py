@@ -16,8 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from caldoe.optim.errors import InvalidInput
-from caldoe.optim.kinematics.inverse import InverseKinematics, configuration_of, inverse_kinematics
+from caldoe.optim import budget
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
+from caldoe.optim.kinematics.inverse import (
+    InverseKinematics,
+    configuration_of,
+    inverse_kinematics,
+    joined,
+)
 from caldoe.optim.propagation.observations import FloatArray
 from caldoe.optim.robot import Robot
 
@@ -55,7 +61,10 @@ def straight_line(robot: Robot, start: FloatArray, end: FloatArray, samples: int
         targets[:, :3, :3] = t0[:3, :3]
     flags = configuration_of(robot, np.asarray(start, dtype=float))
     if flags is not None:
-        ik = inverse_kinematics(robot, targets, arm=flags[0], elbow=flags[1], wrist=flags[2])
+        try:
+            ik = inverse_kinematics(robot, targets, arm=flags[0], elbow=flags[1], wrist=flags[2])
+        except TimeLimitReached as stop:  # the samples set the work, not a targets field
+            raise TimeLimitReached(stop.where, "path.samples") from None
     else:
         ik = _continued(robot, targets, np.asarray(start, dtype=float))
     return Path(time, s, targets, ik, flags)
@@ -65,18 +74,9 @@ def _continued(robot: Robot, targets: FloatArray, start: FloatArray) -> InverseK
     """No closed form: each sample starts from the previous sample's joints."""
     parts, q = [], start
     for target in targets:
+        budget.check("the path's inverse kinematics", "path.samples")
         one = inverse_kinematics(robot, target if robot.dof >= 6 else target[:3, 3], initial=q)
         parts.append(one)
         if one.found[0]:
             q = one.joints[0]
-    return InverseKinematics(
-        joints=np.vstack([p.joints for p in parts]),
-        status=[p.status[0] for p in parts],
-        iterations=np.concatenate([p.iterations for p in parts]),
-        position_error=np.concatenate([p.position_error for p in parts]),
-        orientation_error=np.concatenate([p.orientation_error for p in parts]),
-        condition=np.concatenate([p.condition for p in parts]),
-        configuration=np.vstack([p.configuration for p in parts]),
-        seeded_by="the previous sample's joints",
-        family=parts[0].family if parts else None,
-    )
+    return joined(parts, "the previous sample's joints")

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.kinematics.errors import error_matrix
 from caldoe.optim.kinematics.inverse import FLAGS, configuration_of
@@ -91,6 +92,7 @@ def _along_path(robot, start, dp, spec, units, names) -> dict[str, Any]:
     path = straight_line(robot, start, end * units, int(spec.get("samples", 21)))
     samples, worst, per = [], None, np.zeros(len(names))
     for i, status in enumerate(path.ik.status):
+        budget.check("the error matrix along the path", "path.samples")
         row: dict[str, Any] = {
             "time": float(path.time[i]),
             "s": float(path.s[i]),

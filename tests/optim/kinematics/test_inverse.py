@@ -204,3 +204,23 @@ def test_bad_input_names_the_field() -> None:
     with pytest.raises(InvalidInput) as e:
         inverse_kinematics(puma, np.eye(4), limits=np.zeros((5, 2)))
     assert e.value.field == "joint_limits"
+
+
+def test_targets_solved_in_blocks_answer_as_one_batch(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The deadline is checked between blocks of targets; the blocks' answers join into the
+    one-batch answer, per-target flags, statuses and the multistart count included."""
+    from caldoe.optim.kinematics import inverse
+
+    arm3 = preset("kermack_3dof")
+    rng = np.random.default_rng(11)
+    qs = rng.uniform(-2.5, 2.5, (9, 3))
+    targets = np.vstack([[arm3.fk(q)[:3, 3] for q in qs], [[2000.0, 0.0, 0.0]] * 2])
+    elbow = np.where(np.arange(11) % 2, 1, -1)
+    one = inverse_kinematics(arm3, targets, elbow=elbow)
+    monkeypatch.setattr(inverse, "BLOCK", 4)
+    blocks = inverse_kinematics(arm3, targets, elbow=elbow)
+    np.testing.assert_array_equal(blocks.joints, one.joints)
+    assert blocks.status == one.status and "unreachable" in one.status
+    np.testing.assert_array_equal(blocks.configuration, one.configuration)
+    np.testing.assert_array_equal(blocks.iterations, one.iterations)
+    assert blocks.seeded_by == one.seeded_by and "multistart for 2 target(s)" in one.seeded_by

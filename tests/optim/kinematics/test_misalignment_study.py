@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 
 import numpy as np
 import pytest
 
+from caldoe.optim import budget
 from caldoe.optim.catalogue import ANALYSIS_STUDIES
-from caldoe.optim.errors import InvalidInput
+from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.kinematics import error_matrix, preset
 
 RUN = ANALYSIS_STUDIES["misalignment"].run
@@ -129,6 +131,32 @@ def test_path_follows_the_line_with_the_shifted_cosine_history() -> None:
     # Equal time steps give unequal path steps: slow at both ends, fastest in the middle.
     steps = np.diff([s["s"] for s in path["samples"]])
     assert steps[0] < steps[15] > steps[-1]
+
+
+@pytest.mark.parametrize(
+    ("robot", "start", "end"),
+    [
+        ("kermack_3dof", [10, 20, 30], [60, 10, 60]),  # iterative IK, sample by sample
+        ("puma560_thesis", [10, -80, 100, 10, 30, 0], [40, -70, 95, -20, 50, 30]),  # closed form
+    ],
+)
+def test_a_long_path_stops_at_the_time_limit_naming_its_samples(
+    robot: str, start: list[float], end: list[float]
+) -> None:
+    """A 10,001-sample path took seconds with no deadline check, so the service had to
+    kill its worker (CI: the answer came 2 s past a 4 s limit).  Now the request stops
+    within a sample of its limit, naming ``path.samples``."""
+    body = {
+        "robot": robot,
+        "joints": start,
+        "misalignments": {"theta2": 0.01},
+        "path": {"end_joints": end, "samples": 10_001},
+    }
+    t0 = time.monotonic()
+    with budget.time_limit(0.05), pytest.raises(TimeLimitReached) as err:
+        RUN(body)
+    assert err.value.field == "path.samples"
+    assert time.monotonic() - t0 < 1.0
 
 
 def test_path_on_the_puma_keeps_the_configuration() -> None:
