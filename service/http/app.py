@@ -12,6 +12,7 @@ import gc
 import json
 import logging
 import os
+import threading
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -477,6 +478,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         lifespan=lifespan,
         docs_url=None,  # served offline by caldoe.service.http.pages
         redoc_url=None,
+        openapi_url=None,  # served by pages too, off the event loop
     )
     pages.mount(app)
     app.state.settings = settings
@@ -498,7 +500,13 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         if dispatch
         else None
     )
-    app.openapi = lambda: _openapi(app, settings)  # type: ignore[method-assign]
+    building = threading.Lock()  # concurrent first callers wait for one build
+
+    def openapi() -> dict[str, Any]:
+        with building:
+            return _openapi(app, settings)
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
     def operation_id(route: Any) -> str:  # reads well in a generated client
         return str(route.name)  # analyze_precalibration, submit_job, ...

@@ -18,7 +18,7 @@ from fastapi.openapi.docs import (
     get_swagger_ui_html,
     get_swagger_ui_oauth2_redirect_html,
 )
-from fastapi.responses import FileResponse, HTMLResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 STATIC = Path(__file__).parent / "static"
@@ -51,7 +51,7 @@ def _own(response: Response) -> Response:
 
 def mount(app: FastAPI) -> None:
     """Add the page, its assets and the offline docs to ``app`` (built with
-    ``docs_url=None, redoc_url=None``)."""
+    ``docs_url=None, redoc_url=None, openapi_url=None``)."""
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.mount("/docs-assets", StaticFiles(directory=DOCS_ASSETS), name="docs-assets")
     title = app.title
@@ -80,6 +80,13 @@ def mount(app: FastAPI) -> None:
     @app.get("/docs/oauth2-redirect", include_in_schema=False)
     async def swagger_redirect() -> HTMLResponse:
         return get_swagger_ui_oauth2_redirect_html()
+
+    @app.get("/openapi.json", include_in_schema=False)
+    def openapi_document() -> Response:
+        # a plain def, so it runs in the thread pool: the first call builds the document
+        # (1.6 s of CPU idle, several seconds on a busy machine) off the event loop, and
+        # /v1/health does not wait for it
+        return JSONResponse(app.openapi())
 
     @app.get("/redoc", include_in_schema=False)
     async def redoc() -> Response:

@@ -44,19 +44,22 @@ def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
 def _clients(
     url: str,
-    plan: list[tuple[str, dict]],
-    seconds: float,  # type: ignore[type-arg]
-) -> collections.Counter[tuple[str, object]]:
-    """One thread per ``(path, body)`` posting until ``seconds`` pass; counts outcomes."""
+    plan: list[tuple[str, dict]],  # type: ignore[type-arg]
+    successes: int,
+    seconds: float = 180.0,
+) -> tuple[collections.Counter[tuple[str, object]], list[int]]:
+    """One thread per ``(path, body)`` posting until it has ``successes`` answers (a 429
+    is retried after a pause) or ``seconds`` pass, whichever comes first: the load is a
+    count of requests, not a throughput, so a busy machine only makes it take longer.
+    Counts outcomes, and each client's successes."""
     counts: collections.Counter[tuple[str, object]] = collections.Counter()
+    got = [0] * len(plan)
     lock = threading.Lock()
     t_end = time.monotonic() + seconds
 
-    def client(path: str, body: dict) -> None:  # type: ignore[type-arg]
+    def client(i: int, path: str, body: dict) -> None:  # type: ignore[type-arg]
         with httpx.Client(base_url=url, timeout=60) as c:
-            for _ in range(100_000):  # bounded; time ends it first
-                if time.monotonic() > t_end:
-                    return
+            while got[i] < successes and time.monotonic() < t_end:
                 try:
                     r = c.post(path, json=body)
                     outcome: object = r.status_code
@@ -66,15 +69,19 @@ def _clients(
                     outcome = type(exc).__name__
                 with lock:
                     counts[(path.rsplit("/", 1)[-1], outcome)] += 1
-                if outcome == 429:
-                    time.sleep(0.02)
+                if outcome in (200, "optimal"):
+                    got[i] += 1
+                elif outcome == 429:
+                    time.sleep(0.05)
+                else:
+                    return  # a failure: the test names it
 
-    threads = [threading.Thread(target=client, args=p) for p in plan]
+    threads = [threading.Thread(target=client, args=(i, *p)) for i, p in enumerate(plan)]
     for t in threads:
         t.start()
     for t in threads:
         t.join(seconds + 120)
-    return counts
+    return counts, got
 
 
 def _tree_rss(pid: int) -> int:
@@ -86,21 +93,50 @@ OPTIMIZE = ("/v1/studies/precalibration/optimize", {"study": "precalibration"})
 ANALYZE = ("/v1/studies/precalibration/analyze", {"study": "precalibration"})
 
 
+def test_health_answers_while_the_openapi_document_is_built(one_worker: Server) -> None:
+    """The first ``/openapi.json`` builds the document: 1.6 s of CPU idle, over 5 s on CI's
+    busy step, where it held the event loop (and ``/v1/health``) all along and the docs
+    test timed out.  It is built in the thread pool now.  (First in this file: the
+    module's server has not built it yet.)"""
+    latencies: list[float] = []
+    done = threading.Event()
+
+    def probe() -> None:
+        with httpx.Client(base_url=one_worker.url, timeout=30) as c:
+            while not done.wait(0.1):
+                t = time.monotonic()
+                assert c.get("/v1/health").status_code == 200
+                latencies.append(time.monotonic() - t)
+
+    prober = threading.Thread(target=probe)
+    prober.start()
+    try:
+        t0 = time.monotonic()
+        r = httpx.get(f"{one_worker.url}/openapi.json", timeout=120)
+        built_in = time.monotonic() - t0
+    finally:
+        done.set()
+        prober.join()
+    assert r.status_code == 200 and "/v1/health" in r.json()["paths"]
+    assert built_in > 0.3 and len(latencies) >= 2, (built_in, latencies)  # it was built here
+    assert max(latencies) < 1.0, latencies
+
+
 def test_sixteen_concurrent_optimize_clients_on_one_http_worker(one_worker: Server) -> None:
-    counts = _clients(one_worker.url, [OPTIMIZE] * 16, seconds=30.0)
+    counts, got = _clients(one_worker.url, [OPTIMIZE] * 16, successes=2)
     outcomes = {k[1] for k in counts}
     assert outcomes <= {"optimal", 429}, counts
-    assert counts[("optimize", "optimal")] >= 30  # the solve pool kept working
+    assert got == [2] * 16, (got, counts)  # the solve pool kept working for every client
     with httpx.Client(base_url=one_worker.url) as c:  # and the server is still there
         assert c.get("/v1/health").status_code == 200
     assert one_worker.proc is not None and one_worker.proc.poll() is None
 
 
 def test_mixed_analyze_and_optimize_load_has_no_failures(one_worker: Server) -> None:
-    counts = _clients(one_worker.url, [ANALYZE] * 16 + [OPTIMIZE] * 8, seconds=10.0)
+    counts, got = _clients(one_worker.url, [ANALYZE] * 16 + [OPTIMIZE] * 8, successes=4)
     bad = {k: n for k, n in counts.items() if k[1] not in (200, 429, "optimal")}
     assert not bad, counts
-    assert counts[("analyze", 200)] > 100 and counts[("optimize", "optimal")] > 5
+    assert got == [4] * 24, (got, counts)
 
 
 def _chain(links: int) -> dict:  # type: ignore[type-arg]

@@ -349,7 +349,7 @@ def test_a_sweep_is_chosen_from_the_set_up_and_draws_its_curves(page: Any) -> No
 def test_the_docs_work_offline(page: Any, server: str) -> None:
     operations = [
         (path, method)
-        for path, ops in httpx.get(f"{server}/openapi.json").json()["paths"].items()
+        for path, ops in httpx.get(f"{server}/openapi.json", timeout=60).json()["paths"].items()
         for method in ops
     ]
     page.goto(f"{server}/docs")
