@@ -83,7 +83,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             if not request.get("tracker")
             else "the tracker's covariance of this point is singular (at its centre?)",
         )
-    cov = pair.joint_covariance(measured) if request.get("correlated", True) else own
+    cov = pair.shared_covariance(measured) if request.get("correlated", True) else own
     bounds, prior = _tolerances(request, model)
     r = identify(model, joints, measured, cov, bounds=bounds, prior_covariance=prior)
     jw = whitener(own, n) @ model.jacobians(joints, r.estimates).reshape(3 * n, -1)

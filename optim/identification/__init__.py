@@ -10,14 +10,15 @@ from caldoe.optim.identification.identify import (
     identifiability,
     identify,
     predicted_covariance,
-    whitener,
 )
 from caldoe.optim.identification.measurement import TheodolitePair
 from caldoe.optim.identification.model import PLACEMENT, TOOL, CalibrationModel
 from caldoe.optim.identification.observability import criteria, observability
+from caldoe.optim.identification.whitening import SharedCovariance, whitener
 
 __all__ = [
     "PLACEMENT",
+    "SharedCovariance",
     "TOOL",
     "CalibrationModel",
     "Combination",

@@ -22,6 +22,7 @@ import scipy.linalg
 from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput, SolverError
 from caldoe.optim.identification.model import CalibrationModel, is_angle
+from caldoe.optim.identification.whitening import SharedCovariance, whitener
 from caldoe.optim.propagation.observations import FloatArray
 
 #: Column scale of angular parameters: a radian counts like this many mm (1 m lever).
@@ -88,26 +89,6 @@ def identifiability(
     )
 
 
-def whitener(covariance: FloatArray, n_poses: int) -> FloatArray:
-    """``L^-1`` with ``L L^T`` the measurement covariance, given per pose (N, 3, 3) or for all
-    poses together (3N, 3N)."""
-    cov = np.asarray(covariance, dtype=float)
-    if cov.shape == (n_poses, 3, 3):
-        cov = scipy.linalg.block_diag(*cov)
-    if cov.shape != (3 * n_poses, 3 * n_poses):
-        raise ValueError(f"covariance must be ({n_poses}, 3, 3) or ({3 * n_poses}, {3 * n_poses})")
-    try:
-        chol = np.linalg.cholesky(0.5 * (cov + cov.T))
-    except np.linalg.LinAlgError as exc:
-        raise InvalidInput(
-            "measured",
-            "the measured points' covariance is not positive definite: some points lie so "
-            "near the line through A and B, or so close together, that they add no "
-            "independent measurement",
-        ) from exc
-    return scipy.linalg.solve_triangular(chol, np.eye(3 * n_poses), lower=True)
-
-
 @dataclass(frozen=True)
 class Identification:
     names: tuple[str, ...]  # every parameter asked for
@@ -129,7 +110,7 @@ def identify(
     model: CalibrationModel,
     joints: FloatArray,
     measured: FloatArray,
-    covariance: FloatArray,
+    covariance: FloatArray | SharedCovariance,
     *,
     start: FloatArray | None = None,
     max_iter: int = 50,

@@ -25,6 +25,7 @@ import numpy as np
 
 from caldoe.optim.chain import InputSource
 from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.identification.whitening import SharedCovariance
 from caldoe.optim.instruments import Instrument
 from caldoe.optim.instruments.theodolite_pair import OBSERVATIONS as PAIR_OBSERVATIONS
 from caldoe.optim.instruments.theodolite_pair import pair_functions
@@ -42,6 +43,7 @@ class PointInstrument(Protocol):
     def visibility(self, points: FloatArray) -> FloatArray: ...
     def covariances(self, points: FloatArray) -> FloatArray: ...
     def joint_covariance(self, points: FloatArray) -> FloatArray: ...
+    def shared_covariance(self, points: FloatArray) -> SharedCovariance: ...
     def symbolic_covariance(self, p: ca.SX) -> ca.SX: ...
     def sight_rules(self, p: ca.SX) -> list[ca.SX]: ...
     def simulate(self, points: FloatArray, rng: np.random.Generator, n: int) -> FloatArray: ...
@@ -95,17 +97,21 @@ class TheodolitePair:
             "nij,j,nkj->nik", gm, sm, gm
         ) + gb @ self.baseline_covariance @ np.swapaxes(gb, 1, 2)
 
-    def joint_covariance(self, points: FloatArray) -> FloatArray:
-        """The (3N, 3N) covariance of all points together: the shared baseline correlates
-        them."""
+    def shared_covariance(self, points: FloatArray) -> SharedCovariance:
+        """The covariance of all points together as each point's own readings' part plus the
+        shared baseline's, ``C = D + (G_b F)(G_b F)^T`` with ``F F^T`` the baseline's
+        covariance (its eigen factor: it may be singular)."""
         _, gm, gb = self.sensitivities(points)
         n = gm.shape[0]
         own = np.einsum("nij,j,nkj->nik", gm, self.reading_std**2, gm)
-        g = gb.reshape(3 * n, -1)
-        full = g @ self.baseline_covariance @ g.T
-        for i in range(n):
-            full[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += own[i]
-        return full
+        w, e = np.linalg.eigh(self.baseline_covariance)
+        factor = e * np.sqrt(np.clip(w, 0.0, None))
+        return SharedCovariance(own, gb.reshape(3 * n, -1) @ factor)
+
+    def joint_covariance(self, points: FloatArray) -> FloatArray:
+        """The (3N, 3N) covariance of all points together: the shared baseline correlates
+        them."""
+        return self.shared_covariance(points).dense()
 
     def visibility(self, points: FloatArray) -> FloatArray:
         """True where both theodolites can measure the point (see the module docstring)."""

@@ -27,6 +27,7 @@ import numpy as np
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
+from caldoe.optim.identification.whitening import SharedCovariance
 from caldoe.optim.instruments.polar import (
     PolarInstrument,
     polar_function,
@@ -75,15 +76,15 @@ class TrackerStation:
         inv = np.linalg.inv(jp)
         return np.einsum("nij,nj,nkj->nik", inv, std**2, inv)
 
+    def shared_covariance(self, points: FloatArray) -> SharedCovariance:
+        """All points' covariance: nothing shared (the station's pose is known)."""
+        own = self.covariances(points)
+        return SharedCovariance(own, np.zeros((3 * own.shape[0], 0)))
+
     def joint_covariance(self, points: FloatArray) -> FloatArray:
         """The (3N, 3N) covariance of all points: block-diagonal (the station's pose is
         known, so no error is shared between the points)."""
-        own = self.covariances(points)
-        n = own.shape[0]
-        full = np.zeros((3 * n, 3 * n))
-        for i in range(n):
-            full[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = own[i]
-        return full
+        return self.shared_covariance(points).dense()
 
     def visibility(self, points: FloatArray) -> FloatArray:
         """True where the station reads the point (range, elevation, no obstacle between)

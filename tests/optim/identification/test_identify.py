@@ -112,3 +112,33 @@ def test_nonlinear_parameters_by_gauss_newton(pair) -> None:
     r = identify(model, q, points, pair.covariances(points))
     assert r.status == "identified" and 2 < r.iterations < 10
     assert r.estimates == pytest.approx(truth, abs=1e-9)
+
+
+def test_the_structured_whiteners_whiten_as_the_dense_factor_does() -> None:
+    """Per pose: a sparse block-diagonal ``L^-1``, the full covariance's own factor.  With a
+    shared part ``U U^T``: ``W C W^T = I`` and ``W^T W = C^-1`` (the least squares' steps,
+    chi-square and singular values only need that), at O(N) instead of O(N^3)."""
+    import scipy.linalg
+
+    from caldoe.optim.identification import SharedCovariance
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(7, 3, 3))
+    per_pose = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
+    block = scipy.linalg.block_diag(*per_pose)
+    sparse = whitener(per_pose, 7)
+    dense = whitener(block, 7)
+    assert isinstance(dense, np.ndarray) and not isinstance(sparse, np.ndarray)
+    assert sparse.blocks.nnz == 7 * 6  # the lower triangles
+    np.testing.assert_allclose(sparse.toarray(), dense, rtol=1e-12, atol=1e-12)
+    x = rng.normal(size=(21, 4))
+    np.testing.assert_allclose(sparse @ x, dense @ x, rtol=1e-12, atol=1e-12)
+    shared = rng.normal(size=(21, 2)) * 3.0
+    cov = SharedCovariance(per_pose, shared)
+    full = block + shared @ shared.T
+    np.testing.assert_allclose(cov.dense(), full, rtol=1e-14)
+    w = whitener(cov, 7)
+    wd = w.toarray()
+    np.testing.assert_allclose(wd @ full @ wd.T, np.eye(21), atol=1e-10)
+    np.testing.assert_allclose(wd.T @ wd, np.linalg.inv(full), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(w @ x[:, 0], wd @ x[:, 0], rtol=1e-12, atol=1e-12)
