@@ -40,6 +40,7 @@ class Solution:
     iterations: int
     converged: bool
     extra: FloatArray = field(default_factory=lambda: np.zeros(0))  # instruments' own (mm, ppm)
+    inner: FloatArray | None = None  # the inner constraints (k, u) of a free network
 
     @property
     def n_observations(self) -> int:
@@ -49,6 +50,15 @@ class Solution:
     def dof(self) -> int:
         """Redundancy ``f = n - u + d``."""
         return self.n_observations - self.layout.n_unknowns + self.constraints
+
+
+@dataclass(frozen=True)
+class Datum:
+    """Inner constraints computed once, for networks that differ only in their readings
+    (a Monte Carlo's samples): the same layout at the same approximate coordinates gives
+    the same constraints, and computing them was 40 % of each sample's adjustment."""
+
+    inner: FloatArray | None
 
 
 def measured_values(net: Network) -> FloatArray:
@@ -186,19 +196,23 @@ def datum_constraints(
     return None
 
 
-def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -> Solution:
-    """Adjust a measured network, or (no measurements) pre-analyse its planned layout."""
+def solve(
+    net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10, datum: Datum | None = None
+) -> Solution:
+    """Adjust a measured network, or (no measurements) pre-analyse its planned layout.
+    ``datum``: the inner constraints of a solution of the same layout and approximate
+    coordinates (:class:`Datum`), instead of computing them again."""
     lay = layout_of(net)
     poses, points = net.station_poses(), net.target_positions()
     extra = np.zeros(len(lay.extra))
     rows = linearize(net, lay, poses, points, extra)
     std = _stds(net, rows)
     w = 1.0 / std**2
-    g = datum_constraints(net, lay, rows, std, poses, points)
+    g = datum.inner if datum is not None else datum_constraints(net, lay, rows, std, poses, points)
     k = 0 if g is None else g.shape[0]
     if not net.measured:
         f = factor(_blocks(rows, lay, w, g, 0.0))
-        return Solution(net, lay, poses, points, rows, std, f, k, None, 0, True, extra)
+        return Solution(net, lay, poses, points, rows, std, f, k, None, 0, True, extra, g)
     values = measured_values(net)
     v = misclosure(net, rows, values)
     cost, damping, converged, it = float(v @ (w * v)), 0.0, False, 0
@@ -224,4 +238,4 @@ def solve(net: Network, *, max_iterations: int = 30, tolerance: float = 1e-10) -
         else:
             damping = max(damping * 10.0, 1e-4)
     f = factor(_blocks(rows, lay, w, g, 0.0))
-    return Solution(net, lay, poses, points, rows, std, f, k, v, it, converged, extra)
+    return Solution(net, lay, poses, points, rows, std, f, k, v, it, converged, extra, g)

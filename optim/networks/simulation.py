@@ -18,7 +18,7 @@ import numpy as np
 from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.errors import TimeLimitReached
-from caldoe.optim.networks.adjustment import Solution, solve
+from caldoe.optim.networks.adjustment import Datum, Solution, solve
 from caldoe.optim.networks.model import Network
 from caldoe.optim.propagation.observations import independent_readings
 
@@ -65,6 +65,7 @@ def monte_carlo(net: Network, samples: int, seed: int) -> NetworkMonteCarlo:
         [str(i) for i in range(n)], [""] * n, [""] * n, exact, delta, dists
     )
     rng = np.random.default_rng(seed)
+    datum = Datum(base.inner)  # every sample starts from the same approximate coordinates
     truth = net.target_positions()
     sums = np.zeros_like(truth)
     squares = np.zeros_like(truth)
@@ -74,7 +75,7 @@ def monte_carlo(net: Network, samples: int, seed: int) -> NetworkMonteCarlo:
             break
         values = block.sample(rng, 1)[0]
         try:
-            sol = solve(_measured(net, values), max_iterations=10)
+            sol = solve(_measured(net, values), max_iterations=10, datum=datum)
         except TimeLimitReached:
             break  # mid-sample: that sample is not counted
         done += 1
