@@ -80,26 +80,50 @@ def pool(
         float(qs.shape[0]) * k * (k + 6),
         f"{qs.shape[0]} candidate poses, each a {k}x{k} information matrix",
     )
-    points = model.positions(qs)
-    seen = pair.visibility(points)
-    qs, points = qs[seen], points[seen]
-    if qs.shape[0] == 0:
+    # in blocks, with the deadline checked between them: 20,000 candidates of a 24-link
+    # chain took 12 s in one go, past any request's limit before its first check
+    blocks = [qs[i : i + POOL_BLOCK] for i in range(0, qs.shape[0], POOL_BLOCK)]
+    seen_q, seen_points, jacs, covs, hidden = [], [], [], [], 0
+    for block in blocks:
+        budget.check("the candidate pool", "candidates")
+        points = model.positions(block)
+        seen = pair.visibility(points)
+        hidden += int((~seen).sum())
+        if seen.any():
+            seen_q.append(block[seen])
+            seen_points.append(points[seen])
+            jacs.append(model.jacobians(block[seen]) / column_scales(model.identify))
+            covs.append(pair.covariances(points[seen]))
+    if not seen_q:
         raise InvalidInput("candidates", "the instrument can see none of the candidate poses")
-    jac = model.jacobians(qs) / column_scales(model.identify)
-    cov = pair.covariances(points)
-    mean_var = float(np.mean(np.einsum("nii->n", cov)) / 3.0)
-    if weighting == "equal":
-        cov = np.broadcast_to(mean_var * np.eye(3), cov.shape)
-    try:
-        root = np.linalg.cholesky(np.linalg.inv(cov))  # R R^T = Sigma^-1
-    except np.linalg.LinAlgError as exc:
-        raise InvalidInput(
-            getattr(pair, "field", "theodolites.instrument"),
-            "the candidates' point covariances are singular",
-        ) from exc
-    factors = np.swapaxes(jac, 1, 2) @ root
-    info = factors @ np.swapaxes(factors, 1, 2)
-    return Pool(qs, points, info, factors, int((~seen).sum()), mean_var)
+    mean_var = float(np.mean(np.einsum("nii->n", np.concatenate(covs))) / 3.0)
+    factors, info = [], []
+    for jac, cov in zip(jacs, covs, strict=True):
+        budget.check("the candidate pool", "candidates")
+        if weighting == "equal":
+            cov = np.broadcast_to(mean_var * np.eye(3), cov.shape)
+        try:
+            root = np.linalg.cholesky(np.linalg.inv(cov))  # R R^T = Sigma^-1
+        except np.linalg.LinAlgError as exc:
+            raise InvalidInput(
+                getattr(pair, "field", "theodolites.instrument"),
+                "the candidates' point covariances are singular",
+            ) from exc
+        f = np.swapaxes(jac, 1, 2) @ root
+        factors.append(f)
+        info.append(f @ np.swapaxes(f, 1, 2))
+    return Pool(
+        np.concatenate(seen_q),
+        np.concatenate(seen_points),
+        np.concatenate(info),
+        np.concatenate(factors),
+        hidden,
+        mean_var,
+    )
+
+
+#: Candidate poses evaluated at once in :func:`pool` (the deadline is checked between).
+POOL_BLOCK = 1024
 
 
 def value(information: FloatArray, criterion: str) -> FloatArray:

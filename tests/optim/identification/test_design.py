@@ -110,3 +110,27 @@ def test_a_panicking_conic_solver_is_a_solver_failure(monkeypatch: pytest.Monkey
     info = np.stack([np.eye(3)] * 6)
     with pytest.raises(SolverError, match="Eigval"):
         relax_conic(info, 3, "A")
+
+
+@pytest.mark.parametrize("weighting", ["triangulation", "equal"])
+def test_the_pool_built_in_blocks_is_the_pool(
+    pair, weighting: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The candidates go through in blocks, the deadline checked between: the same pool,
+    the dropped count and the equal weighting's pool-wide mean variance included; and a
+    pool begun past the deadline stops naming ``candidates``."""
+    from caldoe.optim import budget
+    from caldoe.optim.errors import TimeLimitReached
+    from caldoe.optim.identification import design
+
+    model = thesis_model()
+    whole = pool(model, pair, CANDIDATES, weighting)
+    monkeypatch.setattr(design, "POOL_BLOCK", 7)
+    blocks = pool(model, pair, CANDIDATES, weighting)
+    assert whole.dropped > 0 and whole.dropped == blocks.dropped
+    np.testing.assert_array_equal(blocks.joints, whole.joints)
+    np.testing.assert_allclose(blocks.information, whole.information, rtol=1e-12, atol=0)
+    assert blocks.mean_variance == pytest.approx(whole.mean_variance, rel=1e-12)
+    with budget.time_limit(0.0), pytest.raises(TimeLimitReached) as stop:
+        pool(model, pair, CANDIDATES, weighting)
+    assert stop.value.field == "candidates"
