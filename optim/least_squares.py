@@ -53,39 +53,47 @@ def solve_batch(
     lam = np.full(n_rows, 1e-9)
     done = np.zeros(n_rows, dtype=bool)
 
-    def residual(uu: FloatArray) -> FloatArray:
-        r = m - evaluate_rows(forward, uu, b)[0]
+    diagonal = np.count_nonzero(weight - np.diag(np.diagonal(weight))) == 0
+    w_diag = np.diagonal(weight).copy()
+
+    def residual(rows: FloatArray, uu: FloatArray) -> FloatArray:
+        r = m[rows] - evaluate_rows(forward, uu, b[rows])[0]
         r[:, mask] = np.angle(np.exp(1j * r[:, mask]))
         return r
 
-    r = residual(u)
+    everyone = np.arange(n_rows)
+    r = residual(everyone, u)
     cost = np.sum((r @ weight) * r, axis=1)
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007
-        H = evaluate_rows(forward_jacobian, u, b)[0].transpose(0, 2, 1)  # (N, n_obs, k)
-        HtW = H.transpose(0, 2, 1) @ weight
+        act = np.flatnonzero(~done)  # rows that have converged are left alone
+        ua = u[act]
+        H = evaluate_rows(forward_jacobian, ua, b[act])[0].transpose(0, 2, 1)  # (A, n_obs, k)
+        Ht = H.transpose(0, 2, 1)
+        HtW = Ht * w_diag if diagonal else Ht @ weight  # independent readings: a scaling
         A = HtW @ H
-        g = (HtW @ r[:, :, None])[:, :, 0]
+        g = (HtW @ r[act][:, :, None])[:, :, 0]
         diag = np.diagonal(A, axis1=1, axis2=2)
-        damped = A + (lam[:, None] * np.maximum(diag, 1e-300))[:, :, None] * np.eye(k)
+        damped = A + (lam[act, None] * np.maximum(diag, 1e-300))[:, :, None] * np.eye(k)
         with np.errstate(all="ignore"):
             try:
                 step = np.linalg.solve(damped, g[:, :, None])[:, :, 0]
             except np.linalg.LinAlgError:
                 step = np.stack([np.linalg.lstsq(d, gg, rcond=None)[0] for d, gg in zip(damped, g)])
-        step[done] = 0.0
-        trial = u + step
+        trial = ua + step
         with np.errstate(all="ignore"):
-            r_new = residual(trial)
+            r_new = residual(act, trial)
             cost_new = np.sum((r_new @ weight) * r_new, axis=1)
-        better = np.isfinite(cost_new) & (cost_new <= cost)
-        u[better] = trial[better]
-        r[better] = r_new[better]
-        small = np.max(np.abs(step) / np.maximum(1.0, np.abs(u)), axis=1) < tol
-        stalled = ~better & (np.abs(cost_new - cost) <= 1e-12 * np.maximum(cost, 1e-300))
-        done |= small | stalled | (cost <= 1e-28)
-        cost = np.where(better, cost_new, cost)
-        lam = np.where(better, np.maximum(lam / 3.0, 1e-12), np.minimum(lam * 4.0, 1e12))
+        cost_a = cost[act]
+        better = np.isfinite(cost_new) & (cost_new <= cost_a)
+        u[act[better]] = trial[better]
+        r[act[better]] = r_new[better]
+        small = np.max(np.abs(step) / np.maximum(1.0, np.abs(u[act])), axis=1) < tol
+        stalled = ~better & (np.abs(cost_new - cost_a) <= 1e-12 * np.maximum(cost_a, 1e-300))
+        done[act] = small | stalled | (cost_a <= 1e-28)
+        cost[act] = np.where(better, cost_new, cost_a)
+        lam_a = lam[act]
+        lam[act] = np.where(better, np.maximum(lam_a / 3.0, 1e-12), np.minimum(lam_a * 4.0, 1e12))
         if done.all():
             break
     return LeastSquaresResult(u=u, converged=done, iterations=it)

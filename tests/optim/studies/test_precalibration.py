@@ -276,3 +276,46 @@ def test_bad_setups_are_refused_by_name(setup: dict, field: str, words: str) -> 
 def test_negative_resolution_is_refused() -> None:
     with pytest.raises(InvalidInput, match="instrument.azimuth_arcsec"):
         Instrument(azimuth_arcsec=-1)
+
+
+@pytest.mark.parametrize("n", [1, 16, 17, 512, 513, 1300])
+def test_rows_in_padded_blocks_are_the_rows_of_one_map(precal_built, n: int) -> None:  # type: ignore[no-untyped-def]
+    """evaluate_rows goes through blocks of a few map widths (each width's map built once);
+    the rows come out exactly as one map of all N gives them."""
+    from caldoe.optim.fastcall import evaluate, mapped
+
+    u = random_precal_unknowns(precal_built, n, seed=3)
+    b = np.zeros((n, 0))
+    fn = precal_built.forward_jacobian
+    blocks = evaluate_rows(fn, u, b)
+    flat = evaluate(mapped(fn, n), u, b)
+    assert len(blocks) == len(flat) == fn.n_out()
+    for one, other in zip(blocks, flat, strict=True):
+        assert one.shape[0] == n
+        np.testing.assert_array_equal(one.reshape(-1), other)
+
+
+def test_least_squares_rows_are_solved_as_if_alone(precal_built) -> None:  # type: ignore[no-untyped-def]
+    """Rows that converge leave the batch; the others' iterations go on unchanged: each
+    row's answer is the one it gets solved on its own, a correlated weight included."""
+    n = 40
+    u = random_precal_unknowns(precal_built, n, seed=4)
+    b = np.zeros((n, 0))
+    m = evaluate_rows(precal_built.forward, u, b)[0]
+    rng = np.random.default_rng(5)
+    m = m + rng.normal(0, 1e-5, m.shape)  # some rows take more iterations than others
+    start = u * (1 + rng.uniform(-0.05, 0.05, u.shape))
+    angular = np.array(precal_built.angular_observations)
+    diag = np.diag(1 / np.array([1.5e-5] * 6 + [0.06] * 2) ** 2)
+    corr = diag.copy()
+    corr[0, 1] = corr[1, 0] = 0.3 * np.sqrt(diag[0, 0] * diag[1, 1])
+    for weight in (diag, corr):
+        args = (precal_built.forward, precal_built.forward_jacobian)
+        batch = solve_batch(*args, m, b, start, weight, angular)
+        alone = [
+            solve_batch(*args, m[i : i + 1], b[:1], start[i : i + 1], weight, angular)
+            for i in range(n)
+        ]
+        assert batch.converged.all()
+        assert len({a.iterations for a in alone}) > 1
+        np.testing.assert_allclose(batch.u, np.vstack([a.u for a in alone]), rtol=1e-12, atol=1e-12)
