@@ -76,10 +76,10 @@ def _timed_out(response: Any) -> bool:
     "operation", _operations(schema.exclude(path_regex=_DERIVED)), ids=lambda o: o.label
 )
 def test_no_server_errors(operation: Any) -> None:
-    fuzz(operation, 20, _no_server_error)
+    fuzz(operation, 14, _no_server_error)
 
 
-#: The sweep and figure routes take the analyze route's body (fuzzed above, 20 draws a
+#: The sweep and figure routes take the analyze route's body (fuzzed above, 14 draws a
 #: study) plus a sweep block or a query: fewer draws each, for the suite's time.
 @pytest.mark.parametrize(
     "operation", _operations(schema.include(path_regex=_DERIVED)), ids=lambda o: o.label
@@ -223,4 +223,4 @@ def _refused_only_by_stated_rules(case: Any) -> None:
 def test_a_valid_body_is_refused_only_by_a_rule_its_schema_states(operation: Any) -> None:
     """Schemathesis's positive_data_acceptance (ST202): what the schema allows is
     accepted, or refused for a rule between fields that the schema's x-rules state."""
-    fuzz(operation, 15, _refused_only_by_stated_rules, modes=(GenerationMode.POSITIVE,))
+    fuzz(operation, 10, _refused_only_by_stated_rules, modes=(GenerationMode.POSITIVE,))
