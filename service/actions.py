@@ -42,10 +42,25 @@ Progress = Callable[[int, int, float | None, float], None]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
+#: The part of a request's time limit kept for its answer once the work has stopped: the
+#: statistics of what was drawn, the conversion and JSON of a large answer, and its way
+#: back to the HTTP process and the client all come after the core's last deadline check,
+#: and on a busy machine they slow down as the work does.  A tenth of the limit, at most
+#: :data:`ANSWER_RESERVE_S`.
+ANSWER_SHARE = 0.1
+ANSWER_RESERVE_S = 1.0
+
+
+def work_time(time_limit_s: float) -> float:
+    """What the work may take of a request's time limit (the rest is the answer's)."""
+    return time_limit_s - min(ANSWER_SHARE * time_limit_s, ANSWER_RESERVE_S)
+
+
 def _engine(fn: _F) -> _F:
-    """Run ``fn(req, time_limit_s, ...)`` holding :data:`ENGINE`, inside its time budget and
+    """Run ``fn(req, work time, ...)`` holding :data:`ENGINE`, inside its time budget and
     its work limit ``max_work`` (:mod:`optim.budget`: the core's long loops stop at the one
-    and its sized loops refuse to start past the other)."""
+    and its sized loops refuse to start past the other).  The work time is
+    :func:`work_time` of ``time_limit_s``: the answer keeps the rest."""
 
     @functools.wraps(fn)
     def locked(
@@ -55,8 +70,9 @@ def _engine(fn: _F) -> _F:
         max_work: float | None = None,
         **kwargs: Any,
     ) -> Any:
-        with ENGINE, budget.time_limit(time_limit_s), budget.work_limit(max_work):
-            return fn(req, time_limit_s, **kwargs)
+        work_s = None if time_limit_s is None else work_time(time_limit_s)
+        with ENGINE, budget.time_limit(work_s), budget.work_limit(max_work):
+            return fn(req, work_s, **kwargs)
 
     return locked  # type: ignore[return-value]
 
