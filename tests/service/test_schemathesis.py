@@ -212,6 +212,9 @@ def _refused_only_by_stated_rules(case: Any) -> None:
         assert error["loc"] and error["msg"], error  # a field and a sentence, always
         if error["type"] == "invalid_input":
             continue  # a rule of the study's model, documented as such in the 422
+        if error["type"] == "time_limit":
+            continue  # valid work that outgrew the 1 s limit here, stopped at the field
+            # that sized it (a 20,000-candidate pool, say): the documented 422, no rule
         assert any(rule in error["msg"] for rule in rules), (case.path, error, rules)
 
 
