@@ -30,12 +30,15 @@ def evaluate(
                 f"argument {i} of {fn.name()} has {arr.size} values, expected {fn.nnz_in(i)}"
             )
         keep.append(arr)
-        buf.set_arg(i, memoryview(arr))
+        if arr.size:  # an empty input stays a null pointer: an empty array's address is
+            # arbitrary, and CasADi refused one that fell inside its work memory
+            buf.set_arg(i, memoryview(arr))
     outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())] if out is None else out
     for i, o in enumerate(outs):
         if o.size != fn.numel_out(i):
             raise ValueError(f"output {i} of {fn.name()} is sparse; densify it")
-        buf.set_res(i, memoryview(o))
+        if o.size:
+            buf.set_res(i, memoryview(o))
     trigger()
     return outs
 
