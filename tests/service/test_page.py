@@ -44,6 +44,12 @@ CHROMIUM_ARGS = [
 ]
 
 
+#: How long a page may take to show what a test waits for. It bounds a hung test only: a
+#: busy runner is slow, not broken (ReDoc renders the OpenAPI document in 4 s here idle, 7 s
+#: with four busy loops, and past 30 s on a loaded CI runner), so no wait is shorter.
+WAIT_MS = 240_000
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -106,6 +112,7 @@ def page(browser: Any, server: str) -> Iterator[Any]:
     """A fresh page whose requests outside loopback are blocked and listed in
     ``page.blocked``; a script error fails the test."""
     context = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+    context.set_default_timeout(WAIT_MS)
     blocked: list[str] = []
 
     def gate(route: Any) -> None:
@@ -138,7 +145,7 @@ def shot(page: Any, name: str, *, full_page: bool = True) -> None:
 
 def open_study(page: Any, study: str) -> None:
     page.goto(f"{page.base}/")
-    page.wait_for_selector("body[data-ready=true]", timeout=20_000)
+    page.wait_for_selector("body[data-ready=true]")
     page.select_option("#study", study)
 
 
@@ -173,7 +180,7 @@ def test_precalibration_optimize_draws_the_optimum_to_scale(page: Any) -> None:
     open_study(page, "precalibration")
     watch_phases(page)
     page.click("#optimize")
-    page.wait_for_selector("#plan svg [data-layer=optimal] circle[data-name=E]", timeout=90_000)
+    page.wait_for_selector("#plan svg [data-layer=optimal] circle[data-name=E]")
     a = answer_of(page)
     assert a["status"] == "optimal"
     shot(page, "precalibration-optimized")
@@ -237,7 +244,7 @@ def test_a_point_analysis_draws_its_ellipse_and_histogram(page: Any) -> None:
     page.check("[data-include=monte_carlo]")
     page.fill("[data-path='monte_carlo.samples']", "5000")
     page.click("#analyze")
-    page.wait_for_selector("svg[data-plane=X-Y] ellipse", timeout=60_000)
+    page.wait_for_selector("svg[data-plane=X-Y] ellipse")
     page.wait_for_selector("svg[data-histogram=X] rect", state="attached")
     shot(page, "point-analysis")
     a = answer_of(page)
@@ -264,7 +271,7 @@ def test_an_uploaded_batch_reaches_done_and_its_results_download(page: Any, tmp_
     open_study(page, "precalibration")
     assert not page.locator("#batch-progress").is_visible()  # no bar before a batch
     page.set_input_files("#batch-file", str(EXAMPLES / "batch.json"))
-    page.wait_for_selector("#batch-download:not([hidden])", timeout=120_000)
+    page.wait_for_selector("#batch-download:not([hidden])")
     assert page.locator("#batch-progress").get_attribute("data-status") == "done"
     shot(page, "batch-done")
     with page.expect_download() as info:
@@ -282,7 +289,7 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     page.fill("[data-path=coverage]", "1.5")
     page.click("#analyze")
     slot = page.locator("[data-error-for=coverage]")
-    slot.wait_for(state="visible", timeout=20_000)
+    slot.wait_for(state="visible")
     assert "must be < 1, got 1.5" in slot.text_content()
     assert "invalid" in (page.locator("[data-path=coverage]").get_attribute("class") or "")
     shot(page, "bad-value")
@@ -291,7 +298,7 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     page.fill("[data-path='setup.r1']", "2000")  # beyond R = 1850: D must lie inside CE
     page.click("#analyze")
     slot = page.locator("[data-error-for='setup.r1']")
-    slot.wait_for(state="visible", timeout=20_000)
+    slot.wait_for(state="visible")
     assert "smaller than R" in slot.text_content()
     assert page.locator("[data-error-for=coverage]").text_content() == ""
     # a point request with neither source names both fields beside them
@@ -300,7 +307,7 @@ def test_a_bad_value_shows_its_fields_message(page: Any) -> None:
     page.click("#analyze")
     for field in ("baseline", "precalibration"):
         slot = page.locator(f"[data-error-for={field}]")
-        slot.wait_for(state="visible", timeout=20_000)
+        slot.wait_for(state="visible")
         assert "exactly one of 'baseline' or 'precalibration'" in slot.text_content()
     shot(page, "point-without-baseline")
 
@@ -333,7 +340,7 @@ def test_a_sweep_is_chosen_from_the_set_up_and_draws_its_curves(page: Any) -> No
     axis.locator("[data-part=stop]").fill("2500")
     axis.locator("[data-part=num]").fill("7")
     page.click("#sweep")
-    page.wait_for_selector("#sweep-figure svg", timeout=30_000)
+    page.wait_for_selector("#sweep-figure svg")
     a = answer_of(page)
     assert [p["values"]["R"] for p in a["points"]] == [1000, 1250, 1500, 1750, 2000, 2250, 2500]
     assert not page.locator("#estimates-block").is_visible()  # no empty Estimates heading
@@ -353,11 +360,11 @@ def test_the_docs_work_offline(page: Any, server: str) -> None:
         for method in ops
     ]
     page.goto(f"{server}/docs")
-    page.wait_for_selector(".opblock", timeout=30_000)
+    page.wait_for_selector(".opblock")
     assert page.locator(".opblock").count() == len(operations)
     shot(page, "docs", full_page=False)
     page.goto(f"{server}/redoc")
-    page.wait_for_selector("[data-section-id^='operation/']", state="attached", timeout=30_000)
+    page.wait_for_selector("[data-section-id^='operation/']", state="attached")
     assert page.locator("[data-section-id^='operation/']").count() == len(operations)
     shot(page, "redoc", full_page=False)
 
@@ -389,7 +396,6 @@ def test_every_studys_default_form_analyzes(page: Any, study: str) -> None:
         "() => !document.getElementById('analyze').disabled"
         " && (!document.getElementById('answer').hidden"
         " || document.getElementById('form-error').textContent)",
-        timeout=120_000,
     )
     assert page.locator("#form-error").text_content() == ""
     errors = [e for e in page.locator(".field-error").all_text_contents() if e.strip()]
@@ -480,7 +486,7 @@ def test_the_buttons_and_estimates_are_in_view_at_1400_by_1000(page: Any) -> Non
     for study in ("precalibration", "point"):
         open_study(page, study)
         page.click("#analyze")
-        page.wait_for_selector("#estimates tr[data-estimate]", timeout=60_000)
+        page.wait_for_selector("#estimates tr[data-estimate]")
         assert page.evaluate("window.scrollY") == 0
         for selector in ("#analyze", "#optimize", "#estimates tr[data-estimate]:last-child"):
             box = page.locator(selector).bounding_box()
@@ -497,7 +503,7 @@ def test_symbols_carry_a_one_line_explanation(page: Any) -> None:
     assert "chi2_p(3)" in page.locator("[data-field=chi2_quantile] .hint").text_content()
     # the estimates say what they are
     page.click("#analyze")
-    page.wait_for_selector("#estimates tr[data-estimate=X] td.what", timeout=60_000)
+    page.wait_for_selector("#estimates tr[data-estimate=X] td.what")
     assert "Triangulated X" in page.locator("#estimates tr[data-estimate=X] td.what").text_content()
 
 
@@ -505,7 +511,7 @@ def test_a_crowded_plans_labels_do_not_overlap(page: Any) -> None:
     open_study(page, "link_parameters")
     page.uncheck("[data-include=monte_carlo]")
     page.click("#analyze")
-    page.wait_for_selector("#plan svg text[data-label=J6P3]", timeout=60_000)
+    page.wait_for_selector("#plan svg text[data-label=J6P3]")
     boxes = page.locator("#plan svg text[data-label]").evaluate_all(
         "ts => ts.map(t => { const r = t.getBoundingClientRect(); "
         "return [t.dataset.label, r.left, r.top, r.right, r.bottom]; })"
@@ -527,7 +533,7 @@ def test_a_network_is_drawn_with_its_ellipses_and_its_blunder_in_red(
     T7) is drawn dashed red."""
     open_study(page, "network")
     page.click("#analyze")
-    page.wait_for_selector("#network-block:not([hidden]) svg.network", timeout=120_000)
+    page.wait_for_selector("#network-block:not([hidden]) svg.network")
     for view in ("XY", "XZ"):
         svg = page.locator(f'svg.network[data-view="{view}"]')
         assert svg.locator("ellipse.ellipse").count() == 40
@@ -561,7 +567,7 @@ def test_a_network_design_is_drawn_over_the_requests_layout(page: Any, server: s
     a = answer.json()
     open_study(page, "network")
     page.evaluate("a => showAnswer(a, 'analyze')", a)
-    page.wait_for_selector("#design-block:not([hidden]) table", timeout=60_000)
+    page.wait_for_selector("#design-block:not([hidden]) table")
     for view in ("XY", "XZ"):
         svg = page.locator(f'svg.network[data-view="{view}"]')
         assert svg.locator("rect.station.initial").count() == 3
