@@ -9,6 +9,8 @@ time limit.
 from __future__ import annotations
 
 import collections
+import contextlib
+import math
 import threading
 import time
 from collections.abc import Iterator
@@ -84,6 +86,29 @@ def _clients(
     return counts, got
 
 
+@contextlib.contextmanager
+def _health_probe(url: str, every: float) -> Iterator[list[float]]:
+    """Polls ``/v1/health`` every ``every`` seconds while the block runs, and yields the
+    list its latencies go into (an answer other than 200 counts as infinitely slow)."""
+    latencies: list[float] = []
+    done = threading.Event()
+
+    def probe() -> None:
+        with httpx.Client(base_url=url, timeout=30) as c:
+            while not done.wait(every):
+                t = time.monotonic()
+                ok = c.get("/v1/health").status_code == 200
+                latencies.append(time.monotonic() - t if ok else math.inf)
+
+    prober = threading.Thread(target=probe)
+    prober.start()
+    try:
+        yield latencies
+    finally:
+        done.set()
+        prober.join(60)
+
+
 def _tree_rss(pid: int) -> int:
     proc = psutil.Process(pid)
     return sum(p.memory_info().rss for p in [proc, *proc.children(recursive=True)])
@@ -98,25 +123,10 @@ def test_health_answers_while_the_openapi_document_is_built(one_worker: Server) 
     busy step, where it held the event loop (and ``/v1/health``) all along and the docs
     test timed out.  It is built in the thread pool now.  (First in this file: the
     module's server has not built it yet.)"""
-    latencies: list[float] = []
-    done = threading.Event()
-
-    def probe() -> None:
-        with httpx.Client(base_url=one_worker.url, timeout=30) as c:
-            while not done.wait(0.1):
-                t = time.monotonic()
-                assert c.get("/v1/health").status_code == 200
-                latencies.append(time.monotonic() - t)
-
-    prober = threading.Thread(target=probe)
-    prober.start()
-    try:
+    with _health_probe(one_worker.url, every=0.1) as latencies:
         t0 = time.monotonic()
         r = httpx.get(f"{one_worker.url}/openapi.json", timeout=120)
         built_in = time.monotonic() - t0
-    finally:
-        done.set()
-        prober.join()
     assert r.status_code == 200 and "/v1/health" in r.json()["paths"]
     assert built_in > 0.3 and len(latencies) >= 2, (built_in, latencies)  # it was built here
     assert max(latencies) < 1.0, latencies
@@ -318,30 +328,15 @@ def test_a_long_sweep_stops_at_its_limit_and_health_never_waits(
     s.start()
     try:
         s.wait_workers()
-        slowest = [0.0]
-        done = threading.Event()
-
-        def probe() -> None:
-            with httpx.Client(base_url=s.url, timeout=30) as c:
-                while not done.wait(0.2):
-                    t = time.monotonic()
-                    assert c.get("/v1/health").status_code == 200
-                    slowest[0] = max(slowest[0], time.monotonic() - t)
-
-        prober = threading.Thread(target=probe)
-        prober.start()
-        t0 = time.monotonic()
-        try:
+        with _health_probe(s.url, every=0.2) as latencies:
+            t0 = time.monotonic()
             with httpx.Client(base_url=s.url, timeout=120) as c:
                 r = c.post("/v1/studies/link_parameters/sweep", json=_sweep_grid(n))
-        finally:
-            done.set()
-            prober.join(60)
-        elapsed = time.monotonic() - t0
+            elapsed = time.monotonic() - t0
         assert r.status_code in (200, 422, 504), r.text
         if r.status_code != 200:
             assert "time limit" in r.text
         assert elapsed <= limit + 2.0, elapsed
-        assert slowest[0] < 1.0, slowest[0]
+        assert latencies and max(latencies) < 1.0, latencies
     finally:
         s.stop()
