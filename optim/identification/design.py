@@ -446,9 +446,9 @@ def _exchange(
         return value(m, criterion)
 
     if criterion == "E":
-        start, done = greedy_e(pl.information, n, crit, deadline)
+        start, done = greedy_e(pl.information, n, crit, deadline, factors=pl.factors)
         ends = [
-            fedorov_e(pl.information, s, crit, deadline=deadline, rayleigh=True)
+            fedorov_e(pl.information, s, crit, deadline=deadline, factors=pl.factors)
             for s in (rounded, start)
         ]
     else:

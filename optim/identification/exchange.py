@@ -213,13 +213,14 @@ def fedorov_e(
     value,
     max_sweeps: int = 50,
     deadline: float | None = None,
-    rayleigh: bool = False,
+    factors: FloatArray | None = None,
 ) -> tuple[FloatArray, bool]:
     """Modified Fedorov exchange (Cook and Nachtsheim 1980) for a criterion ``value`` of
     whole information matrices (used for E): each position in turn takes the best candidate.
-    With ``rayleigh`` (``value`` is the smallest eigenvalue), candidates are screened by an
-    upper bound first (:func:`_best_by_rayleigh`): the same choice, a fraction of the
-    eigenvalue problems.  Returns the design and whether it converged before ``deadline``."""
+    Given the candidates' ``factors`` (K, k, r), ``M_j = L_j L_j^T`` (``value`` then is the
+    smallest eigenvalue), candidates are screened by an upper bound first
+    (:func:`best_by_projection`): the same choice, a fraction of the eigenvalue problems.
+    Returns the design and whether it converged before ``deadline``."""
     chosen = list(np.asarray(start, dtype=int))
     m = info[chosen].sum(axis=0)
     current = float(value(m))
@@ -229,8 +230,8 @@ def fedorov_e(
             if deadline is not None and time.monotonic() > deadline:
                 return np.array(chosen), False
             rest = m - info[chosen[pos]]
-            if rayleigh:
-                j, best = _best_by_rayleigh(info, rest, chosen, value, current)
+            if factors is not None:
+                j, best = best_by_projection(info, factors, rest, chosen, value, current)
             else:
                 trial = value(rest + info)
                 trial[chosen] = -np.inf
@@ -247,26 +248,50 @@ def fedorov_e(
 
 
 #: Candidates whose eigenvalues one screened step computes together.
-RAYLEIGH_BLOCK = 32
+SCREEN_BLOCK = 8
 
 
-def _best_by_rayleigh(
-    info: FloatArray, rest: FloatArray, chosen: list[int], value, floor: float
+def projected_bounds(factors: FloatArray, rest: FloatArray, p: int | None = None) -> FloatArray:
+    """Upper bounds of ``lambda_min(rest + M_j)`` for every candidate ``j``, ``M_j = L_j
+    L_j^T`` (``factors`` (K, k, r)), by Courant-Fischer: for ``V`` with orthonormal
+    columns, ``lambda_min(A) = min_x x^T A x / x^T x <= lambda_min(V^T A V)``.
+
+    With ``V`` the eigenvectors of ``rest``'s ``p`` smallest eigenvalues ``Lambda_p``,
+    ``V^T (rest + M_j) V = Lambda_p + (V^T L_j)(V^T L_j)^T``: a ``p x p`` problem per
+    candidate, exact when ``L_j``'s columns lie in that subspace.  ``p = 1`` is Rayleigh's
+    bound ``lambda_1 + v^T M_j v``.  A rank-``r`` update lifts the smallest eigenvalue to
+    ``lambda_{r+1}(rest)`` at most (Weyl), so ``p`` is ``r + 1`` unless given: a larger
+    one is tighter, but its eigenvalue problems cost more than the exact ones it saves (the
+    PUMA pool of ``bench/pose_design.py``, ``r = 3``: the exchange took 5.7, 0.93 and 1.4 s
+    with p = 1, 4 and 8)."""
+    w, vecs = np.linalg.eigh(rest)
+    p = min(factors.shape[2] + 1 if p is None else p, w.size)
+    v = vecs[:, :p]
+    low = np.swapaxes(v, 0, 1) @ factors  # (K, p, r)
+    projected = low @ np.swapaxes(low, 1, 2)
+    projected += np.diag(w[:p])
+    return np.linalg.eigvalsh(projected)[:, 0]
+
+
+def best_by_projection(
+    info: FloatArray,
+    factors: FloatArray,
+    rest: FloatArray,
+    chosen: list[int],
+    value,
+    floor: float,
 ) -> tuple[int, float]:
     """The candidate ``j`` maximising ``lambda_min(rest + M_j)`` (-1 when none beats
-    ``floor``), screened by Rayleigh's bound: with ``v`` the eigenvector of ``rest``'s
-    smallest eigenvalue ``lambda``, ``lambda_min(rest + M_j) <= v^T (rest + M_j) v =
-    lambda + v^T M_j v``.  Candidates are taken by decreasing bound, a block at a time, and
-    the search stops once the bound falls below the best exact value found (or ``floor``):
-    no candidate left can beat it, so the choice is the exhaustive search's."""
-    w, vecs = np.linalg.eigh(rest)
-    v = vecs[:, 0]
-    bound = np.maximum(w[0] + np.einsum("i,kij,j->k", v, info, v), 0.0)
+    ``floor``), screened by :func:`projected_bounds`.  Candidates are taken by decreasing
+    bound, a block at a time, and the search stops once the bound falls below the best
+    exact value found (or ``floor``): no candidate left can beat it, so the choice is the
+    exhaustive search's."""
+    bound = np.maximum(projected_bounds(factors, rest), 0.0)
     bound[chosen] = -np.inf
     order = np.argsort(-bound, kind="stable")
     best, best_j = floor, -1
-    for lo in range(0, order.size, RAYLEIGH_BLOCK):
-        block = order[lo : lo + RAYLEIGH_BLOCK]
+    for lo in range(0, order.size, SCREEN_BLOCK):
+        block = order[lo : lo + SCREEN_BLOCK]
         if bound[block[0]] <= best:
             break
         vals = value(rest + info[block])
@@ -277,23 +302,35 @@ def _best_by_rayleigh(
 
 
 def greedy_e(
-    info: FloatArray, n: int, value, deadline: float | None = None
+    info: FloatArray,
+    n: int,
+    value,
+    deadline: float | None = None,
+    factors: FloatArray | None = None,
 ) -> tuple[FloatArray, bool]:
     """``n`` poses added one at a time by a criterion ``value`` of whole information matrices
     (used for E).  While the design is still singular (every lambda_min is 0), the pose that
-    adds most to log det (of a lightly regularised information) is taken instead."""
+    adds most to log det (of a lightly regularised information) is taken instead.  Given
+    the candidates' ``factors``, each step is screened as :func:`fedorov_e`'s are: the same
+    choice."""
     k = info.shape[1]
     scale = float(np.mean(np.einsum("kii->k", info))) / k
+    singular = 1e-6 * scale
     m = 1e-8 * scale * np.eye(k)
     chosen: list[int] = []
     for _ in range(n):
         if deadline is not None and time.monotonic() > deadline:
             return np.array(chosen), False
-        trial = value(m + info)
-        if trial.max() <= 1e-6 * scale:
+        if factors is None:
+            trial = value(m + info)
+            trial[chosen] = -np.inf
+            j, best = int(np.argmax(trial)), float(trial.max())
+        else:
+            j, best = best_by_projection(info, factors, m, chosen, value, singular)
+        if best <= singular:
             trial = np.linalg.slogdet(m + info)[1]
-        trial[chosen] = -np.inf
-        j = int(np.argmax(trial))
+            trial[chosen] = -np.inf
+            j = int(np.argmax(trial))
         chosen.append(j)
         m = m + info[j]
     return np.array(chosen), True

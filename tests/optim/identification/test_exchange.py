@@ -97,7 +97,47 @@ def test_the_screened_e_exchange_makes_the_exhaustive_ones_choices() -> None:
         info = factors @ np.swapaxes(factors, 1, 2)
         start = rng.choice(pool_size, n, replace=False)
         full, ok_full = fedorov_e(info, start, e)
-        fast, ok_fast = fedorov_e(info, start, e, rayleigh=True)
+        fast, ok_fast = fedorov_e(info, start, e, factors=factors)
         assert ok_full and ok_fast, trial
         assert sorted(full) == sorted(fast), trial
         assert float(e(info[fast].sum(axis=0))) == pytest.approx(float(e(info[full].sum(axis=0))))
+
+
+def test_the_projected_bound_is_an_upper_bound_and_tighter_than_rayleighs() -> None:
+    """Courant-Fischer: ``lambda_min(V^T A V) >= lambda_min(A)`` for orthonormal ``V``, and
+    a larger subspace gives a smaller bound, down to the exact value when the subspace is
+    the whole space."""
+    from caldoe.optim.identification.exchange import projected_bounds
+
+    rng = np.random.default_rng(5)
+    k, r = 9, 3
+    factors = rng.standard_normal((200, k, r)) * rng.uniform(0.1, 2.0, (200, 1, 1))
+    info = factors @ np.swapaxes(factors, 1, 2)
+    rest = info[:4].sum(axis=0) + 0.01 * np.eye(k)
+    exact = np.linalg.eigvalsh(rest + info)[:, 0]
+    previous = np.full(len(info), np.inf)
+    for p in range(1, k + 1):
+        bound = projected_bounds(factors, rest, p)
+        assert np.all(bound >= exact - 1e-10), p
+        assert np.all(bound <= previous + 1e-10), p
+        previous = bound
+    np.testing.assert_allclose(projected_bounds(factors, rest, k), exact, rtol=1e-10)
+    w, v = np.linalg.eigh(rest)
+    rayleigh = w[0] + np.einsum("i,kij,j->k", v[:, 0], info, v[:, 0])
+    np.testing.assert_allclose(projected_bounds(factors, rest, 1), rayleigh, rtol=1e-10)
+
+
+def test_the_screened_greedy_e_makes_the_exhaustive_ones_choices() -> None:
+    from caldoe.optim.identification.exchange import greedy_e
+
+    rng = np.random.default_rng(12)
+
+    def e(m: np.ndarray) -> np.ndarray:
+        return value(m, "E")
+
+    for trial in range(5):
+        factors = rng.standard_normal((300, 8, 3)) * rng.uniform(0.2, 3.0, (300, 1, 1))
+        info = factors @ np.swapaxes(factors, 1, 2)
+        full, _ = greedy_e(info, 7, e)
+        fast, _ = greedy_e(info, 7, e, factors=factors)
+        assert list(full) == list(fast), trial
