@@ -73,6 +73,23 @@ def capped_scale(v: FloatArray, n: int) -> FloatArray:
     return np.minimum(1.0, t[j] * v)
 
 
+def block_sums(m: FloatArray, r: int) -> FloatArray:
+    """The sums of ``m``'s ``r x r`` blocks: ``out[i, j] = sum_ab m[i r + a, j r + b]``
+    for a square ``m`` of side ``s r``.  Slice by slice: numpy's sum over axes (1, 3) of
+    the ``(s, r, s, r)`` view took eight times as long (2.2 ms at s = 168, r = 3), a third
+    of each Newton step of the E barrier."""
+    s = m.shape[0] // r
+    rows = m.reshape(s, r, s * r)
+    acc = rows[:, 0].copy()
+    for a in range(1, r):
+        acc += rows[:, a]
+    cols = acc.reshape(s, s, r)
+    out = cols[..., 0].copy()
+    for b in range(1, r):
+        out += cols[..., b]
+    return out
+
+
 class _Criterion:
     """D or A criterion of ``M(w) = sum w_i L_i L_i^T`` with gradient and Hessian on a subset.
 
@@ -106,16 +123,16 @@ class _Criterion:
             grad = (b * b).sum(0).reshape(s, r).sum(1)
             if not hessian:
                 return f, grad
-            g = (b.T @ b).reshape(s, r, s, r)  # H_ij = -|L_i^T M^-1 L_j|_F^2
-            return f, grad, -np.einsum("iajb,iajb->ij", g, g)
+            g = b.T @ b  # H_ij = -|L_i^T M^-1 L_j|_F^2
+            return f, grad, -block_sums(g * g, r)
         e = self.root_weight[:, None] * (cinv.T @ b)  # W^1/2 M^-1 L
         f = -float(np.sum((cinv * self.root_weight[None, :]) ** 2))
         grad = (e * e).sum(0).reshape(s, r).sum(1)
         if not hessian:
             return f, grad
-        p = (b.T @ b).reshape(s, r, s, r)
-        q = (e.T @ e).reshape(s, r, s, r)  # H_ij = -2 tr(W M^-1 M_i M^-1 M_j M^-1)
-        return f, grad, -2.0 * np.einsum("iajb,iajb->ij", p, q)
+        p = b.T @ b
+        q = e.T @ e  # H_ij = -2 tr(W M^-1 M_i M^-1 M_j M^-1)
+        return f, grad, -2.0 * block_sums(p * q, r)
 
 
 def certified_bound(f: float, grad: FloatArray, w: FloatArray, n: int, criterion: str) -> float:
@@ -446,7 +463,7 @@ class _EBarrier:
         g[s] = 1.0 - mu * float(np.trace(sinv))
         h = np.empty((s + 1, s + 1))
         gram = b.T @ b
-        h[:s, :s] = -mu * (gram * gram).reshape(s, r, s, r).sum(axis=(1, 3))
+        h[:s, :s] = -mu * block_sums(gram * gram, r)
         h[:s, :s] -= np.diag(mu * (1.0 / w**2 + 1.0 / (1.0 - w) ** 2))
         h[:s, s] = h[s, :s] = mu * (e * e).sum(0).reshape(s, r).sum(1)
         h[s, s] = -mu * float(np.sum(sinv * sinv))
