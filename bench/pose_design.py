@@ -13,7 +13,8 @@ finds), a pool of random joint vectors.  Prints, as values and ratios measured i
    the certified bound no larger than the previous chain's.
 2. 10,000 candidates, D, with the Ipopt refinement: goal at most 10 s in all.
 3. A and E on the same 1,000-candidate pools: criterion ratios against the previous chain
-   and against greedy (goal: none worse).
+   and against greedy (goal: none worse); E in at most 2 s with a bound at least as tight
+   as the previous chain's (issue 27).
 
 Run: ``python bench/pose_design.py [--candidates K] [--large K] [--poses N]``.
 """
@@ -176,6 +177,20 @@ def main() -> None:
             ok = t_ours <= 2.0 and ours >= gs - 1e-9 * abs(gs) and d.gap <= pb - prev + 1e-9
             line += (
                 f"; gap {d.gap:.4f} vs previous {pb - prev:.4f}; goals {'met' if ok else 'MISSED'}"
+            )
+        if c == "E":
+            # caldoe's bound is certified (e_bound, from a dual matrix) and exceeds a
+            # feasible relaxed lambda_min by `slack`, so no valid bound is tighter than it
+            # by more; the previous chain's number is Clarabel's objective, a primal value
+            # that may sit below the optimum
+            rel = d.relaxation
+            slack = rel.bound - rel.value
+            tight = rel.bound <= pb * (1 + 1e-7) or slack <= 1e-6 * abs(rel.value)
+            ok = t_ours <= 2.0 and tight
+            line += (
+                f"; bound {rel.bound:.7g} (certified, {slack:.1e} above a feasible relaxed "
+                f"value) vs previous {pb:.7g}; goals (<= 2 s, a bound as tight) "
+                f"{'met' if ok else 'MISSED'}"
             )
         print(line)
     model_l, pair_l, cand_l = problem(args.large, seed=1)
