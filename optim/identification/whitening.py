@@ -40,11 +40,8 @@ class SharedCovariance:
 
     def dense(self) -> FloatArray:
         """The (3N, 3N) matrix."""
-        full = self.shared @ self.shared.T
-        n = self.own.shape[0]
-        for i in range(n):
-            full[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += self.own[i]
-        return full
+        low_rank = self.shared @ self.shared.T
+        return scipy.linalg.block_diag(*self.own) + low_rank if len(self.own) else low_rank
 
 
 @dataclass(frozen=True)
