@@ -89,8 +89,9 @@ def _targets(request: Mapping[str, Any], nominal) -> np.ndarray:
         qs = np.array(
             [joints_of(nominal, q, f"target_joints.{i}") for i, q in enumerate(at_joints)]
         ).reshape(len(at_joints), nominal.dof)
-        for i in np.flatnonzero(~np.isfinite(qs).all(axis=1))[:1]:
-            raise InvalidInput(f"target_joints.{i}", "must be finite numbers")
+        bad = np.flatnonzero(~np.isfinite(qs).all(axis=1))
+        if bad.size:  # the first one named
+            raise InvalidInput(f"target_joints.{bad[0]}", "must be finite numbers")
         return nominal.fk_transforms(qs)
     full = nominal.dof >= 6
     out = np.tile(np.eye(4), (len(given), 1, 1))
