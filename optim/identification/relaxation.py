@@ -401,7 +401,7 @@ def relax_e(
             steps += taken
         except (SolverError, np.linalg.LinAlgError):
             left = None if deadline is None else deadline - time.monotonic()
-            w_work, z = _e_restricted(scaled[work], n, "CLARABEL", left)
+            w_work, z = _e_restricted(scaled[work], n, left)
         w = np.zeros(size)
         w[work] = w_work
         f = float(np.linalg.eigvalsh(np.einsum("k,kij->ij", w, scaled))[0])
@@ -475,15 +475,13 @@ class _EBarrier:
         return np.linalg.inv(m)
 
 
-def _e_center(
-    bar: _EBarrier, w: FloatArray, t: float, mu: float, n: int
-) -> tuple[FloatArray, float, float, int]:
-    """Newton's method on ``phi`` with ``sum w = n`` to the central point of ``mu``; returns
-    ``w``, ``t``, the KKT threshold of ``c_i`` (the multiplier of the sum) and the steps."""
+def _e_center(bar: _EBarrier, w: FloatArray, t: float, mu: float) -> tuple[FloatArray, float, int]:
+    """Newton's method on ``phi`` to the central point of ``mu``, keeping ``sum w`` (each
+    step is projected on ``sum dw = 0``); returns ``w``, ``t`` and the steps."""
     s = w.size
     e = np.zeros(s + 1)
     e[:s] = 1.0
-    steps, threshold = 0, 0.0
+    steps = 0
     for _ in range(50):
         steps += 1
         g, h = bar.newton(w, t, mu)
@@ -496,8 +494,7 @@ def _e_center(
                 warnings.simplefilter("ignore", sl.LinAlgWarning)
                 x = sl.solve(-h, np.c_[g, e], assume_a="sym", check_finite=False)
             x1, x2 = x[:, 0], x[:, 1]
-        nu = -float(e @ x1) / float(e @ x2)
-        threshold = -nu
+        nu = -float(e @ x1) / float(e @ x2)  # the multiplier of sum dw = 0
         d = x1 + nu * x2
         decrement = float(d @ g)
         if decrement < 0.1 * mu:
@@ -512,9 +509,9 @@ def _e_center(
         while bar.merit(w + step * dw, t + step * dt, mu) < here + 0.25 * step * decrement:
             step *= 0.5
             if step < 1e-14:
-                return w, t, threshold, steps
+                return w, t, steps
         w, t = w + step * dw, t + step * dt
-    return w, t, threshold, steps
+    return w, t, steps
 
 
 def _e_restricted_barrier(
@@ -533,7 +530,7 @@ def _e_restricted_barrier(
         raise SolverError("the working set does not fix every parameter")
     t, mu, steps = 0.5 * lam, lam / (k + 2 * s), 0
     while True:
-        w, t, _, taken = _e_center(bar, w, t, mu, n)
+        w, t, taken = _e_center(bar, w, t, mu)
         steps += taken
         late = deadline is not None and time.monotonic() > deadline
         if mu * (k + 2 * s) < rtol * abs(t) or late:  # a late centre still bounds
@@ -542,26 +539,25 @@ def _e_restricted_barrier(
 
 
 def _e_restricted(
-    info: FloatArray, n: int, solver: str, time_limit_s: float | None
+    info: FloatArray, n: int, time_limit_s: float | None
 ) -> tuple[FloatArray, FloatArray]:
     """``max t`` s.t. ``sum w_i M_i - t I >= 0``, ``0 <= w <= 1``, ``sum w = n`` over the
-    poses ``info``: the weights and the LMI's dual matrix."""
+    poses ``info``, in Clarabel (the fallback when the barrier's Newton method fails): the
+    weights and the LMI's dual matrix."""
     m_poses, k, _ = info.shape
     w = cp.Variable(m_poses, nonneg=True)
     t = cp.Variable()
     m = cp.reshape(info.reshape(m_poses, k * k).T @ w, (k, k), order="C")
     lmi = 0.5 * (m + m.T) - t * np.eye(k) >> 0
     prob = cp.Problem(cp.Maximize(t), [w <= 1, cp.sum(w) == n, lmi])
-    opts: dict[str, float] = {}
-    if solver == "CLARABEL":  # the bound is as good as the dual matrix: to round-off
-        opts |= {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+    # the bound is as good as the dual matrix: to round-off
+    opts = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
     if time_limit_s is not None:
-        key = "time_limit" if solver == "CLARABEL" else "time_limit_secs"
-        opts[key] = max(time_limit_s, 0.01)
+        opts["time_limit"] = max(time_limit_s, 0.01)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=solver, **opts)
+            prob.solve(solver="CLARABEL", **opts)
     except cp.error.SolverError as exc:
         raise SolverError(str(exc)) from exc
     except BaseException as exc:  # Clarabel's Rust panic (see _conic_once)
@@ -570,15 +566,8 @@ def _e_restricted(
         raise SolverError(str(exc)) from exc
     # an inaccurate end still gives weights and a dual matrix: the bound is certified from
     # them (e_bound), so accuracy only decides how tight it is
-    if (
-        w.value is None
-        or lmi.dual_value is None
-        or prob.status
-        not in (
-            "optimal",
-            "optimal_inaccurate",
-        )
-    ):
+    ended = prob.status in ("optimal", "optimal_inaccurate")
+    if w.value is None or lmi.dual_value is None or not ended:
         raise SolverError(f"the restricted E relaxation ended {prob.status}")
     return np.clip(np.asarray(w.value, dtype=float), 0.0, 1.0), np.asarray(lmi.dual_value)
 

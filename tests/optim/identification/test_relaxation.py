@@ -225,3 +225,19 @@ def test_an_e_relaxation_stopped_at_its_deadline_still_bounds(small_pool, clarab
     rel = relaxation.relax_e(small_pool.factors, N, deadline=0.0)
     assert rel.status == "time_limit"
     assert np.isfinite(rel.bound) and rel.bound >= clarabel_e.value * (1 - 1e-9)
+
+
+def test_the_e_relaxation_falls_back_on_clarabel_for_the_working_set(
+    small_pool, clarabel_e, monkeypatch
+) -> None:
+    """When the working set's barrier fails, each round's working set goes to Clarabel:
+    the bound is still certified, and as tight."""
+
+    def failing(*args: object, **kwargs: object) -> None:
+        raise relaxation.SolverError("Newton's method failed")
+
+    monkeypatch.setattr(relaxation, "_e_restricted_barrier", failing)
+    rel = relaxation.relax_e(small_pool.factors, N)
+    assert rel.status == "optimal" and rel.iterations == 0
+    assert rel.bound >= clarabel_e.value * (1 - 1e-7)
+    assert rel.value <= rel.bound <= rel.value * (1 + 1e-6)
