@@ -91,11 +91,7 @@ class TheodolitePair:
 
     def covariances(self, points: FloatArray) -> FloatArray:
         """Each point's own error covariance (N, 3, 3), mm^2, the baseline's part included."""
-        _, gm, gb = self.sensitivities(points)
-        sm = self.reading_std**2
-        return np.einsum(
-            "nij,j,nkj->nik", gm, sm, gm
-        ) + gb @ self.baseline_covariance @ np.swapaxes(gb, 1, 2)
+        return self.shared_covariance(points).blocks()
 
     def shared_covariance(self, points: FloatArray) -> SharedCovariance:
         """The covariance of all points together as each point's own readings' part plus the

@@ -38,6 +38,13 @@ class SharedCovariance:
     own: FloatArray
     shared: FloatArray
 
+    def blocks(self) -> FloatArray:
+        """Each point's own covariance (N, 3, 3) with its diagonal block of the shared part:
+        the diagonal blocks of :meth:`dense`."""
+        n = self.own.shape[0]
+        u = self.shared.reshape(n, 3, -1)
+        return self.own + u @ np.swapaxes(u, 1, 2)
+
     def dense(self) -> FloatArray:
         """The (3N, 3N) matrix."""
         low_rank = self.shared @ self.shared.T

@@ -137,6 +137,8 @@ def test_the_structured_whiteners_whiten_as_the_dense_factor_does() -> None:
     cov = SharedCovariance(per_pose, shared)
     full = block + shared @ shared.T
     np.testing.assert_allclose(cov.dense(), full, rtol=1e-14)
+    for i, b in enumerate(cov.blocks()):  # each point's marginal: its diagonal block
+        np.testing.assert_allclose(b, full[3 * i : 3 * i + 3, 3 * i : 3 * i + 3], rtol=1e-14)
     w = whitener(cov, 7)
     wd = w.toarray()
     np.testing.assert_allclose(wd @ full @ wd.T, np.eye(21), atol=1e-10)
