@@ -47,8 +47,7 @@ class SharedCovariance:
 
     def dense(self) -> FloatArray:
         """The (3N, 3N) matrix."""
-        low_rank = self.shared @ self.shared.T
-        return scipy.linalg.block_diag(*self.own) + low_rank if len(self.own) else low_rank
+        return scipy.linalg.block_diag(*self.own) + self.shared @ self.shared.T
 
 
 @dataclass(frozen=True)
