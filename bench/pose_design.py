@@ -14,7 +14,9 @@ finds), a pool of random joint vectors.  Prints, as values and ratios measured i
 2. 10,000 candidates, D, with the Ipopt refinement: goal at most 10 s in all.
 3. A and E on the same 1,000-candidate pools: criterion ratios against the previous chain
    and against greedy (goal: none worse); E in at most 2 s with a bound at least as tight
-   as the previous chain's (issue 27).
+   as the previous chain's (issue 27): that chain's number is Clarabel's objective, which
+   can sit below the optimum, so caldoe's certified bound also counts as tight when it is
+   within 1e-6 of a feasible relaxed lambda_min.
 
 Run: ``python bench/pose_design.py [--candidates K] [--large K] [--poses N]``.
 """
