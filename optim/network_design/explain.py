@@ -70,7 +70,7 @@ def active_constraints(result: Design, best: Run) -> list[str]:
             )
     floors: list[tuple[float, str]] = []
     worst: list[tuple[float, str]] = []
-    for i, lab in enumerate(problem.labels):
+    for i, lab in enumerate(problem.labels(best.slots)):
         w = lam_g[i]
         if w <= ACTIVE_SHARE * scale:
             continue

@@ -4,7 +4,19 @@ Decision vector ``z = (x, tau)``: the moving stations' coordinates in metres
 (:class:`~.plan.Placement`) and, for a worst-target objective, the epigraph variable
 ``tau`` (um^2).  Parameters (what a start fixes, so one built solver serves every start):
 which pairs are read (``mask``), each reading's external-reliability limit (``ext``, mm),
-and the sight lines' separating half-spaces ``L x <= h`` (metres; unused rows ``0 <= 1``).
+the sight lines' separating half-spaces ``L x <= h`` (metres; unused rows ``0 <= 1``) and,
+for a worst-target objective, which targets the floors and the epigraph are written for.
+
+The active set.  Every target's readings enter the normal equations (``S`` sums them
+all), but a worst-target objective and the floors bind at few targets: of 200, a handful
+set the worst semi-axis and none may be near a floor.  So the rows of a target's floors
+and of its epigraph are written for ``n_slots`` *slots*, each a parameter naming one
+target (its position, datum columns, pairs and limits); the solve loop
+(:mod:`.solve`) fills them with the targets nearest to binding and solves again with the
+offenders when the re-check finds a target outside them above the objective or below a
+floor.  When it finds none, every row left out holds at the optimum with a zero multiplier,
+so the optimum is the whole problem's KKT point.  Ipopt's cost per iteration follows the
+rows and the Jacobian's dense part: 8,612 rows become about 1,200 at 200 targets.
 
 Rows, every one ``>= 0``: the reliability floors of each reading (:mod:`.model`), what each
 station needs to read each of its pairs (range, elevation, acceptance, intersection
@@ -46,6 +58,18 @@ class Groups:
     n_floor_small: int
 
 
+@dataclass(frozen=True)
+class RowPlan:
+    """What :func:`row_labels` needs to name each row: the sight rows' targets (with and
+    without a nest normal) and the sight-line row count."""
+
+    bar_cols: list[list[int]]
+    with_n: list[int]
+    without: list[int]
+    small_unknown: np.ndarray  # the small targets among the unknowns, in cov's order
+    n_los: int
+
+
 @dataclass
 class DesignNLP:
     structure: model.Structure
@@ -54,12 +78,12 @@ class DesignNLP:
     solver: ca.Function
     evaluate: (
         ca.Function
-    )  # (z, p) -> (f, g, cov in units (3 x 3T_unknown), r_block, r_small, r_bars)
+    )  # (z, p) -> (f, g, cov in units (3 x 3T_unknown), r_slots, r_small, r_bars)
     groups: Groups
     n_los: int
     epigraph: bool
-    unknown_targets: np.ndarray  # target index of each column block of cov
-    labels: list[tuple[Any, ...]]  # what each row of g is (:func:`row_labels`)
+    n_slots: int  # block targets the floors and the epigraph are written for
+    rows: RowPlan
     warm_options: dict[str, dict[str, Any]]  # "rounds", "polish": their nlpsol options
     problem: dict[str, ca.MX]
     _warm: dict[str, ca.Function] = field(default_factory=dict)
@@ -78,13 +102,46 @@ class DesignNLP:
     def n_x(self) -> int:
         return self.placement.M.shape[1]
 
+    @property
+    def every_target(self) -> bool:
+        """The slots are the block targets themselves, in their order (no active set)."""
+        return self.n_slots == len(self.consts["blocks"])
+
+    def slots(self, chosen: np.ndarray | None = None) -> np.ndarray:
+        """The block targets in the slots: ``chosen`` (checked), or the first ones (every
+        block target when there is a slot for each)."""
+        blocks = self.consts["blocks"]
+        if chosen is None or self.every_target:
+            return blocks[: self.n_slots]
+        chosen = np.asarray(chosen, dtype=int)
+        if chosen.shape != (self.n_slots,) or len(set(chosen.tolist())) != self.n_slots:
+            raise ValueError(f"{self.n_slots} distinct block targets are wanted: {chosen}")
+        if not np.all(self.structure.layout.block[chosen] >= 0):
+            raise ValueError(f"not all of {chosen} are block targets")
+        return chosen
+
+    def unknown_targets(self, slots: np.ndarray | None = None) -> np.ndarray:
+        """The target of each 3-column block of ``evaluate``'s ``cov``."""
+        return np.concatenate([self.slots(slots), self.rows.small_unknown]).astype(int)
+
+    def labels(self, slots: np.ndarray | None = None) -> list[tuple[Any, ...]]:
+        """What each row of ``g`` is with ``slots`` in the slots (:func:`row_labels`)."""
+        return row_labels(self.structure, self.consts, self.slots(slots), self.rows)
+
     def parameters(
-        self, on: np.ndarray, ext: np.ndarray, planes: list[Plane], unit: float
+        self,
+        on: np.ndarray,
+        ext: np.ndarray,
+        planes: list[Plane],
+        unit: float,
+        slots: np.ndarray | None = None,
     ) -> FloatArray:
         """The parameter vector of a start: ``on`` (K, T) pairs read; ``ext`` (3K, T) each
         reading's external-reliability limit, mm; the sight lines' planes; the objective's
-        unit (um^2 or um^2 of the sum)."""
+        unit (um^2 or um^2 of the sum); the block targets in the slots (every one when
+        the NLP has a slot for each)."""
         st, c = self.structure, self.consts
+        slot_t = self.slots(slots)
         slots = np.zeros((model.SLOTS * st.k, len(st.plan.targets)))
         for k, ds in enumerate(st.plan.stations):
             for kind in ds.station.readings:
@@ -98,11 +155,22 @@ class DesignNLP:
             los_l[i] = pl.n @ pm.M[rows]
             los_h[i] = (pl.c - float(pl.n @ pm.c[rows])) / 1000.0
         b, s = c["blocks"], c["small"]
+        chosen: list[FloatArray] = []
+        if not self.every_target:  # the slots' targets: position (m), datum columns, pairs
+            n_d = st.n_datum
+            j = st.layout.block[slot_t]
+            cols = (n_d * j[:, None] + np.arange(n_d)[None, :]).ravel()
+            chosen = [
+                st.plan.points[slot_t].T.ravel(order="F"),
+                c["g"][:, cols].ravel(order="F"),
+                slots[:, slot_t].ravel(order="F"),
+            ]
         return np.concatenate(
             [
                 slots[:, b].ravel(order="F"),
                 slots[:, s].ravel(order="F"),
-                ext[:, b].ravel(order="F"),
+                *chosen,
+                ext[:, slot_t].ravel(order="F"),
                 ext[:, s].ravel(order="F"),
                 on.T.ravel(),
                 los_l.ravel(order="F"),
@@ -119,9 +187,12 @@ def build(
     bars: tuple[FloatArray, FloatArray, list[tuple[int, int]]],
     n_los: int,
     settings: dict[str, Any],
+    n_slots: int | None = None,
 ) -> DesignNLP:
-    """The NLP of ``st`` with ``n_los`` sight-line rows; ``bars`` are the scale bars' rows
-    over the small unknowns, their standard deviations and their end targets' columns."""
+    """The NLP of ``st`` with ``n_los`` sight-line rows and ``n_slots`` block targets'
+    floors and epigraph (every block target's when ``None``, and always for an objective
+    that sums over the targets); ``bars`` are the scale bars' rows over the small unknowns,
+    their standard deviations and their end targets' columns."""
     plan, k, m = st.plan, st.k, st.m
     pts = plan.points
     blocks, small = consts["blocks"], consts["small"]
@@ -129,18 +200,28 @@ def build(
     n_x = pm.M.shape[1]
     kind = plan.objective.kind
     epigraph = kind in EPIGRAPH
+    ns = tb if n_slots is None or not epigraph else min(max(int(n_slots), 1), tb)
+    every = ns == tb
     x = ca.MX.sym("x", n_x)
     tau = ca.MX.sym("tau") if epigraph else ca.MX(0, 1)
     z = ca.vertcat(x, tau)
     mask_b = ca.MX.sym("mask_b", model.SLOTS * k, tb)
     mask_s = ca.MX.sym("mask_s", model.SLOTS * k, ts)
-    ext_b = ca.MX.sym("ext_b", model.SLOTS * k, tb)
+    chosen: list[ca.MX] = []
+    if not every:  # the slots' targets (every block target's are constants otherwise)
+        slot_p = ca.MX.sym("slot_p", 3, ns)
+        slot_g = ca.MX.sym("slot_g", 3, st.n_datum * ns)
+        slot_mask = ca.MX.sym("slot_mask", model.SLOTS * k, ns)
+        chosen = [slot_p, slot_g, slot_mask]
+    ext_b = ca.MX.sym("ext_b", model.SLOTS * k, ns)
     ext_s = ca.MX.sym("ext_s", model.SLOTS * k, ts)
     on = ca.MX.sym("on", k, n_t)
     los_l = ca.MX.sym("los_l", n_los, n_x)
     los_h = ca.MX.sym("los_h", n_los)
     unit = ca.MX.sym("unit")  # um^2 of one unit of tau (the start's measure): tau ~ 1
-    p = ca.vertcat(*(ca.vec(v) for v in (mask_b, mask_s, ext_b, ext_s, on, los_l, los_h)), unit)
+    p = ca.vertcat(
+        *(ca.vec(v) for v in (mask_b, mask_s, *chosen, ext_b, ext_s, on, los_l, los_h)), unit
+    )
     pos = ca.mtimes(ca.DM(pm.M), x) * 1000.0 + ca.DM(pm.c)
 
     s_mat = ca.MX(ca.DM(consts["c0"]))
@@ -148,9 +229,16 @@ def build(
     if a_bar.size:
         s_mat += ca.DM(a_bar.T @ (a_bar / sd_bar[:, None] ** 2))
     if tb:
-        f1 = model.normals_function(st).map("m", MAP_MODE, tb, [0], [3])
+        normals = model.normals_function(st)
+        f1 = normals.map("m", MAP_MODE, tb, [0], [3])
         d_inv, kt, bt, c_sum = f1(pos, ca.DM(pts[blocks].T), mask_b, ca.DM(consts["g"]))
         s_mat += c_sum - ca.mtimes(bt, kt.T)
+        slot_pts, slot_mask_v = ca.MX(ca.DM(pts[blocks].T)), mask_b
+        if not every:  # the slots' own D^-1 and K, from their targets' readings again
+            slot_pts, slot_mask_v = slot_p, slot_mask
+            d_inv, kt, _, _ = normals.map("m", MAP_MODE, ns, [0], [3])(
+                pos, slot_p, slot_mask, slot_g
+            )
     if ts:
         f1s = model.small_normals_function(st).map("m", MAP_MODE, ts, [0], [0])
         s_mat += f1s(pos, ca.DM(pts[small].T), mask_s, ca.DM(consts["select"]))
@@ -158,9 +246,9 @@ def build(
 
     covs, floors_b, floors_s, red_b, red_s = [], ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1)
     if tb:
-        f2 = model.block_analysis_function(st).map("m", MAP_MODE, tb, [0, 6], [])
+        f2 = model.block_analysis_function(st).map("m", MAP_MODE, ns, [0, 6], [])
         kst = ca.mtimes(s_inv, kt)
-        cov_b, red_b, fl_b = f2(pos, ca.DM(pts[blocks].T), mask_b, d_inv, kt, kst, s_inv, ext_b)
+        cov_b, red_b, fl_b = f2(pos, slot_pts, slot_mask_v, d_inv, kt, kst, s_inv, ext_b)
         covs.append(cov_b)
         floors_b = ca.vec(fl_b)
     unknown_small = [j for j, t in enumerate(small) if st.layout.target_cols[t] >= 0]
@@ -174,7 +262,6 @@ def build(
             covs.append(cov_s[:, 3 * j : 3 * j + 3])
     cov = ca.horzcat(*covs) * (1e6 / unit) if covs else ca.MX(3, 0)
     n_unknown = cov.shape[1] // 3
-    unknown_targets = np.concatenate([blocks, small[unknown_small]]).astype(int)
 
     # the scale bars' own readings: redundancy and floors
     r_bars, floors_bars = ca.MX(0, 1), []
@@ -286,13 +373,14 @@ def build(
         "ipopt.acceptable_obj_change_tol": 1e-9,
     }
     evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
-    labels = row_labels(st, consts, bars[2], with_n, without, unknown_targets, n_los)
-    if len(labels) != int(g.shape[0]):  # the labels mirror the rows' construction
-        raise AssertionError(f"{len(labels)} labels for {g.shape[0]} rows")
-    return DesignNLP(
-        st, pm, consts, solver, evaluate, groups, n_los, epigraph, unknown_targets, labels,
+    rows = RowPlan(bars[2], with_n, without, small[unknown_small].astype(int), n_los)
+    out = DesignNLP(
+        st, pm, consts, solver, evaluate, groups, n_los, epigraph, ns, rows,
         {"rounds": warm, "polish": strict}, problem,
     )  # fmt: skip
+    if len(out.labels()) != int(g.shape[0]):  # the labels mirror the rows' construction
+        raise AssertionError(f"{len(out.labels())} labels for {g.shape[0]} rows")
+    return out
 
 
 def _floor_names(st: model.Structure, kind: str) -> list[str]:
@@ -306,21 +394,17 @@ def _floor_names(st: model.Structure, kind: str) -> list[str]:
 
 
 def row_labels(
-    st: model.Structure,
-    consts: dict[str, FloatArray],
-    bar_cols: list[list[int]],
-    with_n: list[int],
-    without: list[int],
-    unknown_targets: np.ndarray,
-    n_los: int,
+    st: model.Structure, consts: dict[str, FloatArray], slots: np.ndarray, rows: RowPlan
 ) -> list[tuple[Any, ...]]:
-    """Each row of ``g``, in the order :func:`build` stacks them: ``("floor", name,
-    station, target, kind)``, ``("bar_floor", name, bar)``, ``("sight", rule, station,
-    target)``, ``("intersection", a, b, target)``, ``("epigraph", target)``,
-    ``("los", i)``, ``("polygon", station, edge)``."""
+    """Each row of ``g``, in the order :func:`build` stacks them, with the block targets
+    ``slots`` in the slots: ``("floor", name, station, target, kind)``, ``("bar_floor",
+    name, bar)``, ``("sight", rule, station, target)``, ``("intersection", a, b,
+    target)``, ``("epigraph", target)``, ``("los", i)``, ``("polygon", station, edge)``."""
     plan = st.plan
+    bar_cols, with_n, without, n_los = rows.bar_cols, rows.with_n, rows.without, rows.n_los
+    unknown_targets = np.concatenate([slots, rows.small_unknown]).astype(int)
     out: list[tuple[Any, ...]] = []
-    for group in (consts["blocks"], consts["small"]):
+    for group in (slots, consts["small"]):
         for t in group:
             for k, ds in enumerate(plan.stations):
                 for kind in ds.station.readings:

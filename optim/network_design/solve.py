@@ -13,6 +13,13 @@ Each start:
    tightened by the ratio and the start solved again (a cutting-plane loop), as it is
    when the optimum sees pairs the start did not.
 
+A worst-target objective's NLP writes the floors and the epigraph for
+:data:`ACTIVE_TARGETS` targets (:mod:`.nlp`, "the active set"): each round fills them with
+the targets nearest to binding at its start (:func:`criticality`), and a round whose
+re-check finds a target outside them above the objective or beyond a floor is solved again
+with it in (:func:`outside_slots`).  A round that finds none has the whole problem's
+optimum: every row left out holds there.
+
 At most :data:`ROUNDS` rounds a start.  The best start is the lowest objective among those
 whose re-check holds; each round starts from the last, so a start's objective never rises
 from one accepted round to the next.
@@ -43,8 +50,15 @@ from caldoe.optim.networks.reliability import UNCONTROLLED, Reliability, reliabi
 
 log = logging.getLogger("caldoe.network_design")
 
-#: Rounds of one start (re-solved when the optimum sees new pairs or a floor needs a cut).
-ROUNDS = 4
+#: Rounds of one start (re-solved when the optimum sees new pairs, a floor needs a cut or
+#: a target outside the active set binds).
+ROUNDS = 6
+#: Block targets a worst-target objective's floors and epigraph are written for (the
+#: active set; every target when there are no more).
+ACTIVE_TARGETS = 32
+#: A target outside the active set binds when its measure is above the slots' worst by
+#: more than this (relative; Ipopt's tolerance is 1e-6 on tau ~ 1).
+SLOT_RTOL = 1e-6
 #: How far inside its separating plane a station is kept, mm: round-off only (the re-check
 #: must agree); a beam that needs clearance is given by boxes grown by it.
 SIGHT_MARGIN_MM = 1e-3
@@ -85,6 +99,7 @@ class Check:
     per_target: FloatArray  # each unknown target's measure (same unit), nan for fixed
     violations: list[str]
     ext_ratio: FloatArray  # per observation: largest shift / own target's shift
+    closeness: FloatArray  # per observation: its largest floor's use (above 1: violated)
 
 
 def target_covariances(sol: Solution) -> FloatArray:
@@ -156,7 +171,94 @@ def check(plan: Plan, positions: FloatArray, on: np.ndarray) -> Check:
     if fl.external_mm is not None:
         own = _own_shift(sol, rel)
         ratio = np.where(own > 0, rel.shift_mm[:n] / np.maximum(own[:n], 1e-300), 1.0)
-    return Check(sol, rel, value, per, bad, ratio)
+    return Check(sol, rel, value, per, bad, ratio, _closeness(plan, kinds, r, mdb, rel))
+
+
+def _closeness(
+    plan: Plan, kinds: list[str], r: FloatArray, mdb: FloatArray, rel: Reliability
+) -> FloatArray:
+    """Each reading's largest use of a floor: ``r_min / r``, ``MDB / MDB_max`` and
+    ``shift / E`` (1 at the floor, above 1 beyond it; 0 without floors)."""
+    fl = plan.floors
+    use = np.zeros(len(kinds))
+    if fl.r_min:
+        use = np.maximum(use, np.where(r > 0, fl.r_min / np.maximum(r, 1e-300), np.inf))
+    limits = np.array(
+        [
+            (fl.mdb_distance_mm if k == "d" else fl.mdb_angle) or np.nan  # type: ignore[operator]
+            for k in kinds
+        ]
+    )
+    has = np.isfinite(limits)
+    use[has] = np.maximum(use[has], mdb[has] / limits[has])
+    if fl.external_mm is not None:
+        use = np.maximum(use, rel.shift_mm[: len(kinds)] / fl.external_mm)
+    return use
+
+
+def criticality(plan: Plan, c: Check) -> FloatArray:
+    """How near each target is to binding at the checked layout: the larger of its share
+    of the worst-target measure and its readings' largest use of a floor (1: binding)."""
+    per = np.nan_to_num(c.per_target, nan=0.0)
+    worst = max(float(per.max(initial=0.0)), 1e-300)
+    out = per / worst
+    net = c.solution.net
+    ti = net.target_index()
+    for i, o in enumerate(net.observations):
+        t = ti[o.target]
+        out[t] = max(out[t], float(c.closeness[i]))
+    return out
+
+
+def outside_slots(plan: Plan, c: Check, slots: np.ndarray) -> np.ndarray:
+    """The targets outside ``slots`` that bind at the checked layout: above the slots'
+    worst measure (:data:`SLOT_RTOL`) or a reading beyond a floor.  Empty: the rows left
+    out all hold."""
+    inside = np.zeros(len(plan.targets), dtype=bool)
+    inside[slots] = True
+    per = np.nan_to_num(c.per_target, nan=0.0)
+    above = per > float(per[slots].max(initial=0.0)) * (1 + SLOT_RTOL)
+    net = c.solution.net
+    ti = net.target_index()
+    beyond = np.zeros(len(plan.targets), dtype=bool)
+    for i, o in enumerate(net.observations):
+        if c.closeness[i] > 1 + CHECK_RTOL:
+            beyond[ti[o.target]] = True
+    lay = c.solution.layout
+    return np.flatnonzero((above | beyond) & ~inside & (lay.block >= 0))
+
+
+def assign_slots(plan: Plan, c: Check, n_slots: int, previous: np.ndarray | None) -> np.ndarray:
+    """The ``n_slots`` block targets nearest to binding (:func:`criticality`), each one
+    that was in ``previous`` kept in its slot (so that a warm start's multipliers stay
+    with their rows)."""
+    lay = c.solution.layout
+    score = np.where(lay.block >= 0, criticality(plan, c), -np.inf)
+    wanted = np.argsort(-score, kind="stable")[:n_slots]
+    if previous is None:
+        return np.sort(wanted)
+    keep = set(wanted.tolist())
+    out = np.array([t if t in keep else -1 for t in previous.tolist()])
+    before = set(previous.tolist())
+    new = iter(t for t in wanted.tolist() if t not in before)
+    for j in np.flatnonzero(out < 0):
+        out[j] = next(new)
+    return out
+
+
+def moved_slots(problem: nlp.DesignNLP, out: nlp.Outcome, changed: np.ndarray) -> nlp.Outcome:
+    """``out`` with the multipliers of the rows of the slots ``changed`` (indices) zeroed:
+    those rows are another target's now."""
+    lam = out.lam_g.copy()
+    gr = problem.groups
+    per_floor = gr.n_floor_block
+    per_epi = (gr.epigraph.stop - gr.epigraph.start) // max(
+        problem.n_slots + problem.rows.small_unknown.size, 1
+    )
+    for j in changed:
+        lam[gr.floors_block.start + j * per_floor : gr.floors_block.start + (j + 1) * per_floor] = 0
+        lam[gr.epigraph.start + j * per_epi : gr.epigraph.start + (j + 1) * per_epi] = 0
+    return dataclasses.replace(out, lam_g=lam)
 
 
 def _own_shift(sol: Solution, rel: Reliability) -> FloatArray:
@@ -208,6 +310,7 @@ class Run:
     outcome: nlp.Outcome | None = field(default=None, repr=False)
     parameters: FloatArray | None = field(default=None, repr=False)
     planes: list[Any] = field(default_factory=list, repr=False)
+    slots: np.ndarray | None = field(default=None, repr=False)  # the NLP's active targets
 
 
 @dataclass
@@ -373,7 +476,8 @@ def design(
         settings = dict(settings) | {
             "wall_s": max(min(float(settings.get("wall_s", 60.0)), left), 1.0)
         }
-    problem = nlp.build(st, pm, consts, bars, n_los, settings)
+    n_slots = int(settings.get("active_targets", ACTIVE_TARGETS))
+    problem = nlp.build(st, pm, consts, bars, n_los, settings, n_slots)
     runs: list[Run] = []
     stopped = False
     if from_x is not None:
@@ -442,6 +546,7 @@ def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> R
         out,
         best.parameters,
         best.planes,
+        best.slots,
     )
 
 
@@ -463,6 +568,7 @@ def _start(
     why = ""
     last: nlp.Outcome | None = None
     unit: float | None = None
+    slots: np.ndarray | None = None
     for rnd in range(1, ROUNDS + 1):
         budget.check("network design", "starts")
         positions = pm.positions(x)
@@ -479,7 +585,12 @@ def _start(
         cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM, switch)
         if unit is None:  # one unit for every round of a start: a round starts warm
             unit = _unit(plan, start_check)
-        p = problem.parameters(on, ext, cuts, unit)
+        if not problem.every_target:
+            previous = slots
+            slots = assign_slots(plan, start_check, problem.n_slots, previous)
+            if last is not None and previous is not None:
+                last = moved_slots(problem, last, np.flatnonzero(slots != previous))
+        p = problem.parameters(on, ext, cuts, unit, slots)
         z0 = np.concatenate([x, [1.05]]) if problem.epigraph else x
         # the first round from the start, the next ones warm from the last optimum
         out = nlp.run(problem, z0, p, warm=last)
@@ -509,12 +620,17 @@ def _start(
             break
         candidate = Run(
             i, str(out.status), result.objective, pos_new, kept, rnd, iterations, 0.0, "",
-            result, out, p, cuts,
+            result, out, p, cuts, slots,
         )  # fmt: skip
         before = None if accepted is None else accepted.objective
         if not result.violations and (before is None or result.objective <= before):  # type: ignore[operator]
             accepted = candidate
         gained = before is None or result.objective < before * (1 - ROUND_GAIN)  # type: ignore[operator]
+        missed = np.empty(0, dtype=int) if slots is None else outside_slots(plan, result, slots)
+        if out.status.solved and missed.size:  # the active set left out rows that bind
+            x = x_new
+            why = f"{missed.size} targets outside the active set bind at the optimum"
+            continue
         if not out.status.solved or not gained:
             break  # a later round that did not converge, or gained nothing: stop here
         x = x_new

@@ -43,10 +43,12 @@ def _inside(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     return bool(np.all(q >= lo) and np.all(q <= hi))
 
 
-def test_the_symbolic_model_is_the_networks_own_pre_analysis() -> None:
+@pytest.mark.parametrize("n_slots", [None, 3])
+def test_the_symbolic_model_is_the_networks_own_pre_analysis(n_slots: int | None) -> None:
     """At a layout with a scale bar (its ends among the small unknowns), a fixed target and
     a free datum: every target's covariance and every reading's redundancy number from the
-    CasADi model equal :func:`optim.networks.adjustment.solve`'s."""
+    CasADi model equal :func:`optim.networks.adjustment.solve`'s, with a slot for every
+    target and with three slots holding three of them (the active set), out of order."""
     req = tracker_cell(10, 3, floors={})
     req["scale_bars"] = [{"name": "B1", "target_a": "T0", "target_b": "T1", "std_mm": 0.003}]
     plan = plan_from(req)
@@ -56,15 +58,18 @@ def test_the_symbolic_model_is_the_networks_own_pre_analysis() -> None:
     on = visible(plan, pos)
     ref = check(plan, pos, on)
     st, consts, bars = prepare(plan)
-    problem = nlp.build(st, pm, consts, bars, 0, {})
+    problem = nlp.build(st, pm, consts, bars, 0, {}, n_slots)
+    slots = None if n_slots is None else consts["blocks"][[6, 2, 4]]
+    assert problem.every_target == (n_slots is None)
     unit = _unit(plan, ref)
-    p = problem.parameters(on, np.ones((9, len(plan.targets))), [], unit)
+    p = problem.parameters(on, np.ones((9, len(plan.targets))), [], unit, slots)
     _, _, cov, r_block, r_small, r_bar = problem.evaluate(np.r_[x, 1.0], p)
     cov = np.array(cov) * unit / 1e6  # back to mm^2
     sol = ref.solution
     lay = sol.layout
     blocks = sol.factored.target_covariances()
-    for j, t in enumerate(problem.unknown_targets):
+    assert len(problem.unknown_targets(slots)) == cov.shape[1] // 3
+    for j, t in enumerate(problem.unknown_targets(slots)):
         want = blocks[lay.block[t]] if lay.block[t] >= 0 else None
         if want is None:
             c = lay.target_cols[t]
@@ -73,24 +78,28 @@ def test_the_symbolic_model_is_the_networks_own_pre_analysis() -> None:
     # every reading's r, in the model's (slot, target) order
     model_r = {}
     r_block, r_small = np.array(r_block), np.array(r_small)
-    for j, t in enumerate(consts["blocks"]):
+    for j, t in enumerate(problem.slots(slots)):
         model_r[t] = r_block[:, j]
     for j, t in enumerate(consts["small"]):
         model_r[t] = r_small[:, j]
     ti, si = sol.net.target_index(), sol.net.station_index()
+    n = len(sol.net.observations)
+    mine = [i for i, o in enumerate(sol.net.observations) if ti[o.target] in model_r]
     got = [
         model_r[ti[o.target]][3 * si[o.station] + "hvd".index(o.kind[0])]
-        for o in sol.net.observations
+        for o in (sol.net.observations[i] for i in mine)
     ]
-    n = len(sol.net.observations)
+    assert len(mine) >= (n if n_slots is None else 3 * 3)
     rel = ref.reliability
-    np.testing.assert_allclose(got, rel.redundancy[:n], atol=1e-9)
+    np.testing.assert_allclose(got, rel.redundancy[mine], atol=1e-9)
     np.testing.assert_allclose(np.array(r_bar).ravel(), rel.redundancy[n:], atol=1e-9)
 
 
-def test_the_nlps_derivatives_match_finite_differences() -> None:
+@pytest.mark.parametrize("n_slots", [None, 3])
+def test_the_nlps_derivatives_match_finite_differences(n_slots: int | None) -> None:
     """CasADi's Jacobian of every row (floors, sight rules, epigraph, sight planes) against
-    central differences of the rows themselves."""
+    central differences of the rows themselves, with every target in the slots and with
+    three (the active set)."""
     req = tracker_cell(8, 3)
     plan = plan_from(req)
     pm = placement(plan)
@@ -100,8 +109,9 @@ def test_the_nlps_derivatives_match_finite_differences() -> None:
     st, consts, bars = prepare(plan)
     moving = {0, 1, 2}
     cuts = planes(plan, pos, on, moving, 1.0)
-    problem = nlp.build(st, pm, consts, bars, len(cuts), {})
-    p = problem.parameters(on, np.full((9, len(plan.targets)), 0.05), cuts, 100.0)
+    problem = nlp.build(st, pm, consts, bars, len(cuts), {}, n_slots)
+    slots = None if n_slots is None else consts["blocks"][[5, 0, 3]]
+    p = problem.parameters(on, np.full((9, len(plan.targets)), 0.05), cuts, 100.0, slots)
     z = np.r_[x, 1.2]
     jac = np.array(problem.solver.get_function("nlp_jac_g")(z, p)[1])
     g = problem.solver.get_function("nlp_g")
@@ -312,7 +322,7 @@ def test_the_model_rows_are_labelled_one_for_one() -> None:
     plan = plan_from(tracker_cell(6, 3, min_intersection_deg=5))
     st, consts, bars = prepare(plan)
     problem = nlp.build(st, placement(plan), consts, bars, 7, {})
-    assert len(problem.labels) == problem.solver.size1_out("g")
+    assert len(problem.labels()) == problem.solver.size1_out("g")
     assert isinstance(problem.solver, ca.Function)
 
 
@@ -399,6 +409,29 @@ def test_a_solve_begun_past_the_deadline_stops_at_its_first_iteration() -> None:
     assert out.solver_status == "User_Requested_Stop" and out.iterations <= 1
     again = nlp.run(d.nlp, z0, d.best.parameters)  # the same solver, with time to spare
     assert again.status.solved
+
+
+def test_the_active_sets_answer_is_the_whole_problems_optimum() -> None:
+    """Three slots for sixteen targets: the answer's re-check holds, no target left out of
+    the slots is above the objective or beyond a floor there, and the NLP with a slot for
+    every target, solved from that answer, finds nothing better (it is a KKT point of the
+    whole problem)."""
+    from caldoe.optim.network_design.solve import design, outside_slots
+
+    plan = plan_from(tracker_cell(16, 3, starts=2))
+    few = design(plan, {"starts": 2, "active_targets": 3})
+    best = few.best
+    assert few.nlp.n_slots == 3 and best is not None and best.check is not None
+    assert best.slots is not None and len(set(best.slots.tolist())) == 3
+    assert not best.check.violations
+    assert outside_slots(plan, best.check, best.slots).size == 0
+    pm = placement(plan)
+    every = design(plan, {"active_targets": 1000}, from_x=pm.variables(best.positions))
+    assert every.nlp.every_target and every.best is not None
+    assert every.best.objective == pytest.approx(best.objective, rel=1e-4)
+    # the labels follow the slots: the epigraph rows name the slots' targets
+    named = {lab[1] for lab in few.nlp.labels(best.slots) if lab[0] == "epigraph"}
+    assert set(best.slots.tolist()) <= named
 
 
 def test_a_station_more_starts_from_what_fewer_reach() -> None:
