@@ -21,6 +21,7 @@ With the observations' cofactors ``Q_ll = diag(sigma_i^2)`` (the a-priori varian
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -43,11 +44,12 @@ class SignificanceLevels:
     beta: float = 0.80
     alpha_global: float = 0.05
 
-    @property
+    # cached: scipy's ppf costs 0.1 ms, and a design reads lambda0 for every reading
+    @functools.cached_property
     def k(self) -> float:
         return float(stats.norm.ppf(1.0 - self.alpha0 / 2.0))
 
-    @property
+    @functools.cached_property
     def lambda0(self) -> float:
         return float((self.k + stats.norm.ppf(self.beta)) ** 2)
 
