@@ -65,16 +65,16 @@ def helmert_directions(
     g = np.zeros((7, lay.n_unknowns))
     nb = 3 * lay.n_blocks
 
-    def put(k: int, t: int, v: FloatArray) -> None:
-        if lay.block[t] >= 0:
-            g[k, 3 * lay.block[t] : 3 * lay.block[t] + 3] = v
-        elif lay.target_cols[t] >= 0:
-            g[k, nb + lay.target_cols[t] : nb + lay.target_cols[t] + 3] = v
-
-    for t in range(len(net.targets)):
-        rel = points[t] - centre
-        for k, v in enumerate(_motions(rel)):
-            put(k, t, v)
+    rel = np.asarray(points, dtype=float).reshape(-1, 3) - centre
+    motions = _motions_of(rel)  # (7, T, 3): every target's at once
+    blocks = np.flatnonzero(lay.block >= 0)
+    for k in range(7):
+        cols = 3 * lay.block[blocks][:, None] + np.arange(3)
+        g[k, cols] = motions[k, blocks]
+    small = np.flatnonzero((lay.block < 0) & (lay.target_cols >= 0))
+    for k in range(7):
+        cols = nb + lay.target_cols[small][:, None] + np.arange(3)
+        g[k, cols] = motions[k, small]
     eps = 1e-6
     for s in range(len(net.stations)):
         rel = poses[s, :3] - centre
@@ -94,8 +94,22 @@ def helmert_directions(
 
 
 def _motions(rel: FloatArray) -> list[FloatArray]:
-    e = np.eye(3)
-    return [e[0], e[1], e[2], np.cross(e[0], rel), np.cross(e[1], rel), np.cross(e[2], rel), rel]
+    """The seven motions of one point at ``rel`` from the centre: three shifts, three
+    turns ``e_i x rel``, the scale ``rel``."""
+    return list(_motions_of(np.asarray(rel, dtype=float)[None, :])[:, 0])
+
+
+def _motions_of(rel: FloatArray) -> FloatArray:
+    """:func:`_motions` of many points (T, 3) at once: (7, T, 3)."""
+    n = rel.shape[0]
+    out = np.zeros((7, n, 3))
+    out[0, :, 0] = out[1, :, 1] = out[2, :, 2] = 1.0
+    x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
+    out[3, :, 1], out[3, :, 2] = -z, y  # e_x x rel
+    out[4, :, 0], out[4, :, 2] = z, -x  # e_y x rel
+    out[5, :, 0], out[5, :, 1] = -y, x  # e_z x rel
+    out[6] = rel
+    return out
 
 
 def design_product(rows: Rows, lay: Layout, x: FloatArray) -> FloatArray:
