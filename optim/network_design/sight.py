@@ -20,9 +20,11 @@ from caldoe.optim.arrays import FloatArray
 from caldoe.optim.network_design.plan import Plan
 from caldoe.optim.networks.visibility import (
     Box,
+    box_corners,
     hidden_reasons,
     outside_face,
-    separating_plane,
+    shadow_facets,
+    widest_facet,
 )
 
 
@@ -63,6 +65,49 @@ class Plane:
     c: float
 
 
+@dataclass
+class Shadows:
+    """Each obstacle's shadow seen from each target, once per plan: its facets
+    (:func:`~optim.networks.visibility.shadow_facets`, which depend on the target and the
+    box, not on the stations) and ``clear[k, t, b]``, true when no position in station
+    ``k``'s region can have its sight line to ``t`` blocked by ``b`` (the region's bounding
+    box lies beyond one facet), so that pair needs no row there."""
+
+    plan: Plan
+    clear: np.ndarray
+    facets: dict[tuple[int, int], tuple[FloatArray, FloatArray]]
+
+    def plane(
+        self, s: FloatArray, t: int, b: int, avoid: FloatArray | None = None
+    ) -> tuple[FloatArray, float] | None:
+        """:func:`~optim.networks.visibility.separating_plane` of a station at ``s``."""
+        if (t, b) not in self.facets:
+            self.facets[(t, b)] = shadow_facets(self.plan.points[t], self.plan.boxes[b])
+        n, c = self.facets[(t, b)]
+        return widest_facet(n, c, s, self.plan.boxes[b], avoid)
+
+
+def shadows(plan: Plan, moving: set[int]) -> Shadows:
+    """The plan's :class:`Shadows`, the moving stations' regions tested against each."""
+    out = Shadows(
+        plan,
+        np.zeros((len(plan.stations), len(plan.targets), len(plan.boxes)), dtype=bool),
+        {},
+    )
+    regions = [(k, plan.stations[k].region) for k in sorted(moving)]
+    corners = {
+        k: box_corners(np.asarray(r.lower, float), np.asarray(r.upper, float))  # type: ignore[attr-defined]
+        for k, r in regions
+        if r is not None
+    }
+    for t, p in enumerate(plan.points):
+        for b, box in enumerate(plan.boxes):
+            n, c = out.facets[(t, b)] = shadow_facets(p, box)
+            for k, cs in corners.items():
+                out.clear[k, t, b] = bool(np.any(np.all(cs @ n.T <= c, axis=0)))
+    return out
+
+
 def planes(
     plan: Plan,
     positions: FloatArray,
@@ -70,24 +115,29 @@ def planes(
     moving: set[int],
     margin_mm: float,
     switch: dict[tuple[int, int, int], FloatArray] | None = None,
+    known: Shadows | None = None,
 ) -> list[Plane]:
     """A separating plane, ``margin_mm`` inside, for every pair read by a moving station
-    and every box; a box the whole region stays clear of needs none.  ``switch`` names
+    and every box; a box the whole region stays clear of needs none (``known``: the plan's
+    :class:`Shadows`, whose clear pairs are skipped without a look).  ``switch`` names
     planes (station, target, box -> normal) that held a station at an edge of the shadow:
     another facet through that edge is taken instead where the station stands on one."""
     out = []
     pts = plan.points
     switch = switch or {}
+    known = known or Shadows(plan, np.zeros((0, 0, 0), dtype=bool), {})
     for k in sorted(moving):
         region = plan.stations[k].region
         for t in np.flatnonzero(on[k]):
             for b, box in enumerate(plan.boxes):
+                if known.clear.size and known.clear[k, t, b]:
+                    continue
                 if _inside(pts[t], box):
                     continue  # the target's own box (an SMR on the robot) does not block it
                 found = None
                 if (k, int(t), b) in switch:
-                    found = separating_plane(positions[k], pts[t], box, switch[(k, int(t), b)])
-                found = found or separating_plane(positions[k], pts[t], box)
+                    found = known.plane(positions[k], int(t), b, switch[(k, int(t), b)])
+                found = found or known.plane(positions[k], int(t), b)
                 if found is None:
                     continue  # not visible: visible() would not have set on[k, t]
                 n, c = found

@@ -42,7 +42,7 @@ from caldoe.optim.design.status import Status
 from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design import model, nlp
 from caldoe.optim.network_design.plan import Placement, Plan, placement
-from caldoe.optim.network_design.sight import outside_face, planes, visible
+from caldoe.optim.network_design.sight import Shadows, outside_face, planes, shadows, visible
 from caldoe.optim.networks.adjustment import Solution, datum_constraints, solve
 from caldoe.optim.networks.layout import layout_of, linearize, standard_deviations
 from caldoe.optim.networks.model import Network, Observation, Station
@@ -480,6 +480,7 @@ def design(
     problem = nlp.build(st, pm, consts, bars, n_los, settings, n_slots)
     runs: list[Run] = []
     stopped = False
+    clear = shadows(plan, moving)
     if from_x is not None:
         todo = [from_x]
     else:
@@ -493,7 +494,7 @@ def design(
             stopped = True
             break
         try:
-            runs.append(_start(plan, pm, problem, i, x0, moving))
+            runs.append(_start(plan, pm, problem, i, x0, moving, clear))
         except TimeLimitReached:  # mid-start: the starts done so far are the answer
             stopped = True
             break
@@ -551,7 +552,13 @@ def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> R
 
 
 def _start(
-    plan: Plan, pm: Placement, problem: nlp.DesignNLP, i: int, x0: FloatArray, moving: set[int]
+    plan: Plan,
+    pm: Placement,
+    problem: nlp.DesignNLP,
+    i: int,
+    x0: FloatArray,
+    moving: set[int],
+    clear: Shadows,
 ) -> Run:
     """One start's rounds (the module docstring): solve, re-check, and go on while a round
     has something to change (pairs newly seen, a floor that needs a cut, a sight line held
@@ -582,7 +589,7 @@ def _start(
         if stuck:
             run.message = stuck
             break
-        cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM, switch)
+        cuts = planes(plan, positions, on, moving, SIGHT_MARGIN_MM, switch, clear)
         if unit is None:  # one unit for every round of a start: a round starts warm
             unit = _unit(plan, start_check)
         if not problem.every_target:

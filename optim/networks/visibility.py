@@ -140,33 +140,26 @@ def hidden_reasons(
     return reasons
 
 
-def separating_plane(
-    s: FloatArray, p: FloatArray, box: Box, avoid: FloatArray | None = None
-) -> tuple[FloatArray, float] | None:
-    """The half-space ``n . x <= c`` that keeps a station at ``s`` seeing the target at ``p``
-    past ``box``, of the widest margin at ``s``; ``None`` when the box blocks the line.
+def shadow_facets(p: FloatArray, box: Box) -> tuple[FloatArray, FloatArray]:
+    """The facets of ``box``'s *shadow* seen from the target at ``p`` (every point whose
+    segment to ``p`` meets the box), each as ``n . x <= c`` on the clear side: ``n`` (F, 3)
+    and ``c`` (F,), the faces the target sees first, then the silhouette.
 
-    The blocked stations form a convex set, the box's *shadow* seen from the target (every
-    point whose segment to ``p`` meets the box).  Its facets are the box's faces that face
-    the target and the planes through the target tangent to the box along an edge (the
-    silhouette); the shadow is the intersection of the half-spaces on the box's side of
-    them, so a station outside it lies beyond one of them, and the plane it lies beyond
-    keeps the segment clear (the target lies on or behind it as well).  Those planes are
-    the shadow's own boundary, so a station stopped by one is stopped by the obstacle
-    itself, not by an approximation of it.  ``avoid``: a normal not to take again (the
-    plane a station stands on at an edge of the shadow, where another facet lets it on)."""
+    The shadow is convex.  Its facets are the box's faces that face the target and the
+    planes through the target tangent to the box along an edge (the silhouette); the shadow
+    is the intersection of the half-spaces on the box's side of them, so a station outside
+    it lies beyond one of them, and the plane it lies beyond keeps the segment clear (the
+    target lies on or behind it as well)."""
     lo, hi = np.asarray(box.lower, dtype=float), np.asarray(box.upper, dtype=float)
-    corners = _corners(lo, hi)
+    corners = box_corners(lo, hi)
     size = float(np.linalg.norm(hi - lo))
-    best: tuple[FloatArray, float] | None = None
-    best_margin = 0.0 if avoid is None else -1e-6 * size
     e = np.eye(3)
-    for i in range(3):  # the faces the target sees: both ends beyond one
-        for n, c in ((e[i], lo[i]), (-e[i], -hi[i])):
-            if n @ p <= c:
-                margin = c - float(n @ s)
-                if margin > best_margin and (avoid is None or float(n @ avoid) < 1.0 - 1e-9):
-                    best, best_margin = (n, float(c)), margin
+    faces = [
+        (n, c)
+        for i in range(3)  # the faces the target sees: both ends beyond one
+        for n, c in ((e[i], lo[i]), (-e[i], -hi[i]))
+        if n @ p <= c
+    ]
     # the silhouette: the planes through the target and an edge, all twelve at once
     a, b = corners[_EDGE_ENDS[:, 0]], corners[_EDGE_ENDS[:, 1]]
     u, v = b - a, a - p
@@ -187,18 +180,43 @@ def separating_plane(
     before = np.all(side <= 1e-9 * size, axis=0) & ~beyond  # the box before: flip it
     sign = np.where(before, -1.0, 1.0)
     tangent = beyond | before  # a plane that cuts the box is not tangent
-    n, c = (n * sign[:, None])[tangent], (c * sign)[tangent]
+    n_all = np.concatenate(
+        [np.array([f[0] for f in faces]).reshape(-1, 3), (n * sign[:, None])[tangent]]
+    )
+    c_all = np.concatenate([np.array([f[1] for f in faces], dtype=float), (c * sign)[tangent]])
+    return n_all, c_all
+
+
+def separating_plane(
+    s: FloatArray, p: FloatArray, box: Box, avoid: FloatArray | None = None
+) -> tuple[FloatArray, float] | None:
+    """The half-space ``n . x <= c`` that keeps a station at ``s`` seeing the target at ``p``
+    past ``box``, of the widest margin at ``s`` (the first such facet of
+    :func:`shadow_facets`); ``None`` when the box blocks the line.  The facets are the
+    shadow's own boundary, so a station stopped by one is stopped by the obstacle itself,
+    not by an approximation of it.  ``avoid``: a normal not to take again (the plane a
+    station stands on at an edge of the shadow, where another facet lets it on)."""
+    n, c = shadow_facets(p, box)
+    return widest_facet(n, c, s, box, avoid)
+
+
+def widest_facet(
+    n: FloatArray, c: FloatArray, s: FloatArray, box: Box, avoid: FloatArray | None = None
+) -> tuple[FloatArray, float] | None:
+    """:func:`separating_plane` from the shadow's facets ``n . x <= c``
+    (:func:`shadow_facets`, which depend on the target and the box only)."""
+    size = float(np.linalg.norm(np.asarray(box.upper, float) - np.asarray(box.lower, float)))
     margins = c - n @ s
-    allowed = margins > best_margin
+    allowed = margins > (0.0 if avoid is None else -1e-6 * size)
     if avoid is not None:
         allowed &= n @ avoid < 1.0 - 1e-9
-    if np.any(allowed):
-        j = int(np.argmax(np.where(allowed, margins, -np.inf)))  # the first of the widest
-        best = (n[j], float(c[j]))
-    return best
+    if not np.any(allowed):
+        return None
+    j = int(np.argmax(np.where(allowed, margins, -np.inf)))  # the first of the widest
+    return n[j], float(c[j])
 
 
-def _corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
+def box_corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
     """The box's eight corners, indexed by their x, y, z bits (4, 2, 1)."""
     return np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]

@@ -18,13 +18,13 @@ from caldoe.optim.errors import InvalidInput
 from caldoe.optim.instruments import Instrument
 from caldoe.optim.network_design import nlp
 from caldoe.optim.network_design.plan import placement
-from caldoe.optim.network_design.sight import planes, separating_plane, visible
+from caldoe.optim.network_design.sight import planes, visible
 from caldoe.optim.network_design.solve import _unit, check, prepare, starts
 from caldoe.optim.network_design.solve import target_covariances as target_covs
 from caldoe.optim.network_design.study import plan_from, run
 from caldoe.optim.networks import study as network_study
 from caldoe.optim.networks.adjustment import solve as solve_network
-from caldoe.optim.networks.visibility import Box
+from caldoe.optim.networks.visibility import Box, separating_plane
 from caldoe.optim.studies import POINT
 from tests.optim.network_design.plans import thesis_pair, tracker_cell
 
