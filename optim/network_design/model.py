@@ -34,12 +34,15 @@ import numpy as np
 
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.instruments.polar import polar_function
-from caldoe.optim.network_design.plan import Plan
+from caldoe.optim.network_design.plan import Placement, Plan
 from caldoe.optim.networks.layout import Layout
 from caldoe.optim.networks.model import OBSERVATION_KINDS, Station
 
 #: Slots of a station's readings of one target, ``(hz, v, d)``.
 SLOTS = 3
+#: The per-target functions' options: common subexpressions shared (a reading's
+#: derivatives repeat its geometry; 2,831 instructions become 1,139 in a station's).
+SX_OPTIONS = {"cse": True}
 #: ``(pose, point) -> (readings, d/dpose, d/dpoint)`` (:mod:`optim.instruments.polar`).
 _POLAR = polar_function()
 
@@ -89,12 +92,20 @@ def _inv3(d: ca.SX) -> ca.SX:
 
 
 def readings(
-    st: Structure, pos: ca.SX, p: ca.SX, mask: ca.SX, select: ca.SX | None
+    st: Structure,
+    pos: ca.SX,
+    p: ca.SX,
+    mask: ca.SX,
+    select: ca.SX | None,
+    only: int | None = None,
 ) -> list[Reading]:
-    """Every reading of the target at ``p`` from each station at ``pos`` (3K), its row over
-    the target and over the small unknowns (plus ``a_t select`` for a small target)."""
+    """Every reading of the target at ``p`` from each station at ``pos`` (3K; ``only``:
+    from that station alone), its row over the target and over the small unknowns (plus
+    ``a_t select`` for a small target)."""
     out = []
     for k, ds in enumerate(st.plan.stations):
+        if only is not None and k != only:
+            continue
         station: Station = ds.station
         pose = ca.vertcat(pos[3 * k : 3 * k + 3], ca.DM(station.pose[3:]))
         meas, js, jp = _POLAR(pose, p)
@@ -127,7 +138,106 @@ def normals_function(st: Structure) -> ca.Function:
         b[:, st.layout.n_small :] += g
     d_inv = _inv3(d)
     k = d_inv @ b
-    return ca.Function("block_normals", [pos, p, mask, g], [d_inv, k.T, b.T, c])
+    return ca.Function("block_normals", [pos, p, mask, g], [d_inv, k.T, b.T, c], SX_OPTIONS)
+
+
+def station_normals_derivatives(st: Structure, k: int, directions: FloatArray) -> ca.Function:
+    """``(pos_k 3, p 3, mask 3K) -> (dD, dB^T, dC for each direction)``: the derivatives of
+    station ``k``'s part of one block target's ``D_t``, ``B_t^T`` and ``C_t`` (the sums of
+    :func:`normals_function`) along each column of ``directions`` (3, n; mm per unit).  A
+    station's readings are its own: they depend on its position alone."""
+    pos_k, p = ca.SX.sym("pos_k", 3), ca.SX.sym("p", 3)
+    mask = ca.SX.sym("mask", SLOTS * st.k)
+    pos = ca.vertcat(*[pos_k if j == k else ca.SX.zeros(3) for j in range(st.k)])
+    d, b, c = ca.SX(3, 3), ca.SX(3, st.m), ca.SX(st.m, st.m)
+    for r in readings(st, pos, p, mask, None, only=k):
+        d += r.weight * (r.a_t.T @ r.a_t)
+        b += r.weight * (r.a_t.T @ r.a_s)
+        c += r.weight * (r.a_s.T @ r.a_s)
+    outs: list[ca.SX] = []
+    for v in np.asarray(directions, dtype=float).T:
+        outs += [ca.reshape(ca.jtimes(ca.vec(w), pos_k, ca.DM(v)), *w.shape) for w in (d, b.T, c)]
+    return ca.Function(f"station_{k}_normals_derivatives", [pos_k, p, mask], outs, SX_OPTIONS)
+
+
+def block_schur_function(
+    st: Structure, pm: Placement, points: FloatArray, g: FloatArray
+) -> ca.Function:
+    """``(x, mask 3K x T) -> S_b``: the block targets' part of the reduced normal matrix,
+    ``S_b = sum_t C_t - B_t^T D_t^-1 B_t`` over the targets at ``points`` (T, 3) with datum
+    columns ``g`` (3 x n_datum T), the stations where :class:`~.plan.Placement` puts them,
+    with its Jacobian in ``x`` written out (:func:`block_schur_jacobian`) instead of left
+    to forward AD.
+
+    Forward AD carried every variable's direction through every target's readings, a
+    station's directions through the other stations' readings too: 19 evaluations' work,
+    the most of each Ipopt iteration at 200 targets.  The Jacobian in the mask (a
+    parameter) is not given: the NLP is differentiated in its variables only."""
+    n_t, n_x = points.shape[0], pm.M.shape[1]
+    x = ca.MX.sym("x", n_x)
+    mask = ca.MX.sym("mask", SLOTS * st.k, n_t)
+    pos = ca.mtimes(ca.DM(pm.M), x) * 1000.0 + ca.DM(pm.c)
+    f1 = normals_function(st).map("schur_normals", "serial", n_t, [0], [3])
+    _, kt, bt, c_sum = f1(pos, ca.DM(points.T), mask, ca.DM(g))
+    s_b = c_sum - ca.mtimes(bt, kt.T)
+    jac = block_schur_jacobian(st, pm, points, g)
+    out = ca.MX.sym("s_b", st.m, st.m)
+    wrapped = ca.Function(
+        "jac_block_schur",
+        [x, mask, out],
+        [jac(x, mask), ca.MX(st.m * st.m, SLOTS * st.k * n_t)],
+        ["x", "mask", "out_s_b"],
+        ["jac_s_b_x", "jac_s_b_mask"],
+    )
+    return ca.Function(
+        "block_schur",
+        [x, mask],
+        [s_b],
+        ["x", "mask"],
+        ["s_b"],
+        {"custom_jacobian": wrapped, "jac_penalty": 0},
+    )
+
+
+def block_schur_jacobian(
+    st: Structure, pm: Placement, points: FloatArray, g: FloatArray
+) -> ca.Function:
+    """``(x, mask) -> d vec(S_b) / d x`` (m^2 x n).  Along a variable's direction, which
+    moves one station ``k``, with ``K_t = D_t^-1 B_t`` and that station's derivatives
+    ``dD``, ``dB``, ``dC`` of each target's sums (:func:`station_normals_derivatives`; the
+    datum's columns are constant),
+
+        dS_b = sum_t dC - dB^T K_t - K_t^T dB + K_t^T dD K_t,
+
+    the sums over the targets as products of the stacked ``dB^T`` and ``K^T dD`` with the
+    stacked ``K`` (dense work in matrix products, not in every target)."""
+    n_t, m, n_x = points.shape[0], st.m, pm.M.shape[1]
+    x = ca.MX.sym("x", n_x)
+    mask = ca.MX.sym("mask", SLOTS * st.k, n_t)
+    pos = ca.mtimes(ca.DM(pm.M), x) * 1000.0 + ca.DM(pm.c)
+    pts = ca.DM(points.T)
+    f1 = normals_function(st).map("schur_normals", "serial", n_t, [0], [3])
+    _, kt, _, _ = f1(pos, pts, mask, ca.DM(g))  # K_t^T, stacked: m x 3T
+    kt_1, dd_1 = ca.SX.sym("kt", m, 3), ca.SX.sym("dd", 3, 3)
+    weigh = ca.Function("kt_dd", [kt_1, dd_1], [kt_1 @ dd_1], SX_OPTIONS)
+    weigh = weigh.map("kt_dd", "serial", n_t, [], [])
+    columns = [ca.MX(m * m, 1) for _ in range(n_x)]
+    for k in range(st.k):
+        rows = pm.M[3 * k : 3 * k + 3]
+        mine = [j for j in range(n_x) if np.any(rows[:, j])]
+        if not mine:
+            continue
+        directions = rows[:, mine] * 1000.0  # mm of station k per unit of each variable
+        n_d = len(mine)
+        fk = station_normals_derivatives(st, k, directions).map(
+            f"station_{k}_derivatives", "serial", n_t, [0], [3 * i + 2 for i in range(n_d)]
+        )
+        outs = fk(pos[3 * k : 3 * k + 3], pts, mask)
+        for i, j in enumerate(mine):
+            dd, dbt, dc = outs[3 * i : 3 * i + 3]  # 3 x 3T, m x 3T, m x m (summed)
+            prod = ca.mtimes(dbt, kt.T)
+            columns[j] = columns[j] + ca.vec(dc - prod - prod.T + ca.mtimes(weigh(kt, dd), kt.T))
+    return ca.Function("block_schur_jacobian", [x, mask], [ca.horzcat(*columns)])
 
 
 def small_normals_function(st: Structure) -> ca.Function:
@@ -138,7 +248,7 @@ def small_normals_function(st: Structure) -> ca.Function:
     c = ca.SX(st.m, st.m)
     for r in readings(st, pos, p, mask, sel):
         c += r.weight * (r.a_s.T @ r.a_s)
-    return ca.Function("small_normals", [pos, p, mask, sel], [c])
+    return ca.Function("small_normals", [pos, p, mask, sel], [c], SX_OPTIONS)
 
 
 def _floor_rows(st: Structure, r: Reading, redundancy: ca.SX, q: ca.SX, ext: ca.SX) -> list[ca.SX]:
@@ -188,6 +298,7 @@ def block_analysis_function(st: Structure) -> ca.Function:
         "block_analysis",
         [pos, p, mask, d_inv, kt, kst, s_inv, ext],
         [cov, red, _column(floor)],
+        SX_OPTIONS,
     )
 
 
@@ -204,7 +315,7 @@ def small_analysis_function(st: Structure) -> ca.Function:
         floor += _floor_rows(st, r, red[r.slot], sel @ y, ext)
     cov = sel @ s_inv @ sel.T
     return ca.Function(
-        "small_analysis", [pos, p, mask, sel, s_inv, ext], [cov, red, _column(floor)]
+        "small_analysis", [pos, p, mask, sel, s_inv, ext], [cov, red, _column(floor)], SX_OPTIONS
     )
 
 
@@ -246,7 +357,7 @@ def sight_function(st: Structure, normal: bool) -> ca.Function:
                 cos = (rel[a].T @ rel[b]) / (dist[a] * dist[b])
                 both = on[a] * on[b]
                 rows.append(both * (np.cos(st.plan.min_intersection) - cos) + (1 - both))
-    return ca.Function("sight", [pos, p, on, n], [_column(rows)])
+    return ca.Function("sight", [pos, p, on, n], [_column(rows)], SX_OPTIONS)
 
 
 #: The shortest line of sight the design allows even without an instrument's own minimum
@@ -274,7 +385,7 @@ def objective_function(kind: str, direction: tuple[float, float, float]) -> ca.F
         first = [m[i, i] for i in range(3)]
         second = [(m[i, i] * m[j, j] - m[i, j] ** 2) / tau for i, j in ((0, 1), (0, 2), (1, 2))]
         rows = ca.vertcat(*first, *second, ca.det(m) / tau**2)
-    return ca.Function("epigraph", [q, tau], [rows])
+    return ca.Function("epigraph", [q, tau], [rows], SX_OPTIONS)
 
 
 def numeric_inputs(st: Structure, g: FloatArray | None, scale: float) -> dict[str, FloatArray]:

@@ -68,6 +68,7 @@ class RowPlan:
     without: list[int]
     small_unknown: np.ndarray  # the small targets among the unknowns, in cov's order
     n_los: int
+    sight_kept: np.ndarray  # which of sight_labels' rows the NLP has (:func:`binding_sight`)
 
 
 @dataclass
@@ -150,7 +151,9 @@ class DesignNLP:
         los_l = np.zeros((self.n_los, self.n_x))
         los_h = np.ones(self.n_los)
         pm = self.placement
-        for i, pl in enumerate(planes[: self.n_los]):
+        if len(planes) > self.n_los:  # a row a start needs must not be dropped
+            raise ValueError(f"{len(planes)} sight-line planes for {self.n_los} rows")
+        for i, pl in enumerate(planes):
             rows = slice(3 * pl.station, 3 * pl.station + 3)
             los_l[i] = pl.n @ pm.M[rows]
             los_h[i] = (pl.c - float(pl.n @ pm.c[rows])) / 1000.0
@@ -228,17 +231,16 @@ def build(
     a_bar, sd_bar, bar_cols = bars
     if a_bar.size:
         s_mat += ca.DM(a_bar.T @ (a_bar / sd_bar[:, None] ** 2))
-    if tb:
-        normals = model.normals_function(st)
-        f1 = normals.map("m", MAP_MODE, tb, [0], [3])
-        d_inv, kt, bt, c_sum = f1(pos, ca.DM(pts[blocks].T), mask_b, ca.DM(consts["g"]))
-        s_mat += c_sum - ca.mtimes(bt, kt.T)
+    if tb:  # every block target's part of S, its Jacobian written out (model.block_schur)
+        s_mat += model.block_schur_function(st, pm, pts[blocks], consts["g"])(x, mask_b)
+        # the slots' own D^-1 and K (every block target's, or the slots' targets' again)
+        normals = model.normals_function(st).map("m", MAP_MODE, ns, [0], [3])
         slot_pts, slot_mask_v = ca.MX(ca.DM(pts[blocks].T)), mask_b
-        if not every:  # the slots' own D^-1 and K, from their targets' readings again
+        if every:
+            d_inv, kt, _, _ = normals(pos, slot_pts, mask_b, ca.DM(consts["g"]))
+        else:
             slot_pts, slot_mask_v = slot_p, slot_mask
-            d_inv, kt, _, _ = normals.map("m", MAP_MODE, ns, [0], [3])(
-                pos, slot_p, slot_mask, slot_g
-            )
+            d_inv, kt, _, _ = normals(pos, slot_p, slot_mask, slot_g)
     if ts:
         f1s = model.small_normals_function(st).map("m", MAP_MODE, ts, [0], [0])
         s_mat += f1s(pos, ca.DM(pts[small].T), mask_s, ca.DM(consts["select"]))
@@ -294,7 +296,8 @@ def build(
         nrm = np.array([plan.normals[t] if normal else (0.0, 0.0, 1.0) for t in group]).T
         cols = [on[:, t] for t in group]
         sight_rows.append(ca.vec(f3(pos, ca.DM(pts[group].T), ca.horzcat(*cols), ca.DM(nrm))))
-    sight_v = ca.vertcat(*sight_rows) if sight_rows else ca.MX(0, 1)
+    sight_kept = binding_sight(st, pm, sight_labels(st, with_n, without))
+    sight_v = ca.vertcat(*sight_rows)[sight_kept.tolist()] if sight_kept.size else ca.MX(0, 1)
 
     if epigraph:
         fe = model.objective_function(kind, plan.objective.direction).map(
@@ -373,7 +376,7 @@ def build(
         "ipopt.acceptable_obj_change_tol": 1e-9,
     }
     evaluate = ca.Function("evaluate", [z, p], [f, g, cov, red_b, red_s, r_bars])
-    rows = RowPlan(bars[2], with_n, without, small[unknown_small].astype(int), n_los)
+    rows = RowPlan(bars[2], with_n, without, small[unknown_small].astype(int), n_los, sight_kept)
     out = DesignNLP(
         st, pm, consts, solver, evaluate, groups, n_los, epigraph, ns, rows,
         {"rounds": warm, "polish": strict}, problem,
@@ -416,6 +419,27 @@ def row_labels(
         )
         names += ["external"] * (len(cols) if fl.external_mm is not None else 0)
         out += [("bar_floor", n, j) for n in names]
+    sight = sight_labels(st, with_n, without)
+    out += [sight[i] for i in rows.sight_kept]
+    if plan.objective.kind in EPIGRAPH:
+        per = 7 if plan.objective.kind == "worst_axis" else 1
+        for t in unknown_targets:
+            out += [("epigraph", int(t))] * per
+    out += [("los", i) for i in range(n_los)]
+    for s_i, ds in enumerate(plan.stations):
+        if ds.region is None or ds.mount is not None:
+            continue
+        out += [("polygon", s_i, e) for e in range(len(ds.region.halfplanes))]
+    return out
+
+
+def sight_labels(
+    st: model.Structure, with_n: list[int], without: list[int]
+) -> list[tuple[Any, ...]]:
+    """Every row :func:`model.sight_function` gives, in the order :func:`build` stacks
+    them: ``("sight", rule, station, target)`` and ``("intersection", a, b, target)``."""
+    plan = st.plan
+    out: list[tuple[Any, ...]] = []
     for group, normal in ((with_n, True), (without, False)):
         for t in group:
             for k, ds in enumerate(plan.stations):
@@ -436,16 +460,49 @@ def row_labels(
                 ]
                 for i, a in enumerate(angular):
                     out += [("intersection", a, b, t) for b in angular[i + 1 :]]
-    if plan.objective.kind in EPIGRAPH:
-        per = 7 if plan.objective.kind == "worst_axis" else 1
-        for t in unknown_targets:
-            out += [("epigraph", int(t))] * per
-    out += [("los", i) for i in range(n_los)]
-    for s_i, ds in enumerate(plan.stations):
-        if ds.region is None or ds.mount is not None:
-            continue
-        out += [("polygon", s_i, e) for e in range(len(ds.region.halfplanes))]
     return out
+
+
+#: How far inside a range limit (mm) every position a station can take must stay for its
+#: row to be left out of the NLP.
+RANGE_CLEARANCE_MM = 1.0
+
+
+def reach(pm: Placement, k: int) -> tuple[FloatArray, FloatArray]:
+    """The box of every position station ``k`` can take (mm): the placement's bounds
+    through its affine map."""
+    rows, c = pm.M[3 * k : 3 * k + 3], pm.c[3 * k : 3 * k + 3]
+    up = np.where(rows > 0, rows * pm.upper, np.where(rows < 0, rows * pm.lower, 0.0))
+    down = np.where(rows > 0, rows * pm.lower, np.where(rows < 0, rows * pm.upper, 0.0))
+    return c + 1000.0 * down.sum(axis=1), c + 1000.0 * up.sum(axis=1)
+
+
+def binding_sight(st: model.Structure, pm: Placement, labels: list[tuple[Any, ...]]) -> np.ndarray:
+    """The rows of ``labels`` (:func:`sight_labels`) that can bind somewhere the stations
+    can stand: a range row is left out when every position of the station's :func:`reach`
+    keeps :data:`RANGE_CLEARANCE_MM` inside that range of the target (its row holds
+    everywhere, and a row of a pair not read is 1).  Elevation, acceptance and
+    intersection rows are kept."""
+    pts = st.plan.points
+    boxes = [reach(pm, k) for k in range(st.k)]
+    keep = []
+    for i, lab in enumerate(labels):
+        if lab[0] == "sight" and lab[1] in ("min_range", "max_range"):
+            _, rule, k, t = lab
+            lo, hi = boxes[k]
+            p = pts[t]
+            sight = st.plan.stations[k].sight
+            if rule == "min_range":
+                nearest = float(np.linalg.norm(np.clip(p, lo, hi) - p))
+                need = max(sight.min_range_mm, model.MIN_RANGE_MM) + model.RANGE_SLACK_MM
+                if nearest >= need + RANGE_CLEARANCE_MM:
+                    continue
+            else:
+                farthest = float(np.linalg.norm(np.maximum(np.abs(p - lo), np.abs(p - hi))))
+                if farthest <= sight.max_range_mm - model.RANGE_SLACK_MM - RANGE_CLEARANCE_MM:
+                    continue
+        keep.append(i)
+    return np.asarray(keep, dtype=int)
 
 
 @dataclass(frozen=True)

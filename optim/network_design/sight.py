@@ -77,6 +77,13 @@ class Shadows:
     clear: np.ndarray
     facets: dict[tuple[int, int], tuple[FloatArray, FloatArray]]
 
+    def most_planes(self, moving: set[int]) -> int:
+        """The most rows :func:`planes` can give: a plane for each pair of a moving station
+        and a target that some box can block from its region, and one keeping each moving
+        station out of each box."""
+        k = sorted(moving)
+        return int((~self.clear[k]).sum()) + len(k) * len(self.plan.boxes)
+
     def plane(
         self, s: FloatArray, t: int, b: int, avoid: FloatArray | None = None
     ) -> tuple[FloatArray, float] | None:

@@ -20,9 +20,11 @@ re-check finds a target outside them above the objective or beyond a floor is so
 with it in (:func:`outside_slots`).  A round that finds none has the whole problem's
 optimum: every row left out holds there.
 
-At most :data:`ROUNDS` rounds a start.  The best start is the lowest objective among those
-whose re-check holds; each round starts from the last, so a start's objective never rises
-from one accepted round to the next.
+A round that stops at Ipopt's iteration limit is carried on by the next from where it
+stopped (a fresh quasi-Newton memory: L-BFGS can creep along an epigraph's kink a few
+millimetres an iteration).  At most :data:`ROUNDS` rounds a start.  The best start is the
+lowest objective among those whose re-check holds; each round starts from the last, so a
+start's objective never rises from one accepted round to the next.
 """
 
 from __future__ import annotations
@@ -468,9 +470,10 @@ def design(
     ``seeds`` are layouts tried before the screened starts (:func:`grown`)."""
     st, consts, bars = prepare(plan)
     pm = placement(plan)
-    k, n_t = len(plan.stations), len(plan.targets)
+    k = len(plan.stations)
     moving = {s for s in range(k) if np.any(pm.M[3 * s : 3 * s + 3])}
-    n_los = len(moving) * (n_t + 1) * len(plan.boxes)
+    clear = shadows(plan, moving)
+    n_los = clear.most_planes(moving)
     left = budget.remaining()
     if left is not None:  # Ipopt's own clock stops a solve the request's limit would cut
         settings = dict(settings) | {
@@ -480,7 +483,6 @@ def design(
     problem = nlp.build(st, pm, consts, bars, n_los, settings, n_slots)
     runs: list[Run] = []
     stopped = False
-    clear = shadows(plan, moving)
     if from_x is not None:
         todo = [from_x]
     else:
@@ -608,7 +610,7 @@ def _start(
             i, rnd, out.solver_status, out.iterations, out.time_s, out.f, why or "cold",
         )  # fmt: skip
         failed = out.status not in (Status.OPTIMAL, Status.ACCEPTABLE, Status.NOT_CONVERGED)
-        if failed or (rnd == 1 and not out.status.solved):
+        if failed:
             run.status, run.message = str(out.status), out.solver_status
             if rnd > 1:
                 run.message += f" in round {rnd} ({why})"
@@ -638,9 +640,13 @@ def _start(
             x = x_new
             why = f"{missed.size} targets outside the active set bind at the optimum"
             continue
-        if not out.status.solved or not gained:
-            break  # a later round that did not converge, or gained nothing: stop here
+        if not gained:
+            break  # a later round that gained nothing: stop here
         x = x_new
+        if not out.status.solved:  # Ipopt's iteration limit, the objective still falling
+            why = "the last round stopped at its iteration limit; carried on warm"
+            switch = {}
+            continue
         if result.violations and plan.floors.external_mm is not None:
             ext = _tightened(plan, result, kept, ext)
             why = "each reading's own-target limit tightened where another target shifted more"

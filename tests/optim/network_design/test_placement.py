@@ -411,6 +411,30 @@ def test_a_solve_begun_past_the_deadline_stops_at_its_first_iteration() -> None:
     assert again.status.solved
 
 
+def test_the_written_out_schur_jacobian_is_casadis_own() -> None:
+    """``model.block_schur``'s Jacobian (station by station, the sums as products) against
+    CasADi's forward AD of the same sum, with some pairs not read and a free datum."""
+    from caldoe.optim.network_design import model
+
+    plan = plan_from(tracker_cell(9, 3))
+    st, consts, _ = prepare(plan)
+    pm = placement(plan)
+    blocks = consts["blocks"]
+    rng = np.random.default_rng(3)
+    mask = (rng.random((9, len(blocks))) > 0.25).astype(float)
+    x = ca.MX.sym("x", pm.M.shape[1])
+    pos = ca.mtimes(ca.DM(pm.M), x) * 1000.0 + ca.DM(pm.c)
+    f1 = model.normals_function(st).map("m", "serial", len(blocks), [0], [3])
+    _, kt, bt, c_sum = f1(pos, ca.DM(plan.points[blocks].T), ca.DM(mask), ca.DM(consts["g"]))
+    plain = ca.Function("plain", [x], [ca.jacobian(ca.vec(c_sum - ca.mtimes(bt, kt.T)), x)])
+    schur = model.block_schur_function(st, pm, plan.points[blocks], consts["g"])
+    written = ca.Function("written", [x], [ca.jacobian(ca.vec(schur(x, ca.DM(mask))), x)])
+    x0 = starts(plan, pm, 1, 0)[0] + rng.normal(0, 0.05, pm.M.shape[1])
+    want, got = np.array(plain(x0)), np.array(written(x0))
+    assert np.abs(want).max() > 0
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max())
+
+
 def test_the_active_sets_answer_is_the_whole_problems_optimum() -> None:
     """Three slots for sixteen targets: the answer's re-check holds, no target left out of
     the slots is above the objective or beyond a floor there, and the NLP with a slot for
