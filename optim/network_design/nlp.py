@@ -350,6 +350,11 @@ def build(
         "ipopt.acceptable_obj_change_tol": 1e-6,
         "ipopt.constr_viol_tol": 1e-7,
         "ipopt.hessian_approximation": settings.get("hessian", "limited-memory"),
+        # SR1, not BFGS: at a worst-target optimum several targets' epigraph rows bind, and
+        # BFGS's positive definite model crept along that kink 2 mm an iteration for
+        # hundreds of iterations.  On 18 tracker cells (3 starts each) SR1 left no start
+        # unconverged (BFGS 3), was better on 5 and worse on 1, in 2/3 of the time
+        "ipopt.limited_memory_update_type": "sr1",
         "ipopt.max_wall_time": float(settings.get("wall_s", 60.0)),
     }
     # the request's deadline, read after every iteration: a solver serves many solves, and
