@@ -57,7 +57,7 @@ log = logging.getLogger("caldoe.network_design")
 ROUNDS = 6
 #: Block targets a worst-target objective's floors and epigraph are written for (the
 #: active set; every target when there are no more).
-ACTIVE_TARGETS = 32
+ACTIVE_TARGETS = 12
 #: A target outside the active set binds when its measure is above the slots' worst by
 #: more than this (relative; Ipopt's tolerance is 1e-6 on tau ~ 1).
 SLOT_RTOL = 1e-6
@@ -495,8 +495,11 @@ def design(
         if budget.expired():
             stopped = True
             break
+        incumbent = min(
+            (r.objective for r in runs if r.objective is not None and _holds(r)), default=None
+        )
         try:
-            runs.append(_start(plan, pm, problem, i, x0, moving, clear))
+            runs.append(_start(plan, pm, problem, i, x0, moving, clear, incumbent))
         except TimeLimitReached:  # mid-start: the starts done so far are the answer
             stopped = True
             break
@@ -504,18 +507,22 @@ def design(
             progress(i + 1, len(todo))
     # a round that ran out of iterations still counts when the re-check holds there: its
     # point is a feasible layout, and the polish below carries the best on
-    ok = [
-        r
-        for r in runs
-        if r.status in ("optimal", "acceptable", "not_converged")
-        and r.objective is not None
-        and r.check is not None
-        and not r.check.violations
-    ]
+    ok = [r for r in runs if _holds(r)]
     best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
     if best is not None and best.status != "optimal" and not budget.expired():
         best = _polished(plan, pm, problem, best)  # Ipopt stopped short of its tolerance
     return Design(plan, pm, problem, runs, best, stopped)
+
+
+def _holds(r: Run) -> bool:
+    """A start's answer that counts: solved (or stopped at the iteration limit) at a
+    layout whose re-check holds."""
+    return (
+        r.status in ("optimal", "acceptable", "not_converged")
+        and r.objective is not None
+        and r.check is not None
+        and not r.check.violations
+    )
 
 
 def _polished(plan: Plan, pm: Placement, problem: nlp.DesignNLP, best: Run) -> Run:
@@ -561,6 +568,7 @@ def _start(
     x0: FloatArray,
     moving: set[int],
     clear: Shadows,
+    incumbent: float | None = None,
 ) -> Run:
     """One start's rounds (the module docstring): solve, re-check, and go on while a round
     has something to change (pairs newly seen, a floor that needs a cut, a sight line held
@@ -578,12 +586,16 @@ def _start(
     last: nlp.Outcome | None = None
     unit: float | None = None
     slots: np.ndarray | None = None
+    done: tuple[FloatArray, np.ndarray, Check] | None = None  # the last round's re-check
     for rnd in range(1, ROUNDS + 1):
         budget.check("network design", "starts")
         positions = pm.positions(x)
         on = visible(plan, positions)
         try:
-            start_check = check(plan, positions, on)
+            if done is not None and np.array_equal(done[0], x) and np.array_equal(done[1], on):
+                start_check = done[2]  # the last round's optimum, read the same way
+            else:
+                start_check = check(plan, positions, on)
         except InvalidInput as exc:
             run.message = f"the start's layout cannot be pre-analysed: {exc.rule}"
             break
@@ -627,6 +639,7 @@ def _start(
                 f"the optimum cannot be pre-analysed: {exc.rule}",
             )
             break
+        done = (x_new, kept, result)
         candidate = Run(
             i, str(out.status), result.objective, pos_new, kept, rnd, iterations, 0.0, "",
             result, out, p, cuts, slots,
@@ -635,6 +648,17 @@ def _start(
         if not result.violations and (before is None or result.objective <= before):  # type: ignore[operator]
             accepted = candidate
         gained = before is None or result.objective < before * (1 - ROUND_GAIN)  # type: ignore[operator]
+        behind = (
+            accepted is not None
+            and incumbent is not None
+            and accepted.objective > incumbent * (1 + BEHIND)  # type: ignore[operator]
+        )
+        if behind:  # later rounds refine a start by a few percent: this one cannot win
+            accepted.message = (  # type: ignore[union-attr]
+                f"stopped after round {rnd}: {accepted.objective / incumbent - 1:.0%} above "  # type: ignore[operator]
+                "an earlier start's answer"
+            )
+            break
         missed = np.empty(0, dtype=int) if slots is None else outside_slots(plan, result, slots)
         if out.status.solved and missed.size:  # the active set left out rows that bind
             x = x_new
@@ -673,6 +697,10 @@ def _start(
 
 #: A start's next round is worth it only after a round that gained this much (relative).
 ROUND_GAIN = 1e-4
+#: A start whose accepted answer is this far (relative) above an earlier start's stops
+#: there: a later round gains a few percent at most (2.5 % the most in the bench, where
+#: the starts that lose end 25 % above the best).
+BEHIND = 0.10
 
 
 def _binding_planes(
