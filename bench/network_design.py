@@ -12,9 +12,14 @@ pre-analysis to judge each layout:
   of the first seconds, for as long as caldoe took.
 
 Printed: each one's time and worst-target semi-axis, and the objective ratios (baseline
-over caldoe: above 1 means caldoe's layout is better).
+over caldoe: above 1 means caldoe's layout is better).  Then how flat the problem is: the
+random layouts' quantiles, and what moving every station a given distance from caldoe's
+layout (random directions, kept in the regions) costs, as the median ratio to the optimum;
+and the best layout a much longer search finds (``--deep`` starts from the best random
+layouts and as many screened ones): how far below the best random layout any is.
 
     .venv/bin/python bench/network_design.py [--targets 200] [--random 1000] [--starts 4]
+        [--deep 16]
 """
 
 from __future__ import annotations
@@ -100,6 +105,7 @@ def main() -> None:
     ap.add_argument("--targets", type=int, default=200)
     ap.add_argument("--random", type=int, default=1000)
     ap.add_argument("--starts", type=int, default=4)
+    ap.add_argument("--deep", type=int, default=16, help="0: no longer search")
     args = ap.parse_args()
     plan = plan_from(request(args.targets))
     pm = placement(plan)
@@ -117,11 +123,14 @@ def main() -> None:
     t0 = time.perf_counter()
     best_random, feasible = np.inf, 0
     first = None
+    values, layouts = [], []
     for i in range(args.random):
         x = pm.lower + rng.random(pm.lower.size) * (pm.upper - pm.lower)
         v = judged(plan, pm.positions(x))
         if v is not None:
             feasible += 1
+            values.append(v)
+            layouts.append(x)
             if v < best_random:
                 best_random, first = v, x
         if i == 49:
@@ -177,6 +186,34 @@ def main() -> None:
             f"{r.time_s:6.2f} s  {'' if r.objective is None else f'{1000 * r.objective:.2f} um'}"
             f"  {r.message[:70]}"
         )
+    q = np.quantile(values, [0.0, 0.1, 0.5]) / ours
+    print(
+        f"how flat: the random layouts' best, 10 % and median are {q[0]:.2f}, {q[1]:.2f} and "
+        f"{q[2]:.2f} times the optimum"
+    )
+    x_best = pm.variables(result.best.positions)  # type: ignore[arg-type]
+    moved = []
+    for radius in (0.25, 0.5, 1.0):  # metres, every station at once
+        ratios = []
+        for _ in range(40):
+            step = rng.normal(size=x_best.size)
+            step *= radius / np.linalg.norm(step) * np.sqrt(len(plan.stations))
+            v = judged(plan, pm.positions(np.clip(x_best + step, pm.lower, pm.upper)))
+            if v is not None:
+                ratios.append(v / ours)
+        moved.append(f"{radius:g} m: {np.median(ratios):.2f} ({len(ratios)} of 40 feasible)")
+    print("  every station moved " + "; ".join(moved))
+    if args.deep:
+        seeds = tuple(layouts[i] for i in np.argsort(values)[: args.deep])
+        t0 = time.perf_counter()
+        deep = design(plan, {"starts": args.deep, "seed": 5}, seeds=seeds)
+        if deep.best is not None:
+            print(
+                f"  a longer search ({args.deep} starts from the best random layouts and "
+                f"{args.deep} screened, {time.perf_counter() - t0:.0f} s): "
+                f"{1000 * deep.best.objective:.2f} um, "  # type: ignore[operator]
+                f"the best random layout {best_random / deep.best.objective:.2f} times it"  # type: ignore[operator]
+            )
 
 
 if __name__ == "__main__":
