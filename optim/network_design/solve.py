@@ -511,7 +511,42 @@ def design(
     best = min(ok, key=lambda r: r.objective) if ok else None  # type: ignore[arg-type,return-value]
     if best is not None and best.status != "optimal" and not budget.expired():
         best = _polished(plan, pm, problem, best)  # Ipopt stopped short of its tolerance
-    return Design(plan, pm, problem, runs, best, stopped)
+    return _settled(Design(plan, pm, problem, runs, best, stopped), settings)
+
+
+def _settled(d: Design, settings: dict[str, Any]) -> Design:
+    """``d``, or when targets outside its best answer's active set still bind there (more
+    targets bind together than there are slots), that answer solved again with twice the
+    slots (every target at most), the better of the two kept.  An answer still unsettled
+    (the time limit) says so."""
+    best = d.best
+    if best is None or best.slots is None or best.check is None:
+        return d
+    missed = outside_slots(d.plan, best.check, best.slots)
+    if not missed.size:
+        return d
+    wider = min(2 * d.nlp.n_slots, len(d.nlp.consts["blocks"]))
+    if not budget.expired():
+        again = design(
+            d.plan,
+            dict(settings) | {"active_targets": wider},
+            from_x=d.placement.variables(best.positions),  # type: ignore[arg-type]
+        )
+        for r in again.runs:
+            r.message = r.message or (
+                f"start {best.start}'s answer again with {wider} active targets "
+                f"({missed.size} outside its {d.nlp.n_slots} bound there)"
+            )
+        d = better(d, again)
+        best = d.best
+    if best is not None and best.slots is not None and best.check is not None:
+        left = outside_slots(d.plan, best.check, best.slots)
+        if left.size:
+            best.message = (
+                f"{left.size} targets outside the active set still bind at this answer: "
+                "it is checked, but may not be the whole problem's optimum"
+            )
+    return d
 
 
 def _holds(r: Run) -> bool:

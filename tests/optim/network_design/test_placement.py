@@ -458,6 +458,23 @@ def test_the_active_sets_answer_is_the_whole_problems_optimum() -> None:
     assert set(best.slots.tolist()) <= named
 
 
+def test_an_answer_with_more_binding_targets_than_slots_is_solved_again_with_more() -> None:
+    """One slot, and two targets bind together at a start's answer (a 20-target cell):
+    that answer is solved again with two slots, the run says so, and the answer kept has
+    nothing binding outside its slots, its rows named by the NLP it was solved with."""
+    from caldoe.optim.network_design.solve import design, outside_slots
+
+    plan = plan_from(tracker_cell(20, 3, seed=2, starts=2))
+    d = design(plan, {"starts": 2, "active_targets": 1})
+    best = d.best
+    assert best is not None and best.check is not None and best.slots is not None
+    assert any("again with 2 active targets" in r.message for r in d.runs)
+    assert outside_slots(plan, best.check, best.slots).size == 0
+    assert not best.check.violations and "still bind" not in best.message
+    assert d.nlp.n_slots == len(best.slots) == 2
+    assert len(d.nlp.labels(best.slots)) == d.nlp.solver.size1_out("g")
+
+
 def test_a_station_more_starts_from_what_fewer_reach() -> None:
     """The page's example lab: two cold starts alone put four trackers at 10.7 um, worse
     than three at 9.8 um.  Each K's design also starts from the K - 1 optimum with the new
