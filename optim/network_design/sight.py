@@ -125,19 +125,20 @@ def planes(
     known: Shadows | None = None,
 ) -> list[Plane]:
     """A separating plane, ``margin_mm`` inside, for every pair read by a moving station
-    and every box; a box the whole region stays clear of needs none (``known``: the plan's
-    :class:`Shadows`, whose clear pairs are skipped without a look).  ``switch`` names
-    planes (station, target, box -> normal) that held a station at an edge of the shadow:
-    another facet through that edge is taken instead where the station stands on one."""
+    and every box; a box the whole region stays clear of needs none (the plan's
+    :class:`Shadows`, ``known`` or computed here, whose clear pairs are skipped without a
+    look).  ``switch`` names planes (station, target, box -> normal) that held a station at
+    an edge of the shadow: another facet through that edge is taken instead where the
+    station stands on one."""
     out = []
     pts = plan.points
     switch = switch or {}
-    known = known or Shadows(plan, np.zeros((0, 0, 0), dtype=bool), {})
+    known = known or shadows(plan, moving)
     for k in sorted(moving):
         region = plan.stations[k].region
         for t in np.flatnonzero(on[k]):
             for b, box in enumerate(plan.boxes):
-                if known.clear.size and known.clear[k, t, b]:
+                if known.clear[k, t, b]:
                     continue
                 if _inside(pts[t], box):
                     continue  # the target's own box (an SMR on the robot) does not block it
@@ -147,9 +148,7 @@ def planes(
                 found = found or known.plane(positions[k], int(t), b)
                 if found is None:
                     continue  # not visible: visible() would not have set on[k, t]
-                n, c = found
-                if region is not None and _region_clear(region, n, c - margin_mm):
-                    continue
+                n, c = found  # a region beyond this facet is among known.clear's pairs
                 out.append(Plane(k, int(t), b, n, c - margin_mm))
         for b, box in enumerate(plan.boxes):  # and the station itself stays out of every box
             face = outside_face(positions[k], box)
