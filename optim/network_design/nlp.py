@@ -235,12 +235,11 @@ def build(
         s_mat += model.block_schur_function(st, pm, pts[blocks], consts["g"])(x, mask_b)
         # the slots' own D^-1 and K (every block target's, or the slots' targets' again)
         normals = model.normals_function(st).map("m", MAP_MODE, ns, [0], [3])
-        slot_pts, slot_mask_v = ca.MX(ca.DM(pts[blocks].T)), mask_b
         if every:
-            d_inv, kt, _, _ = normals(pos, slot_pts, mask_b, ca.DM(consts["g"]))
+            slot_pts, slot_mask_v, slot_g_v = ca.DM(pts[blocks].T), mask_b, ca.DM(consts["g"])
         else:
-            slot_pts, slot_mask_v = slot_p, slot_mask
-            d_inv, kt, _, _ = normals(pos, slot_p, slot_mask, slot_g)
+            slot_pts, slot_mask_v, slot_g_v = slot_p, slot_mask, slot_g
+        d_inv, kt, _, _ = normals(pos, slot_pts, slot_mask_v, slot_g_v)
     if ts:
         f1s = model.small_normals_function(st).map("m", MAP_MODE, ts, [0], [0])
         s_mat += f1s(pos, ca.DM(pts[small].T), mask_s, ca.DM(consts["select"]))
