@@ -203,13 +203,19 @@ def criticality(plan: Plan, c: Check) -> FloatArray:
     of the worst-target measure and its readings' largest use of a floor (1: binding)."""
     per = np.nan_to_num(c.per_target, nan=0.0)
     worst = max(float(per.max(initial=0.0)), 1e-300)
-    out = per / worst
+    return np.maximum(per / worst, _floor_use(c))
+
+
+def _floor_use(c: Check) -> FloatArray:
+    """Each target's largest use of a floor by its readings (:attr:`Check.closeness`)."""
     net = c.solution.net
     ti = net.target_index()
-    for i, o in enumerate(net.observations):
-        t = ti[o.target]
-        out[t] = max(out[t], float(c.closeness[i]))
-    return out
+    use = np.zeros(len(net.targets))
+    if net.observations:
+        np.maximum.at(
+            use, [ti[o.target] for o in net.observations], c.closeness[: len(net.observations)]
+        )
+    return use
 
 
 def outside_slots(plan: Plan, c: Check, slots: np.ndarray) -> np.ndarray:
@@ -220,12 +226,7 @@ def outside_slots(plan: Plan, c: Check, slots: np.ndarray) -> np.ndarray:
     inside[slots] = True
     per = np.nan_to_num(c.per_target, nan=0.0)
     above = per > float(per[slots].max(initial=0.0)) * (1 + SLOT_RTOL)
-    net = c.solution.net
-    ti = net.target_index()
-    beyond = np.zeros(len(plan.targets), dtype=bool)
-    for i, o in enumerate(net.observations):
-        if c.closeness[i] > 1 + CHECK_RTOL:
-            beyond[ti[o.target]] = True
+    beyond = _floor_use(c) > 1 + CHECK_RTOL
     lay = c.solution.layout
     return np.flatnonzero((above | beyond) & ~inside & (lay.block >= 0))
 
