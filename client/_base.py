@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any, TypeVar
 
 import httpx
 from pydantic import BaseModel
 
 from caldoe.client.errors import TransportError, error_for
+from caldoe.schemas import RESPONSE_MODELS
+from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -27,11 +31,100 @@ def as_dict(request: BaseModel | Mapping[str, Any]) -> dict[str, Any]:
     return dict(request)
 
 
-def study_path(request: dict[str, Any], action: str) -> str:
+def study_name(request: Mapping[str, Any]) -> str:
     study = request.get("study")
     if not isinstance(study, str):
         raise ValueError("the request needs a 'study' name")
-    return f"/v1/studies/{study}/{action}"
+    return study
+
+
+def require_study(request: Mapping[str, Any], study: str, call: str) -> None:
+    if study_name(request) != study:
+        raise ValueError(f"{call} takes a {study} request, not a {request['study']!r} one")
+
+
+def study_path(request: Mapping[str, Any], action: str) -> str:
+    return f"/v1/studies/{study_name(request)}/{action}"
+
+
+#: The set-up studies' answers by action; the analysis studies (``RESPONSE_MODELS``) answer
+#: their analyze (and the network's adjust) route with their own model.
+SETUP_ANSWERS: dict[str, type[BaseModel]] = {
+    "analyze": AnalyzeResponse,
+    "optimize": OptimizeResponse,
+    "sweep": SweepResponse,
+}
+
+
+def answer_model(study: str, action: str) -> type[BaseModel]:
+    """The response model the OpenAPI document declares for ``POST
+    /v1/studies/{study}/{action}``: the study's own (``RESPONSE_MODELS``) for an analysis
+    study's analyze or adjust, else the set-up studies' model of that action."""
+    own = RESPONSE_MODELS.get(study)
+    if own is not None:
+        if action not in ("analyze", "adjust"):
+            raise ValueError(
+                f"{study} only analyzes (analyze{', adjust' if study == 'network' else ''}); "
+                f"there is no {action!r} route for it"
+            )
+        return own
+    if action not in SETUP_ANSWERS:
+        raise ValueError(f"unknown action {action!r}; use {sorted(SETUP_ANSWERS)}")
+    return SETUP_ANSWERS[action]
+
+
+def read_answer(response: httpx.Response, study: str, action: str) -> BaseModel:
+    """A study route's 200 answer, parsed as the model its route declares."""
+    return answer_model(study, action).model_validate_json(response.content)
+
+
+def adjust_body(request: BaseModel | Mapping[str, Any], csv: str | bytes | None) -> dict[str, Any]:
+    """A network request for the adjust route, with the readings of a CSV file (its text,
+    sent unchanged as ``observations_csv``) when one is given."""
+    body = as_dict(request)
+    require_study(body, "network", "adjust")
+    if csv is not None:
+        body["observations_csv"] = csv.decode("utf-8-sig") if isinstance(csv, bytes) else csv
+        body.pop("observations", None)
+    return body
+
+
+FIGURE_FORMATS = ("svg", "png", "json")
+
+
+class Figure:
+    """A figure as the server drew it: its bytes and their media type (``image/svg+xml``,
+    ``image/png``, or ``application/json`` for a plan's geometry).  ``save(path)`` writes
+    the bytes unchanged."""
+
+    def __init__(self, content: bytes, media_type: str, kind: str) -> None:
+        self.content = content
+        self.media_type = media_type
+        self.kind = kind
+
+    @property
+    def format(self) -> str:
+        return {"image/svg+xml": "svg", "image/png": "png"}.get(self.media_type, "json")
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_bytes(self.content)
+
+    def __repr__(self) -> str:
+        return f"Figure(kind={self.kind!r}, {self.media_type}, {len(self.content)} bytes)"
+
+
+def figure_params(kind: str, fmt: str, action: str | None) -> dict[str, str]:
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"format must be one of {FIGURE_FORMATS}, got {fmt!r}")
+    params = {"kind": kind, "format": fmt}
+    if action is not None:
+        params["action"] = action
+    return params
+
+
+def read_figure(response: httpx.Response, kind: str) -> Figure:
+    media = response.headers.get("content-type", "application/octet-stream").split(";")[0]
+    return Figure(response.content, media, kind)
 
 
 def batch_body(requests: Iterable[BaseModel | Mapping[str, Any]]) -> dict[str, Any]:

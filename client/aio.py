@@ -14,7 +14,10 @@ from caldoe.client import _base
 from caldoe.client.progress import ProgressBar
 from caldoe.schemas.catalogue import StudiesPublic
 from caldoe.schemas.jobs import JobPublic, JobsPublic, ResultLine
-from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.network import NetworkResponse
+from caldoe.schemas.network_design import NetworkDesignResponse
+from caldoe.schemas.responses import OptimizeResponse
+from caldoe.schemas.sweep import SweepResponse
 
 
 class AsyncClient:
@@ -72,15 +75,71 @@ class AsyncClient:
     async def studies(self) -> StudiesPublic:
         return StudiesPublic.model_validate_json((await self._send("GET", "/v1/studies")).content)
 
-    async def analyze(self, request: BaseModel | Mapping[str, Any]) -> AnalyzeResponse:
-        body = _base.as_dict(request)
-        r = await self._send("POST", _base.study_path(body, "analyze"), json=body)
-        return AnalyzeResponse.model_validate_json(r.content)
+    async def analyze(self, request: BaseModel | Mapping[str, Any]) -> Any:
+        """Analyze a request: the answer is the study's own response model, the one its
+        route declares (``AnalyzeResponse`` for the set-up studies, ``NetworkResponse``,
+        ``IdentificationResponse``, ... for the others)."""
+        return await self._study("analyze", _base.as_dict(request))
 
     async def optimize(self, request: BaseModel | Mapping[str, Any]) -> OptimizeResponse:
+        """Optimize a set-up study's request (the analysis studies have no optimize)."""
+        return await self._study("optimize", _base.as_dict(request))  # type: ignore[no-any-return]
+
+    async def sweep(self, request: BaseModel | Mapping[str, Any]) -> SweepResponse:
+        """Sweep one set-up variable (the request's ``sweep``)."""
+        return await self._study("sweep", _base.as_dict(request))  # type: ignore[no-any-return]
+
+    async def adjust(
+        self, request: BaseModel | Mapping[str, Any], *, csv: str | bytes | None = None
+    ) -> NetworkResponse:
+        """Adjust a network's measured readings (``POST /v1/studies/network/adjust``).
+
+        ``csv`` is a readings file's text or bytes (see ``examples/network_adjust.csv``),
+        sent unchanged as the request's ``observations_csv``."""
+        return await self._study("adjust", _base.adjust_body(request, csv))  # type: ignore[no-any-return]
+
+    async def design_network(self, request: BaseModel | Mapping[str, Any]) -> NetworkDesignResponse:
+        """Design a network: where the stations stand (the network_design study)."""
         body = _base.as_dict(request)
-        r = await self._send("POST", _base.study_path(body, "optimize"), json=body)
-        return OptimizeResponse.model_validate_json(r.content)
+        _base.require_study(body, "network_design", "design_network")
+        return await self._study("analyze", body)  # type: ignore[no-any-return]
+
+    async def figure(
+        self,
+        request: BaseModel | Mapping[str, Any],
+        *,
+        kind: str = "plan",
+        format: str = "svg",  # noqa: A002 - the route's query name
+        action: str | None = None,
+    ) -> _base.Figure:
+        """A figure of a request, run and drawn by the server (``POST .../figure``)."""
+        body = _base.as_dict(request)
+        r = await self._send(
+            "POST",
+            _base.study_path(body, "figure"),
+            json=body,
+            params=_base.figure_params(kind, format, action),
+        )
+        return _base.read_figure(r, kind)
+
+    async def figure_of(
+        self,
+        answer: BaseModel | Mapping[str, Any],
+        *,
+        kind: str = "plan",
+        format: str = "svg",  # noqa: A002 - the route's query name
+    ) -> _base.Figure:
+        """A figure of a saved answer (``POST /v1/figures/{kind}``), as ``caldoe plot``
+        draws it."""
+        body = answer.model_dump(mode="json") if isinstance(answer, BaseModel) else dict(answer)
+        r = await self._send(
+            "POST", f"/v1/figures/{kind}", json=body, params=_base.figure_params(kind, format, None)
+        )
+        return _base.read_figure(r, kind)
+
+    async def _study(self, action: str, body: dict[str, Any]) -> Any:
+        r = await self._send("POST", _base.study_path(body, action), json=body)
+        return _base.read_answer(r, _base.study_name(body), action)
 
     async def submit(
         self,

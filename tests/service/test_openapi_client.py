@@ -170,3 +170,37 @@ def test_a_generated_client_reads_the_documented_errors(generated) -> None:  # t
     denied = _op("list_jobs").sync_detailed(client=stranger)
     assert denied.status_code == 401 and isinstance(denied.parsed, models.ErrorBody)
     assert denied.parsed.detail
+
+
+def _model_name(study: str) -> str:
+    return "".join(w.capitalize() for w in study.split("_")) + "Request"
+
+
+def test_a_generated_client_parses_every_example_answer(generated) -> None:  # type: ignore[no-untyped-def]
+    """Every example request of an analysis study (and the set-up studies' analyze) sent
+    through the generated client: each answer parses as the model its route declares."""
+    api, http = generated
+    c = _client(api, http)
+    models = importlib.import_module("caldoe_api.models")
+    from caldoe.schemas import RESPONSE_MODELS
+
+    examples_dir = Path(__file__).resolve().parents[2] / "examples"
+    seen = set()
+    for path in sorted(examples_dir.glob("*.json")):
+        body = json.loads(path.read_text())
+        study = body.get("study")
+        if study is None:
+            continue
+        if path.name == "network_adjust.json":
+            body["observations_csv"] = (examples_dir / "network_adjust.csv").read_text()
+            op = "adjust_network"
+        else:
+            op = f"analyze_{study}"
+        request = getattr(models, _model_name(study)).from_dict(body)
+        answer = _op(op).sync_detailed(client=c, body=request)
+        assert answer.status_code == 200, (path.name, answer.content[:300])
+        want = RESPONSE_MODELS[study].__name__ if study in RESPONSE_MODELS else "AnalyzeResponse"
+        assert type(answer.parsed).__name__ == want, path.name
+        assert answer.parsed.study == study
+        seen.add(study)
+    assert set(RESPONSE_MODELS) <= seen
