@@ -449,3 +449,6 @@ class NetworkResponse(_Out):
     hidden: list[HiddenOut] = Field(
         default_factory=list, description="Station-target pairs that cannot be measured."
     )
+    obstacles: list[ObstacleBox] = Field(
+        default_factory=list, description="The request's obstacles (to draw), mm."
+    )

@@ -139,11 +139,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     pl = sub.add_parser(
         "plot",
-        help="draw a request's or a saved answer's figure (plan, budget, ellipses, sweep, path)",
+        help="draw a request's or a saved answer's figure (plan, budget, ellipses, sweep, "
+        "path, reliability)",
     )
     pl.add_argument("file", help="request or answer JSON file, or - for standard input")
     pl.add_argument(
-        "--kind", choices=("plan", "budget", "ellipses", "sweep", "path"), default="plan"
+        "--kind",
+        choices=("plan", "budget", "ellipses", "sweep", "path", "reliability"),
+        default="plan",
+        help="reliability: a network's r and MDB per reading (default: plan)",
     )
     pl.add_argument("--out", required=True, help="the figure's file: .svg or .png")
     pl.add_argument(

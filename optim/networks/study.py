@@ -313,6 +313,10 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     coverage = float(request.get("coverage", 0.95))
     out = answer(sol, rel, levels, mode, rejected, kept, comps, coverage)
     out["hidden"] = hidden
+    out["obstacles"] = [
+        {"name": b["name"], "min": list(b["min"]), "max": list(b["max"])}
+        for b in request.get("obstacles") or []
+    ]
     read = {(o.station, o.target) for o in net.observations}
     out["warnings"] += [
         f"{h['station']} reads {h['target']}, yet {h['reason']}"

@@ -8,6 +8,8 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from caldoe.schemas.network import NetworkResponse
+from caldoe.schemas.network_design import NetworkDesignResponse
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
 from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from caldoe.schemas.sweep import SweepResponse
@@ -22,6 +24,7 @@ DEFAULT_ACTION = {
     "ellipses": "analyze",
     "sweep": "sweep",
     "path": "analyze",
+    "reliability": "analyze",
 }
 
 
@@ -80,6 +83,10 @@ def saved_answer(data: Any) -> BaseModel | None:
         model = MisalignmentResponse
     elif "zonotope_ellipsoid" in data and "position" in data:
         model = PositioningAccuracyResponse
+    elif data.get("study") == "network_design" and "sight_lines_clear" in data:
+        model = NetworkDesignResponse
+    elif data.get("study") == "network" and "global_test" in data and "unknowns" in data:
+        model = NetworkResponse
     else:
         return None
     try:

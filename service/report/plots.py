@@ -37,14 +37,20 @@ from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyRespo
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service.report import display
 
-KINDS = ("plan", "budget", "ellipses", "sweep", "path")
+KINDS = ("plan", "budget", "ellipses", "sweep", "path", "reliability")
 FORMATS = ("svg", "png")
 
 
 def figure(answer: Any, kind: str) -> Figure:
     """The figure ``kind`` of an answer; ``ValueError`` naming what the answer lacks."""
+    from caldoe.service.report import network_plots  # it places labels with this module's
+
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {list(KINDS)}")
+    if network_plots.is_network(answer):
+        return network_plots.figure(answer, kind)
+    if kind == "reliability":
+        raise ValueError("a reliability figure needs a network or network_design answer")
     if kind == "sweep":
         if not isinstance(answer, SweepResponse):
             raise ValueError("a sweep figure needs a sweep answer (a request with 'sweep')")

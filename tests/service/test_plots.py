@@ -90,7 +90,11 @@ CASES = {
         "link_parameters.json",
         "joint_angle.json",
         "link_compliance.json",
+        "network_tracker.json",
+        "network_theodolites.json",
+        "network_design_cell.json",
     ],
+    "reliability": ["network_tracker.json", "network_theodolites.json"],
     "budget": ["precalibration.json", "joint_stiffness.json"],
     "ellipses": ["point.json", "positioning_accuracy.json"],
     "sweep": ["precalibration.json"],
@@ -145,3 +149,25 @@ def test_angles_errors_are_shown_in_arcseconds_with_degrees_beside() -> None:
     text = tables.misalignment_table(r)
     assert f"{r.rotation_error_deg * 3600:.4g} ({r.rotation_error_deg:.4g}) arcsec (deg)" in text
     assert "|w| arcsec (deg)" in text
+
+
+def test_a_network_plan_shows_obstacles_ticks_a_scale_bar_and_the_ellipse_factor() -> None:
+    body = _example("network_design_cell.json")
+    answer = figures.answer_for(body, "plan")
+    fig = plots.figure(answer, "plan")
+    above, side = fig.axes[:2]
+    assert len(above.patches) >= len(answer.obstacles) + len(answer.network.targets)
+    assert any(t.get_text().endswith(" m") or t.get_text().endswith(" mm") for t in above.texts)
+    assert above.get_xticks().size > 2 and side.get_yticks().size > 2
+    assert "enlarged x" in fig._suptitle.get_text()
+    names = {t.get_text() for t in above.texts}
+    assert {o.name for o in answer.obstacles} <= names
+    assert {s.name for s in answer.stations} <= names
+
+
+def test_a_network_answer_saved_and_posted_draws_both_kinds() -> None:
+    answer = figures.answer_for(_example("network_tracker.json"), "plan")
+    saved = figures.saved_answer(answer.model_dump(mode="json"))
+    assert type(saved) is type(answer)
+    for kind in ("plan", "reliability"):
+        assert figures.draw(saved, kind, "svg").lstrip().startswith(b"<")

@@ -19,9 +19,10 @@ router = APIRouter(prefix="/v1/figures", tags=["figures"])
     "/{kind}",
     summary="A figure of a saved answer",
     description="The body is an answer as a study route gave it (analyze, optimize or "
-    "sweep). kind plan, budget, ellipses, sweep or path; format svg or png, or json for "
-    "the plan: its points, segments and circles in mm (R_f seen from above), one layer "
-    "for an analysis and two (initial, optimal) for an optimize answer.",
+    "sweep). kind plan, budget, ellipses, sweep, path or reliability (a network's); "
+    "format svg or png, or json for the plan: its points, segments and circles in mm "
+    "(R_f seen from above), one layer for an analysis and two (initial, optimal) for an "
+    "optimize answer.",
     responses={
         200: {
             "content": {"image/svg+xml": {}, "image/png": {}, "application/json": {}},
@@ -34,7 +35,7 @@ router = APIRouter(prefix="/v1/figures", tags=["figures"])
 async def figure_of_answer(
     http: Request,
     owner: OwnerDep,
-    kind: Literal["plan", "budget", "ellipses", "sweep", "path"],
+    kind: Literal["plan", "budget", "ellipses", "sweep", "path", "reliability"],
     answer: dict[str, Any] = Body(  # noqa: B008 - FastAPI's way to declare a body
         description="An answer of a study route, as it came."
     ),

@@ -147,7 +147,8 @@ def make_router() -> APIRouter:
             methods=["POST"],
             summary=f"A figure of a {name} request",
             description="The lab plan, the uncertainty budget, the confidence ellipses, a "
-            "sweep's curves or a path's errors, as SVG (or PNG): the request runs ``action`` "
+            "sweep's curves, a path's errors, or a network's plan and side views and its "
+            "readings' reliability (r and MDB), as SVG (or PNG): the request runs ``action`` "
             "(analyze, or sweep for kind=sweep) and the answer is drawn.",
             responses={
                 200: {
@@ -224,7 +225,19 @@ def make_router() -> APIRouter:
                 return answer
             return await run_figure(http, answer.body, kind, format, saved=True)
 
-        analyze.__annotations__["request"] = figure.__annotations__["request"] = model
+        async def network_figure(  # type: ignore[valid-type]
+            request: model,
+            http: Request,
+            kind: Literal["plan", "reliability"] = "plan",
+            format: Literal["svg", "png"] = "svg",  # noqa: A002 - the query's name
+        ) -> Response:
+            answer = await run_heavy(http, "analyze", request)
+            if answer.status_code != 200:
+                return answer
+            return await run_figure(http, answer.body, kind, format, saved=True)
+
+        for fn in (analyze, figure, network_figure):
+            fn.__annotations__["request"] = model
         register(
             study.name,
             "analyze",
@@ -235,6 +248,8 @@ def make_router() -> APIRouter:
         )
         if study.name in ("positioning_accuracy", "misalignment"):  # seed 002's, seed 003's
             register_figure(study.name, figure)
+        if study.name in ("network", "network_design"):  # plan and side views, reliability
+            register_figure(study.name, network_figure)
         if study.name == "network":  # measured data: the analyze route with mode adjustment
             add_adjust(study, model)
 
