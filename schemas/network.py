@@ -291,8 +291,12 @@ class TargetOut(_Out):
     sigma_position_mm: float = Field(description="sqrt of the covariance's trace, mm.")
     covariance_mm2: list[list[float]]
     ellipsoid: EllipsoidOut
-    external_mm: float = Field(
-        description="Largest shift of the target under any observation's undetected MDB, mm."
+    external_mm: float | None = Field(
+        description="Largest shift of the target under any observation's undetected MDB, "
+        "mm; null (unbounded) when the target rests on a reading with no check."
+    )
+    unchecked_readings: int = Field(
+        0, description="Readings with no check (controlled false) the target rests on."
     )
     worst_case_mm: list[float] = Field(
         description="Worst case of X, Y, Z, mm: each reading's error bound (its resolution's "
@@ -328,9 +332,21 @@ class _Reliability(_Out):
         description="Estimated gross error v / r (positive: the reading too large)."
     )
     flagged: bool = Field(description="|w| above the critical value k.")
-    mdb: float | None = Field(description="Minimal detectable bias (none: uncontrolled).")
-    lambda_bar: float | None = Field(description="Normalized external reliability.")
-    external_mm: float = Field(description="Largest target shift under this MDB, mm.")
+    controlled: bool = Field(
+        True,
+        description="False for a reading with no check: r below 0.001999 (GNU Gama's "
+        "Charamza f = 100 (1 - sqrt(1 - r)) under 0.1 %). Its error moves the estimate "
+        "unseen, so its MDB, lambda_bar and external reliability are unbounded: null.",
+    )
+    mdb: float | None = Field(
+        description="Minimal detectable bias; null for a reading with no check (unbounded)."
+    )
+    lambda_bar: float | None = Field(
+        description="Normalized external reliability; null with no check (unbounded)."
+    )
+    external_mm: float | None = Field(
+        description="Largest target shift under this MDB, mm; null with no check (unbounded)."
+    )
     external_target: str | None
 
 

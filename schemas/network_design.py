@@ -202,7 +202,10 @@ class FloorsOut(_Out):
     worst_mdb_arcsec: float | None
     worst_mdb_mm: float | None
     worst_external_mm: float | None
-    uncontrolled: int = Field(description="Readings with r = 0.")
+    uncontrolled: int = Field(
+        description="Readings with no check (r < 0.001999, GNU Gama's f < 0.1 %): their "
+        "MDB is unbounded. A floor on r (r_min) already excludes them from a design."
+    )
     holds: bool = Field(description="Every floor holds, recomputed by the network study.")
     violations: list[str]
 

@@ -44,7 +44,7 @@ from caldoe.optim.network_design.solve import (
     network_at,
 )
 from caldoe.optim.networks import study as network_study
-from caldoe.optim.networks.reliability import SignificanceLevels
+from caldoe.optim.networks.reliability import NO_CHECK_R, SignificanceLevels
 from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.visibility import segments_through_box, sight_of
 
@@ -282,7 +282,7 @@ def _floors_summary(best: Run) -> dict[str, Any]:
         else None,
         "worst_mdb_mm": float(mdb[~angle & finite].max()) if np.any(~angle & finite) else None,
         "worst_external_mm": float(rel.shift_mm[:n].max()) if n else None,
-        "uncontrolled": int(np.sum(~finite)),
+        "uncontrolled": int(np.sum(rel.redundancy[:n] < NO_CHECK_R)),
         "holds": not c.violations,
         "violations": c.violations,
     }

@@ -32,8 +32,21 @@ from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.networks.adjustment import Solution
 
-#: Below this redundancy number an observation is uncontrolled: no test can see its error.
+#: Below this redundancy number an observation is uncontrolled numerically: its MDB and
+#: w-test are not formed at all.
 UNCONTROLLED = 1e-9
+
+#: Below this redundancy number a reading has "no check", as GNU Gama reads it: Charamza's
+#: f = 100 (1 - sqrt(1 - r)) under 0.1 (%), i.e. r < 1 - 0.999^2 = 0.001999.  Its error
+#: moves the estimate almost unseen: its MDB (above 92 sigma at alpha_0 = 0.1 %, beta =
+#: 80 %) and its external reliability are reported unbounded, never as a number.
+NO_CHECK_R = 1.0 - (1.0 - 0.001) ** 2
+
+
+def charamza_f(r: FloatArray) -> FloatArray:
+    """GNU Gama's control of a reading, ``f = 100 (1 - sqrt(1 - r))`` in %: under 0.1
+    uncontrolled, under 5 weakly controlled."""
+    return 100.0 * (1.0 - np.sqrt(1.0 - np.clip(r, 0.0, 1.0)))
 
 
 @dataclass(frozen=True)

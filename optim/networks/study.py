@@ -33,6 +33,7 @@ from caldoe.optim.networks.model import (
 )
 from caldoe.optim.networks.observations_csv import read_observations
 from caldoe.optim.networks.reliability import (
+    NO_CHECK_R,
     Reliability,
     SignificanceLevels,
     global_test,
@@ -477,7 +478,8 @@ def answer(
             "lambda0": levels.lambda0,
         },
         "iterations": sol.iterations,
-        "warnings": [] if sol.converged else ["the adjustment did not converge"],
+        "warnings": ([] if sol.converged else ["the adjustment did not converge"])
+        + unchecked_warning(unchecked_readings(sol, rel)),
     }
 
 
@@ -497,7 +499,39 @@ def _message(sol: Solution, mode: str, rejected: list[Rejected], test: Any) -> s
     return head
 
 
+def unchecked_readings(sol: Solution, rel: Reliability) -> dict[str, int]:
+    """How many readings with no check (r < ``NO_CHECK_R``) each target's position rests
+    on: its polar readings, the scale bars at it and its own control coordinates."""
+    net, r = sol.net, rel.redundancy
+    count: dict[str, int] = {}
+    touched = [[o.target] for o in net.observations]
+    touched += [[b.target_a, b.target_b] for b in net.scale_bars]
+    for t in net.control_targets():
+        touched += [[net.targets[t].name]] * 3
+    for i, names in enumerate(touched):
+        if r[i] < NO_CHECK_R:
+            for name in names:
+                count[name] = count.get(name, 0) + 1
+    return count
+
+
+def unchecked_warning(unchecked: Mapping[str, int]) -> list[str]:
+    """The answer's warning naming the targets whose position rests on unchecked readings."""
+    if not unchecked:
+        return []
+    names = sorted(unchecked)
+    shown = ", ".join(f"{t} ({unchecked[t]})" for t in names[:8])
+    more = f" and {len(names) - 8} more" if len(names) > 8 else ""
+    return [
+        f"{len(names)} target(s) rest on readings with no check (r < {NO_CHECK_R:.4f}; "
+        f"readings in brackets): {shown}{more}. An error in such a reading moves the target "
+        "unseen: its MDB and external reliability are unbounded (null). Read the target "
+        "from one more station, or add a scale bar or control to it."
+    ]
+
+
 def _targets(sol: Solution, rel: Reliability, coverage: float) -> list[dict[str, Any]]:
+    unchecked = unchecked_readings(sol, rel)
     lay = sol.layout
     cov_blocks = sol.factored.target_covariances()
     worst = worst_cases(sol, bounds(sol.net, sol.rows, sol.std))
@@ -527,7 +561,8 @@ def _targets(sol: Solution, rel: Reliability, coverage: float) -> list[dict[str,
                     "axes": ell.axes.tolist(),
                     "probability": coverage,
                 },
-                "external_mm": float(rel.target_shift_mm[t]),
+                "external_mm": None if tgt.name in unchecked else float(rel.target_shift_mm[t]),
+                "unchecked_readings": unchecked.get(tgt.name, 0),
                 "worst_case_mm": worst[t].tolist(),
             }
         )
@@ -562,6 +597,7 @@ def _row(
         computed %= 2 * math.pi
     w = None if rel.w is None else float(rel.w[i])
     who = int(rel.shift_target[i])
+    checked = bool(rel.redundancy[i] >= NO_CHECK_R)
     return {
         "kind": kind,
         "unit": "deg" if angle else "mm",
@@ -574,10 +610,13 @@ def _row(
         "p_value": None if rel.p_value is None else float(rel.p_value[i]),
         "gross_error": None if rel.gross_error is None else _api(kind, float(rel.gross_error[i])),
         "flagged": w is not None and abs(w) > levels.k,
-        "mdb": None if not math.isfinite(rel.mdb[i]) else _api(kind, float(rel.mdb[i])),
-        "lambda_bar": None if not math.isfinite(rel.lambda_bar[i]) else float(rel.lambda_bar[i]),
-        "external_mm": float(rel.shift_mm[i]),
-        "external_target": sol.net.targets[who].name if who >= 0 else None,
+        "controlled": checked,
+        "mdb": _api(kind, float(rel.mdb[i])) if checked and math.isfinite(rel.mdb[i]) else None,
+        "lambda_bar": float(rel.lambda_bar[i])
+        if checked and math.isfinite(rel.lambda_bar[i])
+        else None,
+        "external_mm": float(rel.shift_mm[i]) if checked else None,
+        "external_target": sol.net.targets[who].name if checked and who >= 0 else None,
     }
 
 

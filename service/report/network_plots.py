@@ -22,15 +22,13 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, Rectangle
 from scipy.stats import chi2
 
+from caldoe.optim.networks.reliability import NO_CHECK_R
 from caldoe.schemas.network import NetworkResponse
 from caldoe.schemas.network_design import NetworkDesignResponse
 from caldoe.service.report.plots import Label, _place_labels
 
 KINDS = ("plan", "reliability")
 
-#: Below this redundancy number a reading has no check: an error in it moves the
-#: estimate unseen (its MDB and external reliability are unbounded).
-NO_CHECK_R = 1e-3
 
 #: The views of the plan: (title, the axes' coordinate indices, their names).
 VIEWS = (("from above", 0, 1), ("from the side", 0, 2))
@@ -205,13 +203,13 @@ def reliability_figure(net: NetworkResponse) -> Figure:
     axes = np.atleast_1d(fig.subplots(1 + len(units), 1, sharex=True))
     x = np.arange(n)
     r = np.array([row.redundancy for row in rows], dtype=float)
-    unchecked = r < NO_CHECK_R
+    unchecked = np.array([not row.controlled for row in rows], dtype=bool)
     flagged = np.array([row.flagged for row in rows], dtype=bool)
     colors = ["C3" if u else ("C1" if f else "C0") for u, f in zip(unchecked, flagged)]
     axes[0].bar(x, np.where(unchecked, 1.0, r), color=colors, width=0.8, alpha=1.0)
     axes[0].set(ylabel="redundancy r", ylim=(0, 1.05))
     axes[0].set_title(
-        f"{net.study}: reliability of {n} readings (red: no check, r < {NO_CHECK_R:g}, "
+        f"{net.study}: reliability of {n} readings (red: no check, r < {NO_CHECK_R:.4f}, "
         "drawn full height; orange: flagged by the w-test)",
         fontsize=9,
     )

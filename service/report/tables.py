@@ -398,6 +398,11 @@ def joint_correction_table(r: Any) -> str:
     )
 
 
+def _external_um(mm: float | None) -> str:
+    """External reliability in um, or "no check" where it is unbounded (null)."""
+    return "no check" if mm is None else f"{1000 * mm:.1f}"
+
+
 def network_table(r: Any) -> str:
     """Targets with their uncertainty and external reliability; the observations a w-test
     flags or data snooping rejected; the global test."""
@@ -411,7 +416,7 @@ def network_table(r: Any) -> str:
                 f"{t.Y:.3f}",
                 f"{t.Z:.3f}",
                 *[f"{1000 * s:.1f}" for s in t.sigma_mm],
-                f"{1000 * t.external_mm:.1f}",
+                _external_um(t.external_mm),
             ]
             for t in r.targets
         ],
@@ -425,9 +430,9 @@ def network_table(r: Any) -> str:
                 o.target,
                 o.kind,
                 f"{o.redundancy:.3f}",
-                "-" if o.mdb is None else _g(o.mdb, 3),
+                "no check" if not o.controlled else "-" if o.mdb is None else _g(o.mdb, 3),
                 o.error_unit,
-                f"{1000 * o.external_mm:.1f}",
+                _external_um(o.external_mm),
             ]
             for o in worst
         ],

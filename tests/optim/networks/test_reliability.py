@@ -211,3 +211,60 @@ def test_error_laws_keep_the_resolution_semantics() -> None:
     trk = solve(tracker_network(n_targets=3))
     delta, dists = error_laws(trk)
     assert set(dists) == {"normal"} and np.array_equal(delta, trk.std)
+
+
+def _one_station_target_network() -> dict:  # type: ignore[type-arg]
+    """The tracker example's three stations and 12 of its targets, each read by all three,
+    and target LONE read by S1 alone (its three readings just determine it: r = 0)."""
+    ex = json.loads(
+        (Path(__file__).resolve().parents[3] / "examples" / "network_tracker.json").read_text()
+    )
+    targets = ex["targets"][:12] + [{"name": "LONE", "X": 1500.0, "Y": 900.0, "Z": 300.0}]
+    obs = [
+        {"station": s["name"], "target": t["name"], "kind": k}
+        for s in ex["stations"]
+        for t in targets
+        if t["name"] != "LONE" or s["name"] == "S1"
+        for k in ("hz", "v", "d")
+    ]
+    return {
+        "study": "network",
+        "mode": "pre_analysis",
+        "instruments": ex["instruments"],
+        "stations": ex["stations"],
+        "targets": targets,
+        "observations": obs,
+    }
+
+
+def test_a_reading_with_no_check_is_flagged_and_never_shown_as_reliable() -> None:
+    from caldoe.optim.networks import study
+    from caldoe.optim.networks.reliability import NO_CHECK_R, charamza_f
+
+    out = study.run(_one_station_target_network())
+    lone = [o for o in out["observations"] if o["target"] == "LONE"]
+    assert len(lone) == 3
+    for o in lone:
+        assert o["redundancy"] < NO_CHECK_R
+        assert o["controlled"] is False
+        assert o["mdb"] is None and o["external_mm"] is None and o["lambda_bar"] is None
+    others = [o for o in out["observations"] if o["target"] != "LONE"]
+    assert all(o["controlled"] and o["mdb"] > 0 and o["external_mm"] > 0 for o in others)
+    target = next(t for t in out["targets"] if t["name"] == "LONE")
+    assert target["external_mm"] is None and target["unchecked_readings"] == 3
+    assert all(t["external_mm"] > 0 for t in out["targets"] if t["name"] != "LONE")
+    (warning,) = [w for w in out["warnings"] if "no check" in w]
+    assert "LONE (3)" in warning and "P01" not in warning
+    # the threshold is Gama's: f = 100 (1 - sqrt(1 - r)) = 0.1 % exactly at NO_CHECK_R
+    assert float(charamza_f(np.array(NO_CHECK_R))) == pytest.approx(0.1, rel=1e-12)
+
+
+def test_the_table_and_the_wire_say_no_check() -> None:
+    from caldoe.optim.networks import study
+    from caldoe.schemas.network import NetworkResponse
+    from caldoe.service.report.tables import network_table
+
+    answer = NetworkResponse.model_validate(study.run(_one_station_target_network()))
+    text = network_table(answer)
+    lone_row = next(line for line in text.splitlines() if line.lstrip().startswith("LONE"))
+    assert "no check" in lone_row and " 0.0" not in lone_row
