@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from caldoe.schemas.common import STUDY_DOC, Millimetres, Probability, Strict
 
@@ -161,6 +161,13 @@ class NetworkObservation(Strict):
         description="Standard deviation, arc-seconds or mm (default: the "
         "instrument's at this range).",
     )
+
+    @field_validator("value")
+    @classmethod
+    def _distance_positive(cls, v: float | None, info: ValidationInfo) -> float | None:
+        if v is not None and info.data.get("kind") == "d" and v <= 0:
+            raise ValueError("a slope distance must be positive")
+        return v
 
 
 class ScaleBarSpec(Strict):
@@ -354,6 +361,12 @@ class ObservationOut(_Reliability):
     index: int = Field(description="Index of the observation in the request (or the CSV's).")
     station: str
     target: str
+    face: int | None = Field(
+        None, description="1 or 2 for a face kept apart (faces separate); null: combined."
+    )
+    line: int | None = Field(
+        None, description="The CSV line it was read from (combined: the first)."
+    )
     value: float | None
 
 
@@ -383,6 +396,8 @@ class RejectedOut(_Out):
     station: str
     target: str
     kind: str
+    face: int | None = Field(None, description="1 or 2, or null: both faces combined.")
+    line: int | None = Field(None, description="The CSV line it was read from.")
     w: float
     residual: float = Field(description="Its residual when rejected: arc-seconds or mm.")
 

@@ -83,6 +83,10 @@ class Observation:
     value: float | None = None
     std: float | None = None
     repeats: int = 1
+    #: Where it came from, for messages and tables: the CSV line (the first of a combined
+    #: pair) and the face (None: both faces combined, or not said).
+    line: int | None = field(default=None, compare=False)
+    face: int | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)

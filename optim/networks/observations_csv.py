@@ -10,15 +10,26 @@ equivalent, ``Hz - 180 deg`` and ``360 deg - V``; then the two faces of a pointi
   sqrt 2, the mean of two independent readings), or
 * ``separate``: kept as two observations.
 
-Lines starting with ``#`` are comments (the instrument, the date, the operator).
+Lines starting with ``#`` are comments (the instrument, the date, the operator).  The
+file is read as spreadsheets write it: a UTF-8 byte-order mark is skipped, any line end
+(LF, CRLF, CR) ends a line, and the fields are separated by commas, or by semicolons or
+tabs when the header has no comma (then a decimal comma, ``12,5``, also reads as 12.5).
+
+Every refusal names the file's line and column (``observations_csv.line7.hz_deg``):
+a number that is not one (``1_0``, ``12,5`` in a comma-separated file, with a hint), a
+value beyond the JSON field's bounds (|value| <= 1e6 deg or mm; a distance must be
+positive), a row with too few or too many fields, two columns for one reading, a missing
+column.  Each observation keeps its line (and face, when kept separate), so later checks
+(an unknown station) name the line too.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import math
+import re
 from collections import defaultdict
+from dataclasses import dataclass
 
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.networks.model import Observation
@@ -27,11 +38,29 @@ FIELD = "observations_csv"
 _ANGLE_UNITS = {"deg": math.pi / 180.0, "gon": math.pi / 200.0, "rad": 1.0}
 _LENGTH_UNITS = {"mm": 1.0, "m": 1000.0}
 _FACES = {"1": 1, "2": 2, "i": 1, "ii": 2}
+#: The JSON observation's bound, in its units (deg, mm): the CSV's values get the same.
+BOUND = 1e6
+#: The longest line read: a reading's line is tens of characters.
+MAX_LINE = 10_000
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_DECIMAL_COMMA = re.compile(r"[+-]?\d+,\d+([eE][+-]?\d+)?")
 
 
-def _columns(header: list[str]) -> dict[str, tuple[int, float]]:
-    """``{kind: (column, factor to internal units)}`` of the reading columns."""
-    out: dict[str, tuple[int, float]] = {}
+@dataclass(frozen=True)
+class Column:
+    """A reading column: its header name, its kind (hz, v, d), its unit and the factor to
+    internal units (rad, mm)."""
+
+    index: int
+    name: str
+    kind: str
+    unit: str
+    factor: float
+
+
+def _columns(header: list[str]) -> dict[str, Column]:
+    """``{kind: Column}`` of the reading columns."""
+    out: dict[str, Column] = {}
     for i, raw in enumerate(header):
         name = raw.strip().lower()
         if name in ("station", "target", "face"):
@@ -41,57 +70,178 @@ def _columns(header: list[str]) -> dict[str, tuple[int, float]]:
         if kind not in ("hz", "v", "d"):
             raise InvalidInput(
                 f"{FIELD}.header",
-                f"unknown column {raw!r}: use station, target, face and "
+                f"unknown column {raw!r} (column {i + 1}): use station, target, face and "
                 "hz_<unit>, v_<unit>, d_<unit>",
             )
         if unit not in units:
             raise InvalidInput(
-                f"{FIELD}.header", f"column {raw!r}: unknown unit {unit!r}; use {sorted(units)}"
+                f"{FIELD}.header",
+                f"column {raw!r} (column {i + 1}): unknown unit {unit!r}; use {sorted(units)}",
             )
-        out[kind] = (i, units[unit])
+        if kind in out:
+            raise InvalidInput(
+                f"{FIELD}.header",
+                f"columns {out[kind].name!r} and {name!r} both give the {kind} reading: keep one",
+            )
+        out[kind] = Column(i, name, kind, unit, units[unit])
     if not out:
         raise InvalidInput(f"{FIELD}.header", "no reading column (hz_deg, v_deg, d_mm, ...)")
+    if "v" not in out:
+        raise InvalidInput(
+            f"{FIELD}.header",
+            "no zenith-angle column (v_deg, v_gon or v_rad): each target's height needs one",
+        )
     return out
+
+
+def _delimiter(header_line: str) -> str:
+    """Commas; a header without one separated by semicolons or tabs is read with those."""
+    if "," in header_line:
+        return ","
+    for d in (";", "\t"):
+        if d in header_line:
+            return d
+    return ","
+
+
+def numbered_lines(text: str) -> list[tuple[int, str]]:
+    """The file's lines that hold data, with their line numbers (1-based): a byte-order
+    mark skipped, any line end, comments and blank lines left out."""
+    out = []
+    for n, line in enumerate(text.lstrip("\ufeff").splitlines(), start=1):
+        if len(line) > MAX_LINE:
+            raise InvalidInput(
+                f"{FIELD}.line{n}",
+                f"line {n} is {len(line)} characters long; a reading's line has at most {MAX_LINE}",
+            )
+        if line.strip() and not line.lstrip().startswith("#"):
+            out.append((n, line))
+    return out
+
+
+def _split(n: int, line: str, delimiter: str) -> list[str]:
+    try:
+        return next(csv.reader([line], delimiter=delimiter))
+    except csv.Error as exc:  # an unclosed quote, a stray NUL
+        raise InvalidInput(f"{FIELD}.line{n}", f"line {n} cannot be read as CSV: {exc}") from exc
+
+
+def _number(cell: str, n: int, column: Column, delimiter: str) -> float:
+    """A cell's value in internal units, refused naming line and column unless it is a
+    plain decimal number within the JSON field's bounds."""
+    where = f"{FIELD}.line{n}.{column.name}"
+    text = cell
+    if delimiter != "," and _DECIMAL_COMMA.fullmatch(cell):
+        text = cell.replace(",", ".")
+    if not _NUMBER.fullmatch(text):
+        hint = ""
+        if "_" in cell:
+            hint = ": write the digits without '_'"
+        elif "," in cell:
+            hint = ": write a decimal point (12.5), or separate the fields with ';'"
+        raise InvalidInput(
+            where, f"line {n}, column {column.name!r}: {cell!r} is not a number{hint}"
+        )
+    value = float(text)
+    api = value * column.factor / (math.pi / 180.0) if column.kind != "d" else value * column.factor
+    if not math.isfinite(value) or abs(api) > BOUND:
+        unit = "deg" if column.kind != "d" else "mm"
+        hint = ""
+        if column.unit in ("m", "rad"):
+            smaller = "mm" if column.unit == "m" else "deg"
+            hint = f"; is the column in {smaller}? Name it {column.kind}_{smaller}"
+        raise InvalidInput(
+            where,
+            f"line {n}, column {column.name!r}: {cell} {column.unit} is beyond +-{BOUND:g} "
+            f"{unit} (the bound of a JSON observation's value){hint}",
+        )
+    if column.kind == "d" and value <= 0:
+        raise InvalidInput(
+            where, f"line {n}, column {column.name!r}: a slope distance must be positive"
+        )
+    return value * column.factor
+
+
+@dataclass(frozen=True)
+class RawReading:
+    """A face-1 reading as the file wrote it (in the column's unit), for the unit check."""
+
+    station: str
+    target: str
+    kind: str
+    value: float
+
+
+@dataclass(frozen=True)
+class CsvReadings:
+    """The observations of a CSV file, its reading columns and its face-1 readings as
+    written (for :func:`caldoe.optim.networks.plausibility.check_units`)."""
+
+    observations: list[Observation]
+    columns: dict[str, Column]
+    face_one: list[RawReading]
 
 
 def read_observations(text: str, faces: str = "combine") -> list[Observation]:
     """The observations of a CSV text (see the module docstring)."""
+    return read_csv(text, faces).observations
+
+
+def read_csv(text: str, faces: str = "combine") -> CsvReadings:
+    """The observations of a CSV text and its reading columns."""
     if faces not in ("combine", "separate"):
         raise InvalidInput("faces", "must be 'combine' or 'separate'")
-    lines = [ln for ln in io.StringIO(text) if ln.strip() and not ln.lstrip().startswith("#")]
-    rows = list(csv.reader(lines))
-    if not rows:
-        raise InvalidInput(FIELD, "is empty")
-    header = [h.strip().lower() for h in rows[0]]
+    lines = numbered_lines(text)
+    if not lines:
+        raise InvalidInput(FIELD, "has no header and no readings (only comments or blank lines)")
+    first, header_line = lines[0]
+    delimiter = _delimiter(header_line)
+    raw_header = _split(first, header_line, delimiter)
+    header = [h.strip().lower() for h in raw_header]
     for need in ("station", "target", "face"):
         if need not in header:
-            raise InvalidInput(f"{FIELD}.header", f"the column {need!r} is missing")
-    cols = _columns(rows[0])
+            raise InvalidInput(
+                f"{FIELD}.header",
+                f"the column {need!r} is missing (line {first} reads {header_line[:80]!r}; "
+                "the header names station, target, face and the readings, separated by "
+                "commas)",
+            )
+    cols = _columns(raw_header)
     ist, itg, ifc = header.index("station"), header.index("target"), header.index("face")
-    readings: dict[tuple[str, str, str], list[tuple[int, float]]] = defaultdict(list)
-    for r, row in enumerate(rows[1:], start=2):
-        where = f"{FIELD}.row{r}"
+    readings: dict[tuple[str, str, str], list[tuple[int, float, int]]] = defaultdict(list)
+    face_one: list[RawReading] = []
+    if len(lines) == 1:
+        raise InvalidInput(FIELD, f"has a header (line {first}) but no readings")
+    for n, line in lines[1:]:
+        row = _split(n, line, delimiter)
+        where = f"{FIELD}.line{n}"
         if len(row) != len(header):
-            raise InvalidInput(where, f"has {len(row)} fields; the header has {len(header)}")
+            hint = ""
+            if len(row) > len(header) and delimiter == ",":
+                hint = ": a decimal comma? write 12.5, not 12,5 (or separate the fields with ';')"
+            raise InvalidInput(
+                where,
+                f"line {n} has {len(row)} fields; the header (line {first}) has "
+                f"{len(header)}{hint}",
+            )
         face_text = row[ifc].strip().lower()
         if face_text not in _FACES:
-            raise InvalidInput(f"{where}.face", "is missing or not 1 or 2 (I or II)")
+            raise InvalidInput(
+                f"{where}.face", f"line {n}, column 'face': is missing or not 1 or 2 (I or II)"
+            )
         face = _FACES[face_text]
         station, target = row[ist].strip(), row[itg].strip()
         if not station or not target:
-            raise InvalidInput(where, "needs a station and a target")
-        for kind, (c, factor) in cols.items():
-            cell = row[c].strip()
+            raise InvalidInput(where, f"line {n} needs a station and a target")
+        for kind, col in cols.items():
+            cell = row[col.index].strip()
             if not cell:
                 continue
-            try:
-                value = float(cell) * factor
-            except ValueError as exc:
-                raise InvalidInput(f"{where}.{header[c]}", "is not a number") from exc
-            if not math.isfinite(value):
-                raise InvalidInput(f"{where}.{header[c]}", "is not a finite number")
-            readings[(station, target, kind)].append((face, _face_one(kind, face, value)))
-    return _observations(readings, faces)
+            value = _number(cell, n, col, delimiter)
+            readings[(station, target, kind)].append((face, _face_one(kind, face, value), n))
+            if face == 1:
+                face_one.append(RawReading(station, target, kind, value / col.factor))
+    return CsvReadings(_observations(readings, faces), cols, face_one)
 
 
 def _face_one(kind: str, face: int, value: float) -> float:
@@ -101,18 +251,19 @@ def _face_one(kind: str, face: int, value: float) -> float:
 
 
 def _observations(
-    readings: dict[tuple[str, str, str], list[tuple[int, float]]], faces: str
+    readings: dict[tuple[str, str, str], list[tuple[int, float, int]]], faces: str
 ) -> list[Observation]:
     out: list[Observation] = []
     for (station, target, kind), values in readings.items():
         if faces == "separate" or len(values) == 1:
-            out += [Observation(station, target, kind, v) for _, v in values]
+            out += [Observation(station, target, kind, v, line=n, face=f) for f, v, n in values]
             continue
         if kind == "hz":  # the mean direction, on the circle
             mean = math.atan2(
-                sum(math.sin(v) for _, v in values), sum(math.cos(v) for _, v in values)
+                sum(math.sin(v) for _, v, _ in values), sum(math.cos(v) for _, v, _ in values)
             )
         else:
-            mean = sum(v for _, v in values) / len(values)
-        out.append(Observation(station, target, kind, mean, None, len(values)))
+            mean = sum(v for _, v, _ in values) / len(values)
+        first_line = min(n for _, _, n in values)
+        out.append(Observation(station, target, kind, mean, None, len(values), line=first_line))
     return out

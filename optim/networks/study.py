@@ -31,7 +31,8 @@ from caldoe.optim.networks.model import (
     Station,
     Target,
 )
-from caldoe.optim.networks.observations_csv import read_observations
+from caldoe.optim.networks.observations_csv import read_csv
+from caldoe.optim.networks.plausibility import check_units
 from caldoe.optim.networks.reliability import (
     NO_CHECK_R,
     Reliability,
@@ -85,15 +86,38 @@ def planned_network(request: Mapping[str, Any]) -> tuple[Network, list[dict[str,
     """The request as a :class:`Network`, and the station-target pairs it cannot measure
     (:mod:`.visibility`: obstacles, range, the SMR's acceptance) with the reason.  A
     planned layout without readings gets a reading only on the pairs that can be seen."""
+    net, hidden, _ = read_network(request)
+    return net, hidden
+
+
+def read_network(
+    request: Mapping[str, Any],
+) -> tuple[Network, list[dict[str, str]], list[str]]:
+    """:func:`planned_network`, and the warnings of reading it: a CSV's columns whose
+    readings fit the approximate layout in no unit (:mod:`.plausibility`; a column that
+    fits another unit is refused)."""
     instruments = instruments_from(request)
     stations = tuple(station_from(s, i, instruments) for i, s in enumerate(request["stations"]))
     targets = targets_from(request)
     _unique([s.name for s in stations], "stations")
+    _unique([b["name"] for b in request.get("scale_bars") or []], "scale_bars")
     hidden = _hidden_pairs(request, stations, targets)
-    obs = _observations(request, stations, targets, {(h["station"], h["target"]) for h in hidden})
+    warnings: list[str] = []
+    if request.get("observations_csv"):
+        readings = read_csv(request["observations_csv"], request.get("faces", "combine"))
+        obs = tuple(readings.observations)
+        warnings = check_units(
+            readings,
+            {s.name: s.pose for s in stations},
+            {t.name: t.position for t in targets},
+        )
+    else:
+        obs = _observations(
+            request, stations, targets, {(h["station"], h["target"]) for h in hidden}
+        )
     net = Network(stations, targets, obs, scale_bars_from(request), datum_from(request))
     check(net)
-    return net, hidden
+    return net, hidden, warnings
 
 
 def instruments_from(request: Mapping[str, Any]) -> dict[str, PolarInstrument]:
@@ -206,10 +230,6 @@ def _observations(
     targets: tuple[Target, ...],
     hidden: set[tuple[str, str]],
 ) -> tuple[Observation, ...]:
-    if request.get("observations_csv"):
-        return tuple(
-            read_observations(request["observations_csv"], request.get("faces", "combine"))
-        )
     given = request.get("observations")
     if not given:  # a planned layout: every station reads every target it can see
         return tuple(
@@ -236,27 +256,40 @@ def _observations(
     return tuple(out)
 
 
+def _where(i: int, o: Observation) -> tuple[str, str]:
+    """The field an observation came from and the words that say it: the CSV's line, or
+    the request's observations list."""
+    if o.line is not None:
+        return f"observations_csv.line{o.line}", f"line {o.line}: "
+    return f"observations.{i}", ""
+
+
 def check(net: Network) -> None:
     """Every name known, no station observing itself, every reading one its instrument
     makes, every scale bar between two known, distinct targets."""
     stations, targets = net.station_index(), net.target_index()
     for i, o in enumerate(net.observations):
-        where = f"observations.{i}"
+        where, said = _where(i, o)
         if o.station not in stations:
-            raise InvalidInput(f"{where}.station", f"unknown station {o.station!r}")
+            raise InvalidInput(
+                f"{where}.station",
+                f"{said}unknown station {o.station!r}; known: {sorted(stations)[:10]}",
+            )
         if o.target == o.station:
-            raise InvalidInput(f"{where}.target", "a station cannot observe itself")
+            raise InvalidInput(f"{where}.target", f"{said}a station cannot observe itself")
         if o.target not in targets:
-            raise InvalidInput(f"{where}.target", f"unknown target {o.target!r}")
+            raise InvalidInput(f"{where}.target", f"{said}unknown target {o.target!r}")
         st = net.stations[stations[o.station]]
         if o.kind not in st.instrument.observes:
             raise InvalidInput(
-                f"{where}.kind", f"a {st.instrument.kind} observes {list(st.instrument.observes)}"
+                f"{where}.kind",
+                f"{said}a {st.instrument.kind} observes {list(st.instrument.observes)}",
             )
         gap = np.subtract(net.targets[targets[o.target]].position, st.pose[:3])
         if float(np.linalg.norm(gap)) < 1e-3:
             raise InvalidInput(
-                f"{where}.target", f"{o.target!r} stands at station {o.station!r}'s own centre"
+                f"{where}.target",
+                f"{said}{o.target!r} stands at station {o.station!r}'s own centre",
             )
     seen = {o.station for o in net.observations}
     for i, st in enumerate(net.stations):
@@ -281,7 +314,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             "an adjustment needs the measured readings: observations with values, or "
             "observations_csv (on the command line: caldoe analyze NET.json --csv OBS.csv)",
         )
-    net, hidden = planned_network(request)
+    net, hidden, read_warnings = read_network(request)
     levels = SignificanceLevels(
         float(request.get("alpha0", 0.001)),
         float(request.get("beta", 0.80)),
@@ -314,6 +347,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     coverage = float(request.get("coverage", 0.95))
     out = answer(sol, rel, levels, mode, rejected, kept, comps, coverage)
     out["hidden"] = hidden
+    out["warnings"] = read_warnings + out["warnings"]
     out["obstacles"] = [
         {"name": b["name"], "min": list(b["min"]), "max": list(b["max"])}
         for b in request.get("obstacles") or []
@@ -459,6 +493,8 @@ def answer(
                 "station": r.observation.station,
                 "target": r.observation.target,
                 "kind": r.observation.kind,
+                "face": r.observation.face,
+                "line": r.observation.line,
                 "w": r.w,
                 "residual": _api(r.observation.kind, r.residual),
             }
@@ -631,6 +667,8 @@ def _observation_rows(
                 "index": kept[i] if i < len(kept) else i,
                 "station": o.station,
                 "target": o.target,
+                "face": o.face,
+                "line": o.line,
                 "value": value,
                 **_row(o.kind, i, sol, rel, levels),
             }

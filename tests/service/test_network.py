@@ -131,7 +131,7 @@ def test_a_datum_defect_names_its_rank_and_directions(client: TestClient) -> Non
         ),
         (
             "station,target,face,hz_deg,v_deg\nS1,T1,,1.0,90\n",
-            ["observations_csv", "row2", "face"],
+            ["observations_csv", "line2", "face"],
             "missing",
         ),
         (

@@ -1,0 +1,193 @@
+"""A network's readings from a CSV file as spreadsheets and instruments write it, and
+every refusal naming the file's line and column."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from caldoe.optim.errors import InvalidInput
+from caldoe.optim.networks import study
+from caldoe.optim.networks.observations_csv import read_csv, read_observations
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+CSV = (EXAMPLES / "network_adjust.csv").read_text()
+HEADER_LINE = 4  # three comment lines above it
+
+
+def _body(csv: str) -> dict:  # type: ignore[type-arg]
+    return {**json.loads((EXAMPLES / "network_adjust.json").read_text()), "observations_csv": csv}
+
+
+def _with_cell(line: int, column: int, value: str) -> str:
+    """The example with one cell of a 1-based file line replaced."""
+    lines = CSV.splitlines()
+    cells = lines[line - 1].split(",")
+    cells[column] = value
+    lines[line - 1] = ",".join(cells)
+    return "\n".join(lines) + "\n"
+
+
+def _refusal(csv: str) -> InvalidInput:
+    with pytest.raises(InvalidInput) as info:
+        study.run(_body(csv))
+    return info.value
+
+
+def _variance_factor(csv: str) -> float:
+    return float(study.run(_body(csv))["global_test"]["variance_factor"])
+
+
+@pytest.mark.parametrize(
+    ("variant", "how"),
+    [
+        ("BOM", lambda t: "\ufeff" + t),
+        ("CRLF", lambda t: t.replace("\n", "\r\n")),
+        ("CR only", lambda t: t.replace("\n", "\r")),
+        ("semicolons", lambda t: t.replace(",", ";")),
+        ("tabs", lambda t: t.replace(",", "\t")),
+        ("semicolons and decimal commas", lambda t: t.replace(",", ";").replace(".", ",")),
+    ],
+)
+def test_a_spreadsheets_variants_read_the_same_readings(variant: str, how) -> None:  # type: ignore[no-untyped-def]
+    plain = [(o.station, o.target, o.kind, o.value) for o in read_observations(CSV)]
+    other = [(o.station, o.target, o.kind, o.value) for o in read_observations(how(CSV))]
+    assert other == plain, variant
+
+
+@pytest.mark.parametrize(
+    ("csv", "loc", "phrases"),
+    [
+        (_with_cell(7, 3, "1_0"), "observations_csv.line7.hz_deg", ["line 7", "'1_0'", "'_'"]),
+        (_with_cell(7, 3, "abc"), "observations_csv.line7.hz_deg", ["line 7", "not a number"]),
+        (_with_cell(7, 3, "1e300"), "observations_csv.line7.hz_deg", ["beyond", "1e+06"]),
+        (_with_cell(8, 4, "-1e15"), "observations_csv.line8.v_deg", ["beyond"]),
+        (_with_cell(9, 5, "-5000"), "observations_csv.line9.d_mm", ["must be positive"]),
+        (_with_cell(9, 5, "nan"), "observations_csv.line9.d_mm", ["not a number"]),
+        (_with_cell(6, 3, "341,344"), "observations_csv.line6", ["7 fields", "decimal comma"]),
+        (_with_cell(6, 2, ""), "observations_csv.line6.face", ["line 6", "1 or 2"]),
+        (
+            "\n".join(CSV.splitlines()[:6] + ["S1,T2,1,314.89"] + CSV.splitlines()[7:]),
+            "observations_csv.line7",
+            ["4 fields", "header (line 4) has 6"],
+        ),
+        (
+            CSV.replace("hz_deg,v_deg,d_mm", "hz_deg,v_deg,d_mm,hz_gon").replace("\nS", ",1\nS"),
+            "observations_csv.header",
+            ["'hz_deg' and 'hz_gon' both give the hz reading"],
+        ),
+        (
+            CSV.replace("hz_deg,v_deg,d_mm", "hz_grad,v_deg,d_mm"),
+            "observations_csv.header",
+            ["unknown unit 'grad'"],
+        ),
+        (
+            CSV.replace("hz_deg,v_deg,d_mm", "hz_deg,d_mm,q_deg"),
+            "observations_csv.header",
+            ["unknown column 'q_deg'"],
+        ),
+        (
+            CSV.replace("station,target,face", "station,target,side"),
+            "observations_csv.header",
+            ["'face' is missing"],
+        ),
+        (
+            "\n".join(
+                ",".join(c for i, c in enumerate(line.split(",")) if i != 4)
+                if not line.startswith("#")
+                else line
+                for line in CSV.splitlines()
+            ),
+            "observations_csv.header",
+            ["no zenith-angle column"],
+        ),
+        (CSV.replace("S2,T7,1", "S9,T7,1"), "observations_csv.line", ["unknown station 'S9'"]),
+        ("# only a comment\n\n", "observations_csv", ["no header"]),
+        (_with_cell(7, 3, "x" * 200_000), "observations_csv.line7", ["characters long"]),
+        (_with_cell(7, 1, '"T2'), "observations_csv.line7", []),
+    ],
+    ids=[
+        "underscore",
+        "word",
+        "hz-1e300",
+        "v-1e15",
+        "negative-d",
+        "nan",
+        "comma-decimal",
+        "no-face",
+        "too-few-fields",
+        "two-hz-columns",
+        "unknown-unit",
+        "unknown-column",
+        "no-face-column",
+        "no-v-column",
+        "unknown-station",
+        "empty",
+        "long-field",
+        "open-quote",
+    ],
+)
+def test_each_refusal_names_the_line_and_the_column(csv: str, loc: str, phrases: list[str]) -> None:
+    err = _refusal(csv)
+    assert err.field.startswith(loc), (err.field, err.rule)
+    for phrase in phrases:
+        assert phrase in err.rule, err.rule
+
+
+def test_an_unknown_station_is_named_by_its_line_in_the_file() -> None:
+    lines = CSV.splitlines()
+    n = next(i for i, line in enumerate(lines, 1) if line.startswith("S2,T7,1"))
+    err = _refusal(CSV.replace("S2,T7,1", "S9,T7,1"))
+    assert err.field == f"observations_csv.line{n}.station" and f"line {n}:" in err.rule
+
+
+@pytest.mark.parametrize(
+    ("given", "wrong", "likely"),
+    [
+        ("d_mm", "d_m", None),
+        ("hz_deg", "hz_gon", "hz_deg"),
+        ("v_deg", "v_gon", "v_deg"),
+        ("v_deg", "v_rad", None),
+    ],
+)
+def test_readings_in_another_unit_than_the_header_says_are_refused(
+    given: str, wrong: str, likely: str | None
+) -> None:
+    err = _refusal(CSV.replace(given, wrong))
+    if likely is None:  # beyond the bound in that unit: the refusal hints the unit
+        assert "is the column in" in err.rule or "Name the column" in err.rule, err.rule
+    else:
+        assert err.field == "observations_csv.header"
+        assert f"Name the column {likely}" in err.rule, err.rule
+
+
+def test_distances_a_thousand_times_off_in_a_small_lab_are_refused_naming_the_unit() -> None:
+    # metres written as millimetres: values 1000 times too small, all within the bounds
+    lines = []
+    for line in CSV.splitlines():
+        cells = line.split(",")
+        if line.startswith("S") and len(cells) == 6:
+            cells[5] = f"{float(cells[5]) / 1000:.6f}"
+        lines.append(",".join(cells))
+    err = _refusal("\n".join(lines))
+    assert err.field == "observations_csv.header" and "Name the column d_m" in err.rule
+
+
+def test_the_right_units_pass_and_give_the_papers_variance_factor() -> None:
+    vf = _variance_factor(CSV)
+    assert 0.3 < vf < 3
+    assert _variance_factor(CSV.replace(",", ";").replace(".", ",")) == pytest.approx(vf)
+
+
+def test_faces_kept_apart_carry_their_face_and_line() -> None:
+    obs = read_csv(CSV, "separate").observations
+    first = obs[0]
+    assert (first.station, first.target, first.face, first.line) == ("S1", "T1", 1, 5)
+    assert {o.face for o in obs} == {1, 2}
+    out = study.run({**_body(CSV), "faces": "separate"})
+    blunder = out["rejected"][0]  # the largest w first: the 10 mm blunder
+    assert (blunder["station"], blunder["target"], blunder["kind"]) == ("S2", "T7", "d")
+    assert blunder["face"] == 1
+    assert CSV.splitlines()[blunder["line"] - 1].startswith("S2,T7,1,")
