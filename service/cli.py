@@ -39,6 +39,7 @@ EXIT_OK = 0
 EXIT_ITEMS_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_UNFINISHED = 3
+EXIT_NOT_CONVERGED = 4  # an adjustment answered, but it did not converge
 EXIT_BROKEN_PIPE = 141  # as a shell reports a process ended by SIGPIPE (128 + 13)
 
 
@@ -215,6 +216,12 @@ def _single(args: argparse.Namespace) -> int:
         print(tables.sweep_table(response))
     else:
         print(tables.STUDY_TABLES[response.study](response))
+    if getattr(response, "status", None) == "not_converged":
+        print(
+            f"caldoe: the {response.study} adjustment did not converge: {response.message}",
+            file=sys.stderr,
+        )
+        return EXIT_NOT_CONVERGED
     return EXIT_OK
 
 

@@ -21,7 +21,8 @@ better, so nothing is refused).  A column that fits no unit is a warning.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from caldoe.optim.networks.observations_csv import (
     _ANGLE_UNITS,
     _LENGTH_UNITS,
     FIELD,
+    Column,
     CsvReadings,
     RawReading,
 )
@@ -90,14 +92,35 @@ def misfit(kind: str, read: np.ndarray, layout: np.ndarray, stations: np.ndarray
     return float(np.degrees(np.median(np.concatenate(spread))))
 
 
+def json_readings(observations: Sequence[Mapping[str, Any]]) -> CsvReadings:
+    """A request's JSON observations as the unit check reads a CSV's: each kind a column in
+    the JSON unit (deg, mm)."""
+    raw = [
+        RawReading(o["station"], o["target"], o["kind"], float(o["value"]))
+        for o in observations
+        if o.get("value") is not None
+    ]
+    columns = {
+        kind: Column(-1, f"{kind} values", kind, unit, factor)
+        for kind, unit, factor in (
+            ("hz", "deg", _ANGLE_UNITS["deg"]),
+            ("v", "deg", _ANGLE_UNITS["deg"]),
+            ("d", "mm", 1.0),
+        )
+    }
+    return CsvReadings([], columns, raw)
+
+
 def check_units(
     readings: CsvReadings,
     poses: dict[str, Sequence[float]],
     points: dict[str, Sequence[float]],
+    field: str = FIELD,
 ) -> list[str]:
     """Refuse a column whose unit the layout contradicts (naming the likely unit); the
     warnings for a column that fits no unit (the layout may be too rough to tell).  The
-    face-1 readings are compared (a face-2 reading's turn depends on the unit)."""
+    face-1 readings are compared (a face-2 reading's turn depends on the unit).  ``field``
+    ``observations``: the JSON observations (:func:`json_readings`), whose unit is fixed."""
     warnings = []
     for kind, col in readings.columns.items():
         rows = [
@@ -117,13 +140,18 @@ def check_units(
         given = fit[col.unit]
         if given <= limit:
             continue
-        what = "times the layout's distances" if kind == "d" else "degrees from the layout's"
+        what = "times off the layout's distances" if kind == "d" else "degrees from the layout's"
         if best != col.unit and fit[best] <= limit and fit[best] * BETTER <= given:
+            fix = (
+                f"Name the column {kind}_{best}."
+                if field == FIELD
+                else f"Give them in {col.unit}, the unit of a JSON {kind} value."
+            )
             raise InvalidInput(
-                f"{FIELD}.header",
-                f"column {col.name!r}: read as {col.unit}, the {kind} readings are "
-                f"{given:.3g} {what} (median); as {best} they fit it ({fit[best]:.3g}). "
-                f"Are they in {best}? Name the column {kind}_{best}.",
+                f"{FIELD}.header" if field == FIELD else field,
+                f"{'column ' + repr(col.name) if field == FIELD else 'the ' + col.name}: read "
+                f"as {col.unit}, the {kind} readings are {given:.3g} {what} (median); as "
+                f"{best} they fit it ({fit[best]:.3g}). Are they in {best}? {fix}",
             )
         warnings.append(
             f"column {col.name!r}: the {kind} readings are {given:.3g} {what} (median), in "

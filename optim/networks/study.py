@@ -32,7 +32,7 @@ from caldoe.optim.networks.model import (
     Target,
 )
 from caldoe.optim.networks.observations_csv import read_csv
-from caldoe.optim.networks.plausibility import check_units
+from caldoe.optim.networks.plausibility import check_units, json_readings
 from caldoe.optim.networks.reliability import (
     NO_CHECK_R,
     Reliability,
@@ -115,6 +115,13 @@ def read_network(
         obs = _observations(
             request, stations, targets, {(h["station"], h["target"]) for h in hidden}
         )
+        if request.get("observations"):
+            warnings = check_units(
+                json_readings(request["observations"]),
+                {s.name: s.pose for s in stations},
+                {t.name: t.position for t in targets},
+                "observations",
+            )
     net = Network(stations, targets, obs, scale_bars_from(request), datum_from(request))
     check(net)
     return net, hidden, warnings

@@ -407,6 +407,13 @@ def network_table(r: Any) -> str:
     """Targets with their uncertainty and external reliability; the observations a w-test
     flags or data snooping rejected; the global test."""
     head = f"{r.study} ({r.mode}): {r.message}\n\n"
+    if r.status != "converged":
+        head = (
+            f"NOT CONVERGED: the {r.study} adjustment did not converge; its numbers below "
+            f"are not an estimate (check the units and the approximate layout)\n{head}"
+        )
+    if r.warnings:
+        head += "".join(f"warning: {w}\n" for w in r.warnings) + "\n"
     targets = _table(
         ["target", "X mm", "Y mm", "Z mm", "u_X um", "u_Y um", "u_Z um", "ext. rel. um"],
         [

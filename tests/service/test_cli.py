@@ -370,3 +370,33 @@ def test_sweep_prints_a_table_and_runs_as_a_batch_item(
     request.write_text(json.dumps({"study": "precalibration"}))
     code, _, err = run(capsys, "sweep", str(request))
     assert code != 0 and "sweep" in err and "Traceback" not in err
+
+
+def test_an_adjustment_that_does_not_converge_exits_4_and_its_table_says_so_first(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from caldoe.optim.networks import adjustment
+    from caldoe.optim.networks import study as network_study
+
+    # one Gauss-Newton step from the rough approximate layout cannot converge
+    monkeypatch.setattr(
+        network_study, "solve", lambda net, **kw: adjustment.solve(net, max_iterations=1)
+    )
+    body = json.loads((EXAMPLES / "network_adjust.json").read_text())
+    body["snooping"] = False
+    req = tmp_path / "net.json"
+    req.write_text(json.dumps(body))
+    code, out, err = run(
+        capsys,
+        "analyze",
+        str(req),
+        "--csv",
+        str(EXAMPLES / "network_adjust.csv"),
+        "--format",
+        "table",
+    )
+    assert code == 4, err
+    assert out.splitlines()[0].startswith("NOT CONVERGED")
+    assert "did not converge" in err
+    code, out, _ = run(capsys, "analyze", str(req), "--csv", str(EXAMPLES / "network_adjust.csv"))
+    assert code == 4 and json.loads(out)["status"] == "not_converged"

@@ -191,3 +191,29 @@ def test_faces_kept_apart_carry_their_face_and_line() -> None:
     assert (blunder["station"], blunder["target"], blunder["kind"]) == ("S2", "T7", "d")
     assert blunder["face"] == 1
     assert CSV.splitlines()[blunder["line"] - 1].startswith("S2,T7,1,")
+
+
+def test_json_distances_in_metres_are_refused_not_adjusted_into_a_shrunken_network() -> None:
+    """Angles fix a network's shape but not its size: distances 1000 times too small
+    otherwise adjust into a network 1000 times too small, passing the global test."""
+    import math
+
+    obs = read_observations(CSV)
+    js = [
+        {
+            "station": o.station,
+            "target": o.target,
+            "kind": o.kind,
+            "value": math.degrees(o.value) if o.kind != "d" else o.value / 1000,
+        }
+        for o in obs
+    ]
+    body = {**_body(CSV), "observations": js}
+    body.pop("observations_csv")
+    with pytest.raises(InvalidInput) as info:
+        study.run(body)
+    assert info.value.field == "observations" and "Are they in m?" in info.value.rule
+    for o in js:
+        if o["kind"] == "d":
+            o["value"] *= 1000
+    assert study.run(body)["global_test"]["passed"]
