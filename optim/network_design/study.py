@@ -31,6 +31,7 @@ from caldoe.optim.network_design.plan import (
     Objective,
     Plan,
     Region,
+    placement,
     polygon_region,
 )
 from caldoe.optim.network_design.sight import reasons as hidden_pairs
@@ -75,7 +76,7 @@ def plan_from(request: Mapping[str, Any]) -> Plan:
     objective = dict(request.get("objective") or {})
     floors = dict(request.get("floors") or {})
     arcsec = floors.get("mdb_arcsec")
-    return Plan(
+    plan = Plan(
         tuple(stations),
         network_study.targets_from(request),
         tuple(network_study.normals_from(request)),
@@ -96,6 +97,14 @@ def plan_from(request: Mapping[str, Any]) -> Plan:
         SignificanceLevels(float(request.get("alpha0", 0.001)), float(request.get("beta", 0.80))),
         math.radians(float(request.get("min_intersection_deg") or 0.0)),
     )
+    if not placement(plan).names:
+        raise InvalidInput(
+            "stations",
+            "no station moves: give at least one station a region (min and max, or a "
+            "polygon) or a z_range of some extent. To assess a fixed layout, POST it to "
+            "/v1/studies/network/analyze",
+        )
+    return plan
 
 
 def _region(s: Mapping[str, Any], i: int) -> Region | None:
@@ -211,7 +220,6 @@ def _design_or_none(
 
 def _initial(plan: Plan) -> dict[str, Any] | None:
     """The request's own layout, pre-analysed (``None`` when it cannot be)."""
-    from caldoe.optim.network_design.plan import placement
     from caldoe.optim.network_design.sight import visible
 
     pm = placement(plan)

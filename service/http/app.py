@@ -18,6 +18,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
+import anyio
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -207,22 +208,74 @@ class BodyLimit:
 MAX_OBJECT_KEYS = 1000
 
 
-class _TooManyKeys(Exception):
-    def __init__(self, count: int) -> None:
-        self.count = count
+class _BodyRefused(Exception):
+    """A JSON body refused as it is parsed: ``type`` and ``msg`` of its one error."""
+
+    def __init__(self, kind: str, msg: str) -> None:
+        self.kind = kind
+        self.msg = msg
 
 
-def _count_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+def _checked_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``object_pairs_hook``: an object of too many fields, or one naming a field twice
+    (which JSON parsers read last-wins, silently), is refused."""
     if len(pairs) > MAX_OBJECT_KEYS:
-        raise _TooManyKeys(len(pairs))
-    return dict(pairs)
+        raise _BodyRefused(
+            "too_many_keys",
+            f"an object in the body has {len(pairs)} fields; a request's objects have at "
+            f"most {MAX_OBJECT_KEYS} (unknown fields are refused)",
+        )
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        twice = next(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore[func-returns-value]
+        raise _BodyRefused(
+            "duplicate_key",
+            f"the field {twice!r} is given twice in one object; give each field once",
+        )
+    return out
+
+
+def check_json_body(body: bytes) -> None:
+    """Refuse (:class:`_BodyRefused`) what a JSON body must not be, before the route's
+    parser sees it: invalid UTF-8, nesting deeper than the parser recurses, an integer of
+    thousands of digits, an object of too many or twice-named fields.  Malformed JSON is
+    left to the route's parser, which names the character."""
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise _BodyRefused(
+            "invalid_utf8",
+            f"the body is not UTF-8 text (byte {exc.start} is {body[exc.start:exc.start + 1]!r}"
+            "): send JSON encoded as UTF-8",
+        ) from exc
+    try:
+        json.loads(text, object_pairs_hook=_checked_object)
+    except _BodyRefused:
+        raise
+    except RecursionError as exc:  # the C parser's own depth limit (about 1,000)
+        raise _BodyRefused(
+            "too_deep",
+            "the body nests objects and arrays about a thousand deep; a request nests a "
+            "dozen levels",
+        ) from exc
+    except ValueError as exc:
+        if "digits" in str(exc):  # int('9' * 5000): beyond Python's 4300-digit limit
+            raise _BodyRefused(
+                "number_too_long",
+                "a number in the body has thousands of digits; write it with an exponent "
+                "(1e300) or give a number in its field's range",
+            ) from exc
+        # any other malformed JSON: the route's parser says where, in its words
 
 
 class KeyLimit:
-    """Pure ASGI middleware: a JSON body with an object of more than
-    :data:`MAX_OBJECT_KEYS` fields is refused (422) as it is parsed, in a fraction of a
-    second and with a small answer, instead of one error per unknown field.  Inside
-    :class:`BodyLimit`, so the body read here is bounded."""
+    """Pure ASGI middleware: a JSON body is checked as it is parsed (:func:`check_json_body`:
+    invalid UTF-8, deep nesting, huge integers, too many or duplicate fields) and refused
+    (422, naming the body and the rule) in a fraction of a second, instead of one error per
+    unknown field, a last-wins field or a 400 that names nothing.  Inside
+    :class:`BodyLimit`, so the body read here is bounded; a large body is checked in the
+    thread pool, off the event loop."""
 
     def __init__(self, app: Any) -> None:
         self.app = app
@@ -241,20 +294,16 @@ class KeyLimit:
             if not message.get("more_body", False):
                 break
         body = b"".join(chunks)
-        if body.count(b":") > MAX_OBJECT_KEYS:  # only then can an object be that large
-            try:
-                json.loads(body, object_pairs_hook=_count_keys)
-            except _TooManyKeys as exc:
-                msg = (
-                    f"an object in the body has {exc.count} fields; a request's objects have "
-                    f"at most {MAX_OBJECT_KEYS} (unknown fields are refused)"
-                )
-                await _send_json(
-                    send, 422, error_body([{"loc": ["body"], "msg": msg, "type": "too_many_keys"}])
-                )
-                return
-            except ValueError:  # not JSON: the route's parser says so in its own words
-                pass
+        try:
+            if len(body) > 65536:
+                await anyio.to_thread.run_sync(check_json_body, body)
+            else:
+                check_json_body(body)
+        except _BodyRefused as exc:
+            await _send_json(
+                send, 422, error_body([{"loc": ["body"], "msg": exc.msg, "type": exc.kind}])
+            )
+            return
         await self.app(scope, _replay([body], None, receive), send)
 
 

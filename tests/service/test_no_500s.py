@@ -137,3 +137,66 @@ def test_a_real_worker_killed_mid_request_answers_503(tmp_path: Path) -> None:
     (r,) = answers
     assert r.status_code == 503, r.text
     assert r.headers["retry-after"] == "1" and len(r.json()["error_id"]) == 12
+
+
+def _raw(client: TestClient, path: str, body: bytes | str) -> Any:
+    return client.post(path, content=body, headers={"content-type": "application/json"})
+
+
+#: Issue 40's 500s and nameless 400s from raw bodies: each a 422 naming the body and why.
+RAW_BODIES = {
+    "deep-object": ('{"study":"point","setup":' + '{"a":' * 1100 + "1" + "}" * 1101, "too_deep"),
+    "deep-array": ('{"study":"point","setup":' + "[" * 1100 + "1" + "]" * 1100 + "}", "too_deep"),
+    "5000-digits": ('{"study":"point","coverage":' + "9" * 5000 + "}", "number_too_long"),
+    "invalid-utf8": (b'{"study":"point","id":"\xff\xfe"}', "invalid_utf8"),
+    "duplicate-key": ('{"study":"point","coverage":0.9,"coverage":0.95}', "duplicate_key"),
+}
+
+
+@pytest.mark.parametrize("case", list(RAW_BODIES))
+def test_a_hostile_body_is_a_422_naming_the_body(client: TestClient, case: str) -> None:
+    body, kind = RAW_BODIES[case]
+    r = _raw(client, "/v1/studies/point/analyze", body)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["errors"]
+    assert error["loc"] == ["body"] and error["type"] == kind and error["msg"]
+
+
+def test_a_network_design_where_no_station_moves_is_a_422_naming_the_stations(
+    client: TestClient,
+) -> None:
+    body = example("network_design_cell.json")
+    for s in body["stations"]:
+        s.pop("region", None)
+        s.pop("z_range", None)
+    r = client.post("/v1/studies/network_design/analyze", json=body)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["errors"]
+    assert error["loc"] == ["stations"] and "no station moves" in error["msg"]
+
+
+@pytest.mark.parametrize(
+    ("case", "csv", "loc"),
+    [
+        ("cr-only", None, None),
+        ("long-field", "x" * 200_000, ["observations_csv", "line5"]),
+    ],
+)
+def test_a_csv_with_cr_line_ends_or_a_huge_field_is_no_500(
+    client: TestClient, case: str, csv: str | None, loc: list[str] | None
+) -> None:
+    text = (Path(__file__).resolve().parents[2] / "examples" / "network_adjust.csv").read_text()
+    if case == "cr-only":
+        text = text.replace("\n", "\r")
+    else:
+        lines = text.splitlines()
+        lines[4] = lines[4] + "," + csv  # type: ignore[operator]
+        text = "\n".join(lines)
+    body = {**example("network_adjust.json"), "observations_csv": text}
+    r = client.post("/v1/studies/network/adjust", json=body)
+    if loc is None:
+        assert r.status_code == 200, r.text
+        assert r.json()["status"] == "converged"
+    else:
+        assert r.status_code == 422, r.text
+        assert r.json()["errors"][0]["loc"] == loc
