@@ -17,6 +17,29 @@ access = logging.getLogger("caldoe.access")
 
 _FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"
 
+#: Control characters (C0, DEL and C1: a newline, ESC of an ANSI sequence, CSI) as their
+#: escapes: a request's path or field logged raw could forge a line or recolour a terminal.
+_CONTROLS = {c: f"\\x{c:02x}" for c in (*range(0x20), *range(0x7F, 0xA0))} | {
+    0x0A: "\\n",
+    0x0D: "\\r",
+    0x09: "\\t",
+}
+
+
+def escape_controls(text: str) -> str:
+    """``text`` with every control character written as its escape (``\\n``, ``\\x1b``)."""
+    return text.translate(_CONTROLS)
+
+
+class SafeFormatter(logging.Formatter):
+    """A formatter whose message (what a request can put in a line) has its control
+    characters escaped, so every log line is one line the server wrote; a traceback the
+    server appends keeps its own newlines."""
+
+    def formatMessage(self, record: logging.LogRecord) -> str:  # noqa: N802 - logging's name
+        record.message = escape_controls(record.message)
+        return super().formatMessage(record)
+
 
 def configure(level: int = logging.INFO) -> None:
     """Send the ``caldoe`` loggers' lines to standard error (once per process)."""
@@ -24,7 +47,7 @@ def configure(level: int = logging.INFO) -> None:
     if any(getattr(h, "_caldoe", False) for h in root.handlers):
         return
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter(_FORMAT, "%Y-%m-%d %H:%M:%S"))
+    handler.setFormatter(SafeFormatter(_FORMAT, "%Y-%m-%d %H:%M:%S"))
     handler._caldoe = True  # type: ignore[attr-defined]
     root.addHandler(handler)
     root.setLevel(level)
