@@ -268,7 +268,12 @@ class ScaleBarChoiceOut(_Out):
 
 class NetworkDesignResponse(_Out):
     study: str
-    status: str = Field(description="optimal, or infeasible (no start met the rules).")
+    status: str = Field(
+        description="optimal; infeasible only with a proof that no layout meets the floors "
+        "(the message gives it); not_found: no start met every rule, which does not prove "
+        "none can (raise starts); time_limit: the limit stopped the design before any "
+        "start finished."
+    )
     message: str
     objective: ObjectiveOut
     initial: InitialOut | None

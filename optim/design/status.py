@@ -53,3 +53,24 @@ IPOPT_STATUS_MAP: dict[str, Status] = {
 def from_ipopt(return_status: str) -> Status:
     """Map an Ipopt return status; anything unknown is an error, never a silent success."""
     return IPOPT_STATUS_MAP.get(return_status, Status.ERROR)
+
+
+#: What an Ipopt return status means, in a user's words (an answer's messages never quote
+#: the solver's enum names).
+IPOPT_WORDS: dict[str, str] = {
+    "Infeasible_Problem_Detected": "the solver found no point meeting every constraint "
+    "from this start",
+    "Restoration_Failed": "the solver lost feasibility and could not regain it from this start",
+    "Not_Enough_Degrees_Of_Freedom": "more equations than free variables",
+    "Search_Direction_Becomes_Too_Small": "the solver's steps became too small to progress",
+    "Maximum_Iterations_Exceeded": "the solver reached its iteration limit",
+    "Maximum_CpuTime_Exceeded": "the time limit stopped the solver",
+    "Maximum_WallTime_Exceeded": "the time limit stopped the solver",
+    "Diverging_Iterates": "the solver's iterates diverged",
+    "Invalid_Number_Detected": "the model gave a non-finite number at this start",
+}
+
+
+def solver_words(return_status: str) -> str:
+    """An Ipopt return status as words (an unknown name: lower case, underscores as spaces)."""
+    return IPOPT_WORDS.get(return_status, return_status.replace("_", " ").lower())

@@ -40,7 +40,7 @@ import numpy as np
 from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.design.multistart import sobol_points
-from caldoe.optim.design.status import Status
+from caldoe.optim.design.status import Status, solver_words
 from caldoe.optim.errors import InvalidInput, TimeLimitReached
 from caldoe.optim.network_design import model, nlp
 from caldoe.optim.network_design.plan import Placement, Plan, placement
@@ -659,7 +659,7 @@ def _start(
         )  # fmt: skip
         failed = out.status not in (Status.OPTIMAL, Status.ACCEPTABLE, Status.NOT_CONVERGED)
         if failed:
-            run.status, run.message = str(out.status), out.solver_status
+            run.status, run.message = str(out.status), solver_words(out.solver_status)
             if rnd > 1:
                 run.message += f" in round {rnd} ({why})"
             break

@@ -45,6 +45,7 @@ from caldoe.optim.network_design.solve import (
     network_at,
 )
 from caldoe.optim.networks import study as network_study
+from caldoe.optim.networks.adjustment import solve as solve_network
 from caldoe.optim.networks.reliability import NO_CHECK_R, SignificanceLevels
 from caldoe.optim.networks.simulation import monte_carlo
 from caldoe.optim.networks.visibility import segments_through_box, sight_of
@@ -239,10 +240,13 @@ def _initial(plan: Plan) -> dict[str, Any] | None:
 
 def _row(k: int, result: Design | str, done: list[dict[str, Any]]) -> dict[str, Any]:
     if isinstance(result, str) or result.best is None:
-        why = result if isinstance(result, str) else _failure(result)
+        if isinstance(result, str):
+            status, why = "infeasible", result
+        else:
+            status, why = _failure_status(result)
         return {
             "K": k,
-            "status": "infeasible",
+            "status": status,
             "objective": None,
             "worst_mdb_arcsec": None,
             "worst_mdb_mm": None,
@@ -271,6 +275,64 @@ def _failure(result: Design) -> str:
         f"no start met every constraint ({_starts(result)}): " + "; ".join(msgs[:3])
         if msgs
         else f"no start met every constraint ({_starts(result)})"
+    )
+
+
+def infeasible_proof(plan: Plan) -> str | None:
+    """Why no layout can meet the floors, when that can be proven; else ``None``.
+
+    The redundancy numbers of a layout's n readings sum to its redundancy f = n - u + d
+    (u unknowns, d datum constraints), so the smallest r_i is at most f / n.  f / n =
+    1 - (u - d) / n grows with n, and n is largest with every station reading every target,
+    so that network's f / n bounds the smallest r_i of every layout: a floor r_min above
+    it cannot be met anywhere.  With f / n <= 0 no reading has a check at all, so no MDB or
+    external-reliability floor can be met either."""
+    fl = plan.floors
+    wants_check = bool(fl.r_min) or fl.mdb_angle is not None or fl.mdb_distance_mm is not None
+    wants_check = wants_check or fl.external_mm is not None
+    if not wants_check:
+        return None
+    k, n_t = len(plan.stations), len(plan.targets)
+    pos = np.array([ds.station.pose[:3] for ds in plan.stations], dtype=float)
+    try:
+        sol = solve_network(network_at(plan, pos, np.ones((k, n_t), dtype=bool)))
+    except (InvalidInput, np.linalg.LinAlgError):
+        return None
+    n = int(sol.rows.computed.size)
+    if n == 0:
+        return None
+    bound = sol.dof / n
+    if bound <= 1e-12:
+        return (
+            f"with {k} station(s) reading every target, the network's {n} readings have a "
+            f"redundancy of {sol.dof}: no reading can have a check (r = 0), which the floors "
+            "require. Add a station or scale bars"
+        )
+    if fl.r_min > bound:
+        return (
+            f"the redundancy numbers of a layout's readings sum to its redundancy f = n - u + "
+            f"d; with every station reading every target f / n = {sol.dof} / {n} = "
+            f"{bound:.3f}, the largest any layout of these {k} stations reaches, so some "
+            f"reading has r <= {bound:.3f} < r_min {fl.r_min:g} wherever they stand"
+        )
+    return None
+
+
+def _failure_status(result: Design, proof: str | None = None) -> tuple[str, str]:
+    """A design with no answer: ``infeasible`` with a proof; ``time_limit`` when the limit
+    stopped it before a start finished; else ``not_found`` from these starts."""
+    proof = proof if proof is not None else infeasible_proof(result.plan)
+    if proof is not None:
+        return "infeasible", f"no layout can meet the floors: {proof}"
+    finished = [r for r in result.runs if r.status != "time_limit"]
+    if result.stopped_early and not finished:
+        return "time_limit", (
+            f"the time limit stopped the design before any start finished "
+            f"({_starts(result)} begun): raise the time limit, or ask for fewer starts"
+        )
+    return "not_found", (
+        f"{_failure(result)}. Not proven infeasible: a layout may exist that these starts "
+        f"did not reach; raise 'starts' (now {len(result.runs)}) or loosen a floor"
     )
 
 
@@ -329,9 +391,10 @@ def _answer(
         )
     best = result.best
     if best is None:
+        status, message = _failure_status(result)
         out |= {
-            "status": "infeasible",
-            "message": _failure(result),
+            "status": status,
+            "message": message,
             "stations": [],
             "network": None,
             "hidden": [],

@@ -279,7 +279,7 @@ def test_a_start_whose_targets_one_station_alone_reads_is_skipped_with_its_reaso
     req["stations"][1].update(X=-1200, Y=200)  # both on one side: the robot hides targets
     out = run(req)
     first = out["runs"][0]
-    assert out["status"] in ("optimal", "infeasible")
+    assert out["status"] in ("optimal", "not_found", "infeasible")
     assert first["status"] == "infeasible" or first["objective"] is not None
     if first["status"] == "infeasible":
         assert "too few stations" in first["message"] or first["message"]
@@ -315,7 +315,62 @@ def test_bad_design_requests_name_the_field(change, field) -> None:  # type: ign
 def test_an_unreachable_floor_is_an_answer_with_a_status() -> None:
     out = run(tracker_cell(8, 3, floors={"r_min": 0.97}, starts=2))
     assert out["status"] == "infeasible"
-    assert out["stations"] == [] and out["message"]
+    assert out["stations"] == [] and "no layout can meet the floors" in out["message"]
+    assert "f / n = 40 / 72" in out["message"]
+
+
+def test_infeasible_is_said_only_with_a_proof_else_not_found_with_the_starts() -> None:
+    """r_min 0.5 is below the f / n bound (0.556): not proven impossible, so a design
+    whose two starts miss it is not_found, naming the starts and the advice."""
+    from caldoe.optim.network_design.study import infeasible_proof, plan_from
+
+    req = tracker_cell(8, 3, floors={"r_min": 0.5}, starts=2)
+    assert infeasible_proof(plan_from(req)) is None
+    out = run(req)
+    assert out["status"] in ("optimal", "not_found")
+    if out["status"] == "not_found":
+        assert "raise 'starts' (now 2)" in out["message"]
+        assert "_" not in out["message"].split("(now")[0].replace("r_min", "")  # no Ipopt names
+
+
+def test_the_proofs_bound_holds_for_random_layouts() -> None:
+    """The smallest redundancy number of any layout is at most f / n of every station
+    reading every target (the infeasibility proof's bound)."""
+    from caldoe.optim.network_design.sight import visible
+    from caldoe.optim.network_design.solve import check
+    from caldoe.optim.network_design.study import plan_from
+
+    plan = plan_from(tracker_cell(8, 3))
+    rng = np.random.default_rng(3)
+    all_read = check(
+        plan, np.array([ds.station.pose[:3] for ds in plan.stations]), np.ones((3, 8), dtype=bool)
+    )
+    n = all_read.reliability.redundancy.size
+    bound = all_read.solution.dof / n
+    checked = 0
+    for _ in range(20):
+        pos = np.array([ds.station.pose[:3] for ds in plan.stations]) + rng.normal(0, 800, (3, 3))
+        pos[:, 2] = np.clip(pos[:, 2], -500, 1500)
+        on = visible(plan, pos)
+        if on.sum(axis=0).min() < 1:
+            continue
+        try:
+            c = check(plan, pos, on)
+        except Exception:  # noqa: BLE001 - a layout the network cannot solve
+            continue
+        assert c.reliability.redundancy.min() <= bound + 1e-12
+        checked += 1
+    assert checked >= 10
+
+
+def test_a_design_the_time_limit_stops_before_any_start_is_time_limit() -> None:
+    from caldoe.optim import budget
+
+    with budget.time_limit(0.05):
+        out = run(tracker_cell(14, 3, starts=8))
+    if out["status"] != "optimal":  # the limit fell before a start finished
+        assert out["status"] == "time_limit", out["message"]
+        assert "time limit" in out["message"] and "infeasible" not in out["message"]
 
 
 def test_the_model_rows_are_labelled_one_for_one() -> None:
@@ -391,7 +446,7 @@ def test_a_time_limit_stops_the_design_with_an_answer_that_says_so(seconds: floa
     req = tracker_cell(14, 3, starts=8, trade_off=True, floor_costs=True)
     with budget.time_limit(seconds):
         out = run(req)
-    assert out["status"] in ("optimal", "infeasible")
+    assert out["status"] in ("optimal", "time_limit", "not_found")
     assert any("time limit" in w for w in out["warnings"])
 
 
