@@ -31,7 +31,7 @@ from caldoe.optim.analysis import (
     setup_vector,
     structure,
 )
-from caldoe.optim.analysis.intermediate import thesis_worst_cases
+from caldoe.optim.analysis.intermediate import defined_thesis, thesis_worst_cases
 from caldoe.optim.analysis.linearize import least_squares_weight
 from caldoe.optim.chain import InputSource
 from caldoe.optim.design import DesignSettings, Objective, optimize
@@ -291,6 +291,7 @@ def _batched_chunk(  # type: ignore[no-untyped-def]
     if estimator == "closed_form" and inside.any():
         wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
         thesis[inside] = thesis_worst_cases(built, m0[inside], b[inside], own.half_widths, wc_in)
+    thesis = defined_thesis(thesis, wc)  # NaN where Appendix B's sums are singular
     q, wc, u, thesis = q * fq, wc * fq, u * fq, thesis * fq
     names = [x.name for x in study.estimates]
     lab_ok = lab_vals >= -1e-6
@@ -313,7 +314,9 @@ def _batched_chunk(  # type: ignore[no-untyped-def]
                 float(q[i, c]),
                 float(wc[i, c]),
                 float(u[i, c]),
-                float(thesis[i, c]) if estimator == "closed_form" else None,
+                float(thesis[i, c])
+                if estimator == "closed_form" and np.isfinite(thesis[i, c])
+                else None,
             )
             for c, name in enumerate(names)
         }

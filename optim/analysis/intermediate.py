@@ -195,3 +195,22 @@ def thesis_worst_cases(
     if wc_b.size:
         total = total + np.abs(jb) @ wc_b
     return total
+
+
+#: Appendix B's sums divide by intermediates that can vanish (B.3.3 by a sighted point's
+#: X in R_f): at X = 0 the bound is infinite, and near it grows as 1 / X.  Where it is
+#: above the exact worst case (every reading propagated in one step, which is finite
+#: there) by more than this factor, the measure is reported as undefined (null, with a
+#: warning) instead of a number such as 1.4e16 mm.  For B.3.3's 1/X growth at the thesis's
+#: set-ups this is within about a micrometre of X = 0.
+SINGULAR_RATIO = 1e6
+
+
+def defined_thesis(thesis: FloatArray, exact_worst_case: FloatArray) -> FloatArray:
+    """``thesis`` with NaN where Appendix B's measure is singular: not finite, or above
+    :data:`SINGULAR_RATIO` times the exact worst case (arrays of one shape)."""
+    t = np.asarray(thesis, dtype=float)
+    wc = np.asarray(exact_worst_case, dtype=float)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(t) | (t > SINGULAR_RATIO * np.maximum(wc, 1e-300))
+    return np.where(bad, np.nan, t)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from caldoe.optim.analysis.intermediate import thesis_worst_case
+from caldoe.optim.analysis.intermediate import defined_thesis, thesis_worst_case
 from caldoe.optim.analysis.linearize import (
     Linearization,
     batch_estimator,
@@ -148,7 +148,9 @@ def analyze(
     thesis = None
     if estimator == "closed_form":  # 5. the thesis's Appendix B measure
         wc_in = inputs.worst_case if inputs is not None else np.zeros(0)
-        thesis = thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in)
+        thesis = defined_thesis(
+            thesis_worst_case(built, lin.own.values, b0, lin.own.half_widths, wc_in), m.wc
+        )
     estimates = _estimates(study, lin, allobs, m, units, coverage, thesis)
     observations = _observations(allobs, instrument, units)
     # 6. regions and the Monte Carlo check
@@ -165,6 +167,12 @@ def analyze(
     warnings = tuple(
         f"the set-up breaks the lab constraint {v}"
         for v in lab_violations(built, s, b0, lab_vector(study, full_lab))
+    ) + tuple(
+        f"{q.name}: Appendix B's measure (thesis_intermediate) is undefined here: its sums "
+        f"divide by an intermediate at or near zero (B.3.3: a sighted point at X = 0 in "
+        f"R_f), so it is null; the exact worst case is not affected"
+        for q, t in zip(study.estimates, thesis if thesis is not None else (), strict=False)
+        if not math.isfinite(t)
     )
     estimator_fn = batch_estimator(built, s, instrument, inputs, estimator, lin.own)
     used = set(study.used_setup(built.options))
@@ -279,7 +287,9 @@ def _estimates(
                 coverage_factor=kp,
                 contributions=contribs,
                 degrees_of_freedom=float(m.nu_eff[i]) if math.isfinite(m.nu_eff[i]) else None,
-                thesis_intermediate=None if thesis is None else float(thesis[i] * fq[i]),
+                thesis_intermediate=None
+                if thesis is None or not math.isfinite(thesis[i])
+                else float(thesis[i] * fq[i]),
             )
         )
     return tuple(out)

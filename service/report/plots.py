@@ -496,6 +496,24 @@ def sweep_figure(s: SweepResponse, printed: tuple[Printed, ...] = ()) -> Figure:
                 y = factor * np.array([_value(p, name, key) for p in pts], dtype=float)
                 if np.isfinite(y).any() and not (key == "standard_uncertainty" and family):
                     ax.plot(x, y, style, color=color, label=f"{tag}{text}")
+        undefined = [  # Appendix B's sums singular there (B.3.3 at X = 0): a gap, marked
+            p.values[x_axis.name]
+            for p in s.points
+            if p.estimates
+            and p.estimates[name].thesis_intermediate is None
+            and any(
+                q.estimates and q.estimates[name].thesis_intermediate is not None for q in s.points
+            )
+        ]
+        if undefined:
+            ax.plot(
+                undefined,
+                np.zeros(len(undefined)),
+                "v",
+                color="0.4",
+                ms=5,
+                label="App. B undefined (singular)",
+            )
         off = [p.values[x_axis.name] for p in s.points if p.status != "ok"]
         if off:  # outside the model's domain or breaking a lab rule
             ax.plot(off, np.zeros(len(off)), "|", color="C3", ms=6, label="outside domain or lab")

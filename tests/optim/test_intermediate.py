@@ -173,3 +173,29 @@ def test_the_thesis_measure_needs_the_closed_form() -> None:
             objective=Objective(measure="thesis_intermediate"),
         )
     assert err.value.field == "objective.measure"
+
+
+def test_appendix_bs_measure_is_null_with_a_warning_where_b33_is_singular() -> None:
+    """At X_c1 = 0, B.3.3 divides by the sighted point's X: the measure was 1.42e16 mm
+    with status ok and no warning (issue 40).  Now null, warned, and the exact worst case
+    stays finite; a set-up away from it keeps its number."""
+    import json
+    from pathlib import Path
+
+    from caldoe.optim.analysis.intermediate import SINGULAR_RATIO
+    from caldoe.service import actions
+
+    body = json.loads(
+        (Path(__file__).resolve().parents[2] / "examples" / "link_parameters.json").read_text()
+    )
+    body["setup"]["X_c1"] = 0
+    singular = actions.run(body, "analyze")
+    a1 = singular.estimates["a1"]
+    assert a1.thesis_intermediate is None and 0 < a1.worst_case < 10
+    assert any(w.startswith("a1: Appendix B's measure") for w in singular.warnings)
+    body["setup"]["X_c1"] = 800
+    regular = actions.run(body, "analyze")
+    for e in regular.estimates.values():
+        assert e.thesis_intermediate is not None
+        assert e.thesis_intermediate < SINGULAR_RATIO * e.worst_case
+    assert not any("Appendix B" in w for w in regular.warnings)

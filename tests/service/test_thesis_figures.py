@@ -38,6 +38,9 @@ def test_every_point_is_computed_and_the_thesis_measure_bounds_the_exact(answers
         for p in answer.points:
             assert p.status in ("ok", "lab")
             for e in p.estimates.values():
+                if e.thesis_intermediate is None:  # Appendix B's sums singular (B.3.3)
+                    assert answer.study == "link_parameters"
+                    continue
                 assert e.thesis_intermediate >= e.worst_case * (1 - 1e-9)
 
 
