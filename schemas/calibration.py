@@ -126,7 +126,7 @@ class _Calibration(Strict):
     link_length_mm: float | None = Field(None, gt=0, le=1e6)
     placement: Placement = Field(default_factory=Placement)
     tool: ToolPoint = Field(default_factory=ToolPoint)
-    parameters: list[str] | None = Field(
+    parameters: list[Annotated[str, Field(min_length=1, max_length=64)]] | None = Field(
         None,
         min_length=1,
         max_length=200,

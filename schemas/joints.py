@@ -101,7 +101,12 @@ class TransmissionErrorRequest(Strict):
     study: Literal["transmission_error"] = Field("transmission_error", description=STUDY_DOC)
     controller_deg: Series = Field(min_length=1, max_length=100_000)
     measured_deg: Series | None = Field(None, description="The measured angles, degrees.")
-    error_deg: Series | None = Field(None, description="Or directly measured - controller.")
+    error_deg: Series | None = Field(
+        None,
+        min_length=1,
+        max_length=100_000,
+        description="Or directly measured - controller.",
+    )
     error_std_deg: StdDeg | list[StdDeg] = Field(
         0.01, description="Standard uncertainty of each error (the joint_angle study's u)."
     )

@@ -181,6 +181,22 @@ class ScaleBarSpec(Strict):
         None, gt=0, le=1e5, description="Calibrated length, mm (none: the planned distance)."
     )
 
+    @field_validator("target_b")
+    @classmethod
+    def _two_ends(cls, v: str, info: ValidationInfo) -> str:
+        if v == info.data.get("target_a"):
+            raise ValueError("a scale bar joins two different targets; target_b is target_a")
+        return v
+
+
+def unique_bar_names(bars: list[ScaleBarSpec], field: str) -> None:
+    """Refuse a scale-bar name given twice (a reading's result names its bar)."""
+    seen: set[str] = set()
+    for b in bars:
+        if b.name in seen:
+            raise ValueError(f"'{field}': the scale bar name \"{b.name}\" is given twice")
+        seen.add(b.name)
+
 
 class ObstacleBox(Strict):
     """An axis-aligned box no line of sight may pass through (the robot's envelope, a
@@ -214,7 +230,10 @@ class NetworkMonteCarloSpec(Strict):
 class NetworkRequest(Strict):
     """Pre-analyse or adjust a metrology network, with Baarda's reliability."""
 
-    field_rules: ClassVar[tuple[str, ...]] = ("give observations or observations_csv, not both",)
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "give observations or observations_csv, not both",
+        "scale bar names are unique",
+    )
 
     study: Literal["network"] = Field("network", description=STUDY_DOC)
     mode: Literal["auto", "pre_analysis", "adjustment"] = Field(
@@ -275,6 +294,7 @@ class NetworkRequest(Strict):
     def _one_source(self) -> NetworkRequest:
         if self.observations is not None and self.observations_csv is not None:
             raise ValueError("give observations or observations_csv, not both")
+        unique_bar_names(self.scale_bars, "scale_bars")
         return self
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from caldoe.schemas.common import STUDY_DOC, Millimetres, Probability, Strict
 from caldoe.schemas.network import (
@@ -24,6 +24,7 @@ from caldoe.schemas.network import (
     NetworkTarget,
     ObstacleBox,
     ScaleBarSpec,
+    unique_bar_names,
 )
 
 Point2 = Annotated[list[Millimetres], Field(min_length=2, max_length=2)]
@@ -100,6 +101,13 @@ class DesignObjective(Strict):
         None, min_length=3, max_length=3, description="For weighted_sum: X, Y, Z (default 1)."
     )
 
+    @field_validator("direction")
+    @classmethod
+    def _a_direction(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and not any(v):
+            raise ValueError("must not be the zero vector: a direction has a length")
+        return v
+
 
 class DesignFloors(Strict):
     """Baarda's reliability floors every planned reading must meet."""
@@ -122,7 +130,10 @@ class DesignFloors(Strict):
 class NetworkDesignRequest(Strict):
     """Place a network's stations: multistart Ipopt, every answer re-checked."""
 
-    field_rules: ClassVar[tuple[str, ...]] = ()
+    field_rules: ClassVar[tuple[str, ...]] = (
+        "scale_bars_to_choose is at most the number of scale_bar_candidates",
+        "scale bar names are unique over scale_bars and scale_bar_candidates",
+    )
 
     study: Literal["network_design"] = Field("network_design", description=STUDY_DOC)
     instruments: dict[Name, NetworkInstrument] = Field(min_length=1, max_length=20)
@@ -169,6 +180,17 @@ class NetworkDesignRequest(Strict):
         "the A-criterion (the targets' summed variances): relaxation, rounding, exchange.",
     )
     scale_bars_to_choose: int = Field(1, ge=1, le=50, description="How many to choose.")
+
+    @model_validator(mode="after")
+    def _bars(self) -> NetworkDesignRequest:
+        n = len(self.scale_bar_candidates)
+        if n and self.scale_bars_to_choose > n:
+            raise ValueError(
+                f"'scale_bars_to_choose' ({self.scale_bars_to_choose}) is more than the {n} "
+                "'scale_bar_candidates'"
+            )
+        unique_bar_names(self.scale_bars + self.scale_bar_candidates, "scale_bar_candidates")
+        return self
 
 
 class _Out(BaseModel):

@@ -83,24 +83,30 @@ class _Common(Strict):
 PrecalibrationVar = Literal["L", "R", "r1", "X1", "Y1", "Y2"]
 
 
+#: A length that must be positive (a distance of the set-up), mm.
+PositiveMillimetres = Annotated[float, Field(gt=0, le=1e6)]
+
+
 class PrecalibrationSetup(Strict):
     """Geometry of the pre-calibration (thesis Fig. 4.1.b), mm."""
 
-    L: Millimetres | None = Field(
+    L: PositiveMillimetres | None = Field(
         None, description="Distance AB between the theodolites, mm (default 1610)."
     )
-    R: Millimetres | None = Field(
+    R: PositiveMillimetres | None = Field(
         None, description="Distance CE between the outer ruler marks, mm (default 1850)."
     )
-    r1: Millimetres | None = Field(None, description="Distance CD, mm; 0 < r1 < R (default 900).")
+    r1: PositiveMillimetres | None = Field(
+        None, description="Distance CD, mm; 0 < r1 < R (default 900)."
+    )
     X1: Millimetres | None = Field(
         None,
         description="Foot of A on the ruler line, measured from C towards E, mm (default 100).",
     )
-    Y1: Millimetres | None = Field(
+    Y1: PositiveMillimetres | None = Field(
         None, description="Distance of theodolite A from the ruler line, mm (default 1500)."
     )
-    Y2: Millimetres | None = Field(
+    Y2: PositiveMillimetres | None = Field(
         None,
         description="Distance of theodolite B from the ruler line, "
         "mm; |Y1 - Y2| < L (default 1500).",
@@ -217,7 +223,7 @@ class LinkComplianceSetup(Strict):
     """Where the load hangs and the dial gauges stand (mm from the joint centre), the loads
     (N), and the link's and joint's true stiffness (not chosen)."""
 
-    L: Millimetres | None = Field(None, description="Distance of the load, mm (800).")
+    L: PositiveMillimetres | None = Field(None, description="Distance of the load, mm (800).")
     x_1: Millimetres | None = Field(None, description="Dial gauge 1, mm (150); x_i <= L.")
     x_2: Millimetres | None = Field(None, description="Dial gauge 2, mm (300).")
     x_3: Millimetres | None = Field(None, description="Dial gauge 3, mm (450).")

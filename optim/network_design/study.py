@@ -157,6 +157,16 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         len(plan.stations) * len(plan.targets) * 3 * (4 * len(plan.stations) + 12),
         "network design rows",
     )
+    spec = request.get("monte_carlo")
+    if spec:  # refused before any work: at most every station reading every target
+        per_pair = sum(len(ds.station.readings) for ds in plan.stations)
+        budget.admit(
+            "monte_carlo.samples",
+            int(spec.get("samples", 1000))
+            * (per_pair * len(plan.targets) + len(plan.scale_bars))
+            * (4 * len(plan.stations) + 12),
+            "adjusted Monte Carlo samples (every pair read, at most)",
+        )
     settings = _settings(request)
     initial = _initial(plan)
     result = design(plan, settings)  # the answer first; the trade-off and costs as time allows

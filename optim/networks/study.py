@@ -334,11 +334,11 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         _require_values(net)
     else:
         net = _planned(net)
-    budget.admit(
-        "observations",
-        (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
-        "network design-matrix numbers",
-    )
+    per_sample = (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12)
+    budget.admit("observations", per_sample, "network design-matrix numbers")
+    if request.get("monte_carlo"):  # refused before any work
+        samples = int(request["monte_carlo"].get("samples", 1000))
+        budget.admit("monte_carlo.samples", samples * per_sample, "adjusted Monte Carlo samples")
     rejected: list[Rejected] = []
     kept = list(range(len(net.observations)))
     comps: list[Any] = []
