@@ -14,7 +14,7 @@ import logging
 import os
 import threading
 import uuid
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterator
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -323,6 +323,30 @@ def _replay(chunks: list[bytes], first: Any, receive: Any) -> Any:
     return replayed
 
 
+def _leaf_routes(routes: Any) -> Iterator[Any]:
+    """The app's routes, an included router's own routes (FastAPI keeps them behind the
+    router it included) in their place."""
+    for route in routes:
+        inner = getattr(getattr(route, "original_router", None), "routes", None)
+        if inner is not None:
+            yield from _leaf_routes(inner)
+        else:
+            yield route
+
+
+def allowed_methods(app: FastAPI, scope: Any) -> list[str]:
+    """Every method some route serves at the request's path (Starlette's 405 names only
+    the first route matched, so ``OPTIONS /v1/jobs`` said ``Allow: POST``, not GET)."""
+    from starlette.routing import Match
+
+    methods: set[str] = set()
+    for route in _leaf_routes(app.router.routes):
+        route_methods = getattr(route, "methods", None)
+        if route_methods and route.matches(scope)[0] != Match.NONE:
+            methods |= set(route_methods)
+    return sorted(methods)
+
+
 def field_errors(errors: Any) -> list[dict[str, Any]]:
     """pydantic/FastAPI errors as ``{loc, msg, type}`` with body field paths."""
     out, fields = [], []
@@ -596,10 +620,12 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        headers = dict(getattr(exc, "headers", None) or {})
+        allowed = allowed_methods(app, request.scope) if exc.status_code == 405 else []
+        if allowed:  # every method of the path, not the first route's
+            headers["Allow"] = ", ".join(allowed)
         return JSONResponse(
-            status_code=exc.status_code,
-            content=error_body(exc.detail),
-            headers=getattr(exc, "headers", None),
+            status_code=exc.status_code, content=error_body(exc.detail), headers=headers or None
         )
 
     @app.exception_handler(StoreError)
