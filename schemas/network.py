@@ -58,8 +58,8 @@ class NetworkInstrument(Strict):
     distance_reading: Literal["standard", "mpe_95", "typical_half", "rectangular"] = Field(
         "standard",
         description="standard: the distance term is a standard deviation; mpe_95: an MPE "
-        "bounding 95 % of a normal error (u = MPE/1.96); typical_half: typical results are "
-        "half the MPE (u = MPE/2); rectangular: u = MPE/sqrt(3).",
+        "bounding 95 % of a normal error (u = MPE / z, z = Phi^-1(0.975) = 1.959964); "
+        "typical_half: typical results are half the MPE (u = MPE/2); rectangular: u = MPE/sqrt(3).",
     )
     mpe_reading: Literal["mpe_95", "typical_half", "rectangular"] = Field(
         "mpe_95", description="How the transverse MPE is read (as distance_reading)."

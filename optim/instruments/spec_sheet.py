@@ -5,7 +5,8 @@ tracker's transverse and ADM terms) or as a standard deviation ``a + b ppm`` (a 
 station's distance).  How an MPE becomes a standard uncertainty ``u`` is a choice the user
 states, one of :data:`MPE_READINGS`:
 
-* ``"mpe_95"``: the MPE is a 95 % bound of a normal error, ``u = MPE / 1.96``;
+* ``"mpe_95"``: the MPE is a 95 % bound of a normal error, ``u = MPE / z`` with the
+  normal quantile ``z = Phi^-1(0.975) = 1.959964`` (not the rounded 1.96);
 * ``"typical_half"``: the manufacturer's "typical results are half the MPE" taken as the
   standard uncertainty, ``u = MPE / 2`` (Leica's AT960/AT500 manuals);
 * ``"rectangular"``: the MPE bounds a uniform error, ``u = MPE / sqrt(3)`` (GUM 4.3.7).

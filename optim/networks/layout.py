@@ -263,11 +263,20 @@ def bounds(net: Network, rows: Rows, std: FloatArray) -> FloatArray:
     """Each reading's error bound, which a worst case sums: an angle read as a resolution
     has its distribution's bound (``rectangular``: Delta; ``quantization``: Delta/2;
     ``normal``: 3 Delta), every other reading (a tracker's MPE-based angles, distances,
-    scale bars, a reading with its own ``std``) 3 standard deviations."""
+    scale bars, a reading with its own ``std``) 3 standard deviations.
+
+    One rule for a reading combined from several (two faces): its bound is one reading's.
+    A mean of readings each within +-b is within +-b, and averaging buys no worst-case
+    margin (it does buy standard uncertainty: the std of the mean is divided by sqrt(n)).
+    So an instrument's distance combined from n faces is bounded by 3 sigma of one face,
+    3 std sqrt(n), as its angles already were."""
     s, _, _ = indices(net)
     out = 3.0 * std
     kinds = np.array([o.kind for o in net.observations])
     own = np.array([o.std is not None for o in net.observations], dtype=bool)
+    repeats = np.array([o.repeats for o in net.observations], dtype=float)
+    n = len(net.observations)
+    out[:n] = np.where(own, out[:n], out[:n] * np.sqrt(repeats))
     for si, st in enumerate(net.stations):
         for kind in ("hz", "v"):
             sel = np.flatnonzero((s == si) & (kinds == kind) & ~own)

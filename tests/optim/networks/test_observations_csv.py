@@ -217,3 +217,33 @@ def test_json_distances_in_metres_are_refused_not_adjusted_into_a_shrunken_netwo
         if o["kind"] == "d":
             o["value"] *= 1000
     assert study.run(body)["global_test"]["passed"]
+
+
+def test_a_two_face_readings_worst_case_is_one_faces_bound_for_angles_and_distances() -> None:
+    """One rule (issue 40): a mean of two readings each within +-b is within +-b, so a
+    combined reading's bound is one face's, for distances as for angles; its standard
+    uncertainty is the mean's (divided by sqrt 2)."""
+    import math
+
+    from caldoe.optim.networks.adjustment import solve
+    from caldoe.optim.networks.layout import bounds
+
+    one = study.network_from({**_body(CSV), "faces": "separate"})
+    two = study.network_from(_body(CSV))
+    s1, s2 = solve(one), solve(two)
+    b1, b2 = bounds(one, s1.rows, s1.std), bounds(two, s2.rows, s2.std)
+    key = ("S1", "T1")
+    for kind in ("hz", "v", "d"):
+        i1 = next(
+            i
+            for i, o in enumerate(one.observations)
+            if (o.station, o.target, o.kind) == (*key, kind)
+        )
+        i2 = next(
+            i
+            for i, o in enumerate(two.observations)
+            if (o.station, o.target, o.kind) == (*key, kind)
+        )
+        assert two.observations[i2].repeats == 2
+        assert s2.std[i2] == pytest.approx(s1.std[i1] / math.sqrt(2), rel=1e-6)
+        assert b2[i2] == pytest.approx(b1[i1], rel=1e-6), kind
