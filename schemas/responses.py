@@ -54,7 +54,12 @@ class ExecutorState(Out):
 class Health(Out):
     """``GET /v1/health``: liveness and what serves the requests."""
 
-    status: Literal["ok"] = Field(description="'ok' whenever the service answers.")
+    status: Literal["ok", "degraded"] = Field(
+        description="'ok' when the service answers and its job store takes writes; "
+        "'degraded' (with the reason) while the store refuses writes: results wait in "
+        "memory and are stored when it takes them again."
+    )
+    reason: str | None = Field(None, description="Why the service is degraded.")
     version: str = Field(description="The installed caldoe version.")
     auth: bool = Field(description="Whether requests need an API key (X-API-Key).")
     executor: Literal["local", "dask"] = Field(

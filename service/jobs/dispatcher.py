@@ -49,6 +49,10 @@ class Dispatcher:
         self._threads: list[threading.Thread] = []
         self._executor: Executor | None = None
         self.active = False
+        #: Why the job store refuses writes now (a full disk, I/O errors), or None: what
+        #: health reports as ``degraded``; cleared by the next write that goes through.
+        self.store_problem: str | None = None
+        self._unstored = 0  # results waiting in memory for the store to take them
 
     def start(self) -> None:
         t = threading.Thread(target=self._acquire_then_run, name="caldoe-dispatch", daemon=True)
@@ -93,7 +97,10 @@ class Dispatcher:
             )
             try:
                 self.store.heartbeat(HEARTBEAT, {**self._executor.state(), "pid": os.getpid()})
+                if not self._unstored:
+                    self.store_problem = None
             except StoreError as exc:
+                self.store_problem = f"the job store refuses writes: {exc}"
                 log.warning("cannot record the dispatcher's heartbeat: %s", exc)
             self._stop.wait(self._heartbeat_s)
 
@@ -135,6 +142,7 @@ class Dispatcher:
             try:
                 claimed = self.store.claim(1)
             except StoreError as exc:
+                self.store_problem = f"the job store refuses writes: {exc}"
                 log.error("cannot claim items: %s", exc)
                 self._stop.wait(1.0)
                 continue
@@ -156,10 +164,43 @@ class Dispatcher:
                 continue
             if self._stop.is_set():
                 return  # shutting down: the item stays running and is requeued next start
+            self._store_result(item.job_id, item.idx, ok, payload)
+
+    #: How long the wait between two tries to store a result grows to, seconds.
+    STORE_RETRY_MAX_S = 5.0
+
+    def _store_result(self, job_id: str, idx: int, ok: bool, payload: str) -> None:
+        """Store an item's result, trying again (with backoff, the result kept here) while
+        the store refuses writes: a full disk freed later finishes the item without a
+        restart.  Stopped first, the item stays running and is requeued at the next start."""
+        delay = 0.2
+        waiting = False
+        while True:
             try:
-                self.store.finish(job_id=item.job_id, idx=item.idx, ok=ok, payload=payload)
+                self.store.finish(job_id=job_id, idx=idx, ok=ok, payload=payload)
             except StoreError as exc:
-                log.error("cannot store the result of %s/%d: %s", item.job_id, item.idx, exc)
+                if not waiting:
+                    waiting = True
+                    self._unstored += 1
+                self.store_problem = f"the job store refuses writes: {exc}"
+                log.error(
+                    "cannot store the result of %s/%d: %s; trying again in %.1f s",
+                    job_id,
+                    idx,
+                    exc,
+                    delay,
+                )
+                if self._stop.wait(delay):
+                    self._unstored -= 1
+                    return
+                delay = min(2 * delay, self.STORE_RETRY_MAX_S)
+                continue
+            if waiting:
+                self._unstored -= 1
+            if self.store_problem is not None:
+                log.info("the job store accepts writes again: stored %s/%d", job_id, idx)
+            self.store_problem = None
+            return
 
     def stop(self) -> None:
         self._stop.set()

@@ -24,8 +24,11 @@ async def health(request: Request) -> Health:
     settings = request.app.state.settings
     seen = await run_in_threadpool(_dispatcher_report, request.app.state.store)
     pools = (request.app.state.solve_pool, request.app.state.light_pool)
+    dispatcher = getattr(request.app.state, "dispatcher", None)
+    problem = getattr(dispatcher, "store_problem", None)
     return Health(
-        status="ok",
+        status="degraded" if problem else "ok",
+        reason=problem,
         version=caldoe.__version__,
         auth=settings.auth_enabled,
         executor="dask" if settings.dask_scheduler else "local",
