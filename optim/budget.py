@@ -25,6 +25,16 @@ from caldoe.optim.errors import InvalidInput, TimeLimitReached
 
 _DEADLINE: ContextVar[float | None] = ContextVar("caldoe_deadline", default=None)
 _WORK: ContextVar[float | None] = ContextVar("caldoe_work_limit", default=None)
+#: A deadline for the whole process, set when its service stops (a worker told to answer
+#: with what it has): every request's deadline is at most this.  A worker runs one
+#: request at a time, so the one it cuts is the one running.
+_CUT: list[float | None] = [None]
+
+
+def cut_deadline(at: float | None) -> None:
+    """Cut every deadline of this process to ``at`` (``time.monotonic()``); ``None``
+    lifts the cut (a worker does so before each item)."""
+    _CUT[0] = at
 
 
 @contextmanager
@@ -42,18 +52,22 @@ def time_limit(seconds: float | None) -> Iterator[None]:
 
 
 def deadline() -> float | None:
-    """The ``time.monotonic()`` value at which the current work must stop, if any."""
-    return _DEADLINE.get()
+    """The ``time.monotonic()`` value at which the current work must stop, if any (the
+    request's, or the process's cut when that is sooner)."""
+    d, cut = _DEADLINE.get(), _CUT[0]
+    if cut is None:
+        return d
+    return cut if d is None else min(d, cut)
 
 
 def remaining() -> float | None:
     """Seconds left (never negative), or ``None`` without a limit."""
-    d = _DEADLINE.get()
+    d = deadline()
     return None if d is None else max(d - time.monotonic(), 0.0)
 
 
 def expired() -> bool:
-    d = _DEADLINE.get()
+    d = deadline()
     return d is not None and time.monotonic() > d
 
 

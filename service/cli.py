@@ -323,7 +323,11 @@ def _serve(args: argparse.Namespace) -> int:
         )
         app = "caldoe.service.http.app:app_from_env"
     return serving.run(
-        app, host=settings.host, port=settings.port, http_workers=settings.http_workers
+        app,
+        host=settings.host,
+        port=settings.port,
+        http_workers=settings.http_workers,
+        stop_grace_s=settings.stop_grace_s,
     )
 
 

@@ -123,6 +123,13 @@ class Settings(BaseSettings):
     poll_interval_s: float = Field(
         0.05, gt=0, description="How often idle dispatchers look for queued items."
     )
+    stop_grace_s: float = Field(
+        10.0,
+        ge=1,
+        le=3600,
+        description="Seconds from SIGTERM to exit: running synchronous requests answer "
+        "with what they have by then (or 503 with Retry-After).",
+    )
 
     @field_validator("api_keys", mode="before")
     @classmethod

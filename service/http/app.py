@@ -27,7 +27,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 import caldoe
 from caldoe.service import actions, logs
 from caldoe.service.config import Settings
-from caldoe.service.http import pages
+from caldoe.service.http import pages, stopping
 from caldoe.service.http.refusal import error_body, from_pydantic, refused
 from caldoe.service.http.routes import figures, health, jobs, studies
 from caldoe.service.jobs import warm
@@ -525,6 +525,9 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
         warming = warm.start_in_background() if settings.warm and settings.compile_nlp else None
         if app.state.dispatcher is not None:
             app.state.dispatcher.start()
+        unhook = stopping.on_stop(
+            lambda at: (app.state.solve_pool.stop_by(at), app.state.light_pool.stop_by(at))
+        )
         log.info(
             "started caldoe %s (pid %d): job store %s, %s executor, %d solver slots",
             caldoe.__version__,
@@ -534,6 +537,7 @@ def create_app(settings: Settings | None = None, *, dispatch: bool = True) -> Fa
             settings.max_concurrent_solves,
         )
         yield
+        unhook()
         log.info("stopping (pid %d)", os.getpid())
         if app.state.dispatcher is not None:
             app.state.dispatcher.stop()

@@ -25,6 +25,8 @@ from typing import Any
 import uvicorn
 from uvicorn.supervisors import Multiprocess
 
+from caldoe.service.http import stopping
+
 log = logging.getLogger("caldoe")
 
 #: How long one HTTP worker process may take from its start to serving (it imports the
@@ -46,12 +48,17 @@ def _ready_line(config: uvicorn.Config, processes: int) -> str:
 
 class _Server(uvicorn.Server):
     """uvicorn's server, logging one line once it listens (uvicorn's own start-up lines
-    are below the service's log level)."""
+    are below the service's log level), and telling the app's pools of a stop before it
+    drains its connections (:mod:`.stopping`)."""
 
     async def startup(self, sockets: Any = None) -> None:
         await super().startup(sockets=sockets)
         if self.started:
             log.info("%s", _ready_line(self.config, 1))
+
+    def handle_exit(self, sig: int, frame: Any) -> None:
+        stopping.begin(float(self.config.timeout_graceful_shutdown or STOP_GRACE_S))
+        super().handle_exit(sig, frame)
 
 
 class _Supervisor(Multiprocess):
@@ -113,7 +120,13 @@ class _Supervisor(Multiprocess):
         self.should_exit.set()
 
 
-def run(app: Any, *, host: str, port: int, http_workers: int) -> int:
+#: Seconds from a SIGTERM to the server's exit (``CALDOE_STOP_GRACE_S``).
+STOP_GRACE_S = 10.0
+
+
+def run(
+    app: Any, *, host: str, port: int, http_workers: int, stop_grace_s: float = STOP_GRACE_S
+) -> int:
     """Serve ``app`` (an app object for one process; for several, an import string of a
     factory) until a signal; the exit status: 0 after a clean stop, :data:`START_FAILED`
     when the service could not start or keep its HTTP workers."""
@@ -126,6 +139,8 @@ def run(app: Any, *, host: str, port: int, http_workers: int) -> int:
         log_level="warning",
         access_log=False,
         timeout_worker_healthcheck=HEALTHCHECK_S,
+        # the requests still open when the grace is over are closed: the server exits
+        timeout_graceful_shutdown=max(int(round(stop_grace_s)), 1),
     )
     try:  # bound before anything starts: a port in use ends here, with uvicorn's reason
         sock = config.bind_socket()

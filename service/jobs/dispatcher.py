@@ -204,10 +204,13 @@ class Dispatcher:
 
     def stop(self) -> None:
         self._stop.set()
-        for t in self._threads:
-            t.join(timeout=10)
+        # the executor first: a slot waiting on a long item is freed at once (the item
+        # stays running in the store and is requeued at the next start), so the stop
+        # takes no item's remaining time
         if self._executor is not None:
             self._executor.close()
+        for t in self._threads:
+            t.join(timeout=10)
         if self.active:  # health says at once that nothing dispatches any more
             try:
                 self.store.heartbeat(HEARTBEAT, {"stopped": True, "pid": os.getpid()})

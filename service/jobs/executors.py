@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing as mp
+import os
 import signal
 import threading
 import time
@@ -29,7 +30,7 @@ from multiprocessing.connection import Connection
 from typing import Any, Protocol
 
 from caldoe.service.jobs.worker import error_json, run_item
-from caldoe.service.jobs.worker_process import PROGRESS, READY, serve
+from caldoe.service.jobs.worker_process import PROGRESS, READY, STOP_SIGNAL, serve
 from caldoe.service.problems import LONGER, require_dask
 
 _GRACE_S = 5.0
@@ -106,6 +107,13 @@ class _Worker:
         self._ready = False
         self._closing = False
         self._lifecycle = threading.Lock()  # starts and stops, from a caller or a restart
+        #: When the service stops: the item running is told to answer by then (a partial
+        #: answer), and is cancelled ``grace_s`` after it (:meth:`stop_by`).
+        self._stop_at: float | None = None
+
+    def stop_by(self, at: float) -> None:
+        """Cut the running (and any later) item's deadline to ``at`` (``time.monotonic()``)."""
+        self._stop_at = at if self._stop_at is None else min(self._stop_at, at)
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
@@ -197,13 +205,30 @@ class _Worker:
             left = max(deadline - time.monotonic(), 1e-6)  # a limit must be positive
             conn.send((msg[0], msg[1], left if limit is not None else None, *msg[3:]))
             t_end = max(deadline, time.monotonic()) + grace_s
-            while conn.poll(max(t_end - time.monotonic(), 0.0)):
+            told = False
+            while True:
+                stop_at = self._stop_at
+                if stop_at is not None and not told and time.monotonic() >= stop_at:
+                    told = True  # the service stops: answer with what you have, now
+                    with contextlib.suppress(OSError):
+                        os.kill(proc.pid, STOP_SIGNAL)
+                end = t_end if stop_at is None else min(t_end, max(stop_at, 0.0) + grace_s)
+                wait = end - time.monotonic()
+                if wait <= 0:
+                    break
+                if not conn.poll(min(wait, 0.1)):
+                    continue
                 first, second = conn.recv()
                 if first == PROGRESS:  # the item is still running: pass it on
                     if on_progress is not None:
                         on_progress(*second)
                     continue
                 return bool(first), str(second)
+            if told:  # stopped for the service's stop, with no answer in its grace
+                self._restart()
+                return False, error_json(
+                    "cancelled", "the service is stopping; this request was cut short: retry"
+                )
         except (EOFError, OSError):
             if self._closing:
                 return False, error_json("cancelled", "the pool was closed under this item")
@@ -317,6 +342,11 @@ class LocalPool:
                 on_progress,
             )
 
+    def stop_by(self, at: float) -> None:
+        """Tell every worker's running item to answer by ``at`` (the service stops)."""
+        for w in self._workers:
+            w.stop_by(at)
+
     def close(self) -> None:
         for w in self._workers:
             w.close()
@@ -379,6 +409,9 @@ class SolvePool:
 
     def ready(self) -> int:
         return self._pool.ready()
+
+    def stop_by(self, at: float) -> None:
+        self._pool.stop_by(at)
 
     def close(self) -> None:
         self._pool.close()

@@ -18,6 +18,8 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 READY = "ready"
+#: The signal that tells a worker to stop its item with what it has (its service stops).
+STOP_SIGNAL = signal.SIGUSR1
 PROGRESS = "progress"
 PROGRESS_EVERY_S = 0.25  # at most four progress messages a second
 
@@ -67,6 +69,10 @@ def serve(conn: Connection, target_path: str, memory_mb: int | None = None) -> N
     import caldoe.service.actions  # noqa: F401 - load the engine before measuring or serving
 
     _limit_memory(memory_mb)
+    from caldoe.optim import budget
+
+    # the service is stopping: the running item answers with what it has, at once
+    signal.signal(STOP_SIGNAL, lambda *_: budget.cut_deadline(time.monotonic()))
     try:
         conn.send(READY)
     except (BrokenPipeError, OSError):
@@ -88,6 +94,7 @@ def serve(conn: Connection, target_path: str, memory_mb: int | None = None) -> N
             return
         if msg is None:
             return
+        budget.cut_deadline(None)
         try:
             conn.send(target(*msg, progress=progress))
         except (BrokenPipeError, OSError):
