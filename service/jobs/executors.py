@@ -86,6 +86,14 @@ def _late(limit_s: float | None, why: str) -> str:
     )
 
 
+def answer_margin(left_s: float) -> float:
+    """How long before a synchronous request's deadline its work is told to stop: the
+    last loop's overrun past a check and the answer's way back (its serialisation, the
+    pipe, the HTTP process) take over a second on a machine whose cores are busy (measured:
+    1.5 s past a 10 s limit with four busy loops).  15 % of what is left, 0.5 s to 2 s."""
+    return min(max(0.15 * left_s, 0.5), 2.0) if left_s > 1.0 else 0.0
+
+
 def _exit_cause(code: int | None) -> str:
     if code is None:
         return "exit code unknown"
@@ -97,8 +105,13 @@ def _exit_cause(code: int | None) -> str:
 
 class _Worker:
     def __init__(
-        self, ctx: Any, target: Callable[..., tuple[bool, str]], memory_mb: int | None = None
+        self,
+        ctx: Any,
+        target: Callable[..., tuple[bool, str]],
+        memory_mb: int | None = None,
+        margin: bool = False,
     ) -> None:
+        self._margin = margin  # a synchronous caller's: stop the work before its deadline
         self._ctx = ctx
         self._target = target
         self._memory_mb = memory_mb
@@ -194,7 +207,13 @@ class _Worker:
                     start_by = min(start_by, deadline + grace_s)
                 if not conn.poll(max(start_by - time.monotonic(), 0.0)):
                     if deadline is not None and time.monotonic() >= deadline:
-                        return False, _late(limit, "its worker process was still starting")
+                        # the service's fault, not the request's: say so, and when to retry
+                        return False, error_json(
+                            "worker_starting",
+                            "every worker process free for this request was still starting "
+                            "(one stopped by an earlier request is being replaced); retry in "
+                            "a few seconds",
+                        )
                     self._kill()
                     return False, error_json(
                         "worker_crash", f"a worker process did not start in {_START_S:.0f} s"
@@ -202,7 +221,10 @@ class _Worker:
                 self._ready = conn.recv() == READY
             if deadline is None:
                 deadline = time.monotonic() + (limit if limit is not None else 1e9)
-            left = max(deadline - time.monotonic(), 1e-6)  # a limit must be positive
+                margin = 0.0
+            else:  # the work stops early enough that its answer reaches the caller in time
+                margin = answer_margin(deadline - time.monotonic()) if self._margin else 0.0
+            left = max(deadline - time.monotonic() - margin, 1e-6)  # a limit must be positive
             conn.send((msg[0], msg[1], left if limit is not None else None, *msg[3:]))
             t_end = max(deadline, time.monotonic()) + grace_s
             told = False
@@ -290,6 +312,7 @@ class LocalPool:
         memory_mb: int | None = None,
         grace_s: float = _GRACE_S,
         max_work: float | None = None,
+        margin: bool = False,
     ) -> None:
         self.slots = workers
         self.time_limit_s = time_limit_s
@@ -297,7 +320,7 @@ class LocalPool:
         self.max_work = max_work
         self.compiled = compiled
         ctx = mp.get_context("spawn")
-        self._workers = [_Worker(ctx, target, memory_mb) for _ in range(workers)]
+        self._workers = [_Worker(ctx, target, memory_mb, margin) for _ in range(workers)]
         self._locks = [threading.Lock() for _ in range(workers)]
 
     def state(self) -> dict[str, Any]:
@@ -308,6 +331,10 @@ class LocalPool:
         for lock, w in zip(self._locks, self._workers):
             with lock:
                 w.ensure_started()
+
+    def worker_ready(self, slot: int) -> bool:
+        """Whether ``slot``'s worker has loaded the engine (the slot must be free)."""
+        return self._workers[slot].poll_ready()
 
     def ready(self) -> int:
         """How many workers have loaded the engine (a busy one counts: it is running an
@@ -381,14 +408,22 @@ class SolvePool:
             memory_mb=memory_mb,
             grace_s=_SYNC_GRACE_S,
             max_work=max_work,
+            margin=True,
         )
         self.slots = workers
         self._free = list(range(workers - 1, -1, -1))
         self._guard = threading.Lock()
 
     def try_acquire(self) -> int | None:
+        """A free slot, one whose worker has loaded the engine first (a worker stopped by
+        an earlier request is being replaced: its start would take this request's time)."""
         with self._guard:
-            return self._free.pop() if self._free else None
+            if not self._free:
+                return None
+            for i in range(len(self._free) - 1, -1, -1):  # the stack's top first
+                if self._pool.worker_ready(self._free[i]):
+                    return self._free.pop(i)
+            return self._free.pop()
 
     def release(self, slot: int) -> None:
         with self._guard:

@@ -43,7 +43,12 @@ LIGHT_WAIT_S = 2.0
 #: the field): one over the memory cap is 413, one whose solver would not stop and had to be
 #: stopped 504.  ``cancelled``: the pool was closed under the item (the service is
 #: stopping), so the client should retry, not report a fault.
-_WORKER_STATUS = {"time_limit": 504, "memory_limit": 413, "cancelled": 503}
+_WORKER_STATUS = {
+    "time_limit": 504,
+    "memory_limit": 413,
+    "cancelled": 503,
+    "worker_starting": 503,
+}
 
 
 def worker_answer(ok: bool, payload: str) -> Response:
@@ -64,7 +69,7 @@ def worker_answer(ok: bool, payload: str) -> Response:
     content: dict[str, Any] = error_body(message)
     if error_id is not None:
         content["error_id"] = error_id
-    headers = {"Retry-After": "1"} if code == 503 else None
+    headers = {"Retry-After": "5" if kind == "worker_starting" else "1"} if code == 503 else None
     return JSONResponse(status_code=code, content=content, headers=headers)
 
 
