@@ -340,3 +340,54 @@ def test_a_long_sweep_stops_at_its_limit_and_health_never_waits(
         assert latencies and max(latencies) < 1.0, latencies
     finally:
         s.stop()
+
+
+def test_health_answers_within_2_s_while_a_4_mb_body_is_parsed(one_worker: Server) -> None:
+    """A 4 MB adjust body (60,000 readings) is checked off the event loop: health, polled
+    meanwhile, answers within 2 s (2.85 s was measured with four busy loops, issue 40).
+    ``.ci/run`` runs this file again with the cores busy."""
+    import json
+    import math
+    from pathlib import Path
+
+    from caldoe.optim.networks.observations_csv import read_observations
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    body = json.loads((examples / "network_adjust.json").read_text())
+    obs = read_observations((examples / "network_adjust.csv").read_text())
+    one = [
+        {
+            "station": o.station,
+            "target": o.target,
+            "kind": o.kind,
+            "value": math.degrees(o.value) if o.kind != "d" else o.value,  # type: ignore[arg-type]
+        }
+        for o in obs
+    ]
+    body["observations"] = (one * (60_000 // len(one) + 1))[:60_000]
+    data = json.dumps(body).encode()
+    assert len(data) > 4_000_000
+    worst, stop = [0.0], threading.Event()
+
+    def poll() -> None:
+        with httpx.Client(base_url=one_worker.url, timeout=30) as c:
+            while not stop.is_set():
+                t = time.monotonic()
+                assert c.get("/v1/health").status_code == 200
+                worst[0] = max(worst[0], time.monotonic() - t)
+                stop.wait(0.05)
+
+    poller = threading.Thread(target=poll)
+    poller.start()
+    try:
+        with httpx.Client(base_url=one_worker.url, timeout=120) as c:
+            r = c.post(
+                "/v1/studies/network/adjust",
+                content=data,
+                headers={"content-type": "application/json"},
+            )
+        assert r.status_code in (200, 422, 504), r.text[:300]  # a 4 s limit: it may stop
+    finally:
+        stop.set()
+        poller.join(30)
+    assert worst[0] < 2.0, f"health took {worst[0]:.2f} s"
