@@ -240,6 +240,12 @@ def _initial(plan: Plan) -> dict[str, Any] | None:
         c = check(plan, pos, visible(plan, pos))
     except InvalidInput as exc:
         return {"objective": None, "message": exc.rule, "positions": pos.tolist()}
+    except TimeLimitReached:
+        return {
+            "objective": None,
+            "message": "the time limit stopped the pre-analysis of the request's layout",
+            "positions": pos.tolist(),
+        }
     return {
         "objective": c.objective,
         "floors_hold": not c.violations,

@@ -27,7 +27,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 import caldoe
 from caldoe.service import actions, logs
 from caldoe.service.config import Settings
-from caldoe.service.http import pages, stopping
+from caldoe.service.http import booleans, pages, stopping
 from caldoe.service.http.refusal import error_body, from_pydantic, refused
 from caldoe.service.http.routes import figures, health, jobs, studies
 from caldoe.service.jobs import warm
@@ -209,11 +209,12 @@ MAX_OBJECT_KEYS = 1000
 
 
 class _BodyRefused(Exception):
-    """A JSON body refused as it is parsed: ``type`` and ``msg`` of its one error."""
+    """A JSON body refused as it is parsed: ``type``, ``msg`` and ``loc`` of its one error."""
 
-    def __init__(self, kind: str, msg: str) -> None:
+    def __init__(self, kind: str, msg: str, loc: list[str | int] | None = None) -> None:
         self.kind = kind
         self.msg = msg
+        self.loc = loc or ["body"]
 
 
 def _checked_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -236,7 +237,7 @@ def _checked_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def check_json_body(body: bytes) -> None:
+def check_json_body(body: bytes, path: str = "") -> None:
     """Refuse (:class:`_BodyRefused`) what a JSON body must not be, before the route's
     parser sees it: invalid UTF-8, nesting deeper than the parser recurses, an integer of
     thousands of digits, an object of too many or twice-named fields.  Malformed JSON is
@@ -250,7 +251,7 @@ def check_json_body(body: bytes) -> None:
             "): send JSON encoded as UTF-8",
         ) from exc
     try:
-        json.loads(text, object_pairs_hook=_checked_object)
+        parsed = json.loads(text, object_pairs_hook=_checked_object)
     except _BodyRefused:
         raise
     except RecursionError as exc:  # the C parser's own depth limit (about 1,000)
@@ -267,6 +268,14 @@ def check_json_body(body: bytes) -> None:
                 "(1e300) or give a number in its field's range",
             ) from exc
         # any other malformed JSON: the route's parser says where, in its words
+        return
+    if "true" in text or "false" in text:
+        schema = booleans.request_schema(path)
+        found = booleans.booleans_for_numbers(parsed, schema) if schema else []
+        if found:
+            raise _BodyRefused(
+                "number_expected", "must be a number, got a boolean (true or false)", found[0]
+            )
 
 
 class KeyLimit:
@@ -294,14 +303,15 @@ class KeyLimit:
             if not message.get("more_body", False):
                 break
         body = b"".join(chunks)
+        path = scope.get("path", "")
         try:
             if len(body) > 65536:
-                await anyio.to_thread.run_sync(check_json_body, body)
+                await anyio.to_thread.run_sync(check_json_body, body, path)
             else:
-                check_json_body(body)
+                check_json_body(body, path)
         except _BodyRefused as exc:
             await _send_json(
-                send, 422, error_body([{"loc": ["body"], "msg": exc.msg, "type": exc.kind}])
+                send, 422, error_body([{"loc": exc.loc, "msg": exc.msg, "type": exc.kind}])
             )
             return
         await self.app(scope, _replay([body], None, receive), send)

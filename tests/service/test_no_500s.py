@@ -211,3 +211,46 @@ def test_a_405_allows_every_method_of_the_path(
 ) -> None:
     r = client.request("OPTIONS", path)
     assert r.status_code == 405 and r.headers["allow"] == allowed
+
+
+@pytest.mark.parametrize(
+    ("path", "change", "loc"),
+    [
+        ("/v1/studies/point/analyze", lambda b: b.update(coverage=False), ["coverage"]),
+        (
+            "/v1/studies/network/analyze",
+            lambda b: b["targets"][3].update(X=True),
+            ["targets", 3, "X"],
+        ),
+        (
+            "/v1/studies/precalibration/optimize",
+            lambda b: b["bounds"].update(L=[False, 3000]),
+            ["bounds", "L", 0],
+        ),
+    ],
+)
+def test_a_boolean_for_a_number_is_refused_naming_it(
+    client: TestClient, path: str, change: Any, loc: list[Any]
+) -> None:
+    name = {"point": "point_baseline.json", "network": "network_tracker.json"}.get(
+        path.split("/")[3], "precalibration.json"
+    )
+    body = example(name)
+    change(body)
+    r = client.post(path, json=body)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["errors"]
+    assert error["loc"] == loc and error["type"] == "number_expected"
+
+
+def test_booleans_where_the_schema_has_booleans_pass() -> None:
+    from caldoe.service.http.booleans import booleans_for_numbers, request_schema
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    for p in sorted(examples.glob("*.json")):
+        body = json.loads(p.read_text())
+        path = "/v1/jobs" if "requests" in body else f"/v1/studies/{body['study']}/analyze"
+        assert booleans_for_numbers(body, request_schema(path)) == [], p.name
+    batch = json.loads((examples / "batch.json").read_text())
+    batch["requests"][0]["coverage"] = True
+    assert booleans_for_numbers(batch, request_schema("/v1/jobs")) == [["requests", 0, "coverage"]]

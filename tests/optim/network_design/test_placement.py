@@ -366,11 +366,11 @@ def test_the_proofs_bound_holds_for_random_layouts() -> None:
 def test_a_design_the_time_limit_stops_before_any_start_is_time_limit() -> None:
     from caldoe.optim import budget
 
-    with budget.time_limit(0.05):
+    with budget.time_limit(1e-4):  # over before the first start can finish
         out = run(tracker_cell(14, 3, starts=8))
-    if out["status"] != "optimal":  # the limit fell before a start finished
-        assert out["status"] == "time_limit", out["message"]
-        assert "time limit" in out["message"] and "infeasible" not in out["message"]
+    assert out["status"] == "time_limit", out["message"]
+    assert out["stopped_early"] is True
+    assert "time limit" in out["message"] and "infeasible" not in out["message"]
 
 
 def test_the_model_rows_are_labelled_one_for_one() -> None:
