@@ -580,3 +580,96 @@ def test_a_network_design_is_drawn_over_the_requests_layout(page: Any, server: s
     assert page.locator("#design-chart rect.bar-k").count() == feasible >= 1
     assert "Hollow squares" in page.locator("#network-legend").text_content()
     shot(page, "network-design-tracker-cell")
+
+
+def _adjust_on_the_page(page: Any, csv_path: Path) -> None:
+    """Open the adjustment example's request file, choose its readings with the CSV file
+    picker, and analyze: what a metrologist with a tracker export does."""
+    page.goto(f"{page.base}/")
+    page.wait_for_selector("body[data-ready=true]")
+    page.set_input_files("#request-file", str(EXAMPLES / "network_adjust.json"))
+    page.wait_for_selector('[data-file-for="observations_csv"]')
+    page.set_input_files('[data-file-for="observations_csv"]', str(csv_path))
+    page.wait_for_function(
+        "() => document.querySelector('textarea[data-path=observations_csv]').value.length > 100"
+    )
+    page.click("#analyze")
+
+
+def test_an_uploaded_csv_is_adjusted_and_its_blunder_named_in_the_table(page: Any) -> None:
+    _adjust_on_the_page(page, EXAMPLES / "network_adjust.csv")
+    page.wait_for_selector("#readings-table tbody tr")
+    sent = page.locator("textarea[data-path=observations_csv]").input_value()
+    assert sent == (EXAMPLES / "network_adjust.csv").read_text()  # unchanged, newlines kept
+    rejected = page.locator("#readings-table tr.rejected")
+    assert rejected.count() >= 1
+    first = rejected.first.locator("td")
+    cells = [first.nth(i).text_content() for i in range(4)]
+    assert cells == ["S2", "T7", "d", "1+2"], cells  # station, target, kind, both faces
+    targets = json.loads((EXAMPLES / "network_adjust.json").read_text())["targets"]
+    assert page.locator("#targets-table tbody tr").count() == len(targets)
+    assert "converged" in page.locator("#summary").text_content()
+    shot(page, "network-adjust-uploaded-csv", full_page=False)
+
+
+def test_the_reliability_table_sorts_by_mdb(page: Any) -> None:
+    _adjust_on_the_page(page, EXAMPLES / "network_adjust.csv")
+    page.wait_for_selector("#readings-table tbody tr")
+    page.click('#readings-table th[data-key="mdb"]')
+    assert page.locator('#readings-table th[data-key="mdb"]').get_attribute("data-sorted") == "asc"
+    texts = page.locator('#readings-table tbody td[data-key="mdb"]').all_text_contents()
+    numbers = [float(t.split()[0]) for t in texts if t not in ("–", "no check")]
+    assert len(numbers) > 20
+    angles = [float(t.split()[0]) for t in texts if t.endswith("″")]
+    distances = [float(t.split()[0]) for t in texts if t.endswith("mm")]
+    # sorted by value within the column (arc-seconds and mm interleave by number)
+    assert numbers == sorted(numbers) and angles and distances
+    page.click('#readings-table th[data-key="mdb"]')
+    texts = page.locator('#readings-table tbody td[data-key="mdb"]').all_text_contents()
+    numbers = [float(t.split()[0]) for t in texts if t not in ("–", "no check")]
+    assert numbers == sorted(numbers, reverse=True)
+
+
+def test_a_bad_csv_line_is_named_beside_the_upload(page: Any, tmp_path: Path) -> None:
+    lines = (EXAMPLES / "network_adjust.csv").read_text().splitlines()
+    cells = lines[6].split(",")
+    cells[3] = "1_0"
+    lines[6] = ",".join(cells)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    _adjust_on_the_page(page, bad)
+    slot = page.locator('[data-error-for="observations_csv"]')
+    page.wait_for_function(
+        "() => document.querySelector('[data-error-for=observations_csv]').textContent.length > 0"
+    )
+    text = slot.text_content()
+    assert "line 7" in text and "hz_deg" in text and "'_'" in text, text
+
+
+def test_a_running_request_greys_the_old_answer(page: Any) -> None:
+    open_study(page, "precalibration")
+    page.click("#analyze")
+    page.wait_for_selector("#answer:not([hidden]):not(.stale)")
+    page.evaluate(
+        """() => { window.__stale = false; const box = document.getElementById('answer');
+            const seen = () => { if (box.classList.contains('stale')) window.__stale = true; };
+            new MutationObserver(seen).observe(box, { attributes: true }); }"""
+    )
+    page.click("#analyze")
+    page.wait_for_function("() => window.__stale === true")
+    page.wait_for_selector("#answer:not(.stale)")
+
+
+def test_a_pose_design_answer_is_shown_as_tables(page: Any) -> None:
+    open_study(page, "pose_design")
+    page.click("#analyze")
+    page.wait_for_selector("#poses-table tbody tr")
+    a = answer_of(page)
+    assert page.locator("#poses-table tbody tr").count() == len(a["poses"])
+    first = page.locator("#poses-table tbody tr").first.locator("td").all_text_contents()
+    joints = a["poses"][0]["joints"]
+    assert first[1] == f"{joints[0]:.3f}"  # degrees, rounded
+    assert page.locator("#criteria-table tbody tr").count() == len(a["design"]["values"])
+    assert "µm" in page.locator("#study-block-note").text_content()
+    assert page.locator("#study-block").is_visible()
+    shot(page, "pose-design-tables", full_page=False)

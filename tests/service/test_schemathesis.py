@@ -68,7 +68,11 @@ def _no_server_error(case: Any) -> None:
 
 def _timed_out(response: Any) -> bool:
     """The documented 504: a synchronous request ran past the time limit (1 s here, where a
-    large study's solver is still being built) with no partial answer to give."""
+    large study's solver is still being built) with no partial answer to give; or the
+    documented 503 with Retry-After: the worker free for it was still starting within that
+    limit (one an earlier request's overrun stopped is being replaced)."""
+    if response.status_code == 503:
+        return "still starting" in response.text and "retry-after" in response.headers
     return response.status_code == 504 and "time limit" in response.text
 
 

@@ -241,6 +241,9 @@ function widget(name, schema, path, fallback, depth) {
     const range = rangeOf(s);
     if (range) control.placeholder = range;
     get = () => (control.value.trim() === "" ? undefined : Number(control.value));
+  } else if (!json && s.type === "string" && name.endsWith("_csv")) {
+    ({ control, get } = csvControl(path));
+    if (def !== undefined && def !== null) control.querySelector("textarea").value = def;
   } else if (!json && s.type === "string") {
     control = el("input", { type: "text", id: `f-${path}`, "data-path": path });
     if (def !== undefined && def !== null) control.value = def;
@@ -469,6 +472,7 @@ async function run(action) {
   let body;
   try { body = collect(); } catch (e) { showErrors(e); return; }
   busy(true);
+  $("answer").classList.add("stale"); // the answer below is the previous request's
   try {
     let answer;
     if (action === "optimize") answer = await optimizeAsJob(body);
@@ -526,9 +530,14 @@ async function optimizeAsJob(body) {
 
 // -- the answer ---------------------------------------------------------------------------------
 
+/** The studies whose own answers the page shows as tables. */
+const TABLED = new Set(["network", "network_design", "pose_design", "identification"]);
+
 async function showAnswer(a, action) {
   state.answer = a;
   $("answer").hidden = false;
+  $("answer").classList.remove("stale");
+  $("study-block").hidden = true;
   $("raw").textContent = JSON.stringify(a, null, 2);
   const blob = new Blob([JSON.stringify(a, null, 2)], { type: "application/json" });
   $("answer-download").href = URL.createObjectURL(blob);
@@ -539,16 +548,19 @@ async function showAnswer(a, action) {
   $("summary").textContent = isDesign
     ? `${a.study}: ${a.status}; objective ${g(a.initial_objective_value, 6)} at the request's set-up, ${g(a.objective_value, 6)} at the optimum (${a.solver.method}, ${a.solver.starts.length} of ${a.solver.starts_planned} starts: ${a.solver.stop_reason})`
     : action === "sweep" ? `${a.study} sweep: ${a.message || ""}`
+    : own && TABLED.has(a.study) ? `${a.study}: ${[a.status, a.message].filter(Boolean).join(": ") || "done"}. The tables are below; the whole answer is under "The answer as JSON".`
     : own ? `${a.study}: ${[a.status, a.message].filter(Boolean).join(": ") || "done"}. The whole answer is under "The answer as JSON" below.`
     : `${a.study}: analysis of the set-up (${a.estimator || ""})`;
-  $("raw-block").open = own && action !== "sweep";
+  $("raw-block").open = own && action !== "sweep" && !TABLED.has(a.study);
   for (const id of ["setup-block", "budget-block", "plan-block", "ellipses-block", "mc-block", "constraints-block", "sweep-block"]) $(id).hidden = true;
   $("estimates").replaceChildren();
   $("estimates-block").hidden = true;
   $("network-block").hidden = true;
   $("design-block").hidden = true;
   if (action === "sweep") { await showSweep(a); return; }
-  if (a.study === "network") { showNetwork(a); return; }
+  if (a.study === "network") { showNetwork(a); showNetworkTables(a); return; }
+  if (a.study === "pose_design") { showPoseDesign(a); $("raw-block").open = false; return; }
+  if (a.study === "identification") { showIdentification(a); $("raw-block").open = false; return; }
   if (a.study === "network_design") { showNetworkDesign(a); return; }
   if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
   $("estimates-block").hidden = false;
@@ -702,7 +714,7 @@ function showNetwork(a, extra = null) {
   for (const s of a.stations) where[s.name] = s;
   for (const t of a.targets) where[t.name] = t;
   const initial = extra ? extra.initial.filter((s) => s.initial) : [];
-  const boxes = extra ? extra.obstacles : [];
+  const boxes = extra ? extra.obstacles : a.obstacles || [];
   const corners = boxes.flatMap((b) => [{ X: b.min[0], Y: b.min[1], Z: b.min[2] }, { X: b.max[0], Y: b.max[1], Z: b.max[2] }]);
   const flagged = new Set(a.observations.filter((o) => o.flagged).map((o) => `${o.station}>${o.target}`));
   const rejected = new Set(a.rejected.map((o) => `${o.station}>${o.target}`));
@@ -769,6 +781,8 @@ function showNetwork(a, extra = null) {
     const name = svg("text", { x: 8, y: 14 });
     name.textContent = `${hx} right, ${hy} up (mm)`;
     root.append(name);
+    drawTicks(root, px, py, x0, x1, y0, y1, W, H);
+    drawScaleBar(root, scale, span, H);
   }
   const worst = a.targets.reduce((m, t) => (t.ellipsoid.radii_mm[0] > m.ellipsoid.radii_mm[0] ? t : m), a.targets[0]);
   const designed = extra ? "Hollow squares: where the request put the stations, dashed to where the design puts them; shaded: obstacles. " : "";
@@ -809,7 +823,10 @@ function showNetworkDesign(a) {
     });
     chart.append(root);
   }
-  if (a.network) showNetwork(a.network, { initial: a.stations, obstacles: a.obstacles || [] });
+  if (a.network) {
+    showNetwork(a.network, { initial: a.stations, obstacles: a.obstacles || [] });
+    showNetworkTables(a.network);
+  }
 }
 
 /** Each label beside its point where it meets no other label and no point: greedily, on
@@ -980,6 +997,7 @@ async function start() {
   $("optimize").addEventListener("click", () => run("optimize"));
   $("sweep").addEventListener("click", () => run("sweep"));
   $("batch-file").addEventListener("change", (e) => { if (e.target.files[0]) runBatch(e.target.files[0]); });
+  $("request-file").addEventListener("change", (e) => { if (e.target.files[0]) openRequestFile(e.target.files[0]); });
   $("study").addEventListener("change", () => pick($("study").value));
   await load();
 }
@@ -1004,3 +1022,210 @@ function pick(name) {
   buildForm();
 }
 document.addEventListener("DOMContentLoaded", start);
+
+// -- tables for people ------------------------------------------------------------------------
+
+/** A table of `rows` (objects) with `columns` ({key, label, fmt, num, text, cls}); a
+ *  sortable one re-sorts on a click of its heading (numbers by value, "no check" last).
+ *  `rowClass(row)` gives a row its class (flagged, rejected). */
+function dataTable(columns, rows, { sortable = false, rowClass = () => "", id = "" } = {}) {
+  const table = el("table", { class: `data${sortable ? " sortable" : ""}`, id });
+  const head = el("tr", {}, ...columns.map((c) => el("th", { class: c.text ? "text" : "", "data-key": c.key, text: c.label })));
+  const body = el("tbody", {});
+  const paint = (list) => body.replaceChildren(...list.map((r) => {
+    const tr = el("tr", { class: rowClass(r) });
+    for (const c of columns) {
+      const v = c.value ? c.value(r) : r[c.key];
+      const shown = c.fmt ? c.fmt(v, r) : v === null || v === undefined ? "–" : String(v);
+      tr.append(el("td", { class: [c.text ? "text" : "", shown === "no check" ? "nocheck" : ""].join(" ").trim(), text: shown, "data-key": c.key }));
+    }
+    return tr;
+  }));
+  paint(rows);
+  table.append(el("thead", {}, head), body);
+  if (sortable) {
+    head.addEventListener("click", (e) => {
+      const th = e.target.closest("th");
+      if (!th) return;
+      const c = columns.find((x) => x.key === th.dataset.key);
+      const dir = th.dataset.sorted === "asc" ? "desc" : "asc";
+      for (const h of head.children) delete h.dataset.sorted;
+      th.dataset.sorted = dir;
+      const key = (r) => { const v = c.value ? c.value(r) : r[c.key]; return v === null || v === undefined ? null : v; };
+      const sorted = [...rows].sort((a, b) => {
+        const x = key(a), y = key(b);
+        if (x === null && y === null) return 0;
+        if (x === null) return 1; // unbounded or missing: last either way
+        if (y === null) return -1;
+        const d = typeof x === "number" && typeof y === "number" ? x - y : String(x).localeCompare(String(y));
+        return dir === "asc" ? d : -d;
+      });
+      paint(sorted);
+    });
+  }
+  return table;
+}
+
+const um = (mm) => (mm === null || mm === undefined ? "–" : g(1000 * mm, 3));
+
+/** The network's targets and readings as tables (issue 37): per target its sigmas, its
+ *  worst semi-axis and the reading that controls it least; per reading its residual,
+ *  redundancy number, w-test, MDB and external reliability, sortable, flagged rows red. */
+function showNetworkTables(a) {
+  const weakest = {};
+  for (const o of a.observations) {
+    const w = weakest[o.target];
+    if (!w || o.redundancy < w.redundancy) weakest[o.target] = o;
+  }
+  const targets = a.targets.map((t) => ({ ...t, weakest: weakest[t.name] }));
+  $("network-targets").replaceChildren(el("div", { class: "table-scroll" }, dataTable([
+    { key: "name", label: "target", text: true, fmt: (v, t) => (t.fixed ? `${v} (fixed)` : v) },
+    { key: "X", label: "X mm", fmt: (v) => v.toFixed(3) },
+    { key: "Y", label: "Y mm", fmt: (v) => v.toFixed(3) },
+    { key: "Z", label: "Z mm", fmt: (v) => v.toFixed(3) },
+    { key: "sx", label: "σX µm", value: (t) => t.sigma_mm[0], fmt: um },
+    { key: "sy", label: "σY µm", value: (t) => t.sigma_mm[1], fmt: um },
+    { key: "sz", label: "σZ µm", value: (t) => t.sigma_mm[2], fmt: um },
+    { key: "axis", label: "worst semi-axis µm", value: (t) => t.ellipsoid.radii_mm[0], fmt: um },
+    { key: "ext", label: "ext. µm", value: (t) => t.external_mm, fmt: (v) => (v === null ? "no check" : um(v)) },
+    { key: "weak", label: "least controlled reading", text: true, value: (t) => (t.weakest ? `${t.weakest.station} ${t.weakest.kind}` : null), fmt: (v, t) => (v === null ? "–" : `${v} (r ${t.weakest.redundancy.toFixed(3)})`) },
+  ], targets, { sortable: true, id: "targets-table" })));
+  const rejected = a.rejected.map((x) => ({ ...x, rejected: true, redundancy: null, mdb: null, external_mm: null, controlled: true, p_value: null, error_unit: x.kind === "d" ? "mm" : "arcsec" }));
+  const rows = [...rejected, ...a.observations];
+  const err = (v, r) => (v === null || v === undefined ? "–" : r.error_unit === "mm" ? v.toFixed(4) : v.toFixed(2));
+  const face = (v) => (v === null || v === undefined ? "1+2" : String(v));
+  $("network-readings").replaceChildren(el("div", { class: "table-scroll" }, dataTable([
+    { key: "station", label: "station", text: true },
+    { key: "target", label: "target", text: true },
+    { key: "kind", label: "kind", text: true },
+    { key: "face", label: "face", fmt: face },
+    { key: "value", label: "value", fmt: (v, r) => (v === null || v === undefined ? "–" : r.kind === "d" ? `${v.toFixed(4)} mm` : `${v.toFixed(6)}°`) },
+    { key: "residual", label: "residual", fmt: (v, r) => (v === null || v === undefined ? "–" : `${err(v, r)} ${r.error_unit === "mm" ? "mm" : "″"}`) },
+    { key: "redundancy", label: "r", fmt: (v) => (v === null ? "–" : v.toFixed(3)) },
+    { key: "w", label: "w", fmt: (v) => (v === null || v === undefined ? "–" : v.toFixed(2)) },
+    { key: "p_value", label: "p", fmt: (v) => (v === null || v === undefined ? "–" : v < 1e-4 ? v.toExponential(1) : v.toFixed(4)) },
+    { key: "mdb", label: "MDB", fmt: (v, r) => (r.rejected ? "–" : r.controlled === false ? "no check" : v === null ? "–" : `${err(v, r)} ${r.error_unit === "mm" ? "mm" : "″"}`) },
+    { key: "external_mm", label: "ext. µm", fmt: (v, r) => (r.rejected ? "–" : r.controlled === false ? "no check" : um(v)) },
+    { key: "status", label: "", text: true, value: (r) => (r.rejected ? "rejected" : r.flagged ? "flagged" : r.controlled === false ? "no check" : ""), fmt: (v) => v || "" },
+  ], rows, { sortable: true, id: "readings-table", rowClass: (r) => (r.rejected ? "rejected" : r.flagged ? "flagged" : "") })));
+}
+
+/** A pose design as tables: the chosen poses (joint angles, the point, its predicted
+ *  uncertainty), and the criteria against the comparison design. */
+function showPoseDesign(a) {
+  $("study-block").hidden = false;
+  $("study-block-title").textContent = `Pose design: ${a.poses.length} poses, ${a.criterion}-optimal (${a.weighting} weighting)`;
+  const gap = a.gap === null || a.gap === undefined ? "" : `; relaxation bound ${g(a.relaxation_bound, 6)}, gap ${g(a.gap, 3)}`;
+  $("study-block-note").textContent = `${a.status}${a.message ? `: ${a.message}` : ""}${gap}. Joint angles in degrees, points in mm (R_f), their standard uncertainties in µm.`;
+  const n = a.poses.length ? a.poses[0].joints.length : 0;
+  const poseCols = [{ key: "i", label: "pose", value: (p) => p.i + 1 }]
+    .concat([...Array(n).keys()].map((j) => ({ key: `q${j}`, label: `θ${j + 1} °`, value: (p) => p.joints[j], fmt: (v) => v.toFixed(3) })))
+    .concat(["X", "Y", "Z"].map((c, k) => ({ key: c, label: `${c} mm`, value: (p) => p.point[k], fmt: (v) => v.toFixed(2) })))
+    .concat(["X", "Y", "Z"].map((c, k) => ({ key: `u${c}`, label: `u${c} µm`, value: (p) => (p.point_std ? p.point_std[k] : null), fmt: um })));
+  const poses = a.poses.map((p, i) => ({ ...p, i }));
+  const crit = Object.keys(a.design.values).map((k) => ({ name: k, design: a.design.values[k], comparison: a.comparison ? a.comparison.values[k] : null }));
+  $("study-tables").replaceChildren(
+    el("h3", { text: "Chosen poses" }),
+    el("div", { class: "table-scroll" }, dataTable(poseCols, poses, { sortable: true, id: "poses-table" })),
+    el("h3", { text: "Criteria" }),
+    dataTable([
+      { key: "name", label: "criterion", text: true },
+      { key: "design", label: "this design", fmt: (v) => g(v, 6) },
+      { key: "comparison", label: "comparison", fmt: (v) => (v === null ? "–" : g(v, 6)) },
+    ], crit, { id: "criteria-table" }),
+  );
+}
+
+/** An identification as tables: each parameter's nominal and identified value with its
+ *  standard uncertainty (rounded to it, GUM 7.2.6), and what is identifiable. */
+function showIdentification(a) {
+  $("study-block").hidden = false;
+  $("study-block-title").textContent = `Identification: ${a.parameters.length} parameters, ${a.status}`;
+  const idf = a.identifiability || {};
+  const dof = a.degrees_of_freedom;
+  $("study-block-note").textContent = `Residual RMS ${g(1000 * a.residual_rms_mm, 3)} µm; χ² ${g(a.chi2, 4)} on ${dof} degrees of freedom (χ²/dof ${dof ? g(a.chi2 / dof, 3) : "–"}); rank ${idf.rank ?? "–"}, condition number ${idf.condition_number === null || idf.condition_number === undefined ? "–" : g(idf.condition_number, 4)}.${(idf.combinations || []).length ? ` Not separable: ${idf.combinations.join("; ")}.` : ""}`;
+  const vu = (v, p) => (p.std === null || p.std === undefined || p.std === 0 ? "not identifiable" : valueWithUncertainty(v, p.std));
+  $("study-tables").replaceChildren(dataTable([
+    { key: "name", label: "parameter", text: true },
+    { key: "thesis_name", label: "thesis", text: true },
+    { key: "unit", label: "unit", text: true },
+    { key: "nominal", label: "nominal", fmt: (v) => (v === null || v === undefined ? "–" : g(v, 8)) },
+    { key: "value", label: "identified", fmt: vu },
+    { key: "std", label: "u", fmt: (v) => (v === null || v === undefined || v === 0 ? "–" : formatUncertainty(v, "")) },
+    { key: "change", label: "change", value: (p) => (p.nominal === null || p.nominal === undefined ? null : p.value - p.nominal), fmt: (v, p) => (v === null ? "–" : rounded(v, significant(p.std || Math.abs(v) || 1).places)) },
+  ], a.parameters, { sortable: true, id: "parameters-table" }));
+}
+
+/** The observations CSV: a text box the file picker or a dropped file fills with the
+ *  file's text, sent unchanged (newlines and all). */
+function csvControl(path) {
+  const area = el("textarea", { id: `f-${path}`, "data-path": path, class: "csv", rows: "9", spellcheck: "false", placeholder: "station,target,face,hz_deg,v_deg,d_mm\n… or choose or drop a .csv file" });
+  const file = el("input", { type: "file", accept: ".csv,.txt,text/csv,text/plain", "data-file-for": path });
+  const note = el("span", { class: "note", "data-file-name": path });
+  const box = el("div", { class: "csv-box" }, el("label", { class: "file" }, "Choose a file… ", file), area, note);
+  const take = async (f) => {
+    area.value = await f.text();
+    note.textContent = `${f.name}: ${area.value.split(/\r\n|\r|\n/).length} lines, sent as written`;
+    area.dispatchEvent(new Event("input", { bubbles: true }));
+  };
+  file.addEventListener("change", () => { if (file.files[0]) take(file.files[0]); });
+  box.addEventListener("dragover", (e) => { e.preventDefault(); box.classList.add("dragging"); });
+  box.addEventListener("dragleave", () => box.classList.remove("dragging"));
+  box.addEventListener("drop", (e) => {
+    e.preventDefault();
+    box.classList.remove("dragging");
+    if (e.dataTransfer.files[0]) take(e.dataTransfer.files[0]);
+  });
+  return { control: box, get: () => (area.value === "" ? undefined : area.value) };
+}
+
+/** A request file (JSON) opened on the page: its study chosen and the form filled from it. */
+async function openRequestFile(file) {
+  $("request-file-error").textContent = "";
+  let body;
+  try { body = JSON.parse(await file.text()); } catch (e) { $("request-file-error").textContent = `${file.name} is not JSON: ${e.message}`; return; }
+  if (!body || typeof body !== "object" || !body.study) { $("request-file-error").textContent = `${file.name} names no study (a batch file goes under Batch file)`; return; }
+  const info = state.catalogue.find((s) => s.name === body.study);
+  if (!info) { $("request-file-error").textContent = `${file.name}: unknown study ${body.study}`; return; }
+  $("study").value = body.study;
+  state.study = { ...info, example: body };
+  clearErrors();
+  $("answer").hidden = true;
+  buildForm();
+}
+
+/** A round step (1, 2 or 5 times a power of ten) giving about `n` ticks over `range`. */
+function niceStep(range, n = 5) {
+  const raw = range / n, e = Math.pow(10, Math.floor(Math.log10(raw)));
+  return [1, 2, 5, 10].map((m) => m * e).find((s) => s >= raw) || 10 * e;
+}
+
+/** Ticks in mm along the bottom and the left edge of a network view. */
+function drawTicks(root, px, py, x0, x1, y0, y1, W, H) {
+  for (const [lo, hi, horizontal] of [[x0, x1, true], [y0, y1, false]]) {
+    const step = niceStep(Math.max(hi - lo, 1e-9));
+    for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9; v += step) {
+      const t = svg("text", { class: "tick", "font-size": "9", fill: "#666" });
+      if (horizontal) {
+        root.append(svg("line", { x1: px(v), y1: H - 4, x2: px(v), y2: H - 10, stroke: "#999" }));
+        Object.entries({ x: px(v), y: H - 12, "text-anchor": "middle" }).forEach(([k, x]) => t.setAttribute(k, x));
+      } else {
+        root.append(svg("line", { x1: 4, y1: py(v), x2: 10, y2: py(v), stroke: "#999" }));
+        Object.entries({ x: 12, y: py(v) + 3, "text-anchor": "start" }).forEach(([k, x]) => t.setAttribute(k, x));
+      }
+      t.textContent = String(Math.round(v));
+      root.append(t);
+    }
+  }
+}
+
+/** A scale bar of a round length (about a fifth of the span) at the view's lower right. */
+function drawScaleBar(root, scale, span, H) {
+  const len = niceStep(span, 5);
+  const W = Number(root.getAttribute("width"));
+  const x2 = W - 16, x1 = x2 - len * scale, y = H - 24;
+  root.append(svg("line", { class: "scale-bar", x1, y1: y, x2, y2: y, stroke: "#000", "stroke-width": 3 }));
+  const t = svg("text", { class: "scale-label", x: (x1 + x2) / 2, y: y - 5, "text-anchor": "middle", "font-size": "10" });
+  t.textContent = len >= 1000 ? `${len / 1000} m` : `${len} mm`;
+  root.append(t);
+}
