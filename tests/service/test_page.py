@@ -673,3 +673,17 @@ def test_a_pose_design_answer_is_shown_as_tables(page: Any) -> None:
     assert "µm" in page.locator("#study-block-note").text_content()
     assert page.locator("#study-block").is_visible()
     shot(page, "pose-design-tables", full_page=False)
+
+
+#: The cell example's optimum, worst 1-sigma semi-axis in mm: 16 and 32 starts both end
+#: here (8 starts stop at 0.0071836, the 2 the example once had at 0.0074531).
+CELL_OPTIMUM_MM = 0.006976192
+
+
+def test_the_default_network_design_form_finds_the_examples_optimum(page: Any) -> None:
+    open_study(page, "network_design")
+    page.click("#analyze")
+    page.wait_for_selector("#design-block:not([hidden])")
+    a = answer_of(page)
+    assert a["status"] == "optimal", a["message"]
+    assert a["objective"]["value"] <= CELL_OPTIMUM_MM * (1 + 1e-4), a["objective"]["value"]

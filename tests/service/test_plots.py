@@ -107,6 +107,8 @@ def test_no_two_texts_of_a_figure_overlap(kind: str, name: str) -> None:
     from tests.texts import texts_overlap
 
     body = _example(name)
+    if name == "network_design_cell.json":
+        body["starts"] = 2  # the figure, not the search, is under test
     if kind == "sweep":
         body["sweep"] = {
             "axes": [
@@ -152,7 +154,7 @@ def test_angles_errors_are_shown_in_arcseconds_with_degrees_beside() -> None:
 
 
 def test_a_network_plan_shows_obstacles_ticks_a_scale_bar_and_the_ellipse_factor() -> None:
-    body = _example("network_design_cell.json")
+    body = {**_example("network_design_cell.json"), "starts": 2}
     answer = figures.answer_for(body, "plan")
     fig = plots.figure(answer, "plan")
     above, side = fig.axes[:2]

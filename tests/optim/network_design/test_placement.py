@@ -540,7 +540,7 @@ def test_a_station_more_starts_from_what_fewer_reach() -> None:
     from tests.service.conftest import EXAMPLES
 
     body = json.loads((EXAMPLES / "network_design_cell.json").read_text())
-    body["floor_costs"] = False
+    body.update(floor_costs=False, trade_off=True, starts=2)
     out = run(body)
     rows = [r for r in out["trade_off"] if r["objective"] is not None]
     assert [r["K"] for r in rows] == [3, 4]
