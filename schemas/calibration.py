@@ -101,7 +101,13 @@ class TrackerSpec(Strict):
     X: Millimetres = Field(description="Station centre in R_f, mm.")
     Y: Millimetres = Field(description="Station centre in R_f, mm.")
     Z: Millimetres = Field(description="Station centre in R_f, mm.")
-    kappa: float = Field(0.0, ge=-720, le=720, description="Its circle's zero, degrees.")
+    kappa: float = Field(
+        0.0,
+        ge=-720,
+        le=720,
+        description="Where its horizontal circle's zero points: the angle from +X of R_f, "
+        "counter-clockwise seen from above, degrees (not a clockwise azimuth).",
+    )
     obstacles: list[ObstacleBox] = Field(
         default_factory=list, max_length=50, description="Boxes no line of sight may cross."
     )

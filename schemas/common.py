@@ -46,6 +46,9 @@ def field_title(name: str, _info: object = None) -> str:
     """The title of a field: its words in sentence case without the unit suffix
     (``min_mark_spacing_mm`` -> "Minimum mark spacing"), or the thesis's symbol as it
     is (``X1``, ``gamma1``, ``R_p``, ``K_t``)."""
+    description = str(getattr(_info, "description", "") or "")
+    if name == "kappa" and "circle" in description:  # a station's, not the polyhedron's
+        return "Circle zero kappa (counter-clockwise from +X)"
     if name in _TITLES:
         return _TITLES[name]
     stem = next((name[: -len(u)] for u in UNIT_SUFFIXES if name.endswith(u)), name)

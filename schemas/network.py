@@ -107,7 +107,12 @@ class NetworkStation(Strict):
     Z: Millimetres = Field(description="Station centre, mm.")
     omega: Degrees = Field(0.0, description="Rotation about x, degrees (0 when levelled).")
     phi: Degrees = Field(0.0, description="Rotation about y, degrees (0 when levelled).")
-    kappa: Degrees = Field(0.0, description="Azimuth of the horizontal circle's zero, degrees.")
+    kappa: Degrees = Field(
+        0.0,
+        description="Where the horizontal circle's zero points: its angle from the lab's +X "
+        "axis, counter-clockwise seen from above (+Z up), degrees. Not a geodetic azimuth, "
+        "which counts clockwise from north; the readings hz count clockwise from this zero.",
+    )
     levelled: bool = Field(
         True, description="Levelled (compensator or inclination sensor): omega, phi known."
     )

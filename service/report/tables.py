@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -246,11 +247,22 @@ def inverse_table(r: Any) -> str:
 
 
 def _parameters_table(params: Any, with_value: bool) -> str:
+    """Each parameter's value to the last digit of its two-digit uncertainty (GUM 7.2.6:
+    ``Y_c1 2499.9935`` beside ``u 0.0035``, not ``2499.99``); a parameter the data cannot
+    identify (u 0 or none) says so instead of showing u 0."""
     head = ["parameter", "thesis", "unit", "nominal"] + (["value"] if with_value else []) + ["u"]
+
+    def known(p: Any) -> bool:
+        return p.std is not None and p.std > 0 and math.isfinite(p.std)
+
     rows = [
         [p.name, p.thesis_name or "-", p.unit, _g(p.nominal)]
-        + ([_g(p.value)] if with_value else [])
-        + [_g(p.std, 3)]
+        + (
+            [display.value_with_uncertainty(p.value, p.std) if known(p) else _g(p.value)]
+            if with_value
+            else []
+        )
+        + [display.significant(p.std)[0] if known(p) else "not identifiable"]
         for p in params
     ]
     return _table(head, rows)

@@ -36,3 +36,28 @@ def test_angles_in_arcseconds_and_small_lengths_in_micrometres() -> None:
     assert display.uncertainty(0.2378, "mm") == "240 µm"
     assert display.uncertainty(2.5, "mm") == "2.5 mm"
     assert display.uncertainty(0.012, "N/mm") == "0.012 N/mm"
+
+
+def test_an_identification_table_rounds_to_the_uncertainty_and_names_the_unidentifiable() -> None:
+    """Y_c1 printed as 2499.99 beside u 0.00349 (6 significant figures), and a parameter
+    the data cannot identify as u 0 (issue 37)."""
+    from types import SimpleNamespace
+
+    from caldoe.service.report.tables import _parameters_table
+
+    params = [
+        SimpleNamespace(
+            name="Y_c1",
+            thesis_name="Y_c1",
+            unit="mm",
+            nominal=2500.0,
+            value=2499.993512,
+            std=0.00349,
+        ),
+        SimpleNamespace(
+            name="theta5", thesis_name=None, unit="deg", nominal=0.0, value=-22.4, std=0.0
+        ),
+    ]
+    rows = {line.split()[0]: line for line in _parameters_table(params, True).splitlines()}
+    assert "2499.9935" in rows["Y_c1"] and "0.0035" in rows["Y_c1"]
+    assert rows["theta5"].rstrip().endswith("not identifiable")  # its u column
