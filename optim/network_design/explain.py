@@ -37,7 +37,7 @@ _SIGHT = {
 
 
 def _where(pos: np.ndarray) -> str:
-    return f"(x, y, z) = ({pos[0] / 1000:.2f}, {pos[1] / 1000:.2f}, {pos[2] / 1000:.2f}) m"
+    return f"(x, y, z) = ({pos[0]:.0f}, {pos[1]:.0f}, {pos[2]:.0f}) mm"
 
 
 def active_constraints(result: Design, best: Run) -> list[str]:
@@ -62,11 +62,11 @@ def active_constraints(result: Design, best: Run) -> list[str]:
             side = (
                 "upper" if abs(out.z[j] - pm.upper[j]) <= abs(out.z[j] - pm.lower[j]) else "lower"
             )
-            v = best.positions[k, axis] / 1000
+            v = best.positions[k, axis]
             hold(
                 k,
                 lam_x[j],
-                f"its region's {side} bound holds {names[k]} at {'xyz'[axis]} = {v:.2f} m",
+                f"its region's {side} bound holds {names[k]} at {'xyz'[axis]} = {v:.0f} mm",
             )
     floors: list[tuple[float, str]] = []
     worst: list[tuple[float, str]] = []

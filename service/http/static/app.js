@@ -156,9 +156,14 @@ function rangeOf(s) {
 /** A widget for `schema` at `path`: {node, get()} where get() gives the value or undefined.
  *  `fallback` is the study's example value at `path` (it wins over the schema default, so
  *  every study's starting form analyzes as it stands). */
+/** Defaults the page knows better than the schema's: ticking Tracker on the pose-design
+ *  form means a laser tracker (the instrument block's own default is a theodolite, which
+ *  one station cannot fix a point with). */
+const PAGE_DEFAULTS = { "tracker.instrument.kind": "laser_tracker" };
+
 function widget(name, schema, path, fallback, depth) {
   const { schema: s, nullable, json } = unwrap(schema);
-  const def = fallback !== undefined ? fallback : s.default ?? state.defaults[path];
+  const def = fallback !== undefined ? fallback : PAGE_DEFAULTS[path] ?? s.default ?? state.defaults[path];
   const help = s.description || state.help[path] || "";
   const title = titleOf(s, name);
   if (!json && s.type === "object" && s.properties && depth < 4) return group(name, title, s, path, def, nullable, help, depth);

@@ -547,3 +547,17 @@ def test_a_station_more_starts_from_what_fewer_reach() -> None:
     assert rows[1]["objective"] < rows[0]["objective"] and rows[1]["buys"] > 0
     assert out["objective"]["value"] == rows[1]["objective"]
     assert not out["warnings"] and out["sight_lines_clear"]
+
+
+def test_what_holds_a_station_is_said_in_mm_as_the_tables_are() -> None:
+    import json
+    import re
+
+    from tests.service.conftest import EXAMPLES
+
+    body = json.loads((EXAMPLES / "network_design_cell.json").read_text())
+    out = run({**body, "starts": 2, "floor_costs": False})
+    assert out["active"]
+    for text in out["active"]:
+        assert not re.search(r"\d m\b", text), text  # metres beside mm tables, before
+    assert any(" mm" in text for text in out["active"])
