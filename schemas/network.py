@@ -352,8 +352,13 @@ class StationOut(_Out):
 
 class _Reliability(_Out):
     kind: str
-    unit: str = Field(description="Unit of the value: deg or mm.")
-    error_unit: str = Field(description="Unit of std, residual, MDB: arcsec or mm.")
+    unit: str = Field(
+        description="Unit of the value and computed: deg, gon (an angle given in gon) or mm."
+    )
+    error_unit: str = Field(
+        description="Unit of std, residual, gross error, MDB: arcsec (mgon for an angle given "
+        "in gon) or mm. The residual is observed - computed (GNU Gama's v is the opposite)."
+    )
     computed: float = Field(description="The reading the adjusted (or planned) network gives.")
     std: float
     residual: float | None
@@ -424,7 +429,8 @@ class RejectedOut(_Out):
     face: int | None = Field(None, description="1 or 2, or null: both faces combined.")
     line: int | None = Field(None, description="The CSV line it was read from.")
     w: float
-    residual: float = Field(description="Its residual when rejected: arc-seconds or mm.")
+    residual: float = Field(description="Its residual when rejected, in error_unit.")
+    error_unit: str = Field("arcsec", description="arcsec, mgon (given in gon) or mm.")
 
 
 class GlobalTestOut(_Out):

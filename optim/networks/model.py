@@ -87,6 +87,9 @@ class Observation:
     #: pair) and the face (None: both faces combined, or not said).
     line: int | None = field(default=None, compare=False)
     face: int | None = field(default=None, compare=False)
+    #: The unit the reading was given in (a CSV column's: deg, gon, rad), so that the
+    #: answer gives it back in that unit (gon in, gon out); None: the API's degrees.
+    unit: str | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)

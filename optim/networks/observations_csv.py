@@ -26,6 +26,7 @@ column.  Each observation keeps its line (and face, when kept separate), so late
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import re
 from collections import defaultdict
@@ -210,6 +211,7 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
     ist, itg, ifc = header.index("station"), header.index("target"), header.index("face")
     readings: dict[tuple[str, str, str], list[tuple[int, float, int]]] = defaultdict(list)
     face_one: list[RawReading] = []
+    units: dict[str, str] = {}
     if len(lines) == 1:
         raise InvalidInput(FIELD, f"has a header (line {first}) but no readings")
     for n, line in lines[1:]:
@@ -239,9 +241,13 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
                 continue
             value = _number(cell, n, col, delimiter)
             readings[(station, target, kind)].append((face, _face_one(kind, face, value), n))
+            units[kind] = col.unit
             if face == 1:
                 face_one.append(RawReading(station, target, kind, value / col.factor))
-    return CsvReadings(_observations(readings, faces), cols, face_one)
+    observations = [
+        dataclasses.replace(o, unit=units.get(o.kind)) for o in _observations(readings, faces)
+    ]
+    return CsvReadings(observations, cols, face_one)
 
 
 def _face_one(kind: str, face: int, value: float) -> float:

@@ -468,6 +468,17 @@ def _planned(net: Network) -> Network:
     return Network(net.stations, net.targets, obs, bars, net.datum)
 
 
+def _rejected_residual(r: Rejected) -> dict[str, Any]:
+    """A rejected reading's residual in its error unit (arcsec, mgon for gon, mm)."""
+    kind = r.observation.kind
+    residual = _api(kind, r.residual)
+    if kind == "d":
+        return {"residual": residual, "error_unit": "mm"}
+    if r.observation.unit == "gon":
+        return {"residual": residual * _MGON_PER_ARCSEC, "error_unit": "mgon"}
+    return {"residual": residual, "error_unit": "arcsec"}
+
+
 def _api(kind: str, value: float) -> float:
     """A reading's error from internal units to arc-seconds (angles) or mm."""
     return value / _ARCSEC if kind in ("hz", "v") else value
@@ -503,7 +514,7 @@ def answer(
                 "face": r.observation.face,
                 "line": r.observation.line,
                 "w": r.w,
-                "residual": _api(r.observation.kind, r.residual),
+                **_rejected_residual(r),
             }
             for r in rejected
         ],
@@ -663,23 +674,40 @@ def _row(
     }
 
 
+#: An angle given in gon is answered in gon, its errors in milligon (1 mgon = 3.24").
+_GON_PER_DEG = 400.0 / 360.0
+_MGON_PER_ARCSEC = 1.0 / 3.24
+_ERROR_FIELDS = ("std", "residual", "gross_error", "mdb")
+
+
+def in_gon(row: dict[str, Any]) -> dict[str, Any]:
+    """An angle's row (:func:`_row`, degrees and arc-seconds) in gon and milligon."""
+    out = dict(row, unit="gon", error_unit="mgon")
+    for key in ("value", "computed"):
+        if out.get(key) is not None:
+            out[key] = out[key] * _GON_PER_DEG
+    for key in _ERROR_FIELDS:
+        if out.get(key) is not None:
+            out[key] = out[key] * _MGON_PER_ARCSEC
+    return out
+
+
 def _observation_rows(
     sol: Solution, rel: Reliability, levels: SignificanceLevels, kept: list[int]
 ) -> list[dict[str, Any]]:
     rows = []
     for i, o in enumerate(sol.net.observations):
         value = None if o.value is None else (o.value / _DEG if o.kind != "d" else o.value)
-        rows.append(
-            {
-                "index": kept[i] if i < len(kept) else i,
-                "station": o.station,
-                "target": o.target,
-                "face": o.face,
-                "line": o.line,
-                "value": value,
-                **_row(o.kind, i, sol, rel, levels),
-            }
-        )
+        row = {
+            "index": kept[i] if i < len(kept) else i,
+            "station": o.station,
+            "target": o.target,
+            "face": o.face,
+            "line": o.line,
+            "value": value,
+            **_row(o.kind, i, sol, rel, levels),
+        }
+        rows.append(in_gon(row) if o.unit == "gon" and o.kind != "d" else row)
     return rows
 
 

@@ -1095,21 +1095,22 @@ function showNetworkTables(a) {
     { key: "ext", label: "ext. µm", value: (t) => t.external_mm, fmt: (v) => (v === null ? "no check" : um(v)) },
     { key: "weak", label: "least controlled reading", text: true, value: (t) => (t.weakest ? `${t.weakest.station} ${t.weakest.kind}` : null), fmt: (v, t) => (v === null ? "–" : `${v} (r ${t.weakest.redundancy.toFixed(3)})`) },
   ], targets, { sortable: true, id: "targets-table" })));
-  const rejected = a.rejected.map((x) => ({ ...x, rejected: true, redundancy: null, mdb: null, external_mm: null, controlled: true, p_value: null, error_unit: x.kind === "d" ? "mm" : "arcsec" }));
+  const rejected = a.rejected.map((x) => ({ ...x, rejected: true, redundancy: null, mdb: null, external_mm: null, controlled: true, p_value: null }));
   const rows = [...rejected, ...a.observations];
   const err = (v, r) => (v === null || v === undefined ? "–" : r.error_unit === "mm" ? v.toFixed(4) : v.toFixed(2));
+  const eu = (r) => ({ mm: "mm", mgon: "mgon", arcsec: "″" })[r.error_unit] || r.error_unit;
   const face = (v) => (v === null || v === undefined ? "1+2" : String(v));
   $("network-readings").replaceChildren(el("div", { class: "table-scroll" }, dataTable([
     { key: "station", label: "station", text: true },
     { key: "target", label: "target", text: true },
     { key: "kind", label: "kind", text: true },
     { key: "face", label: "face", fmt: face },
-    { key: "value", label: "value", fmt: (v, r) => (v === null || v === undefined ? "–" : r.kind === "d" ? `${v.toFixed(4)} mm` : `${v.toFixed(6)}°`) },
-    { key: "residual", label: "residual", fmt: (v, r) => (v === null || v === undefined ? "–" : `${err(v, r)} ${r.error_unit === "mm" ? "mm" : "″"}`) },
+    { key: "value", label: "value", fmt: (v, r) => (v === null || v === undefined ? "–" : r.kind === "d" ? `${v.toFixed(4)} mm` : r.unit === "gon" ? `${v.toFixed(6)} gon` : `${v.toFixed(6)}°`) },
+    { key: "residual", label: "residual", fmt: (v, r) => (v === null || v === undefined ? "–" : `${err(v, r)} ${eu(r)}`) },
     { key: "redundancy", label: "r", fmt: (v) => (v === null ? "–" : v.toFixed(3)) },
     { key: "w", label: "w", fmt: (v) => (v === null || v === undefined ? "–" : v.toFixed(2)) },
     { key: "p_value", label: "p", fmt: (v) => (v === null || v === undefined ? "–" : v < 1e-4 ? v.toExponential(1) : v.toFixed(4)) },
-    { key: "mdb", label: "MDB", fmt: (v, r) => (r.rejected ? "–" : r.controlled === false ? "no check" : v === null ? "–" : `${err(v, r)} ${r.error_unit === "mm" ? "mm" : "″"}`) },
+    { key: "mdb", label: "MDB", fmt: (v, r) => (r.rejected ? "–" : r.controlled === false ? "no check" : v === null ? "–" : `${err(v, r)} ${eu(r)}`) },
     { key: "external_mm", label: "ext. µm", fmt: (v, r) => (r.rejected ? "–" : r.controlled === false ? "no check" : um(v)) },
     { key: "status", label: "", text: true, value: (r) => (r.rejected ? "rejected" : r.flagged ? "flagged" : r.controlled === false ? "no check" : ""), fmt: (v) => v || "" },
   ], rows, { sortable: true, id: "readings-table", rowClass: (r) => (r.rejected ? "rejected" : r.flagged ? "flagged" : "") })));

@@ -247,3 +247,35 @@ def test_a_two_face_readings_worst_case_is_one_faces_bound_for_angles_and_distan
         assert two.observations[i2].repeats == 2
         assert s2.std[i2] == pytest.approx(s1.std[i1] / math.sqrt(2), rel=1e-6)
         assert b2[i2] == pytest.approx(b1[i1], rel=1e-6), kind
+
+
+def _in_gon(csv: str) -> str:
+    lines = []
+    for line in csv.splitlines():
+        cells = line.split(",")
+        if line.startswith("station"):
+            line = line.replace("hz_deg", "hz_gon").replace("v_deg", "v_gon")
+        elif len(cells) == 6 and not line.startswith("#"):
+            cells[3] = f"{float(cells[3]) * 400 / 360:.7f}"
+            cells[4] = f"{float(cells[4]) * 400 / 360:.7f}"
+            line = ",".join(cells)
+        lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
+def test_angles_given_in_gon_come_back_in_gon_and_their_errors_in_mgon() -> None:
+    deg = study.run({**_body(CSV), "faces": "separate"})
+    gon = study.run({**_body(_in_gon(CSV)), "faces": "separate"})
+    assert gon["global_test"]["variance_factor"] == pytest.approx(
+        deg["global_test"]["variance_factor"], rel=1e-4
+    )
+    for a, b in zip(deg["observations"], gon["observations"], strict=True):
+        assert (a["station"], a["target"], a["kind"]) == (b["station"], b["target"], b["kind"])
+        if a["kind"] == "d":
+            assert b["unit"] == "mm" and b["error_unit"] == "mm"
+            continue
+        assert (b["unit"], b["error_unit"]) == ("gon", "mgon")
+        assert b["value"] == pytest.approx(a["value"] * 400 / 360, abs=1e-6)
+        assert b["std"] == pytest.approx(a["std"] / 3.24, rel=1e-9)
+        assert b["mdb"] == pytest.approx(a["mdb"] / 3.24, rel=1e-3)
+        assert b["residual"] == pytest.approx(a["residual"] / 3.24, abs=0.02)
