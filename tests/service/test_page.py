@@ -687,3 +687,14 @@ def test_the_default_network_design_form_finds_the_examples_optimum(page: Any) -
     a = answer_of(page)
     assert a["status"] == "optimal", a["message"]
     assert a["objective"]["value"] <= CELL_OPTIMUM_MM * (1 + 1e-4), a["objective"]["value"]
+
+
+def test_an_options_hint_follows_the_selection(page: Any) -> None:
+    open_study(page, "network")
+    hint = page.locator('[data-hint-for="mode"]')
+    page.select_option('select[data-path="mode"]', '"adjustment"')
+    assert hint.text_content().startswith("adjustment:")
+    page.select_option('select[data-path="mode"]', '"pre_analysis"')
+    assert hint.text_content().startswith("pre_analysis:")
+    page.select_option('select[data-path="datum.kind"]', '"free"')
+    assert page.locator('[data-hint-for="datum.kind"]').text_content().startswith("free:")

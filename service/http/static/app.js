@@ -25,6 +25,14 @@ function readingKindsAt(path) {
 const ABBREVIATIONS = new Set(["Fig", "fig", "eq", "Eq", "e.g", "i.e", "cf", "etc", "vs", "No", "approx"]);
 /** The first sentence of a description (the line shown under a field): up to the first
  *  full stop or semicolon outside brackets that ends no abbreviation ("Fig.", "eq."). */
+/** What a description says of one option ("pre_analysis: the planned layout, ...;
+ *  adjustment: measured readings ..."): the clause that starts with it, or null. */
+function optionHelp(help, option) {
+  const clauses = help.split(/;\s*|\.\s+(?=[a-z_]+:)/);
+  const found = clauses.find((c) => c.trim().startsWith(`${option}:`));
+  return found ? found.trim() : null;
+}
+
 function firstSentence(text) {
   const line = (text || "").split("\n")[0];
   let depth = 0;
@@ -268,7 +276,20 @@ function widget(name, schema, path, fallback, depth) {
   if (control.classList.contains("pairs")) row.append(control); // each pair has its unit
   else row.append(control, el("span", { class: "unit", "data-unit-for": path, text: unit }));
   const line = firstSentence(help);
-  if (line) row.append(el("div", { class: "hint", title: help, text: line.length > 150 ? `${line.slice(0, 140).replace(/\s\S*$/, "")} …` : line }));
+  const short = (t) => (t.length > 150 ? `${t.slice(0, 140).replace(/\s\S*$/, "")} …` : t);
+  if (line) {
+    const hint = el("div", { class: "hint", title: help, text: short(line), "data-hint-for": path });
+    row.append(hint);
+    if (control.tagName === "SELECT") { // the hint says what the chosen option means
+      const follow = () => {
+        const chosen = control.value === "" ? null : JSON.parse(control.value);
+        const said = chosen === null ? null : optionHelp(help, String(chosen));
+        hint.textContent = short(said || line);
+      };
+      control.addEventListener("change", follow);
+      follow();
+    }
+  }
   row.append(slot);
   return { node: row, get };
 }
@@ -482,7 +503,9 @@ async function run(action) {
     let answer;
     if (action === "optimize") answer = await optimizeAsJob(body);
     else {
-      doing(action, action === "sweep" ? `computing the sweep's ${pointsOf(body)} points in a worker process` : "analyzing in a worker process");
+      doing(action, action === "sweep" ? `computing the sweep's ${pointsOf(body)} points in a worker process`
+        : state.study.name === "network_design" ? `designing the network in a worker process: ${body.starts ?? 8} starts, each re-checked by the network study${body.floor_costs === false ? "" : ", then each floor's cost"}${body.trade_off ? ", then the trade-off over K" : ""}`
+        : "analyzing in a worker process");
       answer = await api(`/v1/studies/${state.study.name}/${action}`, { method: "POST", json: body });
     }
     await showAnswer(answer, action);
