@@ -176,7 +176,9 @@ FIGURES: tuple[ThesisFigure, ...] = (
         {
             "study": "positioning_accuracy",
             "robot": "spatial_3r",
-            "joints": [0, 45, 90],
+            # seed 002 eq. (34): theta = (0, 0, pi/2); (0, 45, 90) put the hand on the
+            # waist axis, where it moves in one plane only
+            "joints": [0, 0, 90],
             "joint_std": [0.5729578, 0.5729578, 0.5729578],
             "probability": 0.683,
         },

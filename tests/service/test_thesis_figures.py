@@ -119,6 +119,12 @@ def test_seed_002_2r_regions_are_the_papers(answers) -> None:  # type: ignore[no
     np.testing.assert_allclose(a.zonotope_ellipsoid.radii, [26.41, 10.09], atol=0.01)
     b = answers["seed_002_3r"]
     assert all(z >= e for z, e in zip(b.zonotope_ellipsoid.radii, b.ellipsoid.radii, strict=True))
+    # seed 002 eq. (37) at theta = (0, 0, pi/2): 30.27, 18.71, 11.56 mm with its rounded
+    # chi2 quantile 3.50; the exact 3.5287 scales them by sqrt(3.5287 / 3.50) = 1.0041
+    np.testing.assert_allclose(
+        b.ellipsoid.radii, np.array([30.27, 18.71, 11.56]) * 1.0041, rtol=2e-3
+    )
+    assert b.covariance.names == ["x", "y", "z"]  # the hand moves in 3-D: three planes
 
 
 def test_seed_003_path_has_every_sample_solved(answers) -> None:  # type: ignore[no-untyped-def]
