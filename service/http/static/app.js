@@ -1114,7 +1114,7 @@ function showNetworkTables(a) {
     { key: "sx", label: "σX µm", value: (t) => t.sigma_mm[0], fmt: um },
     { key: "sy", label: "σY µm", value: (t) => t.sigma_mm[1], fmt: um },
     { key: "sz", label: "σZ µm", value: (t) => t.sigma_mm[2], fmt: um },
-    { key: "axis", label: "worst semi-axis µm", value: (t) => t.ellipsoid.radii_mm[0], fmt: um },
+    { key: "axis", label: `largest semi-axis µm (${Math.round(100 * (a.targets[0] ? a.targets[0].ellipsoid.probability : 0.95))} %)`, value: (t) => t.ellipsoid.radii_mm[0], fmt: um },
     { key: "ext", label: "ext. µm", value: (t) => t.external_mm, fmt: (v) => (v === null ? "no check" : um(v)) },
     { key: "weak", label: "least controlled reading", text: true, value: (t) => (t.weakest ? `${t.weakest.station} ${t.weakest.kind}` : null), fmt: (v, t) => (v === null ? "–" : `${v} (r ${t.weakest.redundancy.toFixed(3)})`) },
   ], targets, { sortable: true, id: "targets-table" })));
@@ -1122,7 +1122,9 @@ function showNetworkTables(a) {
   const rows = [...rejected, ...a.observations];
   const err = (v, r) => (v === null || v === undefined ? "–" : r.error_unit === "mm" ? v.toFixed(4) : v.toFixed(2));
   const eu = (r) => ({ mm: "mm", mgon: "mgon", arcsec: "″" })[r.error_unit] || r.error_unit;
-  const face = (v) => (v === null || v === undefined ? "1+2" : String(v));
+  // a measured reading without a face is both faces combined; a planned one has none
+  const measured = (r) => r.rejected || (r.value !== null && r.value !== undefined);
+  const face = (v, r) => (v !== null && v !== undefined ? String(v) : measured(r) ? "1+2" : "–");
   $("network-readings").replaceChildren(el("div", { class: "table-scroll" }, dataTable([
     { key: "station", label: "station", text: true },
     { key: "target", label: "target", text: true },
