@@ -244,7 +244,10 @@ def bounded_step(
     lower = np.where(np.isfinite(lo), (lo - theta) * s, -np.inf)
     upper = np.where(np.isfinite(hi), (hi - theta) * s, np.inf)
     if not (np.isfinite(lower).any() or np.isfinite(upper).any()):  # a prior alone
-        return np.linalg.solve(h, -g) / s, np.zeros(len(g), dtype=bool)
+        # the minimum-norm step: a combination that neither the data nor a prior fixes
+        # (parameters that depend on each other) is not moved, instead of a singular solve
+        step = np.linalg.lstsq(h, -g, rcond=None)[0]
+        return step / s, np.zeros(len(g), dtype=bool)
     solver = osqp.OSQP()
     solver.setup(
         sp.csc_matrix(np.triu(h)),
