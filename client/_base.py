@@ -89,6 +89,11 @@ def adjust_body(request: BaseModel | Mapping[str, Any], csv: str | bytes | None)
     return body
 
 
+def answer_body(answer: BaseModel | Mapping[str, Any]) -> dict[str, Any]:
+    """A saved answer (a response model, or its decoded JSON) as the figure route's body."""
+    return answer.model_dump(mode="json") if isinstance(answer, BaseModel) else dict(answer)
+
+
 FIGURE_FORMATS = ("svg", "png", "json")
 
 

@@ -131,7 +131,7 @@ class AsyncClient:
     ) -> _base.Figure:
         """A figure of a saved answer (``POST /v1/figures/{kind}``), as ``caldoe plot``
         draws it."""
-        body = answer.model_dump(mode="json") if isinstance(answer, BaseModel) else dict(answer)
+        body = _base.answer_body(answer)
         r = await self._send(
             "POST", f"/v1/figures/{kind}", json=body, params=_base.figure_params(kind, format, None)
         )

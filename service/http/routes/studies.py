@@ -214,16 +214,21 @@ def make_router() -> APIRouter:
             # may search or sample at length (workspace maximum, Monte Carlo)
             return await run_heavy(http, "analyze", request)
 
+        async def drawn(http: Request, request: Any, kind: str, fmt: str) -> Response:
+            """The request analyzed in the solve pool, its answer drawn in the light one."""
+            answer = await run_heavy(http, "analyze", request)
+            if answer.status_code != 200:
+                return answer
+            return await run_figure(http, answer.body, kind, fmt, saved=True)
+
+        # one route function per set of kinds: the OpenAPI document lists each one's own
         async def figure(  # type: ignore[valid-type]
             request: model,
             http: Request,
             kind: Literal["ellipses", "path"] = "ellipses",
             format: Literal["svg", "png"] = "svg",  # noqa: A002 - the query's name
         ) -> Response:
-            answer = await run_heavy(http, "analyze", request)
-            if answer.status_code != 200:
-                return answer
-            return await run_figure(http, answer.body, kind, format, saved=True)
+            return await drawn(http, request, kind, format)
 
         async def network_figure(  # type: ignore[valid-type]
             request: model,
@@ -231,10 +236,7 @@ def make_router() -> APIRouter:
             kind: Literal["plan", "reliability"] = "plan",
             format: Literal["svg", "png"] = "svg",  # noqa: A002 - the query's name
         ) -> Response:
-            answer = await run_heavy(http, "analyze", request)
-            if answer.status_code != 200:
-                return answer
-            return await run_figure(http, answer.body, kind, format, saved=True)
+            return await drawn(http, request, kind, format)
 
         for fn in (analyze, figure, network_figure):
             fn.__annotations__["request"] = model
