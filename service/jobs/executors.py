@@ -90,8 +90,9 @@ def answer_margin(left_s: float) -> float:
     """How long before a synchronous request's deadline its work is told to stop: the
     last loop's overrun past a check and the answer's way back (its serialisation, the
     pipe, the HTTP process) take over a second on a machine whose cores are busy (measured:
-    1.5 s past a 10 s limit with four busy loops).  15 % of what is left, 0.5 s to 2 s."""
-    return min(max(0.15 * left_s, 0.5), 2.0) if left_s > 1.0 else 0.0
+    1.5 s past a 10 s limit with four busy loops, more with a second test file beside
+    them).  20 % of what is left, 0.5 s to 3 s."""
+    return min(max(0.2 * left_s, 0.5), 3.0) if left_s > 1.0 else 0.0
 
 
 def _exit_cause(code: int | None) -> str:
