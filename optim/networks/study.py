@@ -546,7 +546,18 @@ def _message(sol: Solution, mode: str, rejected: list[Rejected], test: Any) -> s
         else f"adjusted in {sol.iterations} iterations: {n} observations, redundancy {sol.dof}"
     )
     if rejected:
-        head += f"; data snooping rejected {len(rejected)} observation(s)"
+        named = ", ".join(
+            f"{r.observation.station}>{r.observation.target} {r.observation.kind}"
+            + (f" face {r.observation.face}" if r.observation.face else "")
+            + (
+                f" (line {r.observation.line}, w = {r.w:.1f})"
+                if r.observation.line
+                else f" (w = {r.w:.1f})"
+            )
+            for r in rejected[:3]
+        )
+        more = f" and {len(rejected) - 3} more" if len(rejected) > 3 else ""
+        head += f"; data snooping rejected {len(rejected)} observation(s): {named}{more}"
     if test is not None:
         verdict = "passes" if test.passed else "fails"
         head += f"; the global test {verdict} (variance factor {test.variance_factor:.3g})"

@@ -608,7 +608,8 @@ def test_an_uploaded_csv_is_adjusted_and_its_blunder_named_in_the_table(page: An
     assert cells == ["S2", "T7", "d", "1+2"], cells  # station, target, kind, both faces
     targets = json.loads((EXAMPLES / "network_adjust.json").read_text())["targets"]
     assert page.locator("#targets-table tbody tr").count() == len(targets)
-    assert "converged" in page.locator("#summary").text_content()
+    summary = page.locator("#summary").text_content()
+    assert "converged" in summary and "rejected 1 observation(s): S2>T7 d" in summary
     shot(page, "network-adjust-uploaded-csv", full_page=False)
 
 

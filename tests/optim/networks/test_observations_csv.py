@@ -191,6 +191,7 @@ def test_faces_kept_apart_carry_their_face_and_line() -> None:
     assert (blunder["station"], blunder["target"], blunder["kind"]) == ("S2", "T7", "d")
     assert blunder["face"] == 1
     assert CSV.splitlines()[blunder["line"] - 1].startswith("S2,T7,1,")
+    assert f"S2>T7 d face 1 (line {blunder['line']}" in out["message"]  # named up front
 
 
 def test_json_distances_in_metres_are_refused_not_adjusted_into_a_shrunken_network() -> None:
