@@ -292,12 +292,9 @@ def check(net: Network) -> None:
                 f"{where}.kind",
                 f"{said}a {st.instrument.kind} observes {list(st.instrument.observes)}",
             )
-        gap = np.subtract(net.targets[targets[o.target]].position, st.pose[:3])
-        if float(np.linalg.norm(gap)) < 1e-3:
-            raise InvalidInput(
-                f"{where}.target",
-                f"{said}{o.target!r} stands at station {o.station!r}'s own centre",
-            )
+        if i % 8192 == 8191:
+            budget.check("reading the network", "observations")
+    _no_target_at_its_station(net, stations, targets)
     seen = {o.station for o in net.observations}
     for i, st in enumerate(net.stations):
         if st.name not in seen:
@@ -310,6 +307,27 @@ def check(net: Network) -> None:
             raise InvalidInput(f"scale_bars.{j}.target_b", "a scale bar joins two targets")
         if not b.std_mm > 0:
             raise InvalidInput(f"scale_bars.{j}.std_mm", "must be positive")
+
+
+def _no_target_at_its_station(
+    net: Network, stations: Mapping[str, int], targets: Mapping[str, int]
+) -> None:
+    """No reading of a target that stands at its station's own centre (within 1 µm), all
+    readings at once."""
+    if not net.observations:
+        return
+    s_xyz = np.array([st.pose[:3] for st in net.stations], dtype=float)
+    t_xyz = np.array([t.position for t in net.targets], dtype=float)
+    si = np.fromiter((stations[o.station] for o in net.observations), int)
+    ti = np.fromiter((targets[o.target] for o in net.observations), int)
+    close = np.flatnonzero(np.linalg.norm(t_xyz[ti] - s_xyz[si], axis=1) < 1e-3)
+    if close.size:
+        i = int(close[0])
+        o = net.observations[i]
+        where, said = _where(i, o)
+        raise InvalidInput(
+            f"{where}.target", f"{said}{o.target!r} stands at station {o.station!r}'s own centre"
+        )
 
 
 def run(request: Mapping[str, Any]) -> dict[str, Any]:

@@ -1,8 +1,7 @@
 """Issue 40 item 6: requests that promise a partial answer at the time limit keep it: each
 answers within the limit plus a second, with what it has (200) or a 422 time_limit naming
-the field that sized the work, never a 504.  Checked on the suite's machine; with four
-busy loops the 20,000-target network still overran (a 504), so ``.ci/run`` does not run
-this file again in its busy step yet."""
+the field that sized the work, never a 504.  ``.ci/run`` runs this file again with four
+busy loops on the cores, one request at a time (``-n 0``)."""
 
 from __future__ import annotations
 

@@ -89,6 +89,14 @@ def test_the_thesis_pair_as_a_network_is_served(client: TestClient) -> None:
             ["targets", "1"],
             "fewer instruments",
         ),
+        (
+            lambda b: (
+                b["targets"].append({"name": "Q", "X": 0.0, "Y": 0.0, "Z": 0.0005}),
+                b["observations"].append({"station": "A", "target": "Q", "kind": "hz"}),
+            ),
+            ["observations", "3", "target"],
+            "stands at station 'A'",
+        ),
         (lambda b: [s.update(fixed=False) for s in b["stations"]], ["datum"], "rank defect"),
         (
             lambda b: b["observations"].append({"station": "A", "target": "P", "kind": "d"}),
@@ -96,7 +104,13 @@ def test_the_thesis_pair_as_a_network_is_served(client: TestClient) -> None:
             "a theodolite observes",
         ),
     ],
-    ids=["observes-itself", "too-few-instruments", "datum-defect", "unmeasured-kind"],
+    ids=[
+        "observes-itself",
+        "target-at-the-station",
+        "too-few-instruments",
+        "datum-defect",
+        "unmeasured-kind",
+    ],
 )
 def test_a_bad_network_is_refused_naming_the_field(
     client: TestClient, change: Any, loc: list[str], phrase: str
