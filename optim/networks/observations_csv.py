@@ -43,8 +43,8 @@ _FACES = {"1": 1, "2": 2, "i": 1, "ii": 2}
 BOUND = 1e6
 #: The longest line read: a reading's line is tens of characters.
 MAX_LINE = 10_000
-_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
-_DECIMAL_COMMA = re.compile(r"[+-]?\d+,\d+([eE][+-]?\d+)?")
+NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+DECIMAL_COMMA = re.compile(r"[+-]?\d+,\d+([eE][+-]?\d+)?")
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ def _columns(header: list[str]) -> dict[str, Column]:
     return out
 
 
-def _delimiter(header_line: str) -> str:
+def delimiter_of(header_line: str) -> str:
     """Commas; a header without one separated by semicolons or tabs is read with those."""
     if "," in header_line:
         return ","
@@ -105,14 +105,15 @@ def _delimiter(header_line: str) -> str:
     return ","
 
 
-def numbered_lines(text: str) -> list[tuple[int, str]]:
+def numbered_lines(text: str, field: str = FIELD) -> list[tuple[int, str]]:
     """The file's lines that hold data, with their line numbers (1-based): a byte-order
-    mark skipped, any line end, comments and blank lines left out."""
+    mark skipped, any line end, comments and blank lines left out (``field``: the
+    request field the file came in, for the refusals)."""
     out = []
     for n, line in enumerate(text.lstrip("\ufeff").splitlines(), start=1):
         if len(line) > MAX_LINE:
             raise InvalidInput(
-                f"{FIELD}.line{n}",
+                f"{field}.line{n}",
                 f"line {n} is {len(line)} characters long; a reading's line has at most {MAX_LINE}",
             )
         if line.strip() and not line.lstrip().startswith("#"):
@@ -120,11 +121,12 @@ def numbered_lines(text: str) -> list[tuple[int, str]]:
     return out
 
 
-def _split(n: int, line: str, delimiter: str) -> list[str]:
+def split_line(n: int, line: str, delimiter: str, field: str = FIELD) -> list[str]:
+    """One data line's fields (refused naming the line when it is not CSV)."""
     try:
         return next(csv.reader([line], delimiter=delimiter))
     except csv.Error as exc:  # an unclosed quote, a stray NUL
-        raise InvalidInput(f"{FIELD}.line{n}", f"line {n} cannot be read as CSV: {exc}") from exc
+        raise InvalidInput(f"{field}.line{n}", f"line {n} cannot be read as CSV: {exc}") from exc
 
 
 def _number(cell: str, n: int, column: Column, delimiter: str) -> float:
@@ -132,9 +134,9 @@ def _number(cell: str, n: int, column: Column, delimiter: str) -> float:
     plain decimal number within the JSON field's bounds."""
     where = f"{FIELD}.line{n}.{column.name}"
     text = cell
-    if delimiter != "," and _DECIMAL_COMMA.fullmatch(cell):
+    if delimiter != "," and DECIMAL_COMMA.fullmatch(cell):
         text = cell.replace(",", ".")
-    if not _NUMBER.fullmatch(text):
+    if not NUMBER.fullmatch(text):
         hint = ""
         if "_" in cell:
             hint = ": write the digits without '_'"
@@ -196,8 +198,8 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
     if not lines:
         raise InvalidInput(FIELD, "has no header and no readings (only comments or blank lines)")
     first, header_line = lines[0]
-    delimiter = _delimiter(header_line)
-    raw_header = _split(first, header_line, delimiter)
+    delimiter = delimiter_of(header_line)
+    raw_header = split_line(first, header_line, delimiter)
     header = [h.strip().lower() for h in raw_header]
     for need in ("station", "target", "face"):
         if need not in header:
@@ -215,7 +217,7 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
     if len(lines) == 1:
         raise InvalidInput(FIELD, f"has a header (line {first}) but no readings")
     for n, line in lines[1:]:
-        row = _split(n, line, delimiter)
+        row = split_line(n, line, delimiter)
         where = f"{FIELD}.line{n}"
         if len(row) != len(header):
             hint = ""
