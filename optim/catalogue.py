@@ -12,6 +12,7 @@ from caldoe.optim.calibration import joint_correction as _joint_correction
 from caldoe.optim.calibration import pose_design as _pose_design
 from caldoe.optim.network_design import study as _network_design
 from caldoe.optim.networks import study as _network
+from caldoe.optim.robotcal import study as _robot_calibration
 from caldoe.optim.studies import STUDIES, AnalysisStudy, Study, get_study
 from caldoe.optim.studies import cross_coupling as _cross_coupling
 from caldoe.optim.studies import dynamics as _dynamics
@@ -36,6 +37,7 @@ ANALYSIS_STUDIES: dict[str, AnalysisStudy] = {
         _joint_correction,
         _network,
         _network_design,
+        _robot_calibration,
     )
 }
 ANALYSIS_STUDIES |= {name: AnalysisStudy(name, *rest) for name, *rest in _joint_curves.STUDIES}

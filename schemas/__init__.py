@@ -38,6 +38,7 @@ from caldoe.schemas.network_design import NetworkDesignRequest, NetworkDesignRes
 from caldoe.schemas.registry import REQUEST_MODELS, StudyRequest
 from caldoe.schemas.requests import PointRequest, PrecalibrationRequest
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robot_calibration import RobotCalibrationRequest, RobotCalibrationResponse
 from caldoe.schemas.robots import (
     LinkSpec,
     MisalignmentRequest,
@@ -62,12 +63,15 @@ RESPONSE_MODELS = {
     "joint_correction": JointCorrectionResponse,
     "network": NetworkResponse,
     "network_design": NetworkDesignResponse,
+    "robot_calibration": RobotCalibrationResponse,
 }
 
 __all__ = [
     "BATCH_ITEM_MODELS",
     "REQUEST_MODELS",
     "RESPONSE_MODELS",
+    "RobotCalibrationRequest",
+    "RobotCalibrationResponse",
     "BacklashRequest",
     "BacklashResponse",
     "CrossCouplingRequest",

@@ -20,6 +20,7 @@ from caldoe.schemas.joints import (
 from caldoe.schemas.network import NetworkRequest
 from caldoe.schemas.network_design import NetworkDesignRequest
 from caldoe.schemas.requests import LinkComplianceRequest, PointRequest, PrecalibrationRequest
+from caldoe.schemas.robot_calibration import RobotCalibrationRequest
 from caldoe.schemas.robot_studies import (
     JointAngleRequest,
     JointOrientationRequest,
@@ -49,6 +50,7 @@ REQUEST_MODELS: dict[str, type[BaseModel]] = {
     "joint_correction": JointCorrectionRequest,
     "network": NetworkRequest,
     "network_design": NetworkDesignRequest,
+    "robot_calibration": RobotCalibrationRequest,
 }
 
 StudyRequest = Annotated[

@@ -160,6 +160,18 @@ def _parser() -> argparse.ArgumentParser:
         "figures", help="draw the thesis's chapter-5 figures (both measures) into a folder"
     )
     fg.add_argument("--out", required=True, help="folder for the SVG files and their requests")
+    cal = sub.add_parser(
+        "calibrate",
+        help="calibrate a robot from its measured poses: parameters, validation, URDF, report",
+        description="Identify a robot's parameters from a CSV of measured poses, validate them "
+        "(hold-out CSV or k-fold), and write the answer, the DH table (CSV, JSON with the "
+        "covariance), a URDF and an HTML report into --out.",
+    )
+    cal.add_argument("file", help="robot_calibration request JSON (e.g. examples/wam/robot.json)")
+    cal.add_argument("--poses", required=True, metavar="CSV", help="the measured poses")
+    cal.add_argument("--holdout", metavar="CSV", help="poses for validation only")
+    cal.add_argument("--out", metavar="DIR", help="folder for the answer, tables, URDF, report")
+    cal.add_argument("--format", choices=("json", "table"), default="table")
     sc = sub.add_parser("schema", help="print the JSON Schema of a request or a batch file")
     sc.add_argument("what", choices=("request", "batch"))
     return p
@@ -223,6 +235,53 @@ def _single(args: argparse.Namespace) -> int:
         )
         return EXIT_NOT_CONVERGED
     return EXIT_OK
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from caldoe.service import actions
+    from caldoe.service.report import calibration_report, tables
+
+    data = _read(args.file)
+    if not isinstance(data, dict):
+        raise _file_error(f"{args.file} is not a request object", "wrong_file")
+    data = {**data, "study": "robot_calibration", "poses_csv": _read_text(args.poses)}
+    if args.holdout:
+        data["holdout_csv"] = _read_text(args.holdout)
+    response = actions.run(data, "analyze")
+    answer = response.model_dump(mode="json")
+    if args.out:
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            files = {
+                "answer.json": json.dumps(answer, indent=2) + "\n",
+                "parameters.csv": answer["dh_csv"],
+                "parameters.json": json.dumps(
+                    {
+                        "robot": answer["robot"],
+                        "dh_table": answer["dh_table"],
+                        "parameters": answer["parameters"],
+                        "covariance": answer["covariance"],
+                    },
+                    indent=2,
+                )
+                + "\n",
+                "robot.urdf": answer["urdf"],
+                "report.html": calibration_report.report_html(answer),
+            }
+            for name, text in files.items():
+                (out / name).write_text(text)
+        except OSError as exc:
+            print(f"caldoe: --out: cannot write into {out}: {exc.strerror}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"caldoe: wrote {', '.join(files)} into {out}", file=sys.stderr)
+    if args.format == "json":
+        print(response.model_dump_json(indent=2))
+    else:
+        print(tables.robot_calibration_table(response))
+    return EXIT_OK if answer["status"] == "converged" else EXIT_NOT_CONVERGED
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -527,6 +586,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "serve": _serve,
         "batch": _batch,
         "schema": _schema,
+        "calibrate": _calibrate,
     }
     try:
         code = handlers[args.command](args)

@@ -519,6 +519,66 @@ def network_design_table(r: Any) -> str:
 
 
 #: The text form of each plain-data study's answer.
+def robot_calibration_table(r: Any) -> str:
+    """A calibration: errors before and after, the global test, the parameters."""
+    a = r.model_dump(mode="json") if hasattr(r, "model_dump") else r
+    sets = [("fit", a["fit"])]
+    sets += [
+        (k, a["validation"][k])
+        for k in ("holdout", "not_selected", "kfold")
+        if k in a["validation"]
+    ]
+    out = [
+        f"{a['robot']}: {a['status']}, {a['poses']['used']} readings used, "
+        f"{a['poses']['rejected']} rejected"
+    ]
+    out.append(
+        _table(
+            ["set", "mean before mm", "mean after mm", "RMS after mm", "max after mm"],
+            [
+                [
+                    k,
+                    f"{v['before']['mean_mm']:.4g}",
+                    f"{v['after']['mean_mm']:.4g}",
+                    f"{v['after']['rms_mm']:.4g}",
+                    f"{v['after']['max_mm']:.4g}",
+                ]
+                for k, v in sets
+            ],
+        )
+    )
+    st = a["statistics"]
+    out.append(
+        f"global test {'passed' if st['global_test_passed'] else 'failed'}: s0 "
+        f"{st['sigma0']:.4g}, f {st['dof']}; condition number "
+        f"{a['identifiability']['condition_number']:.4g}"
+    )
+    for k in ("holdout", "not_selected"):
+        conf = a["validation"].get(k, {}).get("conformity")
+        if conf:
+            out.append(
+                f"conformity ({k}, tolerance {conf['tolerance_mm']:g} mm): {conf['statement']}"
+            )
+    out.append(
+        _table(
+            ["parameter", "unit", "calibrated", "correction", "std"],
+            [
+                [
+                    p["name"],
+                    p["unit"],
+                    f"{p['value']:.6g}",
+                    f"{p['correction']:.4g}",
+                    "no check" if p["std"] is None else f"{p['std']:.3g}",
+                ]
+                for p in a["parameters"]
+                if p["identified"]
+            ],
+        )
+    )
+    out += [f"warning: {w}" for w in a["warnings"]]
+    return "\n".join(out)
+
+
 STUDY_TABLES = {
     "positioning_accuracy": accuracy_table,
     "misalignment": misalignment_table,
@@ -533,4 +593,5 @@ STUDY_TABLES = {
     "joint_correction": joint_correction_table,
     "network": network_table,
     "network_design": network_design_table,
+    "robot_calibration": robot_calibration_table,
 }
