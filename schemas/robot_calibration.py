@@ -120,7 +120,7 @@ class RobotCalibrationRequest(Strict):
         "(see examples/wam/grid.csv).",
     )
     holdout_csv: str | None = Field(None, max_length=20_000_000)
-    parameters: Literal["all", "geometric"] | list[Name] = "all"
+    parameters: Literal["all", "geometric"] | Annotated[list[Name], Field(min_length=1)] = "all"
     compliance: Literal["none", "diagonal", "full"] = Field(
         "none",
         description="Joint compliance under gravity: per joint, or a full symmetric matrix.",

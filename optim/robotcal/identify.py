@@ -210,6 +210,12 @@ def fit(
     ident = choose_identifiable(jw, model.names, candidates, rank_tolerance, list(prior))
     kept = list(ident.kept)
     cols = [model.index[c] for c in kept]
+    if 3 * n + len(prior) <= len(kept):
+        raise InvalidInput(
+            "poses_csv",
+            f"{n} measured points give {3 * n} coordinates, too few for the {len(kept)} "
+            "identifiable parameters: measure more poses (or identify fewer parameters)",
+        )
 
     def cost(p_: np.ndarray) -> tuple[float, np.ndarray]:
         v = (data.xyz - model.points(data.q, data.target, p_)).ravel()

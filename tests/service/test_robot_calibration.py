@@ -75,8 +75,16 @@ def test_a_prior_on_a_dependent_parameter_answers(client: TestClient) -> None:
         ),
         ({"poses_csv": "pose,q1_gon\n"}, ["poses_csv", "header"], "unknown unit"),
         ({"weighting": "per_point"}, ["weighting"], "per_point needs"),
+        (
+            {
+                "poses_csv": "pose,q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg,q7_deg,X_mm,Y_mm,Z_mm"
+                "\nA,1,2,3,4,5,6,7,500,0,300\n"
+            },
+            ["poses_csv"],
+            "too few",
+        ),
     ],
-    ids=["unknown-prior", "joint-count", "unit", "per-point-without-uncertainty"],
+    ids=["unknown-prior", "joint-count", "unit", "per-point-without-uncertainty", "one-pose"],
 )
 def test_bad_input_is_refused_naming_the_field(
     client: TestClient, change: dict[str, Any], loc: list[str], phrase: str
