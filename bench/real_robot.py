@@ -5,13 +5,14 @@ Prints, each measured in this run:
 
 * the hold-out mean error (20 random poses never identified from) before calibration, with
   the geometry only, with joint compliance (diagonal), with compliance and first-harmonic
-  transmission errors (the example's model), and with a full compliance matrix; beside each,
+  transmission errors, and with a full (symmetric) compliance matrix and transmission errors
+  (the example's model; also without snooping, and weighted by the tracker's MPE); beside each,
   its 5-fold cross-validation error over the 215 grid poses (what to choose a model by:
   the hold-out is for judging, not choosing).  The dataset's authors: 17.77 mm
   uncalibrated, 2.92 mm with their kinematic + neural-network hybrid;
 * 20, 30 and 50 poses chosen from the grid by each criterion (D, prediction, coverage),
-  identified from those alone, against 100 random subsets of the same size: the hold-out
-  error, the random subsets' median and 25th percentile, and the percentile rank;
+  the geometry identified from those alone, against 100 random subsets of the same size:
+  the hold-out error, the random subsets' median and 25th percentile, and the percentile rank;
 * the time of the whole calibration of 215 poses, CSV text to report (goal <= 2 s).
 
 Run: ``.venv/bin/python bench/real_robot.py`` (about two minutes).
@@ -44,8 +45,10 @@ def models() -> None:
     variants = [
         ("geometry only", {"compliance": "none", "transmission": None}),
         ("+ joint compliance (diagonal)", {"compliance": "diagonal", "transmission": None}),
-        ("+ compliance + transmission (example)", {}),
-        ("+ full compliance matrix + transmission", {"compliance": "full"}),
+        ("+ diagonal compliance + transmission", {"compliance": "diagonal"}),
+        ("+ full compliance matrix + transmission", {}),
+        ("  the same without data snooping", {"snooping": False}),
+        ("  the same, tracker MPE weighting", {"weighting": "instrument"}),
     ]
     before = None
     for label, change in variants:
@@ -64,14 +67,17 @@ def _holdout_error(model, data, hold, candidates, rows, request) -> float:
 
 
 def designs(random_subsets: int = 100) -> None:
-    req = _request(snooping=False)
+    # the geometry (29 identifiable parameters): 20 poses give 60 coordinates, too few for
+    # the example's 60-parameter model with compliance and transmission terms
+    req = _request(snooping=False, compliance="none", transmission=None)
     poses = study.read_poses(req["poses_csv"])
     model = study.model_from(req, ["SMR"])
     candidates = study.candidates_of(req, model)
     data, _ = study._data(req, poses, model, "poses_csv")
     hold, _ = study._data(req, study.read_poses(req["holdout_csv"]), model, "holdout_csv")
     rng = np.random.default_rng(0)
-    print("\ncount  criterion    holdout mm  random median  random 25th pct  percentile rank")
+    print("\nposes chosen from the 216 grid poses, the geometry identified from them alone")
+    print("count  criterion    holdout mm  random median  random 25th pct  percentile rank")
     for count in (20, 30, 50):
         rand = np.array(
             [

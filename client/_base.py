@@ -94,12 +94,13 @@ def answer_body(answer: BaseModel | Mapping[str, Any]) -> dict[str, Any]:
     return answer.model_dump(mode="json") if isinstance(answer, BaseModel) else dict(answer)
 
 
-FIGURE_FORMATS = ("svg", "png", "json")
+FIGURE_FORMATS = ("svg", "png", "json", "html")  # html: a calibration's report
 
 
 class Figure:
     """A figure as the server drew it: its bytes and their media type (``image/svg+xml``,
-    ``image/png``, or ``application/json`` for a plan's geometry).  ``save(path)`` writes
+    ``image/png``, ``application/json`` for a plan's geometry, or ``text/html`` for a
+    calibration's report).  ``save(path)`` writes
     the bytes unchanged."""
 
     def __init__(self, content: bytes, media_type: str, kind: str) -> None:
@@ -109,7 +110,8 @@ class Figure:
 
     @property
     def format(self) -> str:
-        return {"image/svg+xml": "svg", "image/png": "png"}.get(self.media_type, "json")
+        known = {"image/svg+xml": "svg", "image/png": "png", "text/html": "html"}
+        return known.get(self.media_type, "json")
 
     def save(self, path: str | Path) -> None:
         Path(path).write_bytes(self.content)

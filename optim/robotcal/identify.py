@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg, optimize, stats
 
 from caldoe.optim import budget
 from caldoe.optim.errors import InvalidInput
@@ -80,7 +80,8 @@ class Fit:
     w: np.ndarray  # (N, 3)
     pose_f: np.ndarray  # (N,) F_p per row
     f_quantile: float
-    iterations: int
+    iterations: int  # Jacobian evaluations of the Levenberg-Marquardt solve
+    converged: bool
     rows: np.ndarray  # the rows of the input used (snooping removes some)
     rejected: list[dict] = field(default_factory=list)
 
@@ -127,16 +128,18 @@ def choose_identifiable(
     kept_idx = [candidates.index(c) for c in kept]
     deps = []
     a_kept = a[:, kept_idx] / scale[kept_idx]
-    for i in range(len(cols)):
+    out_pos = [i for i in range(len(cols)) if candidates[piv[i]] not in kept_set]
+    coefs = np.zeros((len(kept), 0))
+    if out_pos and kept:  # every left-out column on the kept ones, in one solve
+        rhs = a[:, [piv[i] for i in out_pos]] / scale[[piv[i] for i in out_pos]]
+        coefs, *_ = np.linalg.lstsq(a_kept, rhs, rcond=None)
+    for n_out, i in enumerate(out_pos):
         name = candidates[piv[i]]
-        if name in kept_set:
-            continue
-        col = a[:, piv[i]] / scale[piv[i]]
-        coef, *_ = np.linalg.lstsq(a_kept, col, rcond=None)
+        coef = coefs[:, n_out] if kept else np.zeros(0)
         combo = {
             kept[k]: float(coef[k] * scale[piv[i]] / scale[kept_idx[k]])
             for k in np.argsort(-np.abs(coef))
-            if abs(coef[k]) > 1e-3 * max(np.abs(coef).max(), 1e-300)
+            if abs(coef[k]) > 1e-3 * max(np.abs(coef).max(initial=0.0), 1e-300)
         }
         deps.append(Dependence(name, 0.0 if zero[piv[i]] else float(ratio[i]), combo))
     sv = np.linalg.svd(a_kept, compute_uv=False) if kept else np.array([1.0])
@@ -191,8 +194,11 @@ def fit(
     alpha0: float = 0.001,
     max_iterations: int = 50,
     start: np.ndarray | None = None,
+    identifiability: Identifiability | None = None,
 ) -> Fit:
-    """Identify ``candidates`` from ``data`` (one pass, no snooping)."""
+    """Identify ``candidates`` from ``data`` (one pass, no snooping); from ``start`` with
+    the identifiable set ``identifiability`` when given (a refit after snooping keeps the
+    set it began with)."""
     prior = dict(prior or {})
     for name, sigma in prior.items():
         if name not in model.index:
@@ -207,7 +213,9 @@ def fit(
     l_mat = whiteners(data.cov)
     p = model.nominal.copy() if start is None else start.copy()
     jw = _whiten(l_mat, model.jacobian(data.q, data.target, p))
-    ident = choose_identifiable(jw, model.names, candidates, rank_tolerance, list(prior))
+    ident = identifiability or choose_identifiable(
+        jw, model.names, candidates, rank_tolerance, list(prior)
+    )
     kept = list(ident.kept)
     cols = [model.index[c] for c in kept]
     if 3 * n + len(prior) <= len(kept):
@@ -223,35 +231,42 @@ def fit(
         _, pr = _prior_rows(model, kept, prior, p_)
         return float(vw @ vw + pr @ pr), vw
 
-    omega, vw = cost(p)
-    it = 0
-    for it in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
+    x0 = p[cols].copy()
+
+    def residual(x: np.ndarray) -> np.ndarray:
         budget.check("robot identification", "poses_csv")
-        jk = jw[:, cols]
-        pr_a, pr_b = _prior_rows(model, kept, prior, p)
-        a = np.vstack([jk, pr_a])
-        b = np.concatenate([vw, pr_b])
-        step, *_ = np.linalg.lstsq(a, b, rcond=None)
-        lam = 1.0
-        while True:
-            trial = p.copy()
-            trial[cols] += lam * step
-            new, vw_new = cost(trial)
-            if new <= omega or lam < 1e-4:
-                break
-            lam /= 2
-        # converged: the cost stalls (to 1e-10 of itself), the step vanishes, or no step
-        # along the Gauss-Newton direction lowers it any more
-        done = (
-            new > omega
-            or omega - new <= 1e-10 * max(omega, 1e-300)
-            or np.max(np.abs(lam * step)) < 1e-12
-        )
-        if new <= omega:
-            p, omega, vw = trial, new, vw_new
-        jw = _whiten(l_mat, model.jacobian(data.q, data.target, p))
-        if done:
-            break
+        trial = p.copy()
+        trial[cols] = x
+        v = (data.xyz - model.points(data.q, data.target, trial)).ravel()
+        _, pr = _prior_rows(model, kept, prior, trial)
+        return np.concatenate([-_whiten(l_mat, v[:, None]).ravel(), -pr])
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        trial = p.copy()
+        trial[cols] = x
+        jk_ = _whiten(l_mat, model.jacobian(data.q, data.target, trial))[:, cols]
+        pr_a_, _ = _prior_rows(model, kept, prior, trial)
+        return np.vstack([jk_, pr_a_])
+
+    # Levenberg-Marquardt (MINPACK) with the columns scaled by the Jacobian's norms: a
+    # nearly dependent set (a full compliance matrix) converges where plain Gauss-Newton
+    # crawls
+    solution = optimize.least_squares(
+        residual,
+        x0,
+        jac=jacobian,
+        method="lm" if 3 * n + len(prior) >= len(kept) else "trf",
+        x_scale="jac",
+        ftol=1e-9,
+        xtol=1e-9,
+        gtol=1e-9,
+        max_nfev=100 * max_iterations,
+    )
+    p[cols] = solution.x
+    it = int(solution.njev if solution.njev is not None else solution.nfev)
+    converged = bool(solution.status > 0)
+    omega, vw = cost(p)
+    jw = _whiten(l_mat, model.jacobian(data.q, data.target, p))
     jk = jw[:, cols]
     pr_a, _ = _prior_rows(model, kept, prior, p)
     normal = jk.T @ jk + pr_a.T @ pr_a
@@ -295,6 +310,7 @@ def fit(
         pose_f,
         fq,
         it,
+        converged,
         np.arange(n),
     )
 
@@ -315,9 +331,19 @@ def fit_with_snooping(
     poses = list(dict.fromkeys(data.pose))
     limit = max(1, int(0.05 * len(poses))) if max_rejected is None else max_rejected
     rejected: list[dict] = []
-    while True:  # each pass from the nominal values: the same identifiable set is chosen
+    first: Fit | None = None
+    result: Fit | None = None
+    while True:  # each refit from the last solution, with the first pass's identifiable set
         sub = data.subset(rows)
-        result = fit(model, sub, candidates, **options)  # type: ignore[arg-type]
+        result = fit(
+            model,
+            sub,
+            candidates,
+            start=None if result is None else result.p,
+            identifiability=None if first is None else first.identifiability,
+            **options,  # type: ignore[arg-type]
+        )
+        first = first or result
         if not snooping or len(rejected) >= limit:
             break
         worst = int(np.argmax(result.pose_f))

@@ -245,16 +245,23 @@ class ArmModel:
         tau = self.gravity_torques(q) if self.compliance else np.zeros_like(q)
         return q.T, tau.T, sel
 
+    def _mapped(self, name: str, n: int) -> ca.Function:
+        """``functions[name]`` mapped over ``n`` poses (kept: each step asks for the same)."""
+        cache = self.__dict__.setdefault("_maps", {})
+        if (name, n) not in cache:
+            cache[(name, n)] = self.functions[name].map(n)
+        return cache[(name, n)]
+
     def points(self, q: np.ndarray, targets: list[int] | np.ndarray, p: np.ndarray) -> np.ndarray:
         """The model's points (N, 3) at joint readings ``q`` (N, n) for parameters ``p``."""
         qt, tau, sel = self._inputs(q, targets)
-        f = self.functions["point"].map(qt.shape[1])
+        f = self._mapped("point", qt.shape[1])
         return np.asarray(f(qt, tau, sel, np.asarray(p, dtype=float)).full()).T
 
     def jacobian(self, q: np.ndarray, targets: list[int] | np.ndarray, p: np.ndarray) -> np.ndarray:
         """d point / d p, stacked (3N, n_p): pose 1's x, y, z rows first."""
         qt, tau, sel = self._inputs(q, targets)
         n = qt.shape[1]
-        f = self.functions["jacobian"].map(n)
+        f = self._mapped("jacobian", n)
         j = np.asarray(f(qt, tau, sel, np.asarray(p, dtype=float)).full())  # (3, n * n_p)
         return j.reshape(3, n, -1).transpose(1, 0, 2).reshape(3 * n, -1)

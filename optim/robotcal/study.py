@@ -282,7 +282,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     answer: dict[str, Any] = {
         "study": NAME,
         "robot": model.name,
-        "status": "converged" if fit.iterations < 50 else "not_converged",
+        "status": "converged" if fit.converged else "not_converged",
         "iterations": fit.iterations,
         "poses": {
             "given": len(set(poses.pose)),

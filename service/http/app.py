@@ -247,7 +247,7 @@ def check_json_body(body: bytes, path: str = "") -> None:
     except UnicodeDecodeError as exc:
         raise _BodyRefused(
             "invalid_utf8",
-            f"the body is not UTF-8 text (byte {exc.start} is {body[exc.start:exc.start + 1]!r}"
+            f"the body is not UTF-8 text (byte {exc.start} is {body[exc.start : exc.start + 1]!r}"
             "): send JSON encoded as UTF-8",
         ) from exc
     try:

@@ -105,6 +105,8 @@ def _figure(item: dict[str, Any], time_limit_s: float | None, max_work: float | 
         raise figures.refused("format", "json is the plan of an analyze or optimize answer")
     if fmt == "json":
         content, media = json.dumps(plots.plan_geometry(answer)).encode(), "application/json"
+    elif kind == "report" or fmt == "html":
+        content, media = figures.report(answer, fmt), figures.media_type("html")
     else:
         content, media = figures.draw(answer, kind, fmt), figures.media_type(fmt)
     return json.dumps({"media_type": media, "body": base64.b64encode(content).decode("ascii")})

@@ -16,10 +16,7 @@ import html
 import io
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure
 
 _CSS = """
 @page { size: A4; margin: 16mm 14mm; }
@@ -55,29 +52,49 @@ def _table(head: list[str], rows: list[list[Any]], left: int = 1) -> str:
     return f"<table><tr>{th}</tr>{body}</table>"
 
 
-def _svg(fig: Any) -> str:
+def _svg(fig: Figure) -> str:
     buf = io.StringIO()
     fig.savefig(buf, format="svg", bbox_inches="tight")
-    plt.close(fig)
     text = buf.getvalue()
     return text[text.index("<svg") :]
 
 
-def _figures(per_pose: list[dict[str, Any]]) -> str:
+def validation_set(a: dict[str, Any]) -> tuple[str, list[dict[str, Any]]]:
+    """The validation poses a figure shows: the hold-out's, else those not selected."""
+    for key in ("holdout", "not_selected"):
+        block = a["validation"].get(key)
+        if block:
+            return key, block["per_pose"]
+    raise ValueError("a validation figure needs validation poses: give holdout_csv, or a selection")
+
+
+def validation_figure(a: dict[str, Any]) -> Figure:
+    """Each validation pose's error before and after calibration, and the histogram of
+    the errors after (a robot_calibration answer)."""
+    label, per_pose = validation_set(a)
+    return _figure(per_pose, "hold-out pose" if label == "holdout" else "pose not selected")
+
+
+def _figure(per_pose: list[dict[str, Any]], xlabel: str = "validation pose") -> Figure:
     before = [p["before_mm"] for p in per_pose]
     after = [p["after_mm"] for p in per_pose]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(7.2, 2.6))
+    fig = Figure(figsize=(7.2, 2.6))
+    ax1, ax2 = fig.subplots(1, 2)
     x = range(len(per_pose))
     ax1.bar([i - 0.2 for i in x], before, 0.4, label="before", color="#bbb")
     ax1.bar([i + 0.2 for i in x], after, 0.4, label="after", color="#1f5fa8")
-    ax1.set_xlabel("validation pose")
+    ax1.set_xlabel(xlabel)
     ax1.set_ylabel("position error, mm")
     ax1.legend(frameon=False)
     ax2.hist(after, bins=min(20, max(5, len(after) // 3)), color="#1f5fa8")
     ax2.set_xlabel("error after calibration, mm")
     ax2.set_ylabel("poses")
     fig.tight_layout()
-    return f"<figure>{_svg(fig)}</figure>"
+    return fig
+
+
+def _figures(per_pose: list[dict[str, Any]]) -> str:
+    return f"<figure>{_svg(_figure(per_pose))}</figure>"
 
 
 def _summary_rows(a: dict[str, Any]) -> list[list[Any]]:

@@ -11,6 +11,7 @@ from pydantic import BaseModel, ValidationError
 from caldoe.schemas.network import NetworkResponse
 from caldoe.schemas.network_design import NetworkDesignResponse
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robot_calibration import RobotCalibrationResponse
 from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service import actions
@@ -25,6 +26,8 @@ DEFAULT_ACTION = {
     "sweep": "sweep",
     "path": "analyze",
     "reliability": "analyze",
+    "validation": "analyze",
+    "report": "analyze",
 }
 
 
@@ -34,8 +37,20 @@ def refused(loc: str, msg: str) -> actions.RequestError:
 
 
 def media_type(fmt: str) -> str:
-    """The HTTP media type of a figure drawn as ``fmt`` (svg or png)."""
-    return "image/svg+xml" if fmt == "svg" else "image/png"
+    """The HTTP media type of a figure drawn as ``fmt`` (svg, png, or html: a report)."""
+    return {"svg": "image/svg+xml", "html": "text/html; charset=utf-8"}.get(fmt, "image/png")
+
+
+def report(answer: BaseModel, fmt: str) -> bytes:
+    """A calibration answer's report (kind ``report``): the HTML of
+    :mod:`.calibration_report`."""
+    from caldoe.service.report import calibration_report
+
+    if not isinstance(answer, RobotCalibrationResponse):
+        raise refused("kind", "a report is of a robot_calibration answer")
+    if fmt != "html":
+        raise refused("format", "a report is format html")
+    return calibration_report.report_html(answer.model_dump(mode="json")).encode()
 
 
 def _non_finite(data: Any, path: tuple[str, ...] = ()) -> tuple[tuple[str, ...], float] | None:
@@ -83,6 +98,8 @@ def saved_answer(data: Any) -> BaseModel | None:
         model = MisalignmentResponse
     elif "zonotope_ellipsoid" in data and "position" in data:
         model = PositioningAccuracyResponse
+    elif data.get("study") == "robot_calibration" and "dh_table" in data:
+        model = RobotCalibrationResponse
     elif data.get("study") == "network_design" and "sight_lines_clear" in data:
         model = NetworkDesignResponse
     elif data.get("study") == "network" and "global_test" in data and "unknowns" in data:

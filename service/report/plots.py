@@ -33,11 +33,12 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse
 
 from caldoe.schemas.responses import AnalyzeResponse, OptimizeResponse
+from caldoe.schemas.robot_calibration import RobotCalibrationResponse
 from caldoe.schemas.robots import MisalignmentResponse, PositioningAccuracyResponse
 from caldoe.schemas.sweep import SweepResponse
 from caldoe.service.report import display
 
-KINDS = ("plan", "budget", "ellipses", "sweep", "path", "reliability")
+KINDS = ("plan", "budget", "ellipses", "sweep", "path", "reliability", "validation", "report")
 FORMATS = ("svg", "png")
 
 
@@ -49,6 +50,15 @@ def figure(answer: Any, kind: str) -> Figure:
         raise ValueError(f"kind must be one of {list(KINDS)}")
     if network_plots.is_network(answer):
         return network_plots.figure(answer, kind)
+    if isinstance(answer, RobotCalibrationResponse) or kind in ("validation", "report"):
+        from caldoe.service.report import calibration_report
+
+        if not isinstance(answer, RobotCalibrationResponse) or kind != "validation":
+            raise ValueError(
+                "a robot_calibration answer draws kind validation (svg, png) or report "
+                "(format html); the other kinds are of other studies"
+            )
+        return calibration_report.validation_figure(answer.model_dump(mode="json"))
     if kind == "reliability":
         raise ValueError("a reliability figure needs a network or network_design answer")
     if kind == "sweep":

@@ -47,6 +47,11 @@ CHECKS: dict[str, Callable[[Any], object]] = {
     "network": lambda a: a.status == "converged" and a.targets and a.observations,
     "network_design": lambda a: a.status == "optimal" and a.stations and a.objective.value > 0,
     "pose_design": lambda a: a.status == "optimal" and a.poses,
+    "robot_calibration": lambda a: (
+        a.status == "converged"
+        and a.validation["holdout"]["after"]["mean_mm"] < 3.0
+        and a.urdf.startswith("<?xml")
+    ),
     "positioning_accuracy": lambda a: a.ellipsoid is not None and a.covariance,
     "transmission_error": lambda a: a.amplitude_deg is not None and a.chi2 is not None,
 }
@@ -135,6 +140,23 @@ def test_figures_come_as_bytes_with_their_media_type(server: Server) -> None:
         assert plan.media_type == "image/svg+xml" and b"<svg" in plan.content
         net = c.figure(REQUESTS["network_tracker.json"], kind="reliability")
         assert net.media_type == "image/svg+xml"
+        cal = c.analyze(REQUESTS["robot_calibration.json"])
+        report = c.figure_of(cal, kind="report", format="html")
+        assert report.format == "html" and b"Conformity" in report.content
+        errors = c.figure_of(cal, kind="validation")
+        assert errors.media_type == "image/svg+xml" and b"<svg" in errors.content
+
+
+def test_the_page_example_of_the_calibration_is_the_wam_files() -> None:
+    """examples/robot_calibration.json (the page's and the clients' example) carries
+    examples/wam's CSVs, the CLI's, unchanged."""
+    body = REQUESTS["robot_calibration.json"]
+    assert body["poses_csv"] == (EXAMPLES / "wam" / "grid.csv").read_text()
+    assert body["holdout_csv"] == (EXAMPLES / "wam" / "holdout.csv").read_text()
+    cli = json.loads((EXAMPLES / "wam" / "robot.json").read_text())
+    assert {k: v for k, v in body.items() if not k.endswith("_csv") and k != "validation"} == {
+        k: v for k, v in cli.items() if k != "validation"
+    }
 
 
 def test_a_call_for_a_route_that_does_not_exist_is_refused_before_sending() -> None:

@@ -699,3 +699,41 @@ def test_an_options_hint_follows_the_selection(page: Any) -> None:
     assert hint.text_content().startswith("pre_analysis:")
     page.select_option('select[data-path="datum.kind"]', '"free"')
     assert page.locator('[data-hint-for="datum.kind"]').text_content().startswith("free:")
+
+
+def test_a_robot_is_calibrated_from_uploaded_csvs(page: Any) -> None:
+    """Issue 36 item 9: the WAM's request file opened, its two CSVs chosen with the file
+    pickers; the parameters with their uncertainties, the identifiability notes, the
+    validation figure, the conformity statement and the three downloads are shown."""
+    page.goto(f"{page.base}/")
+    page.wait_for_selector("body[data-ready=true]")
+    page.set_input_files("#request-file", str(EXAMPLES / "wam" / "robot.json"))
+    for field, name in (("poses_csv", "grid.csv"), ("holdout_csv", "holdout.csv")):
+        page.wait_for_selector(f'[data-file-for="{field}"]')
+        page.set_input_files(f'[data-file-for="{field}"]', str(EXAMPLES / "wam" / name))
+        page.wait_for_function(
+            f"() => document.querySelector('textarea[data-path={field}]').value.length > 1000"
+        )
+    page.click("#analyze")
+    page.wait_for_selector("#calibration-parameters-table tbody tr", timeout=WAIT_MS)
+    page.wait_for_selector("#calibration-figure svg", timeout=WAIT_MS)
+    page.wait_for_selector("#calibration-report-link", timeout=WAIT_MS)
+    note = page.locator("#study-block-note").text_content()
+    assert "Global test failed" in note and "Conformity with 5 mm" in note, note
+    rows = page.locator("#calibration-errors-table tbody tr").all_text_contents()
+    assert any(r.startswith("hold-out poses") for r in rows), rows
+    assert page.locator("#calibration-dependent li").count() >= 1
+    table = page.locator("#calibration-parameters-table").text_content()
+    assert "[object Object]" not in table and "µm" in table and "no check" in table
+    links = page.locator("#calibration-downloads a")
+    names = [links.nth(i).get_attribute("download") for i in range(links.count())]
+    assert names == [
+        "wam-calibrated.urdf",
+        "wam-dh.csv",
+        "wam-parameters.json",
+        "wam-calibration-report.html",
+    ]
+    assert all(links.nth(i).get_attribute("href").startswith("blob:") for i in range(4))
+    answer = answer_of(page)
+    assert answer["validation"]["holdout"]["after"]["mean_mm"] < 2.92
+    shot(page, "robot-calibration-wam")

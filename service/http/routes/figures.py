@@ -19,13 +19,20 @@ router = APIRouter(prefix="/v1/figures", tags=["figures"])
     "/{kind}",
     summary="A figure of a saved answer",
     description="The body is an answer as a study route gave it (analyze, optimize or "
-    "sweep). kind plan, budget, ellipses, sweep, path or reliability (a network's); "
-    "format svg or png, or json for the plan: its points, segments and circles in mm "
+    "sweep). kind plan, budget, ellipses, sweep, path, reliability (a network's), "
+    "validation (a robot calibration's errors before and after) or report (a robot "
+    "calibration's whole report, format html); format svg or png, or json for the plan: "
+    "its points, segments and circles in mm "
     "(R_f seen from above), one layer for an analysis and two (initial, optimal) for an "
     "optimize answer.",
     responses={
         200: {
-            "content": {"image/svg+xml": {}, "image/png": {}, "application/json": {}},
+            "content": {
+                "image/svg+xml": {},
+                "image/png": {},
+                "application/json": {},
+                "text/html": {},
+            },
             "description": "The figure, or the plan's geometry",
         },
     },
@@ -35,11 +42,13 @@ router = APIRouter(prefix="/v1/figures", tags=["figures"])
 async def figure_of_answer(
     http: Request,
     owner: OwnerDep,
-    kind: Literal["plan", "budget", "ellipses", "sweep", "path", "reliability"],
+    kind: Literal[
+        "plan", "budget", "ellipses", "sweep", "path", "reliability", "validation", "report"
+    ],
     answer: dict[str, Any] = Body(  # noqa: B008 - FastAPI's way to declare a body
         description="An answer of a study route, as it came."
     ),
-    format: Literal["svg", "png", "json"] = "svg",  # noqa: A002 - the query's name
+    format: Literal["svg", "png", "json", "html"] = "svg",  # noqa: A002 - the query's name
 ) -> Response:
     # checked and drawn in a light worker: a saved answer may be large
     return await run_figure(http, json.dumps(answer), kind, format, saved=True)

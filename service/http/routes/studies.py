@@ -148,11 +148,12 @@ def make_router() -> APIRouter:
             summary=f"A figure of a {name} request",
             description="The lab plan, the uncertainty budget, the confidence ellipses, a "
             "sweep's curves, a path's errors, or a network's plan and side views and its "
-            "readings' reliability (r and MDB), as SVG (or PNG): the request runs ``action`` "
-            "(analyze, or sweep for kind=sweep) and the answer is drawn.",
+            "readings' reliability (r and MDB), a robot calibration's validation errors, as "
+            "SVG (or PNG), or a robot calibration's report (kind=report, HTML): the request "
+            "runs ``action`` (analyze, or sweep for kind=sweep) and the answer is drawn.",
             responses={
                 200: {
-                    "content": {"image/svg+xml": {}, "image/png": {}},
+                    "content": {"image/svg+xml": {}, "image/png": {}, "text/html": {}},
                     "description": "The figure",
                 },
                 422: {"description": REFUSAL_DOC},
@@ -238,7 +239,15 @@ def make_router() -> APIRouter:
         ) -> Response:
             return await drawn(http, request, kind, format)
 
-        for fn in (analyze, figure, network_figure):
+        async def calibration_figure(  # type: ignore[valid-type]
+            request: model,
+            http: Request,
+            kind: Literal["validation", "report"] = "validation",
+            format: Literal["svg", "png", "html"] = "svg",  # noqa: A002 - the query's name
+        ) -> Response:
+            return await drawn(http, request, kind, "html" if kind == "report" else format)
+
+        for fn in (analyze, figure, network_figure, calibration_figure):
             fn.__annotations__["request"] = model
         register(
             study.name,
@@ -252,6 +261,8 @@ def make_router() -> APIRouter:
             register_figure(study.name, figure)
         if study.name in ("network", "network_design"):  # plan and side views, reliability
             register_figure(study.name, network_figure)
+        if study.name == "robot_calibration":  # validation figure, the whole report (html)
+            register_figure(study.name, calibration_figure)
         if study.name == "network":  # measured data: the analyze route with mode adjustment
             add_adjust(study, model)
 

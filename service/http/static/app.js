@@ -559,7 +559,7 @@ async function optimizeAsJob(body) {
 // -- the answer ---------------------------------------------------------------------------------
 
 /** The studies whose own answers the page shows as tables. */
-const TABLED = new Set(["network", "network_design", "pose_design", "identification"]);
+const TABLED = new Set(["network", "network_design", "pose_design", "identification", "robot_calibration"]);
 
 async function showAnswer(a, action) {
   state.answer = a;
@@ -590,6 +590,7 @@ async function showAnswer(a, action) {
   if (a.study === "pose_design") { showPoseDesign(a); $("raw-block").open = false; return; }
   if (a.study === "identification") { showIdentification(a); $("raw-block").open = false; return; }
   if (a.study === "network_design") { showNetworkDesign(a); return; }
+  if (a.study === "robot_calibration") { await showRobotCalibration(a); $("raw-block").open = false; return; }
   if (!a.estimates || !a.covariance) return; // a study with its own answer: the JSON below
   $("estimates-block").hidden = false;
   showEstimates(a);
@@ -1182,15 +1183,99 @@ function showIdentification(a) {
     { key: "unit", label: "unit", text: true },
     { key: "nominal", label: "nominal", fmt: (v) => (v === null || v === undefined ? "–" : g(v, 8)) },
     { key: "value", label: "identified", fmt: vu },
-    { key: "std", label: "u", fmt: (v) => (v === null || v === undefined || v === 0 ? "–" : formatUncertainty(v, "")) },
+    { key: "std", label: "u", fmt: (v, p) => (v === null || v === undefined || v === 0 ? "–" : formatUncertainty(v, p.unit || "").text) },
     { key: "change", label: "change", value: (p) => (p.nominal === null || p.nominal === undefined ? null : p.value - p.nominal), fmt: (v, p) => (v === null ? "–" : rounded(v, significant(p.std || Math.abs(v) || 1).places)) },
   ], a.parameters, { sortable: true, id: "parameters-table" }));
+}
+
+/** A robot calibration: errors before and after, the global test, the conformity statement,
+ *  the parameters with their uncertainties, what could not be identified, the validation
+ *  figure, and the files to take away (URDF, DH table, report). */
+async function showRobotCalibration(a) {
+  $("study-block").hidden = false;
+  const v = a.validation || {};
+  const st = a.statistics || {};
+  const idf = a.identifiability || {};
+  $("study-block-title").textContent = `Calibration of ${a.robot}: ${a.status}; ${a.poses.used} of ${a.poses.readings} readings used, ${a.poses.rejected} rejected`;
+  const conf = (v.holdout || v.not_selected || {}).conformity;
+  $("study-block-note").textContent = `Global test ${st.global_test_passed ? "passed" : "failed"} (s0 ${g(st.sigma0, 3)}, f ${st.dof})${st.std_scaled ? ": the uncertainties are scaled by s0" : ""}; condition number of the identified set ${g(idf.condition_number, 4)} (rank tolerance ${idf.rank_tolerance}).${conf ? ` Conformity with ${conf.tolerance_mm} mm: ${conf.statement} (${conf.conforming} conform, ${conf.not_conforming} do not, ${conf.inconclusive} inconclusive; ISO 14253-1, U = ${conf.coverage_factor} u).` : ""}`;
+  const sets = [["identification poses (fit)", a.fit]];
+  if (v.holdout) sets.push(["hold-out poses", v.holdout]);
+  if (v.not_selected) sets.push(["poses not selected", v.not_selected]);
+  if (v.kfold) sets.push([`${v.kfold.folds}-fold cross-validation`, v.kfold]);
+  const mm = (x) => g(x, 4);
+  const parts = [
+    el("h3", { text: "Position errors, mm" }),
+    dataTable([
+      { key: "set", label: "set", text: true },
+      { key: "before", label: "mean before", fmt: mm },
+      { key: "after", label: "mean after", fmt: mm },
+      { key: "rms", label: "RMS after", fmt: mm },
+      { key: "max", label: "max after", fmt: mm },
+      { key: "poses", label: "poses" },
+    ], sets.map(([set, s]) => ({ set, before: s.before.mean_mm, after: s.after.mean_mm, rms: s.after.rms_mm, max: s.after.max_mm, poses: s.after.poses })), { id: "calibration-errors-table" }),
+  ];
+  const figure = el("div", { id: "calibration-figure" });
+  if (v.holdout || v.not_selected) {
+    parts.push(el("h3", { text: "Validation: error per pose before and after, and their histogram" }), figure);
+    try {
+      const svgText = await api("/v1/figures/validation?format=svg", { method: "POST", json: a });
+      figure.innerHTML = svgText.slice(svgText.indexOf("<svg"));
+    } catch (e) { figure.textContent = `the figure could not be drawn: ${e.message}`; }
+  }
+  const links = el("p", { class: "downloads", id: "calibration-downloads" });
+  const offer = (text, name, content, type) => {
+    const link = el("a", { href: URL.createObjectURL(new Blob([content], { type })), download: name, text });
+    links.append(link, " ");
+    return link;
+  };
+  offer("URDF", `${a.robot}-calibrated.urdf`, a.urdf, "application/xml");
+  offer("DH table (CSV)", `${a.robot}-dh.csv`, a.dh_csv, "text/csv");
+  offer("parameters and covariance (JSON)", `${a.robot}-parameters.json`, JSON.stringify({ robot: a.robot, dh_table: a.dh_table, parameters: a.parameters, covariance: a.covariance }, null, 2), "application/json");
+  try {
+    const report = await api("/v1/figures/report?format=html", { method: "POST", json: a });
+    offer("report (HTML, prints to A4)", `${a.robot}-calibration-report.html`, report, "text/html").id = "calibration-report-link";
+  } catch (e) { links.append(`the report could not be made: ${e.message}`); }
+  parts.push(el("h3", { text: "Take away" }), links);
+  const vu = (x, p) => (p.std === null ? `${g(x, 8)} (no check: not identified)` : valueWithUncertainty(x, p.std));
+  parts.push(el("h3", { text: "Parameters" }), dataTable([
+    { key: "name", label: "parameter", text: true },
+    { key: "unit", label: "unit", text: true },
+    { key: "nominal", label: "nominal", fmt: (x) => g(x, 8) },
+    { key: "value", label: "calibrated", fmt: vu },
+    { key: "correction", label: "correction", fmt: (x) => g(x, 4) },
+    { key: "std", label: "u", fmt: (x, p) => (x === null ? "no check" : formatUncertainty(x, p.unit).text) },
+  ], a.parameters, { sortable: true, id: "calibration-parameters-table", rowClass: (p) => (p.identified ? "" : "rejected") }));
+  if ((idf.not_identified || []).length) {
+    parts.push(el("h3", { text: "Not identified (held at the nominal value)" }),
+      el("ul", { id: "calibration-dependent" }, ...idf.not_identified.map((d) => el("li", { text: d.words }))));
+  }
+  const per = (v.holdout || v.not_selected || {}).per_pose;
+  if (per) {
+    parts.push(el("h3", { text: "Validation poses" }), dataTable([
+      { key: "pose", label: "pose", text: true },
+      { key: "line", label: "CSV line" },
+      { key: "before_mm", label: "before, mm", fmt: mm },
+      { key: "after_mm", label: "after, mm", fmt: mm },
+    ], per, { sortable: true, id: "calibration-poses-table" }));
+  }
+  if ((a.rejected || []).length) {
+    parts.push(el("h3", { text: "Rejected by data snooping" }), dataTable([
+      { key: "pose", label: "pose", text: true },
+      { key: "line", label: "CSV line" },
+      { key: "F", label: "F", fmt: (x) => g(x, 4) },
+      { key: "quantile", label: "quantile", fmt: (x) => g(x, 4) },
+    ], a.rejected, { id: "calibration-rejected-table" }));
+  }
+  $("study-tables").replaceChildren(...parts);
 }
 
 /** The observations CSV: a text box the file picker or a dropped file fills with the
  *  file's text, sent unchanged (newlines and all). */
 function csvControl(path) {
-  const area = el("textarea", { id: `f-${path}`, "data-path": path, class: "csv", rows: "9", spellcheck: "false", placeholder: "station,target,face,hz_deg,v_deg,d_mm\n… or choose or drop a .csv file" });
+  const poses = path.startsWith("poses") || path.startsWith("holdout");
+  const head = poses ? "pose,q1_deg,q2_deg,…,X_mm,Y_mm,Z_mm" : "station,target,face,hz_deg,v_deg,d_mm";
+  const area = el("textarea", { id: `f-${path}`, "data-path": path, class: "csv", rows: "9", spellcheck: "false", placeholder: `${head}\n… or choose or drop a .csv file` });
   const file = el("input", { type: "file", accept: ".csv,.txt,text/csv,text/plain", "data-file-for": path });
   const note = el("span", { class: "note", "data-file-name": path });
   const box = el("div", { class: "csv-box" }, el("label", { class: "file" }, "Choose a file… ", file), area, note);
