@@ -192,7 +192,12 @@ class PoseDesignRequest(_Calibration):
         "uncertainty over these poses (its largest and RMS).",
     )
     candidates: CandidateSpec = Field(default_factory=CandidateSpec)
-    refine: bool = Field(True, description="Refine the chosen joints with Ipopt (D and A).")
+    refine: bool | None = Field(
+        None,
+        description="Refine the chosen joints with Ipopt (D and A). Default: yes for a "
+        "sampled pool, no for given candidates (a measured pool: the answer keeps its poses "
+        "and gives their indices).",
+    )
     placement_bounds: dict[Literal["X_c1", "Y_c1", "Z_c1"], Bounds] | None = Field(
         None, description="Let the refinement move the robot within these bounds, mm."
     )
@@ -311,6 +316,11 @@ class DesignValues(_Out):
 
 class PoseOut(_Out):
     joints: list[float] = Field(description="Degrees (mm).")
+    candidate: int | None = Field(
+        None,
+        description="The pose's index in candidates.joints (from 0), or in the sampled pool; "
+        "null when the refinement moved it off the pool.",
+    )
     point: list[float] = Field(description="Tool point in R_f, mm.")
     point_std: list[float] = Field(description="Its standard uncertainty per axis, mm.")
 
@@ -371,9 +381,11 @@ class PoseDesignResponse(_Out):
     placement: dict[str, float]
     tool: dict[str, float]
     status: str = Field(
-        description="optimal, time_limit (best so far) or no_bound (every relaxation solver "
-        "failed, solver.relaxation_failures says why: the design comes from the greedy and "
-        "the exchange alone)."
+        description="optimal, time_limit (best so far), not_certified (the relaxation ended "
+        "short of its optimum, solver.relaxation_status says how: its bound holds, the gap "
+        "may not be closed) or no_bound (every relaxation solver failed, "
+        "solver.relaxation_failures says why: the design comes from the greedy and the "
+        "exchange alone)."
     )
     message: str
     relaxation_bound: float | None = Field(

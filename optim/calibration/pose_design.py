@@ -79,7 +79,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
             int(request.get("poses", 20)),
             request.get("criterion", "D"),
             limits=limits,
-            refine_joints=bool(request.get("refine", True)),
+            refine_joints=_refine(request),
             placement_bounds=bounds.get("placement_bounds"),
             tool_bounds=bounds.get("tool_bounds"),
             weighting=_weighting(request),
@@ -107,6 +107,7 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     poses = [
         {
             "joints": [float(x) for x in d.joints[i] / units],
+            "candidate": _candidate_index(cand, d.joints[i]),
             "point": [float(x) for x in d.points[i]],
             "point_std": [float(x) for x in np.sqrt(np.diag(cov[i]))],
         }
@@ -174,6 +175,21 @@ def _validation(
         p["joints"] = [float(x) for x in cand[i] / units]
         p["point"] = [float(x) for x in points[i]]
     return out
+
+
+def _refine(request: Mapping[str, Any]) -> bool:
+    """Ipopt's refinement off the pool: as asked; by default only for a sampled pool (given
+    candidates are a measured pool, and a measured pose must stay one)."""
+    asked = request.get("refine")
+    if asked is None:
+        return (request.get("candidates") or {}).get("joints") is None
+    return bool(asked)
+
+
+def _candidate_index(cand: np.ndarray, joints: np.ndarray) -> int | None:
+    """The index of the candidate a chosen pose is (to 1e-9), or ``None`` if refined off."""
+    hit = np.flatnonzero(np.all(np.abs(cand - joints) <= 1e-9, axis=1))
+    return int(hit[0]) if hit.size else None
 
 
 def _who(request: Mapping[str, Any]) -> str:

@@ -282,7 +282,9 @@ class PoseDesign:
     final: float  # criterion value of the answer (pool designs: the exchanged one)
     gap: float | None  # relaxation bound minus the exchanged design's value (>= 0)
     refinement: Refinement | None
-    status: str = "optimal"  # "optimal", "time_limit" or "no_bound" (relaxation failed)
+    #: "optimal", "time_limit", "no_bound" (the relaxation failed) or "not_certified" (it
+    #: ended short of its optimum: the bound holds, the gap may not be closed)
+    status: str = "optimal"
     message: str = ""
     not_visible: int = 0  # candidates the theodolites cannot see
     timings_s: dict[str, float] = field(default_factory=dict)
@@ -418,6 +420,12 @@ def _choose(
         rounded = np.argsort(-rel.weights, kind="stable")[:n]
         if rel.status == "time_limit":
             status, message = "time_limit", "the relaxation stopped at the time limit"
+        elif rel.status != "optimal":  # a valid bound, but not the relaxation's optimum
+            status = "not_certified"
+            message = (
+                f"the relaxation ended {rel.status}: its bound holds, but the design is not "
+                "proven optimal"
+            )
     except SolverError as exc:
         # No bound: the exchange starts from the greedy design and the n poses of largest
         # information instead.

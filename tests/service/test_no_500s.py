@@ -206,9 +206,7 @@ def test_a_csv_with_cr_line_ends_or_a_huge_field_is_no_500(
     ("path", "allowed"),
     [("/v1/jobs", "GET, POST"), ("/v1/jobs/abc", "DELETE, GET"), ("/v1/health", "GET")],
 )
-def test_a_405_allows_every_method_of_the_path(
-    client: TestClient, path: str, allowed: str
-) -> None:
+def test_a_405_allows_every_method_of_the_path(client: TestClient, path: str, allowed: str) -> None:
     r = client.request("OPTIONS", path)
     assert r.status_code == 405 and r.headers["allow"] == allowed
 

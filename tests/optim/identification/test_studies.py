@@ -126,3 +126,49 @@ def test_identification_with_tolerances_names_the_bound_it_holds() -> None:
     with pytest.raises(InvalidInput) as e:
         IDENTIFY({**req, "prior_std": {"q7": 1.0}})
     assert e.value.field == "prior_std.q7"
+
+
+def test_a_design_whose_relaxation_ended_short_is_never_called_optimal(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 36 item 8: an E design of the UR5 answered "optimal" while its relaxation
+    said "not_converged"; the relaxation's own ending is what the design says now."""
+    import dataclasses
+
+    import caldoe.optim.identification.design as design
+
+    real = design.relax
+
+    def short(*args: object, **kwargs: object) -> object:
+        return dataclasses.replace(real(*args, **kwargs), status="not_converged")
+
+    monkeypatch.setattr(design, "relax", short)
+    req = {**example("pose_design.json"), "candidates": {"count": 200, "seed": 1}, "poses": 8}
+    r = DESIGN({**req, "refine": False, "compare_poses": None})
+    assert r["status"] == "not_certified" and "not_converged" in r["message"]
+    assert r["solver"]["relaxation_status"] == "not_converged"
+
+
+def test_a_measured_pool_is_chosen_from_by_index_and_never_refined() -> None:
+    """Issue 36 item 8: given candidates are measured poses; the answer names them by index
+    and keeps their joint values (refine is off unless asked)."""
+    pool = DESIGN(
+        {
+            **example("pose_design.json"),
+            "candidates": {"count": 120, "seed": 2},
+            "poses": 8,
+            "refine": False,
+            "compare_poses": None,
+        }
+    )
+    joints = [p["joints"] for p in pool["poses"]]
+    given = {**example("pose_design.json"), "poses": 8, "compare_poses": None}
+    given["candidates"] = {
+        "joints": [list(j) for j in joints] + [[10.0 * k] * 6 for k in range(1, 30)]
+    }
+    r = DESIGN(given)
+    assert r["solver"]["refinement_status"] == "not run"
+    index = [p["candidate"] for p in r["poses"]]
+    assert None not in index and len(set(index)) == 8
+    for p in r["poses"]:
+        assert p["joints"] == pytest.approx(given["candidates"]["joints"][p["candidate"]], abs=1e-9)
