@@ -86,6 +86,17 @@ class TrackerSpec(Strict):
     )
 
 
+class Payload(Strict):
+    """What the last link carries (the SMR's nest, a tool): its weight adds to the gravity
+    torques of joint compliance."""
+
+    mass_kg: Annotated[float, Field(gt=0, le=10000)]
+    com_mm: Xyz = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0],
+        description="Its centre of mass in the last link's frame, mm.",
+    )
+
+
 class ValidationSpec(Strict):
     kfold: Annotated[int, Field(ge=0, le=20)] | None = Field(
         None, description="Folds of cross-validation (0: none; default 5 without holdout_csv)."
@@ -130,6 +141,7 @@ class RobotCalibrationRequest(Strict):
         | None
     ) = None
     transmission: Transmission | None = None
+    payload: Payload | None = None
     gravity: list[Annotated[float, Field(ge=-100, le=100)]] | None = Field(
         None, min_length=3, max_length=3, description="m/s^2 in the base frame; default -z."
     )

@@ -13,9 +13,11 @@ The measured point of pose ``i`` (target ``k``) is (mm)::
 * ``t_k`` is SMR ``k``'s offset in the last link's frame (three parameters each);
 * ``q_j' = q_j + c_j tau_j(q) + s_j sin(h_j q_j) + k_j cos(h_j q_j)``: the joint reading
   plus joint compliance ``c_j`` (rad per N m) under the gravity torque ``tau_j`` of the
-  nominal mass model (:class:`optim.dynamics.Dynamics`, the robot's base frame, gravity along
-  -z unless given), and a transmission error of harmonic ``h_j`` (the transmission_error
-  study's ``K = A sin(k theta)``, with its cosine for the phase).
+  nominal mass model and the payload (with a full compliance matrix, ``+ sum_k c_jk tau_k``
+  over the coupled joints, ``c_jk = c_kj``; :class:`optim.dynamics.Dynamics`, in the
+  robot's base frame, gravity along -z unless given), and a transmission error of
+  harmonic ``h_j`` (the transmission_error study's ``K = A sin(k theta)``, with its
+  cosine for the phase).
 
 Every parameter is an error added to its nominal value; derivatives with respect to all
 of them come from CasADi's automatic differentiation (checked against finite differences
@@ -88,6 +90,9 @@ class ArmModel:
     compliance: bool = False
     transmission: tuple[tuple[int, int], ...] = ()  # (joint index from 0, harmonic)
     coupled: tuple[tuple[int, int], ...] = ()  # joint pairs (from 0) with a shared compliance
+    #: A payload on the last link (the SMR's nest, a tool): mass (kg) and centre of mass in
+    #: the last link's frame (mm); its weight adds to the gravity torques.
+    payload: tuple[float, tuple[float, float, float]] | None = None
     name: str = "arm"
 
     def __post_init__(self) -> None:
@@ -221,7 +226,10 @@ class ArmModel:
     @cached_property
     def _gravity(self) -> ca.Function:
         bodies = tuple((Body(m, c),) for m, c in zip(self.masses, self.coms_mm, strict=True))
-        return Dynamics(self.robot(), bodies, gravity=self.gravity).functions["gravity"]
+        dyn = Dynamics(self.robot(), bodies, gravity=self.gravity)
+        if self.payload is not None:
+            dyn = dyn.with_payload(Body(self.payload[0], self.payload[1]))
+        return dyn.functions["gravity"]
 
     def gravity_torques(self, q: np.ndarray) -> np.ndarray:
         """The nominal mass model's gravity torque at each joint (N m), poses (N, n); the

@@ -120,8 +120,16 @@ def model_from(request: Mapping[str, Any], targets: list[str]) -> ArmModel:
         mode != "none" or bool(pairs),
         trans,
         pairs,
+        _payload(request.get("payload")),
         name,
     )
+
+
+def _payload(spec: Mapping[str, Any] | None) -> tuple[float, tuple[float, float, float]] | None:
+    if not spec:
+        return None
+    com = tuple(float(v) for v in spec.get("com_mm") or (0.0, 0.0, 0.0))
+    return float(spec["mass_kg"]), (com[0], com[1], com[2])
 
 
 def covariances(

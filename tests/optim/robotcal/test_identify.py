@@ -103,3 +103,25 @@ def test_dependent_parameters_are_named_and_a_prior_on_one_is_an_answer(case) ->
     with_prior = identify.fit(model, data, list(model.names), prior={dep.name: 1e-3})
     assert dep.name in with_prior.identifiability.kept
     assert np.isfinite(with_prior.std()[dep.name])
+
+
+def test_a_payload_adds_its_weight_to_the_gravity_torques() -> None:
+    bare = _model(compliance="diagonal")
+    loaded = _model(compliance="diagonal", payload={"mass_kg": 2.0, "com_mm": [0, 0, 0.0]})
+    q = np.array([[0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0], [0.3, -0.5, 1.0, 0.2, 0.4, 0.0]])
+    extra = loaded.gravity_torques(q) - bare.gravity_torques(q)
+    # 2 kg at the flange: the shoulder carries 2 g times the flange's horizontal reach
+    # from its axis
+    assert np.all(np.abs(extra[:, 0]) < 1e-9)  # joint 1 is vertical: no gravity torque
+    assert np.all(np.abs(extra[:, 1]) > 0.5)
+    assert abs(extra[0, 1]) == pytest.approx(2 * 9.80665 * _reach(bare, q[0]), rel=1e-9)
+
+
+def _reach(model, q) -> float:
+    """The flange's horizontal distance from joint 2's axis, m (the UR5 at q[0])."""
+    p = model.nominal.copy()
+    for a in "xyz":
+        p[model.index[f"tool_{a}"]] = 0.0
+    x = model.points(q[None], [0], p)[0]
+    # joint 2's axis: horizontal, through (0, 0, d1), along the base y axis at q1 = 0
+    return abs(x[0]) / 1000.0
