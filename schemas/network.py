@@ -375,6 +375,35 @@ class _Reliability(_Out):
         "Charamza f = 100 (1 - sqrt(1 - r)) under 0.1 %). Its error moves the estimate "
         "unseen, so its MDB, lambda_bar and external reliability are unbounded: null.",
     )
+    charamza_f: float = Field(
+        description="GNU Gama's control f = 100 (1 - sqrt(1 - r)), %: under 0.1 "
+        "uncontrolled (no check), under 5 weakly controlled."
+    )
+    control: str = Field(description="uncontrolled, weakly controlled or controlled (by f).")
+    adjusted_std: float = Field(
+        description="The adjusted observation's standard deviation, sigma sqrt(1 - r) "
+        "(a priori; times s0 a posteriori). The adjusted observation is 'computed'."
+    )
+    residual_std: float = Field(
+        description="The residual's standard deviation sigma sqrt(r): the square root of "
+        "its cofactor q_vv (a priori)."
+    )
+    error_left: float | None = Field(
+        None,
+        description="GNU Gama's err-adj: the error a gross error v / r leaves in the "
+        "adjusted observation, (1 - r) v / r; null before an adjustment or with no check.",
+    )
+    tau: float | None = Field(
+        None, description="Pope's tau-test statistic, w / s0 with the a-posteriori s0."
+    )
+    tau_flagged: bool = Field(
+        False, description="|tau| above levels.tau_critical (Pope's, for the network's f)."
+    )
+    mtb: float | None = Field(
+        None,
+        description="JAG3D's maximum tolerable bias sigma / sqrt(r): the bias that moves the "
+        "w-test's expectation by one; null with no check.",
+    )
     mdb: float | None = Field(
         description="Minimal detectable bias; null for a reading with no check (unbounded)."
     )
@@ -454,6 +483,11 @@ class LevelsOut(_Out):
     alpha_global: float
     k: float = Field(description="Critical value of the w-test.")
     lambda0: float = Field(description="Non-centrality: (k + Phi^-1(beta))^2.")
+    tau_critical: float | None = Field(
+        None,
+        description="Pope's critical value of the tau-test for the network's degrees of "
+        "freedom f: sqrt(f) t / sqrt(f - 1 + t^2), t = t_{f-1}(1 - alpha0 / 2).",
+    )
 
 
 class MonteCarloTargetOut(_Out):

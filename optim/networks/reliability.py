@@ -16,12 +16,25 @@ With the observations' cofactors ``Q_ll = diag(sigma_i^2)`` (the a-priori varian
 * the external reliability in length: each target's shift ``Q_xx a_i^T MDB_i / sigma_i^2``
   under an undetected ``MDB_i``, the largest over the targets for each observation and
   over the observations for each target;
-* the global test: ``Omega = v^T P v`` against ``chi^2_{1 - alpha}(f)``.
+* the global test: ``Omega = v^T P v`` against ``chi^2_{1 - alpha}(f)``;
+* Pope's tau-test, the w-test with the a-posteriori ``s_0 = sqrt(Omega / f)``:
+  ``tau_i = w_i / s_0``, tau-distributed with ``f`` degrees of freedom, rejected above
+  ``tau_c = sqrt(f) t / sqrt(f - 1 + t^2)`` with ``t = t_{f-1}(1 - alpha_0 / 2)`` (Pope 1976,
+  eq. 12);
+* JAG3D's maximum tolerable bias ``MTB_i = sigma_i / sqrt(r_i)``: the MDB for a
+  non-centrality of one, the bias that moves the w-test's expectation by one (JAG3D's
+  NetworkAdjustment; Lehmann and Loesler, Survey Review 2021,
+  doi:10.1080/00396265.2021.1924003);
+* the adjusted observation's standard deviation ``sigma_i sqrt(1 - r_i)``, the residual's
+  ``sigma_i sqrt(r_i)`` (the square root of its cofactor ``q_vv``), and GNU Gama's
+  "err-adj", the error a bias ``v_i / r_i`` leaves in the adjusted observation,
+  ``(1 - r_i) v_i / r_i``.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -41,6 +54,22 @@ UNCONTROLLED = 1e-9
 #: moves the estimate almost unseen: its MDB (above 92 sigma at alpha_0 = 0.1 %, beta =
 #: 80 %) and its external reliability are reported unbounded, never as a number.
 NO_CHECK_R = 1.0 - (1.0 - 0.001) ** 2
+
+
+@functools.lru_cache(maxsize=64)
+def tau_critical(dof: int, alpha0: float) -> float | None:
+    """Pope's critical value of the tau-test for ``dof`` degrees of freedom (module
+    docstring); ``None`` for ``dof < 2``."""
+    if dof < 2:
+        return None
+    t = float(stats.t.ppf(1.0 - alpha0 / 2.0, dof - 1))
+    return math.sqrt(dof) * t / math.sqrt(dof - 1 + t * t)
+
+
+def control_of(f: float) -> str:
+    """GNU Gama's words for a reading's Charamza f (%): under 0.1 uncontrolled, under 5
+    weakly controlled."""
+    return "uncontrolled" if f < 0.1 else "weakly controlled" if f < 5.0 else "controlled"
 
 
 def charamza_f(r: FloatArray) -> FloatArray:
@@ -78,6 +107,7 @@ class Reliability:
     w: FloatArray | None  # w-test statistics (adjustment only)
     gross_error: FloatArray | None  # the bias each reading's residual points to, v_i / r_i
     p_value: FloatArray | None  # two-sided, of each w-test
+    tau: FloatArray | None = None  # Pope's tau, w / s_0 a posteriori (adjustment only)
 
 
 def explained(sol: Solution) -> FloatArray:
@@ -118,6 +148,10 @@ def reliability(sol: Solution, levels: SignificanceLevels, chunk: int = 2048) ->
         w[controlled] = v / (sol.std[controlled] * np.sqrt(r[controlled]))
         gross[controlled] = v / r[controlled]
         p = 2.0 * stats.norm.sf(np.abs(w))
+        if sol.dof > 0:
+            s0 = math.sqrt(float(sol.residuals @ (sol.residuals / var)) / sol.dof)
+            tau = w / s0 if s0 > 0 else np.zeros_like(w)
+            return Reliability(r, mdb, lam, shift, which, per_target, w, gross, p, tau)
     return Reliability(r, mdb, lam, shift, which, per_target, w, gross, p)
 
 

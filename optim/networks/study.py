@@ -37,8 +37,11 @@ from caldoe.optim.networks.reliability import (
     NO_CHECK_R,
     Reliability,
     SignificanceLevels,
+    charamza_f,
+    control_of,
     global_test,
     reliability,
+    tau_critical,
     worst_cases,
 )
 from caldoe.optim.networks.simulation import monte_carlo
@@ -548,6 +551,7 @@ def answer(
             "alpha_global": levels.alpha_global,
             "k": levels.k,
             "lambda0": levels.lambda0,
+            "tau_critical": tau_critical(sol.dof, levels.alpha0),
         },
         "iterations": sol.iterations,
         "warnings": ([] if sol.converged else ["the adjustment did not converge"])
@@ -679,8 +683,14 @@ def _row(
     if kind == "hz":
         computed %= 2 * math.pi
     w = None if rel.w is None else float(rel.w[i])
+    tau = None if rel.tau is None else float(rel.tau[i])
     who = int(rel.shift_target[i])
-    checked = bool(rel.redundancy[i] >= NO_CHECK_R)
+    r = float(rel.redundancy[i])
+    checked = bool(r >= NO_CHECK_R)
+    std = float(sol.std[i])
+    f_gama = float(charamza_f(np.array([r]))[0])
+    residual = None if sol.residuals is None else float(sol.residuals[i])
+    levels_tau = tau_critical(sol.dof, levels.alpha0)
     return {
         "kind": kind,
         "unit": "deg" if angle else "mm",
@@ -694,6 +704,16 @@ def _row(
         "gross_error": None if rel.gross_error is None else _api(kind, float(rel.gross_error[i])),
         "flagged": w is not None and abs(w) > levels.k,
         "controlled": checked,
+        "charamza_f": f_gama,
+        "control": control_of(f_gama),
+        "adjusted_std": _api(kind, std * math.sqrt(max(1.0 - r, 0.0))),
+        "residual_std": _api(kind, std * math.sqrt(r)),
+        "error_left": _api(kind, residual * (1.0 - r) / r)
+        if residual is not None and checked
+        else None,
+        "tau": tau,
+        "tau_flagged": tau is not None and levels_tau is not None and abs(tau) > levels_tau,
+        "mtb": _api(kind, std / math.sqrt(r)) if checked else None,
         "mdb": _api(kind, float(rel.mdb[i])) if checked and math.isfinite(rel.mdb[i]) else None,
         "lambda_bar": float(rel.lambda_bar[i])
         if checked and math.isfinite(rel.lambda_bar[i])
@@ -706,7 +726,16 @@ def _row(
 #: An angle given in gon is answered in gon, its errors in milligon (1 mgon = 3.24").
 _GON_PER_DEG = 400.0 / 360.0
 _MGON_PER_ARCSEC = 1.0 / 3.24
-_ERROR_FIELDS = ("std", "residual", "gross_error", "mdb")
+_ERROR_FIELDS = (
+    "std",
+    "residual",
+    "gross_error",
+    "mdb",
+    "mtb",
+    "adjusted_std",
+    "residual_std",
+    "error_left",
+)
 
 
 def in_gon(row: dict[str, Any]) -> dict[str, Any]:
