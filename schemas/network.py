@@ -232,6 +232,24 @@ class NetworkMonteCarloSpec(Strict):
     seed: int = Field(0, ge=0, le=2**53 - 1, description="Random seed.")
 
 
+class CovarianceSpec(Strict):
+    """The joint covariance of the unknowns named, as a dense matrix or its band."""
+
+    parameters: (
+        list[Annotated[str, Field(min_length=1, max_length=64)]]
+        | Literal["all", "targets", "stations"]
+    ) = Field(
+        "targets",
+        description="all, targets, stations, or a list of names: a target or station (all "
+        "its unknowns), one unknown (T7.X, S1.kappa, tracker.scale).",
+    )
+    band: Annotated[int, Field(ge=0, le=100_000)] | None = Field(
+        None,
+        description="Only the entries within this many places of the diagonal "
+        "(bands[k][i] = Q[i][i + k]); none: the dense matrix.",
+    )
+
+
 class NetworkRequest(Strict):
     """Pre-analyse or adjust a metrology network, with Baarda's reliability."""
 
@@ -284,10 +302,11 @@ class NetworkRequest(Strict):
         False, description="Estimate a variance factor per instrument kind and reading."
     )
     coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
-    full_covariance: bool = Field(
+    full_covariance: bool | CovarianceSpec = Field(
         False,
-        description="Answer the joint covariance of all targets' coordinates (at most 300 "
-        "targets), not only each target's own.",
+        description="true: the joint covariance of all targets' coordinates (at most 300 "
+        "targets), not only each target's own; or the unknowns to include (targets, "
+        "stations, orientations, the instruments' own parameters), dense or banded.",
     )
     monte_carlo: NetworkMonteCarloSpec | None = Field(
         None,
@@ -509,7 +528,17 @@ class NetworkMonteCarloOut(_Out):
 
 class FullCovarianceOut(_Out):
     names: list[str] = Field(description="Row and column names: target.X, target.Y, ...")
-    matrix_mm2: list[list[float]] = Field(description="The joint covariance, mm^2.")
+    matrix_mm2: list[list[float]] | None = Field(
+        None, description="full_covariance true: the targets' joint covariance, mm^2."
+    )
+    units: list[str] | None = Field(
+        None, description="Each unknown's unit (mm, arcsec, ppm): the entries are products."
+    )
+    matrix: list[list[float]] | None = Field(None, description="The dense covariance.")
+    band: int | None = None
+    bands: list[list[float]] | None = Field(
+        None, description="bands[k][i] = Q[i][i + k], k = 0 .. band."
+    )
 
 
 class HiddenOut(_Out):

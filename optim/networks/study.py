@@ -21,6 +21,7 @@ from caldoe.optim.errors import InvalidInput
 from caldoe.optim.instruments.polar import PolarInstrument
 from caldoe.optim.instruments.spec_sheet import LengthTerm
 from caldoe.optim.networks.adjustment import Solution, solve
+from caldoe.optim.networks.covariance import joint_covariance
 from caldoe.optim.networks.layout import bounds
 from caldoe.optim.networks.model import (
     STATION_PARAMETERS,
@@ -386,8 +387,13 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
         for h in hidden
         if (h["station"], h["target"]) in read
     ]
-    if request.get("full_covariance"):
+    spec = request.get("full_covariance")
+    if spec is True:
         out["covariance"] = full_covariance(sol)
+    elif spec:  # the unknowns the user names, dense or banded (:mod:`.covariance`)
+        out["covariance"] = joint_covariance(
+            sol, spec.get("parameters") or "targets", spec.get("band")
+        )
     spec = request.get("monte_carlo")
     if spec:
         out["monte_carlo"] = _monte_carlo(sol, int(spec.get("samples", 1000)), spec.get("seed", 0))

@@ -229,3 +229,18 @@ def test_an_adjustment_without_readings_says_how_to_give_them(client: TestClient
     assert r.status_code == 422
     error = r.json()["errors"][0]
     assert error["loc"] == ["observations"] and "--csv" in error["msg"]
+
+
+def test_the_joint_covariance_of_named_unknowns_is_served(client: TestClient) -> None:
+    body = {**example("network_tracker.json"), "full_covariance": {"parameters": ["P01", "S2"]}}
+    r = client.post("/v1/studies/network/analyze", json=body)
+    assert r.status_code == 200, r.text
+    cov = r.json()["covariance"]
+    assert cov["names"][:3] == ["P01.X", "P01.Y", "P01.Z"] and "S2.kappa" in cov["names"]
+    assert len(cov["matrix"]) == len(cov["names"]) and "arcsec" in cov["units"]
+    body["full_covariance"] = {"parameters": "targets", "band": 2}
+    banded = client.post("/v1/studies/network/analyze", json=body).json()["covariance"]
+    assert banded["band"] == 2 and len(banded["bands"]) == 3 and banded["matrix"] is None
+    body["full_covariance"] = {"parameters": ["S9"]}
+    r = client.post("/v1/studies/network/analyze", json=body)
+    assert r.status_code == 422 and "S9" in r.text
