@@ -116,7 +116,12 @@ class NetworkStation(Strict):
     levelled: bool = Field(
         True, description="Levelled (compensator or inclination sensor): omega, phi known."
     )
-    fixed: bool = Field(False, description="Pose known: part of the datum.")
+    fixed: bool | list[Literal["X", "Y", "Z", "omega", "phi", "kappa"]] = Field(
+        False,
+        description="Pose known: part of the datum (true: all six); or the parameters "
+        "known, e.g. [X, Y, Z] for a station set up over a known mark with its horizontal "
+        "circle's orientation kappa still unknown.",
+    )
     reads: list[Literal["hz", "v", "d"]] = Field(
         default_factory=list,
         max_length=3,
@@ -222,6 +227,11 @@ class DatumSpec(Strict):
     )
     points: list[Name] = Field(
         default_factory=list, max_length=20000, description="Datum points (free; default all)."
+    )
+    axes: dict[Name, Literal["xyz", "xy", "z"]] = Field(
+        default_factory=dict,
+        description="Per datum point, the coordinates its constraints hold (default xyz): "
+        "xy for a point known in plan, z for a height benchmark (GNU Gama's constr).",
     )
 
 

@@ -161,6 +161,9 @@ def datum_constraints(
         for name in chosen:
             if name not in ti:
                 raise InvalidInput("datum.points", f"unknown target {name!r}")
+        for name, _ in net.datum.axes:
+            if name not in chosen:
+                raise InvalidInput(f"datum.axes.{name}", "is not one of the datum points")
         centre = points[[ti[n] for n in chosen]].mean(axis=0)
         g = helmert_directions(net, lay, poses, points, centre)
         free = null_motions(rows, lay, std, g)
@@ -174,12 +177,21 @@ def datum_constraints(
         keep = np.zeros(lay.n_unknowns, dtype=bool)
         for name in chosen:
             t = ti[name]
-            if lay.block[t] >= 0:
-                keep[3 * lay.block[t] : 3 * lay.block[t] + 3] = True
-            else:
-                c = 3 * lay.n_blocks + lay.target_cols[t]
-                keep[c : c + 3] = True
-        return (g[free] * keep) if free else None
+            first = 3 * lay.block[t] if lay.block[t] >= 0 else 3 * lay.n_blocks + lay.target_cols[t]
+            keep[[first + c for c in net.datum.components(name)]] = True
+        if not free:
+            return None
+        constraints = g[free] * keep
+        sv = np.linalg.svd(constraints, compute_uv=False)
+        if sv.size == 0 or sv[-1] <= 1e-9 * sv[0]:  # the axes chosen leave a motion free
+            loose = [HELMERT[k] for k, row in zip(free, constraints) if not np.any(row)]
+            raise InvalidInput(
+                "datum.axes",
+                "the datum points' axes do not fix every datum motion"
+                + (f" ({', '.join(loose)})" if loose else "")
+                + ": give more points xyz, or some xy and some z",
+            )
+        return constraints
     if null.shape[1]:
         anchors = [points[i] for i, t in enumerate(net.targets) if t.fixed] + [
             poses[i, :3] for i, st in enumerate(net.stations) if not st.unknown

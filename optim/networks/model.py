@@ -104,6 +104,10 @@ class ScaleBar:
     length_mm: float | None = None
 
 
+#: The coordinate groups a datum point may constrain.
+AXIS_GROUPS = {"xyz": (0, 1, 2), "xy": (0, 1), "z": (2,)}
+
+
 @dataclass(frozen=True)
 class Datum:
     """How the network is placed: by its fixed targets and stations (``fixed``), or free,
@@ -112,10 +116,21 @@ class Datum:
 
     kind: str = "fixed"
     points: tuple[str, ...] = ()
+    #: Per datum point, the coordinates its inner constraints hold: ``xyz`` (default),
+    #: ``xy`` (a point known in plan only) or ``z`` (a benchmark of height), as
+    #: GNU Gama's ``constr`` points are given per axis.
+    axes: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in ("fixed", "free"):
             raise InvalidInput("datum.kind", "must be 'fixed' or 'free'")
+        for name, axes in self.axes:
+            if axes not in AXIS_GROUPS:
+                raise InvalidInput(f"datum.axes.{name}", f"must be one of {list(AXIS_GROUPS)}")
+
+    def components(self, name: str) -> tuple[int, ...]:
+        """The coordinate indices (0 x, 1 y, 2 z) datum point ``name`` constrains."""
+        return AXIS_GROUPS[dict(self.axes).get(name, "xyz")]
 
 
 @dataclass(frozen=True)

@@ -173,7 +173,10 @@ def scale_bars_from(request: Mapping[str, Any]) -> tuple[ScaleBar, ...]:
 
 def datum_from(request: Mapping[str, Any]) -> Datum:
     datum = request.get("datum") or {}
-    return Datum(datum.get("kind", "fixed"), tuple(datum.get("points") or ()))
+    axes = dict(datum.get("axes") or {})
+    return Datum(
+        datum.get("kind", "fixed"), tuple(datum.get("points") or ()), tuple(sorted(axes.items()))
+    )
 
 
 def boxes_from(request: Mapping[str, Any]) -> tuple[Box, ...]:
@@ -209,12 +212,19 @@ def station_from(
             f"stations.{i}.instrument", f"unknown instrument; known: {sorted(instruments)}"
         )
     pose = tuple(float(s.get(p, 0.0)) * (1.0 if p in "XYZ" else _DEG) for p in STATION_PARAMETERS)
-    if s.get("fixed"):
+    given = s.get("fixed")
+    levelled = frozenset({"omega", "phi"}) if s.get("levelled", True) else frozenset()
+    if given is True:
         fixed = frozenset(STATION_PARAMETERS)
-    elif s.get("levelled", True):
-        fixed = frozenset({"omega", "phi"})
+    elif isinstance(given, list | tuple) and given:  # some known: its position, say
+        unknown = [p for p in given if p not in STATION_PARAMETERS]
+        if unknown:
+            raise InvalidInput(
+                f"stations.{i}.fixed", f"{unknown[0]!r} is not one of {list(STATION_PARAMETERS)}"
+            )
+        fixed = frozenset(given) | levelled
     else:
-        fixed = frozenset()
+        fixed = levelled
     # stations that name one instrument are that instrument, moved: one set of its own
     # parameters (self-characterisation) serves them all
     inst = instruments[s["instrument"]]

@@ -244,3 +244,26 @@ def test_the_joint_covariance_of_named_unknowns_is_served(client: TestClient) ->
     body["full_covariance"] = {"parameters": ["S9"]}
     r = client.post("/v1/studies/network/analyze", json=body)
     assert r.status_code == 422 and "S9" in r.text
+
+
+def test_partial_station_fixing_and_datum_axes_over_rest(client: TestClient) -> None:
+    body = example("network_tracker.json")
+    body["stations"][1]["fixed"] = ["X", "Y", "Z"]  # over a known mark, kappa free
+    r = client.post("/v1/studies/network/analyze", json=body)
+    assert r.status_code == 200, r.text[:300]
+    free = example("network_tracker.json")
+    for s in free["stations"]:
+        s["fixed"] = False
+    names = [t["name"] for t in free["targets"]]
+    free["datum"] = {
+        "kind": "free",
+        "points": names[:6],
+        "axes": {names[0]: "xy", names[1]: "xy", names[2]: "z", names[3]: "z"},
+    }
+    r = client.post("/v1/studies/network/analyze", json=free)
+    assert r.status_code == 200, r.text[:300]
+    free["datum"]["axes"] = {n: "z" for n in names[:6]}
+    r = client.post("/v1/studies/network/analyze", json=free)
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["datum", "axes"]
+    body["stations"][1]["fixed"] = ["X", "height"]
+    assert client.post("/v1/studies/network/analyze", json=body).status_code == 422
