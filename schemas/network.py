@@ -171,6 +171,11 @@ class NetworkObservation(Strict):
         description="Standard deviation, arc-seconds or mm (default: the "
         "instrument's at this range).",
     )
+    group: Name | None = Field(
+        None,
+        description="Its variance-component group (variance_components: true): any name, "
+        "e.g. a day, an operator or a face; default its instrument kind and reading kind.",
+    )
 
     @field_validator("value")
     @classmethod
@@ -309,7 +314,10 @@ class NetworkRequest(Strict):
     alpha_global: float = Field(0.05, gt=0, lt=0.5, description="Level of the global test.")
     snooping: bool = Field(True, description="Data snooping in an adjustment.")
     variance_components: bool = Field(
-        False, description="Estimate a variance factor per instrument kind and reading."
+        False,
+        description="Estimate a variance factor per group: each reading's own group (the "
+        "observation's group, the CSV's group column), else its instrument kind and "
+        "reading kind.",
     )
     coverage: Probability = Field(0.95, description="Probability of the target ellipsoids.")
     full_covariance: bool | CovarianceSpec = Field(

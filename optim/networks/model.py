@@ -90,6 +90,9 @@ class Observation:
     #: The unit the reading was given in (a CSV column's: deg, gon, rad), so that the
     #: answer gives it back in that unit (gon in, gon out); None: the API's degrees.
     unit: str | None = field(default=None, compare=False)
+    #: The variance-component group the user put it in (``None``: its instrument kind and
+    #: reading kind, :func:`optim.networks.snooping.groups_of`).
+    group: str | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,9 @@ equivalent, ``Hz - 180 deg`` and ``360 deg - V``; then the two faces of a pointi
   sqrt 2, the mean of two independent readings), or
 * ``separate``: kept as two observations.
 
+An optional ``group`` column names each reading's variance-component group (a reading
+without one is in its instrument kind's and reading kind's).
+
 Lines starting with ``#`` are comments (the instrument, the date, the operator).  The
 file is read as spreadsheets write it: a UTF-8 byte-order mark is skipped, any line end
 (LF, CRLF, CR) ends a line, and the fields are separated by commas, or by semicolons or
@@ -64,7 +67,7 @@ def _columns(header: list[str]) -> dict[str, Column]:
     out: dict[str, Column] = {}
     for i, raw in enumerate(header):
         name = raw.strip().lower()
-        if name in ("station", "target", "face"):
+        if name in ("station", "target", "face", "group"):
             continue
         kind, _, unit = name.partition("_")
         units = _LENGTH_UNITS if kind == "d" else _ANGLE_UNITS
@@ -211,6 +214,8 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
             )
     cols = _columns(raw_header)
     ist, itg, ifc = header.index("station"), header.index("target"), header.index("face")
+    igr = header.index("group") if "group" in header else None
+    groups: dict[tuple[str, str, str], str] = {}
     readings: dict[tuple[str, str, str], list[tuple[int, float, int]]] = defaultdict(list)
     face_one: list[RawReading] = []
     units: dict[str, str] = {}
@@ -243,11 +248,16 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
                 continue
             value = _number(cell, n, col, delimiter)
             readings[(station, target, kind)].append((face, _face_one(kind, face, value), n))
+            if igr is not None and row[igr].strip():
+                groups.setdefault((station, target, kind), row[igr].strip())
             units[kind] = col.unit
             if face == 1:
                 face_one.append(RawReading(station, target, kind, value / col.factor))
     observations = [
-        dataclasses.replace(o, unit=units.get(o.kind)) for o in _observations(readings, faces)
+        dataclasses.replace(
+            o, unit=units.get(o.kind), group=groups.get((o.station, o.target, o.kind))
+        )
+        for o in _observations(readings, faces)
     ]
     return CsvReadings(observations, cols, face_one)
 

@@ -66,7 +66,7 @@ def snoop(
 
 @dataclass(frozen=True)
 class VarianceComponent:
-    group: str  # "<station's instrument kind>.<reading kind>" or "scale_bars"
+    group: str  # the user's group, or "<instrument kind>.<reading kind>", or "scale_bars"
     factor: float  # s_g^2 (1: the a-priori accuracy held)
     redundancy: float  # r_g
     count: int
@@ -74,7 +74,7 @@ class VarianceComponent:
 
 def groups_of(net: Network) -> list[str]:
     st = {s.name: s.instrument.kind for s in net.stations}
-    polar = [f"{st[o.station]}.{o.kind}" for o in net.observations]
+    polar = [o.group or f"{st[o.station]}.{o.kind}" for o in net.observations]
     return (
         polar
         + ["scale_bars"] * len(net.scale_bars)

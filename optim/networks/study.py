@@ -272,6 +272,7 @@ def _observations(
                 o["kind"],
                 None if value is None else float(value) * (_DEG if angle else 1.0),
                 None if std is None else float(std) * (_ARCSEC if angle else 1.0),
+                group=o.get("group"),
             )
         )
     return tuple(out)
@@ -499,7 +500,8 @@ def _require_values(net: Network) -> None:
 def _planned(net: Network) -> Network:
     """The layout without measurements (a pre-analysis reads the planned geometry)."""
     obs = tuple(
-        Observation(o.station, o.target, o.kind, None, o.std, o.repeats) for o in net.observations
+        Observation(o.station, o.target, o.kind, None, o.std, o.repeats, group=o.group)
+        for o in net.observations
     )
     bars = tuple(ScaleBar(b.name, b.target_a, b.target_b, b.std_mm) for b in net.scale_bars)
     return Network(net.stations, net.targets, obs, bars, net.datum)

@@ -87,3 +87,31 @@ def test_the_adjusted_observations_and_residuals_split_the_variance() -> None:
     assert np.all(adjusted <= sol.std)
     s0 = math.sqrt(float(sol.residuals @ (sol.residuals / sol.std**2)) / sol.dof)
     assert rel.tau == pytest.approx(rel.w / s0)
+
+
+def test_variance_components_for_groups_the_user_names() -> None:
+    """S1's distances read three times noisier than the spec sheet says: the group the
+    user named for them gets a factor near 9, the rest near 1."""
+    from dataclasses import replace
+
+    from caldoe.optim.networks.snooping import variance_components
+
+    net = tracker_network(n_targets=40, seed=6, bars=False)
+    net = replace(
+        net,
+        observations=tuple(
+            replace(o, group="S1 distances" if (o.station, o.kind) == ("S1", "d") else None)
+            for o in net.observations
+        ),
+    )
+    exact = exact_readings(net)
+    std = solve(measured(net, exact)).std
+    noisy_s1 = np.array([(o.station, o.kind) == ("S1", "d") for o in net.observations])
+    rng = np.random.default_rng(0)  # r_g about 30: the factor's own sd is about 2.3
+    values = exact + rng.normal(0, 1, exact.size) * std * np.where(noisy_s1, 3.0, 1.0)
+    obs = tuple(replace(o, value=float(values[i])) for i, o in enumerate(net.observations))
+    _, comps = variance_components(replace(net, observations=obs), SignificanceLevels())
+    factors = {c.group: c.factor for c in comps}
+    assert 4.5 < factors["S1 distances"] < 16.0
+    others = [f for g, f in factors.items() if g != "S1 distances"]
+    assert others and all(0.5 < f < 2.0 for f in others), factors

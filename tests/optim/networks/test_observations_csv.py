@@ -280,3 +280,16 @@ def test_angles_given_in_gon_come_back_in_gon_and_their_errors_in_mgon() -> None
         assert b["std"] == pytest.approx(a["std"] / 3.24, rel=1e-9)
         assert b["mdb"] == pytest.approx(a["mdb"] / 3.24, rel=1e-3)
         assert b["residual"] == pytest.approx(a["residual"] / 3.24, abs=0.02)
+
+
+def test_a_group_column_names_each_readings_variance_group() -> None:
+    from caldoe.optim.networks.observations_csv import read_csv
+
+    text = "station,target,face,group,v_deg,d_mm\nS1,T1,1,monday,90,1000.0\nS1,T2,1,,80,2000.0\n"
+    obs = read_csv(text).observations
+    assert [(o.target, o.group) for o in obs] == [
+        ("T1", "monday"),
+        ("T1", "monday"),
+        ("T2", None),
+        ("T2", None),
+    ]
