@@ -116,6 +116,13 @@ class NetworkStation(Strict):
     levelled: bool = Field(
         True, description="Levelled (compensator or inclination sensor): omega, phi known."
     )
+    instrument_height_mm: float | None = Field(
+        None,
+        ge=0,
+        le=1e5,
+        description="The instrument's height above its mark, mm: X, Y, Z are then the mark's "
+        "and the centre stands this far above it (the answer's station is the centre).",
+    )
     fixed: bool | list[Literal["X", "Y", "Z", "omega", "phi", "kappa"]] = Field(
         False,
         description="Pose known: part of the datum (true: all six); or the parameters "
@@ -170,6 +177,13 @@ class NetworkObservation(Strict):
         le=1e4,
         description="Standard deviation, arc-seconds or mm (default: the "
         "instrument's at this range).",
+    )
+    target_height_mm: float | None = Field(
+        None,
+        ge=0,
+        le=1e5,
+        description="The reflector's height above the target's mark, mm (a prism pole): "
+        "the reading is of the point that far above the target's coordinates.",
     )
     group: Name | None = Field(
         None,

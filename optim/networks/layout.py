@@ -135,7 +135,12 @@ def linearize(
     rng = np.zeros(n)
     zen = np.full(n, np.pi / 2)
     if n_obs:
-        m, js_t, jp_t = evaluate_rows(_polar(), poses[s], points[t])
+        seen = points[t]
+        heights = np.array([o.target_height for o in net.observations], dtype=float)
+        if np.any(heights):  # the reflector stands above its mark: a vertical offset
+            seen = seen.copy()
+            seen[:, 2] += heights
+        m, js_t, jp_t = evaluate_rows(_polar(), poses[s], seen)
         rows = np.arange(n_obs)
         computed[:n_obs] = m[rows, k]
         js = js_t[rows, :, k]  # (n_obs, 6): evaluate_rows gives each matrix transposed

@@ -93,6 +93,9 @@ class Observation:
     #: The variance-component group the user put it in (``None``: its instrument kind and
     #: reading kind, :func:`optim.networks.snooping.groups_of`).
     group: str | None = field(default=None, compare=False)
+    #: The reflector's height above the target's mark, mm (a prism pole, a total
+    #: station's target height): the reading is of ``target + (0, 0, target_height)``.
+    target_height: float = field(default=0.0, compare=False)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,10 @@ equivalent, ``Hz - 180 deg`` and ``360 deg - V``; then the two faces of a pointi
   sqrt 2, the mean of two independent readings), or
 * ``separate``: kept as two observations.
 
-An optional ``group`` column names each reading's variance-component group (a reading
-without one is in its instrument kind's and reading kind's).
+An optional ``th_mm`` (or ``th_m``) column gives the reflector's height above the target's
+mark (a total station's target height); an optional ``group`` column names each reading's
+variance-component group (a reading without one is in its instrument kind's and reading
+kind's).
 
 Lines starting with ``#`` are comments (the instrument, the date, the operator).  The
 file is read as spreadsheets write it: a UTF-8 byte-order mark is skipped, any line end
@@ -67,7 +69,7 @@ def _columns(header: list[str]) -> dict[str, Column]:
     out: dict[str, Column] = {}
     for i, raw in enumerate(header):
         name = raw.strip().lower()
-        if name in ("station", "target", "face", "group"):
+        if name in ("station", "target", "face", "group", "th_mm", "th_m"):
             continue
         kind, _, unit = name.partition("_")
         units = _LENGTH_UNITS if kind == "d" else _ANGLE_UNITS
@@ -132,7 +134,7 @@ def split_line(n: int, line: str, delimiter: str, field: str = FIELD) -> list[st
         raise InvalidInput(f"{field}.line{n}", f"line {n} cannot be read as CSV: {exc}") from exc
 
 
-def _number(cell: str, n: int, column: Column, delimiter: str) -> float:
+def _number(cell: str, n: int, column: Column, delimiter: str, allow_zero: bool = False) -> float:
     """A cell's value in internal units, refused naming line and column unless it is a
     plain decimal number within the JSON field's bounds."""
     where = f"{FIELD}.line{n}.{column.name}"
@@ -161,7 +163,7 @@ def _number(cell: str, n: int, column: Column, delimiter: str) -> float:
             f"line {n}, column {column.name!r}: {cell} {column.unit} is beyond +-{BOUND:g} "
             f"{unit} (the bound of a JSON observation's value){hint}",
         )
-    if column.kind == "d" and value <= 0:
+    if column.kind == "d" and value <= 0 and not (allow_zero and value == 0):
         raise InvalidInput(
             where, f"line {n}, column {column.name!r}: a slope distance must be positive"
         )
@@ -215,6 +217,9 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
     cols = _columns(raw_header)
     ist, itg, ifc = header.index("station"), header.index("target"), header.index("face")
     igr = header.index("group") if "group" in header else None
+    ith = next((header.index(h) for h in ("th_mm", "th_m") if h in header), None)
+    th_factor = 1000.0 if "th_m" in header else 1.0
+    heights: dict[tuple[str, str, str], float] = {}
     groups: dict[tuple[str, str, str], str] = {}
     readings: dict[tuple[str, str, str], list[tuple[int, float, int]]] = defaultdict(list)
     face_one: list[RawReading] = []
@@ -250,12 +255,24 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
             readings[(station, target, kind)].append((face, _face_one(kind, face, value), n))
             if igr is not None and row[igr].strip():
                 groups.setdefault((station, target, kind), row[igr].strip())
+            if ith is not None and row[ith].strip():
+                th_col = Column(ith, header[ith], "d", "mm", th_factor)
+                th = _number(row[ith].strip(), n, th_col, delimiter, allow_zero=True)
+                if heights.setdefault((station, target, kind), th) != th:
+                    raise InvalidInput(
+                        f"{where}.{header[ith]}",
+                        f"line {n}: the two faces of {station}>{target} name different target "
+                        "heights",
+                    )
             units[kind] = col.unit
             if face == 1:
                 face_one.append(RawReading(station, target, kind, value / col.factor))
     observations = [
         dataclasses.replace(
-            o, unit=units.get(o.kind), group=groups.get((o.station, o.target, o.kind))
+            o,
+            unit=units.get(o.kind),
+            group=groups.get((o.station, o.target, o.kind)),
+            target_height=heights.get((o.station, o.target, o.kind), 0.0),
         )
         for o in _observations(readings, faces)
     ]

@@ -212,6 +212,9 @@ def station_from(
             f"stations.{i}.instrument", f"unknown instrument; known: {sorted(instruments)}"
         )
     pose = tuple(float(s.get(p, 0.0)) * (1.0 if p in "XYZ" else _DEG) for p in STATION_PARAMETERS)
+    hi = float(s.get("instrument_height_mm") or 0.0)
+    if hi:  # X, Y, Z are the mark's: the instrument's centre stands hi above it
+        pose = (pose[0], pose[1], pose[2] + hi, *pose[3:])
     given = s.get("fixed")
     levelled = frozenset({"omega", "phi"}) if s.get("levelled", True) else frozenset()
     if given is True:
@@ -273,6 +276,7 @@ def _observations(
                 None if value is None else float(value) * (_DEG if angle else 1.0),
                 None if std is None else float(std) * (_ARCSEC if angle else 1.0),
                 group=o.get("group"),
+                target_height=float(o.get("target_height_mm") or 0.0),
             )
         )
     return tuple(out)
@@ -500,7 +504,16 @@ def _require_values(net: Network) -> None:
 def _planned(net: Network) -> Network:
     """The layout without measurements (a pre-analysis reads the planned geometry)."""
     obs = tuple(
-        Observation(o.station, o.target, o.kind, None, o.std, o.repeats, group=o.group)
+        Observation(
+            o.station,
+            o.target,
+            o.kind,
+            None,
+            o.std,
+            o.repeats,
+            group=o.group,
+            target_height=o.target_height,
+        )
         for o in net.observations
     )
     bars = tuple(ScaleBar(b.name, b.target_a, b.target_b, b.std_mm) for b in net.scale_bars)

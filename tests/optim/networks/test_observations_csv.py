@@ -293,3 +293,23 @@ def test_a_group_column_names_each_readings_variance_group() -> None:
         ("T2", None),
         ("T2", None),
     ]
+
+
+def test_a_target_height_column_and_its_two_faces() -> None:
+    from caldoe.optim.errors import InvalidInput
+    from caldoe.optim.networks.observations_csv import read_csv
+
+    text = (
+        "station,target,face,th_m,hz_deg,v_deg\n"
+        "S1,T1,1,1.3,10,80\nS1,T1,2,1.3,190,280\nS1,T2,1,0,20,85\n"
+    )
+    obs = read_csv(text).observations
+    assert [(o.target, o.target_height) for o in obs] == [
+        ("T1", 1300.0),
+        ("T1", 1300.0),
+        ("T2", 0.0),
+        ("T2", 0.0),
+    ]
+    with pytest.raises(InvalidInput) as exc:
+        read_csv(text.replace("S1,T1,2,1.3", "S1,T1,2,1.4"))
+    assert exc.value.field == "observations_csv.line3.th_m" and "different" in exc.value.rule
