@@ -340,6 +340,11 @@ class NetworkRequest(Strict):
         "targets), not only each target's own; or the unknowns to include (targets, "
         "stations, orientations, the instruments' own parameters), dense or banded.",
     )
+    unscented: bool = Field(
+        False,
+        description="The unscented pre-analysis beside the linear one: 2n + 1 sigma points "
+        "(n readings), each adjusted in full; it sees where the model bends.",
+    )
     monte_carlo: NetworkMonteCarloSpec | None = Field(
         None,
         description="Simulate the layout this many times, each sample adjusted in full "
@@ -558,6 +563,26 @@ class NetworkMonteCarloOut(_Out):
     largest_deviation: float = Field(description="Largest |ratio - 1| over the targets.")
 
 
+class UnscentedTargetOut(_Out):
+    name: str
+    sigma_mm: list[float] = Field(description="The unscented standard deviations of X, Y, Z.")
+    predicted_mm: list[float] = Field(description="The first-order (linear) ones.")
+    ratio: list[float | None] = Field(description="sigma / predicted, per axis.")
+    bias_mm: list[float] = Field(
+        description="The unscented mean minus the planned point: the bias the bending "
+        "model adds, mm."
+    )
+
+
+class UnscentedOut(_Out):
+    sigma_points: int = Field(description="Sigma points adjusted (the centre included).")
+    planned: int = Field(description="2n + 1 for n readings.")
+    stopped_early: bool
+    not_converged: int
+    targets: list[UnscentedTargetOut]
+    largest_deviation: float = Field(description="Largest |ratio - 1| over the targets.")
+
+
 class FullCovarianceOut(_Out):
     names: list[str] = Field(description="Row and column names: target.X, target.Y, ...")
     matrix_mm2: list[list[float]] | None = Field(
@@ -602,6 +627,7 @@ class NetworkResponse(_Out):
     iterations: int
     warnings: list[str]
     monte_carlo: NetworkMonteCarloOut | None = None
+    unscented: UnscentedOut | None = None
     covariance: FullCovarianceOut | None = None
     hidden: list[HiddenOut] = Field(
         default_factory=list, description="Station-target pairs that cannot be measured."

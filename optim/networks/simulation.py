@@ -98,6 +98,69 @@ def monte_carlo(net: Network, samples: int, seed: int) -> NetworkMonteCarlo:
     )
 
 
+@dataclass(frozen=True)
+class Unscented:
+    sigma_points: int  # adjusted (2n + 1 planned)
+    planned: int
+    sigma_mm: FloatArray  # (n_targets, 3) the unscented standard deviations
+    predicted_mm: FloatArray  # (n_targets, 3) first-order ones
+    bias_mm: FloatArray  # (n_targets, 3) the unscented mean minus the planned point
+    not_converged: int
+
+
+def unscented(net: Network) -> Unscented:
+    """The unscented transform of the readings' errors through the whole adjustment
+    (Julier and Uhlmann 2004, the scaled form with alpha = 1, beta = 2, kappa = 0): the
+    ``2n + 1`` sigma points ``l_0`` and ``l_0 +- sqrt(n) sigma_i e_i`` are each adjusted in
+    full; with weights ``W_0^m = 0``, ``W_0^c = 2``, ``W_i = 1 / (2n)`` the targets' mean
+    and covariance follow.  For a linear model it is the first-order covariance exactly;
+    where the model bends it sees what linearisation cannot (as the Monte Carlo check does,
+    with ``2n + 1`` deterministic samples).  The time budget stops it between points."""
+    base = solve(net)
+    exact = base.rows.computed.copy()
+    sigma = base.std
+    n = exact.size
+    datum = Datum(base.inner)
+    truth = net.target_positions()
+    spread = np.sqrt(n)
+    points, weights, failed = [], [], 0
+    centre = solve(_measured(net, exact), datum=datum).points
+    for i in range(n):
+        for sign in (1.0, -1.0):
+            if budget.expired():
+                break
+            values = exact.copy()
+            values[i] += sign * spread * sigma[i]
+            try:  # a sigma point is a blunder of sqrt(n) sigma: give it the full iterations
+                sol = solve(_measured(net, values), datum=datum)
+            except TimeLimitReached:
+                break
+            if not sol.converged:
+                failed += 1
+                continue
+            points.append(sol.points)
+            weights.append(1.0 / (2 * n))
+    done = len(points) + failed
+    if points:
+        w = np.array(weights)
+        xs = np.array(points)
+        mean = np.einsum("k,kij->ij", w / np.sum(w), xs)  # the mean of the points adjusted
+        dev = xs - mean
+        # W_i = 1 / (2n) as planned: a point that did not converge adds nothing (the
+        # answer counts them), and W_0^c = 2 weighs the centre's offset from the mean
+        var = np.einsum("k,kij->ij", w, dev**2) + 2.0 * (centre - mean) ** 2
+    else:
+        mean, var = centre, np.zeros_like(centre)
+    return Unscented(
+        sigma_points=done + 1,
+        planned=2 * n + 1,
+        sigma_mm=np.sqrt(var),
+        predicted_mm=_predicted(base),
+        bias_mm=mean - truth,
+        not_converged=failed,
+    )
+
+
 def _measured(net: Network, values: FloatArray) -> Network:
     n = len(net.observations)
     obs = tuple(replace(o, value=float(values[i])) for i, o in enumerate(net.observations))

@@ -45,7 +45,7 @@ from caldoe.optim.networks.reliability import (
     tau_critical,
     worst_cases,
 )
-from caldoe.optim.networks.simulation import monte_carlo
+from caldoe.optim.networks.simulation import monte_carlo, unscented
 from caldoe.optim.networks.snooping import Rejected, snoop, variance_components
 from caldoe.optim.networks.visibility import Box, box_from, hidden_reasons, sight_of
 from caldoe.optim.propagation.regions import confidence_ellipsoid
@@ -376,6 +376,9 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
     if request.get("monte_carlo"):  # refused before any work
         samples = int(request["monte_carlo"].get("samples", 1000))
         budget.admit("monte_carlo.samples", samples * per_sample, "adjusted Monte Carlo samples")
+    if request.get("unscented"):
+        n_read = len(net.observations) + len(net.scale_bars)
+        budget.admit("unscented", (2 * n_read + 1) * per_sample, "adjusted sigma points")
     rejected: list[Rejected] = []
     kept = list(range(len(net.observations)))
     comps: list[Any] = []
@@ -417,6 +420,13 @@ def run(request: Mapping[str, Any]) -> dict[str, Any]:
                 f"the time limit stopped the Monte Carlo check after "
                 f"{out['monte_carlo']['samples']} of {out['monte_carlo']['planned']} samples"
             )
+    if request.get("unscented"):
+        out["unscented"] = _unscented(sol)
+        if out["unscented"]["stopped_early"]:
+            out["warnings"].append(
+                f"the time limit stopped the unscented pre-analysis after "
+                f"{out['unscented']['sigma_points']} of {out['unscented']['planned']} sigma points"
+            )
     return out
 
 
@@ -453,14 +463,41 @@ def full_covariance(sol: Solution) -> dict[str, Any]:
     return {"names": names, "matrix_mm2": cov.tolist()}
 
 
-def _monte_carlo(sol: Solution, samples: int, seed: int) -> dict[str, Any]:
-    """USMN's check: the planned (or adjusted) geometry measured ``samples`` times."""
+def _unscented(sol: Solution) -> dict[str, Any]:
+    """The unscented pre-analysis (:func:`optim.networks.simulation.unscented`) of the
+    planned (or adjusted) geometry."""
     net = sol.net
+    n = len(net.observations) + len(net.scale_bars)
     budget.admit(
-        "monte_carlo.samples",
-        samples * (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
-        "adjusted Monte Carlo samples",
+        "unscented",
+        (2 * n + 1) * n * (4 * len(net.stations) + 12),
+        "adjusted sigma points of the unscented transform",
     )
+    ut = unscented(_planned(_at_solution(sol)))
+    ratio = ut.sigma_mm / np.where(ut.predicted_mm > 0, ut.predicted_mm, np.nan)
+    free = [i for i, t in enumerate(net.targets) if not t.fixed]
+    return {
+        "sigma_points": ut.sigma_points,
+        "planned": ut.planned,
+        "stopped_early": ut.sigma_points < ut.planned,
+        "not_converged": ut.not_converged,
+        "targets": [
+            {
+                "name": net.targets[i].name,
+                "sigma_mm": ut.sigma_mm[i].tolist(),
+                "predicted_mm": ut.predicted_mm[i].tolist(),
+                "ratio": [float(v) if np.isfinite(v) else None for v in ratio[i]],
+                "bias_mm": ut.bias_mm[i].tolist(),
+            }
+            for i in free
+        ],
+        "largest_deviation": float(np.nanmax(np.abs(ratio[free] - 1.0))) if free else 0.0,
+    }
+
+
+def _at_solution(sol: Solution) -> Network:
+    """The network with its targets and stations where the solution puts them."""
+    net = sol.net
     where = tuple(
         Target(t.name, tuple(float(v) for v in sol.points[i]), t.fixed)  # type: ignore[arg-type]
         for i, t in enumerate(net.targets)
@@ -469,8 +506,18 @@ def _monte_carlo(sol: Solution, samples: int, seed: int) -> dict[str, Any]:
         Station(s.name, s.instrument, tuple(float(v) for v in sol.poses[i]), s.fixed)  # type: ignore[arg-type]
         for i, s in enumerate(net.stations)
     )
-    planned = _planned(Network(poses, where, net.observations, net.scale_bars, net.datum))
-    mc = monte_carlo(planned, samples, int(seed))
+    return Network(poses, where, net.observations, net.scale_bars, net.datum)
+
+
+def _monte_carlo(sol: Solution, samples: int, seed: int) -> dict[str, Any]:
+    """USMN's check: the planned (or adjusted) geometry measured ``samples`` times."""
+    net = sol.net
+    budget.admit(
+        "monte_carlo.samples",
+        samples * (len(net.observations) + len(net.scale_bars)) * (4 * len(net.stations) + 12),
+        "adjusted Monte Carlo samples",
+    )
+    mc = monte_carlo(_planned(_at_solution(sol)), samples, int(seed))
     ratio = mc.sigma_mm / np.where(mc.predicted_mm > 0, mc.predicted_mm, np.nan)
     free = [i for i, t in enumerate(net.targets) if not t.fixed]
     return {
