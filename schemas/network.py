@@ -165,8 +165,10 @@ class NetworkObservation(Strict):
 
     station: Name = Field(description="The station that reads.")
     target: Name = Field(description="The target it reads.")
-    kind: Literal["hz", "v", "d"] = Field(
-        description="hz: horizontal direction (clockwise), v: zenith angle, d: slope distance."
+    kind: Literal["hz", "v", "d", "hd", "dz"] = Field(
+        description="hz: horizontal direction (clockwise), v: zenith angle, d: slope "
+        "distance; hd: horizontal distance D sin V, dz: height difference D cos V (from the "
+        "instrument's centre to the reflector, as a total station displays them)."
     )
     value: float | None = Field(
         None, ge=-1e6, le=1e6, description="Measured value, degrees or mm (none: planned)."
@@ -194,8 +196,8 @@ class NetworkObservation(Strict):
     @field_validator("value")
     @classmethod
     def _distance_positive(cls, v: float | None, info: ValidationInfo) -> float | None:
-        if v is not None and info.data.get("kind") == "d" and v <= 0:
-            raise ValueError("a slope distance must be positive")
+        if v is not None and info.data.get("kind") in ("d", "hd") and v <= 0:
+            raise ValueError("a distance must be positive")
         return v
 
 

@@ -18,7 +18,12 @@ from caldoe.optim.arrays import FloatArray
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.fastcall import evaluate_rows
 from caldoe.optim.instruments.polar import polar_function
-from caldoe.optim.networks.model import OBSERVATION_KINDS, STATION_PARAMETERS, Network
+from caldoe.optim.networks.model import (
+    DERIVED_KINDS,
+    OBSERVATION_KINDS,
+    STATION_PARAMETERS,
+    Network,
+)
 
 
 @dataclass(frozen=True)
@@ -111,7 +116,16 @@ def indices(net: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     si, ti = net.station_index(), net.target_index()
     s = np.array([si[o.station] for o in net.observations], dtype=int)
     t = np.array([ti[o.target] for o in net.observations], dtype=int)
-    k = np.array([OBSERVATION_KINDS[o.kind] for o in net.observations], dtype=int)
+    # a derived reading (hd, dz) has index 3, 4: :func:`linearize` forms it from V and D
+    k = np.array(
+        [
+            OBSERVATION_KINDS[o.kind]
+            if o.kind in OBSERVATION_KINDS
+            else 3 + DERIVED_KINDS.index(o.kind)
+            for o in net.observations
+        ],
+        dtype=int,
+    )
     return s, t, k
 
 
@@ -142,9 +156,11 @@ def linearize(
             seen[:, 2] += heights
         m, js_t, jp_t = evaluate_rows(_polar(), poses[s], seen)
         rows = np.arange(n_obs)
-        computed[:n_obs] = m[rows, k]
-        js = js_t[rows, :, k]  # (n_obs, 6): evaluate_rows gives each matrix transposed
-        jp = jp_t[rows, :, k]  # (n_obs, 3)
+        kk = np.minimum(k, 2)
+        computed[:n_obs] = m[rows, kk]
+        js = js_t[rows, :, kk]  # (n_obs, 6): evaluate_rows gives each matrix transposed
+        jp = jp_t[rows, :, kk]  # (n_obs, 3)
+        _derived(k, m, js_t, jp_t, computed, js, jp)
         rng[:n_obs], zen[:n_obs] = m[:, 2], m[:, 1]
         if lay.extra:
             _instrument_terms(net, lay, s, k, m[:, 2], extra, computed, js, jp, a_small)
@@ -174,6 +190,29 @@ def linearize(
             else:
                 a_small[r, lay.target_cols[t] + c] = 1.0
     return Rows(computed, a_small, block, a_block, rng, zen)
+
+
+def _derived(
+    k: np.ndarray,
+    m: FloatArray,
+    js_t: FloatArray,
+    jp_t: FloatArray,
+    computed: FloatArray,
+    js: FloatArray,
+    jp: FloatArray,
+) -> None:
+    """The derived readings from ``V`` and ``D`` (:data:`~.model.DERIVED_KINDS`):
+    ``hd = D sin V``, ``d hd = sin V dD + D cos V dV``; ``dz = D cos V``,
+    ``d dz = cos V dD - D sin V dV``."""
+    for index, trig in ((3, (np.sin, np.cos)), (4, (np.cos, lambda v: -np.sin(v)))):
+        rows = np.flatnonzero(k == index)
+        if rows.size == 0:
+            continue
+        v, d = m[rows, 1], m[rows, 2]
+        along, across = trig[0](v), trig[1](v)
+        computed[rows] = d * along
+        js[rows] = along[:, None] * js_t[rows, :, 2] + (d * across)[:, None] * js_t[rows, :, 1]
+        jp[rows] = along[:, None] * jp_t[rows, :, 2] + (d * across)[:, None] * jp_t[rows, :, 1]
 
 
 def _instrument_terms(
@@ -239,11 +278,20 @@ def standard_deviations(net: Network, rows: Rows) -> FloatArray:
             std[i] = o.std
     kinds = np.array([o.kind for o in net.observations])
     for si, st in enumerate(net.stations):
-        for kind in ("hz", "v", "d"):
+        for kind in ("hz", "v", "d", *DERIVED_KINDS):
             sel = np.flatnonzero((s == si) & (kinds == kind))
             sel = sel[[net.observations[i].std is None for i in sel]]
             if sel.size:
-                u = st.instrument.standard(kind, rows.range_mm[sel], rows.zenith[sel])
+                rng, zen = rows.range_mm[sel], rows.zenith[sel]
+                if kind in DERIVED_KINDS:  # propagated from V and D (independent)
+                    u_v = st.instrument.standard("v", rng, zen)
+                    u_d = st.instrument.standard("d", rng, zen)
+                    along, across = (
+                        (np.sin(zen), np.cos(zen)) if kind == "hd" else (np.cos(zen), np.sin(zen))
+                    )
+                    u = np.hypot(along * u_d, rng * across * u_v)
+                else:
+                    u = st.instrument.standard(kind, rng, zen)
                 repeats = np.array([net.observations[i].repeats for i in sel], dtype=float)
                 std[sel] = u / np.sqrt(repeats)
     for j, bar in enumerate(net.scale_bars):

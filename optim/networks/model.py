@@ -22,6 +22,24 @@ from caldoe.optim.instruments.polar import PolarInstrument
 STATION_PARAMETERS = ("X", "Y", "Z", "omega", "phi", "kappa")
 #: Observation kinds and their index in a polar reading ``(Hz, V, D)``.
 OBSERVATION_KINDS = {"hz": 0, "v": 1, "d": 2}
+#: Readings an instrument derives from its zenith angle and slope distance: the horizontal
+#: distance ``hd = D sin V`` and the height difference ``dz = D cos V`` (instrument centre
+#: to reflector, in the station's frame: a levelled station's vertical), as a total
+#: station's display gives them.  An instrument reads them when it reads ``v`` and ``d``.
+DERIVED_KINDS = ("hd", "dz")
+#: The reading kinds that are lengths (mm); the others are angles (rad).
+LENGTH_KINDS = frozenset({"d", "hd", "dz"})
+
+
+def is_angle(kind: str) -> bool:
+    return kind not in LENGTH_KINDS
+
+
+def reads(observes: Sequence[str], kind: str) -> bool:
+    """Whether an instrument that ``observes`` these polar readings makes a ``kind`` one."""
+    if kind in DERIVED_KINDS:
+        return "v" in observes and "d" in observes
+    return kind in observes
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 from caldoe.optim.errors import InvalidInput
-from caldoe.optim.networks.model import Observation
+from caldoe.optim.networks.model import LENGTH_KINDS, Observation
 
 FIELD = "observations_csv"
 _ANGLE_UNITS = {"deg": math.pi / 180.0, "gon": math.pi / 200.0, "rad": 1.0}
@@ -72,12 +72,12 @@ def _columns(header: list[str]) -> dict[str, Column]:
         if name in ("station", "target", "face", "group", "th_mm", "th_m"):
             continue
         kind, _, unit = name.partition("_")
-        units = _LENGTH_UNITS if kind == "d" else _ANGLE_UNITS
-        if kind not in ("hz", "v", "d"):
+        units = _LENGTH_UNITS if kind in LENGTH_KINDS else _ANGLE_UNITS
+        if kind not in ("hz", "v", "d", "hd", "dz"):
             raise InvalidInput(
                 f"{FIELD}.header",
                 f"unknown column {raw!r} (column {i + 1}): use station, target, face and "
-                "hz_<unit>, v_<unit>, d_<unit>",
+                "hz_<unit>, v_<unit>, d_<unit>, hd_<unit>, dz_<unit>",
             )
         if unit not in units:
             raise InvalidInput(
@@ -92,10 +92,11 @@ def _columns(header: list[str]) -> dict[str, Column]:
         out[kind] = Column(i, name, kind, unit, units[unit])
     if not out:
         raise InvalidInput(f"{FIELD}.header", "no reading column (hz_deg, v_deg, d_mm, ...)")
-    if "v" not in out:
+    if "v" not in out and "dz" not in out:
         raise InvalidInput(
             f"{FIELD}.header",
-            "no zenith-angle column (v_deg, v_gon or v_rad): each target's height needs one",
+            "no zenith-angle column (v_deg, v_gon or v_rad) and no height difference (dz_mm): "
+            "each target's height needs one",
         )
     return out
 
@@ -151,9 +152,10 @@ def _number(cell: str, n: int, column: Column, delimiter: str, allow_zero: bool 
             where, f"line {n}, column {column.name!r}: {cell!r} is not a number{hint}"
         )
     value = float(text)
-    api = value * column.factor / (math.pi / 180.0) if column.kind != "d" else value * column.factor
+    length = column.kind in LENGTH_KINDS
+    api = value * column.factor if length else value * column.factor / (math.pi / 180.0)
     if not math.isfinite(value) or abs(api) > BOUND:
-        unit = "deg" if column.kind != "d" else "mm"
+        unit = "mm" if length else "deg"
         hint = ""
         if column.unit in ("m", "rad"):
             smaller = "mm" if column.unit == "m" else "deg"
@@ -163,10 +165,9 @@ def _number(cell: str, n: int, column: Column, delimiter: str, allow_zero: bool 
             f"line {n}, column {column.name!r}: {cell} {column.unit} is beyond +-{BOUND:g} "
             f"{unit} (the bound of a JSON observation's value){hint}",
         )
-    if column.kind == "d" and value <= 0 and not (allow_zero and value == 0):
-        raise InvalidInput(
-            where, f"line {n}, column {column.name!r}: a slope distance must be positive"
-        )
+    if column.kind in ("d", "hd") and value <= 0 and not (allow_zero and value == 0):
+        what = "a slope distance" if column.kind == "d" else "a horizontal distance"
+        raise InvalidInput(where, f"line {n}, column {column.name!r}: {what} must be positive")
     return value * column.factor
 
 
@@ -280,7 +281,7 @@ def read_csv(text: str, faces: str = "combine") -> CsvReadings:
 
 
 def _face_one(kind: str, face: int, value: float) -> float:
-    if face == 1 or kind == "d":
+    if face == 1 or kind in LENGTH_KINDS:  # a distance reads the same in both faces
         return value
     return value - math.pi if kind == "hz" else 2 * math.pi - value
 

@@ -123,6 +123,8 @@ def check_units(
     ``observations``: the JSON observations (:func:`json_readings`), whose unit is fixed."""
     warnings = []
     for kind, col in readings.columns.items():
+        if kind not in ("hz", "v", "d"):  # a derived reading: its V and D are checked
+            continue
         rows = [
             o
             for o in readings.face_one

@@ -19,7 +19,7 @@ from caldoe.optim import budget
 from caldoe.optim.arrays import FloatArray
 from caldoe.optim.errors import TimeLimitReached
 from caldoe.optim.networks.adjustment import Datum, Solution, solve
-from caldoe.optim.networks.model import Network
+from caldoe.optim.networks.model import Network, is_angle
 from caldoe.optim.propagation.observations import independent_readings
 
 
@@ -47,7 +47,7 @@ def error_laws(sol: Solution) -> tuple[FloatArray, list[str]]:
     st = {s.name: s.instrument for s in net.stations}
     for i, o in enumerate(net.observations[:n_obs]):
         inst = st[o.station]
-        by_resolution = o.kind != "d" and inst.transverse is None and o.std is None
+        by_resolution = is_angle(o.kind) and inst.transverse is None and o.std is None
         if by_resolution and o.repeats == 1 and inst.distribution != "normal":
             arcsec = inst.hz_arcsec if o.kind == "hz" else inst.v_arcsec
             delta[i] = arcsec * np.pi / 648000.0

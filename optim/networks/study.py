@@ -31,6 +31,8 @@ from caldoe.optim.networks.model import (
     ScaleBar,
     Station,
     Target,
+    is_angle,
+    reads,
 )
 from caldoe.optim.networks.observations_csv import read_csv
 from caldoe.optim.networks.plausibility import check_units, json_readings
@@ -265,7 +267,7 @@ def _observations(
         )
     out = []
     for o in given:
-        angle = o["kind"] in ("hz", "v")
+        angle = is_angle(o["kind"])
         value = o.get("value")
         std = o.get("std")
         out.append(
@@ -306,10 +308,11 @@ def check(net: Network) -> None:
         if o.target not in targets:
             raise InvalidInput(f"{where}.target", f"{said}unknown target {o.target!r}")
         st = net.stations[stations[o.station]]
-        if o.kind not in st.instrument.observes:
+        if not reads(st.instrument.observes, o.kind):
             raise InvalidInput(
                 f"{where}.kind",
-                f"{said}a {st.instrument.kind} observes {list(st.instrument.observes)}",
+                f"{said}a {st.instrument.kind} observes {list(st.instrument.observes)}"
+                + ("" if o.kind in st.instrument.observes else f", not {o.kind!r}"),
             )
         if i % 8192 == 8191:
             budget.check("reading the network", "observations")
@@ -571,7 +574,7 @@ def _rejected_residual(r: Rejected) -> dict[str, Any]:
     """A rejected reading's residual in its error unit (arcsec, mgon for gon, mm)."""
     kind = r.observation.kind
     residual = _api(kind, r.residual)
-    if kind == "d":
+    if not is_angle(kind):
         return {"residual": residual, "error_unit": "mm"}
     if r.observation.unit == "gon":
         return {"residual": residual * _MGON_PER_ARCSEC, "error_unit": "mgon"}
@@ -580,7 +583,7 @@ def _rejected_residual(r: Rejected) -> dict[str, Any]:
 
 def _api(kind: str, value: float) -> float:
     """A reading's error from internal units to arc-seconds (angles) or mm."""
-    return value / _ARCSEC if kind in ("hz", "v") else value
+    return value / _ARCSEC if is_angle(kind) else value
 
 
 def answer(
@@ -756,7 +759,7 @@ def _stations(sol: Solution) -> list[dict[str, Any]]:
 def _row(
     kind: str, i: int, sol: Solution, rel: Reliability, levels: SignificanceLevels
 ) -> dict[str, Any]:
-    angle = kind in ("hz", "v")
+    angle = is_angle(kind)
     computed = float(sol.rows.computed[i])
     if kind == "hz":
         computed %= 2 * math.pi
@@ -833,7 +836,7 @@ def _observation_rows(
 ) -> list[dict[str, Any]]:
     rows = []
     for i, o in enumerate(sol.net.observations):
-        value = None if o.value is None else (o.value / _DEG if o.kind != "d" else o.value)
+        value = None if o.value is None else (o.value / _DEG if is_angle(o.kind) else o.value)
         row = {
             "index": kept[i] if i < len(kept) else i,
             "station": o.station,
@@ -843,7 +846,7 @@ def _observation_rows(
             "value": value,
             **_row(o.kind, i, sol, rel, levels),
         }
-        rows.append(in_gon(row) if o.unit == "gon" and o.kind != "d" else row)
+        rows.append(in_gon(row) if o.unit == "gon" and is_angle(o.kind) else row)
     return rows
 
 
