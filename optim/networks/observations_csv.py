@@ -135,23 +135,30 @@ def split_line(n: int, line: str, delimiter: str, field: str = FIELD) -> list[st
         raise InvalidInput(f"{field}.line{n}", f"line {n} cannot be read as CSV: {exc}") from exc
 
 
+def decimal(cell: str, delimiter: str, where: str, said: str) -> float:
+    """A cell as a plain decimal number (a decimal comma where the fields are not
+    comma-separated), or a refusal of ``where`` (``said``: its line and column in words)
+    with a hint: no '_' separators, no decimal comma in a comma-separated file."""
+    text = cell.strip()
+    if delimiter != "," and DECIMAL_COMMA.fullmatch(text):
+        text = text.replace(",", ".")
+    if not NUMBER.fullmatch(text):
+        hint = ""
+        if "_" in text:
+            hint = ": write the digits without '_'"
+        elif "," in text:
+            hint = ": write a decimal point (12.5), or separate the fields with ';'"
+        elif not text:
+            hint = ": the cell is empty"
+        raise InvalidInput(where, f"{said}: {cell!r} is not a number{hint}")
+    return float(text)
+
+
 def _number(cell: str, n: int, column: Column, delimiter: str, allow_zero: bool = False) -> float:
     """A cell's value in internal units, refused naming line and column unless it is a
     plain decimal number within the JSON field's bounds."""
     where = f"{FIELD}.line{n}.{column.name}"
-    text = cell
-    if delimiter != "," and DECIMAL_COMMA.fullmatch(cell):
-        text = cell.replace(",", ".")
-    if not NUMBER.fullmatch(text):
-        hint = ""
-        if "_" in cell:
-            hint = ": write the digits without '_'"
-        elif "," in cell:
-            hint = ": write a decimal point (12.5), or separate the fields with ';'"
-        raise InvalidInput(
-            where, f"line {n}, column {column.name!r}: {cell!r} is not a number{hint}"
-        )
-    value = float(text)
+    value = decimal(cell, delimiter, where, f"line {n}, column {column.name!r}")
     length = column.kind in LENGTH_KINDS
     api = value * column.factor if length else value * column.factor / (math.pi / 180.0)
     if not math.isfinite(value) or abs(api) > BOUND:

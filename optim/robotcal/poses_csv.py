@@ -36,8 +36,7 @@ import numpy as np
 
 from caldoe.optim.errors import InvalidInput
 from caldoe.optim.networks.observations_csv import (
-    DECIMAL_COMMA,
-    NUMBER,
+    decimal,
     delimiter_of,
     numbered_lines,
     split_line,
@@ -178,19 +177,7 @@ def _layout(header: list[str], field: str) -> _Layout:
 
 def _number(cell: str, n: int, column: str, delimiter: str, field: str) -> float:
     where = f"{field}.line{n}.{column}"
-    text = cell.strip()
-    if delimiter != "," and DECIMAL_COMMA.fullmatch(text):
-        text = text.replace(",", ".")
-    if not NUMBER.fullmatch(text):
-        hint = ""
-        if "_" in text:
-            hint = ": write the digits without '_'"
-        elif "," in text:
-            hint = ": write a decimal point (12.5), or separate the fields with ';'"
-        elif not text:
-            hint = ": the cell is empty"
-        raise InvalidInput(where, f"line {n}, column {column!r}: {cell!r} is not a number{hint}")
-    value = float(text)
+    value = decimal(cell, delimiter, where, f"line {n}, column {column!r}")
     if not math.isfinite(value) or abs(value) > BOUND:
         raise InvalidInput(where, f"line {n}, column {column!r}: {cell} is beyond +-{BOUND:g}")
     return value
