@@ -218,6 +218,8 @@ def fit(
     )
     kept = list(ident.kept)
     cols = [model.index[c] for c in kept]
+    if not kept:
+        raise InvalidInput("parameters", "none of the parameters asked for moves a measured point")
     if 3 * n + len(prior) <= len(kept):
         raise InvalidInput(
             "poses_csv",

@@ -463,12 +463,23 @@ def _kfold(
     k: int,
     seed: int,
 ) -> dict[str, Any]:
+    poses = len(set(data.pose))
+    if k > poses:
+        raise InvalidInput(
+            "validation.kfold", f"{k} folds of {poses} poses: give at most one fold a pose"
+        )
     folds = validate.kfold_assignment(data.pose, k, seed)
     before, after = [], []
     for f in range(k):
         budget.check("k-fold cross-validation", "validation.kfold")
         train, test = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
-        sub = calibrate(model, data.subset(train), candidates, {**request, "snooping": False})
+        try:
+            sub = calibrate(model, data.subset(train), candidates, {**request, "snooping": False})
+        except InvalidInput as exc:  # a fold too small to identify from
+            raise InvalidInput(
+                "validation.kfold",
+                f"fold {f + 1} of {k} leaves {len(train)} readings to identify from: {exc.rule}",
+            ) from exc
         t = data.subset(test)
         before.append(t.xyz - model.points(t.q, t.target, model.nominal))
         after.append(t.xyz - model.points(t.q, t.target, sub.p))

@@ -124,3 +124,29 @@ def test_the_cli_writes_the_answer_tables_urdf_and_report(tmp_path: Path, capsys
     assert "Conformity" in report and "<svg" in report
     assert 'src="http' not in report and 'href="http' not in report  # offline
     assert "holdout" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("change", "loc"),
+    [
+        (
+            {
+                "validation": {"kfold": 20},
+                "compliance": "none",
+                "transmission": None,
+                "poses_csv": "\n".join((WAM / "grid.csv").read_text().splitlines()[:18]) + "\n",
+            },
+            ["validation", "kfold"],
+        ),
+        # joint 1 turns about the vertical: gravity loads it with no torque, so its
+        # compliance c1 moves no point
+        ({"parameters": ["c1"], "validation": {"kfold": 0}}, ["parameters"]),
+    ],
+    ids=["more-folds-than-poses", "nothing-to-identify"],
+)
+def test_validation_and_parameter_refusals(
+    client: TestClient, change: dict[str, Any], loc: list[str]
+) -> None:
+    r = client.post("/v1/studies/robot_calibration/analyze", json=_body(**change))
+    assert r.status_code == 422, r.text[:300]
+    assert r.json()["errors"][0]["loc"] == loc, r.text[:300]
