@@ -163,6 +163,8 @@ class NetworkTarget(Strict):
 class NetworkObservation(Strict):
     """One reading of a target from a station."""
 
+    field_rules: ClassVar[tuple[str, ...]] = ("a distance must be positive",)
+
     station: Name = Field(description="The station that reads.")
     target: Name = Field(description="The target it reads.")
     kind: Literal["hz", "v", "d", "hd", "dz"] = Field(
@@ -204,6 +206,8 @@ class NetworkObservation(Strict):
 class ScaleBarSpec(Strict):
     """A calibrated length between two targets' nests."""
 
+    field_rules: ClassVar[tuple[str, ...]] = ("a scale bar joins two different targets",)
+
     name: Name = Field(description="The bar's name.")
     target_a: Name = Field(description="Target at one end.")
     target_b: Name = Field(description="Target at the other end.")
@@ -220,12 +224,13 @@ class ScaleBarSpec(Strict):
         return v
 
 
-def unique_bar_names(bars: list[ScaleBarSpec], field: str) -> None:
-    """Refuse a scale-bar name given twice (a reading's result names its bar)."""
+def unique_bar_names(bars: list[ScaleBarSpec], field: str, rule: str) -> None:
+    """Refuse a scale-bar name given twice (a reading's result names its bar), saying the
+    ``rule`` the model states."""
     seen: set[str] = set()
     for b in bars:
         if b.name in seen:
-            raise ValueError(f"'{field}': the scale bar name \"{b.name}\" is given twice")
+            raise ValueError(f"{rule}: '{field}': the scale bar name \"{b.name}\" is given twice")
         seen.add(b.name)
 
 
@@ -357,7 +362,7 @@ class NetworkRequest(Strict):
     def _one_source(self) -> NetworkRequest:
         if self.observations is not None and self.observations_csv is not None:
             raise ValueError("give observations or observations_csv, not both")
-        unique_bar_names(self.scale_bars, "scale_bars")
+        unique_bar_names(self.scale_bars, "scale_bars", "scale bar names are unique")
         return self
 
 

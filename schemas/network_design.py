@@ -85,6 +85,8 @@ class DesignStation(NetworkStation):
 class DesignObjective(Strict):
     """What "the smallest errors" means over the unknown targets."""
 
+    field_rules: ClassVar[tuple[str, ...]] = ("must not be the zero vector",)
+
     kind: Literal["worst_axis", "worst_position", "worst_direction", "mean", "weighted_sum"] = (
         Field(
             "worst_axis",
@@ -186,10 +188,15 @@ class NetworkDesignRequest(Strict):
         n = len(self.scale_bar_candidates)
         if n and self.scale_bars_to_choose > n:
             raise ValueError(
+                "scale_bars_to_choose is at most the number of scale_bar_candidates: "
                 f"'scale_bars_to_choose' ({self.scale_bars_to_choose}) is more than the {n} "
                 "'scale_bar_candidates'"
             )
-        unique_bar_names(self.scale_bars + self.scale_bar_candidates, "scale_bar_candidates")
+        unique_bar_names(
+            self.scale_bars + self.scale_bar_candidates,
+            "scale_bar_candidates",
+            "scale bar names are unique over scale_bars and scale_bar_candidates",
+        )
         return self
 
 

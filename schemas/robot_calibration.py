@@ -74,7 +74,7 @@ class Transmission(Strict):
     )
 
 
-class TrackerSpec(Strict):
+class TrackerMpe(Strict):
     """A tracker's spec-sheet MPE, ``A + B L``, and the distribution that turns it into a
     standard uncertainty (rectangular: MPE / sqrt 3, GUM 4.3.7; normal_95: MPE / 1.959964)."""
 
@@ -147,7 +147,7 @@ class RobotCalibrationRequest(Strict):
     )
     weighting: Literal["equal", "per_point", "instrument"] = "equal"
     sigma_mm: Annotated[float, Field(gt=0, le=100)] = 0.015
-    instrument: TrackerSpec | None = None
+    instrument: TrackerMpe | None = None
     rank_tolerance: Annotated[float, Field(gt=0, lt=1)] = 1e-4
     prior_std: dict[Name, Annotated[float, Field(gt=0, le=1e6)]] | None = None
     snooping: bool = True
