@@ -30,6 +30,22 @@ from caldoe.optim.robotcal import study
 from caldoe.service.report.calibration_report import report_html
 
 WAM = Path(__file__).resolve().parents[1] / "examples" / "wam"
+#: The dataset as published (x_t + x_dif is the measured point): examples/wam must be it.
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "wam"
+
+
+def same_as_published() -> None:
+    """examples/wam's CSVs are the published files' measured points and joint readings."""
+    if not SHARED.is_dir():
+        print(f"({SHARED} is not here: the examples are taken as they are)")
+        return
+    for published, ours in (("grid.csv", "grid.csv"), ("random.csv", "holdout.csv")):
+        raw = np.genfromtxt(SHARED / published, delimiter=",", names=True)
+        mine = study.read_poses((WAM / ours).read_text())
+        xyz = np.column_stack([raw[f"{a}_t"] + raw[f"{a}_dif"] for a in "xyz"])
+        q = np.radians(np.column_stack([raw[f"joint_{i}"] for i in range(1, 8)]))
+        assert np.allclose(mine.xyz, xyz, atol=1e-9) and np.allclose(mine.q, q, atol=1e-12)
+    print(f"examples/wam holds {SHARED}'s measurements (x_t + x_dif), unchanged")
 
 
 def _request(**change: object) -> dict:
@@ -112,6 +128,7 @@ def timing() -> None:
 
 
 if __name__ == "__main__":
+    same_as_published()
     models()
     designs()
     timing()
