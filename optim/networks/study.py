@@ -769,7 +769,7 @@ def _row(
     r = float(rel.redundancy[i])
     checked = bool(r >= NO_CHECK_R)
     std = float(sol.std[i])
-    f_gama = float(charamza_f(np.array([r]))[0])
+    f_gama = float(charamza_f(r))  # a scalar: this runs once per reading
     residual = None if sol.residuals is None else float(sol.residuals[i])
     levels_tau = tau_critical(sol.dof, levels.alpha0)
     return {

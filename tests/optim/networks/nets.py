@@ -11,6 +11,14 @@ from caldoe.optim.networks.model import Network, Observation, ScaleBar, Station,
 #: A Leica AT960-like tracker, its MPE read as "typical = MPE / 2".
 TRACKER = at960("typical_half")
 ALL = frozenset({"X", "Y", "Z", "omega", "phi", "kappa"})
+#: A 1" total station with a 1 mm + 1.5 ppm distance meter, as a network request gives it.
+TOTAL_STATION = {
+    "kind": "total_station",
+    "hz_arcsec": 1.0,
+    "v_arcsec": 1.0,
+    "distribution": "normal",
+    "distance": {"a_mm": 1.0, "b_ppm": 1.5},
+}
 
 
 def tracker_network(

@@ -15,7 +15,7 @@ from caldoe.optim.networks.layout import layout_of, linearize, standard_deviatio
 from caldoe.optim.networks.model import Observation
 from caldoe.optim.networks.observations_csv import read_csv
 from caldoe.optim.networks.study import run
-from tests.optim.networks.nets import tracker_network
+from tests.optim.networks.nets import TOTAL_STATION, tracker_network
 
 
 def _net():
@@ -94,15 +94,7 @@ def _by_hand(s: str, p: str) -> dict[str, float]:
 def test_a_network_of_hz_hd_dz_adjusts_exactly_from_perfect_readings() -> None:
     request = {
         "mode": "adjustment",
-        "instruments": {
-            "TS": {
-                "kind": "total_station",
-                "hz_arcsec": 1.0,
-                "v_arcsec": 1.0,
-                "distribution": "normal",
-                "distance": {"a_mm": 1.0, "b_ppm": 1.5},
-            }
-        },
+        "instruments": {"TS": TOTAL_STATION},
         "stations": [
             {"name": s, "instrument": "TS", "X": x, "Y": y, "Z": z, "kappa": k, "fixed": True}
             for s, (x, y, z, k) in STATIONS.items()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from caldoe.optim.networks.study import run
+from tests.optim.networks.nets import TOTAL_STATION
 
 MARKS = {"M1": (0.0, 0.0, 100.0), "M2": (5000.0, 0.0, 160.0)}  # the two monuments
 HI = {"M1": 1550.0, "M2": 1480.0}  # instrument heights above them
@@ -52,15 +53,7 @@ def _request(approximate: dict[str, tuple[float, float, float]]) -> dict:
                 )
     return {
         "mode": "adjustment",
-        "instruments": {
-            "TS": {
-                "kind": "total_station",
-                "hz_arcsec": 1.0,
-                "v_arcsec": 1.0,
-                "distribution": "normal",
-                "distance": {"a_mm": 1.0, "b_ppm": 1.5},
-            }
-        },
+        "instruments": {"TS": TOTAL_STATION},
         "stations": [
             {
                 "name": s,
